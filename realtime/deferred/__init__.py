@@ -1,0 +1,390 @@
+"""The seed paper's base pipeline as a deferred renderer: G-buffer, shadow maps, per-spotlight lighting.
+
+Not an effect itself: the ``shading`` and ``shadows`` effects render through it, each plugging a variant
+into one of its two slots (``spot_radiance`` and ``shadow_visibility``, see ``lighting.frag``), and later
+effects read its G-buffer and HDR output.
+
+Pixel footprint: the scene is rasterised at ``supersample`` x ``supersample`` samples per pixel (a regular
+grid, one sample at the centre of each sub-pixel) and box-filtered down, which integrates the same pixel
+square that Mitsuba's box reconstruction filter does. The view-space depth in the G-buffer is the distance
+along the camera's forward axis, in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
+from fxval.scene.geometry import SceneGeometry
+
+HERE = Path(__file__).parent
+
+
+def look_at(eye, target, up) -> np.ndarray:
+    """World-to-view matrix (OpenGL convention: the camera looks down -Z)."""
+    eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
+    f = target - eye
+    f /= np.linalg.norm(f)
+    s = np.cross(f, up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.identity(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m
+
+
+def perspective(fov_y: float, aspect: float, near: float, far: float) -> np.ndarray:
+    t = 1.0 / math.tan(fov_y / 2)
+    m = np.zeros((4, 4))
+    m[0, 0], m[1, 1] = t / aspect, t
+    m[2, 2], m[2, 3] = (far + near) / (near - far), 2 * far * near / (near - far)
+    m[3, 2] = -1.0
+    return m
+
+
+def vertical_fov(fov_deg: float, axis: str, aspect: float) -> float:
+    """Mitsuba's ``fov`` spans the axis ``fov_axis``; GL projections want the vertical angle."""
+    fov = math.radians(fov_deg)
+    if axis == "y":
+        return fov
+    return 2 * math.atan(math.tan(fov / 2) / aspect)
+
+
+def camera_matrices(geometry: SceneGeometry, resolution: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    cam = geometry.scene.camera
+    aspect = resolution[0] / resolution[1]
+    view = look_at(cam.position, cam.target, cam.up)
+    proj = perspective(vertical_fov(cam.fov, cam.fov_axis, aspect), aspect, cam.near, cam.far)
+    return view, proj
+
+
+def gl_matrix(m: np.ndarray) -> bytes:
+    """numpy matrices are row-major; GLSL reads column-major."""
+    return np.ascontiguousarray(m.T, dtype="f4").tobytes()
+
+
+@dataclass
+class SlotSource:
+    """A variant's GLSL and parameter values for one slot of the lighting pass."""
+
+    name: str
+    source: str
+    params: dict
+    declared_in: str
+
+
+LIGHT_UNIFORMS = {
+    "light.position", "light.direction", "light.intensity", "light.cutoff", "light.beam_width",
+    "light.cos_cutoff", "light.cos_beam_width",
+}
+LIGHTING_UNIFORMS = LIGHT_UNIFORMS | {
+    "g_albedo_tex", "g_normal_tex", "g_position_tex", "g_specular_tex", "camera_position",
+    "shadow_map", "light_view_proj", "shadow_texel", "light",
+}
+
+
+class DeferredRenderer:
+    """Renders one scene at one resolution; GL resources live as long as the renderer."""
+
+    def __init__(self, geometry: SceneGeometry, resolution: tuple[int, int], *, supersample: int = 4,
+                 shadow_map_size: int = 2048):
+        self.ctx = ctx = context()
+        self.geometry = geometry
+        self.resolution = resolution
+        self.supersample = supersample
+        self.ss_size = (resolution[0] * supersample, resolution[1] * supersample)
+        self.shadow_map_size = shadow_map_size
+        self.view, self.proj = camera_matrices(geometry, resolution)
+        cam = geometry.scene.camera
+        self.camera_position = np.asarray(cam.position, dtype="f4")
+        fwd = np.subtract(cam.target, cam.position)
+        self.camera_forward = (fwd / np.linalg.norm(fwd)).astype("f4")
+
+        self.gbuffer_prog = build_program(
+            vertex=read_glsl(HERE / "gbuffer.vert"),
+            fragment_parts=[("gbuffer.frag", read_glsl(HERE / "gbuffer.frag"))],
+            host_uniforms={"view_proj", "camera_position", "camera_forward", "albedo", "has_albedo_map",
+                           "albedo_map", "specular", "exponent", "object_id"},
+            label="deferred G-buffer pass",
+        )
+        self.shadow_prog = build_program(
+            vertex=read_glsl(HERE / "shadow_map.vert"),
+            fragment_parts=[("shadow_map.frag", read_glsl(HERE / "shadow_map.frag"))],
+            host_uniforms={"light_view_proj"},
+            label="deferred shadow-map pass",
+        )
+        self.ambient_prog = build_program(
+            vertex=fullscreen_vertex(),
+            fragment_parts=[("ambient.frag", read_glsl(HERE / "ambient.frag"))],
+            host_uniforms={"g_albedo_tex", "ambient_radiance"},
+            label="deferred ambient pass",
+        )
+        self.resolve_prog = build_program(
+            vertex=fullscreen_vertex(),
+            fragment_parts=[("resolve.frag", read_glsl(HERE / "resolve.frag"))],
+            host_uniforms={"hdr_tex", "factor"},
+            label="supersample resolve",
+        )
+        self._upload_meshes()
+        self._allocate_targets()
+        self._lighting_programs: dict[tuple[str, str], object] = {}
+        self.empty_vao = ctx.vertex_array(self.resolve_prog, [])
+
+    # ---- resources -------------------------------------------------------------------------------
+    def _upload_meshes(self) -> None:
+        ctx = self.ctx
+        self.textures = {}
+        for name, tex in self.geometry.textures.items():
+            h, w, _ = tex.texels.shape
+            t = ctx.texture((w, h), 3, tex.texels.astype("f4").tobytes(), dtype="f4")
+            t.filter = (0x2601, 0x2601)  # GL_LINEAR, no mipmaps: as Mitsuba's bilinear bitmap
+            t.repeat_x = t.repeat_y = True
+            self.textures[name] = t
+        self.draws = []
+        for index, mesh in enumerate(self.geometry.meshes):
+            interleaved = np.hstack([mesh.positions, mesh.normals, mesh.uvs]).astype("f4")
+            vbo = ctx.buffer(interleaved.tobytes())
+            ibo = ctx.buffer(mesh.indices.astype("u4").tobytes())
+            vao = ctx.vertex_array(
+                self.gbuffer_prog, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")], index_buffer=ibo,
+                index_element_size=4,
+            )
+            shadow_vao = ctx.vertex_array(
+                self.shadow_prog, [(vbo, "3f 20x", "in_position")], index_buffer=ibo, index_element_size=4
+            )
+            mat = self.geometry.scene.materials[mesh.material]
+            self.draws.append((index + 1, mesh, mat, vao, shadow_vao))
+
+    def _allocate_targets(self) -> None:
+        ctx = self.ctx
+        size = self.ss_size
+        self.g_textures = [ctx.texture(size, 4, dtype="f4") for _ in range(4)]
+        for t in self.g_textures:
+            t.filter = (0x2600, 0x2600)  # GL_NEAREST
+        self.g_depth = ctx.depth_texture(size)
+        self.gbuffer_fbo = ctx.framebuffer(color_attachments=self.g_textures, depth_attachment=self.g_depth)
+        self.hdr_ss = ctx.texture(size, 4, dtype="f4")
+        self.hdr_ss.filter = (0x2600, 0x2600)
+        self.hdr_fbo = ctx.framebuffer(color_attachments=[self.hdr_ss])
+        self.hdr = ctx.texture(self.resolution, 4, dtype="f4")
+        self.resolve_fbo = ctx.framebuffer(color_attachments=[self.hdr])
+        n = self.shadow_map_size
+        self.shadow_maps = []
+        for _ in self.geometry.scene.lights:
+            depth = ctx.depth_texture((n, n))
+            depth.compare_func = "<="
+            depth.filter = (0x2601, 0x2601)  # hardware 2x2 PCF on a sampler2DShadow
+            depth.repeat_x = depth.repeat_y = False
+            self.shadow_maps.append((depth, ctx.framebuffer(depth_attachment=depth)))
+
+    def lighting_program(self, brdf: SlotSource, shadow: SlotSource):
+        key = (brdf.name + brdf.source, shadow.name + shadow.source)
+        if key not in self._lighting_programs:
+            params = {name: brdf.declared_in for name in brdf.params}
+            params.update({name: shadow.declared_in for name in shadow.params})
+            self._lighting_programs[key] = build_program(
+                vertex=fullscreen_vertex(),
+                fragment_parts=[
+                    ("lighting.frag", read_glsl(HERE / "lighting.frag")),
+                    (brdf.name, brdf.source),
+                    (shadow.name, shadow.source),
+                ],
+                host_uniforms=LIGHTING_UNIFORMS,
+                variant_params=params,
+                label=f"lighting pass ({brdf.name} + {shadow.name})",
+            )
+        return self._lighting_programs[key]
+
+    # ---- light frusta ----------------------------------------------------------------------------
+    def light_view_proj(self, light) -> np.ndarray:
+        lo, hi = self.geometry.bounds
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        far = float(np.max(np.linalg.norm(corners - np.asarray(light.position), axis=1))) * 1.01
+        d = np.subtract(light.target, light.position)
+        d /= np.linalg.norm(d)
+        up = (1.0, 0.0, 0.0) if abs(d[1]) > 0.99 else (0.0, 1.0, 0.0)
+        view = look_at(light.position, light.target, up)
+        # A square frustum whose inscribed cone is the spotlight's cutoff cone (plus a texel of margin).
+        fov = 2 * math.radians(light.cutoff_angle) + 2.0 / self.shadow_map_size
+        near = max(0.02, far * 1e-3)
+        return perspective(min(fov, math.radians(179.0)), 1.0, near, far) @ view
+
+    # ---- frame -----------------------------------------------------------------------------------
+    def _draw_gbuffer(self) -> None:
+        ctx = self.ctx
+        self.gbuffer_fbo.use()
+        self.gbuffer_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.CULL_FACE)  # two-sided
+        ctx.disable(ctx.BLEND)
+        prog = self.gbuffer_prog
+        prog["view_proj"].write(gl_matrix(self.proj @ self.view))
+        set_uniforms(prog, {"camera_position": tuple(self.camera_position),
+                            "camera_forward": tuple(self.camera_forward)})
+        for object_id, mesh, mat, vao, _ in self.draws:
+            textured = mesh.material in self.textures
+            if textured:
+                self.textures[mesh.material].use(location=0)
+            set_uniforms(prog, {
+                "albedo": tuple(mat.albedo) if mat.albedo is not None else (0.0, 0.0, 0.0),
+                "has_albedo_map": textured, "albedo_map": 0, "specular": tuple(mat.specular),
+                "exponent": float(mat.exponent), "object_id": float(object_id),
+            })
+            vao.render()
+
+    def _draw_shadow_maps(self, light_matrices) -> None:
+        ctx = self.ctx
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.BLEND)
+        for (depth, fbo), m in zip(self.shadow_maps, light_matrices):
+            fbo.use()
+            fbo.clear(depth=1.0)
+            self.shadow_prog["light_view_proj"].write(gl_matrix(m))
+            for *_, shadow_vao in self.draws:
+                shadow_vao.render()
+
+    def _draw_lighting(self, prog, params: dict, light_matrices, ambient: bool) -> None:
+        ctx = self.ctx
+        self.hdr_fbo.use()
+        self.hdr_fbo.clear(0.0, 0.0, 0.0, 0.0)
+        ctx.disable(ctx.DEPTH_TEST)
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = (ctx.ONE, ctx.ONE)
+        for i, t in enumerate(self.g_textures):
+            t.use(location=i)
+        set_uniforms(prog, {"g_albedo_tex": 0, "g_normal_tex": 1, "g_position_tex": 2, "g_specular_tex": 3,
+                            "camera_position": tuple(self.camera_position), "shadow_map": 4,
+                            "shadow_texel": (1.0 / self.shadow_map_size,) * 2, **params})
+        vao = ctx.vertex_array(prog, [])
+        for light, (depth, _), m in zip(self.geometry.scene.lights, self.shadow_maps, light_matrices):
+            depth.use(location=4)
+            axis = np.subtract(light.target, light.position)
+            axis = axis / np.linalg.norm(axis)
+            cutoff, beam = math.radians(light.cutoff_angle), math.radians(light.beam_width)
+            set_uniforms(prog, {
+                "light.position": tuple(light.position), "light.direction": tuple(axis),
+                "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
+                "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
+            })
+            if "light_view_proj" in prog:
+                prog["light_view_proj"].write(gl_matrix(m))
+            vao.render(vertices=3)
+        if ambient and any(self.geometry.scene.ambient.radiance):
+            self.g_textures[0].use(location=0)
+            set_uniforms(self.ambient_prog, {"g_albedo_tex": 0,
+                                             "ambient_radiance": tuple(self.geometry.scene.ambient.radiance)})
+            ctx.vertex_array(self.ambient_prog, []).render(vertices=3)
+        ctx.disable(ctx.BLEND)
+
+    def _resolve(self) -> None:
+        self.resolve_fbo.use()
+        self.hdr_ss.use(location=0)
+        set_uniforms(self.resolve_prog, {"hdr_tex": 0, "factor": self.supersample})
+        self.empty_vao.render(vertices=3)
+
+    def render(self, brdf: SlotSource, shadow: SlotSource, *, frames: tuple[int, int] = (1, 3),
+               ambient: bool = False, shadows: bool = True):
+        """Render warm-up + timed frames; returns (HDR image (H, W, 3), GPU ms per pass)."""
+        prog = self.lighting_program(brdf, shadow)
+        params = {**brdf.params, **shadow.params}
+        light_matrices = [self.light_view_proj(l) for l in self.geometry.scene.lights]
+        timer = GpuTimer()
+        warmup, timed = frames
+        for frame in range(warmup + timed):
+            timer.recording = frame >= warmup
+            with timer.measure("gbuffer"):  # noqa: SIM117
+                self._draw_gbuffer()
+            if shadows and self.shadow_maps:
+                with timer.measure("shadow_maps"):
+                    self._draw_shadow_maps(light_matrices)
+            with timer.measure("lighting"):
+                self._draw_lighting(prog, params, light_matrices, ambient)
+            with timer.measure("resolve"):
+                self._resolve()
+        self.ctx.finish()
+        image = np.frombuffer(self.hdr.read(), dtype="f4").reshape(self.resolution[1], self.resolution[0], 4)
+        return flip_rows(image[..., :3]), timer.medians()
+
+    def object_ids(self) -> np.ndarray:
+        """Object id of every supersample (H*s, W*s), 0 where no surface; row 0 at the top."""
+        data = np.frombuffer(self.g_textures[0].read(), dtype="f4").reshape(self.ss_size[1], self.ss_size[0], 4)
+        return flip_rows(np.rint(data[..., 3]).astype(np.int32))
+
+    def gbuffer(self) -> dict[str, np.ndarray]:
+        """The supersampled G-buffer read back (row 0 at the top)."""
+        h, w = self.ss_size[1], self.ss_size[0]
+        read = [flip_rows(np.frombuffer(t.read(), dtype="f4").reshape(h, w, 4)) for t in self.g_textures]
+        return {"albedo": read[0][..., :3], "normal": read[1][..., :3], "depth": read[1][..., 3],
+                "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32)}
+
+    def release(self) -> None:
+        for obj in [*self.g_textures, self.g_depth, self.gbuffer_fbo, self.hdr_ss, self.hdr_fbo, self.hdr,
+                    self.resolve_fbo, *self.textures.values()]:
+            obj.release()
+        for depth, fbo in self.shadow_maps:
+            depth.release()
+            fbo.release()
+
+
+def interior_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
+    """Pixels away from silhouettes: all s x s samples of the pixel and of its 8 neighbours see one surface.
+
+    Background pixels are excluded too. This is the mask of exactness checks: at a silhouette the two
+    renderers integrate the same footprint with different sample patterns, which is footprint noise, not
+    a shading difference.
+    """
+    h, w = ids_ss.shape[0] // supersample, ids_ss.shape[1] // supersample
+    blocks = ids_ss.reshape(h, supersample, w, supersample)
+    first = blocks[:, :1, :, :1]
+    uniform = np.all(blocks == first, axis=(1, 3))
+    ids = first[:, 0, :, 0]
+    ok = uniform & (ids > 0)
+    padded_ok = np.pad(ok, 1, constant_values=False)
+    padded_id = np.pad(ids, 1, constant_values=-1)
+    out = ok.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            out &= padded_ok[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
+            out &= padded_id[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] == ids
+    return out
+
+
+_RENDERERS: dict[tuple, DeferredRenderer] = {}
+
+
+def renderer_for(geometry: SceneGeometry, resolution: tuple[int, int], *, supersample: int = 4,
+                 shadow_map_size: int = 2048) -> DeferredRenderer:
+    """One renderer per (scene, resolution, settings), reused by every variant of every effect."""
+    key = (geometry.digest, tuple(resolution), supersample, shadow_map_size)
+    if key not in _RENDERERS:
+        if len(_RENDERERS) >= 4:
+            _RENDERERS.pop(next(iter(_RENDERERS))).release()
+        _RENDERERS[key] = DeferredRenderer(geometry, resolution, supersample=supersample,
+                                           shadow_map_size=shadow_map_size)
+    return _RENDERERS[key]
+
+
+def slot(variant, params: dict) -> SlotSource:
+    from fxval.effects import load_declaration_glsl
+
+    return SlotSource(name=variant.glsl.name, source=load_declaration_glsl(variant), params=params,
+                      declared_in=variant.declared_in)
+
+
+UNSHADOWED = SlotSource(name="unshadowed.glsl", source=read_glsl(HERE / "unshadowed.glsl"), params={},
+                        declared_in="realtime/deferred")
+
+
+def render_direct(request, *, brdf: SlotSource, shadow: SlotSource, ambient: bool = False):
+    """Direct light of the scene's spotlights through the deferred pipeline, as an effect's output."""
+    from fxval.effects import RealtimeOutput
+
+    r = renderer_for(request.geometry, request.resolution)
+    image, timings = r.render(brdf, shadow, frames=request.frames, ambient=ambient)
+    return RealtimeOutput(image=image, timings_ms=timings,
+                          extras={"ids_ss": r.object_ids(), "supersample": np.array(r.supersample)})

@@ -1,0 +1,55 @@
+// One spotlight's contribution, accumulated additively into the HDR target.
+// The shading variant provides spot_radiance(); the shadows variant provides shadow_visibility().
+
+uniform sampler2D g_albedo_tex;
+uniform sampler2D g_normal_tex;
+uniform sampler2D g_position_tex;
+uniform sampler2D g_specular_tex;
+uniform vec3 camera_position;
+
+struct SpotLight {
+    vec3 position;
+    vec3 direction;      // unit axis of the cone
+    vec3 intensity;      // radiant intensity, W/sr
+    float cutoff;        // radians
+    float beam_width;    // radians
+    float cos_cutoff;
+    float cos_beam_width;
+};
+uniform SpotLight light;
+
+uniform sampler2DShadow shadow_map;
+uniform mat4 light_view_proj;
+uniform vec2 shadow_texel;  // 1 / shadow map size
+
+struct Surface {
+    vec3 position;
+    vec3 normal;    // unit, facing the viewer
+    vec3 view_dir;  // unit, surface to eye
+    vec3 albedo;
+    vec3 specular;
+    float exponent;
+};
+
+vec3 spot_radiance(Surface s, SpotLight L);
+float shadow_visibility(Surface s, SpotLight L);
+
+out vec4 frag_color;
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    vec4 a = texelFetch(g_albedo_tex, px, 0);
+    if (a.w < 0.5) discard;  // no surface
+    vec4 n = texelFetch(g_normal_tex, px, 0);
+    vec4 p = texelFetch(g_position_tex, px, 0);
+    Surface s;
+    s.position = p.xyz;
+    s.normal = normalize(n.xyz);
+    s.view_dir = normalize(camera_position - p.xyz);
+    s.albedo = a.rgb;
+    s.specular = texelFetch(g_specular_tex, px, 0).rgb;
+    s.exponent = p.w;
+    vec3 radiance = spot_radiance(s, light);
+    if (all(equal(radiance, vec3(0.0)))) discard;
+    frag_color = vec4(radiance * shadow_visibility(s, light), 1.0);
+}

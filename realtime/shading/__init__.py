@@ -1,0 +1,44 @@
+"""Direct shading: Lambert + Blinn-Phong under spotlights with angular and inverse-square distance falloff.
+
+Compared with Mitsuba's direct lighting on ``calibration``, where no surface the camera sees is shadowed, so
+the comparison pins the pairing itself: camera, units, light falloff, BRDF and colour.
+"""
+
+from pathlib import Path
+
+from fxval.effects import Effect, MaskSpec, Variant
+from fxval.realtime.deferred import UNSHADOWED, interior_mask, render_direct, slot
+
+HERE = Path(__file__).parent
+
+VARIANTS = {
+    "blinn_phong": Variant(
+        "blinn_phong", HERE / "blinn_phong.glsl",
+        summary="Lambert + normalised Blinn-Phong, Mitsuba's spot falloff (linear in angle, 1/d^2)",
+    ),
+}
+
+
+def render(request):
+    # No shadow maps: shadow-map artefacts (acne at the terminator) would confound the BRDF and falloff
+    # that this effect pins. The shadows effect measures them.
+    return render_direct(request, brdf=slot(request.variant, request.params), shadow=UNSHADOWED)
+
+
+INTERIOR = MaskSpec(
+    name="interior",
+    doc="pixels whose 4x4 sub-samples, and those of their 8 neighbours, all see one surface (no silhouettes,"
+        " no background)",
+    compute=lambda out: interior_mask(out.extras["ids_ss"], int(out.extras["supersample"])),
+)
+
+EFFECT = Effect(
+    name="shading",
+    summary="Phong-family direct shading under spotlights (no shadows visible)",
+    default_scene="calibration",
+    reference="direct",
+    variants=VARIANTS,
+    render=render,
+    thresholds_file=HERE / "thresholds.toml",
+    mask=INTERIOR,
+)

@@ -1,0 +1,14 @@
+// Shadow mapping, one depth comparison per pixel (the seed paper's shadow maps).
+// Normal offset (metres) moves the lookup off the surface; depth_bias is in shadow-map depth units.
+uniform float normal_offset;
+uniform float depth_bias;
+
+float shadow_visibility(Surface s, SpotLight L) {
+    vec3 p = s.position + s.normal * normal_offset;
+    vec4 clip = light_view_proj * vec4(p, 1.0);
+    vec3 ndc = clip.xyz / clip.w;
+    vec3 uvz = ndc * 0.5 + 0.5;
+    // Snap to the texel centre: the hardware's 2x2 filter would otherwise turn this into PCF.
+    vec2 uv = (floor(uvz.xy / shadow_texel) + 0.5) * shadow_texel;
+    return texture(shadow_map, vec3(uv, uvz.z - depth_bias));
+}

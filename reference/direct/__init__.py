@@ -1,0 +1,81 @@
+"""Ground truth of direct lighting from the scene's spotlights, with ray-traced visibility.
+
+The estimator is Mitsuba's ``direct`` integrator restricted to the scene's delta lights, with one change:
+every spotlight is evaluated at every sample, where the stock integrator picks one emitter at random. For
+point lights that random choice is the only source of noise apart from the pixel footprint, so evaluating
+all of them leaves the expectation unchanged and removes light-selection noise; a test checks that both
+agree. Shadows are exact: one shadow ray per light, ``ray_test`` from the shading point to the light.
+
+Ambient is off: the realtime ambient term is unoccluded and is validated by the SSAO effect.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fxval.mitsuba_env import mitsuba
+from fxval.mitsuba_scene import scene_dict
+from fxval.references import ReferenceJob, ReferenceProduct
+
+INTEGRATOR = "fxval_direct_all_lights"
+_REGISTERED = False
+
+
+def register() -> None:
+    global _REGISTERED
+    if _REGISTERED:
+        return
+    mi = mitsuba()
+    import drjit as dr
+
+    class DirectAllLights(mi.SamplingIntegrator):
+        def __init__(self, props):
+            mi.SamplingIntegrator.__init__(self, props)
+            self.shadows = props.get("shadows", True)
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            si = scene.ray_intersect(ray, active)
+            valid = active & si.is_valid()
+            bsdf = si.bsdf(ray)
+            ctx = mi.BSDFContext()
+            result = mi.Spectrum(0.0)
+            for emitter in scene.emitters():
+                ds, weight = emitter.sample_direction(si, sampler.next_2d(), valid)
+                lit = valid & (ds.pdf > 0)
+                if self.shadows:
+                    lit &= ~scene.ray_test(si.spawn_ray_to(ds.p), lit)
+                f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)
+                result += dr.select(lit, f * weight, 0.0)
+            return result, valid, []
+
+        def aov_names(self):
+            return []
+
+        def to_string(self):
+            return f"DirectAllLights[shadows={self.shadows}]"
+
+    mi.register_integrator(INTEGRATOR, lambda props: DirectAllLights(props))
+    _REGISTERED = True
+
+
+def prepare(job: ReferenceJob):
+    mi = mitsuba()
+    register()
+    integrator = {"type": INTEGRATOR, "shadows": bool(job.params["shadows"])}
+    scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator))
+
+    def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
+        img = mi.render(scene, spp=spp, seed=seed)
+        return {"color": np.array(img, dtype=np.float32)[..., :3]}
+
+    return render_pass
+
+
+REFERENCE = ReferenceProduct(
+    name="direct",
+    summary="direct light of every spotlight, ray-traced shadows, box pixel filter",
+    prepare=prepare,
+    defaults={"shadows": True},
+    spp={"draft": 64, "final": 256},
+    pass_spp=64,  # one stratified (multijitter) pattern per pass
+)

@@ -1,0 +1,145 @@
+"""The ``fxval`` command line.
+
+Exit status: 0 when every case passes its thresholds, 1 when one fails, 2 on bad input (one line on
+stderr naming the file, key or value and what is wrong; ``--debug`` adds the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fxval.errors import InputError
+
+EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors follow the one-line, exit-2 rule too
+        self.exit(EXIT_BAD_INPUT, f"fxval: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="fxval", description="Validate real-time rendering effects against Mitsuba ground truth.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="render, compare and write a validation report")
+    r.add_argument("--effects", help="comma-separated effects (default: all)")
+    r.add_argument("--variants", help="comma-separated variants (default: each effect's variants)")
+    r.add_argument("--scene", help="embedded scene name or a scene .toml (default: each effect's own)")
+    r.add_argument("--res", default="640x360", help="resolution WxH (default 640x360)")
+    r.add_argument("--quality", default="draft", choices=["draft", "final"], help="reference quality")
+    r.add_argument("--out", default="reports/latest", help="output folder (default reports/latest)")
+    r.add_argument("--cache", help="render cache folder (default: FXVAL_CACHE_DIR or the user cache)")
+    r.add_argument("--refresh", action="store_true", help="render references again")
+    r.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    sub.add_parser("info", help="GL renderer, Mitsuba variant and why it was chosen")
+    sub.add_parser("scenes", help="list the embedded scenes")
+    sub.add_parser("effects", help="list effects and their variants")
+    return p
+
+
+def _split(text: str | None) -> list[str] | None:
+    return [t.strip() for t in text.split(",") if t.strip()] if text else None
+
+
+def cmd_run(args) -> int:
+    from rich.console import Console
+
+    from fxval.cache import RenderCache
+    from fxval.run import command_line, parse_resolution, plan, run
+
+    specs = plan(_split(args.effects), scene=args.scene, variants=_split(args.variants),
+                 resolution=parse_resolution(args.res), quality=args.quality)
+    cache = RenderCache(Path(args.cache) if args.cache else None, refresh=args.refresh)
+    out = Path(args.out)
+    result = run(specs, out, cache=cache, quiet=args.quiet, command=command_line() or _reproduce(args))
+    _print_summary(Console(), result)
+    print(f"report: {(out / 'index.html').resolve()}")
+    return 0 if result.passed else EXIT_FAILED
+
+
+def _reproduce(args) -> str:
+    parts = ["fxval", "run"]
+    for flag in ("effects", "variants", "scene", "res", "quality"):
+        value = getattr(args, flag)
+        if value:
+            parts += [f"--{flag}", str(value)]
+    return " ".join(parts)
+
+
+def _print_summary(console, result) -> None:
+    from rich.table import Table
+
+    table = Table(title="fxval results")
+    for col in ("case", "ssim", "relmse", "flip", "noise relmse", "GPU ms", "ref s", "result"):
+        table.add_column(col)
+    for c in result.cases:
+        m, n = c.metrics, c.noise_floor
+        table.add_row(
+            c.case_id, f"{m['ssim']:.4f}", f"{m['relmse']:.3g}", f"{m['flip']:.4f}", f"{n['relmse']:.3g}",
+            f"{c.timings['realtime_ms']['total']:.1f}",
+            f"{c.timings['reference_s']:.1f}" + (" (cached)" if c.timings.get("reference_cached") else ""),
+            "[green]pass[/green]" if c.passed else "[red]FAIL[/red]: " + "; ".join(c.failures),
+        )
+    console.print(table)
+
+
+def cmd_info(args) -> int:
+    from fxval.gl import renderer_info
+    from fxval.mitsuba_env import active_choice
+
+    for k, v in renderer_info().items():
+        print(f"{k}: {v}")
+    choice = active_choice()
+    print(f"mitsuba_variant: {choice.variant}")
+    if choice.libllvm:
+        print(f"libllvm: {choice.libllvm}")
+    print("why:")
+    for reason in choice.reasons:
+        print(f"  - {reason}")
+    return 0
+
+
+def cmd_scenes(args) -> int:
+    from fxval.scene import load_scene, scene_names
+
+    for name in scene_names():
+        scene = load_scene(name)
+        print(f"{name}: {scene.description} ({len(scene.meshes)} meshes, {len(scene.lights)} spotlights)")
+    return 0
+
+
+def cmd_effects(args) -> int:
+    from fxval.effects import effects
+
+    for name, eff in sorted(effects().items()):
+        print(f"{name}: {eff.summary} (default scene: {eff.default_scene}; reference: {eff.reference})")
+        for vname, v in eff.variants.items():
+            params = ", ".join(f"{p.name}={p.default}" for p in v.params)
+            print(f"  {vname}: {v.summary}" + (f" [{params}]" if params else ""))
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": cmd_effects}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except InputError as err:
+        if args.debug:
+            raise
+        print(f"fxval: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("fxval: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

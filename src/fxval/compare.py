@@ -1,0 +1,572 @@
+"""Image metrics: a realtime render (*test*) against its ground truth (*ref*).
+
+Plain functions over arrays, one per metric, options keyword-only.
+
+Conventions
+-----------
+Images
+    ``(H, W, 3)`` arrays of **linear** HDR RGB (normally ``float32``, as
+    returned by :func:`fxval.imageio.read_image`).  *ref* is always the
+    reference (the Mitsuba ground truth), *test* the realtime image.  Both
+    must have the same size and only finite values; anything else raises
+    :class:`fxval.errors.InputError`.
+Mask
+    An optional ``(H, W)`` boolean array; ``True`` marks the pixels that
+    count.  ``None`` means every pixel.  A metric is the mean of its
+    per-pixel (per-channel) values over the masked pixels.  Metrics with a
+    spatial neighbourhood (SSIM's 7x7 window, FLIP's filters) are computed
+    on the whole image first, so pixels just outside the mask still affect
+    values just inside it.
+Linear HDR metrics
+    :func:`psnr`, :func:`rmse` and :func:`relmse` work on the linear values
+    as they are, with no tonemapping or clamping.
+Display-value metrics
+    :func:`ssim` and :func:`flip` work on display values in ``[0, 1]``
+    made by :func:`tonemap`, the single tonemapping used by every
+    display-value metric (and by :func:`compute_metrics`): scale by
+    ``2**exposure``, clamp negatives to 0, sRGB-encode, clamp to ``[0, 1]``.
+    The same *exposure* is applied to both images.
+Error maps
+    :func:`error_map_image` and :func:`error_map_png` turn a scalar
+    per-pixel error (such as the FLIP map) into a false-colour picture.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from fxval.errors import InputError
+from fxval.imageio import srgb_encode, write_png
+
+__all__ = [
+    "Metrics",
+    "compute_metrics",
+    "error_map_image",
+    "error_map_png",
+    "flip",
+    "psnr",
+    "relmse",
+    "rmse",
+    "ssim",
+    "tonemap",
+]
+
+_SSIM_WINDOW = 7  # skimage's default win_size without gaussian weights
+
+
+# --------------------------------------------------------------------------
+# Input checks
+# --------------------------------------------------------------------------
+
+
+def _size(shape: tuple[int, ...]) -> str:
+    return f"{shape[1]}x{shape[0]}"
+
+
+def _as_rgb(img, which: str) -> np.ndarray:
+    arr = np.asarray(img)
+    if arr.ndim != 3 or arr.shape[2] != 3:
+        raise InputError(f"{which} image must be an HxWx3 RGB array, got shape {arr.shape}")
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise InputError(f"{which} image must hold real numbers, got dtype {arr.dtype}")
+    return arr
+
+
+def _check(ref, test, mask) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Validate a pair of images and a mask; return them as arrays."""
+    ref = _as_rgb(ref, "reference")
+    test = _as_rgb(test, "test")
+    if ref.shape != test.shape:
+        raise InputError(f"images differ in size: reference {_size(ref.shape)}, test {_size(test.shape)}")
+    if ref.shape[0] == 0 or ref.shape[1] == 0:
+        raise InputError(f"images are empty: {_size(ref.shape)}")
+    for which, img in (("reference", ref), ("test", test)):
+        bad = int(np.count_nonzero(~np.isfinite(img).all(axis=2)))
+        if bad:
+            noun = "pixel" if bad == 1 else "pixels"
+            raise InputError(f"{which} image has {bad} non-finite {noun} (NaN or Inf)")
+    if mask is not None:
+        mask = np.asarray(mask)
+        if mask.dtype != np.bool_:
+            raise InputError(f"mask must be a boolean HxW array, got dtype {mask.dtype}")
+        if mask.shape != ref.shape[:2]:
+            shown = _size(mask.shape) if mask.ndim == 2 else str(mask.shape)
+            raise InputError(f"mask is {shown} but the images are {_size(ref.shape)}")
+        if not mask.any():
+            raise InputError("mask selects no pixels (all False)")
+    return ref, test, mask
+
+
+def _masked_mean(values: np.ndarray, mask: np.ndarray | None) -> float:
+    """Mean of an (H, W) or (H, W, C) array over the masked pixels."""
+    selected = values if mask is None else values[mask]
+    return float(np.mean(selected, dtype=np.float64))
+
+
+def _positive(name: str, value) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value}")
+    return value
+
+
+# --------------------------------------------------------------------------
+# Tonemapping
+# --------------------------------------------------------------------------
+
+
+def tonemap(hdr, *, exposure: float = 0.0) -> np.ndarray:
+    """Map linear HDR values to display values in ``[0, 1]``.
+
+    This is the one tonemapping in fxval: every metric on display values
+    (:func:`ssim`, :func:`flip`, :func:`compute_metrics`) uses it, and so
+    should anything that shows an image for comparison.
+
+    The steps are: multiply by ``2**exposure``, clamp below at 0, encode
+    with the sRGB OETF (:func:`fxval.imageio.srgb_encode`), clamp to
+    ``[0, 1]``.  There is no highlight compression: linear values at or
+    above ``2**-exposure`` all map to 1.
+
+    Parameters
+    ----------
+    hdr : array_like
+        Linear values, any shape (normally ``(H, W, 3)``).  NaN stays NaN.
+    exposure : float, optional
+        Exposure adjustment in stops; 0 leaves the values unscaled.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``float32`` display values of the same shape, sRGB-encoded.
+    """
+    scaled = np.asarray(hdr, dtype=np.float64) * (2.0 ** float(exposure))
+    encoded = srgb_encode(np.maximum(scaled, 0.0))
+    return np.clip(encoded, 0.0, 1.0).astype(np.float32)
+
+
+# --------------------------------------------------------------------------
+# Metrics
+# --------------------------------------------------------------------------
+
+
+def ssim(ref, test, *, data_range: float, mask=None, exposure: float = 0.0) -> float:
+    """Structural similarity of the tonemapped images.
+
+    Both images go through :func:`tonemap` with *exposure*, then
+    :func:`skimage.metrics.structural_similarity` (7x7 uniform window,
+    colour channels separately, ``full=True``) gives a per-pixel,
+    per-channel SSIM map, whose mean over the masked pixels is returned.
+    Note that with ``mask=None`` this is the mean of the whole map, while
+    skimage's own mean leaves out a 3-pixel border, so the two differ
+    slightly.
+
+    Parameters
+    ----------
+    ref, test : array_like
+        ``(H, W, 3)`` linear HDR images, at least 7x7 pixels.
+    data_range : float
+        Dynamic range of the compared (tonemapped) values; pass 1.0.
+    mask : array_like of bool, optional
+        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
+    exposure : float, optional
+        Exposure in stops applied by :func:`tonemap` to both images.
+
+    Returns
+    -------
+    float
+        Mean SSIM over the mask: 1 for identical images, lower otherwise.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        Images differ in size, have non-finite pixels, are smaller than
+        7x7, or the mask is bad.
+    ValueError
+        *data_range* is not a positive number.
+    """
+    ref, test, mask = _check(ref, test, mask)
+    return _ssim(ref, test, mask, _positive("data_range", data_range), exposure)
+
+
+def _ssim(ref, test, mask, data_range: float, exposure: float) -> float:
+    from skimage.metrics import structural_similarity
+
+    if min(ref.shape[:2]) < _SSIM_WINDOW:
+        raise InputError(f"SSIM needs images of at least {_SSIM_WINDOW}x{_SSIM_WINDOW} pixels, got {_size(ref.shape)}")
+    _, ssim_map = structural_similarity(
+        tonemap(ref, exposure=exposure).astype(np.float64),
+        tonemap(test, exposure=exposure).astype(np.float64),
+        data_range=data_range,
+        channel_axis=-1,
+        full=True,
+    )
+    return _masked_mean(ssim_map, mask)
+
+
+def _mse(ref, test, mask) -> float:
+    diff = np.asarray(test, dtype=np.float64) - np.asarray(ref, dtype=np.float64)
+    return _masked_mean(diff * diff, mask)
+
+
+def psnr(ref, test, *, data_range: float, mask=None) -> float:
+    """Peak signal-to-noise ratio on the linear HDR values, in dB.
+
+    ``10 * log10(data_range**2 / MSE)``, the MSE taken over all channels of
+    the masked pixels.
+
+    Parameters
+    ----------
+    ref, test : array_like
+        ``(H, W, 3)`` linear HDR images.
+    data_range : float
+        The peak value; :func:`compute_metrics` uses the maximum of the
+        reference over the mask.
+    mask : array_like of bool, optional
+        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
+
+    Returns
+    -------
+    float
+        PSNR in dB; ``inf`` when the images are identical over the mask.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        Images differ in size, have non-finite pixels, or the mask is bad.
+    ValueError
+        *data_range* is not a positive number.
+    """
+    ref, test, mask = _check(ref, test, mask)
+    return _psnr(ref, test, mask, _positive("data_range", data_range))
+
+
+def _psnr(ref, test, mask, data_range: float) -> float:
+    mse = _mse(ref, test, mask)
+    if mse == 0.0:
+        return math.inf
+    return 10.0 * math.log10(data_range * data_range / mse)
+
+
+def rmse(ref, test, *, mask=None) -> float:
+    """Root mean squared error on the linear HDR values.
+
+    Parameters
+    ----------
+    ref, test : array_like
+        ``(H, W, 3)`` linear HDR images.
+    mask : array_like of bool, optional
+        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
+
+    Returns
+    -------
+    float
+        ``sqrt(mean((test - ref)**2))`` over all channels of the masked
+        pixels; 0 for identical images.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        Images differ in size, have non-finite pixels, or the mask is bad.
+    """
+    ref, test, mask = _check(ref, test, mask)
+    return math.sqrt(_mse(ref, test, mask))
+
+
+def relmse(ref, test, *, mask=None, epsilon: float = 0.01) -> float:
+    """Relative mean squared error on the linear HDR values.
+
+    ``mean((x - y)**2 / (y**2 + epsilon))`` with *y* the reference and *x*
+    the test value, per channel, averaged over all channels of the masked
+    pixels.  Dividing by the reference's square weights errors in dark
+    regions like those in bright ones; *epsilon* keeps black pixels from
+    dominating.
+
+    Parameters
+    ----------
+    ref, test : array_like
+        ``(H, W, 3)`` linear HDR images.
+    mask : array_like of bool, optional
+        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
+    epsilon : float, optional
+        Positive regulariser added to the squared reference.
+
+    Returns
+    -------
+    float
+        The relative MSE; 0 for identical images.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        Images differ in size, have non-finite pixels, or the mask is bad.
+    ValueError
+        *epsilon* is not a positive number.
+    """
+    ref, test, mask = _check(ref, test, mask)
+    return _relmse(ref, test, mask, _positive("epsilon", epsilon))
+
+
+def _relmse(ref, test, mask, epsilon: float) -> float:
+    y = np.asarray(ref, dtype=np.float64)
+    diff = np.asarray(test, dtype=np.float64) - y
+    return _masked_mean(diff * diff / (y * y + epsilon), mask)
+
+
+def flip(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[float, np.ndarray]:
+    """LDR-FLIP difference of the tonemapped images.
+
+    Both images go through :func:`tonemap` with *exposure* and are compared
+    with ``flip_evaluator.evaluate(ref, test, "LDR")`` at its default
+    viewing condition (67 pixels per degree).  FLIP filters the whole
+    image; the mean is then taken over the mask.
+
+    Parameters
+    ----------
+    ref, test : array_like
+        ``(H, W, 3)`` linear HDR images.
+    mask : array_like of bool, optional
+        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
+    exposure : float, optional
+        Exposure in stops applied by :func:`tonemap` to both images.
+
+    Returns
+    -------
+    mean : float
+        Mean FLIP error over the mask, in ``[0, 1]``; 0 for identical images.
+    error_map : numpy.ndarray
+        ``float32`` ``(H, W)`` per-pixel FLIP error of the whole image.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        Images differ in size, have non-finite pixels, or the mask is bad.
+    """
+    ref, test, mask = _check(ref, test, mask)
+    return _flip(ref, test, mask, exposure)
+
+
+def _flip(ref, test, mask, exposure: float) -> tuple[float, np.ndarray]:
+    import flip_evaluator
+
+    error_map, _, _ = flip_evaluator.evaluate(
+        np.ascontiguousarray(tonemap(ref, exposure=exposure)),
+        np.ascontiguousarray(tonemap(test, exposure=exposure)),
+        "LDR",
+        applyMagma=False,
+        computeMeanError=False,
+        parameters={},
+    )
+    error_map = np.ascontiguousarray(np.asarray(error_map, dtype=np.float32).reshape(ref.shape[:2]))
+    return _masked_mean(error_map, mask), error_map
+
+
+@dataclasses.dataclass(frozen=True)
+class Metrics:
+    """All metrics of one comparison, as computed by :func:`compute_metrics`.
+
+    Attributes
+    ----------
+    ssim : float
+        :func:`ssim` of the tonemapped images, ``data_range=1.0``.
+    psnr : float
+        :func:`psnr` on linear HDR, in dB (``inf`` if identical).
+    rmse : float
+        :func:`rmse` on linear HDR.
+    relmse : float
+        :func:`relmse` on linear HDR, ``epsilon=0.01``.
+    flip : float
+        Mean of :func:`flip` of the tonemapped images.
+    """
+
+    ssim: float
+    psnr: float
+    rmse: float
+    relmse: float
+    flip: float
+
+    def as_dict(self) -> dict[str, float]:
+        """Return the metrics as ``{name: value}``, in field order."""
+        return dataclasses.asdict(self)
+
+
+def compute_metrics(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[Metrics, np.ndarray]:
+    """Compute all metrics of *test* against *ref*.
+
+    * SSIM: :func:`ssim` on the tonemapped images with ``data_range=1.0``
+      (display values lie in ``[0, 1]``).
+    * PSNR: :func:`psnr` on linear HDR with ``data_range`` set to the
+      maximum of the reference over the masked pixels (all channels).
+    * RMSE, relMSE: :func:`rmse`, :func:`relmse` (``epsilon=0.01``) on
+      linear HDR.
+    * FLIP: :func:`flip` of the tonemapped images.
+
+    Parameters
+    ----------
+    ref, test : array_like
+        ``(H, W, 3)`` linear HDR images, at least 7x7 pixels.
+    mask : array_like of bool, optional
+        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
+    exposure : float, optional
+        Exposure in stops for the tonemapped metrics (SSIM, FLIP).
+
+    Returns
+    -------
+    metrics : Metrics
+        The five metrics.
+    flip_map : numpy.ndarray
+        ``float32`` ``(H, W)`` FLIP error map of the whole image.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        Images differ in size, have non-finite pixels, are smaller than
+        7x7, the mask is bad, or the reference is not positive anywhere in
+        the mask (no peak value for PSNR).
+    """
+    ref, test, mask = _check(ref, test, mask)
+    peak = float(np.max(ref if mask is None else ref[mask]))
+    if not peak > 0:
+        where = "image" if mask is None else "masked pixels"
+        raise InputError(f"reference image has no positive value over the {where} (max {peak:g}); PSNR needs a positive peak")
+    flip_mean, flip_map = _flip(ref, test, mask, exposure)
+    metrics = Metrics(
+        ssim=_ssim(ref, test, mask, 1.0, exposure),
+        psnr=_psnr(ref, test, mask, peak),
+        rmse=math.sqrt(_mse(ref, test, mask)),
+        relmse=_relmse(ref, test, mask, 0.01),
+        flip=flip_mean,
+    )
+    return metrics, flip_map
+
+
+# --------------------------------------------------------------------------
+# Error maps
+# --------------------------------------------------------------------------
+
+
+def _as_error(error) -> np.ndarray:
+    err = np.asarray(error)
+    if err.ndim == 3 and err.shape[2] == 1:
+        err = err[:, :, 0]
+    if err.ndim != 2:
+        raise ValueError(f"error map must be an HxW array, got shape {err.shape}")
+    bad = int(np.count_nonzero(~np.isfinite(err)))
+    if bad:
+        raise ValueError(f"error map has {bad} non-finite values")
+    return err
+
+
+def error_map_image(error, *, vmax: float = 1.0, cmap: str = "magma") -> np.ndarray:
+    """False-colour picture of a scalar error map.
+
+    Values are scaled by ``1 / vmax``, clipped to ``[0, 1]`` and looked up
+    in a matplotlib colormap, so 0 gets the colormap's first colour and
+    everything at or above *vmax* its last.
+
+    Parameters
+    ----------
+    error : array_like
+        ``(H, W)`` finite error values (e.g. the FLIP map).
+    vmax : float, optional
+        The error shown with the top colour.
+    cmap : str, optional
+        Name of a matplotlib colormap.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``uint8`` ``(H, W, 3)`` RGB picture, one pixel per error value.
+
+    Raises
+    ------
+    ValueError
+        *error* is not 2-D or not finite, or *vmax* is not positive.
+    """
+    import matplotlib
+
+    err = _as_error(error)
+    vmax = _positive("vmax", vmax)
+    colormap = matplotlib.colormaps[cmap]
+    scaled = np.clip(err.astype(np.float64) / vmax, 0.0, 1.0)
+    return np.ascontiguousarray(colormap(scaled, bytes=True)[:, :, :3])
+
+
+_BAR_HEIGHT = 50  # pixels of the scale bar strip under the picture
+_BAR_DPI = 100
+
+
+def _scale_bar(width: int, *, vmax: float, cmap: str, label: str) -> np.ndarray:
+    """Render a horizontal colour scale bar, ``uint8`` ``(_BAR_HEIGHT, width, 3)``."""
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width / _BAR_DPI, _BAR_HEIGHT / _BAR_DPI), dpi=_BAR_DPI, facecolor="white")
+    canvas = FigureCanvasAgg(fig)
+    # Layout in pixels: the colour strip, then ticks, tick labels and label.
+    margin = min(24.0, 0.1 * width)
+    strip_top, strip_height = 4.0, 12.0
+    ax = fig.add_axes(
+        (
+            margin / width,
+            1.0 - (strip_top + strip_height) / _BAR_HEIGHT,
+            max(width - 2 * margin, 1.0) / width,
+            strip_height / _BAR_HEIGHT,
+        )
+    )
+    ticks = [0.0, vmax / 2, vmax]
+    bar = fig.colorbar(
+        ScalarMappable(norm=Normalize(0.0, vmax), cmap=matplotlib.colormaps[cmap]),
+        cax=ax,
+        orientation="horizontal",
+        ticks=ticks,
+    )
+    bar.ax.set_xticklabels([f"{t:g}" for t in ticks], fontsize=7)
+    bar.ax.tick_params(length=3, pad=1)
+    bar.outline.set_linewidth(0.5)
+    bar.set_label(label, fontsize=7, labelpad=1)
+    canvas.draw()
+    pixels = np.asarray(canvas.buffer_rgba())[:, :, :3]
+    # Agg rounds the canvas size; make it exactly (_BAR_HEIGHT, width).
+    out = np.full((_BAR_HEIGHT, width, 3), 255, dtype=np.uint8)
+    h, w = min(_BAR_HEIGHT, pixels.shape[0]), min(width, pixels.shape[1])
+    out[:h, :w] = pixels[:h, :w]
+    return out
+
+
+def error_map_png(path, error, *, vmax: float = 1.0, label: str = "FLIP", cmap: str = "magma") -> None:
+    """Write a false-colour error map with a colour scale bar to a PNG.
+
+    The top of the PNG is :func:`error_map_image` pixel for pixel (no
+    resampling); under it is a white strip of ``_BAR_HEIGHT`` pixels (50)
+    with a horizontal colour bar ticked at 0, ``vmax / 2`` and *vmax* and
+    titled *label*.  The file is written atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination ``.png`` file; replaced if it exists.
+    error : array_like
+        ``(H, W)`` finite error values (e.g. the FLIP map).
+    vmax : float, optional
+        The error shown with the top colour.
+    label : str, optional
+        Title under the colour bar.
+    cmap : str, optional
+        Name of a matplotlib colormap.
+
+    Raises
+    ------
+    ValueError
+        *error* is not 2-D or not finite, or *vmax* is not positive.
+    fxval.errors.InputError
+        The destination folder does not exist.
+    """
+    picture = error_map_image(error, vmax=vmax, cmap=cmap)
+    bar = _scale_bar(picture.shape[1], vmax=float(vmax), cmap=cmap, label=label)
+    write_png(path, np.concatenate([picture, bar], axis=0))

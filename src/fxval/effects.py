@@ -1,0 +1,207 @@
+"""What an effect declares, and the registry that finds them.
+
+An effect is one folder of ``realtime/`` whose ``__init__.py`` defines ``EFFECT``, an :class:`Effect`: its
+variants (each one GLSL file and a declaration of its parameters), the ground truth it is compared with (a
+product of ``reference/``, by name), which pixels count, and its default thresholds (``thresholds.toml``
+beside it). The core finds effects by walking ``fxval.realtime``; it never names one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from fxval.errors import InputError
+from fxval.scene.geometry import SceneGeometry
+
+QUALITIES = ("draft", "final")
+MODES = ("end_to_end", "isolated")
+
+
+@dataclass(frozen=True)
+class Param:
+    """A variant parameter: set on the program as the uniform of the same name."""
+
+    name: str
+    default: float | int
+    doc: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+
+    def check(self, value, where: str):
+        kind = type(self.default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{where}: parameter '{self.name}' must be a number, got {value!r}")
+        if kind is int and float(value) != int(value):
+            raise InputError(f"{where}: parameter '{self.name}' must be an integer, got {value!r}")
+        if self.minimum is not None and value < self.minimum:
+            raise InputError(f"{where}: parameter '{self.name}' = {value} is below its minimum {self.minimum}")
+        if self.maximum is not None and value > self.maximum:
+            raise InputError(f"{where}: parameter '{self.name}' = {value} is above its maximum {self.maximum}")
+        return kind(value)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One way of computing an effect: one GLSL file and the parameters it declares."""
+
+    name: str
+    glsl: Path
+    params: tuple[Param, ...] = ()
+    summary: str = ""
+
+    def resolve_params(self, overrides: dict | None, *, where: str) -> dict:
+        overrides = dict(overrides or {})
+        known = {p.name: p for p in self.params}
+        unknown = sorted(set(overrides) - set(known))
+        if unknown:
+            names = ", ".join(known) or "none"
+            raise InputError(f"{where}: unknown parameter '{unknown[0]}' (parameters of this variant: {names})")
+        return {name: p.check(overrides.get(name, p.default), where) for name, p in known.items()}
+
+    @property
+    def declared_in(self) -> str:
+        return f"the declaration of variant '{self.name}' ({self.glsl.name})"
+
+
+@dataclass
+class RealtimeRequest:
+    geometry: SceneGeometry
+    resolution: tuple[int, int]
+    variant: Variant
+    params: dict
+    mode: str
+    frames: tuple[int, int]  # (warm-up frames, timed frames)
+    reference: dict[str, np.ndarray] | None = None  # the ground truth's images, for 'isolated' mode
+
+
+@dataclass
+class RealtimeOutput:
+    image: np.ndarray  # linear HDR float32 (H, W, 3), row 0 at the top
+    timings_ms: dict[str, float]  # GPU ms per pass and 'total'
+    extras: dict[str, np.ndarray] = field(default_factory=dict)  # e.g. object ids, for masks
+
+
+@dataclass(frozen=True)
+class MaskSpec:
+    """Which pixels a comparison counts, and why (shown in the report)."""
+
+    name: str
+    doc: str
+    compute: Callable[[RealtimeOutput], np.ndarray | None]
+
+
+@dataclass(frozen=True)
+class Effect:
+    name: str
+    summary: str
+    default_scene: str
+    reference: str  # name of a product in reference/
+    variants: dict[str, Variant]
+    render: Callable[[RealtimeRequest], RealtimeOutput]
+    thresholds_file: Path
+    mask: MaskSpec | None = None
+    reference_params: dict = field(default_factory=dict)
+    modes: tuple[str, ...] = ("end_to_end",)
+    default_variants: tuple[str, ...] | None = None  # those `fxval run` takes; all variants if None
+    exposure: float = 0.0  # stops, for display-value metrics and pictures
+
+    def variant(self, name: str) -> Variant:
+        if name not in self.variants:
+            raise InputError(
+                f"effect '{self.name}': unknown variant '{name}' (known: {', '.join(sorted(self.variants))})"
+            )
+        return self.variants[name]
+
+    def thresholds(self, variant: str) -> dict[str, float]:
+        return _load_thresholds(self.thresholds_file).get(variant, {})
+
+
+THRESHOLD_NAMES = {
+    "min_ssim": ("ssim", "min"),
+    "min_psnr": ("psnr", "min"),
+    "max_rmse": ("rmse", "max"),
+    "max_relmse": ("relmse", "max"),
+    "max_flip": ("flip", "max"),
+}
+
+
+def parse_threshold(name: str) -> tuple[str, str]:
+    """'max_relmse' -> ('relmse', 'max'); 'max_figures.energy_ratio' -> ('figures.energy_ratio', 'max')."""
+    if name in THRESHOLD_NAMES:
+        return THRESHOLD_NAMES[name]
+    for prefix in ("min_", "max_"):
+        if name.startswith(prefix + "figures."):
+            return name[len(prefix) :], prefix[:-1]
+    raise InputError(
+        f"unknown threshold '{name}' (known: {', '.join(THRESHOLD_NAMES)}, or min_/max_figures.NAME)"
+    )
+
+
+@lru_cache(maxsize=None)
+def _load_thresholds(path: Path) -> dict[str, dict[str, float]]:
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        return {}
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{path}: malformed TOML: {err}") from None
+    for variant, table in data.items():
+        for name, bound in table.items():
+            parse_threshold(name)
+            if not isinstance(bound, (int, float)):
+                raise InputError(f"{path}: [{variant}] {name}: bound must be a number")
+    return data
+
+
+_EXTRA_VARIANTS: dict[str, dict[str, Variant]] = {}
+
+
+def register_variant(effect: str, variant: Variant) -> None:
+    """Add a variant to an effect from outside its folder (a user's GLSL, or a test's broken variant)."""
+    _EXTRA_VARIANTS.setdefault(effect, {})[variant.name] = variant
+    effects.cache_clear()
+
+
+def unregister_variant(effect: str, name: str) -> None:
+    _EXTRA_VARIANTS.get(effect, {}).pop(name, None)
+    effects.cache_clear()
+
+
+@lru_cache(maxsize=1)
+def effects() -> dict[str, Effect]:
+    import dataclasses
+
+    import fxval.realtime as pkg
+
+    found: dict[str, Effect] = {}
+    for info in pkgutil.iter_modules(pkg.__path__):
+        module = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        effect = getattr(module, "EFFECT", None)
+        if isinstance(effect, Effect):
+            extra = _EXTRA_VARIANTS.get(effect.name)
+            if extra:
+                effect = dataclasses.replace(effect, variants={**effect.variants, **extra})
+            found[effect.name] = effect
+    return found
+
+
+def effect(name: str) -> Effect:
+    found = effects()
+    if name not in found:
+        raise InputError(f"unknown effect '{name}' (known: {', '.join(sorted(found))})")
+    return found[name]
+
+
+def load_declaration_glsl(variant: Variant) -> str:
+    try:
+        return variant.glsl.read_text()
+    except OSError as err:
+        raise InputError(f"variant '{variant.name}': cannot read {variant.glsl} ({err.strerror})") from None

@@ -1,0 +1,239 @@
+"""Translation of the scene model into a Mitsuba 3 scene dict, and the material model as a Mitsuba BSDF.
+
+Geometry is handed over as the very triangles the rasterizer draws (``fxval.scene.geometry``); lights are
+Mitsuba ``spot`` emitters, which *are* the scene model's light model; the camera is a ``perspective`` (or, for
+depth of field, ``thinlens``) sensor with a box pixel filter and a float32 film, so each pixel integrates
+its whole footprint, as the rasterizer's supersampling does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fxval.mitsuba_env import mitsuba
+from fxval.scene.geometry import SceneGeometry
+
+BSDF_NAME = "fxval_blinn_phong"
+_REGISTERED = False
+
+
+def _register_bsdf() -> None:
+    global _REGISTERED
+    if _REGISTERED:
+        return
+    mi = mitsuba()
+    import drjit as dr
+
+    class BlinnPhongBSDF(mi.BSDF):
+        """Two-sided Lambert + normalised Blinn-Phong: albedo/pi + ks (n+8)/(8 pi) max(0, n.h)^n.
+
+        Sampling is cosine-weighted (the lobe is only evaluated against delta lights and AO-free direct
+        lighting here, where sampling quality does not matter; it stays unbiased for any integrator).
+        """
+
+        def __init__(self, props):
+            mi.BSDF.__init__(self, props)
+            self.albedo = props["albedo"]
+            self.specular = mi.Color3f(props["specular"])
+            self.exponent = mi.Float(props["exponent"])
+            self.m_flags = (
+                mi.BSDFFlags.DiffuseReflection
+                | mi.BSDFFlags.GlossyReflection
+                | mi.BSDFFlags.FrontSide
+                | mi.BSDFFlags.BackSide
+            )
+            self.m_components = [self.m_flags]
+
+        @staticmethod
+        def _two_sided(si, wo):
+            flip = mi.Frame3f.cos_theta(si.wi) < 0
+            wi = mi.Vector3f(si.wi.x, si.wi.y, dr.select(flip, -si.wi.z, si.wi.z))
+            wo = mi.Vector3f(wo.x, wo.y, dr.select(flip, -wo.z, wo.z))
+            return wi, wo
+
+        def _brdf(self, si, wi, wo, active):
+            h = dr.normalize(wi + wo)
+            lobe = dr.power(dr.maximum(h.z, 0.0), self.exponent) * (self.exponent + 8.0) / (8.0 * dr.pi)
+            return self.albedo.eval(si, active) * dr.inv_pi + self.specular * lobe
+
+        def eval(self, ctx, si, wo, active=True):
+            wi, wo_l = self._two_sided(si, wo)
+            ok = active & (wi.z > 0) & (wo_l.z > 0)
+            return dr.select(ok, self._brdf(si, wi, wo_l, ok) * wo_l.z, 0.0)
+
+        def pdf(self, ctx, si, wo, active=True):
+            wi, wo_l = self._two_sided(si, wo)
+            ok = active & (wi.z > 0) & (wo_l.z > 0)
+            return dr.select(ok, mi.warp.square_to_cosine_hemisphere_pdf(wo_l), 0.0)
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+
+        def sample(self, ctx, si, sample1, sample2, active=True):
+            flip = mi.Frame3f.cos_theta(si.wi) < 0
+            local = mi.warp.square_to_cosine_hemisphere(sample2)
+            wo = mi.Vector3f(local.x, local.y, dr.select(flip, -local.z, local.z))
+            bs = mi.BSDFSample3f()
+            bs.wo = wo
+            bs.pdf = mi.warp.square_to_cosine_hemisphere_pdf(local)
+            bs.eta = 1.0
+            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+            bs.sampled_component = mi.UInt32(0)
+            wi, wo_l = self._two_sided(si, wo)
+            ok = active & (wi.z > 0) & (bs.pdf > 0)
+            weight = self._brdf(si, wi, wo_l, ok) * wo_l.z / dr.maximum(bs.pdf, 1e-12)
+            return bs, dr.select(ok, weight, 0.0)
+
+        def eval_diffuse_reflectance(self, si, active=True):
+            return self.albedo.eval(si, active)
+
+        def traverse(self, callback):
+            pass
+
+        def to_string(self):
+            return "BlinnPhongBSDF[]"
+
+    mi.register_bsdf(BSDF_NAME, lambda props: BlinnPhongBSDF(props))
+    _REGISTERED = True
+
+
+def _bsdf(geometry: SceneGeometry, material_name: str):
+    mi = mitsuba()
+    mat = geometry.scene.materials[material_name]
+    if material_name in geometry.textures:
+        albedo = mi.load_dict(
+            {
+                "type": "bitmap",
+                "bitmap": mi.Bitmap(geometry.textures[material_name].texels),
+                "raw": True,  # texels are already linear (decoded once, for both renderers)
+                "filter_type": "bilinear",
+                "wrap_mode": "repeat",
+            }
+        )
+    else:
+        albedo = mi.load_dict({"type": "rgb", "value": list(mat.albedo)})
+    return mi.load_dict(
+        {"type": BSDF_NAME, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
+    )
+
+
+def _mesh(geometry: SceneGeometry, tri, bsdf):
+    mi = mitsuba()
+    props = mi.Properties()
+    props["bsdf"] = bsdf
+    mesh = mi.Mesh(
+        tri.name,
+        vertex_count=len(tri.positions),
+        face_count=len(tri.indices),
+        props=props,
+        has_vertex_normals=True,
+        has_vertex_texcoords=True,
+    )
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(tri.positions.ravel())
+    params["vertex_normals"] = mi.Float(tri.normals.ravel())
+    params["vertex_texcoords"] = mi.Float(tri.uvs.ravel())
+    params["faces"] = mi.UInt32(tri.indices.ravel())
+    params.update()
+    return mesh
+
+
+def sensor_dict(geometry: SceneGeometry, resolution: tuple[int, int], *, seed: int, thin_lens: bool = False) -> dict:
+    mi = mitsuba()
+    cam = geometry.scene.camera
+    sensor = {
+        "type": "thinlens" if thin_lens else "perspective",
+        "fov": float(cam.fov),
+        "fov_axis": cam.fov_axis,
+        "near_clip": float(cam.near),
+        "far_clip": float(cam.far),
+        "to_world": mi.ScalarTransform4f().look_at(
+            origin=list(cam.position), target=list(cam.target), up=list(cam.up)
+        ),
+        "film": {
+            "type": "hdrfilm",
+            "width": int(resolution[0]),
+            "height": int(resolution[1]),
+            "rfilter": {"type": "box"},
+            "pixel_format": "rgb",
+            "component_format": "float32",
+        },
+        "sampler": {"type": "multijitter", "seed": int(seed)},  # stratified: the footprint converges fast
+    }
+    if thin_lens:
+        sensor["aperture_radius"] = float(cam.aperture_radius)
+        sensor["focus_distance"] = float(cam.focus_distance)
+    return sensor
+
+
+def light_dicts(geometry: SceneGeometry) -> dict:
+    mi = mitsuba()
+    out = {}
+    for light in geometry.scene.lights:
+        out[f"light_{light.name}"] = {
+            "type": "spot",
+            "intensity": {"type": "rgb", "value": list(light.intensity)},
+            "cutoff_angle": float(light.cutoff_angle),
+            "beam_width": float(light.beam_width),
+            "to_world": mi.ScalarTransform4f().look_at(
+                origin=list(light.position), target=list(light.target), up=_any_up(light)
+            ),
+        }
+    return out
+
+
+def _any_up(light) -> list[float]:
+    d = np.subtract(light.target, light.position)
+    d = d / np.linalg.norm(d)
+    return [1.0, 0.0, 0.0] if abs(d[1]) > 0.99 else [0.0, 1.0, 0.0]
+
+
+def scene_dict(
+    geometry: SceneGeometry,
+    resolution: tuple[int, int],
+    *,
+    seed: int,
+    integrator: dict,
+    lights: bool = True,
+    ambient: bool = False,
+    thin_lens: bool = False,
+) -> dict:
+    """The Mitsuba scene dict of ``geometry`` as seen by the scene camera at ``resolution``."""
+    _register_bsdf()
+    bsdfs = {name: _bsdf(geometry, name) for name in geometry.scene.materials}
+    d: dict = {
+        "type": "scene",
+        "integrator": integrator,
+        "sensor": sensor_dict(geometry, resolution, seed=seed, thin_lens=thin_lens),
+    }
+    for i, tri in enumerate(geometry.meshes):
+        d[f"mesh_{i}"] = _mesh(geometry, tri, bsdfs[tri.material])
+    if lights:
+        d.update(light_dicts(geometry))
+    if ambient and any(geometry.scene.ambient.radiance):
+        d["ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": list(geometry.scene.ambient.radiance)}}
+    return d
+
+
+def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: int = 16, seed: int = 0) -> dict:
+    """Pinhole AOVs: view-space depth (metres along the view axis), world normals, albedo, coverage.
+
+    Depth is computed from the ``position`` AOV (distance along the camera's forward axis, what a
+    rasterizer's view-space z holds), not from Mitsuba's ``depth`` AOV, which is the ray distance.
+    Pixels that see no surface have coverage 0 and depth 0.
+    """
+    mi = mitsuba()
+    integrator = {"type": "aov", "aovs": "pp:position,nn:sh_normal,aa:albedo"}
+    scene = mi.load_dict(scene_dict(geometry, resolution, seed=seed, integrator=integrator, lights=False))
+    img = np.array(mi.render(scene, spp=spp), dtype=np.float32)
+    # Channels: RGB of the (empty) base integrator, alpha?, then the AOVs in order.
+    names = mi.traverse(scene)  # noqa: F841 - keeps the scene alive until the render is read
+    raw = img[..., -9:]
+    position, normal, albedo = raw[..., 0:3], raw[..., 3:6], raw[..., 6:9]
+    cam = geometry.scene.camera
+    forward = np.subtract(cam.target, cam.position)
+    forward = forward / np.linalg.norm(forward)
+    coverage = (np.linalg.norm(normal, axis=-1) > 0).astype(np.float32)
+    depth = np.einsum("hwc,c->hw", position - np.asarray(cam.position, np.float32), forward.astype(np.float32))
+    depth = np.where(coverage > 0, depth, 0.0).astype(np.float32)
+    return {"depth": depth, "normal": normal, "albedo": albedo, "coverage": coverage}

@@ -1,0 +1,149 @@
+"""Ground-truth products: what ``reference/`` declares, and how the core renders and caches them.
+
+Each folder of ``reference/`` declares one :class:`ReferenceProduct` as ``REFERENCE``: a name and a
+``prepare`` function that builds its Mitsuba scene once and returns a function rendering ``spp`` samples
+with a given seed. The core never names a product; effects ask for one by the name they declare.
+
+Renders are split into passes, each with its own seed, so long renders show progress and stay within
+memory; with a box pixel filter the mean of equal passes is the same estimator as one render of all the
+samples. A result is cached by content (see :mod:`fxval.cache`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import inspect
+import pkgutil
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from fxval.cache import RenderCache, content_key
+from fxval.errors import InputError
+from fxval.scene.geometry import SceneGeometry
+
+RenderPass = Callable[[int, int], dict[str, np.ndarray]]  # (seed, spp) -> images
+
+
+@dataclass(frozen=True)
+class ReferenceJob:
+    geometry: SceneGeometry
+    resolution: tuple[int, int]
+    params: dict
+
+
+@dataclass(frozen=True)
+class ReferenceProduct:
+    name: str
+    summary: str
+    prepare: Callable[[ReferenceJob], RenderPass]
+    defaults: dict = field(default_factory=dict)
+    spp: dict = field(default_factory=lambda: {"draft": 32, "final": 256})
+    pass_spp: int = 16  # samples per pass (progress granularity)
+
+
+@dataclass
+class ReferenceResult:
+    images: dict[str, np.ndarray]
+    seconds: float  # render time when it was rendered (also when read back from the cache)
+    spp: int
+    seed: int
+    cached: bool
+    variant: str
+
+
+@lru_cache(maxsize=1)
+def products() -> dict[str, ReferenceProduct]:
+    import fxval.reference as pkg
+
+    found: dict[str, ReferenceProduct] = {}
+    for info in pkgutil.iter_modules(pkg.__path__):
+        module = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        product = getattr(module, "REFERENCE", None)
+        if isinstance(product, ReferenceProduct):
+            found[product.name] = product
+    return found
+
+
+def product(name: str) -> ReferenceProduct:
+    found = products()
+    if name not in found:
+        raise InputError(f"unknown reference '{name}' (known: {', '.join(sorted(found))})")
+    return found[name]
+
+
+def _source_digest(prod: ReferenceProduct) -> str:
+    """Digest of the code that renders the product, so editing it invalidates cached renders."""
+    import fxval.mitsuba_scene
+
+    h = hashlib.sha256()
+    for obj in (inspect.getmodule(prod.prepare), fxval.mitsuba_scene):
+        path = Path(inspect.getfile(obj))
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def render_reference(
+    prod: ReferenceProduct,
+    geometry: SceneGeometry,
+    resolution: tuple[int, int],
+    *,
+    spp: int,
+    seed: int,
+    params: dict | None = None,
+    cache: RenderCache,
+    progress: Callable[[int, int], None] | None = None,
+) -> ReferenceResult:
+    """Render (or fetch from the cache) ``spp`` samples per pixel of ``prod`` with ``seed``."""
+    from importlib import metadata
+
+    from fxval.mitsuba_env import active_choice
+
+    merged = {**prod.defaults, **(params or {})}
+    unknown = sorted(set(merged) - set(prod.defaults))
+    if unknown:
+        raise InputError(f"reference '{prod.name}': unknown parameter(s) {', '.join(unknown)}")
+    variant = active_choice().variant
+    key = content_key(
+        {
+            "product": prod.name,
+            "scene": geometry.digest,
+            "params": merged,
+            "resolution": list(resolution),
+            "spp": spp,
+            "seed": seed,
+            "mitsuba": metadata.version("mitsuba"),
+            "variant": variant,
+            "code": _source_digest(prod),
+        }
+    )
+    hit = cache.load(key)
+    if hit is not None:
+        images, info = hit
+        if progress:
+            progress(spp, spp)
+        return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
+    start = time.perf_counter()
+    render_pass = prod.prepare(ReferenceJob(geometry, resolution, merged))
+    sums: dict[str, np.ndarray] = {}
+    done = 0
+    index = 0
+    while done < spp:
+        n = min(prod.pass_spp, spp - done)
+        # Independent pass seeds derived from the run's seed; passes never share a seed across runs.
+        images = render_pass(seed * 1_000_003 + index, n)
+        for k, v in images.items():
+            sums[k] = sums.get(k, 0.0) + v.astype(np.float64) * n
+        done += n
+        index += 1
+        if progress:
+            progress(done, spp)
+    result = {k: (v / spp).astype(np.float32) for k, v in sums.items()}
+    seconds = time.perf_counter() - start
+    cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
+    return ReferenceResult(result, seconds, spp, seed, False, variant)

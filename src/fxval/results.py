@@ -1,0 +1,117 @@
+"""Typed results of a validation run, and ``results.json``, the contract that CI scripts read.
+
+``results.json`` (schema_version 1)::
+
+    {
+      "schema_version": 1,
+      "command": the command line that reproduces the run,
+      "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
+      "environment": {"gl_renderer", "gl_vendor", "gl_version", "mitsuba_variant", "mitsuba_version",
+                      "libllvm", "fxval_version", "python", "machine"},
+      "cases": [{
+        "effect", "variant", "scene", "mode": "end_to_end" | "isolated", "resolution": [w, h],
+        "quality": "draft" | "final",
+        "params": {name: value},
+        "mask": name or null, "mask_fraction": fraction of pixels counted,
+        "metrics": {"ssim", "psnr", "rmse", "relmse", "flip"},
+        "noise_floor": {same keys: the metrics between two references with independent seeds},
+        "thresholds": {"max_relmse": bound, ...},
+        "failures": ["relmse 2.1e-4 > max_relmse 1e-4", ...],
+        "passed": bool,
+        "figures": {name: number},
+        "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "reference_s": s, "reference_spp": n,
+                    "reference_cached": bool},
+        "images": {"reference", "realtime", "error", "reference_png", "realtime_png"}  (relative paths)
+      }]
+    }
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+SCHEMA_VERSION = 1
+
+
+@dataclass
+class CaseResult:
+    effect: str
+    variant: str
+    scene: str
+    mode: str
+    resolution: tuple[int, int]
+    quality: str
+    params: dict
+    mask: str | None
+    mask_fraction: float
+    metrics: dict[str, float]
+    noise_floor: dict[str, float]
+    thresholds: dict[str, float]
+    failures: list[str]
+    passed: bool
+    figures: dict[str, float] = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    images: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def case_id(self) -> str:
+        return f"{self.effect}-{self.variant}-{self.scene}-{self.mode}"
+
+
+@dataclass
+class RunResult:
+    environment: dict
+    cases: list[CaseResult]
+    command: str = ""
+    stages_s: dict[str, float] = field(default_factory=dict)  # wall time per stage of the run
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.cases)
+
+    def to_json(self) -> dict:
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "command": self.command,
+            "environment": self.environment,
+            "stages_s": self.stages_s,
+            "cases": [_finite(asdict(c)) for c in self.cases],
+        }
+
+
+def _finite(obj):
+    """JSON has no inf/nan: PSNR of identical images is written as null."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def write_results(path: Path, run: RunResult) -> None:
+    from fxval.cache import atomic_write_bytes
+
+    atomic_write_bytes(path, json.dumps(run.to_json(), indent=2).encode())
+
+
+def evaluate_thresholds(metrics: dict[str, float], figures: dict[str, float], thresholds: dict[str, float]):
+    """The failures of ``thresholds`` ('max_relmse': bound, ...) as readable lines; empty when all pass."""
+    from fxval.effects import parse_threshold
+
+    failures = []
+    for name, bound in thresholds.items():
+        key, kind = parse_threshold(name)
+        value = figures.get(key.split(".", 1)[1]) if key.startswith("figures.") else metrics.get(key)
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            failures.append(f"{key} is missing, bound {name} {bound:g}")
+            continue
+        bad = value > bound if kind == "max" else value < bound
+        if bad:
+            op = ">" if kind == "max" else "<"
+            failures.append(f"{key} {value:.4g} {op} {name} {bound:g}")
+    return failures

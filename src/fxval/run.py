@@ -1,0 +1,282 @@
+"""Running validation cases: plan, check every input, render both sides, compare, write results.
+
+All input is checked before anything is written (scenes, meshes, textures, effects, variants, parameters,
+the GL context and the Mitsuba variant). The output folder is assembled in a temporary sibling folder and
+moved into place at the end, so a failed or interrupted run leaves no half-written report.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from fxval import __version__, compare
+from fxval.cache import RenderCache
+from fxval.effects import MODES, QUALITIES, Effect, RealtimeRequest, effect, effects
+from fxval.errors import InputError
+from fxval.imageio import write_exr, write_png
+from fxval.references import ReferenceResult, product, render_reference
+from fxval.results import CaseResult, RunResult, evaluate_thresholds, write_results
+from fxval.scene import load_scene
+from fxval.scene.geometry import SceneGeometry, build_geometry
+
+MAX_PIXELS = 7680 * 4320
+FRAMES = {"draft": (1, 3), "final": (3, 10)}  # (warm-up, timed) realtime frames
+NOISE_SEEDS = (0, 1)  # the reference and its independent twin, for the noise floor
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    effect: str
+    variant: str
+    scene: str
+    mode: str = "end_to_end"
+    resolution: tuple[int, int] = (640, 360)
+    quality: str = "draft"
+    params: tuple = ()  # sorted (name, value) pairs, overriding the variant's defaults
+
+    @property
+    def case_id(self) -> str:
+        return f"{self.effect}-{self.variant}-{self.scene}-{self.mode}"
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"resolution '{text}': expected WIDTHxHEIGHT, e.g. 640x360") from None
+    check_resolution((w, h))
+    return w, h
+
+
+def check_resolution(res: tuple[int, int]) -> None:
+    w, h = res
+    if w <= 0 or h <= 0:
+        raise InputError(f"resolution {w}x{h}: width and height must be positive")
+    if w < 16 or h < 16:
+        raise InputError(f"resolution {w}x{h}: too small for the metrics (at least 16x16)")
+    if w * h > MAX_PIXELS:
+        raise InputError(f"resolution {w}x{h}: absurdly large (more than 8K, {MAX_PIXELS} pixels)")
+
+
+def plan(
+    effect_names: list[str] | None = None,
+    *,
+    scene: str | None = None,
+    variants: list[str] | None = None,
+    resolution: tuple[int, int] = (640, 360),
+    quality: str = "draft",
+    mode: str | None = None,
+) -> list[CaseSpec]:
+    """The cases of a run: each effect's variants on its default scene (or ``scene``)."""
+    if quality not in QUALITIES:
+        raise InputError(f"quality '{quality}': expected one of {', '.join(QUALITIES)}")
+    if mode is not None and mode not in MODES:
+        raise InputError(f"mode '{mode}': expected one of {', '.join(MODES)}")
+    check_resolution(resolution)
+    names = effect_names or sorted(effects())
+    specs = []
+    for name in names:
+        eff = effect(name)
+        chosen = variants or list(eff.default_variants or eff.variants)
+        for v in chosen:
+            eff.variant(v)
+        modes = [mode] if mode else list(eff.modes[:1]) if not variants else list(eff.modes[:1])
+        for m in modes:
+            if m not in eff.modes:
+                raise InputError(f"effect '{name}' has no mode '{m}' (modes: {', '.join(eff.modes)})")
+            for v in chosen:
+                specs.append(CaseSpec(name, v, scene or eff.default_scene, m, tuple(resolution), quality))
+    return specs
+
+
+def environment() -> dict:
+    from fxval.gl import renderer_info
+    from fxval.mitsuba_env import active_choice
+
+    choice = active_choice()
+    return {
+        **renderer_info(),
+        "mitsuba_variant": choice.variant,
+        "mitsuba_version": metadata.version("mitsuba"),
+        "drjit_version": metadata.version("drjit"),
+        "libllvm": choice.libllvm or "",
+        "fxval_version": __version__,
+        "python": platform.python_version(),
+        "machine": f"{platform.system()} {platform.machine()}, {os.cpu_count()} cores",
+    }
+
+
+class Progress:
+    """Progress on stderr (rich), silent when quiet."""
+
+    def __init__(self, quiet: bool = False):
+        self.quiet = quiet
+        self._progress = None
+
+    def __enter__(self):
+        if not self.quiet:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress as RichProgress, TextColumn
+            from rich.progress import TimeElapsedColumn
+
+            self._progress = RichProgress(
+                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                console=Console(stderr=True), transient=False,
+            )
+            self._progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
+
+    def task(self, description: str, total: int):
+        if self._progress is None:
+            return lambda done, total_: None
+        task_id = self._progress.add_task(description, total=total)
+        return lambda done, total_: self._progress.update(task_id, completed=done, total=total_)
+
+
+@dataclass
+class Runner:
+    cache: RenderCache
+    quiet: bool = False
+    stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
+                                                              "metrics": 0.0, "report": 0.0})
+    _refs: dict = field(default_factory=dict)
+    _geometry: dict = field(default_factory=dict)
+
+    def geometry(self, scene: str) -> SceneGeometry:
+        if scene not in self._geometry:
+            self._geometry[scene] = build_geometry(load_scene(scene))
+        return self._geometry[scene]
+
+    def check(self, specs: list[CaseSpec]) -> None:
+        """Everything that can be wrong with the input, before anything is rendered or written."""
+        from fxval.gl import context
+        from fxval.mitsuba_env import active_choice
+
+        for spec in specs:
+            eff = effect(spec.effect)
+            eff.variant(spec.variant).resolve_params(dict(spec.params), where=f"{spec.effect}/{spec.variant}")
+            self.geometry(spec.scene)
+            product(eff.reference)
+        context()
+        active_choice()
+
+    def reference(self, eff: Effect, spec: CaseSpec, seed: int, progress: Progress) -> ReferenceResult:
+        prod = product(eff.reference)
+        key = (prod.name, spec.scene, spec.resolution, spec.quality, seed, tuple(sorted(eff.reference_params.items())))
+        if key not in self._refs:
+            spp = prod.spp[spec.quality]
+            report = progress.task(f"reference {prod.name} / {spec.scene} (seed {seed})", spp)
+            t = time.perf_counter()
+            self._refs[key] = render_reference(
+                prod, self.geometry(spec.scene), spec.resolution, spp=spp, seed=seed,
+                params=eff.reference_params, cache=self.cache, progress=report,
+            )
+            self.stages["reference"] += time.perf_counter() - t
+        return self._refs[key]
+
+    def run_case(self, spec: CaseSpec, out_dir: Path, progress: Progress) -> CaseResult:
+        eff = effect(spec.effect)
+        variant = eff.variant(spec.variant)
+        where = f"{spec.effect}/{spec.variant}"
+        params = variant.resolve_params(dict(spec.params), where=where)
+        geometry = self.geometry(spec.scene)
+        ref, twin = (self.reference(eff, spec, seed, progress) for seed in NOISE_SEEDS)
+        report = progress.task(f"realtime {where} / {spec.scene}", 1)
+        t = time.perf_counter()
+        out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
+                                         FRAMES[spec.quality], reference=ref.images))
+        self.stages["realtime"] += time.perf_counter() - t
+        report(1, 1)
+
+        t = time.perf_counter()
+        mask = eff.mask.compute(out) if eff.mask else None
+        ref_img = ref.images["color"]
+        metrics, flip_map = compare.compute_metrics(ref_img, out.image, mask=mask, exposure=eff.exposure)
+        floor, _ = compare.compute_metrics(ref_img, twin.images["color"], mask=mask, exposure=eff.exposure)
+        thresholds = eff.thresholds(spec.variant)
+        figures: dict[str, float] = {}
+        failures = evaluate_thresholds(metrics.as_dict(), figures, thresholds)
+        self.stages["metrics"] += time.perf_counter() - t
+
+        t = time.perf_counter()
+        case_dir = out_dir / "cases" / spec.case_id
+        case_dir.mkdir(parents=True, exist_ok=True)
+        write_exr(case_dir / "reference.exr", ref_img)
+        write_exr(case_dir / "realtime.exr", out.image)
+        write_png(case_dir / "reference.png", compare.tonemap(ref_img, exposure=eff.exposure))
+        write_png(case_dir / "realtime.png", compare.tonemap(out.image, exposure=eff.exposure))
+        compare.error_map_png(case_dir / "error.png", flip_map, vmax=1.0, label="FLIP")
+        if mask is not None:
+            write_png(case_dir / "mask.png", mask.astype(np.float32))
+        self.stages["report"] += time.perf_counter() - t
+        rel = f"cases/{spec.case_id}"
+        images = {"reference": f"{rel}/reference.exr", "realtime": f"{rel}/realtime.exr",
+                  "error": f"{rel}/error.png", "reference_png": f"{rel}/reference.png",
+                  "realtime_png": f"{rel}/realtime.png"}
+        if mask is not None:
+            images["mask"] = f"{rel}/mask.png"
+        return CaseResult(
+            effect=spec.effect, variant=spec.variant, scene=spec.scene, mode=spec.mode,
+            resolution=tuple(spec.resolution), quality=spec.quality, params=params,
+            mask=eff.mask.name if eff.mask else None,
+            mask_fraction=float(mask.mean()) if mask is not None else 1.0,
+            metrics=metrics.as_dict(), noise_floor=floor.as_dict(), thresholds=dict(thresholds),
+            failures=failures, passed=not failures, figures=figures,
+            timings={"realtime_ms": out.timings_ms, "reference_s": ref.seconds, "reference_spp": ref.spp,
+                     "reference_cached": ref.cached},
+            images=images,
+        )
+
+
+def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
+        command: str = "") -> RunResult:
+    """Render and compare ``specs``; write results.json and index.html into ``out_dir`` (if given)."""
+    runner = Runner(cache=cache, quiet=quiet)
+    runner.check(specs)
+    env = environment()
+    staging = None
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        target = staging if staging is not None else Path(tempfile.mkdtemp(prefix="fxval-"))
+        with Progress(quiet) as progress:
+            cases = [runner.run_case(spec, target, progress) for spec in specs]
+        result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
+        if staging is not None:
+            from fxval.report import write_report
+
+            t = time.perf_counter()
+            write_results(staging / "results.json", result)
+            write_report(staging, result)
+            runner.stages["report"] += time.perf_counter() - t
+            write_results(staging / "results.json", result)
+            if out_dir.exists():
+                shutil.rmtree(out_dir)
+            os.replace(staging, out_dir)
+            staging = None
+        else:
+            shutil.rmtree(target, ignore_errors=True)
+        return result
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+
+
+def command_line() -> str:
+    return " ".join(["fxval", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("fxval") else ""

@@ -1,0 +1,260 @@
+"""Triangle geometry of a scene, shared verbatim by both renderers.
+
+Procedural shapes come from ``trimesh.creation``, files are read with ``trimesh.load``. Every mesh is baked
+to world space once, here, so the rasterizer and Mitsuba see exactly the same triangles, vertex normals and
+texture coordinates: the pairing does not depend on two implementations of a transform or a tessellation.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from fxval.errors import InputError
+from fxval.scene.model import (
+    ArchMesh,
+    BoxMesh,
+    CylinderMesh,
+    FileMesh,
+    PlaneMesh,
+    Scene,
+    SphereMesh,
+    TorusMesh,
+    Transform,
+)
+
+# Faces meeting at more than this angle keep separate normals (box corners, cylinder caps).
+SMOOTHING_ANGLE = math.radians(40.0)
+
+
+@dataclass(frozen=True)
+class TriangleMesh:
+    """World-space triangles. positions/normals (N, 3) float32, uvs (N, 2) float32, indices (M, 3) uint32."""
+
+    name: str
+    material: str
+    positions: np.ndarray
+    normals: np.ndarray
+    uvs: np.ndarray
+    indices: np.ndarray
+
+
+def transform_matrix(t: Transform) -> np.ndarray:
+    scale = np.asarray(t.scale if isinstance(t.scale, tuple) else (t.scale,) * 3, dtype=np.float64)
+    rx, ry, rz = (math.radians(a) for a in t.rotate)
+    rot = (
+        trimesh.transformations.rotation_matrix(rz, [0, 0, 1])
+        @ trimesh.transformations.rotation_matrix(ry, [0, 1, 0])
+        @ trimesh.transformations.rotation_matrix(rx, [1, 0, 0])
+    )
+    m = trimesh.transformations.translation_matrix(t.translate) @ rot
+    m[:3, :3] = m[:3, :3] @ np.diag(scale)
+    return m
+
+
+def _plane(size: tuple[float, float]) -> trimesh.Trimesh:
+    w, d = size[0] / 2, size[1] / 2
+    v = np.array([[-w, 0, -d], [w, 0, -d], [w, 0, d], [-w, 0, d]], dtype=np.float64)
+    return trimesh.Trimesh(v, np.array([[0, 2, 1], [0, 3, 2]]), process=False)
+
+
+def _procedural(spec) -> trimesh.Trimesh:
+    if isinstance(spec, SphereMesh):
+        return trimesh.creation.icosphere(subdivisions=spec.subdivisions, radius=spec.radius)
+    if isinstance(spec, BoxMesh):
+        return trimesh.creation.box(extents=spec.size)
+    if isinstance(spec, CylinderMesh):
+        # trimesh's cylinder stands on Z; scene convention is Y up.
+        m = trimesh.creation.cylinder(radius=spec.radius, height=spec.height, sections=spec.sections)
+        m.apply_transform(trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0]))
+        return m
+    if isinstance(spec, PlaneMesh):
+        return _plane(spec.size)
+    if isinstance(spec, TorusMesh):
+        return trimesh.creation.torus(
+            major_radius=spec.major_radius,
+            minor_radius=spec.minor_radius,
+            major_sections=spec.major_sections,
+            minor_sections=spec.minor_sections,
+        )
+    if isinstance(spec, ArchMesh):
+        r0, r1, d = spec.inner_radius, spec.outer_radius, spec.depth
+        profile = np.array([[r0, -d / 2], [r1, -d / 2], [r1, d / 2], [r0, d / 2], [r0, -d / 2]])
+        return trimesh.creation.revolve(profile, angle=math.pi, sections=spec.sections)
+    raise AssertionError(f"unhandled shape {type(spec).__name__}")
+
+
+def _load_file(scene: Scene, spec: FileMesh) -> trimesh.Trimesh:
+    path = scene.resolve(spec.file)
+    where = f"mesh '{spec.name}' file '{spec.file}'"
+    if not path.is_file():
+        raise InputError(f"{where}: not found ({path})")
+    try:
+        loaded = trimesh.load(str(path), force="mesh", process=False)
+    except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
+        raise InputError(f"{where}: cannot be read as a mesh ({type(err).__name__}: {err})") from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise InputError(f"{where}: holds no triangles")
+    return loaded
+
+
+def _planar_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Box-projected texture coordinates in world units (one texture repeat per metre)."""
+    axis = np.argmax(np.abs(normals), axis=1)
+    u = np.where(axis == 0, positions[:, 2], positions[:, 0])
+    v = np.where(axis == 1, positions[:, 2], positions[:, 1])
+    return np.stack([u, v], axis=1)
+
+
+def build_mesh(scene: Scene, spec) -> TriangleMesh:
+    raw = _load_file(scene, spec) if isinstance(spec, FileMesh) else _procedural(spec)
+    has_file_normals = isinstance(spec, FileMesh) and "vertex_normals" in raw._cache.cache
+    file_uv = getattr(getattr(raw, "visual", None), "uv", None)
+    verts = np.asarray(raw.vertices, dtype=np.float64)
+    if not np.all(np.isfinite(verts)):
+        bad = int(np.sum(~np.all(np.isfinite(verts), axis=1)))
+        raise InputError(f"mesh '{spec.name}': {bad} vertices with non-finite coordinates")
+    if file_uv is not None and len(file_uv) == len(verts) and has_file_normals:
+        mesh = raw
+        uv_obj = np.asarray(file_uv, dtype=np.float64)
+    else:
+        mesh = trimesh.graph.smooth_shade(raw, angle=SMOOTHING_ANGLE) if len(raw.faces) < 2_000_000 else raw
+        uv_obj = None
+        if file_uv is not None and len(file_uv) == len(raw.vertices) and len(mesh.vertices) == len(raw.vertices):
+            uv_obj = np.asarray(file_uv, dtype=np.float64)
+    m = transform_matrix(spec.transform)
+    positions = trimesh.transformations.transform_points(np.asarray(mesh.vertices), m)
+    normal_matrix = np.linalg.inv(m[:3, :3]).T
+    normals = np.asarray(mesh.vertex_normals, dtype=np.float64) @ normal_matrix.T
+    lengths = np.linalg.norm(normals, axis=1, keepdims=True)
+    if not np.all(np.isfinite(normals)) or np.any(lengths < 1e-12):
+        raise InputError(f"mesh '{spec.name}': degenerate or non-finite vertex normals")
+    normals /= lengths
+    uvs = uv_obj if uv_obj is not None else _planar_uvs(positions, normals)
+    uvs = uvs * scene.materials[spec.material].texture_scale
+    return TriangleMesh(
+        name=spec.name,
+        material=spec.material,
+        positions=np.ascontiguousarray(positions, dtype=np.float32),
+        normals=np.ascontiguousarray(normals, dtype=np.float32),
+        uvs=np.ascontiguousarray(uvs, dtype=np.float32),
+        indices=np.ascontiguousarray(mesh.faces, dtype=np.uint32),
+    )
+
+
+@dataclass(frozen=True)
+class Texture:
+    """Linear-RGB float32 texels (H, W, 3); row 0 is the top of the image, as Mitsuba's bitmap expects."""
+
+    name: str
+    texels: np.ndarray
+
+
+def _builtin_texture(name: str) -> np.ndarray:
+    """Deterministic procedural sRGB textures (uint8) for the embedded scenes."""
+    n = 256
+    y, x = np.mgrid[0:n, 0:n] / n
+    if name == "tiles":
+        # Stone tiles with darker grout and a per-tile tint.
+        tile = (np.floor(x * 4) + 7 * np.floor(y * 4)) % 5
+        grout = (np.minimum((x * 4) % 1, (y * 4) % 1) < 0.06)
+        base = np.stack([190 - 9 * tile, 170 - 7 * tile, 140 - 5 * tile], axis=-1)
+        base[grout] = (90, 80, 70)
+        return base.astype(np.uint8)
+    if name == "checker":
+        c = ((np.floor(x * 8) + np.floor(y * 8)) % 2).astype(bool)
+        img = np.where(c[..., None], np.array([230, 210, 60]), np.array([40, 90, 200]))
+        return img.astype(np.uint8)
+    if name == "fabric":
+        stripe = (np.sin(2 * np.pi * 12 * x) > 0.3)
+        img = np.where(stripe[..., None], np.array([170, 30, 35]), np.array([120, 20, 25]))
+        return img.astype(np.uint8)
+    raise KeyError(name)
+
+
+BUILTIN_TEXTURES = ("tiles", "checker", "fabric")
+
+
+def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
+    c = encoded.astype(np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def load_texture(scene: Scene, material_name: str, ref: str) -> Texture:
+    where = f"material '{material_name}' albedo_texture '{ref}'"
+    if ref.startswith("builtin:"):
+        name = ref.split(":", 1)[1]
+        if name not in BUILTIN_TEXTURES:
+            raise InputError(f"{where}: unknown builtin texture (known: {', '.join(BUILTIN_TEXTURES)})")
+        data = _builtin_texture(name)
+    else:
+        import imageio.v3 as iio
+
+        path = scene.resolve(ref)
+        if not path.is_file():
+            raise InputError(f"{where}: not found ({path})")
+        try:
+            data = np.asarray(iio.imread(path))
+        except Exception as err:
+            raise InputError(f"{where}: cannot be read as an image ({type(err).__name__})") from None
+        if data.ndim == 2:
+            data = np.repeat(data[..., None], 3, axis=2)
+        if data.ndim != 3 or data.shape[2] < 3 or data.dtype not in (np.uint8, np.uint16):
+            raise InputError(f"{where}: expected an 8- or 16-bit RGB image, got {data.dtype} {data.shape}")
+        data = data[..., :3]
+    scale = 255.0 if data.dtype == np.uint8 else 65535.0
+    linear = srgb_to_linear(data / scale).astype(np.float32)
+    return Texture(name=ref, texels=np.ascontiguousarray(linear))
+
+
+@dataclass(frozen=True)
+class SceneGeometry:
+    scene: Scene
+    meshes: tuple[TriangleMesh, ...]
+    textures: dict[str, Texture]  # by material name
+    digest: str  # content hash of everything the renderers see
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.min([m.positions.min(axis=0) for m in self.meshes], axis=0)
+        hi = np.max([m.positions.max(axis=0) for m in self.meshes], axis=0)
+        return lo, hi
+
+
+def _digest(scene: Scene, meshes, textures) -> str:
+    h = hashlib.sha256(scene.model_dump_json().encode())
+    for m in meshes:
+        for arr in (m.positions, m.normals, m.uvs, m.indices):
+            h.update(arr.tobytes())
+    for name in sorted(textures):
+        h.update(name.encode())
+        h.update(textures[name].texels.tobytes())
+    return h.hexdigest()
+
+
+_GEOMETRY_CACHE: dict[tuple[str, str], SceneGeometry] = {}
+
+
+def build_geometry(scene: Scene) -> SceneGeometry:
+    """Bake every mesh and texture of the scene (cached: both renderers of a process share one copy)."""
+    key = (scene.model_dump_json(), str(scene.base_dir))
+    if key not in _GEOMETRY_CACHE:
+        if len(_GEOMETRY_CACHE) >= 8:
+            _GEOMETRY_CACHE.pop(next(iter(_GEOMETRY_CACHE)))
+        _GEOMETRY_CACHE[key] = _build(scene)
+    return _GEOMETRY_CACHE[key]
+
+
+def _build(scene: Scene) -> SceneGeometry:
+    meshes = tuple(build_mesh(scene, spec) for spec in scene.meshes)
+    textures = {
+        name: load_texture(scene, name, mat.albedo_texture)
+        for name, mat in scene.materials.items()
+        if mat.albedo_texture is not None
+    }
+    return SceneGeometry(scene=scene, meshes=meshes, textures=textures, digest=_digest(scene, meshes, textures))

@@ -1,0 +1,214 @@
+"""The one scene description both renderers consume.
+
+Units: metres for lengths, degrees for angles, linear Rec.709 RGB for colours. Lights follow Mitsuba's
+``spot`` emitter exactly: radiant intensity ``intensity`` in W/sr, full intensity inside ``beam_width``,
+falling linearly *in angle* to zero at ``cutoff_angle``, and inverse-square distance falloff. The ambient
+term is a constant radiance from every direction.
+
+Materials are Lambert plus a normalised Blinn-Phong lobe::
+
+    f(wi, wo) = albedo / pi + specular * (exponent + 8) / (8 pi) * max(0, n.h)^exponent
+
+which both renderers evaluate (the realtime shader in GLSL, the reference as a Mitsuba BSDF plugin).
+
+Every model forbids unknown keys, so a misspelt key fails loudly (pbrt-v4's rule).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Vec3 = tuple[float, float, float]
+Colour = Annotated[tuple[float, float, float], Field(description="linear RGB")]
+NonNegColour = tuple[
+    Annotated[float, Field(ge=0.0)], Annotated[float, Field(ge=0.0)], Annotated[float, Field(ge=0.0)]
+]
+UnitColour = tuple[
+    Annotated[float, Field(ge=0.0, le=1.0)],
+    Annotated[float, Field(ge=0.0, le=1.0)],
+    Annotated[float, Field(ge=0.0, le=1.0)],
+]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Camera(Strict):
+    position: Vec3
+    target: Vec3
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov: Annotated[float, Field(gt=0.0, lt=180.0, description="field of view in degrees")] = 45.0
+    fov_axis: Literal["x", "y"] = "x"
+    near: Annotated[float, Field(gt=0.0)] = 0.05
+    far: Annotated[float, Field(gt=0.0)] = 100.0
+    aperture_radius: Annotated[float, Field(ge=0.0, description="thin-lens aperture radius, metres")] = 0.0
+    focus_distance: Annotated[float, Field(gt=0.0, description="distance of the focal plane, metres")] = 5.0
+
+    @model_validator(mode="after")
+    def _check(self) -> "Camera":
+        if self.far <= self.near:
+            raise ValueError(f"far ({self.far}) must be greater than near ({self.near})")
+        d = [t - p for t, p in zip(self.target, self.position)]
+        if math.sqrt(sum(x * x for x in d)) < 1e-9:
+            raise ValueError("target equals position: the camera has no view direction")
+        cross = (
+            d[1] * self.up[2] - d[2] * self.up[1],
+            d[2] * self.up[0] - d[0] * self.up[2],
+            d[0] * self.up[1] - d[1] * self.up[0],
+        )
+        if math.sqrt(sum(x * x for x in cross)) < 1e-9:
+            raise ValueError("up is parallel to the view direction")
+        return self
+
+
+class Spotlight(Strict):
+    name: str
+    position: Vec3
+    target: Vec3
+    intensity: NonNegColour = Field(description="radiant intensity, W/sr")
+    cutoff_angle: Annotated[float, Field(gt=0.0, le=90.0, description="degrees")] = 30.0
+    beam_width: Annotated[float, Field(gt=0.0, le=90.0, description="degrees")] = 20.0
+
+    @model_validator(mode="after")
+    def _check(self) -> "Spotlight":
+        if self.beam_width > self.cutoff_angle:
+            raise ValueError(f"beam_width ({self.beam_width}) exceeds cutoff_angle ({self.cutoff_angle})")
+        return self
+
+
+class Ambient(Strict):
+    radiance: NonNegColour = (0.0, 0.0, 0.0)
+
+
+class Material(Strict):
+    albedo: UnitColour | None = None
+    albedo_texture: str | None = Field(
+        default=None,
+        description="an sRGB image file (relative to the scene file) or 'builtin:NAME'",
+    )
+    texture_scale: Annotated[float, Field(gt=0.0)] = 1.0
+    specular: UnitColour = (0.0, 0.0, 0.0)
+    exponent: Annotated[float, Field(ge=1.0, le=10000.0)] = 32.0
+
+    @model_validator(mode="after")
+    def _check(self) -> "Material":
+        if (self.albedo is None) == (self.albedo_texture is None):
+            raise ValueError("give exactly one of albedo or albedo_texture")
+        return self
+
+
+class Transform(Strict):
+    translate: Vec3 = (0.0, 0.0, 0.0)
+    rotate: Vec3 = Field(default=(0.0, 0.0, 0.0), description="Euler angles in degrees, applied X, then Y, then Z")
+    scale: Union[Annotated[float, Field(gt=0.0)], tuple[float, float, float]] = 1.0
+
+    @field_validator("scale")
+    @classmethod
+    def _positive(cls, v):
+        if isinstance(v, tuple) and any(s <= 0 for s in v):
+            raise ValueError("every scale factor must be positive")
+        return v
+
+
+Pos = Annotated[float, Field(gt=0.0)]
+Segments = Annotated[int, Field(ge=3, le=1024)]
+
+
+class _MeshBase(Strict):
+    name: str
+    material: str
+    transform: Transform = Transform()
+
+
+class SphereMesh(_MeshBase):
+    shape: Literal["sphere"]
+    radius: Pos = 1.0
+    subdivisions: Annotated[int, Field(ge=1, le=7)] = 4
+
+
+class BoxMesh(_MeshBase):
+    shape: Literal["box"]
+    size: tuple[Pos, Pos, Pos] = (1.0, 1.0, 1.0)
+
+
+class CylinderMesh(_MeshBase):
+    shape: Literal["cylinder"]
+    radius: Pos = 0.5
+    height: Pos = 1.0
+    sections: Segments = 48
+
+
+class PlaneMesh(_MeshBase):
+    shape: Literal["plane"]
+    size: tuple[Pos, Pos] = (1.0, 1.0)
+
+
+class TorusMesh(_MeshBase):
+    shape: Literal["torus"]
+    major_radius: Pos = 1.0
+    minor_radius: Pos = 0.3
+    major_sections: Segments = 96
+    minor_sections: Segments = 48
+
+
+class ArchMesh(_MeshBase):
+    """A half ring (an arch) in the XY plane, springing from y = 0, extruded along Z by ``depth``."""
+
+    shape: Literal["arch"]
+    inner_radius: Pos = 1.0
+    outer_radius: Pos = 1.3
+    depth: Pos = 0.5
+    sections: Segments = 32
+
+    @model_validator(mode="after")
+    def _check(self) -> "ArchMesh":
+        if self.outer_radius <= self.inner_radius:
+            raise ValueError("outer_radius must exceed inner_radius")
+        return self
+
+
+class FileMesh(_MeshBase):
+    shape: Literal["file"]
+    file: str = Field(description="OBJ, PLY or glTF file, relative to the scene file")
+
+
+MeshSpec = Annotated[
+    Union[SphereMesh, BoxMesh, CylinderMesh, PlaneMesh, TorusMesh, ArchMesh, FileMesh],
+    Field(discriminator="shape"),
+]
+
+
+class Scene(Strict):
+    name: str
+    description: str = ""
+    camera: Camera
+    ambient: Ambient = Ambient()
+    lights: list[Spotlight] = Field(default_factory=list)
+    materials: dict[str, Material]
+    meshes: Annotated[list[MeshSpec], Field(min_length=1)]
+    # Folder that relative file names (meshes, textures) are resolved against; not part of the TOML.
+    base_dir: Path | None = Field(default=None, exclude=True)
+
+    @model_validator(mode="after")
+    def _check(self) -> "Scene":
+        for i, mesh in enumerate(self.meshes):
+            if mesh.material not in self.materials:
+                known = ", ".join(sorted(self.materials))
+                raise ValueError(f"meshes[{i}] ('{mesh.name}'): unknown material '{mesh.material}' (known: {known})")
+        for kind, names in (("mesh", [m.name for m in self.meshes]), ("light", [l.name for l in self.lights])):
+            dupes = sorted({n for n in names if names.count(n) > 1})
+            if dupes:
+                raise ValueError(f"duplicate {kind} name(s): {', '.join(dupes)}")
+        return self
+
+    def resolve(self, relative: str) -> Path:
+        """Resolve a file name of the scene (mesh, texture) against the scene file's folder."""
+        p = Path(relative)
+        if not p.is_absolute() and self.base_dir is not None:
+            p = self.base_dir / p
+        return p

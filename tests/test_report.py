@@ -1,0 +1,273 @@
+"""Tests for fxval.report (the self-contained HTML report)."""
+
+from __future__ import annotations
+
+import math
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fxval.imageio import write_png
+from fxval.report import (
+    NOISE_FLOOR_WARNING,
+    format_metric,
+    format_threshold,
+    noise_floor_too_high,
+    write_report,
+)
+from fxval.results import CaseResult, RunResult
+
+
+def _images(out_dir: Path, case_dir: str) -> dict[str, str]:
+    rel = {
+        "reference": f"{case_dir}/reference.exr",
+        "realtime": f"{case_dir}/realtime.exr",
+        "error": f"{case_dir}/error.png",
+        "reference_png": f"{case_dir}/reference.png",
+        "realtime_png": f"{case_dir}/realtime.png",
+    }
+    (out_dir / case_dir).mkdir(parents=True)
+    img = np.linspace(0.0, 1.0, 4 * 4 * 3, dtype=np.float32).reshape(4, 4, 3)
+    for key in ("error", "reference_png", "realtime_png"):
+        write_png(out_dir / rel[key], img)
+    for key in ("reference", "realtime"):
+        (out_dir / rel[key]).write_bytes(b"not really an exr")  # only linked, never read
+    return rel
+
+
+def _case(out_dir: Path, **overrides) -> CaseResult:
+    fields = dict(
+        effect="ssao",
+        variant="hbao",
+        scene="cornell",
+        mode="end_to_end",
+        resolution=(64, 48),
+        quality="draft",
+        params={"radius": 0.5},
+        mask=None,
+        mask_fraction=1.0,
+        metrics={"ssim": 0.9987, "psnr": 48.123, "rmse": 1.2345e-3, "relmse": 3.21e-5, "flip": 0.01234},
+        noise_floor={"ssim": 0.9999, "psnr": 60.0, "rmse": 1e-4, "relmse": 1.0e-6, "flip": 0.001},
+        thresholds={"max_relmse": 1e-4, "min_ssim": 0.995},
+        failures=[],
+        passed=True,
+        figures={"energy_ratio": 0.998},
+        timings={
+            "realtime_ms": {"gbuffer": 0.4, "ao": 1.234, "total": 1.634},
+            "reference_s": 12.5,
+            "reference_spp": 256,
+            "reference_cached": True,
+        },
+    )
+    fields.update(overrides)
+    case = CaseResult(**fields)
+    if not case.images:
+        case.images = _images(out_dir, case.case_id)
+    return case
+
+
+@pytest.fixture
+def report(tmp_path):
+    passing = _case(tmp_path)
+    failing = _case(
+        tmp_path,
+        effect="bloom",
+        variant="dual_kawase",
+        scene="emissive_spheres",
+        mode="isolated",
+        mask="emitters",
+        mask_fraction=0.125,
+        # a noisy reference: the noise floor is as large as the measured error
+        metrics={"ssim": 0.91, "psnr": None, "rmse": 2.5e-2, "relmse": 2.1e-4, "flip": 0.2},
+        noise_floor={"ssim": 0.90, "psnr": 30.0, "rmse": 2e-2, "relmse": 1.9e-4, "flip": 0.19},
+        failures=["relmse 2.1e-4 > max_relmse 1e-4", "<script>alert('x')</script> & more"],
+        passed=False,
+        timings={"realtime_ms": {"blur": 0.5, "total": 0.75}, "reference_s": 3.0, "reference_spp": 64},
+    )
+    run = RunResult(
+        environment={"gl_renderer": "llvmpipe <LLVM 17>", "mitsuba_variant": "scalar_rgb", "python": "3.12"},
+        cases=[passing, failing],
+        command="fxval run --effect ssao --effect bloom --out 'report dir'",
+    )
+    path = write_report(tmp_path, run)
+    return path, path.read_text(encoding="utf-8"), run
+
+
+def _section(page: str, case_id: str) -> str:
+    m = re.search(rf'<section class="case" id="{re.escape(case_id)}">(.*?)</section>', page, re.S)
+    assert m, f"no section for {case_id}"
+    return m.group(1)
+
+
+def _summary_row(page: str, case_id: str) -> str:
+    m = re.search(rf'<tr><td><a href="#{re.escape(case_id)}">.*?</tr>', page, re.S)
+    assert m, f"no summary row for {case_id}"
+    return m.group(0)
+
+
+def test_writes_index_html(report, tmp_path):
+    path, page, _ = report
+    assert path == tmp_path / "index.html"
+    assert page.startswith("<!DOCTYPE html>")
+    assert "<title>fxval validation report</title>" in page
+    assert not list(tmp_path.glob(".index.html.*"))  # no temporary left behind
+
+
+def test_banner_and_command(report):
+    _, page, _ = report
+    banner = re.search(r'<div class="banner (\w+)">(.*?)</div>', page).groups()
+    assert banner[0] == "fail"
+    assert banner[1].startswith("FAIL")
+    assert "1 of 2 cases passed" in banner[1] and "1 of 2 failed" in banner[1]
+    assert "<code>fxval run --effect ssao --effect bloom --out &#x27;report dir&#x27;</code>" in page
+
+
+def test_banner_pass(tmp_path):
+    run = RunResult(environment={}, cases=[_case(tmp_path)], command="fxval run")
+    page = write_report(tmp_path, run).read_text()
+    assert '<div class="banner pass">PASS: 1 of 1 cases passed, 0 of 1 failed</div>' in page
+
+
+def test_environment_table(report):
+    _, page, run = report
+    for key in run.environment:
+        assert f"<td>{key}</td>" in page
+    assert "llvmpipe &lt;LLVM 17&gt;" in page
+
+
+def test_anchors_and_rows(report):
+    _, page, run = report
+    for case in run.cases:
+        assert f'id="{case.case_id}"' in page
+        assert f'href="#{case.case_id}"' in page
+    row = _summary_row(page, run.cases[0].case_id)
+    assert "64\u00d748" in row
+    assert "3.21e-5" in row and "1.00e-6" in row  # relmse and its noise floor
+    assert "0.9987" in row and "0.9999" in row
+    assert "48.12" in row and "1.23e-3" in row and "0.0123" in row
+    assert "relmse &lt;= 1e-4, ssim &gt;= 0.995" in row
+    assert '<td class="pass">PASS</td>' in row
+    assert "1.63" in row  # realtime total ms
+    assert "12.50 s, 256 spp (cached)" in row
+    assert "none" in row and "100.0% of pixels" in row
+
+    row = _summary_row(page, run.cases[1].case_id)
+    assert '<td class="fail">FAIL</td>' in row
+    assert "emitters" in row and "12.5% of pixels" in row
+    assert "\u221e" in row  # psnr None
+    assert "relmse 2.1e-4 &gt; max_relmse 1e-4" in row
+    assert "3.00 s, 64 spp" in row and "(cached)" not in row
+
+
+def test_images_are_relative_and_exist(report, tmp_path):
+    path, page, run = report
+    srcs = re.findall(r'<img src="([^"]+)"', page)
+    assert len(srcs) == 3 * len(run.cases)
+    for case in run.cases:
+        section = _section(page, case.case_id)
+        for key in ("reference_png", "realtime_png", "error"):
+            assert f'<img src="{case.images[key]}"' in section
+        for key in ("reference", "realtime"):
+            assert f'<a href="{case.images[key]}">' in section
+    for src in srcs:
+        assert not Path(src).is_absolute()
+        assert (path.parent / src).is_file()
+
+
+def test_case_sections_have_tables(report):
+    _, page, run = report
+    section = _section(page, run.cases[0].case_id)
+    assert "<td>energy_ratio</td>" in section and "0.998" in section
+    assert "<td>gbuffer</td>" in section and "0.40" in section
+    assert "<td>ao</td>" in section and "1.23" in section
+
+
+def test_noise_floor_warning_only_where_due(report):
+    _, page, run = report
+    good, noisy = run.cases
+    assert not noise_floor_too_high(good)
+    assert noise_floor_too_high(noisy)
+    assert NOISE_FLOOR_WARNING in _section(page, noisy.case_id)
+    assert NOISE_FLOOR_WARNING in _summary_row(page, noisy.case_id)
+    assert NOISE_FLOOR_WARNING not in _section(page, good.case_id)
+    assert NOISE_FLOOR_WARNING not in _summary_row(page, good.case_id)
+
+
+def test_noise_floor_rules(tmp_path):
+    def case(metrics, floor):
+        return CaseResult(
+            "e", "v", "s", "isolated", (1, 1), "draft", {}, None, 1.0, metrics, floor, {}, [], True
+        )
+
+    assert noise_floor_too_high(case({"relmse": 1e-4}, {"relmse": 0.6e-4}))
+    assert not noise_floor_too_high(case({"relmse": 1e-4}, {"relmse": 0.4e-4}))
+    assert noise_floor_too_high(case({"ssim": 0.99}, {"ssim": 0.98}))
+    assert not noise_floor_too_high(case({"ssim": 0.98}, {"ssim": 0.99}))
+    assert not noise_floor_too_high(case({"relmse": None, "ssim": None}, {"relmse": 1.0, "ssim": 0.0}))
+
+
+def test_strings_are_escaped(report):
+    _, page, _ = report
+    assert "<script>" not in page
+    assert "&lt;script&gt;alert(&#x27;x&#x27;)&lt;/script&gt; &amp; more" in page
+
+
+def test_self_contained(report):
+    _, page, _ = report
+    assert "http://" not in page and "https://" not in page
+    assert "<script" not in page.lower()
+    assert "<link" not in page.lower()
+
+
+def test_formatting():
+    assert format_metric("relmse", 0.000123456) == "1.23e-4"
+    assert format_metric("rmse", 12345.0) == "1.23e4"
+    assert format_metric("ssim", 0.99876) == "0.9988"
+    assert format_metric("psnr", 41.2345) == "41.23"
+    assert format_metric("psnr", None) == "\u221e"
+    assert format_metric("psnr", math.inf) == "\u221e"
+    assert format_metric("flip", 0.123456) == "0.1235"
+    assert format_metric("ssim", None) == "\u2014"
+    assert format_metric("relmse", None) == "\u2014"
+    assert format_threshold("max_relmse", 1e-4) == "relmse <= 1e-4"
+    assert format_threshold("min_ssim", 0.995) == "ssim >= 0.995"
+    assert format_threshold("max_figures.energy_ratio", 1.05) == "figures.energy_ratio <= 1.05"
+    assert format_threshold("max_rmse", 2.5e-3) == "rmse <= 0.0025"
+    assert format_threshold("max_relmse", 2.5e-5) == "relmse <= 2.5e-5"
+
+
+class _Balance(HTMLParser):
+    TRACKED = {"html", "head", "body", "table", "thead", "tbody", "tr", "td", "th", "section", "div",
+               "figure", "figcaption", "ul", "li", "pre", "code", "a", "span", "h1", "h2", "h3", "p"}
+
+    def __init__(self):
+        super().__init__()
+        self.stack: list[str] = []
+        self.errors: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        if tag in self.TRACKED:
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if tag not in self.TRACKED:
+            return
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"</{tag}> closes {self.stack[-1] if self.stack else 'nothing'}")
+        else:
+            self.stack.pop()
+
+
+def test_well_formed(report):
+    _, page, run = report
+    parser = _Balance()
+    parser.feed(page)
+    parser.close()
+    assert parser.errors == []
+    assert parser.stack == []
+    assert page.count("<section") == page.count("</section>") == len(run.cases)
+    assert page.count("<tr") == page.count("</tr>")
+    assert page.count("<td") == page.count("</td>")
