@@ -7,8 +7,8 @@ from fxval.realtime.deferred import render_direct, slot
 
 HERE = Path(__file__).parent
 
-_OFFSET = Param("normal_offset", 0.02, "lookup offset along the normal, metres", minimum=0.0, maximum=1.0)
-_BIAS = Param("depth_bias", 0.0002, "constant bias in shadow-map depth units", minimum=0.0, maximum=0.1)
+_OFFSET = Param("normal_offset", 0.01, "lookup offset along the normal, metres", minimum=0.0, maximum=1.0)
+_BIAS = Param("depth_bias", 0.01, "lookup offset towards the light, metres", minimum=0.0, maximum=1.0)
 
 VARIANTS = {
     "hard": Variant("hard", HERE / "hard.glsl", (_OFFSET, _BIAS), summary="one depth test per pixel"),
