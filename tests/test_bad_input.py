@@ -1,0 +1,270 @@
+"""Bad input reaches the user as one line on stderr and exit status 2, and writes nothing.
+
+The contract (see ``fxval.cli``): exactly one stderr line starting ``fxval: error: `` that names the file,
+key or value and what is wrong; exit status 2; no traceback; the ``--out`` folder is not created and no
+staging folder (``.OUT.*``) is left beside it. Each case runs the real CLI in a subprocess.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fxval.cache import RenderCache
+
+EXIT_BAD_INPUT = 2
+
+# One camera, one spotlight, one material, one sphere: the smallest valid scene. Bad scenes are derived
+# from it by replacing one line (see ``_scene``), so each test changes exactly one thing.
+VALID_SCENE = """\
+name = "tiny"
+description = "one sphere under one spotlight"
+
+[camera]
+position = [0.0, 0.0, 4.0]
+target = [0.0, 0.0, 0.0]
+fov = 40.0
+
+[[lights]]
+name = "key"
+position = [0.0, 1.0, 4.0]
+target = [0.0, 0.0, 0.0]
+intensity = [20.0, 20.0, 20.0]
+
+[materials.red]
+albedo = [0.7, 0.2, 0.2]
+
+[[meshes]]
+name = "ball"
+shape = "sphere"
+radius = 1.0
+subdivisions = 2
+material = "red"
+"""
+
+
+def _scene(old: str | None = None, new: str | None = None) -> str:
+    if old is None:
+        return VALID_SCENE
+    assert VALID_SCENE.count(old) == 1, old
+    return VALID_SCENE.replace(old, new)
+
+
+def _file_mesh(file: str) -> str:
+    return _scene('shape = "sphere"\nradius = 1.0\nsubdivisions = 2\n', f'shape = "file"\nfile = "{file}"\n')
+
+
+def _texture(file: str) -> str:
+    return _scene("albedo = [0.7, 0.2, 0.2]", f'albedo_texture = "{file}"')
+
+
+def _run(tmp_path: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    full_env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache"), **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "fxval.cli", *args], capture_output=True, text=True, env=full_env, timeout=120
+    )
+
+
+def _run_case(tmp_path: Path, *, scene: str = "scene.toml", effects: str = "shading", res: str = "64x36",
+              extra: tuple[str, ...] = (), env: dict | None = None) -> subprocess.CompletedProcess:
+    out = tmp_path / "out"
+    return _run(tmp_path, "run", "--scene", scene, "--effects", effects, f"--res={res}", "--out", str(out),
+                "--quiet", *extra, env=env)
+
+
+def _write_scene(tmp_path: Path, text: str, name: str = "scene.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _assert_bad_input(tmp_path: Path, proc: subprocess.CompletedProcess, *needles: str) -> str:
+    """The one-line, exit-2, nothing-written contract; returns the message (without the prefix)."""
+    detail = f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+    assert proc.returncode == EXIT_BAD_INPUT, detail
+    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout, detail
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, detail
+    assert lines[0].startswith("fxval: error: "), detail
+    message = lines[0][len("fxval: error: "):]
+    for needle in needles:
+        assert needle.lower() in message.lower(), f"{needle!r} not in {message!r}"
+    out = tmp_path / "out"
+    assert not out.exists(), f"{out} was written"
+    assert not list(tmp_path.glob(".out.*")), f"staging folder left: {list(tmp_path.glob('.out.*'))}"
+    return message
+
+
+# ---- the positive control -------------------------------------------------------------------------------
+
+
+def test_valid_scene_runs(tmp_path):
+    path = _write_scene(tmp_path, VALID_SCENE)
+    proc = _run_case(tmp_path, scene=str(path))
+    assert proc.returncode in (0, 1), f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+    assert "Traceback" not in proc.stderr
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert len(results["cases"]) == 1
+    assert not list(tmp_path.glob(".out.*"))
+
+
+# ---- scene files ----------------------------------------------------------------------------------------
+
+
+def test_malformed_toml(tmp_path):
+    path = _write_scene(tmp_path, _scene("fov = 40.0", "fov = = 40.0"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "malformed TOML")
+
+
+def test_unknown_key(tmp_path):
+    path = _write_scene(tmp_path, _scene("fov = 40.0", "fvo = 40.0"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "'camera.fvo'", "unknown key")
+
+
+def test_wrong_type(tmp_path):
+    path = _write_scene(tmp_path, _scene("fov = 40.0", 'fov = "wide"'))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "'camera.fov'", "'wide'")
+
+
+def test_fov_out_of_range(tmp_path):
+    path = _write_scene(tmp_path, _scene("fov = 40.0", "fov = 200.0"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "'camera.fov'", "180", "200")
+
+
+def test_negative_light_intensity(tmp_path):
+    path = _write_scene(tmp_path, _scene("intensity = [20.0, 20.0, 20.0]", "intensity = [20.0, -1.0, 20.0]"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path),
+                      "'lights[0].intensity[1]'", "greater than or equal to 0", "-1")
+
+
+def test_missing_scene_file(tmp_path):
+    path = tmp_path / "absent.toml"
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "not found")
+
+
+# ---- names on the command line --------------------------------------------------------------------------
+
+
+def test_unknown_scene_name(tmp_path):
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene="nowhere"), "unknown scene", "'nowhere'", "calibration")
+
+
+def test_unknown_effect(tmp_path):
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene="calibration", effects="bloomz"),
+                      "unknown effect", "'bloomz'", "shading")
+
+
+def test_unknown_variant(tmp_path):
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene="calibration", extra=("--variants", "nope")),
+                      "effect 'shading'", "unknown variant", "'nope'")
+
+
+# ---- meshes ---------------------------------------------------------------------------------------------
+
+
+def test_missing_mesh_file(tmp_path):
+    path = _write_scene(tmp_path, _file_mesh("missing.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'missing.obj'", "not found")
+
+
+@pytest.mark.parametrize("name", ["x.obj", "x.ply"])
+def test_unreadable_mesh_file(tmp_path, name):
+    rng = np.random.default_rng(7)
+    (tmp_path / name).write_bytes(rng.integers(0, 256, 4096, dtype=np.uint8).tobytes())
+    path = _write_scene(tmp_path, _file_mesh(name))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", f"'{name}'")
+
+
+def test_text_mesh_without_triangles(tmp_path):
+    (tmp_path / "x.obj").write_text("this is not an OBJ file\njust some words\n")
+    path = _write_scene(tmp_path, _file_mesh("x.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'x.obj'")
+
+
+@pytest.mark.parametrize("value", ["nan", "inf"])
+def test_non_finite_vertices(tmp_path, value):
+    (tmp_path / "bad.obj").write_text(f"v {value} 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 2 4 3\n")
+    path = _write_scene(tmp_path, _file_mesh("bad.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "non-finite")
+
+
+# ---- textures -------------------------------------------------------------------------------------------
+
+
+def test_missing_texture(tmp_path):
+    path = _write_scene(tmp_path, _texture("nope.png"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)),
+                      "material 'red'", "'nope.png'", "not found")
+
+
+def test_unreadable_texture(tmp_path):
+    rng = np.random.default_rng(11)
+    (tmp_path / "garbage.png").write_bytes(rng.integers(0, 256, 4096, dtype=np.uint8).tobytes())
+    path = _write_scene(tmp_path, _texture("garbage.png"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)),
+                      "material 'red'", "'garbage.png'", "cannot be read as an image")
+
+
+# ---- resolutions ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "res, needles",
+    [
+        ("0x360", ("resolution 0x360", "positive")),
+        ("-5x10", ("resolution -5x10", "positive")),
+        ("100000x100000", ("resolution 100000x100000", "large")),
+        ("abc", ("resolution 'abc'", "WIDTHxHEIGHT")),
+    ],
+)
+def test_bad_resolution(tmp_path, res, needles):
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene="calibration", res=res), *needles)
+
+
+def test_negative_resolution_as_separate_argument(tmp_path):
+    # '--res -5x10' (no '='): argparse takes '-5x10' for an option; still one line and exit 2.
+    out = tmp_path / "out"
+    proc = _run(tmp_path, "run", "--scene", "calibration", "--effects", "shading", "--res", "-5x10",
+                "--out", str(out), "--quiet")
+    _assert_bad_input(tmp_path, proc, "--res")
+
+
+# ---- the machine ----------------------------------------------------------------------------------------
+
+
+def test_no_usable_egl(tmp_path):
+    # With no EGL vendor library, libglvnd finds no EGL device and context creation fails.
+    proc = _run_case(tmp_path, scene="calibration", env={"__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent.json"})
+    _assert_bad_input(tmp_path, proc, "EGL")
+
+
+# ---- the render cache -----------------------------------------------------------------------------------
+
+
+def test_corrupted_cache_entry_is_not_trusted(tmp_path):
+    cache = RenderCache(tmp_path / "cache")
+    key = "ab" + "0" * 62
+    arrays = {"color": np.arange(4 * 4 * 3, dtype=np.float32).reshape(4, 4, 3)}
+    cache.store(key, arrays, {"seconds": 1.5})
+    loaded = cache.load(key)
+    assert loaded is not None
+    np.testing.assert_array_equal(loaded[0]["color"], arrays["color"])
+    assert loaded[1] == {"seconds": 1.5}
+
+    stored = list((tmp_path / "cache" / "renders").rglob("*.npz"))
+    assert len(stored) == 1
+    blob = bytearray(stored[0].read_bytes())
+    blob[len(blob) // 2] ^= 0xFF  # flip one byte in the middle of the arrays
+    stored[0].write_bytes(bytes(blob))
+    assert RenderCache(tmp_path / "cache").load(key) is None
+
+    # A missing record (the run died between the two writes) is not trusted either.
+    cache.store(key, arrays, {"seconds": 1.5})
+    next((tmp_path / "cache" / "renders").rglob("*.json")).unlink()
+    assert RenderCache(tmp_path / "cache").load(key) is None

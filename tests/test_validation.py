@@ -1,0 +1,243 @@
+"""The pairing of the two renderers, and the regression thresholds of `shading` and `shadows`.
+
+Real renders on both sides: Mitsuba (the variant fxval chooses) and the GL context (llvmpipe here). Every
+threshold is shown to bite with a deliberately broken variant from tests/broken_variants/.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fxval import compare
+from fxval.cache import RenderCache
+from fxval.effects import Param, RealtimeRequest, Variant, effect, register_variant, unregister_variant
+from fxval.errors import InputError
+from fxval.references import product, render_reference
+from fxval.run import CaseSpec, Runner
+from fxval.scene import load_scene
+from fxval.scene.geometry import build_geometry
+
+BROKEN = Path(__file__).parent / "broken_variants"
+REALTIME = Path(__file__).parent.parent / "realtime"
+RES = (640, 360)  # the resolution the default thresholds were measured at
+
+
+@pytest.fixture(scope="session")
+def cache(tmp_path_factory) -> RenderCache:
+    return RenderCache(tmp_path_factory.mktemp("render-cache"))
+
+
+@pytest.fixture(scope="session")
+def runner(cache) -> Runner:
+    return Runner(cache=cache, quiet=True)
+
+
+@pytest.fixture()
+def run_case(runner, tmp_path):
+    from fxval.run import Progress
+
+    def run(effect_name: str, variant: str, scene: str | None = None, res=RES):
+        spec = CaseSpec(effect_name, variant, scene or effect(effect_name).default_scene, resolution=res)
+        with Progress(quiet=True) as progress:
+            return runner.run_case(spec, tmp_path, progress)
+
+    return run
+
+
+@pytest.fixture()
+def broken_variant():
+    added = []
+
+    def add(effect_name: str, variant: Variant):
+        register_variant(effect_name, variant)
+        added.append((effect_name, variant.name))
+        return variant.name
+
+    yield add
+    for effect_name, name in added:
+        unregister_variant(effect_name, name)
+
+
+# ---- the default thresholds hold, and bite --------------------------------------------------------
+
+def test_shading_thresholds_are_the_issue_bounds():
+    # Pinned: the foundation issue's exactness bounds for direct shading on `calibration`.
+    assert effect("shading").thresholds("blinn_phong") == {"max_relmse": 1e-4, "min_ssim": 0.995}
+
+
+def test_shading_on_calibration_is_exact(run_case):
+    case = run_case("shading", "blinn_phong")
+    assert case.passed, case.failures
+    assert case.metrics["relmse"] <= 1e-4
+    assert case.metrics["ssim"] >= 0.995
+    assert case.mask == "interior" and 0.25 < case.mask_fraction < 0.6
+    # The reference is converged well past the measured error.
+    assert case.noise_floor["relmse"] < case.metrics["relmse"]
+
+
+def test_non_physical_distance_falloff_fails(run_case, broken_variant):
+    name = broken_variant("shading", Variant(
+        "linear_distance_falloff", BROKEN / "linear_distance_falloff.glsl",
+        (Param("reference_distance", 6.0, "where 1/d and 1/d^2 agree"),)))
+    case = run_case("shading", name)
+    # Broken variants have no thresholds of their own: judge them by the variant they break.
+    from fxval.results import evaluate_thresholds
+
+    failures = evaluate_thresholds(case.metrics, case.figures, effect("shading").thresholds("blinn_phong"))
+    assert any(f.startswith("relmse") for f in failures), case.metrics
+
+
+@pytest.mark.parametrize("variant", ["hard", "pcf"])
+def test_shadow_maps_meet_thresholds(run_case, variant):
+    case = run_case("shadows", variant)
+    assert case.passed, case.failures
+    assert case.timings["realtime_ms"]["shadow_maps"] > 0
+
+
+def test_shadows_off_fails(run_case, broken_variant):
+    name = broken_variant("shadows", Variant("off", REALTIME / "deferred" / "unshadowed.glsl"))
+    case = run_case("shadows", name)
+    from fxval.results import evaluate_thresholds
+
+    failures = evaluate_thresholds(case.metrics, case.figures, effect("shadows").thresholds("pcf"))
+    assert len(failures) == 2, case.metrics  # both relMSE and SSIM reject it
+
+
+# ---- the pairing ----------------------------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def calibration():
+    return build_geometry(load_scene("calibration"))
+
+
+@pytest.fixture(scope="session")
+def calibration_reference(calibration, cache):
+    return render_reference(product("direct"), calibration, RES, spp=64, seed=0, cache=cache).images["color"]
+
+
+def _realtime(geometry, res=RES, supersample=4):
+    from fxval.realtime.deferred import UNSHADOWED, DeferredRenderer, slot
+
+    shading = effect("shading").variant("blinn_phong")
+    r = DeferredRenderer(geometry, res, supersample=supersample)
+    try:
+        image, _ = r.render(slot(shading, {}), UNSHADOWED, frames=(0, 1))
+        return image, r.object_ids(), r.gbuffer()
+    finally:
+        r.release()
+
+
+def test_pixel_footprint_matches_box_filter(calibration, calibration_reference):
+    """4x4 supersampling integrates Mitsuba's box-filter footprint: silhouette pixels agree too."""
+    from fxval.realtime.deferred import interior_mask
+
+    img4, ids4, _ = _realtime(calibration, supersample=4)
+    img1, _, _ = _realtime(calibration, supersample=1)
+    covered = ids4.reshape(RES[1], 4, RES[0], 4).max(axis=(1, 3)) > 0
+    edges = covered & ~interior_mask(ids4, 4)
+    assert edges.sum() > 2000
+    err4 = compare.relmse(calibration_reference, img4, mask=edges)
+    err1 = compare.relmse(calibration_reference, img1, mask=edges)
+    assert err4 < 0.2 * err1, (err4, err1)
+    assert err4 < 2e-3
+    # Alignment: the same image shifted by one pixel is far worse (pins pixel centres and orientation).
+    interior = interior_mask(ids4, 4)
+    shifted = np.roll(img4, 1, axis=1)
+    assert compare.relmse(calibration_reference, shifted, mask=interior) > 50 * compare.relmse(
+        calibration_reference, img4, mask=interior)
+
+
+def test_view_depth_and_normals_agree(calibration):
+    """Mitsuba's pinhole AOVs and the G-buffer see the same camera, in metres."""
+    from fxval.mitsuba_scene import render_aovs
+    from fxval.realtime.deferred import interior_mask
+
+    res = (320, 180)
+    aovs = render_aovs(calibration, res, spp=16)
+    _, ids, g = _realtime(calibration, res=res)
+    mask = interior_mask(ids, 4)
+    depth = g["depth"].reshape(res[1], 4, res[0], 4).mean(axis=(1, 3))
+    normal = g["normal"].reshape(res[1], 4, res[0], 4, 3).mean(axis=(1, 3))
+    assert np.max(np.abs(depth - aovs["depth"])[mask]) < 2e-3
+    cos = np.sum(normal * aovs["normal"], axis=-1) / (
+        np.linalg.norm(normal, axis=-1) * np.linalg.norm(aovs["normal"], axis=-1) + 1e-12)
+    # Creases inside one object (box edges) are averaged over different sample patterns: a few pixels.
+    assert np.quantile(cos[mask], 0.01) > 0.9999
+    assert np.mean(cos[mask] < 0.999) < 0.01
+
+
+def test_calibration_has_no_visible_shadows(calibration, cache):
+    """The scene's promise: ray-traced visibility changes nothing the exactness check counts."""
+    from fxval.realtime.deferred import interior_mask
+
+    res = (320, 180)
+    lit = render_reference(product("direct"), calibration, res, spp=16, seed=0, cache=cache).images["color"]
+    unshadowed = render_reference(product("direct"), calibration, res, spp=16, seed=0, cache=cache,
+                                  params={"shadows": False}).images["color"]
+    _, ids, _ = _realtime(calibration, res=res)
+    assert compare.relmse(unshadowed, lit, mask=interior_mask(ids, 4)) < 1e-6
+
+
+def test_all_lights_estimator_matches_stock_direct(calibration):
+    """fxval's direct estimator has the expectation of Mitsuba's own `direct` integrator."""
+    from fxval.mitsuba_env import mitsuba
+    from fxval.mitsuba_scene import scene_dict
+    from fxval.reference.direct import INTEGRATOR, register
+
+    mi = mitsuba()
+    register()
+    res = (160, 90)
+    images = {}
+    for name in (INTEGRATOR, "direct"):
+        scene = mi.load_dict(scene_dict(calibration, res, seed=3, integrator={"type": name}))
+        images[name] = np.array(mi.render(scene, spp=512), dtype=np.float32)[..., :3]
+    ours, stock = images[INTEGRATOR], images["direct"]
+    lit = stock.sum(axis=-1) > 0.01
+    ratio = ours[lit].sum(axis=0) / stock[lit].sum(axis=0)
+    assert np.all(np.abs(ratio - 1) < 0.01), ratio
+    # ... and removes the light-selection noise.
+    assert compare.relmse(ours, stock) > 0  # they are different estimators
+
+
+def test_reference_cache_is_by_content(calibration, tmp_path):
+    cache = RenderCache(tmp_path)
+    res = (64, 36)
+    first = render_reference(product("direct"), calibration, res, spp=8, seed=5, cache=cache)
+    again = render_reference(product("direct"), calibration, res, spp=8, seed=5, cache=cache)
+    other_seed = render_reference(product("direct"), calibration, res, spp=8, seed=6, cache=cache)
+    assert not first.cached and again.cached and not other_seed.cached
+    assert np.array_equal(first.images["color"], again.images["color"])
+    assert not np.array_equal(first.images["color"], other_seed.images["color"])
+    # An interrupted write (record missing) is not trusted.
+    for record in (tmp_path / "renders").rglob("*.json"):
+        record.unlink()
+    assert not render_reference(product("direct"), calibration, res, spp=8, seed=5, cache=cache).cached
+
+
+# ---- declarations are checked against the compiled GLSL ------------------------------------------
+
+def _build(variant: Variant):
+    from fxval.realtime.deferred import UNSHADOWED, renderer_for, slot
+
+    geometry = build_geometry(load_scene("calibration"))
+    r = renderer_for(geometry, (64, 36))
+    return r.lighting_program(slot(variant, variant.resolve_params(None, where="test")), UNSHADOWED)
+
+
+def test_uniform_not_declared_is_an_error():
+    with pytest.raises(InputError, match="uniform 'secret_gain'"):
+        _build(Variant("undeclared", BROKEN / "undeclared_uniform.glsl"))
+
+
+def test_declared_parameter_not_in_glsl_is_an_error():
+    shading = effect("shading").variant("blinn_phong")
+    with pytest.raises(InputError, match="parameter 'gain' declared in"):
+        _build(Variant("extra", shading.glsl, (Param("gain", 1.0),)))
+
+
+def test_unknown_parameter_value_is_an_error():
+    with pytest.raises(InputError, match="unknown parameter 'radious'"):
+        effect("shadows").variant("pcf").resolve_params({"radious": 2}, where="shadows/pcf")
