@@ -143,6 +143,13 @@ def test_negative_light_intensity(tmp_path):
                       "'lights[0].intensity[1]'", "greater than or equal to 0", "-1")
 
 
+def test_spotlight_without_direction(tmp_path):
+    # Caught late, this made NaN pixels (and a numpy warning) after both renders had run.
+    path = _write_scene(tmp_path, _scene("target = [0.0, 0.0, 0.0]\nintensity", "target = [0.0, 1.0, 4.0]\nintensity"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "'lights[0]'",
+                      "target equals position")
+
+
 def test_missing_scene_file(tmp_path):
     path = tmp_path / "absent.toml"
     _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "not found")
@@ -173,12 +180,28 @@ def test_missing_mesh_file(tmp_path):
     _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'missing.obj'", "not found")
 
 
-@pytest.mark.parametrize("name", ["x.obj", "x.ply"])
-def test_unreadable_mesh_file(tmp_path, name):
+@pytest.mark.parametrize(
+    "name, reason",
+    [
+        # trimesh's OBJ reader tries charset_normalizer (not installed) on non-UTF-8 bytes: an ImportError,
+        # which must not reach the user as "No module named ..."
+        ("x.obj", "not UTF-8"),
+        ("x.ply", "Not a ply file"),
+    ],
+)
+def test_unreadable_mesh_file(tmp_path, name, reason):
     rng = np.random.default_rng(7)
     (tmp_path / name).write_bytes(rng.integers(0, 256, 4096, dtype=np.uint8).tobytes())
     path = _write_scene(tmp_path, _file_mesh(name))
-    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", f"'{name}'")
+    message = _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)),
+                                "mesh 'ball'", f"'{name}'", "cannot be read as a mesh", reason)
+    assert "No module named" not in message
+
+
+def test_mesh_face_index_out_of_range(tmp_path):
+    (tmp_path / "x.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")
+    path = _write_scene(tmp_path, _file_mesh("x.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'x.obj'", "out of bounds")
 
 
 def test_text_mesh_without_triangles(tmp_path):

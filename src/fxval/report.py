@@ -263,7 +263,8 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
     if noise_floor_too_high(case):
         notes.append(f'<span class="warning">{_esc(NOISE_FLOOR_WARNING)}</span>')
     cells.append(f'<td class="failures">{"<br>".join(notes) if notes else ""}</td>')
-    cells.append(f'<td class="num">{_esc(_ms(rt.get("total")))}</td>')
+    cached_rt = " (cached)" if (case.timings or {}).get("realtime_cached") else ""
+    cells.append(f'<td class="num">{_esc(_ms(rt.get("total")) + cached_rt)}</td>')
     cells.append(f"<td>{_reference_cell(case)}</td>")
     return "<tr>" + "".join(cells) + "</tr>"
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from fxval import __version__, compare
-from fxval.cache import RenderCache
-from fxval.effects import MODES, QUALITIES, Effect, RealtimeRequest, effect, effects
+from fxval.cache import RenderCache, content_key
+from fxval.effects import MODES, QUALITIES, Effect, RealtimeOutput, RealtimeRequest, effect, effects
 from fxval.errors import InputError
 from fxval.imageio import write_exr, write_png
 from fxval.references import ReferenceResult, product, render_reference
@@ -30,7 +30,7 @@ from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
 
 MAX_PIXELS = 7680 * 4320
-FRAMES = {"draft": (1, 3), "final": (3, 10)}  # (warm-up, timed) realtime frames
+FRAMES = {"draft": (1, 2), "final": (3, 10)}  # (warm-up, timed) realtime frames
 NOISE_SEEDS = (0, 1)  # the reference and its independent twin, for the noise floor
 
 
@@ -188,6 +188,31 @@ class Runner:
             self.stages["reference"] += time.perf_counter() - t
         return self._refs[key]
 
+    def realtime(self, eff: Effect, variant, params: dict, spec: CaseSpec, geometry, ref):
+        """The effect's realtime output, cached by content like references.
+
+        The key holds every realtime source file (GLSL and Python of ``realtime/`` and the variant's own
+        GLSL, which may live outside it), the parameters, scene, resolution, frames and the GL renderer,
+        so any edit of a shader renders again, and an unchanged one is not rendered twice.
+        """
+        from fxval.gl import renderer_info
+
+        key = content_key({
+            "kind": "realtime", "effect": eff.name, "variant": variant.name, "params": params,
+            "mode": spec.mode, "scene": geometry.digest, "resolution": list(spec.resolution),
+            "frames": list(FRAMES[spec.quality]), "gl": renderer_info(), "code": _realtime_sources_digest(variant),
+            "reference": _digest_images(ref.images) if spec.mode == "isolated" else None,
+        })
+        hit = self.cache.load(key)
+        if hit is not None:
+            arrays, info = hit
+            image = arrays.pop("image")
+            return RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True
+        out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
+                                         FRAMES[spec.quality], reference=ref.images))
+        self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms})
+        return out, False
+
     def run_case(self, spec: CaseSpec, out_dir: Path, progress: Progress) -> CaseResult:
         eff = effect(spec.effect)
         variant = eff.variant(spec.variant)
@@ -197,8 +222,7 @@ class Runner:
         ref, twin = (self.reference(eff, spec, seed, progress) for seed in NOISE_SEEDS)
         report = progress.task(f"realtime {where} / {spec.scene}", 1)
         t = time.perf_counter()
-        out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
-                                         FRAMES[spec.quality], reference=ref.images))
+        out, realtime_cached = self.realtime(eff, variant, params, spec, geometry, ref)
         self.stages["realtime"] += time.perf_counter() - t
         report(1, 1)
 
@@ -213,7 +237,8 @@ class Runner:
         self.stages["metrics"] += time.perf_counter() - t
 
         t = time.perf_counter()
-        case_dir = out_dir / "cases" / spec.case_id
+        case_id = f"{spec.effect}-{spec.variant}-{geometry.scene.name}-{spec.mode}"  # a scene path has slashes
+        case_dir = out_dir / "cases" / case_id
         case_dir.mkdir(parents=True, exist_ok=True)
         write_exr(case_dir / "reference.exr", ref_img)
         write_exr(case_dir / "realtime.exr", out.image)
@@ -223,21 +248,21 @@ class Runner:
         if mask is not None:
             write_png(case_dir / "mask.png", mask.astype(np.float32))
         self.stages["report"] += time.perf_counter() - t
-        rel = f"cases/{spec.case_id}"
+        rel = f"cases/{case_id}"
         images = {"reference": f"{rel}/reference.exr", "realtime": f"{rel}/realtime.exr",
                   "error": f"{rel}/error.png", "reference_png": f"{rel}/reference.png",
                   "realtime_png": f"{rel}/realtime.png"}
         if mask is not None:
             images["mask"] = f"{rel}/mask.png"
         return CaseResult(
-            effect=spec.effect, variant=spec.variant, scene=spec.scene, mode=spec.mode,
+            effect=spec.effect, variant=spec.variant, scene=geometry.scene.name, mode=spec.mode,
             resolution=tuple(spec.resolution), quality=spec.quality, params=params,
             mask=eff.mask.name if eff.mask else None,
             mask_fraction=float(mask.mean()) if mask is not None else 1.0,
             metrics=metrics.as_dict(), noise_floor=floor.as_dict(), thresholds=dict(thresholds),
             failures=failures, passed=not failures, figures=figures,
-            timings={"realtime_ms": out.timings_ms, "reference_s": ref.seconds, "reference_spp": ref.spp,
-                     "reference_cached": ref.cached},
+            timings={"realtime_ms": out.timings_ms, "realtime_cached": realtime_cached,
+                     "reference_s": ref.seconds, "reference_spp": ref.spp, "reference_cached": ref.cached},
             images=images,
         )
 
@@ -276,6 +301,31 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
     finally:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+
+
+def _realtime_sources_digest(variant) -> str:
+    import hashlib
+
+    import fxval.gl
+    import fxval.realtime
+
+    h = hashlib.sha256()
+    roots = [Path(p) for p in fxval.realtime.__path__]
+    files = sorted(f for root in roots for f in root.rglob("*") if f.is_file() and f.suffix != ".pyc")
+    for f in [*files, Path(variant.glsl), Path(fxval.gl.__file__)]:
+        h.update(str(f.name).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _digest_images(images: dict) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for k in sorted(images):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(images[k]).tobytes())
+    return h.hexdigest()
 
 
 def command_line() -> str:

@@ -97,10 +97,22 @@ def _load_file(scene: Scene, spec: FileMesh) -> trimesh.Trimesh:
     try:
         loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
-        raise InputError(f"{where}: cannot be read as a mesh ({type(err).__name__}: {err})") from None
+        reason = f"{type(err).__name__}: {' '.join(str(err).split())}"  # one line, whatever trimesh says
+        if isinstance(err, ImportError) and not _is_utf8(path):
+            # trimesh reaches for charset_normalizer (not installed) to guess the encoding of non-UTF-8 text
+            reason = "binary data or text that is not UTF-8"
+        raise InputError(f"{where}: cannot be read as a mesh ({reason})") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise InputError(f"{where}: holds no triangles")
     return loaded
+
+
+def _is_utf8(path: Path) -> bool:
+    try:
+        path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return True
 
 
 def _planar_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -111,26 +123,49 @@ def _planar_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
+def crease_normals(mesh: trimesh.Trimesh, angle: float = SMOOTHING_ANGLE, uv: np.ndarray | None = None):
+    """Per-corner normals that are smooth across edges flatter than ``angle`` and sharp across the others.
+
+    Each corner averages the (area-weighted) normals of the faces around its vertex that lie within
+    ``angle`` of its own face; corners are then welded back where position, normal and uv agree.
+    Returns (positions, normals, uvs or None, indices).
+    """
+    faces = np.asarray(mesh.faces)
+    face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
+    area = np.asarray(mesh.area_faces, dtype=np.float64)
+    vertex_faces = np.asarray(mesh.vertex_faces)  # (V, max degree), padded with -1
+    adjacent = vertex_faces[faces]  # (M, 3, D)
+    valid = adjacent >= 0
+    adj = np.where(valid, adjacent, 0)
+    cos = np.einsum("mc,mkdc->mkd", face_normals, face_normals[adj])
+    weight = np.where(valid & (cos >= math.cos(angle)), area[adj], 0.0)
+    normals = np.einsum("mkd,mkdc->mkc", weight, face_normals[adj])
+    lengths = np.linalg.norm(normals, axis=-1, keepdims=True)
+    normals = np.where(lengths > 1e-20, normals / np.maximum(lengths, 1e-20), face_normals[:, None, :])
+    positions = np.asarray(mesh.vertices, dtype=np.float64)[faces].reshape(-1, 3)
+    normals = normals.reshape(-1, 3)
+    corner_uv = uv[faces].reshape(-1, 2) if uv is not None else None
+    key = np.hstack([positions, normals] + ([corner_uv] if corner_uv is not None else []))
+    _, first, inverse = np.unique(np.round(key, 6), axis=0, return_index=True, return_inverse=True)
+    indices = inverse.reshape(-1, 3)
+    return positions[first], normals[first], (corner_uv[first] if corner_uv is not None else None), indices
+
+
 def build_mesh(scene: Scene, spec) -> TriangleMesh:
     raw = _load_file(scene, spec) if isinstance(spec, FileMesh) else _procedural(spec)
-    has_file_normals = isinstance(spec, FileMesh) and "vertex_normals" in raw._cache.cache
     file_uv = getattr(getattr(raw, "visual", None), "uv", None)
     verts = np.asarray(raw.vertices, dtype=np.float64)
     if not np.all(np.isfinite(verts)):
         bad = int(np.sum(~np.all(np.isfinite(verts), axis=1)))
         raise InputError(f"mesh '{spec.name}': {bad} vertices with non-finite coordinates")
-    if file_uv is not None and len(file_uv) == len(verts) and has_file_normals:
-        mesh = raw
-        uv_obj = np.asarray(file_uv, dtype=np.float64)
-    else:
-        mesh = trimesh.graph.smooth_shade(raw, angle=SMOOTHING_ANGLE) if len(raw.faces) < 2_000_000 else raw
-        uv_obj = None
-        if file_uv is not None and len(file_uv) == len(raw.vertices) and len(mesh.vertices) == len(raw.vertices):
-            uv_obj = np.asarray(file_uv, dtype=np.float64)
+    uv_in = np.asarray(file_uv, dtype=np.float64) if file_uv is not None and len(file_uv) == len(verts) else None
+    # Normals are always derived from the triangles (the same for both renderers): smooth within
+    # SMOOTHING_ANGLE, creased beyond it, so a box stays flat-faced and a sphere stays round.
+    positions, normals, uv_obj, indices = crease_normals(raw, SMOOTHING_ANGLE, uv_in)
     m = transform_matrix(spec.transform)
-    positions = trimesh.transformations.transform_points(np.asarray(mesh.vertices), m)
+    positions = trimesh.transformations.transform_points(positions, m)
     normal_matrix = np.linalg.inv(m[:3, :3]).T
-    normals = np.asarray(mesh.vertex_normals, dtype=np.float64) @ normal_matrix.T
+    normals = normals @ normal_matrix.T
     lengths = np.linalg.norm(normals, axis=1, keepdims=True)
     if not np.all(np.isfinite(normals)) or np.any(lengths < 1e-12):
         raise InputError(f"mesh '{spec.name}': degenerate or non-finite vertex normals")
@@ -143,7 +178,7 @@ def build_mesh(scene: Scene, spec) -> TriangleMesh:
         positions=np.ascontiguousarray(positions, dtype=np.float32),
         normals=np.ascontiguousarray(normals, dtype=np.float32),
         uvs=np.ascontiguousarray(uvs, dtype=np.float32),
-        indices=np.ascontiguousarray(mesh.faces, dtype=np.uint32),
+        indices=np.ascontiguousarray(indices, dtype=np.uint32),
     )
 
 

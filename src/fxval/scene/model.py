@@ -78,6 +78,8 @@ class Spotlight(Strict):
     def _check(self) -> "Spotlight":
         if self.beam_width > self.cutoff_angle:
             raise ValueError(f"beam_width ({self.beam_width}) exceeds cutoff_angle ({self.cutoff_angle})")
+        if math.dist(self.target, self.position) < 1e-9:
+            raise ValueError("target equals position: the spotlight has no direction")
         return self
 
 
