@@ -95,6 +95,7 @@ def test_shadow_maps_meet_thresholds(run_case, variant):
     case = run_case("shadows", variant)
     assert case.passed, case.failures
     assert case.timings["realtime_ms"]["shadow_maps"] > 0
+    assert set(case.figures) == {"visibility_mae", "shadow_mismatch", "light_leak"}
 
 
 def test_shadows_off_fails(run_case, broken_variant):
@@ -103,7 +104,8 @@ def test_shadows_off_fails(run_case, broken_variant):
     from fxval.results import evaluate_thresholds
 
     failures = evaluate_thresholds(case.metrics, case.figures, effect("shadows").thresholds("pcf"))
-    assert len(failures) == 2, case.metrics  # both relMSE and SSIM reject it
+    assert len(failures) == 3, (case.metrics, case.figures)  # relMSE, SSIM and shadow_mismatch reject it
+    assert case.figures["shadow_mismatch"] > 0.05
 
 
 # ---- the pairing ----------------------------------------------------------------------------------
@@ -241,3 +243,24 @@ def test_declared_parameter_not_in_glsl_is_an_error():
 def test_unknown_parameter_value_is_an_error():
     with pytest.raises(InputError, match="unknown parameter 'radious'"):
         effect("shadows").variant("pcf").resolve_params({"radious": 2}, where="shadows/pcf")
+
+
+def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, capsys):
+    """`fxval run` exits 1 on a failed threshold, and still writes the report of the failure."""
+    import json
+
+    from fxval.cli import main
+
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path / "cache"))
+    # 'pcf' with its shadow lookups removed: judged by pcf's own thresholds.
+    broken_variant("shadows", Variant("pcf", REALTIME / "deferred" / "unshadowed.glsl"))
+    out = tmp_path / "out"
+    status = main(["run", "--effects", "shadows", "--variants", "pcf", "--res", "160x90", "--quiet",
+                   "--out", str(out)])
+    assert status == 1
+    results = json.loads((out / "results.json").read_text())
+    assert results["schema_version"] == 1
+    [case] = results["cases"]
+    assert not case["passed"] and case["failures"]
+    assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()
+    assert "report:" in capsys.readouterr().out

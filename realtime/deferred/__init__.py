@@ -380,11 +380,19 @@ UNSHADOWED = SlotSource(name="unshadowed.glsl", source=read_glsl(HERE / "unshado
                         declared_in="realtime/deferred")
 
 
-def render_direct(request, *, brdf: SlotSource, shadow: SlotSource, ambient: bool = False):
-    """Direct light of the scene's spotlights through the deferred pipeline, as an effect's output."""
+def render_direct(request, *, brdf: SlotSource, shadow: SlotSource, ambient: bool = False,
+                  also_unshadowed: bool = False):
+    """Direct light of the scene's spotlights through the deferred pipeline, as an effect's output.
+
+    ``also_unshadowed`` adds the same frame without shadow lookups (extras["unshadowed"], one untimed
+    frame), from which effects measure visibility.
+    """
     from fxval.effects import RealtimeOutput
 
     r = renderer_for(request.geometry, request.resolution)
+    extras = {}
+    if also_unshadowed:
+        extras["unshadowed"], _ = r.render(brdf, UNSHADOWED, frames=(0, 1), ambient=ambient, shadows=False)
     image, timings = r.render(brdf, shadow, frames=request.frames, ambient=ambient)
-    return RealtimeOutput(image=image, timings_ms=timings,
-                          extras={"ids_ss": r.object_ids(), "supersample": np.array(r.supersample)})
+    extras.update({"ids_ss": r.object_ids(), "supersample": np.array(r.supersample)})
+    return RealtimeOutput(image=image, timings_ms=timings, extras=extras)

@@ -2,7 +2,9 @@
 
 from pathlib import Path
 
-from fxval.effects import Effect, Param, Variant
+import numpy as np
+
+from fxval.effects import Effect, FigureInputs, Param, Variant
 from fxval.realtime.deferred import render_direct, slot
 
 HERE = Path(__file__).parent
@@ -27,7 +29,36 @@ def render(request):
         request,
         brdf=slot(SHADING_VARIANTS["blinn_phong"], {}),
         shadow=slot(request.variant, request.params),
+        also_unshadowed=True,
     )
+
+
+def _visibility(shadowed: np.ndarray, unshadowed: np.ndarray, lit: np.ndarray) -> np.ndarray:
+    """The fraction of the direct light that reaches each pixel: shadowed over unshadowed luminance."""
+    lum = lambda img: img @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)  # noqa: E731
+    return np.clip(lum(shadowed)[lit] / np.maximum(lum(unshadowed)[lit], 1e-6), 0.0, 1.0)
+
+
+def figures(inputs: FigureInputs) -> dict[str, float]:
+    """Shadow-specific figures against ray-traced visibility.
+
+    * ``visibility_mae``: mean |V_realtime - V_reference| over lit pixels, V the fraction of the direct
+      light that is not shadowed (shadowed / unshadowed luminance, each renderer against itself).
+    * ``shadow_mismatch``: the fraction of lit pixels where one side is mostly lit (V > 0.5) and the
+      other mostly shadowed: missing or false shadows, acne, peter-panning.
+    * ``light_leak``: mean of max(0, V_realtime - V_reference): light where the reference has shadow.
+
+    Lit pixels: the unshadowed reference's luminance is above 1e-3.
+    """
+    ref_unshadowed = inputs.reference_with({"shadows": False})["color"]
+    lit = ref_unshadowed @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32) > 1e-3
+    v_ref = _visibility(inputs.reference["color"], ref_unshadowed, lit)
+    v_rt = _visibility(inputs.realtime.image, inputs.realtime.extras["unshadowed"], lit)
+    return {
+        "visibility_mae": float(np.mean(np.abs(v_rt - v_ref))),
+        "shadow_mismatch": float(np.mean((v_rt > 0.5) != (v_ref > 0.5))),
+        "light_leak": float(np.mean(np.maximum(0.0, v_rt - v_ref))),
+    }
 
 
 EFFECT = Effect(
@@ -38,4 +69,5 @@ EFFECT = Effect(
     variants=VARIANTS,
     render=render,
     thresholds_file=HERE / "thresholds.toml",
+    figures=figures,
 )

@@ -98,6 +98,18 @@ class MaskSpec:
     compute: Callable[[RealtimeOutput], np.ndarray | None]
 
 
+@dataclass
+class FigureInputs:
+    """What an effect's ``figures`` function may use: both sides' images, and more ground truth."""
+
+    geometry: SceneGeometry
+    resolution: tuple[int, int]
+    reference: dict[str, np.ndarray]  # the ground truth the metrics used
+    realtime: RealtimeOutput
+    mask: np.ndarray | None
+    reference_with: Callable[[dict], dict[str, np.ndarray]]  # the same product with other parameters
+
+
 @dataclass(frozen=True)
 class Effect:
     name: str
@@ -112,6 +124,7 @@ class Effect:
     modes: tuple[str, ...] = ("end_to_end",)
     default_variants: tuple[str, ...] | None = None  # those `fxval run` takes; all variants if None
     exposure: float = 0.0  # stops, for display-value metrics and pictures
+    figures: Callable[[FigureInputs], dict[str, float]] | None = None  # effect-specific measurements
 
     def variant(self, name: str) -> Variant:
         if name not in self.variants:

@@ -21,7 +21,7 @@ import numpy as np
 
 from fxval import __version__, compare
 from fxval.cache import RenderCache, content_key
-from fxval.effects import MODES, QUALITIES, Effect, RealtimeOutput, RealtimeRequest, effect, effects
+from fxval.effects import MODES, QUALITIES, Effect, FigureInputs, RealtimeOutput, RealtimeRequest, effect, effects
 from fxval.errors import InputError
 from fxval.imageio import write_exr, write_png
 from fxval.references import ReferenceResult, product, render_reference
@@ -233,6 +233,15 @@ class Runner:
         floor, _ = compare.compute_metrics(ref_img, twin.images["color"], mask=mask, exposure=eff.exposure)
         thresholds = eff.thresholds(spec.variant)
         figures: dict[str, float] = {}
+        if eff.figures is not None:
+            def reference_with(params: dict) -> dict:
+                merged = {**eff.reference_params, **params}
+                prod = product(eff.reference)
+                return render_reference(prod, geometry, spec.resolution, spp=prod.spp[spec.quality],
+                                        seed=NOISE_SEEDS[0], params=merged, cache=self.cache).images
+
+            figures = {k: float(v) for k, v in eff.figures(FigureInputs(
+                geometry, spec.resolution, ref.images, out, mask, reference_with)).items()}
         failures = evaluate_thresholds(metrics.as_dict(), figures, thresholds)
         self.stages["metrics"] += time.perf_counter() - t
 
