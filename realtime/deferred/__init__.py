@@ -331,6 +331,12 @@ class DeferredRenderer:
             fbo.release()
 
 
+def geometry_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
+    """Pixels where any sub-sample sees a surface (the background, an open sky, is left out)."""
+    h, w = ids_ss.shape[0] // supersample, ids_ss.shape[1] // supersample
+    return ids_ss.reshape(h, supersample, w, supersample).max(axis=(1, 3)) > 0
+
+
 def interior_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
     """Pixels away from silhouettes: all s x s samples of the pixel and of its 8 neighbours see one surface.
 
@@ -393,6 +399,7 @@ def render_direct(request, *, brdf: SlotSource, shadow: SlotSource, ambient: boo
     extras = {}
     if also_unshadowed:
         extras["unshadowed"], _ = r.render(brdf, UNSHADOWED, frames=(0, 1), ambient=ambient, shadows=False)
-    image, timings = r.render(brdf, shadow, frames=request.frames, ambient=ambient)
+    image, timings = r.render(brdf, shadow, frames=request.frames, ambient=ambient,
+                              shadows=shadow is not UNSHADOWED)
     extras.update({"ids_ss": r.object_ids(), "supersample": np.array(r.supersample)})
     return RealtimeOutput(image=image, timings_ms=timings, extras=extras)

@@ -57,7 +57,10 @@ def cmd_run(args) -> int:
     cache = RenderCache(Path(args.cache) if args.cache else None, refresh=args.refresh)
     out = Path(args.out)
     result = run(specs, out, cache=cache, quiet=args.quiet, command=command_line() or _reproduce(args))
-    _print_summary(Console(), result)
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=160)  # a log file or CI: do not squeeze the table into 80 columns
+    _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")
     return 0 if result.passed else EXIT_FAILED
 
@@ -75,13 +78,14 @@ def _print_summary(console, result) -> None:
     from rich.table import Table
 
     table = Table(title="fxval results")
-    for col in ("case", "ssim", "relmse", "flip", "noise relmse", "GPU ms", "ref s", "result"):
+    table.add_column("case", no_wrap=True)
+    for col in ("ssim", "relmse", "flip", "noise relmse", "GPU ms", "ref s", "result"):
         table.add_column(col)
     for c in result.cases:
         m, n = c.metrics, c.noise_floor
         table.add_row(
             c.case_id, f"{m['ssim']:.4f}", f"{m['relmse']:.3g}", f"{m['flip']:.4f}", f"{n['relmse']:.3g}",
-            f"{c.timings['realtime_ms']['total']:.1f}",
+            f"{c.timings['realtime_ms']['total']:.1f}" + (" (cached)" if c.timings.get("realtime_cached") else ""),
             f"{c.timings['reference_s']:.1f}" + (" (cached)" if c.timings.get("reference_cached") else ""),
             "[green]pass[/green]" if c.passed else "[red]FAIL[/red]: " + "; ".join(c.failures),
         )

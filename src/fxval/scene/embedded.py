@@ -15,7 +15,7 @@ def calibration() -> dict:
     return {
         "name": "calibration",
         "description": "Convex objects, no visible shadow: exactness of camera, units, falloff and colour.",
-        "camera": {"position": [0.0, 1.0, 6.0], "target": [0.0, 0.8, 0.0], "fov": 40.0, "fov_axis": "x",
+        "camera": {"position": [0.0, 1.15, 5.6], "target": [0.0, 1.05, 0.0], "fov": 48.0, "fov_axis": "x",
                    "near": 0.1, "far": 50.0, "focus_distance": 6.0},
         "ambient": {"radiance": [0.03, 0.03, 0.035]},
         "lights": [
