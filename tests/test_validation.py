@@ -1,11 +1,13 @@
 """The pairing of the two renderers, and the regression thresholds of `shading` and `shadows`.
 
-Real renders on both sides: Mitsuba (the variant fxval chooses) and the GL context (llvmpipe here). Every
-threshold is shown to bite with a deliberately broken variant from tests/broken_variants/.
+Real renders on both sides: Mitsuba (the variant fxval chooses) and the GL context (llvmpipe here). The
+regression thresholds run through fxval's own pytest plugin (the ``fxval_case`` fixture), as a user's
+suite would; every threshold is shown to bite with a deliberately broken variant from tests/broken_variants/.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +18,7 @@ from fxval.cache import RenderCache
 from fxval.effects import Param, RealtimeRequest, Variant, effect, register_variant, unregister_variant
 from fxval.errors import InputError
 from fxval.references import product, render_reference
-from fxval.run import CaseSpec, Runner
+from fxval.testing import assert_passes
 from fxval.scene import load_scene
 from fxval.scene.geometry import build_geometry
 
@@ -28,23 +30,6 @@ RES = (640, 360)  # the resolution the default thresholds were measured at
 @pytest.fixture(scope="session")
 def cache(tmp_path_factory) -> RenderCache:
     return RenderCache(tmp_path_factory.mktemp("render-cache"))
-
-
-@pytest.fixture(scope="session")
-def runner(cache) -> Runner:
-    return Runner(cache=cache, quiet=True)
-
-
-@pytest.fixture()
-def run_case(runner, tmp_path):
-    from fxval.run import Progress
-
-    def run(effect_name: str, variant: str, scene: str | None = None, res=RES):
-        spec = CaseSpec(effect_name, variant, scene or effect(effect_name).default_scene, resolution=res)
-        with Progress(quiet=True) as progress:
-            return runner.run_case(spec, tmp_path, progress)
-
-    return run
 
 
 @pytest.fixture()
@@ -68,9 +53,9 @@ def test_shading_thresholds_are_the_issue_bounds():
     assert effect("shading").thresholds("blinn_phong") == {"max_relmse": 1e-4, "min_ssim": 0.995}
 
 
-def test_shading_on_calibration_is_exact(run_case):
-    case = run_case("shading", "blinn_phong")
-    assert case.passed, case.failures
+def test_shading_on_calibration_is_exact(fxval_case):
+    case = fxval_case("shading", "blinn_phong", resolution=RES)
+    assert_passes(case)  # the plugin's thresholds: here the effect's defaults
     assert case.metrics["relmse"] <= 1e-4
     assert case.metrics["ssim"] >= 0.995
     assert case.mask == "interior" and 0.25 < case.mask_fraction < 0.6
@@ -78,34 +63,38 @@ def test_shading_on_calibration_is_exact(run_case):
     assert case.noise_floor["relmse"] < case.metrics["relmse"]
 
 
-def test_non_physical_distance_falloff_fails(run_case, broken_variant):
+def _judged_as(case, effect_name: str, variant: str):
+    """A broken variant has no thresholds of its own: judge it by those of the variant it breaks."""
+    return dataclasses.replace(case, thresholds=effect(effect_name).thresholds(variant))
+
+
+def test_non_physical_distance_falloff_fails(fxval_case, broken_variant):
     name = broken_variant("shading", Variant(
         "linear_distance_falloff", BROKEN / "linear_distance_falloff.glsl",
         (Param("reference_distance", 6.0, "where 1/d and 1/d^2 agree"),)))
-    case = run_case("shading", name)
-    # Broken variants have no thresholds of their own: judge them by the variant they break.
-    from fxval.results import evaluate_thresholds
-
-    failures = evaluate_thresholds(case.metrics, case.figures, effect("shading").thresholds("blinn_phong"))
-    assert any(f.startswith("relmse") for f in failures), case.metrics
+    case = fxval_case("shading", name, resolution=RES)
+    with pytest.raises(AssertionError, match=r"relmse = \S+ > max_relmse = 0.0001, noise floor"):
+        assert_passes(_judged_as(case, "shading", "blinn_phong"))
 
 
 @pytest.mark.parametrize("variant", ["hard", "pcf"])
-def test_shadow_maps_meet_thresholds(run_case, variant):
-    case = run_case("shadows", variant)
-    assert case.passed, case.failures
+def test_shadow_maps_meet_thresholds(fxval_case, variant):
+    case = fxval_case("shadows", variant, resolution=RES)
+    assert_passes(case)
     assert case.timings["realtime_ms"]["shadow_maps"] > 0
     assert set(case.figures) == {"visibility_mae", "shadow_mismatch", "light_leak"}
 
 
-def test_shadows_off_fails(run_case, broken_variant):
-    name = broken_variant("shadows", Variant("off", REALTIME / "deferred" / "unshadowed.glsl"))
-    case = run_case("shadows", name)
-    from fxval.results import evaluate_thresholds
+def test_shadows_off_fails(fxval_case, broken_variant):
+    from fxval.testing import failure_lines
 
-    failures = evaluate_thresholds(case.metrics, case.figures, effect("shadows").thresholds("pcf"))
-    assert len(failures) == 3, (case.metrics, case.figures)  # relMSE, SSIM and shadow_mismatch reject it
+    name = broken_variant("shadows", Variant("off", REALTIME / "deferred" / "unshadowed.glsl"))
+    case = _judged_as(fxval_case("shadows", name, resolution=RES), "shadows", "pcf")
+    lines = failure_lines(case)
+    assert [l.split()[0] for l in lines] == ["relmse", "ssim", "figures.shadow_mismatch"], lines
     assert case.figures["shadow_mismatch"] > 0.05
+    with pytest.raises(AssertionError):
+        assert_passes(case)
 
 
 # ---- the pairing ----------------------------------------------------------------------------------

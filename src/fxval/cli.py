@@ -36,6 +36,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--refresh", action="store_true", help="render references again")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
 
+    from fxval import baselines, compare_cli
+
+    compare_cli.add_parser(sub)
+    baselines.add_approve_parser(sub)
+
     sub.add_parser("info", help="GL renderer, Mitsuba variant and why it was chosen")
     sub.add_parser("scenes", help="list the embedded scenes")
     sub.add_parser("effects", help="list effects and their variants")
@@ -50,13 +55,18 @@ def cmd_run(args) -> int:
     from rich.console import Console
 
     from fxval.cache import RenderCache
+    from fxval.config import load_project, register_project_variants
     from fxval.run import command_line, parse_resolution, plan, run
 
+    project = load_project(Path.cwd())  # [tool.fxval] of the nearest pyproject.toml: variants, thresholds
+    register_project_variants(project)
     specs = plan(_split(args.effects), scene=args.scene, variants=_split(args.variants),
                  resolution=parse_resolution(args.res), quality=args.quality)
-    cache = RenderCache(Path(args.cache) if args.cache else None, refresh=args.refresh)
+    cache_dir = Path(args.cache) if args.cache else project.cache
+    cache = RenderCache(cache_dir, refresh=args.refresh)
     out = Path(args.out)
-    result = run(specs, out, cache=cache, quiet=args.quiet, command=command_line() or _reproduce(args))
+    result = run(specs, out, cache=cache, quiet=args.quiet, command=command_line() or _reproduce(args),
+                 project=project)
     console = Console()
     if not console.is_terminal:
         console = Console(width=160)  # a log file or CI: do not squeeze the table into 80 columns
@@ -128,7 +138,22 @@ def cmd_effects(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": cmd_effects}
+def cmd_compare(args) -> int:
+    from fxval import compare_cli
+
+    return compare_cli.run(args)
+
+
+def cmd_approve(args) -> int:
+    from fxval import baselines
+    from fxval.config import load_project, register_project_variants
+
+    register_project_variants(load_project(Path.cwd()))
+    return baselines.run_approve(args)
+
+
+COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": cmd_effects,
+            "compare": cmd_compare, "approve": cmd_approve}
 
 
 def main(argv: list[str] | None = None) -> int:

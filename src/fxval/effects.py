@@ -188,6 +188,32 @@ def unregister_variant(effect: str, name: str) -> None:
     effects.cache_clear()
 
 
+ENTRY_POINT_GROUP = "fxval.variants"
+
+
+@lru_cache(maxsize=1)
+def _entry_point_variants() -> dict[str, dict[str, Variant]]:
+    """Variants that installed packages declare through the ``fxval.variants`` entry-point group."""
+    from importlib.metadata import entry_points
+
+    found: dict[str, dict[str, Variant]] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            obj = ep.load()
+            pairs = obj() if callable(obj) else obj
+            for effect_name, variant in pairs:
+                if not isinstance(variant, Variant):
+                    raise TypeError(f"{variant!r} is not an fxval.effects.Variant")
+                found.setdefault(effect_name, {})[variant.name] = variant
+        except InputError:
+            raise
+        except Exception as err:
+            raise InputError(
+                f"entry point '{ep.name} = {ep.value}' ({ENTRY_POINT_GROUP}): {type(err).__name__}: {err}"
+            ) from None
+    return found
+
+
 @lru_cache(maxsize=1)
 def effects() -> dict[str, Effect]:
     import dataclasses
@@ -199,10 +225,13 @@ def effects() -> dict[str, Effect]:
         module = importlib.import_module(f"{pkg.__name__}.{info.name}")
         effect = getattr(module, "EFFECT", None)
         if isinstance(effect, Effect):
-            extra = _EXTRA_VARIANTS.get(effect.name)
+            extra = {**_entry_point_variants().get(effect.name, {}), **_EXTRA_VARIANTS.get(effect.name, {})}
             if extra:
                 effect = dataclasses.replace(effect, variants={**effect.variants, **extra})
             found[effect.name] = effect
+    unknown = sorted(set(_entry_point_variants()) - set(found))
+    if unknown:
+        raise InputError(f"entry points ({ENTRY_POINT_GROUP}) add variants to unknown effect '{unknown[0]}'")
     return found
 
 

@@ -55,6 +55,8 @@ class CaseResult:
     figures: dict[str, float] = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     images: dict[str, str] = field(default_factory=dict)
+    # Folder the image paths are relative to (where results.json lives); not written to results.json.
+    root: str | None = field(default=None, repr=False, compare=False)
 
     @property
     def case_id(self) -> str:
@@ -78,7 +80,7 @@ class RunResult:
             "command": self.command,
             "environment": self.environment,
             "stages_s": self.stages_s,
-            "cases": [_finite(asdict(c)) for c in self.cases],
+            "cases": [_finite({k: v for k, v in asdict(c).items() if k != "root"}) for c in self.cases],
         }
 
 

@@ -213,7 +213,9 @@ class Runner:
         self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms})
         return out, False
 
-    def run_case(self, spec: CaseSpec, out_dir: Path, progress: Progress) -> CaseResult:
+    def run_case(self, spec: CaseSpec, out_dir: Path, progress: Progress, *,
+                 thresholds: dict[str, float] | None = None) -> CaseResult:
+        """Render and compare one case; ``thresholds`` replaces the effect's defaults when given."""
         eff = effect(spec.effect)
         variant = eff.variant(spec.variant)
         where = f"{spec.effect}/{spec.variant}"
@@ -231,7 +233,8 @@ class Runner:
         ref_img = ref.images["color"]
         metrics, flip_map = compare.compute_metrics(ref_img, out.image, mask=mask, exposure=eff.exposure)
         floor, _ = compare.compute_metrics(ref_img, twin.images["color"], mask=mask, exposure=eff.exposure)
-        thresholds = eff.thresholds(spec.variant)
+        if thresholds is None:
+            thresholds = eff.thresholds(spec.variant)
         figures: dict[str, float] = {}
         if eff.figures is not None:
             def reference_with(params: dict) -> dict:
@@ -277,10 +280,17 @@ class Runner:
 
 
 def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
-        command: str = "") -> RunResult:
-    """Render and compare ``specs``; write results.json and index.html into ``out_dir`` (if given)."""
+        command: str = "", project=None) -> RunResult:
+    """Render and compare ``specs``; write results.json and index.html into ``out_dir`` (if given).
+
+    ``project`` (a :class:`fxval.config.ProjectConfig`) overrides the effects' default thresholds.
+    """
+    from fxval.config import resolve_thresholds
+
     runner = Runner(cache=cache, quiet=quiet)
     runner.check(specs)
+    bounds = [resolve_thresholds(s.effect, s.variant, runner.geometry(s.scene).scene.name, project=project)
+              for s in specs]
     env = environment()
     staging = None
     if out_dir is not None:
@@ -290,7 +300,7 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
     try:
         target = staging if staging is not None else Path(tempfile.mkdtemp(prefix="fxval-"))
         with Progress(quiet) as progress:
-            cases = [runner.run_case(spec, target, progress) for spec in specs]
+            cases = [runner.run_case(spec, target, progress, thresholds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if staging is not None:
             from fxval.report import write_report

@@ -1,0 +1,239 @@
+"""``fxval compare REF TEST``: metrics and error maps of any two EXR or PNG images.
+
+The command reports; it does not judge: it exits 0 whatever the numbers are.  Bad input (a missing or
+unreadable file, images of different sizes, a non-finite pixel, a bad mask) raises
+:class:`fxval.errors.InputError` with one line naming the file(s), which ``fxval.cli.main`` turns into
+``fxval: error: ...`` and exit status 2.  Everything is read, checked and computed before ``--out DIR``
+is touched, so nothing is written for bad input.
+
+Wiring (in ``fxval.cli``)::
+
+    from fxval import compare_cli
+    compare_cli.add_parser(sub)          # sets func=compare_cli.run
+    COMMANDS["compare"] = compare_cli.run
+
+``--out DIR`` holds:
+
+``metrics.json``
+    ``{"schema_version": 1, "reference": ..., "test": ..., "mask": ... or null, "exposure": ...,
+    "pixels": ..., "metrics": {"ssim", "psnr", "rmse", "relmse", "flip"}, "domains": {...},
+    "files": {...}}``; paths are absolute; PSNR of identical images (infinite) is written as null, as in
+    ``results.json``.  ``--json`` prints the same object on stdout.
+``error.png``
+    The FLIP error map with its colour scale (:func:`fxval.compare.error_map_png`, 0..1).
+``reference.png``, ``test.png``
+    The two images through :func:`fxval.compare.tonemap` with ``--exposure``, the same display values
+    that SSIM and FLIP compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fxval.errors import InputError
+
+__all__ = ["add_parser", "run"]
+
+SCHEMA_VERSION = 1
+HELP = "metrics and error maps of any two EXR or PNG images of the same size"
+MASK_THRESHOLD = 0.5
+OUTPUT_FILES = {"metrics": "metrics.json", "error_map": "error.png", "reference": "reference.png", "test": "test.png"}
+
+# Which values each metric is computed on (see fxval.compare).
+LINEAR, DISPLAY = "linear HDR", "display values"
+DOMAINS = {"ssim": DISPLAY, "psnr": LINEAR, "rmse": LINEAR, "relmse": LINEAR, "flip": DISPLAY}
+
+
+def _exposure(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number of stops") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a finite number of stops")
+    return value
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``compare`` subcommand to *subparsers*; it sets ``func=run``.  Returns the new parser."""
+    p = subparsers.add_parser("compare", help=HELP, description=HELP[0].upper() + HELP[1:] + ".")
+    p.add_argument("ref", metavar="REF", help="reference image (.exr linear, or .png sRGB-decoded to linear)")
+    p.add_argument("test", metavar="TEST", help="test image, the same size as REF")
+    p.add_argument("--mask", metavar="M",
+                   help="PNG or EXR of the same size; pixels with any channel > 0.5 (after reading) count")
+    p.add_argument("--out", metavar="DIR",
+                   help="write metrics.json, error.png (FLIP map), reference.png and test.png (tonemapped) here")
+    p.add_argument("--exposure", metavar="STOPS", type=_exposure, default=0.0,
+                   help="exposure in stops for the tonemap of SSIM, FLIP and the PNGs (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.set_defaults(func=run)
+    return p
+
+
+# --------------------------------------------------------------------------
+# Reading and checking
+# --------------------------------------------------------------------------
+
+
+def _size(img: np.ndarray) -> str:
+    return f"{img.shape[1]}x{img.shape[0]}"
+
+
+def _check_finite(name: str, img: np.ndarray) -> None:
+    bad = ~np.isfinite(img).all(axis=2)
+    count = int(np.count_nonzero(bad))
+    if count:
+        y, x = (int(v) for v in np.argwhere(bad)[0])
+        noun = "pixel" if count == 1 else "pixels"
+        raise InputError(f"{name}: {count} non-finite {noun} (NaN or Inf), the first at x={x}, y={y}")
+
+
+def _load(ref_path: str, test_path: str, mask_path: str | None):
+    from fxval.imageio import read_image
+
+    ref = read_image(ref_path)
+    test = read_image(test_path)
+    if ref.shape != test.shape:
+        raise InputError(f"images differ in size: {ref_path} is {_size(ref)}, {test_path} is {_size(test)}")
+    _check_finite(ref_path, ref)
+    _check_finite(test_path, test)
+    mask = None
+    if mask_path is not None:
+        values = read_image(mask_path)
+        if values.shape != ref.shape:
+            raise InputError(f"mask {mask_path} is {_size(values)} but the images ({ref_path}, {test_path}) "
+                             f"are {_size(ref)}")
+        _check_finite(mask_path, values)
+        mask = (values > MASK_THRESHOLD).any(axis=2)
+        if not mask.any():
+            raise InputError(f"mask {mask_path} selects no pixels (no channel above {MASK_THRESHOLD})")
+    return ref, test, mask
+
+
+def _output_dir(out: str | None, inputs: list[str]) -> Path | None:
+    """Check ``--out`` before anything is computed: not a file, and not about to replace an input."""
+    if out is None:
+        return None
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    targets = {(folder / name).resolve() for name in OUTPUT_FILES.values()}
+    for path in inputs:
+        if Path(path).resolve() in targets:
+            raise InputError(f"--out {out}: would overwrite the input {path}; choose another folder")
+    return folder
+
+
+# --------------------------------------------------------------------------
+# Output
+# --------------------------------------------------------------------------
+
+
+def _finite(metrics: dict[str, float]) -> dict[str, float | None]:
+    """JSON has no inf/nan: PSNR of identical images is written as null (as in results.json)."""
+    return {k: (v if math.isfinite(v) else None) for k, v in metrics.items()}
+
+
+def _document(args, metrics: dict[str, float], pixels: int, out: Path | None) -> dict:
+    doc = {
+        "schema_version": SCHEMA_VERSION,
+        "reference": str(Path(args.ref).resolve()),
+        "test": str(Path(args.test).resolve()),
+        "mask": str(Path(args.mask).resolve()) if args.mask is not None else None,
+        "exposure": args.exposure,
+        "pixels": pixels,
+        "metrics": _finite(metrics),
+        "domains": dict(DOMAINS),
+    }
+    if out is not None:
+        doc["files"] = {key: str((out / name).resolve()) for key, name in OUTPUT_FILES.items()}
+    return doc
+
+
+def _table(args, metrics: dict[str, float], pixels: int, total: int) -> str:
+    display = f"{DISPLAY} (tonemapped, exposure {args.exposure:g})"
+    shown = {
+        "ssim": (f"{metrics['ssim']:.4f}", display),
+        "psnr": (f"{metrics['psnr']:.2f} dB", f"{LINEAR} (peak: reference max)"),
+        "rmse": (f"{metrics['rmse']:.4g}", LINEAR),
+        "relmse": (f"{metrics['relmse']:.4g}", LINEAR),
+        "flip": (f"{metrics['flip']:.4f}", display),
+    }
+    mask = "none (all pixels)" if args.mask is None else f"{args.mask} ({pixels} of {total} pixels)"
+    lines = [f"reference: {args.ref}", f"test:      {args.test}", f"mask:      {mask}", ""]
+    rows = [("metric", "value", "on")] + [(name, v, d) for name, (v, d) in shown.items()]
+    w0, w1 = (max(len(r[i]) for r in rows) for i in (0, 1))
+    lines += [f"{a:<{w0}}  {b:>{w1}}  {c}".rstrip() for a, b, c in rows]
+    return "\n".join(lines)
+
+
+def _write(folder: Path, doc: dict, flip_map: np.ndarray, ref_display, test_display) -> None:
+    """Write the four files into a staging folder beside *folder*, then move them in.
+
+    A new *folder* appears complete or not at all; into an existing one each file is moved with
+    ``os.replace`` (other files there are left alone).
+    """
+    from fxval.cache import atomic_write_bytes
+    from fxval.compare import error_map_png
+    from fxval.imageio import write_png
+
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    except OSError as exc:
+        raise InputError(f"--out {folder}: cannot create the folder ({exc.strerror or exc})") from exc
+    try:
+        error_map_png(staging / OUTPUT_FILES["error_map"], flip_map, vmax=1.0, label="FLIP")
+        write_png(staging / OUTPUT_FILES["reference"], ref_display)
+        write_png(staging / OUTPUT_FILES["test"], test_display)
+        atomic_write_bytes(staging / OUTPUT_FILES["metrics"],
+                           (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode())
+        if not folder.exists():
+            os.replace(staging, folder)
+        else:
+            for key in ("error_map", "reference", "test", "metrics"):  # metrics.json last: it marks a complete set
+                os.replace(staging / OUTPUT_FILES[key], folder / OUTPUT_FILES[key])
+    except OSError as exc:
+        raise InputError(f"--out {folder}: cannot write the output ({exc.strerror or exc})") from exc
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------
+# The command
+# --------------------------------------------------------------------------
+
+
+def run(args) -> int:
+    """Run ``fxval compare`` for parsed *args*; print the metrics, write ``--out``; return 0."""
+    from fxval.compare import compute_metrics, tonemap
+
+    inputs = [args.ref, args.test] + ([args.mask] if args.mask is not None else [])
+    out = _output_dir(args.out, inputs)
+    ref, test, mask = _load(args.ref, args.test, args.mask)
+    try:
+        result, flip_map = compute_metrics(ref, test, mask=mask, exposure=args.exposure)
+    except InputError as err:  # e.g. smaller than 7x7, or no positive reference value: name the files
+        raise InputError(f"{args.ref} vs {args.test}: {err}") from err
+    metrics = result.as_dict()
+    total = ref.shape[0] * ref.shape[1]
+    pixels = total if mask is None else int(np.count_nonzero(mask))
+    doc = _document(args, metrics, pixels, out)
+    if out is not None:
+        _write(out, doc, flip_map, tonemap(ref, exposure=args.exposure), tonemap(test, exposure=args.exposure))
+
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+    else:
+        print(_table(args, metrics, pixels, total))
+        if out is not None:
+            print(f"wrote: {out.resolve()}/ ({', '.join(OUTPUT_FILES.values())})")
+    return 0

@@ -1,0 +1,228 @@
+"""The pytest plugin: options (command line and ini), threshold precedence, user variants, the report.
+
+Run with pytester, as pytest-mpl tests its plugin: each test writes a small project and runs pytest in it.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import textwrap
+from pathlib import Path
+
+import pytest
+
+EXAMPLE = Path(__file__).parent / "example_project"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def loaded_before_inner_sessions():
+    """Inner sessions run in this process (pytester's in-process mode) restore sys.modules afterwards;
+    numpy, Dr.Jit, Mitsuba plugins and the GL context cannot be loaded twice, so load every fxval module
+    before the first one."""
+    import importlib
+    import pkgutil
+
+    import fxval
+
+    for info in pkgutil.walk_packages(fxval.__path__, "fxval."):
+        importlib.import_module(info.name)
+    from fxval.effects import effects
+    from fxval.gl import context
+    from fxval.mitsuba_env import mitsuba
+    from fxval.references import products
+
+    mitsuba()
+    context()
+    products()
+    effects()
+
+
+@pytest.fixture(autouse=True)
+def shared_cache(tmp_path_factory, monkeypatch):
+    # One render cache for every inner session of this module: references render once.
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "plugin-cache"))
+
+
+PRECEDENCE_TEST = """
+import pytest
+
+def test_default(fxval_thresholds):
+    print("BOUND", fxval_thresholds("shading", "blinn_phong", "calibration")["max_relmse"])
+
+@pytest.mark.fxval(max_relmse=2e-4)
+def test_marker(fxval_thresholds):
+    print("BOUND", fxval_thresholds("shading", "blinn_phong", "calibration")["max_relmse"])
+"""
+
+
+def _bounds(result) -> list[float]:
+    import re
+
+    return [float(m) for m in re.findall(r"BOUND (\S+)", result.stdout.str())]
+
+
+def test_threshold_precedence(pytester):
+    """effect default < project file < command line < marker."""
+    pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
+    # Effect default only (1e-4 from realtime/shading/thresholds.toml); the marker beats it.
+    pytester.makepyprojecttoml("[project]\nname = 'p'\n")
+    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    r.assert_outcomes(passed=2)
+    assert _bounds(r) == [1e-4, 2e-4]
+    # Project file beats the effect default.
+    pytester.makepyprojecttoml(textwrap.dedent("""
+        [tool.fxval.thresholds.shading.blinn_phong]
+        max_relmse = 5e-4
+    """))
+    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    assert _bounds(r) == [5e-4, 2e-4]
+    # Command line beats the project file; a scene's own bound beats the variant-wide one; marker wins.
+    r = pytester.runpytest("-s", "-p", "no:cacheprovider",
+                           "--fxval-threshold", "shading/blinn_phong/calibration:max_relmse=4e-4",
+                           "--fxval-threshold", "shading/blinn_phong:max_relmse=3e-4")
+    assert _bounds(r) == [4e-4, 2e-4]
+    r = pytester.runpytest("-s", "-p", "no:cacheprovider", "--fxval-threshold", "shading/blinn_phong:max_relmse=3e-4")
+    assert _bounds(r) == [3e-4, 2e-4]
+
+
+def test_threshold_option_in_ini_and_command_line_beats_ini(pytester):
+    pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
+    pytester.makeini("[pytest]\nfxval_thresholds =\n    shading/blinn_phong:max_relmse=6e-4\n")
+    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    assert _bounds(r) == [6e-4, 2e-4]
+    r = pytester.runpytest("-s", "-p", "no:cacheprovider", "--fxval-threshold", "shading/blinn_phong:max_relmse=7e-4")
+    assert _bounds(r) == [7e-4, 2e-4]
+
+
+def test_project_thresholds_file_by_name(pytester):
+    pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
+    (pytester.path / "bounds.toml").write_text("[shading.blinn_phong.calibration]\nmax_relmse = 8e-4\n")
+    pytester.makepyprojecttoml("[tool.fxval]\nthresholds = 'bounds.toml'\n")
+    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    assert _bounds(r) == [8e-4, 2e-4]
+
+
+def test_bad_threshold_names_fail_loudly(pytester):
+    pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
+    pytester.makepyprojecttoml("[tool.fxval.thresholds.shading.blinn_phong]\nmax_relmsee = 5e-4\n")
+    r = pytester.runpytest("-p", "no:cacheprovider")
+    assert r.ret == pytest.ExitCode.USAGE_ERROR
+    assert "unknown threshold 'max_relmsee'" in r.stderr.str()
+    assert "Traceback" not in r.stderr.str() + r.stdout.str()
+    pytester.makepyprojecttoml("[project]\nname = 'p'\n")
+    r = pytester.runpytest("-p", "no:cacheprovider", "--fxval-threshold", "shading:max_relmse=1")
+    assert r.ret == pytest.ExitCode.USAGE_ERROR
+    assert "expected EFFECT/VARIANT[/SCENE]:NAME=BOUND" in r.stderr.str()
+
+
+CASE_TEST = """
+import pytest
+from fxval.testing import assert_passes
+
+def test_passes(fxval_case):
+    assert_passes(fxval_case("shading", "blinn_phong", resolution=(640, 360)))
+
+@pytest.mark.fxval(min_ssim=1.0, max_relmse=0.0)
+def test_impossible_bound(fxval_case):
+    assert_passes(fxval_case("shading", "blinn_phong", resolution=(640, 360)))
+"""
+
+
+@pytest.mark.parametrize("where", ["command_line", "ini"])
+def test_case_fixture_failure_message_and_report(pytester, where):
+    pytester.makepyfile(test_case=CASE_TEST)
+    report = pytester.path / "fxval-report"
+    # In a subprocess: pytest's rendering of a failure's traceback walks sys.modules with inspect, which
+    # crashes on Dr.Jit's modules when an in-process inner session fails.
+    if where == "ini":
+        pytester.makeini(f"[pytest]\nfxval_report = {report}\nfxval_quality = draft\n")
+        r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    else:
+        r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-report", str(report),
+                                          "--fxval-quality", "draft")
+    r.assert_outcomes(passed=1, failed=1)
+    # The message names the metric, its value, the bound, the noise floor and the error map.
+    r.stdout.fnmatch_lines(["*relmse = * > max_relmse = 0, noise floor *", "*error map: *error.png"])
+    error_map = next(l for l in r.outlines if "error map:" in l).split("error map:")[1].strip()
+    assert Path(error_map).is_file()
+    results = json.loads((report / "results.json").read_text())
+    assert results["schema_version"] == 1
+    assert [c["passed"] for c in results["cases"]] == [True, False]
+    assert (report / "index.html").is_file()
+
+
+def test_quality_option_is_checked(pytester):
+    pytester.makepyfile(test_case=CASE_TEST)
+    r = pytester.runpytest("-p", "no:cacheprovider", "--fxval-quality", "best")
+    assert r.ret != 0
+    r.stdout.fnmatch_lines(["*'best' is not draft or final*"]) if r.outlines else None
+    assert "'best' is not draft or final" in (r.stdout.str() + r.stderr.str())
+
+
+def _copy_example(pytester) -> Path:
+    for item in EXAMPLE.iterdir():
+        if item.name in ("__pycache__", ".pytest_cache"):
+            continue
+        target = pytester.path / item.name
+        shutil.copytree(item, target) if item.is_dir() else shutil.copy(item, target)
+    return pytester.path
+
+
+def test_example_project_validates_its_own_variant(pytester):
+    """A user's variant (own GLSL + declaration, no edit to fxval) passes against the ground truth..."""
+    _copy_example(pytester)
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    r.assert_outcomes(passed=1)
+
+
+def test_example_project_fails_when_its_glsl_is_broken(pytester):
+    """... and fails when its GLSL is broken on purpose (a Lambert term of albedo / 3 instead of / pi)."""
+    root = _copy_example(pytester)
+    glsl = root / "glsl" / "studio_phong.glsl"
+    source = glsl.read_text()
+    broken = source.replace("s.albedo / PI", "s.albedo / 3.0")
+    assert broken != source
+    glsl.write_text(broken)
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    r.assert_outcomes(failed=1)
+    r.stdout.fnmatch_lines(["*relmse = * > max_relmse = 0.0001, noise floor *"])
+
+
+def test_user_declaration_is_checked_against_the_glsl(pytester):
+    root = _copy_example(pytester)
+    decl = root / "fxval-variants.toml"
+    decl.write_text(decl.read_text().replace("[variants.params.light_gain]", "[variants.params.light_gian]"))
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    r.assert_outcomes(failed=1)
+    text = r.stdout.str()
+    assert "parameter 'light_gian' declared in" in text or "uniform 'light_gain'" in text
+
+
+BASELINE_TEST = """
+def test_baseline(fxval_baseline):
+    fxval_baseline("shading", "blinn_phong", resolution=(160, 90))
+"""
+
+
+def test_realtime_baselines_approve_check_and_renderer_guard(pytester):
+    pytester.makepyfile(test_baseline=BASELINE_TEST)
+    folder = pytester.path / "approved"
+    # Nothing approved yet: the failure says how to approve.
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-baselines", str(folder))
+    r.assert_outcomes(failed=1)
+    r.stdout.fnmatch_lines(["*no baseline*fxval approve*"])
+    # Approve (command line), then check (folder from ini): passes.
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-baselines", str(folder), "--fxval-approve")
+    r.assert_outcomes(passed=1)
+    [record] = folder.glob("*.json")
+    pytester.makeini(f"[pytest]\nfxval_baselines = {folder}\n")
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    r.assert_outcomes(passed=1)
+    # A baseline approved on another GL renderer is never compared with this one's output.
+    data = json.loads(record.read_text())
+    data["gl_renderer"] = "SomeOtherGPU/PCIe/SSE2"
+    record.write_text(json.dumps(data))
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    r.assert_outcomes(failed=1)
+    r.stdout.fnmatch_lines(["*approved on 'SomeOtherGPU/PCIe/SSE2'*approve it again*"])
