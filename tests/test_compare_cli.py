@@ -263,3 +263,25 @@ def test_bad_exposure_is_a_usage_error(value, pair, capsys):
     with pytest.raises(SystemExit) as exc:
         _parse([ref_path, test_path, "--exposure", value])
     assert exc.value.code == 2
+
+
+def test_through_the_fxval_command(tmp_path):
+    """`fxval compare` as a user types it: a table and exit 0, or one line and exit 2."""
+    import subprocess
+    import sys
+
+    from fxval.imageio import write_exr
+
+    a, b, c = tmp_path / "a.exr", tmp_path / "b.exr", tmp_path / "c.exr"
+    rng = np.random.default_rng(1)
+    img = rng.random((36, 64, 3)).astype(np.float32)
+    write_exr(a, img)
+    write_exr(b, img * 1.01)
+    write_exr(c, img[:18, :32])
+    ok = subprocess.run([sys.executable, "-m", "fxval.cli", "compare", str(a), str(b)], capture_output=True, text=True)
+    assert ok.returncode == 0 and "relmse" in ok.stdout
+    bad = subprocess.run([sys.executable, "-m", "fxval.cli", "compare", str(a), str(c), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().count("\n") == 0 and "differ in size" in bad.stderr and "Traceback" not in bad.stderr
+    assert not (tmp_path / "o").exists()

@@ -226,3 +226,64 @@ def test_realtime_baselines_approve_check_and_renderer_guard(pytester):
     r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
     r.assert_outcomes(failed=1)
     r.stdout.fnmatch_lines(["*approved on 'SomeOtherGPU/PCIe/SSE2'*approve it again*"])
+
+
+REFRESH_TEST = """
+def test_case(fxval_case):
+    fxval_case("shading", "blinn_phong", resolution=(64, 36))
+"""
+
+
+def _cached(report: Path) -> bool:
+    return json.loads((report / "results.json").read_text())["cases"][0]["timings"]["reference_cached"]
+
+
+def test_cache_and_refresh_options(pytester, tmp_path):
+    pytester.makepyfile(test_case=REFRESH_TEST)
+    cache, report = tmp_path / "own-cache", pytester.path / "report"
+    args = ["-p", "no:cacheprovider", "--fxval-report", str(report)]
+    r = pytester.runpytest_subprocess(*args, "--fxval-cache", str(cache))
+    r.assert_outcomes(passed=1)
+    assert list((cache / "renders").rglob("*.npz")) and not _cached(report)
+    r = pytester.runpytest_subprocess(*args, "--fxval-cache", str(cache))
+    assert _cached(report)
+    r = pytester.runpytest_subprocess(*args, "--fxval-cache", str(cache), "--fxval-refresh")
+    assert not _cached(report)
+    # The same two options from ini.
+    pytester.makeini(f"[pytest]\nfxval_cache = {cache}\nfxval_refresh = true\n")
+    r = pytester.runpytest_subprocess(*args)
+    r.assert_outcomes(passed=1)
+    assert not _cached(report)
+
+
+def test_variants_from_an_entry_point(tmp_path):
+    """A package declares variants through the `fxval.variants` entry-point group; no edit to fxval."""
+    import subprocess
+    import sys
+
+    pkg = tmp_path / "site" / "warm_shading"
+    pkg.mkdir(parents=True)
+    shutil.copy(EXAMPLE / "glsl" / "studio_phong.glsl", pkg / "warm.glsl")
+    (pkg / "__init__.py").write_text(textwrap.dedent("""
+        from pathlib import Path
+        from fxval.effects import Param, Variant
+
+        def variants():
+            return [("shading", Variant("warm", Path(__file__).parent / "warm.glsl",
+                                        (Param("light_gain", 1.0),), summary="from an entry point"))]
+    """))
+    dist = tmp_path / "site" / "warm_shading-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: warm-shading\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[fxval.variants]\nwarm = warm_shading:variants\n")
+    env = {k: v for k, v in __import__("os").environ.items() if not k.startswith("PYTHON")}
+    env["PYTHONPATH"] = str(tmp_path / "site")
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "effects"], capture_output=True, text=True,
+                          env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "  warm: from an entry point" in proc.stdout
+    run = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--variants", "warm",
+                          "--res", "64x36", "--quiet", "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode in (0, 1), run.stderr  # rendered and judged (it has no thresholds of its own)
+    assert json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]["variant"] == "warm"
