@@ -15,7 +15,7 @@ import pytest
 
 from fxval import compare
 from fxval.cache import RenderCache
-from fxval.effects import Param, RealtimeRequest, Variant, effect, register_variant, unregister_variant
+from fxval.effects import Param, Variant, effect, register_variant, unregister_variant
 from fxval.errors import InputError
 from fxval.references import product, render_reference
 from fxval.testing import assert_passes

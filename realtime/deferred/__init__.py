@@ -403,3 +403,20 @@ def render_direct(request, *, brdf: SlotSource, shadow: SlotSource, ambient: boo
                               shadows=shadow is not UNSHADOWED)
     extras.update({"ids_ss": r.object_ids(), "supersample": np.array(r.supersample)})
     return RealtimeOutput(image=image, timings_ms=timings, extras=extras)
+
+
+def _mask_spec(name: str, doc: str, compute):
+    from fxval.effects import MaskSpec
+
+    return MaskSpec(name=name, doc=doc,
+                    compute=lambda out: compute(out.extras["ids_ss"], int(out.extras["supersample"])))
+
+
+INTERIOR = _mask_spec(
+    "interior",
+    "pixels whose 4x4 sub-samples, and those of their 8 neighbours, all see one surface (no silhouettes,"
+    " no background)",
+    interior_mask,
+)
+GEOMETRY = _mask_spec("geometry", "pixels where any 4x4 sub-sample sees a surface (the open sky is left out)",
+                      geometry_mask)

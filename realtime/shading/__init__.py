@@ -6,8 +6,8 @@ the comparison pins the pairing itself: camera, units, light falloff, BRDF and c
 
 from pathlib import Path
 
-from fxval.effects import Effect, MaskSpec, Variant
-from fxval.realtime.deferred import UNSHADOWED, interior_mask, render_direct, slot
+from fxval.effects import Effect, Variant
+from fxval.realtime.deferred import INTERIOR, UNSHADOWED, render_direct, slot
 
 HERE = Path(__file__).parent
 
@@ -24,13 +24,6 @@ def render(request):
     # that this effect pins. The shadows effect measures them.
     return render_direct(request, brdf=slot(request.variant, request.params), shadow=UNSHADOWED)
 
-
-INTERIOR = MaskSpec(
-    name="interior",
-    doc="pixels whose 4x4 sub-samples, and those of their 8 neighbours, all see one surface (no silhouettes,"
-        " no background)",
-    compute=lambda out: interior_mask(out.extras["ids_ss"], int(out.extras["supersample"])),
-)
 
 EFFECT = Effect(
     name="shading",

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, MaskSpec, Param, Variant
-from fxval.realtime.deferred import geometry_mask, render_direct, slot
+from fxval.effects import Effect, FigureInputs, Param, Variant
+from fxval.realtime.deferred import GEOMETRY, render_direct, slot
 
 HERE = Path(__file__).parent
 
@@ -70,9 +70,5 @@ EFFECT = Effect(
     render=render,
     thresholds_file=HERE / "thresholds.toml",
     figures=figures,
-    mask=MaskSpec(
-        name="geometry",
-        doc="pixels where any 4x4 sub-sample sees a surface (the open sky is left out)",
-        compute=lambda out: geometry_mask(out.extras["ids_ss"], int(out.extras["supersample"])),
-    ),
+    mask=GEOMETRY,
 )

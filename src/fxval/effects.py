@@ -8,8 +8,6 @@ beside it). The core finds effects by walking ``fxval.realtime``; it never names
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -220,15 +218,14 @@ def effects() -> dict[str, Effect]:
 
     import fxval.realtime as pkg
 
+    from fxval.registry import declarations
+
     found: dict[str, Effect] = {}
-    for info in pkgutil.iter_modules(pkg.__path__):
-        module = importlib.import_module(f"{pkg.__name__}.{info.name}")
-        effect = getattr(module, "EFFECT", None)
-        if isinstance(effect, Effect):
-            extra = {**_entry_point_variants().get(effect.name, {}), **_EXTRA_VARIANTS.get(effect.name, {})}
-            if extra:
-                effect = dataclasses.replace(effect, variants={**effect.variants, **extra})
-            found[effect.name] = effect
+    for effect in declarations(pkg, "EFFECT", Effect):
+        extra = {**_entry_point_variants().get(effect.name, {}), **_EXTRA_VARIANTS.get(effect.name, {})}
+        if extra:
+            effect = dataclasses.replace(effect, variants={**effect.variants, **extra})
+        found[effect.name] = effect
     unknown = sorted(set(_entry_point_variants()) - set(found))
     if unknown:
         raise InputError(f"entry points ({ENTRY_POINT_GROUP}) add variants to unknown effect '{unknown[0]}'")

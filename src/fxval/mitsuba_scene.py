@@ -226,8 +226,7 @@ def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: in
     integrator = {"type": "aov", "aovs": "pp:position,nn:sh_normal,aa:albedo"}
     scene = mi.load_dict(scene_dict(geometry, resolution, seed=seed, integrator=integrator, lights=False))
     img = np.array(mi.render(scene, spp=spp), dtype=np.float32)
-    # Channels: RGB of the (empty) base integrator, alpha?, then the AOVs in order.
-    names = mi.traverse(scene)  # noqa: F841 - keeps the scene alive until the render is read
+    # The AOV integrator's channels end with the AOVs in the order asked for: 3 + 3 + 3.
     raw = img[..., -9:]
     position, normal, albedo = raw[..., 0:3], raw[..., 3:6], raw[..., 6:9]
     cam = geometry.scene.camera

@@ -12,9 +12,7 @@ samples. A result is cached by content (see :mod:`fxval.cache`).
 from __future__ import annotations
 
 import hashlib
-import importlib
 import inspect
-import pkgutil
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -61,13 +59,9 @@ class ReferenceResult:
 def products() -> dict[str, ReferenceProduct]:
     import fxval.reference as pkg
 
-    found: dict[str, ReferenceProduct] = {}
-    for info in pkgutil.iter_modules(pkg.__path__):
-        module = importlib.import_module(f"{pkg.__name__}.{info.name}")
-        product = getattr(module, "REFERENCE", None)
-        if isinstance(product, ReferenceProduct):
-            found[product.name] = product
-    return found
+    from fxval.registry import declarations
+
+    return {p.name: p for p in declarations(pkg, "REFERENCE", ReferenceProduct)}
 
 
 def product(name: str) -> ReferenceProduct:
