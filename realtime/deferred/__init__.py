@@ -310,6 +310,22 @@ class DeferredRenderer:
         image = np.frombuffer(self.hdr.read(), dtype="f4").reshape(self.resolution[1], self.resolution[0], 4)
         return flip_rows(image[..., :3]), timer.medians()
 
+    def render_gbuffer(self, *, frames: tuple[int, int] = (1, 3)) -> dict[str, float]:
+        """Only the G-buffer pass (for effects that start from it); returns its GPU ms."""
+        timer = GpuTimer()
+        warmup, timed = frames
+        for frame in range(warmup + timed):
+            timer.recording = frame >= warmup
+            with timer.measure("gbuffer"):
+                self._draw_gbuffer()
+        self.ctx.finish()
+        return timer.medians()
+
+    @property
+    def normal_depth_texture(self):
+        """The G-buffer target holding the world normal (xyz, facing the camera) and view depth (w)."""
+        return self.g_textures[1]
+
     def object_ids(self) -> np.ndarray:
         """Object id of every supersample (H*s, W*s), 0 where no surface; row 0 at the top."""
         data = np.frombuffer(self.g_textures[0].read(), dtype="f4").reshape(self.ss_size[1], self.ss_size[0], 4)
@@ -409,7 +425,7 @@ def _mask_spec(name: str, doc: str, compute):
     from fxval.effects import MaskSpec
 
     return MaskSpec(name=name, doc=doc,
-                    compute=lambda out: compute(out.extras["ids_ss"], int(out.extras["supersample"])))
+                    compute=lambda out, ref: compute(out.extras["ids_ss"], int(out.extras["supersample"])))
 
 
 INTERIOR = _mask_spec(

@@ -25,13 +25,18 @@ MODES = ("end_to_end", "isolated")
 
 @dataclass(frozen=True)
 class Param:
-    """A variant parameter: set on the program as the uniform of the same name."""
+    """A variant parameter: set on the program as the uniform of the same name.
+
+    ``uniform=False`` marks a parameter the host consumes itself (a pass count, a blur radius that
+    configures another pass); it is then exempt from the check against the variant's GLSL.
+    """
 
     name: str
     default: float | int
     doc: str = ""
     minimum: float | None = None
     maximum: float | None = None
+    uniform: bool = True
 
     def check(self, value, where: str):
         kind = type(self.default)
@@ -64,6 +69,11 @@ class Variant:
             raise InputError(f"{where}: unknown parameter '{unknown[0]}' (parameters of this variant: {names})")
         return {name: p.check(overrides.get(name, p.default), where) for name, p in known.items()}
 
+    def uniform_params(self, values: dict) -> dict:
+        """The subset of resolved ``values`` that the variant's GLSL receives as uniforms."""
+        host = {p.name for p in self.params if not p.uniform}
+        return {k: v for k, v in values.items() if k not in host}
+
     @property
     def declared_in(self) -> str:
         return f"the declaration of variant '{self.name}' ({self.glsl.name})"
@@ -93,7 +103,7 @@ class MaskSpec:
 
     name: str
     doc: str
-    compute: Callable[[RealtimeOutput], np.ndarray | None]
+    compute: Callable[[RealtimeOutput, dict], np.ndarray | None]  # (realtime output, reference images)
 
 
 @dataclass
@@ -123,6 +133,7 @@ class Effect:
     default_variants: tuple[str, ...] | None = None  # those `fxval run` takes; all variants if None
     exposure: float = 0.0  # stops, for display-value metrics and pictures
     figures: Callable[[FigureInputs], dict[str, float]] | None = None  # effect-specific measurements
+    compared: str = "color"  # the reference image the metrics compare the realtime output with
 
     def variant(self, name: str) -> Variant:
         if name not in self.variants:

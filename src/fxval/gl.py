@@ -129,12 +129,25 @@ def fullscreen_vertex() -> str:
     )
 
 
+SOFTWARE_RASTERIZERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
+
+
+def timing_source() -> str:
+    """``timer_query`` on a GPU; ``wall_clock`` on a software rasterizer, whose timer queries miss the
+    rasterization it runs on worker threads (measured on llvmpipe: 30x too small)."""
+    renderer = renderer_info()["gl_renderer"].lower()
+    return "wall_clock" if any(name in renderer for name in SOFTWARE_RASTERIZERS) else "timer_query"
+
+
 @dataclass
 class GpuTimer:
-    """GPU time of named passes from timer queries; the median over frames after a warm-up.
+    """Time of named passes, the median over frames after a warm-up.
 
-    The first query of a fresh context can return garbage (4294.967295 ms seen on llvmpipe), which is one
-    more reason the warm-up frames are discarded.
+    Each pass is bracketed by a timer query and ended with ``finish()``, so that a driver that runs work
+    lazily cannot charge it to a later pass. On a GPU the result is the timer query's GPU time; on a
+    software rasterizer (see :func:`timing_source`) it is the wall time of the finished pass. The first
+    query of a fresh context can return garbage (4294.967295 ms seen on llvmpipe), one more reason the
+    warm-up frames are discarded.
     """
 
     samples: dict[str, list[float]] = field(default_factory=dict)
@@ -142,12 +155,18 @@ class GpuTimer:
 
     @contextmanager
     def measure(self, name: str):
+        import time
+
         ctx = context()
         query = ctx.query(time=True)
+        start = time.perf_counter()
         with query:
             yield
+            ctx.finish()
+        wall_ms = (time.perf_counter() - start) * 1e3
         if self.recording:
-            self.samples.setdefault(name, []).append(query.elapsed / 1e6)
+            ms = wall_ms if timing_source() == "wall_clock" else query.elapsed / 1e6
+            self.samples.setdefault(name, []).append(ms)
 
     def medians(self) -> dict[str, float]:
         out = {name: statistics.median(v) for name, v in self.samples.items() if v}

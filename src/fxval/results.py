@@ -6,8 +6,10 @@
       "schema_version": 1,
       "command": the command line that reproduces the run,
       "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
-      "environment": {"gl_renderer", "gl_vendor", "gl_version", "mitsuba_variant", "mitsuba_version",
-                      "libllvm", "fxval_version", "python", "machine"},
+      "environment": {"gl_renderer", "gl_vendor", "gl_version", "realtime_timing", "mitsuba_variant",
+                      "mitsuba_version", "drjit_version", "libllvm", "fxval_version", "python", "machine"},
+          realtime_timing: "timer_query" (GPU time) or "wall_clock" (a software rasterizer, whose timer
+          queries miss its deferred work; each pass is then timed to its finish),
       "cases": [{
         "effect", "variant", "scene", "mode": "end_to_end" | "isolated", "resolution": [w, h],
         "quality": "draft" | "final",
@@ -19,8 +21,8 @@
         "failures": ["relmse 2.1e-4 > max_relmse 1e-4", ...],
         "passed": bool,
         "figures": {name: number},
-        "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "reference_s": s, "reference_spp": n,
-                    "reference_cached": bool},
+        "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "realtime_cached": bool,
+                    "reference_s": s, "reference_spp": n, "reference_cached": bool},
         "images": {"reference", "realtime", "error", "reference_png", "realtime_png"}  (relative paths)
       }]
     }

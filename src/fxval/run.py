@@ -90,7 +90,7 @@ def plan(
         chosen = variants or list(eff.default_variants or eff.variants)
         for v in chosen:
             eff.variant(v)
-        modes = [mode] if mode else list(eff.modes[:1]) if not variants else list(eff.modes[:1])
+        modes = [mode] if mode else list(eff.modes)
         for m in modes:
             if m not in eff.modes:
                 raise InputError(f"effect '{name}' has no mode '{m}' (modes: {', '.join(eff.modes)})")
@@ -100,12 +100,13 @@ def plan(
 
 
 def environment() -> dict:
-    from fxval.gl import renderer_info
+    from fxval.gl import renderer_info, timing_source
     from fxval.mitsuba_env import active_choice
 
     choice = active_choice()
     return {
         **renderer_info(),
+        "realtime_timing": timing_source(),
         "mitsuba_variant": choice.variant,
         "mitsuba_version": metadata.version("mitsuba"),
         "drjit_version": metadata.version("drjit"),
@@ -229,10 +230,11 @@ class Runner:
         report(1, 1)
 
         t = time.perf_counter()
-        mask = eff.mask.compute(out) if eff.mask else None
-        ref_img = ref.images["color"]
+        mask = eff.mask.compute(out, ref.images) if eff.mask else None
+        ref_img = as_rgb(ref.images[eff.compared])
         metrics, flip_map = compare.compute_metrics(ref_img, out.image, mask=mask, exposure=eff.exposure)
-        floor, _ = compare.compute_metrics(ref_img, twin.images["color"], mask=mask, exposure=eff.exposure)
+        floor, _ = compare.compute_metrics(ref_img, as_rgb(twin.images[eff.compared]), mask=mask,
+                                           exposure=eff.exposure)
         if thresholds is None:
             thresholds = eff.thresholds(spec.variant)
         figures: dict[str, float] = {}
@@ -320,6 +322,11 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
     finally:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+
+
+def as_rgb(image: np.ndarray) -> np.ndarray:
+    """A single-channel buffer (AO, coverage) as a grey RGB image, for the metrics and pictures."""
+    return np.repeat(image[..., None], 3, axis=-1) if image.ndim == 2 else image
 
 
 def _realtime_sources_digest(variant) -> str:

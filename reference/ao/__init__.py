@@ -1,0 +1,94 @@
+"""Ground truth of ambient occlusion: ray-traced, cosine-weighted, rays limited to the radius r.
+
+    AO(p) = (1/pi) * integral over the hemisphere of V_r(p, w) max(0, n.w) dw
+
+V_r is 1 when no geometry lies within distance r along w; 1 means unoccluded. The estimator samples
+directions with the cosine-weighted density cos/pi around the shading normal (turned to face the viewer,
+as the materials are two-sided), so each sample's weight is V itself. The hemisphere is stratified (the
+``multijitter`` sampler), which makes the estimate converge several times faster than independent
+samples.
+
+Outputs per pixel, each the mean over the pixel's footprint (box filter):
+
+* ``ao``: the AO above;
+* ``color``: the ambient-lit image, albedo x ambient radiance x V (averaged per sample, so silhouettes mix
+  exactly as a render would);
+* ``coverage``: the fraction of the footprint that sees a surface;
+* ``depth``, ``normal``, ``albedo``: pinhole AOVs of the same view, for the realtime pass in isolated mode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fxval.mitsuba_env import mitsuba
+from fxval.mitsuba_scene import render_aovs, scene_dict
+from fxval.references import ReferenceJob, ReferenceProduct
+
+INTEGRATOR = "fxval_ambient_occlusion"
+_REGISTERED = False
+
+
+def register() -> None:
+    global _REGISTERED
+    if _REGISTERED:
+        return
+    mi = mitsuba()
+    import drjit as dr
+
+    class AmbientOcclusion(mi.SamplingIntegrator):
+        def __init__(self, props):
+            mi.SamplingIntegrator.__init__(self, props)
+            self.radius = float(props.get("radius", 1.0))
+            self.ambient = mi.Color3f(props.get("ambient", [1.0, 1.0, 1.0]))
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            si = scene.ray_intersect(ray, active)
+            valid = active & si.is_valid()
+            n = si.sh_frame.n
+            n = dr.select(dr.dot(n, -ray.d) < 0, -n, n)  # two-sided: the hemisphere the viewer sees
+            direction = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
+            occlusion_ray = si.spawn_ray(direction)
+            occlusion_ray.maxt = self.radius
+            visible = valid & ~scene.ray_test(occlusion_ray, valid)
+            v = dr.select(visible | ~valid, 1.0, 0.0)  # no surface: unoccluded, as the realtime side reports
+            albedo = si.bsdf(ray).eval_diffuse_reflectance(si, valid)
+            return self.ambient * albedo * dr.select(valid, v, 0.0), valid, [v, dr.select(valid, 1.0, 0.0)]
+
+        def aov_names(self):
+            return ["ao", "coverage"]
+
+        def to_string(self):
+            return f"AmbientOcclusion[radius={self.radius}]"
+
+    mi.register_integrator(INTEGRATOR, lambda props: AmbientOcclusion(props))
+    _REGISTERED = True
+
+
+def prepare(job: ReferenceJob):
+    mi = mitsuba()
+    register()
+    ambient = [float(v) for v in job.geometry.scene.ambient.radiance]
+    integrator = {"type": INTEGRATOR, "radius": float(job.params["radius"]), "ambient": ambient}
+    scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, lights=False))
+    aovs_done = []
+
+    def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
+        img = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
+        out = {"color": img[..., :3], "ao": img[..., -2], "coverage": img[..., -1]}
+        if not aovs_done:  # the pinhole AOVs converge fast: one pass of 16 spp, weighted like the others
+            aovs_done.append(render_aovs(job.geometry, job.resolution, spp=16, seed=seed))
+        out.update({k: aovs_done[0][k] for k in ("depth", "normal", "albedo")})
+        return out
+
+    return render_pass
+
+
+REFERENCE = ReferenceProduct(
+    name="ao",
+    summary="ray-traced ambient occlusion (cosine-weighted, rays limited to the radius) and the ambient-lit image",
+    prepare=prepare,
+    defaults={"radius": 1.0},
+    spp={"draft": 128, "final": 512},
+    pass_spp=64,
+)

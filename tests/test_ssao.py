@@ -1,0 +1,98 @@
+"""SSAO against ray-traced ambient occlusion: the ground truth on an analytic case, every variant's
+thresholds in both modes, and broken variants that fail them."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fxval.effects import Variant, effect, register_variant, unregister_variant
+from fxval.testing import assert_passes, failure_lines
+
+BROKEN = Path(__file__).parent / "broken_variants"
+RES = (640, 360)  # the resolution the thresholds were measured at
+
+
+def test_ground_truth_matches_the_analytic_sphere_over_a_plane():
+    """A point on a plane beside a sphere of radius R, centre at distance d, wholly above the horizon:
+    AO = 1 - (R/d)^2 cos(theta), theta between the normal and the direction to the centre (r infinite)."""
+    from fxval.mitsuba_env import mitsuba
+    from fxval.reference.ao import INTEGRATOR, register
+
+    mi = mitsuba()
+    import drjit as dr
+
+    register()
+    radius, centre = 0.5, np.array([1.0, 1.2, 0.3])
+    scene = mi.load_dict({
+        "type": "scene",
+        "plane": {"type": "rectangle", "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], -90).scale(20)},
+        "ball": {"type": "sphere", "center": centre.tolist(), "radius": radius},
+    })
+    integrator = mi.load_dict({"type": INTEGRATOR, "radius": 1e6})
+    n = 1 << 20
+    sampler = mi.load_dict({"type": "independent"})
+    sampler.seed(7, n)
+    # Every ray hits the plane at the origin, from the side away from the sphere.
+    origin = np.array([-1.0, 1.0, 0.0])
+    direction = -origin / np.linalg.norm(origin)
+    ray = mi.Ray3f(mi.Point3f(*[dr.full(mi.Float, float(v), n) for v in origin]),
+                   mi.Vector3f(*[dr.full(mi.Float, float(v), n) for v in direction]))
+    _, valid, aovs = integrator.sample(scene, sampler, ray)
+    ao = float(np.mean(np.array(aovs[0])))
+    assert bool(dr.all(valid))
+    d = float(np.linalg.norm(centre))
+    expected = 1 - (radius / d) ** 2 * (centre[1] / d)
+    assert abs(ao - expected) < 3e-3, (ao, expected)  # standard error ~2.6e-4 at 2^20 samples
+    # The radius limits the rays: with r shorter than the gap to the sphere, nothing occludes.
+    short = mi.load_dict({"type": INTEGRATOR, "radius": d - radius - 0.05})
+    sampler.seed(8, n)
+    _, _, aovs = short.sample(scene, sampler, ray)
+    assert float(np.min(np.array(aovs[0]))) == 1.0
+
+
+@pytest.mark.parametrize("mode", ["isolated", "end_to_end"])
+@pytest.mark.parametrize("variant", sorted(effect("ssao").variants))
+def test_variant_meets_its_thresholds(fxval_case, variant, mode):
+    case = fxval_case("ssao", variant, mode=mode, resolution=RES)
+    assert_passes(case)
+    assert case.noise_floor["ssim"] >= 0.98  # the ground truth is converged enough to judge by SSIM
+
+
+def test_isolated_ranking_on_atrium(fxval_case):
+    """The issue's expectation: hemisphere beats sphere, gtao beats both (isolated, by relMSE and FLIP)."""
+    rows = {v: fxval_case("ssao", v, mode="isolated", resolution=RES).metrics for v in ("sphere", "hemisphere", "gtao")}
+    for metric in ("relmse", "flip"):
+        assert rows["gtao"][metric] < rows["hemisphere"][metric] < rows["sphere"][metric], (metric, rows)
+    assert rows["hemisphere"]["ssim"] > rows["sphere"]["ssim"]
+
+
+@pytest.fixture()
+def no_range_check():
+    hemisphere = effect("ssao").variant("hemisphere")
+    register_variant("ssao", Variant("no_range_check", BROKEN / "hemisphere_no_range_check.glsl", hemisphere.params))
+    yield "no_range_check"
+    unregister_variant("ssao", "no_range_check")
+
+
+def _judged_as(case, variant):
+    return dataclasses.replace(case, thresholds=effect("ssao").thresholds(variant))
+
+
+def test_hemisphere_without_range_check_fails(fxval_case, no_range_check):
+    case = _judged_as(fxval_case("ssao", no_range_check, mode="isolated", resolution=RES), "hemisphere")
+    lines = failure_lines(case)
+    assert {l.split()[0] for l in lines} == {"relmse", "ssim", "figures.mean_bias"}, lines
+    with pytest.raises(AssertionError):
+        assert_passes(case)
+
+
+def test_gtao_with_the_wrong_radius_fails(fxval_case):
+    case = fxval_case("ssao", "gtao", mode="isolated", resolution=RES, params={"radius": 3.0})
+    assert {l.split()[0] for l in failure_lines(case)} == {"relmse", "ssim", "figures.mean_bias"}
+    with pytest.raises(AssertionError, match="figures.mean_bias"):
+        assert_passes(case)
