@@ -4,7 +4,6 @@ thresholds in both modes, and broken variants that fail them."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 import numpy as np
