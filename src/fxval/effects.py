@@ -116,6 +116,9 @@ class FigureInputs:
     realtime: RealtimeOutput
     mask: np.ndarray | None
     reference_with: Callable[[dict], dict[str, np.ndarray]]  # the same product with other parameters
+    request: RealtimeRequest | None = None  # the case's realtime request (variant, parameters, mode)
+    # The effect's ground truth of another scene: (geometry, resolution, spp) -> images (cached).
+    reference_of: Callable[..., dict[str, np.ndarray]] | None = None
 
 
 @dataclass(frozen=True)

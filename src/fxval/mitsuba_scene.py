@@ -215,24 +215,66 @@ def scene_dict(
     return d
 
 
-def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: int = 16, seed: int = 0) -> dict:
-    """Pinhole AOVs: view-space depth (metres along the view axis), world normals, albedo, coverage.
+AOV_INTEGRATOR = "fxval_pinhole_aovs"
+_AOVS_REGISTERED = False
 
-    Depth is computed from the ``position`` AOV (distance along the camera's forward axis, what a
-    rasterizer's view-space z holds), not from Mitsuba's ``depth`` AOV, which is the ray distance.
-    Pixels that see no surface have coverage 0 and depth 0.
+
+def _register_aov_integrator() -> None:
+    global _AOVS_REGISTERED
+    if _AOVS_REGISTERED:
+        return
+    mi = mitsuba()
+    import drjit as dr
+
+    class PinholeAovs(mi.SamplingIntegrator):
+        """Per sample: view depth, shading normal, albedo and 1 for a hit (0 for a miss), as AOVs."""
+
+        def __init__(self, props):
+            mi.SamplingIntegrator.__init__(self, props)
+            self.origin = mi.Point3f(props["origin"])
+            self.forward = mi.Vector3f(props["forward"])
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            si = scene.ray_intersect(ray, active)
+            valid = active & si.is_valid()
+            depth = dr.select(valid, dr.dot(si.p - self.origin, self.forward), 0.0)
+            n = dr.select(valid, si.sh_frame.n, 0.0)
+            albedo = dr.select(valid, si.bsdf(ray).eval_diffuse_reflectance(si, valid), 0.0)
+            hit = dr.select(valid, 1.0, 0.0)
+            return mi.Spectrum(0.0), valid, [depth, n.x, n.y, n.z, albedo.x, albedo.y, albedo.z, hit]
+
+        def aov_names(self):
+            return ["depth", "nx", "ny", "nz", "ar", "ag", "ab", "coverage"]
+
+        def to_string(self):
+            return "PinholeAovs[]"
+
+    mi.register_integrator(AOV_INTEGRATOR, lambda props: PinholeAovs(props))
+    _AOVS_REGISTERED = True
+
+
+def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: int = 16, seed: int = 0) -> dict:
+    """Pinhole AOVs: view depth (metres along the camera's forward axis, what a rasterizer's view-space z
+    holds; not Mitsuba's ``depth`` AOV, which is the ray distance), world shading normals, albedo, coverage.
+
+    Each is a mean over the pixel's footprint; depth and normal are means over the part of the footprint
+    that sees a surface (so a pixel half covered by a small object has that object's depth, not half of
+    it); albedo is the footprint mean. Pixels that see no surface have coverage 0 and depth 0.
     """
     mi = mitsuba()
-    integrator = {"type": "aov", "aovs": "pp:position,nn:sh_normal,aa:albedo"}
-    scene = mi.load_dict(scene_dict(geometry, resolution, seed=seed, integrator=integrator, lights=False))
-    img = np.array(mi.render(scene, spp=spp), dtype=np.float32)
-    # The AOV integrator's channels end with the AOVs in the order asked for: 3 + 3 + 3.
-    raw = img[..., -9:]
-    position, normal, albedo = raw[..., 0:3], raw[..., 3:6], raw[..., 6:9]
+    _register_aov_integrator()
     cam = geometry.scene.camera
     forward = np.subtract(cam.target, cam.position)
     forward = forward / np.linalg.norm(forward)
-    coverage = (np.linalg.norm(normal, axis=-1) > 0).astype(np.float32)
-    depth = np.einsum("hwc,c->hw", position - np.asarray(cam.position, np.float32), forward.astype(np.float32))
-    depth = np.where(coverage > 0, depth, 0.0).astype(np.float32)
-    return {"depth": depth, "normal": normal, "albedo": albedo, "coverage": coverage}
+    integrator = {"type": AOV_INTEGRATOR, "origin": [float(v) for v in cam.position],
+                  "forward": [float(v) for v in forward]}
+    scene = mi.load_dict(scene_dict(geometry, resolution, seed=seed, integrator=integrator, lights=False))
+    img = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
+    raw = img[..., -8:]
+    coverage = raw[..., 7]
+    inside = np.maximum(coverage, 1e-12)[..., None]
+    depth = np.where(coverage > 0, raw[..., 0] / inside[..., 0], 0.0).astype(np.float32)
+    normal = np.where(coverage[..., None] > 0, raw[..., 1:4] / inside, 0.0)
+    length = np.linalg.norm(normal, axis=-1, keepdims=True)
+    normal = np.where(length > 0, normal / np.maximum(length, 1e-12), 0.0).astype(np.float32)
+    return {"depth": depth, "normal": normal, "albedo": raw[..., 4:7].copy(), "coverage": coverage.copy()}

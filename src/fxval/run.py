@@ -245,8 +245,15 @@ class Runner:
                 return render_reference(prod, geometry, spec.resolution, spp=prod.spp[spec.quality],
                                         seed=NOISE_SEEDS[0], params=merged, cache=self.cache).images
 
+            def reference_of(other: SceneGeometry, resolution: tuple[int, int], spp: int) -> dict:
+                return render_reference(product(eff.reference), other, resolution, spp=spp,
+                                        seed=NOISE_SEEDS[0], params=eff.reference_params, cache=self.cache).images
+
+            request = RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
+                                      FRAMES[spec.quality], reference=ref.images)
             figures = {k: float(v) for k, v in eff.figures(FigureInputs(
-                geometry, spec.resolution, ref.images, out, mask, reference_with)).items()}
+                geometry, spec.resolution, ref.images, out, mask, reference_with, request,
+                reference_of)).items()}
         failures = evaluate_thresholds(metrics.as_dict(), figures, thresholds)
         self.stages["metrics"] += time.perf_counter() - t
 

@@ -1,0 +1,94 @@
+"""Depth of field against Mitsuba's thin lens: the circle of confusion, both variants' thresholds, and a
+broken variant that fails them."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from fxval.effects import FigureInputs, RealtimeRequest, Variant, effect, register_variant, unregister_variant
+from fxval.testing import assert_passes, failure_lines
+
+RES = (640, 360)
+DOF = Path(__file__).parent.parent / "realtime" / "dof"
+
+
+def test_circle_of_confusion_formula():
+    from fxval.reference.thinlens import circle_of_confusion
+
+    # In focus: no blur. Pinned by hand: R=0.05, W=640, z=7, d=3.5, tan(30 deg): 0.05*640*3.5/(7*3.5*tan 30).
+    assert circle_of_confusion(3.5, focus_distance=3.5, aperture_radius=0.05, width=640, fov_x_degrees=60) == 0
+    expected = 0.05 * 640 * 3.5 / (7 * 3.5 * math.tan(math.radians(30)))
+    got = circle_of_confusion(7.0, focus_distance=3.5, aperture_radius=0.05, width=640, fov_x_degrees=60)
+    assert got == pytest.approx(expected, rel=1e-12)
+    # Far away, the blur tends to R W / (d tan(phi/2)).
+    far = circle_of_confusion(1e9, focus_distance=3.5, aperture_radius=0.05, width=640, fov_x_degrees=60)
+    assert far == pytest.approx(0.05 * 640 / (3.5 * math.tan(math.radians(30))), rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def disc_rows(tmp_path_factory):
+    """The physical check: a small bright sphere out of focus on black at three depths."""
+    import fxval.realtime.dof as dof
+    from fxval.cache import RenderCache
+    from fxval.references import product, render_reference
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    cache = RenderCache(tmp_path_factory.mktemp("dof-discs"))
+    geometry = build_geometry(load_scene("atrium"))
+    variant = effect("dof").variant("physical")
+
+    def rows(mode):
+        request = RealtimeRequest(geometry, RES, variant, variant.resolve_params(None, where="dof"), mode, (0, 1))
+        inputs = FigureInputs(geometry, RES, {}, None, None, None, request,
+                              lambda g, res, spp: render_reference(product("thinlens"), g, res, spp=spp, seed=0,
+                                                                   cache=cache).images)
+        return dof.coc_check(inputs)
+
+    return {mode: rows(mode) for mode in ("isolated", "end_to_end")}
+
+
+@pytest.mark.parametrize("mode", ["isolated", "end_to_end"])
+def test_blur_discs_have_the_thin_lens_diameter(disc_rows, mode):
+    for row in disc_rows[mode]:
+        assert row["predicted"] > 2.0  # each depth is clearly out of focus
+        assert abs(row["reference"] - row["predicted"]) <= 1.0, row  # Mitsuba's thin lens obeys the formula
+        assert abs(row["realtime"] - row["predicted"]) <= 1.0, row  # ... and so does `physical`
+
+
+@pytest.mark.parametrize("mode", ["isolated", "end_to_end"])
+@pytest.mark.parametrize("variant", ["seed", "physical"])
+def test_variant_meets_its_thresholds(fxval_case, variant, mode):
+    assert_passes(fxval_case("dof", variant, mode=mode, resolution=RES))
+
+
+def test_physical_beats_seed_clearly(fxval_case):
+    seed = fxval_case("dof", "seed", mode="isolated", resolution=RES)
+    physical = fxval_case("dof", "physical", mode="isolated", resolution=RES)
+    assert physical.metrics["ssim"] > seed.metrics["ssim"] + 0.05
+    assert physical.metrics["flip"] < 0.5 * seed.metrics["flip"]
+    assert seed.figures["coc_error_px"] > 10 * physical.figures["coc_error_px"]
+
+
+def test_coc_radius_taken_for_its_diameter_fails(fxval_case, tmp_path):
+    """A classic bug, made on purpose: the CoC diameter used as the radius of the disc."""
+    source = (DOF / "physical.glsl").read_text()
+    broken = source.replace("float radius_q = 0.5 * max(", "float radius_q = 1.0 * max(")
+    assert broken != source
+    path = tmp_path / "coc_as_radius.glsl"
+    path.write_text(broken)
+    register_variant("dof", Variant("coc_as_radius", path, effect("dof").variant("physical").params))
+    try:
+        import dataclasses
+
+        case = fxval_case("dof", "coc_as_radius", mode="isolated", resolution=RES)
+        case = dataclasses.replace(case, thresholds=effect("dof").thresholds("physical"))
+        failed = {line.split()[0] for line in failure_lines(case)}
+        assert "figures.coc_error_px" in failed and "relmse" in failed, failed
+        with pytest.raises(AssertionError):
+            assert_passes(case)
+    finally:
+        unregister_variant("dof", "coc_as_radius")
