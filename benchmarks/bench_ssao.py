@@ -17,7 +17,6 @@ from pathlib import Path
 
 
 def main() -> int:
-    import numpy as np
 
     from fxval import compare
     from fxval.cache import RenderCache

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, MaskSpec, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
 from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
 from fxval.reference.thinlens import circle_of_confusion, horizontal_fov
 from fxval.realtime.deferred import renderer_for, slot
