@@ -1,6 +1,8 @@
 """The pytest plugin: options (command line and ini), threshold precedence, user variants, the report.
 
-Run with pytester, as pytest-mpl tests its plugin: each test writes a small project and runs pytest in it.
+Run with pytester, as pytest-mpl tests its plugin: each test writes a small project and runs pytest in it,
+always in a subprocess: an in-process inner session restores sys.modules afterwards, and Dr.Jit's modules
+do not survive that (the outer session then crashes in inspect.getmodule when it reports any failure).
 """
 
 from __future__ import annotations
@@ -13,29 +15,6 @@ from pathlib import Path
 import pytest
 
 EXAMPLE = Path(__file__).parent / "example_project"
-
-
-@pytest.fixture(scope="module", autouse=True)
-def loaded_before_inner_sessions():
-    """Inner sessions run in this process (pytester's in-process mode) restore sys.modules afterwards;
-    numpy, Dr.Jit, Mitsuba plugins and the GL context cannot be loaded twice, so load every fxval module
-    before the first one."""
-    import importlib
-    import pkgutil
-
-    import fxval
-
-    for info in pkgutil.walk_packages(fxval.__path__, "fxval."):
-        importlib.import_module(info.name)
-    from fxval.effects import effects
-    from fxval.gl import context
-    from fxval.mitsuba_env import mitsuba
-    from fxval.references import products
-
-    mitsuba()
-    context()
-    products()
-    effects()
 
 
 @pytest.fixture(autouse=True)
@@ -67,7 +46,7 @@ def test_threshold_precedence(pytester):
     pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
     # Effect default only (1e-4 from realtime/shading/thresholds.toml); the marker beats it.
     pytester.makepyprojecttoml("[project]\nname = 'p'\n")
-    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    r = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider")
     r.assert_outcomes(passed=2)
     assert _bounds(r) == [1e-4, 2e-4]
     # Project file beats the effect default.
@@ -75,23 +54,23 @@ def test_threshold_precedence(pytester):
         [tool.fxval.thresholds.shading.blinn_phong]
         max_relmse = 5e-4
     """))
-    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    r = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider")
     assert _bounds(r) == [5e-4, 2e-4]
     # Command line beats the project file; a scene's own bound beats the variant-wide one; marker wins.
-    r = pytester.runpytest("-s", "-p", "no:cacheprovider",
+    r = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider",
                            "--fxval-threshold", "shading/blinn_phong/calibration:max_relmse=4e-4",
                            "--fxval-threshold", "shading/blinn_phong:max_relmse=3e-4")
     assert _bounds(r) == [4e-4, 2e-4]
-    r = pytester.runpytest("-s", "-p", "no:cacheprovider", "--fxval-threshold", "shading/blinn_phong:max_relmse=3e-4")
+    r = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider", "--fxval-threshold", "shading/blinn_phong:max_relmse=3e-4")
     assert _bounds(r) == [3e-4, 2e-4]
 
 
 def test_threshold_option_in_ini_and_command_line_beats_ini(pytester):
     pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
     pytester.makeini("[pytest]\nfxval_thresholds =\n    shading/blinn_phong:max_relmse=6e-4\n")
-    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    r = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider")
     assert _bounds(r) == [6e-4, 2e-4]
-    r = pytester.runpytest("-s", "-p", "no:cacheprovider", "--fxval-threshold", "shading/blinn_phong:max_relmse=7e-4")
+    r = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider", "--fxval-threshold", "shading/blinn_phong:max_relmse=7e-4")
     assert _bounds(r) == [7e-4, 2e-4]
 
 
@@ -99,19 +78,19 @@ def test_project_thresholds_file_by_name(pytester):
     pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
     (pytester.path / "bounds.toml").write_text("[shading.blinn_phong.calibration]\nmax_relmse = 8e-4\n")
     pytester.makepyprojecttoml("[tool.fxval]\nthresholds = 'bounds.toml'\n")
-    r = pytester.runpytest("-s", "-p", "no:cacheprovider")
+    r = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider")
     assert _bounds(r) == [8e-4, 2e-4]
 
 
 def test_bad_threshold_names_fail_loudly(pytester):
     pytester.makepyfile(test_bounds=PRECEDENCE_TEST)
     pytester.makepyprojecttoml("[tool.fxval.thresholds.shading.blinn_phong]\nmax_relmsee = 5e-4\n")
-    r = pytester.runpytest("-p", "no:cacheprovider")
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
     assert r.ret == pytest.ExitCode.USAGE_ERROR
     assert "unknown threshold 'max_relmsee'" in r.stderr.str()
     assert "Traceback" not in r.stderr.str() + r.stdout.str()
     pytester.makepyprojecttoml("[project]\nname = 'p'\n")
-    r = pytester.runpytest("-p", "no:cacheprovider", "--fxval-threshold", "shading:max_relmse=1")
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-threshold", "shading:max_relmse=1")
     assert r.ret == pytest.ExitCode.USAGE_ERROR
     assert "expected EFFECT/VARIANT[/SCENE]:NAME=BOUND" in r.stderr.str()
 
@@ -133,8 +112,6 @@ def test_impossible_bound(fxval_case):
 def test_case_fixture_failure_message_and_report(pytester, where):
     pytester.makepyfile(test_case=CASE_TEST)
     report = pytester.path / "fxval-report"
-    # In a subprocess: pytest's rendering of a failure's traceback walks sys.modules with inspect, which
-    # crashes on Dr.Jit's modules when an in-process inner session fails.
     if where == "ini":
         pytester.makeini(f"[pytest]\nfxval_report = {report}\nfxval_quality = draft\n")
         r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
@@ -154,7 +131,7 @@ def test_case_fixture_failure_message_and_report(pytester, where):
 
 def test_quality_option_is_checked(pytester):
     pytester.makepyfile(test_case=CASE_TEST)
-    r = pytester.runpytest("-p", "no:cacheprovider", "--fxval-quality", "best")
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-quality", "best")
     assert r.ret != 0
     r.stdout.fnmatch_lines(["*'best' is not draft or final*"]) if r.outlines else None
     assert "'best' is not draft or final" in (r.stdout.str() + r.stderr.str())

@@ -88,6 +88,7 @@ class RealtimeRequest:
     mode: str
     frames: tuple[int, int]  # (warm-up frames, timed frames)
     reference: dict[str, np.ndarray] | None = None  # the ground truth's images, for 'isolated' mode
+    effect_params: dict = field(default_factory=dict)  # the effect's own parameters (e.g. bloom's PSF)
 
 
 @dataclass
@@ -137,6 +138,8 @@ class Effect:
     exposure: float = 0.0  # stops, for display-value metrics and pictures
     figures: Callable[[FigureInputs], dict[str, float]] | None = None  # effect-specific measurements
     compared: str = "color"  # the reference image the metrics compare the realtime output with
+    # Effect-specific plots: (inputs, case folder) -> {"plot_NAME": file name in that folder}.
+    plots: Callable[[FigureInputs, Path], dict[str, str]] | None = None
 
     def variant(self, name: str) -> Variant:
         if name not in self.variants:

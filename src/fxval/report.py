@@ -322,6 +322,12 @@ def _case_section(case: CaseResult, anchor: str) -> str:
     parts.append(_figure(images, "realtime_png", "Realtime", "realtime"))
     parts.append(_figure(images, "error", "Error map", None))
     parts.append("</div>")
+    plots = sorted(k for k in images if k.startswith("plot_"))
+    if plots:  # an effect's own plots (e.g. bloom's radial profile against its PSF)
+        parts.append('<div class="images">')
+        for key in plots:
+            parts.append(_figure(images, key, key[len("plot_"):].replace("_", " "), None))
+        parts.append("</div>")
     parts.append("</section>")
     return "\n".join(parts)
 

@@ -210,7 +210,8 @@ class Runner:
             image = arrays.pop("image")
             return RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True
         out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
-                                         FRAMES[spec.quality], reference=ref.images))
+                                         FRAMES[spec.quality], reference=ref.images,
+                                         effect_params=dict(eff.reference_params)))
         self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms})
         return out, False
 
@@ -250,7 +251,8 @@ class Runner:
                                         seed=NOISE_SEEDS[0], params=eff.reference_params, cache=self.cache).images
 
             request = RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
-                                      FRAMES[spec.quality], reference=ref.images)
+                                      FRAMES[spec.quality], reference=ref.images,
+                                      effect_params=dict(eff.reference_params))
             figures = {k: float(v) for k, v in eff.figures(FigureInputs(
                 geometry, spec.resolution, ref.images, out, mask, reference_with, request,
                 reference_of)).items()}
@@ -275,6 +277,13 @@ class Runner:
                   "realtime_png": f"{rel}/realtime.png"}
         if mask is not None:
             images["mask"] = f"{rel}/mask.png"
+        if eff.plots is not None:
+            fig_inputs = FigureInputs(geometry, spec.resolution, ref.images, out, mask, None,
+                                      RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
+                                                      FRAMES[spec.quality], reference=ref.images,
+                                                      effect_params=dict(eff.reference_params)))
+            for key, name in eff.plots(fig_inputs, case_dir).items():
+                images[key] = f"{rel}/{name}"
         return CaseResult(
             effect=spec.effect, variant=spec.variant, scene=geometry.scene.name, mode=spec.mode,
             resolution=tuple(spec.resolution), quality=spec.quality, params=params,
