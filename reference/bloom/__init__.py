@@ -81,16 +81,38 @@ def psf_kernel(name: str, shape: tuple[int, int], ppd: float) -> np.ndarray:
     return k / k.sum()
 
 
+_KERNEL_SPECTRA: dict = {}
+
+
+def _kernel_spectrum(kernel: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The kernel's transform for circular convolution of ``size``: its centre moved to index (0, 0)."""
+    key = (id(kernel), kernel.shape, size)
+    if key not in _KERNEL_SPECTRA:
+        h, w = (kernel.shape[0] + 1) // 2, (kernel.shape[1] + 1) // 2
+        wrapped = np.zeros(size, dtype=np.float64)
+        ys = np.arange(-(h - 1), h) % size[0]
+        xs = np.arange(-(w - 1), w) % size[1]
+        wrapped[np.ix_(ys, xs)] = kernel
+        if len(_KERNEL_SPECTRA) >= 4:
+            _KERNEL_SPECTRA.pop(next(iter(_KERNEL_SPECTRA)))
+        _KERNEL_SPECTRA[key] = (kernel, scipy.fft.rfft2(wrapped, workers=-1))  # keep kernel: id() stays valid
+    return _KERNEL_SPECTRA[key][1]
+
+
 def convolve(image: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    """Linear (not circular) convolution of an (H, W, C) image with a (2H-1, 2W-1) centred kernel, by FFT."""
+    """Linear (not circular) convolution of an (H, W, C) image with a (2H-1, 2W-1) centred kernel, by FFT.
+
+    A circular convolution of size N >= 2H - 1 (and M >= 2W - 1) is exact on the image's own H x W pixels:
+    the offsets between two of its pixels span 2H - 1 values, which a period of N keeps apart. Transforms
+    are float64: the PSF's tail is ~1e-7 of its peak per pixel, the size of float32 round-off.
+    """
     h, w = image.shape[:2]
-    fh, fw = scipy.fft.next_fast_len(3 * h - 2, real=True), scipy.fft.next_fast_len(3 * w - 2, real=True)
-    # float64 transforms: the PSF's tail is ~1e-7 of its peak per pixel, and float32 round-off would be
-    # of the same order.
-    kf = scipy.fft.rfft2(kernel, s=(fh, fw), workers=-1)
-    spectrum = scipy.fft.rfft2(image.astype(np.float64), s=(fh, fw), axes=(0, 1), workers=-1)
-    full = scipy.fft.irfft2(spectrum * kf[..., None], s=(fh, fw), axes=(0, 1), workers=-1)
-    return np.ascontiguousarray(full[h - 1 : 2 * h - 1, w - 1 : 2 * w - 1], dtype=np.float32)
+    size = (scipy.fft.next_fast_len(2 * h - 1, real=True), scipy.fft.next_fast_len(2 * w - 1, real=True))
+    kf = _kernel_spectrum(kernel, size)
+    spectrum = scipy.fft.rfft2(image.astype(np.float64), s=size, axes=(0, 1), workers=-1)
+    spectrum *= kf[..., None]
+    full = scipy.fft.irfft2(spectrum, s=size, axes=(0, 1), workers=-1)
+    return np.ascontiguousarray(full[:h, :w], dtype=np.float32)
 
 
 def target_psf(name: str, geometry, resolution) -> np.ndarray:
