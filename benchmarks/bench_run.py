@@ -47,9 +47,9 @@ def main() -> int:
             # The Mitsuba variant probe is cached per machine, not per render cache: keep it out of "cold".
             rows["cold"].append(one_run(cache, Path(tmp) / "cold", args.effects))
             rows["warm"].append(one_run(cache, Path(tmp) / "warm", args.effects))
+    print(f"effects: {args.effects}")
     print(f"{'run':<6}{'wall s':>9}{'reference':>11}{'realtime':>10}{'metrics':>9}{'report':>8}   target")
     ok = True
-    print(f"effects: {args.effects}")
     for name, runs in rows.items():
         med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
         met = med["wall"] <= TARGETS[name]
