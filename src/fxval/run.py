@@ -263,17 +263,22 @@ class Runner:
         case_id = f"{spec.effect}-{spec.variant}-{geometry.scene.name}-{spec.mode}"  # a scene path has slashes
         case_dir = out_dir / "cases" / case_id
         case_dir.mkdir(parents=True, exist_ok=True)
-        write_exr(case_dir / "reference.exr", ref_img)
+        # A reference is written once per run, however many cases compare with it.
+        ref_name = f"{eff.reference}-{geometry.scene.name}-{eff.compared}-{spec.resolution[0]}x{spec.resolution[1]}"
+        ref_rel = f"references/{ref_name}"
+        if not (out_dir / f"{ref_rel}.exr").exists():
+            (out_dir / "references").mkdir(parents=True, exist_ok=True)
+            write_exr(out_dir / f"{ref_rel}.exr", ref_img)
+            write_png(out_dir / f"{ref_rel}.png", compare.tonemap(ref_img, exposure=eff.exposure))
         write_exr(case_dir / "realtime.exr", out.image)
-        write_png(case_dir / "reference.png", compare.tonemap(ref_img, exposure=eff.exposure))
         write_png(case_dir / "realtime.png", compare.tonemap(out.image, exposure=eff.exposure))
         compare.error_map_png(case_dir / "error.png", flip_map, vmax=1.0, label="FLIP")
         if mask is not None:
             write_png(case_dir / "mask.png", mask.astype(np.float32))
         self.stages["report"] += time.perf_counter() - t
         rel = f"cases/{case_id}"
-        images = {"reference": f"{rel}/reference.exr", "realtime": f"{rel}/realtime.exr",
-                  "error": f"{rel}/error.png", "reference_png": f"{rel}/reference.png",
+        images = {"reference": f"{ref_rel}.exr", "realtime": f"{rel}/realtime.exr",
+                  "error": f"{rel}/error.png", "reference_png": f"{ref_rel}.png",
                   "realtime_png": f"{rel}/realtime.png"}
         if mask is not None:
             images["mask"] = f"{rel}/mask.png"
