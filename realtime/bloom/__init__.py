@@ -19,7 +19,7 @@ import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
 from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
-from fxval.realtime.deferred import renderer_for, slot
+from fxval.realtime.deferred import lit_frame, slot
 
 HERE = Path(__file__).parent
 DEFAULT_PSF = "spencer"
@@ -218,10 +218,10 @@ def render(request: RealtimeRequest) -> RealtimeOutput:
         from fxval.realtime.shadows import VARIANTS as SHADOWS
 
         pcf = SHADOWS["pcf"]
-        source, lit = renderer_for(geometry, res).render(
-            slot(SHADING["blinn_phong"], {}), slot(pcf, pcf.resolve_params(None, where="shadows/pcf")),
-            frames=request.frames)
-        timings.update({k: v for k, v in lit.items() if k != "total"})
+        frame = lit_frame(geometry, res, slot(SHADING["blinn_phong"], {}),
+                          slot(pcf, pcf.resolve_params(None, where="shadows/pcf")), request.frames)
+        source = frame.image
+        timings.update(frame.timings_ms)
     psf = (request.effect_params or {}).get("psf", DEFAULT_PSF)
     out, bloom_ms = apply(request.variant, request.params, source, geometry, res, psf_name=psf,
                           frames=request.frames)

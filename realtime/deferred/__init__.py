@@ -436,3 +436,36 @@ INTERIOR = _mask_spec(
 )
 GEOMETRY = _mask_spec("geometry", "pixels where any 4x4 sub-sample sees a surface (the open sky is left out)",
                       geometry_mask)
+
+
+@dataclass
+class LitFrame:
+    """The pipeline's lit HDR image of a scene, for effects that post-process it (DoF, bloom)."""
+
+    image: np.ndarray  # (H, W, 3) linear HDR
+    depth: np.ndarray  # (H, W) view depth at each pixel's centre sub-sample, 0 where no surface
+    timings_ms: dict
+
+
+_FRAMES: dict[tuple, LitFrame] = {}
+
+
+def lit_frame(geometry: SceneGeometry, resolution: tuple[int, int], brdf: SlotSource, shadow: SlotSource,
+              frames: tuple[int, int]) -> LitFrame:
+    """Render (once per process for the same inputs) the direct-lit frame that post-process effects start
+    from: every variant of every such effect gets the same frame instead of rendering it again."""
+    key = (geometry.digest, tuple(resolution), brdf.source, tuple(sorted(brdf.params.items())), shadow.source,
+           tuple(sorted(shadow.params.items())), tuple(frames))
+    if key not in _FRAMES:
+        r = renderer_for(geometry, resolution)
+        image, timings = r.render(brdf, shadow, frames=frames)
+        s = r.supersample
+        centre = (slice(s // 2, None, s), slice(s // 2, None, s))
+        depth_ss = np.frombuffer(r.normal_depth_texture.read(), dtype="f4").reshape(
+            r.ss_size[1], r.ss_size[0], 4)[..., 3]
+        depth = flip_rows(depth_ss)[centre]
+        depth = np.where(r.object_ids()[centre] > 0, depth, 0.0).astype(np.float32)
+        if len(_FRAMES) >= 4:
+            _FRAMES.pop(next(iter(_FRAMES)))
+        _FRAMES[key] = LitFrame(image=image, depth=depth, timings_ms={k: v for k, v in timings.items() if k != "total"})
+    return _FRAMES[key]

@@ -18,7 +18,7 @@ import numpy as np
 from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
 from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
 from fxval.reference.thinlens import circle_of_confusion, horizontal_fov
-from fxval.realtime.deferred import renderer_for, slot
+from fxval.realtime.deferred import lit_frame, slot
 
 HERE = Path(__file__).parent
 
@@ -106,15 +106,11 @@ def render(request: RealtimeRequest) -> RealtimeOutput:
         from fxval.realtime.shading import VARIANTS as SHADING
         from fxval.realtime.shadows import VARIANTS as SHADOWS
 
-        r = renderer_for(geometry, res)
         pcf = SHADOWS["pcf"]
-        color, lit_timings = r.render(slot(SHADING["blinn_phong"], {}),
-                                      slot(pcf, pcf.resolve_params(None, where="shadows/pcf")),
-                                      frames=request.frames)
-        timings.update({k: v for k, v in lit_timings.items() if k != "total"})
-        s = r.supersample
-        depth = r.gbuffer()["depth"][s // 2 :: s, s // 2 :: s]  # the sub-sample at each pixel's centre
-        depth = np.where(r.object_ids()[s // 2 :: s, s // 2 :: s] > 0, depth, 0.0).astype(np.float32)
+        frame = lit_frame(geometry, res, slot(SHADING["blinn_phong"], {}),
+                          slot(pcf, pcf.resolve_params(None, where="shadows/pcf")), request.frames)
+        color, depth = frame.image, frame.depth
+        timings.update(frame.timings_ms)
     image, dof_timings = _PASSES[key].run(color, depth, geometry.scene.camera, request.variant, request.params,
                                           request.frames)
     timings.update({k: v for k, v in dof_timings.items() if k != "total"})
