@@ -29,6 +29,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--effects", help="comma-separated effects (default: all)")
     r.add_argument("--variants", help="comma-separated variants (default: each effect's variants)")
     r.add_argument("--scene", help="embedded scene name or a scene .toml (default: each effect's own)")
+    r.add_argument("--mode", choices=["isolated", "end_to_end"],
+                   help="only this comparison mode (default: each effect's modes)")
     r.add_argument("--res", default="640x360", help="resolution WxH (default 640x360)")
     r.add_argument("--quality", default="draft", choices=["draft", "final"], help="reference quality")
     r.add_argument("--out", default="reports/latest", help="output folder (default reports/latest)")
@@ -61,7 +63,7 @@ def cmd_run(args) -> int:
     project = load_project(Path.cwd())  # [tool.fxval] of the nearest pyproject.toml: variants, thresholds
     register_project_variants(project)
     specs = plan(_split(args.effects), scene=args.scene, variants=_split(args.variants),
-                 resolution=parse_resolution(args.res), quality=args.quality)
+                 resolution=parse_resolution(args.res), quality=args.quality, mode=args.mode)
     cache_dir = Path(args.cache) if args.cache else project.cache
     cache = RenderCache(cache_dir, refresh=args.refresh)
     out = Path(args.out)
@@ -77,7 +79,7 @@ def cmd_run(args) -> int:
 
 def _reproduce(args) -> str:
     parts = ["fxval", "run"]
-    for flag in ("effects", "variants", "scene", "res", "quality"):
+    for flag in ("effects", "variants", "scene", "mode", "res", "quality"):
         value = getattr(args, flag)
         if value:
             parts += [f"--{flag}", str(value)]
