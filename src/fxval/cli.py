@@ -38,6 +38,20 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--refresh", action="store_true", help="render references again")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
 
+    sw = sub.add_parser("sweep", help="run one variant over a grid of parameter values, with charts")
+    sw.add_argument("effect")
+    sw.add_argument("--variant", required=True)
+    sw.add_argument("--param", action="append", required=True, metavar="NAME=V1,V2,...",
+                    help="a parameter and its values (repeat for a grid)")
+    sw.add_argument("--scene", help="embedded scene name or a scene .toml (default: the effect's own)")
+    sw.add_argument("--mode", choices=["isolated", "end_to_end"], help="comparison mode (default: the first)")
+    sw.add_argument("--res", default="640x360")
+    sw.add_argument("--quality", default="draft", choices=["draft", "final"])
+    sw.add_argument("--out", default="reports/sweep")
+    sw.add_argument("--cache")
+    sw.add_argument("--refresh", action="store_true")
+    sw.add_argument("--quiet", action="store_true")
+
     from fxval import baselines, compare_cli
 
     compare_cli.add_parser(sub)
@@ -104,6 +118,31 @@ def _print_summary(console, result) -> None:
     console.print(table)
 
 
+def cmd_sweep(args) -> int:
+    from rich.console import Console
+
+    from fxval.cache import RenderCache
+    from fxval.config import load_project, register_project_variants
+    from fxval.run import parse_resolution, run
+    from fxval.sweep import grid_specs, parse_param
+
+    project = load_project(Path.cwd())
+    register_project_variants(project)
+    grid = dict(parse_param(text) for text in args.param)
+    specs = grid_specs(args.effect, args.variant, grid, scene=args.scene, resolution=parse_resolution(args.res),
+                       quality=args.quality, mode=args.mode)
+    cache = RenderCache(Path(args.cache) if args.cache else project.cache, refresh=args.refresh)
+    command = " ".join(["fxval sweep", args.effect, "--variant", args.variant,
+                        *[f"--param {p}" for p in args.param], *(["--mode", args.mode] if args.mode else [])])
+    out = Path(args.out)
+    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, project=project,
+                 sweep={"effect": args.effect, "variant": args.variant, "params": grid})
+    console = Console() if Console().is_terminal else Console(width=160)
+    _print_summary(console, result)
+    print(f"report: {(out / 'index.html').resolve()}")
+    return 0
+
+
 def cmd_info(args) -> int:
     from fxval.gl import renderer_info
     from fxval.mitsuba_env import active_choice
@@ -155,7 +194,7 @@ def cmd_approve(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": cmd_effects,
-            "compare": cmd_compare, "approve": cmd_approve}
+            "compare": cmd_compare, "approve": cmd_approve, "sweep": cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -332,6 +332,16 @@ def _case_section(case: CaseResult, anchor: str) -> str:
     return "\n".join(parts)
 
 
+def _sweep_section(run: RunResult) -> str:
+    sweep = getattr(run, "sweep", None)
+    if not sweep:
+        return ""
+    grid = ", ".join(f"{_esc(k)} = {_esc(', '.join(f'{v:g}' for v in vs))}" for k, vs in sweep["params"].items())
+    figures = "".join(_figure({"c": c}, "c", Path(c).stem.replace("_", " "), None) for c in sweep.get("charts", []))
+    return (f'<section class="sweep"><h2>Sweep: {_esc(sweep["effect"])} / {_esc(sweep["variant"])}</h2>'
+            f"<p>{grid}</p><div class=\"images\">{figures}</div></section>")
+
+
 def render_report(run: RunResult) -> str:
     """The report page as a string."""
     cases = list(run.cases)
@@ -376,6 +386,7 @@ def render_report(run: RunResult) -> str:
     out.append("</tbody></table>")
     out.append('<p class="floor">Grey values under each metric: the noise floor, the same metric between '
                "two references rendered with independent seeds.</p>")
+    out.append(_sweep_section(run))
 
     for case, anchor in zip(cases, ids):
         out.append(_case_section(case, anchor))

@@ -6,6 +6,7 @@
       "schema_version": 1,
       "command": the command line that reproduces the run,
       "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
+      "sweep": {"effect", "variant", "params": {name: [values]}, "charts": [paths]}  (fxval sweep only),
       "environment": {"gl_renderer", "gl_vendor", "gl_version", "realtime_timing", "mitsuba_variant",
                       "mitsuba_version", "drjit_version", "libllvm", "fxval_version", "python", "machine"},
           realtime_timing: "timer_query" (GPU time) or "wall_clock" (a software rasterizer, whose timer
@@ -57,12 +58,15 @@ class CaseResult:
     figures: dict[str, float] = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     images: dict[str, str] = field(default_factory=dict)
+    # The parameters given on top of the variant's defaults (a sweep's grid point), as "name=value,...".
+    overrides: str = ""
     # Folder the image paths are relative to (where results.json lives); not written to results.json.
     root: str | None = field(default=None, repr=False, compare=False)
 
     @property
     def case_id(self) -> str:
-        return f"{self.effect}-{self.variant}-{self.scene}-{self.mode}"
+        base = f"{self.effect}-{self.variant}-{self.scene}-{self.mode}"
+        return f"{base}-{self.overrides}" if self.overrides else base
 
 
 @dataclass
@@ -71,6 +75,7 @@ class RunResult:
     cases: list[CaseResult]
     command: str = ""
     stages_s: dict[str, float] = field(default_factory=dict)  # wall time per stage of the run
+    sweep: dict | None = None  # {"effect", "variant", "params": {name: [values]}, "charts": [paths]}
 
     @property
     def passed(self) -> bool:
@@ -82,6 +87,7 @@ class RunResult:
             "command": self.command,
             "environment": self.environment,
             "stages_s": self.stages_s,
+            **({"sweep": self.sweep} if self.sweep else {}),
             "cases": [_finite({k: v for k, v in asdict(c).items() if k != "root"}) for c in self.cases],
         }
 

@@ -260,7 +260,10 @@ class Runner:
         self.stages["metrics"] += time.perf_counter() - t
 
         t = time.perf_counter()
+        overrides = ",".join(f"{k}={v:g}" for k, v in spec.params)
         case_id = f"{spec.effect}-{spec.variant}-{geometry.scene.name}-{spec.mode}"  # a scene path has slashes
+        if overrides:
+            case_id += f"-{overrides}"
         case_dir = out_dir / "cases" / case_id
         case_dir.mkdir(parents=True, exist_ok=True)
         # A reference is written once per run, however many cases compare with it.
@@ -291,6 +294,7 @@ class Runner:
                 images[key] = f"{rel}/{name}"
         return CaseResult(
             effect=spec.effect, variant=spec.variant, scene=geometry.scene.name, mode=spec.mode,
+            overrides=overrides,
             resolution=tuple(spec.resolution), quality=spec.quality, params=params,
             mask=eff.mask.name if eff.mask else None,
             mask_fraction=float(mask.mean()) if mask is not None else 1.0,
@@ -303,7 +307,7 @@ class Runner:
 
 
 def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
-        command: str = "", project=None) -> RunResult:
+        command: str = "", project=None, sweep: dict | None = None) -> RunResult:
     """Render and compare ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
     ``project`` (a :class:`fxval.config.ProjectConfig`) overrides the effects' default thresholds.
@@ -325,6 +329,11 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
         with Progress(quiet) as progress:
             cases = [runner.run_case(spec, target, progress, thresholds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
+        if sweep is not None and staging is not None:
+            from fxval.sweep import write_charts
+
+            charts = write_charts(staging / "sweep", cases, sweep["params"])
+            result.sweep = {**sweep, "charts": [f"sweep/{name}" for name in charts]}
         if staging is not None:
             from fxval.report import write_report
 

@@ -1,0 +1,96 @@
+"""Parameter sweeps: one variant over a grid of parameter values, with charts of metric and cost.
+
+``fxval sweep ssao --variant gtao --param slices=2,4,8 --param steps=4,8`` runs the 6 grid points; the
+references are shared (a variant's parameters do not change the ground truth) and cached, so nothing is
+rendered twice. The report adds, per metric and for the realtime cost, a chart against the first
+parameter, one line per combination of the others.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+from fxval.errors import InputError
+
+CHARTED = (("ssim", "SSIM"), ("relmse", "relMSE"), ("flip", "FLIP"), ("ms", "realtime ms per frame"))
+
+
+def parse_param(text: str) -> tuple[str, list[float]]:
+    """'radius=0.5,1,2' -> ('radius', [0.5, 1.0, 2.0])."""
+    name, sep, values = text.partition("=")
+    try:
+        if not sep or not name.strip():
+            raise ValueError
+        parsed = [float(v) for v in values.split(",") if v.strip()]
+        if not parsed:
+            raise ValueError
+    except ValueError:
+        raise InputError(f"--param '{text}': expected NAME=VALUE[,VALUE...], e.g. radius=0.5,1,2") from None
+    return name.strip(), parsed
+
+
+def grid_specs(effect_name: str, variant: str, grid: dict[str, list[float]], *, scene: str | None,
+               resolution, quality: str, mode: str | None):
+    """One CaseSpec per grid point (parameter values checked against the variant's declaration)."""
+    from fxval.effects import effect
+    from fxval.run import CaseSpec, check_resolution
+
+    check_resolution(resolution)
+    eff = effect(effect_name)
+    declared = eff.variant(variant)
+    modes = [mode] if mode else list(eff.modes[:1])
+    for m in modes:
+        if m not in eff.modes:
+            raise InputError(f"effect '{effect_name}' has no mode '{m}' (modes: {', '.join(eff.modes)})")
+    names = list(grid)
+    specs = []
+    for values in itertools.product(*(grid[n] for n in names)):
+        point = dict(zip(names, values))
+        resolved = declared.resolve_params(point, where=f"{effect_name}/{variant}")
+        overrides = tuple(sorted((k, resolved[k]) for k in names))
+        for m in modes:
+            specs.append(CaseSpec(effect_name, variant, scene or eff.default_scene, m, tuple(resolution), quality,
+                                  overrides))
+    return specs
+
+
+def write_charts(folder: Path, cases, grid: dict[str, list[float]]) -> list[str]:
+    """PNG charts of each metric and the realtime ms against the first parameter; returns file names."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fxval.cache import atomic_write_bytes
+
+    names = list(grid)
+    x_name, others = names[0], names[1:]
+    files = []
+    for key, label in CHARTED:
+        fig, ax = plt.subplots(figsize=(5.6, 3.4), dpi=100)
+        for mode in sorted({c.mode for c in cases}):
+            for combo in itertools.product(*(grid[n] for n in others)):
+                chosen = [c for c in cases if c.mode == mode
+                          and all(c.params[n] == v for n, v in zip(others, combo))]
+                chosen.sort(key=lambda c: c.params[x_name])
+                xs = [c.params[x_name] for c in chosen]
+                ys = [c.timings["realtime_ms"]["total"] if key == "ms" else c.metrics[key] for c in chosen]
+                tag = ", ".join(f"{n}={v:g}" for n, v in zip(others, combo))
+                ax.plot(xs, ys, marker="o", label=" ".join(t for t in (mode, tag) if t))
+        ax.set_xlabel(x_name)
+        ax.set_ylabel(label)
+        if key == "relmse":
+            ax.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png")
+        plt.close(fig)
+        name = f"{key}_vs_{x_name}.png"
+        atomic_write_bytes(folder / name, buf.getvalue())
+        files.append(name)
+    return files

@@ -1,0 +1,46 @@
+"""`fxval sweep`: a grid of a variant's parameters, references shared, charts in the report."""
+
+from __future__ import annotations
+
+import json
+
+from fxval.cli import main
+
+
+def test_sweep_runs_the_grid_once_and_charts_it(tmp_path, monkeypatch, capsys):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(cache))
+    out = tmp_path / "sweep"
+    status = main(["sweep", "ssao", "--variant", "gtao", "--param", "slices=1,4", "--param", "steps=2,4",
+                   "--mode", "isolated", "--res", "160x90", "--quiet", "--out", str(out)])
+    assert status == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["sweep"]["params"] == {"slices": [1.0, 4.0], "steps": [2.0, 4.0]}
+    cases = results["cases"]
+    assert sorted((c["params"]["slices"], c["params"]["steps"]) for c in cases) == [(1, 2), (1, 4), (4, 2), (4, 4)]
+    assert len({c["images"]["realtime"] for c in cases}) == 4  # one folder per grid point
+    assert len({c["images"]["reference"] for c in cases}) == 1  # one shared reference
+    for chart in results["sweep"]["charts"]:
+        assert (out / chart).is_file()
+    assert {c.split("/")[-1] for c in results["sweep"]["charts"]} == {
+        "ssim_vs_slices.png", "relmse_vs_slices.png", "flip_vs_slices.png", "ms_vs_slices.png"}
+    html = (out / "index.html").read_text()
+    assert "Sweep: ssao / gtao" in html and "sweep/ms_vs_slices.png" in html
+    # Nothing rendered twice: the reference and its noise-floor twin, and one realtime output per point.
+    assert len(list((cache / "renders").rglob("*.npz"))) == 2 + 4
+    # Metrics move with the parameters (the grid is real, not four copies of one case).
+    assert len({round(c["metrics"]["relmse"], 6) for c in cases}) == 4
+
+
+def test_sweep_bad_input_is_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path / "cache"))
+    for args, message in (
+        (["--param", "slices"], "expected NAME=VALUE"),
+        (["--param", "slicez=1,2"], "unknown parameter 'slicez'"),
+        (["--param", "slices=0,2"], "below its minimum"),
+    ):
+        status = main(["sweep", "ssao", "--variant", "gtao", *args, "--res", "160x90", "--quiet",
+                       "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert status == 2 and message in err and err.count("\n") == 1, err
+        assert not (tmp_path / "out").exists()
