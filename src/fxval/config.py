@@ -200,6 +200,8 @@ def load_variant_file(path: Path) -> list:
 
 def register_project_variants(cfg: ProjectConfig) -> list[tuple[str, str]]:
     """Register the variants the project declares (files named in its config); returns (effect, name)."""
+    if not cfg.variant_files:
+        return []  # keep pytest sessions of projects without fxval variants free of fxval's heavy imports
     from fxval.effects import effect, register_variant
 
     added = []

@@ -163,10 +163,11 @@ def pytest_sessionstart(session):
 def pytest_unconfigure(config):
     session = config.stash.get(STASH, None)
     if session is not None:
-        from fxval.effects import unregister_variant
+        if session.registered:
+            from fxval.effects import unregister_variant
 
-        for effect_name, name in session.registered:
-            unregister_variant(effect_name, name)
+            for effect_name, name in session.registered:
+                unregister_variant(effect_name, name)
         target = session.finish()
         if target is not None:
             config.stash[STASH] = None
