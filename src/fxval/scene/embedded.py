@@ -125,4 +125,20 @@ def atrium() -> dict:
     }
 
 
-EMBEDDED: dict[str, Callable[[], dict]] = {"atrium": atrium, "calibration": calibration}
+def torus() -> dict:
+    return {
+        "name": "torus",
+        "description": "A textured torus for fur (the seed's figures 7 and 8), a spotlight and ambient light.",
+        "camera": {"position": [0.0, 2.7, 4.3], "target": [0.0, -0.1, 0.0], "fov": 45.0, "fov_axis": "x",
+                   "near": 0.05, "far": 30.0},
+        "ambient": {"radiance": [0.12, 0.12, 0.13]},
+        "lights": [{"name": "key", "position": [2.2, 3.2, 2.6], "target": [0.0, 0.0, 0.0],
+                    "intensity": [30.0, 28.0, 25.0], "cutoff_angle": 30.0, "beam_width": 22.0}],
+        "materials": {"pelt": {"albedo_texture": "builtin:fur", "texture_scale": 1.0}},
+        "meshes": [{"name": "torus", "shape": "torus", "major_radius": 1.0, "minor_radius": 0.35,
+                    "major_sections": 160, "minor_sections": 64, "material": "pelt",
+                    "transform": {"rotate": [-70.0, 0.0, 0.0]}}],
+    }
+
+
+EMBEDDED: dict[str, Callable[[], dict]] = {"atrium": atrium, "calibration": calibration, "torus": torus}

@@ -89,6 +89,24 @@ def _procedural(spec) -> trimesh.Trimesh:
     raise AssertionError(f"unhandled shape {type(spec).__name__}")
 
 
+def torus_uv(points: np.ndarray, major_radius: float) -> np.ndarray:
+    """(u, v) in [0, 1) of points on trimesh's torus (around Z): u around the axis, v around the tube."""
+    u = np.arctan2(points[:, 1], points[:, 0]) / (2 * np.pi) % 1.0
+    rho = np.hypot(points[:, 0], points[:, 1]) - major_radius
+    v = np.arctan2(points[:, 2], rho) / (2 * np.pi) % 1.0
+    return np.stack([u, v], axis=1)
+
+
+def torus_corner_uvs(mesh: trimesh.Trimesh, major_radius: float) -> np.ndarray:
+    """Per-corner torus uvs (M, 3, 2), unwrapped across the seams so no triangle spans the whole range."""
+    uv = torus_uv(np.asarray(mesh.vertices, dtype=np.float64), major_radius)[np.asarray(mesh.faces)]
+    for axis in (0, 1):
+        c = uv[..., axis]
+        wraps = (c.max(axis=1) - c.min(axis=1)) > 0.5
+        c[wraps] = np.where(c[wraps] < 0.5, c[wraps] + 1.0, c[wraps])
+    return uv
+
+
 def _load_file(scene: Scene, spec: FileMesh) -> trimesh.Trimesh:
     path = scene.resolve(spec.file)
     where = f"mesh '{spec.name}' file '{spec.file}'"
@@ -144,7 +162,10 @@ def crease_normals(mesh: trimesh.Trimesh, angle: float = SMOOTHING_ANGLE, uv: np
     normals = np.where(lengths > 1e-20, normals / np.maximum(lengths, 1e-20), face_normals[:, None, :])
     positions = np.asarray(mesh.vertices, dtype=np.float64)[faces].reshape(-1, 3)
     normals = normals.reshape(-1, 3)
-    corner_uv = uv[faces].reshape(-1, 2) if uv is not None else None
+    if uv is not None and uv.ndim == 3:  # already per corner (M, 3, 2)
+        corner_uv = uv.reshape(-1, 2)
+    else:
+        corner_uv = uv[faces].reshape(-1, 2) if uv is not None else None
     key = np.hstack([positions, normals] + ([corner_uv] if corner_uv is not None else []))
     _, first, inverse = np.unique(np.round(key, 6), axis=0, return_index=True, return_inverse=True)
     indices = inverse.reshape(-1, 3)
@@ -159,6 +180,8 @@ def build_mesh(scene: Scene, spec) -> TriangleMesh:
         bad = int(np.sum(~np.all(np.isfinite(verts), axis=1)))
         raise InputError(f"mesh '{spec.name}': {bad} vertices with non-finite coordinates")
     uv_in = np.asarray(file_uv, dtype=np.float64) if file_uv is not None and len(file_uv) == len(verts) else None
+    if isinstance(spec, TorusMesh):
+        uv_in = torus_corner_uvs(raw, spec.major_radius)
     # Normals are always derived from the triangles (the same for both renderers): smooth within
     # SMOOTHING_ANGLE, creased beyond it, so a box stays flat-faced and a sphere stays round.
     positions, normals, uv_obj, indices = crease_normals(raw, SMOOTHING_ANGLE, uv_in)
@@ -209,10 +232,15 @@ def _builtin_texture(name: str) -> np.ndarray:
         stripe = (np.sin(2 * np.pi * 12 * x) > 0.3)
         img = np.where(stripe[..., None], np.array([170, 30, 35]), np.array([120, 20, 25]))
         return img.astype(np.uint8)
+    if name == "fur":
+        # Two-tone pelt: ginger with dark brown patches (two colours only: strands take one each).
+        patches = (np.sin(2 * np.pi * 3 * x) * np.sin(2 * np.pi * 2 * y + 1.3) > 0.35)
+        img = np.where(patches[..., None], np.array([70, 45, 30]), np.array([205, 120, 55]))
+        return img.astype(np.uint8)
     raise KeyError(name)
 
 
-BUILTIN_TEXTURES = ("tiles", "checker", "fabric")
+BUILTIN_TEXTURES = ("tiles", "checker", "fabric", "fur")
 
 
 def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:

@@ -1,0 +1,325 @@
+"""Shell fur against explicit strands (``reference/fur``), on the embedded ``torus``.
+
+The strand field is shared (``strands.py``): the shells' hash in GLSL and the reference's curves pick the
+same cells, lengths, bends and colours. Variants:
+
+* ``shells``: the seed's method, the mesh drawn once per shell, pushed along the normal (and bent like
+  the strands); square strand cross-sections, alpha falling towards the tips, inner shells darker.
+* ``shells_fins``: adds fins (Lengyel et al. 2001) on the silhouette edges, textured with the same strands.
+
+Fur presets are effect parameters (``preset``: ``long_uncombed`` or ``short_combed``, after the seed's
+figures 7 and 8), shared by both sides. Figures: ``coverage_iou`` and ``coverage_error`` (the fraction of
+pixels where fur is seen in one image and not the other; fur = more than half of the footprint), the
+same at the torus's silhouette (``silhouette_coverage_error``), and SSIM/FLIP after downsampling past the
+strand spacing. The report adds a sweep over the shell count.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.gl import GpuTimer, build_program, context, read_glsl, set_uniforms
+from fxval.realtime.deferred import camera_matrices, gl_matrix
+
+HERE = Path(__file__).parent
+DEFAULT_PRESET = "long_uncombed"
+SUPERSAMPLE = 4
+
+
+def _params(fins: int):
+    return (Param("shell_count", 16, "shells between the skin and the longest strand", minimum=1, maximum=128,
+                  uniform=False),
+            Param("tip_fade", 0.5, "alpha lost at the tips", minimum=0.0, maximum=1.0),
+            Param("inner_dark", 0.4, "darkening of the innermost shell", minimum=0.0, maximum=1.0),
+            Param("fins", fins, "draw fins on silhouette edges (0 or 1)", minimum=0, maximum=1, uniform=False))
+
+
+VARIANTS = {
+    "shells": Variant("shells", HERE / "shells.glsl", _params(0), summary="the seed's shells"),
+    "shells_fins": Variant("shells_fins", HERE / "shells.glsl", _params(1),
+                           summary="shells + fins on silhouette edges (Lengyel et al. 2001)"),
+}
+
+COMMON_UNIFORMS = {"cells_u", "cells_v", "coverage", "thickness", "fur_length", "skin_tex", "camera_position",
+                   "light", "ambient_radiance", "view_proj", "comb", "gravity", "is_skin", "coverage_only",
+                   "shell_height", "light.position", "light.direction", "light.intensity", "light.cutoff",
+                   "light.beam_width", "light.cos_cutoff", "light.cos_beam_width"}
+
+
+class FurRenderer:
+    def __init__(self, geometry, resolution):
+        from fxval.scene.model import TorusMesh
+
+        ctx = self.ctx = context()
+        self.geometry, self.resolution = geometry, resolution
+        self.size = (resolution[0] * SUPERSAMPLE, resolution[1] * SUPERSAMPLE)
+        index = next(i for i, m in enumerate(geometry.scene.meshes) if isinstance(m, TorusMesh))
+        self.spec, mesh = geometry.scene.meshes[index], geometry.meshes[index]
+        self.mesh = mesh
+        self.tangents = self._tangents(mesh.positions)
+        self.color = ctx.texture(self.size, 4, dtype="f4")
+        self.depth = ctx.depth_texture(self.size)
+        self.fbo = ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth)
+        tex = geometry.textures[mesh.material].texels
+        self.skin = ctx.texture((tex.shape[1], tex.shape[0]), 3, tex.astype("f4").tobytes(), dtype="f4")
+        self.skin.filter = (0x2601, 0x2601)
+        data = np.hstack([mesh.positions, mesh.normals, mesh.uvs, self.tangents]).astype("f4")
+        self.vbo = ctx.buffer(data.tobytes())
+        self.ibo = ctx.buffer(mesh.indices.astype("u4").tobytes())
+        self.programs: dict = {}
+        self.edges = self._edges(mesh.indices)
+
+    def _tangents(self, positions):
+        from fxval.scene.geometry import transform_matrix
+
+        m = transform_matrix(self.spec.transform)
+        obj = (positions - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
+        phi = np.arctan2(obj[:, 1], obj[:, 0])
+        t = np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], axis=1) @ m[:3, :3].T
+        return (t / np.linalg.norm(t, axis=1, keepdims=True)).astype("f4")
+
+    @staticmethod
+    def _edges(faces):
+        """Edges shared by two faces: (vertex a, vertex b, face 1, face 2). Seams (split vertices) are
+        matched by position so the torus is closed."""
+        corners = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
+        face_of = np.repeat(np.arange(len(faces)), 3)
+        return corners, face_of
+
+    def program(self, variant: Variant, fins: bool):
+        key = (variant.glsl.read_text(), fins)
+        if key not in self.programs:
+            self.programs[key] = build_program(
+                vertex=read_glsl(HERE / ("fins.vert" if fins else "shells.vert")),
+                fragment_parts=[("fur_common.glsl", read_glsl(HERE / "fur_common.glsl")),
+                                ("shells.frag", read_glsl(HERE / "shells.frag")), (variant.glsl.name, key[0])],
+                host_uniforms=COMMON_UNIFORMS,
+                variant_params={p.name: variant.declared_in for p in variant.params if p.uniform},
+                label=f"fur variant '{variant.name}'")
+        return self.programs[key]
+
+    def _uniforms(self, prog, preset, params, variant):
+        scene = self.geometry.scene
+        view, proj = camera_matrices(self.geometry, self.resolution)
+        prog["view_proj"].write(gl_matrix(proj @ view))
+        light = scene.lights[0]
+        axis = np.subtract(light.target, light.position)
+        axis = axis / np.linalg.norm(axis)
+        cutoff, beam = math.radians(light.cutoff_angle), math.radians(light.beam_width)
+        set_uniforms(prog, {
+            "cells_u": preset.cells_u, "cells_v": preset.cells_v, "coverage": preset.coverage,
+            "thickness": preset.thickness, "fur_length": preset.length, "comb": preset.comb,
+            "gravity": preset.gravity, "skin_tex": 0, "camera_position": tuple(scene.camera.position),
+            "ambient_radiance": tuple(scene.ambient.radiance),
+            "light.position": tuple(light.position), "light.direction": tuple(axis),
+            "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
+            "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
+            **variant.uniform_params(params)})
+
+    def fin_vertices(self, preset) -> np.ndarray:
+        """Quads on the silhouette edges seen from the camera (two triangles each), interleaved."""
+        m = self.mesh
+        corners, face_of = self.edges
+        p = m.positions[m.indices]
+        fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        eye = np.asarray(self.geometry.scene.camera.position, dtype=np.float32)
+        facing = np.einsum("ij,ij->i", fn, eye - p[:, 0]) > 0
+        # Match each directed edge with its twin by (rounded) endpoint positions.
+        pa, pb = np.round(m.positions[corners[:, 0]], 5), np.round(m.positions[corners[:, 1]], 5)
+        key_fwd = {(*a, *b): i for i, (a, b) in enumerate(zip(map(tuple, pa), map(tuple, pb)))}
+        quads = []
+        for i, (a, b) in enumerate(zip(map(tuple, pa), map(tuple, pb))):
+            j = key_fwd.get((*b, *a))
+            if j is None or j < i:
+                continue
+            if facing[face_of[i]] != facing[face_of[j]]:
+                va, vb = corners[i]
+                quads.append((va, vb))
+        if not quads:
+            return np.zeros((0, 12), "f4")
+        q = np.array(quads)
+
+        def vert(idx, height):
+            return np.hstack([m.positions[idx], m.normals[idx], m.uvs[idx], self.tangents[idx],
+                              np.full((len(idx), 1), height, "f4")])
+        a0, b0 = vert(q[:, 0], 0.0), vert(q[:, 1], 0.0)
+        a1, b1 = vert(q[:, 0], preset.length), vert(q[:, 1], preset.length)
+        tris = np.stack([a0, b0, b1, a0, b1, a1], axis=1).reshape(-1, 12)
+        return np.ascontiguousarray(tris, dtype="f4")
+
+    def render(self, variant, params, preset, frames, *, coverage_only=False):
+        ctx = self.ctx
+        prog = self.program(variant, False)
+        fins = int(params.get("fins", 0)) > 0
+        fin_prog = self.program(variant, True) if fins else None
+        vao = ctx.vertex_array(prog, [(self.vbo, "3f 3f 2f 3f", "in_position", "in_normal", "in_uv", "in_tangent")],
+                               index_buffer=self.ibo, index_element_size=4)
+        fin_data = self.fin_vertices(preset) if fins else None
+        fin_vao = None
+        if fins and len(fin_data):
+            fin_vbo = ctx.buffer(fin_data.tobytes())
+            fin_vao = ctx.vertex_array(fin_prog, [(fin_vbo, "3f 3f 2f 3f 1f", "in_position", "in_normal", "in_uv",
+                                                   "in_tangent", "in_height")])
+        n = int(params["shell_count"])
+        ambient = tuple(self.geometry.scene.ambient.radiance)
+        timer = GpuTimer()
+        for frame in range(frames[0] + frames[1]):
+            timer.recording = frame >= frames[0]
+            self.fbo.use()
+            ctx.viewport = (0, 0, *self.size)
+            with timer.measure("skin"):
+                if coverage_only:
+                    self.fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+                else:
+                    self.fbo.clear(*ambient, 1.0, depth=1.0)  # the reference sees the ambient sky behind
+                ctx.enable(ctx.DEPTH_TEST)
+                ctx.disable(ctx.CULL_FACE)
+                ctx.disable(ctx.BLEND)
+                self.skin.use(location=0)
+                for p in (prog, fin_prog) if fin_prog else (prog,):
+                    self._uniforms(p, preset, params, variant)
+                    set_uniforms(p, {"coverage_only": coverage_only})
+                set_uniforms(prog, {"is_skin": True, "shell_height": 0.0})
+                if coverage_only:
+                    ctx.blend_func = (ctx.ZERO, ctx.ONE)
+                    ctx.enable(ctx.BLEND)
+                vao.render()
+            with timer.measure("shells"):
+                ctx.enable(ctx.BLEND)
+                ctx.depth_mask = False
+                ctx.blend_func = ((ctx.ZERO, ctx.ONE_MINUS_SRC_ALPHA) if coverage_only
+                                  else (ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA))
+                set_uniforms(prog, {"is_skin": False})
+                for k in range(1, n + 1):
+                    set_uniforms(prog, {"shell_height": preset.length * k / n})
+                    vao.render()
+            if fin_vao is not None:
+                with timer.measure("fins"):
+                    set_uniforms(fin_prog, {"is_skin": False})
+                    fin_vao.render()
+            ctx.depth_mask = True
+            ctx.disable(ctx.BLEND)
+        w, h = self.resolution
+        ss = np.frombuffer(self.color.read(), dtype="f4").reshape(self.size[1], self.size[0], 4)[::-1]
+        pixels = ss.reshape(h, SUPERSAMPLE, w, SUPERSAMPLE, 4).mean(axis=(1, 3))
+        return pixels, timer.medians()
+
+
+_RENDERERS: dict = {}
+
+
+def renderer(geometry, resolution) -> FurRenderer:
+    key = (geometry.digest, tuple(resolution))
+    if key not in _RENDERERS:
+        _RENDERERS[key] = FurRenderer(geometry, resolution)
+    return _RENDERERS[key]
+
+
+def render(request: RealtimeRequest) -> RealtimeOutput:
+    from fxval.realtime.fur.strands import PRESETS
+
+    preset = PRESETS[(request.effect_params or {}).get("preset", DEFAULT_PRESET)]
+    r = renderer(request.geometry, request.resolution)
+    image, timings = r.render(request.variant, request.params, preset, request.frames)
+    cov, _ = r.render(request.variant, request.params, preset, (0, 1), coverage_only=True)
+    return RealtimeOutput(image=np.ascontiguousarray(image[..., :3]), timings_ms=timings,
+                          extras={"coverage": np.ascontiguousarray(1.0 - cov[..., 3])})
+
+
+def _silhouette_band(reference_coverage: np.ndarray, skin: np.ndarray, width: int = 10) -> np.ndarray:
+    from scipy import ndimage
+
+    return ndimage.binary_dilation(skin, iterations=width) & ~ndimage.binary_erosion(skin, iterations=width)
+
+
+def coverage_figures(ref_cov: np.ndarray, rt_cov: np.ndarray, band: np.ndarray | None = None) -> dict:
+    a, b = ref_cov > 0.5, rt_cov > 0.5
+    union = np.count_nonzero(a | b)
+    out = {"coverage_iou": np.count_nonzero(a & b) / union if union else 1.0,
+           "coverage_error": float(np.mean(a != b))}
+    if band is not None and band.any():
+        out["silhouette_coverage_error"] = float(np.mean((a != b)[band]))
+    return out
+
+
+def figures(inputs: FigureInputs) -> dict[str, float]:
+    from fxval import compare
+
+    ref, rt = inputs.reference, inputs.realtime
+    skin = _skin_mask(inputs.geometry, inputs.resolution)
+    out = coverage_figures(ref["coverage"], rt.extras["coverage"], _silhouette_band(ref["coverage"], skin))
+    # Downsampled past the strand spacing (about 4 pixels at 640 wide): the fur's look, not its strands.
+    f = 4
+    h, w = (inputs.resolution[1] // f) * f, (inputs.resolution[0] // f) * f
+    down = lambda img: img[:h, :w].reshape(h // f, f, w // f, f, 3).mean(axis=(1, 3))  # noqa: E731
+    out["downsampled_ssim"] = compare.ssim(down(ref["color"]), down(rt.image), data_range=1.0)
+    out["downsampled_flip"] = compare.flip(down(ref["color"]), down(rt.image))[0]
+    return out
+
+
+def _skin_mask(geometry, resolution) -> np.ndarray:
+    """Pixels where the bare torus (no fur) is seen, from the G-buffer of the deferred pipeline."""
+    from fxval.realtime.deferred import renderer_for
+
+    r = renderer_for(geometry, resolution)
+    r.render_gbuffer(frames=(0, 1))
+    ids = r.object_ids()
+    s = r.supersample
+    return ids.reshape(resolution[1], s, resolution[0], s).max(axis=(1, 3)) > 0
+
+
+SHELL_COUNTS = (4, 8, 16, 32)
+
+
+def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
+    """The shell-count sweep: coverage error and ms per frame for 4, 8, 16 and 32 shells."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fxval.cache import atomic_write_bytes
+
+    req = inputs.request
+    errors, ms = [], []
+    for n in SHELL_COUNTS:
+        params = {**req.params, "shell_count": n}
+        out = render(RealtimeRequest(inputs.geometry, inputs.resolution, req.variant, params, req.mode, (0, 1),
+                                     effect_params=req.effect_params))
+        errors.append(coverage_figures(inputs.reference["coverage"], out.extras["coverage"])["coverage_error"])
+        ms.append(out.timings_ms["total"])
+    fig, ax = plt.subplots(figsize=(6.0, 3.4), dpi=100)
+    ax.plot(SHELL_COUNTS, errors, marker="o", color="tab:red", label="coverage error")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("shell count")
+    ax.set_ylabel("coverage error", color="tab:red")
+    ax2 = ax.twinx()
+    ax2.plot(SHELL_COUNTS, ms, marker="s", color="tab:blue", label="ms per frame")
+    ax2.set_ylabel("ms per frame", color="tab:blue")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write_bytes(folder / "shell_count_sweep.png", buf.getvalue())
+    return {"plot_shell_count_sweep": "shell_count_sweep.png"}
+
+
+EFFECT = Effect(
+    name="fur",
+    summary="shell fur against explicit strands grown from the same strand field",
+    default_scene="torus",
+    reference="fur",
+    reference_params={"preset": DEFAULT_PRESET},
+    variants=VARIANTS,
+    render=render,
+    thresholds_file=HERE / "thresholds.toml",
+    figures=figures,
+    plots=plots,
+)

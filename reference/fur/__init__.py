@@ -1,0 +1,94 @@
+"""Ground truth of fur: explicit strands grown from the realtime shells' own strand field
+(``realtime/fur/strands.py``), as Mitsuba ``linearcurve`` shapes with the strands' cross-section, on the
+same skin, under the same spotlight and ambient light (direct lighting, path tracer of depth 2).
+
+The strands are diffuse with their own colour by default, so that differences of shading model do not
+swamp those of geometry. Outputs: ``color``, and ``coverage``, the fraction of each pixel's footprint
+whose first hit is a strand.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fxval.mitsuba_env import mitsuba
+from fxval.mitsuba_scene import _bsdf, _mesh, _register_bsdf, light_dicts, sensor_dict
+from fxval.references import ReferenceJob, ReferenceProduct
+
+
+def _curve_files(strands, folder: Path) -> list[tuple[Path, np.ndarray]]:
+    """One linearcurve file per strand colour: 'x y z radius' per control point, a blank line per curve."""
+    files = []
+    for g, colour in enumerate(strands.colours):
+        sel = strands.group == g
+        pts = strands.points[sel]
+        rad = np.repeat(strands.radius[sel][:, None], pts.shape[1], axis=1)
+        rows = np.concatenate([pts, rad[..., None]], axis=-1)
+        text = "\n\n".join("\n".join(f"{x:.6f} {y:.6f} {z:.6f} {w:.6f}" for x, y, z, w in curve) for curve in rows)
+        path = folder / f"strands_{hashlib.sha1(text.encode()).hexdigest()[:12]}.txt"
+        if not path.exists():
+            path.write_text(text + "\n")
+        files.append((path, colour))
+    return files
+
+
+def fur_geometry(geometry, preset_name: str):
+    """The scene's torus (the first torus mesh) and the strands grown on it."""
+    from fxval.realtime.fur.strands import PRESETS, grow
+    from fxval.scene.model import TorusMesh
+
+    spec = next(m for m in geometry.scene.meshes if isinstance(m, TorusMesh))
+    texture = geometry.textures[spec.material].texels
+    return spec, grow(PRESETS[preset_name], spec, texture)
+
+
+def prepare(job: ReferenceJob):
+    mi = mitsuba()
+    _register_bsdf()
+    geometry = job.geometry
+    spec, strands = fur_geometry(geometry, job.params["preset"])
+    folder = Path(tempfile.gettempdir()) / "fxval-strands"
+    folder.mkdir(exist_ok=True)
+    files = _curve_files(strands, folder)
+
+    def build(coverage: bool):
+        d = {"type": "scene", "sensor": sensor_dict(geometry, job.resolution, seed=0)}
+        if coverage:
+            d["integrator"] = {"type": "aov", "aovs": "aa:albedo"}
+        else:
+            d["integrator"] = {"type": "path", "max_depth": 2}
+            d.update(light_dicts(geometry))
+            ambient = list(geometry.scene.ambient.radiance)
+            if any(ambient):
+                d["ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": ambient}}
+        black = mi.load_dict({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}})
+        for i, tri in enumerate(geometry.meshes):
+            d[f"mesh_{i}"] = _mesh(geometry, tri, black if coverage else _bsdf(geometry, tri.material))
+        for k, (path, colour) in enumerate(files):
+            albedo = [1.0, 1.0, 1.0] if coverage else [float(c) for c in colour]
+            d[f"strands_{k}"] = {"type": "linearcurve", "filename": str(path),
+                                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}}}
+        return mi.load_dict(d)
+
+    shaded, covered = build(False), build(True)
+
+    def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
+        color = np.array(mi.render(shaded, spp=spp, seed=seed), dtype=np.float32)[..., :3]
+        cov = np.array(mi.render(covered, spp=16, seed=seed), dtype=np.float32)[..., -3]  # 16: a square, for multijitter
+        return {"color": color, "coverage": cov}
+
+    return render_pass
+
+
+REFERENCE = ReferenceProduct(
+    name="fur",
+    summary="explicit strands (Mitsuba linearcurve) grown from the shells' strand field, direct light",
+    prepare=prepare,
+    defaults={"preset": "long_uncombed"},
+    spp={"draft": 64, "final": 256},
+    pass_spp=32,
+)

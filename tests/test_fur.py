@@ -1,0 +1,119 @@
+"""Shell fur against explicit strands: the shared strand field, both variants' thresholds, fins at the
+silhouette, and variants that fail."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fxval.effects import Variant, effect, register_variant, unregister_variant
+from fxval.testing import assert_passes, failure_lines
+
+RES = (640, 360)
+FUR = Path(__file__).parent.parent / "realtime" / "fur"
+
+
+def test_glsl_strand_field_is_the_python_one():
+    """The shells' hash (fur_common.glsl) and the strands' (strands.py) agree bit for bit."""
+    from fxval.gl import build_program, context, fullscreen_vertex, read_glsl, set_uniforms
+    from fxval.realtime.fur.strands import cell_random
+
+    ctx = context()
+    n = 64
+    prog = build_program(
+        vertex=fullscreen_vertex(),
+        fragment_parts=[("fur_common.glsl", read_glsl(FUR / "fur_common.glsl")),
+                        ("probe", "uniform int stream; out vec4 o;\n"
+                                  "void main() { o = vec4(cell_random(ivec2(gl_FragCoord.xy), stream)); }\n")],
+        host_uniforms={"stream"}, label="strand field probe")
+    target = ctx.texture((n, n), 1, dtype="f4")
+    fbo = ctx.framebuffer(color_attachments=[target])
+    j, i = np.mgrid[0:n, 0:n]
+    for stream in range(3):
+        fbo.use()
+        ctx.viewport = (0, 0, n, n)
+        set_uniforms(prog, {"stream": stream})
+        ctx.vertex_array(prog, []).render(vertices=3)
+        glsl = np.frombuffer(target.read(), dtype="f4").reshape(n, n)
+        assert np.array_equal(glsl, cell_random(i, j, stream).astype(np.float32))
+
+
+def test_strands_grow_from_the_skin():
+    from fxval.realtime.fur.strands import PRESETS
+    from fxval.reference.fur import fur_geometry
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    geometry = build_geometry(load_scene("torus"))
+    spec, strands = fur_geometry(geometry, "long_uncombed")
+    preset = PRESETS["long_uncombed"]
+    cells = preset.cells_u * preset.cells_v
+    assert abs(len(strands.radius) / cells - preset.coverage) < 0.01
+    # Roots lie on the baked torus surface (within its tessellation error).
+    mesh = geometry.meshes[0]
+    from scipy.spatial import cKDTree
+
+    distance, _ = cKDTree(mesh.positions).query(strands.points[::97, 0])
+    assert np.max(distance) < 0.03
+    # Each strand rises 0.6 to 1 times the preset's length along the normal; the bend's speed along the
+    # strand is at most 2 (comb + gravity) times that, which bounds the arc length both ways.
+    length = np.linalg.norm(np.diff(strands.points, axis=1), axis=2).sum(axis=1)
+    assert length.min() >= preset.length * 0.6 * max(0.0, 1 - 2 * (preset.comb + preset.gravity)) - 1e-9
+    assert length.max() <= preset.length * (1 + 2 * (preset.comb + preset.gravity))
+
+
+@pytest.mark.parametrize("variant", ["shells", "shells_fins"])
+def test_variant_meets_its_thresholds(fxval_case, variant):
+    case = fxval_case("fur", variant, resolution=RES)
+    assert_passes(case)
+    assert case.images["plot_shell_count_sweep"].endswith("shell_count_sweep.png")
+
+
+def test_fins_reduce_the_coverage_error_at_the_silhouette(fxval_case):
+    shells = fxval_case("fur", "shells", resolution=RES).figures
+    fins = fxval_case("fur", "shells_fins", resolution=RES).figures
+    assert fins["silhouette_coverage_error"] < shells["silhouette_coverage_error"]
+    assert fins["coverage_error"] < shells["coverage_error"]
+
+
+def test_too_few_shells_fail(fxval_case):
+    case = fxval_case("fur", "shells", resolution=RES, params={"shell_count": 2})
+    failed = {line.split()[0] for line in failure_lines(case)}
+    assert {"figures.coverage_error", "figures.coverage_iou"} <= failed, failed
+
+
+def test_strands_twice_as_thick_fail(fxval_case, tmp_path):
+    source = (FUR / "shells.glsl").read_text()
+    broken = source.replace("vec2(0.5 * thickness)", "vec2(1.0 * thickness)")
+    assert broken != source
+    path = tmp_path / "fat.glsl"
+    path.write_text(broken)
+    register_variant("fur", Variant("fat", path, effect("fur").variant("shells").params))
+    try:
+        case = fxval_case("fur", "fat", resolution=RES)
+        case = dataclasses.replace(case, thresholds=effect("fur").thresholds("shells"))
+        assert "relmse" in {line.split()[0] for line in failure_lines(case)}
+    finally:
+        unregister_variant("fur", "fat")
+
+
+def test_short_combed_preset_renders_on_both_sides(tmp_path):
+    from fxval.cache import RenderCache
+    from fxval.effects import RealtimeRequest
+    from fxval.realtime.fur import coverage_figures, render
+    from fxval.references import product, render_reference
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    geometry = build_geometry(load_scene("torus"))
+    res = (320, 180)
+    ref = render_reference(product("fur"), geometry, res, spp=16, seed=0, params={"preset": "short_combed"},
+                           cache=RenderCache(tmp_path))
+    variant = effect("fur").variant("shells")
+    out = render(RealtimeRequest(geometry, res, variant, variant.resolve_params(None, where="fur"), "end_to_end",
+                                 (0, 1), effect_params={"preset": "short_combed"}))
+    figures = coverage_figures(ref.images["coverage"], out.extras["coverage"])
+    assert figures["coverage_iou"] > 0.7, figures
