@@ -90,5 +90,5 @@ REFERENCE = ReferenceProduct(
     prepare=prepare,
     defaults={"preset": "long_uncombed"},
     spp={"draft": 64, "final": 256},
-    pass_spp=32,
+    pass_spp=64,  # multijitter wants a square sample count per pass
 )
