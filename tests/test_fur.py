@@ -117,3 +117,18 @@ def test_short_combed_preset_renders_on_both_sides(tmp_path):
                                  (0, 1), effect_params={"preset": "short_combed"}))
     figures = coverage_figures(ref.images["coverage"], out.extras["coverage"])
     assert figures["coverage_iou"] > 0.7, figures
+
+
+def test_hair_bsdf_option_changes_shading_not_coverage(tmp_path):
+    from fxval.cache import RenderCache
+    from fxval.references import product, render_reference
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    geometry = build_geometry(load_scene("torus"))
+    cache = RenderCache(tmp_path)
+    renders = {bsdf: render_reference(product("fur"), geometry, (160, 90), spp=16, seed=0, cache=cache,
+                                      params={"strand_bsdf": bsdf}).images for bsdf in ("diffuse", "hair")}
+    assert np.array_equal(renders["diffuse"]["coverage"], renders["hair"]["coverage"])
+    assert not np.allclose(renders["diffuse"]["color"], renders["hair"]["color"], atol=1e-3)
+    assert np.all(np.isfinite(renders["hair"]["color"]))

@@ -2,8 +2,9 @@
 (``realtime/fur/strands.py``), as Mitsuba ``linearcurve`` shapes with the strands' cross-section, on the
 same skin, under the same spotlight and ambient light (direct lighting, path tracer of depth 2).
 
-The strands are diffuse with their own colour by default, so that differences of shading model do not
-swamp those of geometry. Outputs: ``color``, and ``coverage``, the fraction of each pixel's footprint
+The strands are diffuse with their own colour by default (``strand_bsdf = "diffuse"``), so that differences
+of shading model do not swamp those of geometry; ``strand_bsdf = "hair"`` uses Mitsuba's ``hair`` BSDF
+(its default melanin concentrations) instead. Coverage does not depend on the choice. Outputs: ``color``, and ``coverage``, the fraction of each pixel's footprint
 whose first hit is a strand.
 """
 
@@ -49,6 +50,10 @@ def fur_geometry(geometry, preset_name: str):
 def prepare(job: ReferenceJob):
     mi = mitsuba()
     _register_bsdf()
+    if job.params["strand_bsdf"] not in ("diffuse", "hair"):
+        from fxval.errors import InputError
+
+        raise InputError(f"fur reference: strand_bsdf '{job.params['strand_bsdf']}' is not 'diffuse' or 'hair'")
     geometry = job.geometry
     spec, strands = fur_geometry(geometry, job.params["preset"])
     folder = Path(tempfile.gettempdir()) / "fxval-strands"
@@ -70,8 +75,10 @@ def prepare(job: ReferenceJob):
             d[f"mesh_{i}"] = _mesh(geometry, tri, black if coverage else _bsdf(geometry, tri.material))
         for k, (path, colour) in enumerate(files):
             albedo = [1.0, 1.0, 1.0] if coverage else [float(c) for c in colour]
-            d[f"strands_{k}"] = {"type": "linearcurve", "filename": str(path),
-                                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}}}
+            bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}}
+            if job.params["strand_bsdf"] == "hair" and not coverage:
+                bsdf = {"type": "hair"}
+            d[f"strands_{k}"] = {"type": "linearcurve", "filename": str(path), "bsdf": bsdf}
         return mi.load_dict(d)
 
     shaded, covered = build(False), build(True)
@@ -88,7 +95,7 @@ REFERENCE = ReferenceProduct(
     name="fur",
     summary="explicit strands (Mitsuba linearcurve) grown from the shells' strand field, direct light",
     prepare=prepare,
-    defaults={"preset": "long_uncombed"},
+    defaults={"preset": "long_uncombed", "strand_bsdf": "diffuse"},
     spp={"draft": 64, "final": 256},
     pass_spp=64,  # multijitter wants a square sample count per pass
 )
