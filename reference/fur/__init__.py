@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fxval.cache import atomic_write_bytes
 from fxval.mitsuba_env import mitsuba
 from fxval.mitsuba_scene import _bsdf, _mesh, _register_bsdf, light_dicts, sensor_dict
 from fxval.references import ReferenceJob, ReferenceProduct
@@ -31,8 +32,8 @@ def _curve_files(strands, folder: Path) -> list[tuple[Path, np.ndarray]]:
         rows = np.concatenate([pts, rad[..., None]], axis=-1)
         text = "\n\n".join("\n".join(f"{x:.6f} {y:.6f} {z:.6f} {w:.6f}" for x, y, z, w in curve) for curve in rows)
         path = folder / f"strands_{hashlib.sha1(text.encode()).hexdigest()[:12]}.txt"
-        if not path.exists():
-            path.write_text(text + "\n")
+        if not path.exists():  # named by content and written atomically: an existing file is complete
+            atomic_write_bytes(path, (text + "\n").encode())
         files.append((path, colour))
     return files
 
