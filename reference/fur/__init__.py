@@ -11,7 +11,6 @@ whose first hit is a strand.
 from __future__ import annotations
 
 import hashlib
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -57,8 +56,10 @@ def prepare(job: ReferenceJob):
         raise InputError(f"fur reference: strand_bsdf '{job.params['strand_bsdf']}' is not 'diffuse' or 'hair'")
     geometry = job.geometry
     spec, strands = fur_geometry(geometry, job.params["preset"])
-    folder = Path(tempfile.gettempdir()) / "fxval-strands"
-    folder.mkdir(exist_ok=True)
+    from fxval.cache import default_cache_dir
+
+    folder = default_cache_dir() / "strands"  # Mitsuba reads curves from files
+    folder.mkdir(parents=True, exist_ok=True)
     files = _curve_files(strands, folder)
 
     def build(coverage: bool):
