@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
-from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
+from fxval.gl import GpuTimer, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms, variant_program
 from fxval.realtime.deferred import lit_frame, slot
 
 HERE = Path(__file__).parent
@@ -58,7 +58,6 @@ class BloomPasses:
             down, acc = self._texture(size), self._texture(size)
             self.levels.append((size, down, ctx.framebuffer(color_attachments=[down]), acc,
                                 ctx.framebuffer(color_attachments=[acc])))
-        self.programs: dict = {}
 
     def _texture(self, size):
         t = self.ctx.texture(size, 4, dtype="f4")
@@ -67,19 +66,11 @@ class BloomPasses:
         return t
 
     def program(self, variant: Variant, pipeline: str):
-        source = variant.glsl.read_text()
-        key = (pipeline, source)
-        if key not in self.programs:
-            frame = "gather.frag" if pipeline == "gather" else "pyramid.frag"
-            host = ({"color_tex", "resolution"} if pipeline == "gather" else
-                    {"src", "level_tex", "src_texel", "dst_size", "stage", "level_weight", "coarse_weight"})
-            self.programs[key] = build_program(
-                vertex=fullscreen_vertex(),
-                fragment_parts=[(frame, read_glsl(HERE / frame)), (variant.glsl.name, source)],
-                host_uniforms=host,
-                variant_params={p.name: variant.declared_in for p in variant.params if p.uniform},
-                label=f"bloom variant '{variant.name}'")
-        return self.programs[key]
+        frame = "gather.frag" if pipeline == "gather" else "pyramid.frag"
+        host = ({"color_tex", "resolution"} if pipeline == "gather" else
+                {"src", "level_tex", "src_texel", "dst_size", "stage", "level_weight", "coarse_weight"})
+        return variant_program(variant, vertex=fullscreen_vertex(), frame_parts=[(frame, read_glsl(HERE / frame))],
+                               host_uniforms=host, label="bloom")
 
     def upload(self, image: np.ndarray) -> None:
         rgba = np.concatenate([image, np.ones_like(image[..., :1])], axis=-1)

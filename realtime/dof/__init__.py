@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
-from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
+from fxval.gl import GpuTimer, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms, variant_program
 from fxval.reference.thinlens import circle_of_confusion, horizontal_fov
 from fxval.realtime.deferred import lit_frame, slot
 
@@ -49,18 +49,11 @@ class DofPass:
         for t in (self.color, self.depth, self.output):
             t.filter = (0x2600, 0x2600)
         self.fbo = ctx.framebuffer(color_attachments=[self.output])
-        self.programs: dict = {}
 
     def program(self, variant: Variant):
-        source = variant.glsl.read_text()
-        if source not in self.programs:
-            self.programs[source] = build_program(
-                vertex=fullscreen_vertex(),
-                fragment_parts=[("dof.frag", read_glsl(HERE / "dof.frag")), (variant.glsl.name, source)],
-                host_uniforms=PASS_UNIFORMS,
-                variant_params={p.name: variant.declared_in for p in variant.params if p.uniform},
-                label=f"dof variant '{variant.name}'")
-        return self.programs[source]
+        return variant_program(variant, vertex=fullscreen_vertex(),
+                               frame_parts=[("dof.frag", read_glsl(HERE / "dof.frag"))],
+                               host_uniforms=PASS_UNIFORMS, label="dof")
 
     def run(self, color: np.ndarray, depth: np.ndarray, camera, variant: Variant, params: dict,
             frames: tuple[int, int]) -> tuple[np.ndarray, dict]:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
-from fxval.gl import GpuTimer, build_program, context, read_glsl, set_uniforms
+from fxval.gl import GpuTimer, context, read_glsl, set_uniforms, variant_program
 from fxval.realtime.deferred import camera_matrices, gl_matrix
 
 HERE = Path(__file__).parent
@@ -70,7 +70,6 @@ class FurRenderer:
         data = np.hstack([mesh.positions, mesh.normals, mesh.uvs, self.tangents]).astype("f4")
         self.vbo = ctx.buffer(data.tobytes())
         self.ibo = ctx.buffer(mesh.indices.astype("u4").tobytes())
-        self.programs: dict = {}
         self.edges = self._edges(mesh.indices)
 
     def _tangents(self, positions):
@@ -91,16 +90,11 @@ class FurRenderer:
         return corners, face_of
 
     def program(self, variant: Variant, fins: bool):
-        key = (variant.glsl.read_text(), fins)
-        if key not in self.programs:
-            self.programs[key] = build_program(
-                vertex=read_glsl(HERE / ("fins.vert" if fins else "shells.vert")),
-                fragment_parts=[("fur_common.glsl", read_glsl(HERE / "fur_common.glsl")),
-                                ("shells.frag", read_glsl(HERE / "shells.frag")), (variant.glsl.name, key[0])],
-                host_uniforms=COMMON_UNIFORMS,
-                variant_params={p.name: variant.declared_in for p in variant.params if p.uniform},
-                label=f"fur variant '{variant.name}'")
-        return self.programs[key]
+        return variant_program(
+            variant, vertex=read_glsl(HERE / ("fins.vert" if fins else "shells.vert")),
+            frame_parts=[("fur_common.glsl", read_glsl(HERE / "fur_common.glsl")),
+                         ("shells.frag", read_glsl(HERE / "shells.frag"))],
+            host_uniforms=COMMON_UNIFORMS, label="fur")
 
     def _uniforms(self, prog, preset, params, variant):
         scene = self.geometry.scene

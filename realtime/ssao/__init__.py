@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, MaskSpec, Param, RealtimeOutput, Variant
-from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
+from fxval.gl import (
+    GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms, variant_program,
+)
 from fxval.realtime.deferred import camera_matrices, gl_matrix, renderer_for
 
 HERE = Path(__file__).parent
@@ -72,20 +74,14 @@ class AOPass:
             t.filter = (0x2600, 0x2600)  # GL_NEAREST
         self.ao_fbo = ctx.framebuffer(color_attachments=[self.ao])
         self.blur_fbo = ctx.framebuffer(color_attachments=[self.blurred])
-        self.programs: dict = {}
         self.blur_prog = build_program(
             vertex=fullscreen_vertex(), fragment_parts=[("blur.frag", read_glsl(HERE / "blur.frag"))],
             host_uniforms={"ao_tex", "normal_depth", "blur_radius", "depth_sigma"}, label="ssao blur")
 
     def program(self, variant: Variant):
-        source = variant.glsl.read_text()
-        if source not in self.programs:
-            params = {p.name: variant.declared_in for p in variant.params if p.uniform}
-            self.programs[source] = build_program(
-                vertex=fullscreen_vertex(),
-                fragment_parts=[("ao.frag", read_glsl(HERE / "ao.frag")), (variant.glsl.name, source)],
-                host_uniforms=PASS_UNIFORMS, variant_params=params, label=f"ssao variant '{variant.name}'")
-        return self.programs[source]
+        return variant_program(variant, vertex=fullscreen_vertex(),
+                               frame_parts=[("ao.frag", read_glsl(HERE / "ao.frag"))],
+                               host_uniforms=PASS_UNIFORMS, label="ssao")
 
     def run(self, normal_depth_tex, variant: Variant, params: dict, view: np.ndarray, proj: np.ndarray,
             timer: GpuTimer) -> None:

@@ -100,6 +100,26 @@ def build_program(
     return prog
 
 
+_VARIANT_PROGRAMS: dict[tuple, object] = {}
+
+
+def variant_program(variant, *, vertex: str, frame_parts: list[tuple[str, str]], host_uniforms: set[str],
+                    label: str):
+    """The program of an effect's pass with a variant's GLSL appended, built once per process.
+
+    The variant's uniform parameters (those not consumed by the host) are checked against the compiled
+    program by :func:`build_program`.
+    """
+    source = variant.glsl.read_text()
+    params = {p.name: variant.declared_in for p in variant.params if p.uniform}
+    key = (vertex, tuple(frame_parts), source, tuple(sorted(params)), frozenset(host_uniforms))
+    if key not in _VARIANT_PROGRAMS:
+        _VARIANT_PROGRAMS[key] = build_program(
+            vertex=vertex, fragment_parts=[*frame_parts, (variant.glsl.name, source)],
+            host_uniforms=host_uniforms, variant_params=params, label=f"{label} variant '{variant.name}'")
+    return _VARIANT_PROGRAMS[key]
+
+
 def _is_uniform(member) -> bool:
     import moderngl
 
