@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from fxval.effects import FigureInputs, RealtimeRequest, Variant, effect, register_variant, unregister_variant
+from fxval.effects import FigureInputs, RealtimeRequest, Variant, effect
 from fxval.testing import assert_passes, failure_lines
 
 RES = (640, 360)
@@ -73,22 +73,19 @@ def test_physical_beats_seed_clearly(fxval_case):
     assert seed.figures["coc_error_px"] > 10 * physical.figures["coc_error_px"]
 
 
-def test_coc_radius_taken_for_its_diameter_fails(fxval_case, tmp_path):
+def test_coc_radius_taken_for_its_diameter_fails(fxval_case, broken_variant, tmp_path):
     """A classic bug, made on purpose: the CoC diameter used as the radius of the disc."""
     source = (DOF / "physical.glsl").read_text()
     broken = source.replace("float radius_q = 0.5 * max(", "float radius_q = 1.0 * max(")
     assert broken != source
     path = tmp_path / "coc_as_radius.glsl"
     path.write_text(broken)
-    register_variant("dof", Variant("coc_as_radius", path, effect("dof").variant("physical").params))
-    try:
-        import dataclasses
+    import dataclasses
 
-        case = fxval_case("dof", "coc_as_radius", mode="isolated", resolution=RES)
-        case = dataclasses.replace(case, thresholds=effect("dof").thresholds("physical"))
-        failed = {line.split()[0] for line in failure_lines(case)}
-        assert "figures.coc_error_px" in failed and "relmse" in failed, failed
-        with pytest.raises(AssertionError):
-            assert_passes(case)
-    finally:
-        unregister_variant("dof", "coc_as_radius")
+    name = broken_variant("dof", Variant("coc_as_radius", path, effect("dof").variant("physical").params))
+    case = fxval_case("dof", name, mode="isolated", resolution=RES)
+    case = dataclasses.replace(case, thresholds=effect("dof").thresholds("physical"))
+    failed = {line.split()[0] for line in failure_lines(case)}
+    assert "figures.coc_error_px" in failed and "relmse" in failed, failed
+    with pytest.raises(AssertionError):
+        assert_passes(case)

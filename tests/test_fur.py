@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fxval.effects import Variant, effect, register_variant, unregister_variant
+from fxval.effects import Variant, effect
 from fxval.testing import assert_passes, failure_lines
 
 RES = (640, 360)
@@ -85,19 +85,16 @@ def test_too_few_shells_fail(fxval_case):
     assert {"figures.coverage_error", "figures.coverage_iou"} <= failed, failed
 
 
-def test_strands_twice_as_thick_fail(fxval_case, tmp_path):
+def test_strands_twice_as_thick_fail(fxval_case, broken_variant, tmp_path):
     source = (FUR / "shells.glsl").read_text()
     broken = source.replace("vec2(0.5 * thickness)", "vec2(1.0 * thickness)")
     assert broken != source
     path = tmp_path / "fat.glsl"
     path.write_text(broken)
-    register_variant("fur", Variant("fat", path, effect("fur").variant("shells").params))
-    try:
-        case = fxval_case("fur", "fat", resolution=RES)
-        case = dataclasses.replace(case, thresholds=effect("fur").thresholds("shells"))
-        assert "relmse" in {line.split()[0] for line in failure_lines(case)}
-    finally:
-        unregister_variant("fur", "fat")
+    name = broken_variant("fur", Variant("fat", path, effect("fur").variant("shells").params))
+    case = fxval_case("fur", name, resolution=RES)
+    case = dataclasses.replace(case, thresholds=effect("fur").thresholds("shells"))
+    assert "relmse" in {line.split()[0] for line in failure_lines(case)}
 
 
 def test_short_combed_preset_renders_on_both_sides(tmp_path):

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fxval.effects import Variant, effect, register_variant, unregister_variant
+from fxval.effects import Variant, effect
 from fxval.testing import assert_passes, failure_lines
 
 BROKEN = Path(__file__).parent / "broken_variants"
@@ -70,20 +70,15 @@ def test_isolated_ranking_on_atrium(fxval_case):
     assert rows["hemisphere"]["ssim"] > rows["sphere"]["ssim"]
 
 
-@pytest.fixture()
-def no_range_check():
-    hemisphere = effect("ssao").variant("hemisphere")
-    register_variant("ssao", Variant("no_range_check", BROKEN / "hemisphere_no_range_check.glsl", hemisphere.params))
-    yield "no_range_check"
-    unregister_variant("ssao", "no_range_check")
-
-
 def _judged_as(case, variant):
     return dataclasses.replace(case, thresholds=effect("ssao").thresholds(variant))
 
 
-def test_hemisphere_without_range_check_fails(fxval_case, no_range_check):
-    case = _judged_as(fxval_case("ssao", no_range_check, mode="isolated", resolution=RES), "hemisphere")
+def test_hemisphere_without_range_check_fails(fxval_case, broken_variant):
+    hemisphere = effect("ssao").variant("hemisphere")
+    name = broken_variant("ssao", Variant("no_range_check", BROKEN / "hemisphere_no_range_check.glsl",
+                                          hemisphere.params))
+    case = _judged_as(fxval_case("ssao", name, mode="isolated", resolution=RES), "hemisphere")
     lines = failure_lines(case)
     assert {l.split()[0] for l in lines} == {"relmse", "ssim", "figures.mean_bias"}, lines
     with pytest.raises(AssertionError):

@@ -15,7 +15,7 @@ import pytest
 
 from fxval import compare
 from fxval.cache import RenderCache
-from fxval.effects import Param, Variant, effect, register_variant, unregister_variant
+from fxval.effects import Param, Variant, effect
 from fxval.errors import InputError
 from fxval.references import product, render_reference
 from fxval.testing import assert_passes
@@ -30,20 +30,6 @@ RES = (640, 360)  # the resolution the default thresholds were measured at
 @pytest.fixture(scope="session")
 def cache(tmp_path_factory) -> RenderCache:
     return RenderCache(tmp_path_factory.mktemp("render-cache"))
-
-
-@pytest.fixture()
-def broken_variant():
-    added = []
-
-    def add(effect_name: str, variant: Variant):
-        register_variant(effect_name, variant)
-        added.append((effect_name, variant.name))
-        return variant.name
-
-    yield add
-    for effect_name, name in added:
-        unregister_variant(effect_name, name)
 
 
 # ---- the default thresholds hold, and bite --------------------------------------------------------

@@ -248,13 +248,10 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
 
 def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     """The variant applied to one bright pixel, as a radial profile against the target PSF (log scale)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from fxval.cache import atomic_write_bytes
+    from fxval.plots import pyplot, save_png
     from fxval.reference.bloom import target_psf
+
+    plt = pyplot()
 
     res, request = inputs.resolution, inputs.request
     psf = (request.effect_params or {}).get("psf", DEFAULT_PSF)
@@ -273,13 +270,7 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     ax.set_ylim(1e-9, 1.5)
     ax.legend()
     ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(folder / "radial_profile.png", buf.getvalue())
+    save_png(fig, folder / "radial_profile.png")
     return {"plot_radial_profile": "radial_profile.png"}
 
 

@@ -271,21 +271,17 @@ SHELL_COUNTS = (4, 8, 16, 32)
 
 def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     """The shell-count sweep: coverage error and ms per frame for 4, 8, 16 and 32 shells."""
-    import io
+    from fxval.plots import pyplot, save_png
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from fxval.cache import atomic_write_bytes
-
+    plt = pyplot()
     req = inputs.request
     errors, ms = [], []
     for n in SHELL_COUNTS:
         params = {**req.params, "shell_count": n}
-        out = render(RealtimeRequest(inputs.geometry, inputs.resolution, req.variant, params, req.mode, (0, 1),
-                                     effect_params=req.effect_params))
+        # The case's own shell count is the case's own render: not rendered again.
+        out = inputs.realtime if n == req.params["shell_count"] else render(RealtimeRequest(
+            inputs.geometry, inputs.resolution, req.variant, params, req.mode, (0, 1),
+            effect_params=req.effect_params))
         errors.append(coverage_figures(inputs.reference["coverage"], out.extras["coverage"])["coverage_error"])
         ms.append(out.timings_ms["total"])
     fig, ax = plt.subplots(figsize=(6.0, 3.4), dpi=100)
@@ -297,11 +293,7 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     ax2.plot(SHELL_COUNTS, ms, marker="s", color="tab:blue", label="ms per frame")
     ax2.set_ylabel("ms per frame", color="tab:blue")
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(folder / "shell_count_sweep.png", buf.getvalue())
+    save_png(fig, folder / "shell_count_sweep.png")
     return {"plot_shell_count_sweep": "shell_count_sweep.png"}
 
 

@@ -57,15 +57,9 @@ def grid_specs(effect_name: str, variant: str, grid: dict[str, list[float]], *, 
 
 def write_charts(folder: Path, cases, grid: dict[str, list[float]]) -> list[str]:
     """PNG charts of each metric and the realtime ms against the first parameter; returns file names."""
-    import io
+    from fxval.plots import pyplot, save_png
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from fxval.cache import atomic_write_bytes
-
+    plt = pyplot()
     names = list(grid)
     x_name, others = names[0], names[1:]
     files = []
@@ -86,11 +80,7 @@ def write_charts(folder: Path, cases, grid: dict[str, list[float]]) -> list[str]
             ax.set_yscale("log")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png")
-        plt.close(fig)
         name = f"{key}_vs_{x_name}.png"
-        atomic_write_bytes(folder / name, buf.getvalue())
+        save_png(fig, folder / name)
         files.append(name)
     return files
