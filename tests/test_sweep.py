@@ -18,8 +18,8 @@ def test_sweep_runs_the_grid_once_and_charts_it(tmp_path, monkeypatch, capsys):
     assert results["sweep"]["params"] == {"slices": [1.0, 4.0], "steps": [2.0, 4.0]}
     cases = results["cases"]
     assert sorted((c["params"]["slices"], c["params"]["steps"]) for c in cases) == [(1, 2), (1, 4), (4, 2), (4, 4)]
-    assert len({c["images"]["realtime"] for c in cases}) == 4  # one folder per grid point
-    assert len({c["images"]["reference"] for c in cases}) == 1  # one shared reference
+    assert len({c["images"]["realtime_view"] for c in cases}) == 4  # one folder per grid point
+    assert len({c["images"]["reference_view"] for c in cases}) == 1  # one shared reference
     for chart in results["sweep"]["charts"]:
         assert (out / chart).is_file()
     assert {c.split("/")[-1] for c in results["sweep"]["charts"]} == {

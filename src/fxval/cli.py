@@ -37,6 +37,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--cache", help="render cache folder (default: FXVAL_CACHE_DIR or the user cache)")
     r.add_argument("--refresh", action="store_true", help="render references again")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
+    r.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
 
     sw = sub.add_parser("sweep", help="run one variant over a grid of parameter values, with charts")
     sw.add_argument("effect")
@@ -51,6 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--cache")
     sw.add_argument("--refresh", action="store_true")
     sw.add_argument("--quiet", action="store_true")
+    sw.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
 
     from fxval import baselines, compare_cli
 
@@ -81,7 +83,7 @@ def cmd_run(args) -> int:
     cache_dir = Path(args.cache) if args.cache else project.cache
     cache = RenderCache(cache_dir, refresh=args.refresh)
     out = Path(args.out)
-    result = run(specs, out, cache=cache, quiet=args.quiet, command=command_line() or _reproduce(args),
+    result = run(specs, out, cache=cache, quiet=args.quiet, exr=args.exr, command=command_line() or _reproduce(args),
                  project=project)
     console = Console()
     if not console.is_terminal:
@@ -135,7 +137,7 @@ def cmd_sweep(args) -> int:
     command = " ".join(["fxval sweep", args.effect, "--variant", args.variant,
                         *[f"--param {p}" for p in args.param], *(["--mode", args.mode] if args.mode else [])])
     out = Path(args.out)
-    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, project=project,
+    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, project=project, exr=args.exr,
                  sweep={"effect": args.effect, "variant": args.variant, "params": grid})
     console = Console() if Console().is_terminal else Console(width=160)
     _print_summary(console, result)

@@ -1,15 +1,23 @@
-"""A self-contained HTML report (``index.html``) of a validation run.
+"""The HTML report (``index.html``) of a validation run, interactive and self-contained.
 
-The page has no external resources (no network, no CDN, no JavaScript): inline CSS only, and images
-referenced by the relative paths recorded in each :class:`~fxval.results.CaseResult` (``case.images``), so
-the output folder can be copied or archived as a whole and opened from disk.
+The page needs no network: its CSS and script (``report_assets/``) are inlined, and everything else it
+shows lies beside it, by the relative paths of each :class:`~fxval.results.CaseResult` (``case.images``):
+the viewer's HDR data (:mod:`fxval.viewdata`, scripts, so that it works from ``file://``), the FLIP maps
+and the charts. The output folder can be copied or archived as a whole and opened from disk.
+
+Sections: the summary matrix (sortable, filterable), per effect a quality-against-cost chart with its
+Pareto front and the effect's own plots, a sweep's charts, the environment, and per case a viewer
+(swipe, flip, side by side, zoom and pan in step, exposure on the HDR data, the FLIP map in false colour
+with its scale, the values under the cursor) with the command that reproduces the case.
 """
 
 from __future__ import annotations
 
 import html
+import json
 import math
 import re
+from importlib import resources
 from pathlib import Path
 from urllib.parse import quote
 
@@ -28,32 +36,6 @@ NOISE_FLOOR_WARNING = (
 DASH = "\u2014"
 INF = "\u221e"
 
-_CSS = """
-body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 1.5em; color: #222; }
-h1 { margin-bottom: 0.3em; }
-code, pre { font-family: ui-monospace, Menlo, Consolas, monospace; background: #f4f4f4; }
-pre.command { padding: 0.6em; overflow-x: auto; white-space: pre-wrap; word-break: break-all; }
-.banner { padding: 0.7em 1em; font-size: 1.3em; font-weight: bold; color: #fff; border-radius: 4px; }
-.banner.pass { background: #2e7d32; }
-.banner.fail { background: #c62828; }
-table { border-collapse: collapse; margin: 0.8em 0; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }
-th { background: #eee; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; }
-td.pass { background: #c8e6c9; color: #1b5e20; font-weight: bold; }
-td.fail { background: #ffcdd2; color: #b71c1c; font-weight: bold; }
-.floor { display: block; font-size: 0.8em; color: #888; }
-.warning { background: #fff59d; border: 1px solid #f9a825; color: #5d4500; padding: 0.3em 0.6em; }
-div.warning { margin: 0.5em 0; }
-td.failures { max-width: 28em; }
-section.case { border-top: 2px solid #ccc; margin-top: 2em; padding-top: 0.5em; }
-.images { display: grid; grid-template-columns: repeat(3, minmax(0, 1fr)); gap: 0.8em; }
-@media (max-width: 900px) { .images { grid-template-columns: minmax(0, 1fr); } }
-figure { margin: 0; }
-figure img { max-width: 100%; height: auto; display: block; border: 1px solid #ccc; }
-figcaption { font-size: 0.9em; color: #444; margin-top: 0.2em; }
-.tables { display: flex; flex-wrap: wrap; gap: 2em; }
-"""
 
 
 # --------------------------------------------------------------------------
@@ -187,6 +169,21 @@ def noise_floor_too_high(case: CaseResult) -> bool:
 # Page
 # --------------------------------------------------------------------------
 
+LUT_COLORMAP = "magma"  # the colormap of error.png (fxval.compare.error_map_png)
+ERROR_SCALES = (1.0, 0.5, 0.25, 0.1)
+
+
+def _asset(name: str) -> str:
+    return resources.files("fxval").joinpath("report_assets", name).read_text(encoding="utf-8")
+
+
+def _lut_json() -> str:
+    import numpy as np
+    from matplotlib import colormaps
+
+    rgb = np.round(colormaps[LUT_COLORMAP](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(int)
+    return json.dumps(rgb.tolist(), separators=(",", ":"))
+
 
 def _case_ids(cases: list[CaseResult]) -> list[str]:
     """Anchors: case.case_id, with a numeric suffix should two cases share one."""
@@ -234,27 +231,40 @@ def _reference_cell(case: CaseResult) -> str:
     return _esc(text)
 
 
+def _sort_value(value) -> str:
+    """A numeric cell's data-v: the number, or empty (sorted last) when missing."""
+    if _finite(value):
+        return repr(float(value))
+    if _is_number(value) and math.isinf(value):
+        return "Infinity" if value > 0 else "-Infinity"
+    return ""
+
+
 def _summary_row(case: CaseResult, anchor: str) -> str:
     metrics = case.metrics or {}
     floor = case.noise_floor or {}
-    rt, _, _, _ = _timings(case)
+    rt, seconds, _, _ = _timings(case)
+    res = case.resolution if isinstance(case.resolution, (list, tuple)) else (0, 0)
+    pixels = res[0] * res[1] if len(res) == 2 and all(_is_number(v) for v in res) else None
     cells = [
         f'<td><a href="#{_href(anchor)}">{_esc(case.case_id)}</a></td>',
         f"<td>{_esc(case.effect)}</td>",
         f"<td>{_esc(case.variant)}</td>",
         f"<td>{_esc(case.scene)}</td>",
         f"<td>{_esc(case.mode)}</td>",
-        f"<td>{_esc(_resolution(case))}</td>",
-        f"<td>{_mask(case)}</td>",
+        f'<td data-v="{_sort_value(pixels)}">{_esc(_resolution(case))}</td>',
+        f'<td data-v="{_sort_value(case.mask_fraction)}">{_mask(case)}</td>',
     ]
     for name in METRICS:
-        value = _esc(format_metric(name, metrics.get(name)))
+        raw = metrics.get(name)
+        value = _esc(format_metric(name, raw))
+        sort = "Infinity" if name == "psnr" and raw is None else _sort_value(raw)
         if name in floor:
             nf = _esc(format_metric(name, floor.get(name)))
             floor_html = f'<span class="floor" title="noise floor">floor {nf}</span>'
-            cells.append(f'<td class="num">{value}{floor_html}</td>')
+            cells.append(f'<td class="num" data-v="{sort}">{value}{floor_html}</td>')
         else:
-            cells.append(f'<td class="num">{value}</td>')
+            cells.append(f'<td class="num" data-v="{sort}">{value}</td>')
     thresholds = ", ".join(format_threshold(k, v) for k, v in (case.thresholds or {}).items())
     cells.append(f"<td>{_esc(thresholds) if thresholds else DASH}</td>")
     status = "PASS" if case.passed else "FAIL"
@@ -264,9 +274,10 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
         notes.append(f'<span class="warning">{_esc(NOISE_FLOOR_WARNING)}</span>')
     cells.append(f'<td class="failures">{"<br>".join(notes) if notes else ""}</td>')
     cached_rt = " (cached)" if (case.timings or {}).get("realtime_cached") else ""
-    cells.append(f'<td class="num">{_esc(_ms(rt.get("total")) + cached_rt)}</td>')
-    cells.append(f"<td>{_reference_cell(case)}</td>")
-    return "<tr>" + "".join(cells) + "</tr>"
+    total = rt.get("total")
+    cells.append(f'<td class="num" data-v="{_sort_value(total)}">{_esc(_ms(total) + cached_rt)}</td>')
+    cells.append(f'<td data-v="{_sort_value(seconds)}">{_reference_cell(case)}</td>')
+    return f'<tr data-passed="{"true" if case.passed else "false"}">' + "".join(cells) + "</tr>"
 
 
 def _kv_table(rows: dict, value_fmt, headers: tuple[str, str], numeric: bool = False) -> str:
@@ -282,17 +293,60 @@ def _kv_table(rows: dict, value_fmt, headers: tuple[str, str], numeric: bool = F
     )
 
 
-def _figure(images: dict, key: str, caption: str, exr_key: str | None) -> str:
-    src = images.get(key)
-    if src:
-        img = f'<img src="{_href(src)}" alt="{_esc(caption)}" loading="lazy">'
-    else:
-        img = f"<p>({_esc(caption)}: no image)</p>"
-    cap = _esc(caption)
-    exr = images.get(exr_key) if exr_key else None
-    if exr:
-        cap += f' &middot; <a href="{_href(exr)}">{_esc(Path(str(exr)).name)}</a>'
-    return f"<figure>{img}<figcaption>{cap}</figcaption></figure>"
+def _figure(src: str | None, caption: str, cls: str = "") -> str:
+    img = (f'<img src="{_href(src)}" alt="{_esc(caption)}" loading="lazy">' if src
+           else f"<p>({_esc(caption)}: no image)</p>")
+    attr = f' class="{cls}"' if cls else ""
+    return f"<figure{attr}>{img}<figcaption>{_esc(caption)}</figcaption></figure>"
+
+
+VIEW_KEYS = {"reference": "reference_view", "realtime": "realtime_view", "error": "error_view",
+             "mask": "mask_view"}
+
+
+def _viewer(case: CaseResult) -> str:
+    images = case.images or {}
+    paths = {role: images[key] for role, key in VIEW_KEYS.items() if images.get(key)}
+    if not all(k in paths for k in ("reference", "realtime", "error")):
+        return "<p>(no viewer data for this case)</p>"
+    data = _esc(json.dumps({k: quote(str(v).replace("\\", "/"), safe="/-._~") for k, v in paths.items()}))
+    scales = "".join(f'<option value="{v:g}">{v:g}</option>' for v in ERROR_SCALES)
+    mask = (f'<label title="dim the pixels the metrics leave out"><input type="checkbox" class="mask"> '
+            f"dim outside the {_esc(case.mask)} mask</label>" if "mask" in paths else "")
+    exposure = case.exposure if _finite(case.exposure) else 0.0
+    panes = "".join(
+        f'<figure class="pane {role}"><canvas data-role="{role}" width="2" height="2" '
+        f'aria-label="{label}"></canvas></figure>'
+        for role, label in (("main", "reference and realtime"), ("reference", "reference"),
+                            ("realtime", "realtime"))
+    )
+    error_pane = (
+        '<figure class="pane error"><canvas data-role="error" width="2" height="2" aria-label="FLIP map">'
+        '</canvas><div class="scale">0 <canvas class="bar" width="160" height="12"></canvas>'
+        '<span class="bar-mid"></span> <span class="bar-max"></span> FLIP</div></figure>'
+    )
+    return (
+        f'<div class="viewer" data-images="{data}" data-exposure="{exposure:g}" data-mode="swipe" '
+        'data-state="idle">'
+        '<div class="toolbar">'
+        '<span class="modes"><button type="button" data-mode="swipe" aria-pressed="true">Swipe</button> '
+        '<button type="button" data-mode="flip" aria-pressed="false">Flip (F)</button> '
+        '<button type="button" data-mode="side" aria-pressed="false">Side by side</button></span>'
+        '<label>Exposure <input type="range" class="exposure" min="-10" max="10" step="0.25" '
+        f'value="{exposure:g}"> <output class="exposure-value"></output></label>'
+        f'<label>FLIP scale 0 to <select class="errmax">{scales}</select></label>'
+        f"{mask}"
+        '<span>Zoom <span class="zoom-value">fit</span></span> '
+        '<button type="button" class="fit">Fit</button> <button type="button" class="one">1:1</button>'
+        "</div>"
+        f'<div class="stage">{panes}{error_pane}</div>'
+        '<input type="range" class="swipe" min="0" max="1000" value="500" aria-label="swipe position">'
+        '<div class="readout">Point at an image for the values of its pixel in every image.</div>'
+        '<div class="status">Loading the images\u2026</div>'
+        '<p class="hint">Wheel: zoom (all images together) \u00b7 drag: pan \u00b7 F: flip between reference and '
+        "realtime \u00b7 values are linear radiance as rendered, before exposure</p>"
+        "</div>"
+    )
 
 
 def _case_section(case: CaseResult, anchor: str) -> str:
@@ -310,26 +364,58 @@ def _case_section(case: CaseResult, anchor: str) -> str:
     if case.failures:
         items = "".join(f"<li>{_esc(f)}</li>" for f in case.failures)
         parts.append(f'<ul class="failures">{items}</ul>')
-    if case.params:
-        parts.append("<h3>Parameters</h3>" + _kv_table(case.params, _general, ("Parameter", "Value")))
+    if case.command:
+        parts.append(f'<pre class="command"><code>{_esc(case.command)}</code></pre>')
+    parts.append(_viewer(case))
+    links = [f'<a href="{_href(images[k])}">{_esc(label)}</a>'
+             for k, label in (("error", "FLIP map (PNG)"), ("reference", "reference EXR"),
+                              ("realtime", "realtime EXR")) if images.get(k)]
+    if links:
+        parts.append(f"<p>Files: {' &middot; '.join(links)}</p>")
     parts.append('<div class="tables">')
+    if case.params:
+        parts.append("<div><h3>Parameters</h3>" + _kv_table(case.params, _general, ("Parameter", "Value"))
+                     + "</div>")
     figures = _kv_table(case.figures or {}, _general, ("Figure", "Value"), True)
     parts.append("<div><h3>Figures</h3>" + figures + "</div>")
     parts.append("<div><h3>Realtime passes</h3>" + _kv_table(rt, _ms, ("Pass", "GPU ms"), True) + "</div>")
     parts.append("</div>")
-    parts.append('<div class="images">')
-    parts.append(_figure(images, "reference_png", "Reference (Mitsuba)", "reference"))
-    parts.append(_figure(images, "realtime_png", "Realtime", "realtime"))
-    parts.append(_figure(images, "error", "Error map", None))
-    parts.append("</div>")
-    plots = sorted(k for k in images if k.startswith("plot_"))
-    if plots:  # an effect's own plots (e.g. bloom's radial profile against its PSF)
-        parts.append('<div class="images">')
-        for key in plots:
-            parts.append(_figure(images, key, key[len("plot_"):].replace("_", " "), None))
-        parts.append("</div>")
     parts.append("</section>")
     return "\n".join(parts)
+
+
+def _plots(case: CaseResult) -> list[tuple[str, str]]:
+    """An effect's own plots of one case: (path, caption)."""
+    images = case.images or {}
+    return [(images[k], f"{k[len('plot_'):].replace('_', ' ')} \u2014 {case.case_id}")
+            for k in sorted(images) if k.startswith("plot_")]
+
+
+def cost_chart_path(effect: str) -> str:
+    return f"effects/{effect}-quality-cost.png"
+
+
+def _effect_sections(cases: list[CaseResult], ids: dict[int, str], charts: bool) -> str:
+    from fxval.costchart import case_label, comparison_groups, front_of
+
+    by_effect: dict[str, list[CaseResult]] = {}
+    for case in cases:
+        by_effect.setdefault(case.effect, []).append(case)
+    out = []
+    for name, members in by_effect.items():
+        parts = [f'<section class="effect" id="effect-{_esc(name)}"><h2>Effect: {_esc(name)}</h2>']
+        fronts = []
+        for (scene, mode, res), group in sorted(comparison_groups(members).items()):
+            front = ", ".join(
+                f'<a href="#{_href(ids[id(c)])}">{_esc(case_label(c))}</a>' for c in front_of(group))
+            fronts.append(f"<li>{_esc(scene)}, {_esc(mode)}, {res[0]}\u00d7{res[1]}: {front or DASH}</li>")
+        parts.append("<p>Pareto front (no other variant has both lower FLIP and fewer ms), cheapest first:</p>"
+                     f"<ul class=\"fronts\">{''.join(fronts)}</ul>")
+        figures = [_figure(cost_chart_path(name), f"{name}: FLIP against realtime ms", "wide")] if charts else []
+        figures += [_figure(path, caption) for case in members for path, caption in _plots(case)]
+        parts.append(f'<div class="images">{"".join(figures)}</div></section>')
+        out.append("".join(parts))
+    return "\n".join(out)
 
 
 def _sweep_section(run: RunResult) -> str:
@@ -337,15 +423,16 @@ def _sweep_section(run: RunResult) -> str:
     if not sweep:
         return ""
     grid = ", ".join(f"{_esc(k)} = {_esc(', '.join(f'{v:g}' for v in vs))}" for k, vs in sweep["params"].items())
-    figures = "".join(_figure({"c": c}, "c", Path(c).stem.replace("_", " "), None) for c in sweep.get("charts", []))
-    return (f'<section class="sweep"><h2>Sweep: {_esc(sweep["effect"])} / {_esc(sweep["variant"])}</h2>'
+    figures = "".join(_figure(c, Path(c).stem.replace("_", " ")) for c in sweep.get("charts", []))
+    return (f'<section class="sweep" id="sweep"><h2>Sweep: {_esc(sweep["effect"])} / {_esc(sweep["variant"])}</h2>'
             f"<p>{grid}</p><div class=\"images\">{figures}</div></section>")
 
 
-def render_report(run: RunResult) -> str:
-    """The report page as a string."""
+def render_report(run: RunResult, *, charts: bool = False) -> str:
+    """The report page as a string; ``charts``: the quality-against-cost charts were written."""
     cases = list(run.cases)
     ids = _case_ids(cases)
+    anchors = {id(c): a for c, a in zip(cases, ids)}
     n = len(cases)
     n_pass = sum(1 for c in cases if c.passed)
     n_fail = n - n_pass
@@ -360,9 +447,12 @@ def render_report(run: RunResult) -> str:
         '<meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         "<title>fxval validation report</title>",
-        f"<style>{_CSS}</style>",
+        f"<style>{_asset('report.css')}</style>",
         "</head>",
         "<body>",
+        '<nav class="top"><a href="#summary">Summary</a><a href="#effects">Effects</a>'
+        + ('<a href="#sweep">Sweep</a>' if run.sweep else "")
+        + '<a href="#cases">Cases</a><a href="#environment">Environment</a></nav>',
         "<h1>fxval validation report</h1>",
         f'<div class="banner {"pass" if ok else "fail"}">{_esc(banner)}</div>',
     ]
@@ -373,31 +463,52 @@ def render_report(run: RunResult) -> str:
     out.append("<h2>Command</h2>")
     out.append(f'<pre class="command"><code>{_esc(run.command) if run.command else DASH}</code></pre>')
 
-    out.append("<h2>Environment</h2>")
-    out.append(_kv_table(run.environment or {}, _general, ("Key", "Value")))
-
-    out.append("<h2>Summary</h2>")
+    out.append('<h2 id="summary">Summary</h2>')
+    out.append('<div class="matrix-tools"><input type="search" class="filter" data-table="matrix" '
+               'placeholder="filter: words that a row must contain, e.g. ssao isolated" aria-label="filter cases">'
+               '<label><input type="checkbox" class="only-failing" data-table="matrix"> failing only</label>'
+               f'<span class="shown" data-table="matrix">{n} of {n} cases shown</span>'
+               "<span class=\"floor\">click a column to sort</span></div>")
     header = ["case", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS,
               "thresholds", "result", "failures", "realtime GPU ms", "reference"]
-    out.append('<table class="summary"><thead><tr>' + "".join(f"<th>{_esc(h)}</th>" for h in header)
-               + "</tr></thead><tbody>")
+    out.append('<table class="summary matrix" id="matrix"><thead><tr>'
+               + "".join(f"<th>{_esc(h)}</th>" for h in header) + "</tr></thead><tbody>")
     for case, anchor in zip(cases, ids):
         out.append(_summary_row(case, anchor))
     out.append("</tbody></table>")
     out.append('<p class="floor">Grey values under each metric: the noise floor, the same metric between '
                "two references rendered with independent seeds.</p>")
+
+    out.append('<h2 id="effects">Effects</h2>')
+    out.append(_effect_sections(cases, anchors, charts))
     out.append(_sweep_section(run))
 
+    out.append('<h2 id="cases">Cases</h2>')
     for case, anchor in zip(cases, ids):
         out.append(_case_section(case, anchor))
 
+    out.append('<h2 id="environment">Environment</h2>')
+    out.append(_kv_table(run.environment or {}, _general, ("Key", "Value")))
+
+    out.append(f'<script type="application/json" id="fxval-lut">{_lut_json()}</script>')
+    out.append(f"<script>{_asset('report.js')}</script>")
     out.append("</body>")
     out.append("</html>")
     return "\n".join(out) + "\n"
 
 
 def write_report(out_dir: Path, run: RunResult) -> Path:
-    """Write ``out_dir/index.html`` atomically and return its path."""
-    path = Path(out_dir) / "index.html"
-    atomic_write_bytes(path, render_report(run).encode("utf-8"))
+    """Write ``out_dir/index.html`` (and its quality-against-cost charts) and return its path."""
+    from fxval.costchart import write_cost_chart
+
+    out_dir = Path(out_dir)
+    by_effect: dict[str, list[CaseResult]] = {}
+    for case in run.cases:
+        by_effect.setdefault(case.effect, []).append(case)
+    for name, members in by_effect.items():
+        path = out_dir / cost_chart_path(name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_cost_chart(path, name, members)
+    path = out_dir / "index.html"
+    atomic_write_bytes(path, render_report(run, charts=True).encode("utf-8"))
     return path

@@ -24,7 +24,11 @@
         "figures": {name: number},
         "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "realtime_cached": bool,
                     "reference_s": s, "reference_spp": n, "reference_cached": bool},
-        "images": {"reference", "realtime", "error", "reference_png", "realtime_png"}  (relative paths)
+        "exposure": display exposure in stops, of the metrics and the viewer,
+        "command": the command line that reproduces this case alone,
+        "images": {"reference_view", "realtime_view", "error_view", "mask_view": the viewer's HDR data
+                       (see fxval.viewdata), "error": the FLIP map as a PNG, "plot_NAME": an effect's plots,
+                   "reference", "realtime": float32 EXRs, with --exr only}  (paths relative to results.json)
       }]
     }
 """
@@ -60,6 +64,10 @@ class CaseResult:
     images: dict[str, str] = field(default_factory=dict)
     # The parameters given on top of the variant's defaults (a sweep's grid point), as "name=value,...".
     overrides: str = ""
+    # Display exposure (stops) of the metrics and the viewer's starting exposure.
+    exposure: float = 0.0
+    # The command line that reproduces this case alone.
+    command: str = ""
     # Folder the image paths are relative to (where results.json lives); not written to results.json.
     root: str | None = field(default=None, repr=False, compare=False)
 

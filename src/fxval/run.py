@@ -23,11 +23,12 @@ from fxval import __version__, compare
 from fxval.cache import RenderCache, content_key
 from fxval.effects import MODES, QUALITIES, Effect, FigureInputs, RealtimeOutput, RealtimeRequest, effect, effects
 from fxval.errors import InputError
-from fxval.imageio import write_exr, write_png
+from fxval.imageio import write_exr
 from fxval.references import ReferenceResult, product, render_reference
 from fxval.results import CaseResult, RunResult, evaluate_thresholds, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
+from fxval.viewdata import write_view
 
 MAX_PIXELS = 7680 * 4320
 FRAMES = {"draft": (1, 2), "final": (3, 10)}  # (warm-up, timed) realtime frames
@@ -152,6 +153,7 @@ class Progress:
 class Runner:
     cache: RenderCache
     quiet: bool = False
+    exr: bool = False  # also write float32 EXRs of both sides beside the report
     stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
                                                               "metrics": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)
@@ -266,25 +268,29 @@ class Runner:
             case_id += f"-{overrides}"
         case_dir = out_dir / "cases" / case_id
         case_dir.mkdir(parents=True, exist_ok=True)
+        rel = f"cases/{case_id}"
+        images = {"realtime_view": f"{rel}/realtime.view.js", "error_view": f"{rel}/flip.view.js",
+                  "error": f"{rel}/error.png"}
         # A reference is written once per run, however many cases compare with it.
         ref_name = f"{eff.reference}-{geometry.scene.name}-{eff.compared}-{spec.resolution[0]}x{spec.resolution[1]}"
         ref_rel = f"references/{ref_name}"
-        if not (out_dir / f"{ref_rel}.exr").exists():
+        images["reference_view"] = f"{ref_rel}.view.js"
+        if not (out_dir / images["reference_view"]).exists():
             (out_dir / "references").mkdir(parents=True, exist_ok=True)
-            write_exr(out_dir / f"{ref_rel}.exr", ref_img)
-            write_png(out_dir / f"{ref_rel}.png", compare.tonemap(ref_img, exposure=eff.exposure))
-        write_exr(case_dir / "realtime.exr", out.image)
-        write_png(case_dir / "realtime.png", compare.tonemap(out.image, exposure=eff.exposure))
+            write_view(out_dir / images["reference_view"], images["reference_view"], ref_img)
+        write_view(case_dir / "realtime.view.js", images["realtime_view"], out.image)
+        write_view(case_dir / "flip.view.js", images["error_view"], flip_map, encoding="unorm8")
         compare.error_map_png(case_dir / "error.png", flip_map, vmax=1.0, label="FLIP")
         if mask is not None:
-            write_png(case_dir / "mask.png", mask.astype(np.float32))
+            images["mask_view"] = f"{rel}/mask.view.js"
+            write_view(case_dir / "mask.view.js", images["mask_view"], mask.astype(np.float32), encoding="unorm8")
+        if self.exr:  # full float32 images, for tev and the like; the viewer's data is 8-bit shared-exponent
+            images["reference"] = f"{ref_rel}.exr"
+            images["realtime"] = f"{rel}/realtime.exr"
+            if not (out_dir / images["reference"]).exists():
+                write_exr(out_dir / images["reference"], ref_img)
+            write_exr(case_dir / "realtime.exr", out.image)
         self.stages["report"] += time.perf_counter() - t
-        rel = f"cases/{case_id}"
-        images = {"reference": f"{ref_rel}.exr", "realtime": f"{rel}/realtime.exr",
-                  "error": f"{rel}/error.png", "reference_png": f"{ref_rel}.png",
-                  "realtime_png": f"{rel}/realtime.png"}
-        if mask is not None:
-            images["mask"] = f"{rel}/mask.png"
         if eff.plots is not None:
             fig_inputs = FigureInputs(geometry, spec.resolution, ref.images, out, mask, None,
                                       RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
@@ -302,19 +308,20 @@ class Runner:
             failures=failures, passed=not failures, figures=figures,
             timings={"realtime_ms": out.timings_ms, "realtime_cached": realtime_cached,
                      "reference_s": ref.seconds, "reference_spp": ref.spp, "reference_cached": ref.cached},
-            images=images,
+            images=images, exposure=float(eff.exposure), command=case_command(spec),
         )
 
 
 def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
-        command: str = "", project=None, sweep: dict | None = None) -> RunResult:
+        command: str = "", project=None, sweep: dict | None = None, exr: bool = False) -> RunResult:
     """Render and compare ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
-    ``project`` (a :class:`fxval.config.ProjectConfig`) overrides the effects' default thresholds.
+    ``project`` (a :class:`fxval.config.ProjectConfig`) overrides the effects' default thresholds;
+    ``exr`` also writes float32 EXRs of both sides of every case.
     """
     from fxval.config import resolve_thresholds
 
-    runner = Runner(cache=cache, quiet=quiet)
+    runner = Runner(cache=cache, quiet=quiet, exr=exr)
     runner.check(specs)
     bounds = [resolve_thresholds(s.effect, s.variant, runner.geometry(s.scene).scene.name, project=project)
               for s in specs]
@@ -352,6 +359,18 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
     finally:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+
+
+def case_command(spec: CaseSpec) -> str:
+    """The command line that renders and compares this one case again."""
+    import shlex
+
+    w, h = spec.resolution
+    common = f"--scene {shlex.quote(str(spec.scene))} --mode {spec.mode} --res {w}x{h} --quality {spec.quality}"
+    if spec.params:
+        grid = " ".join(f"--param {k}={v:g}" for k, v in spec.params)
+        return f"fxval sweep {spec.effect} --variant {spec.variant} {grid} {common}"
+    return f"fxval run --effects {spec.effect} --variants {spec.variant} {common}"
 
 
 def as_rgb(image: np.ndarray) -> np.ndarray:
