@@ -2,10 +2,11 @@
 # Installs the Debian packages fxval needs, only those that are missing:
 #   libllvm19       Dr.Jit's LLVM backend (Debian's LLVM 15/16 abort inside Dr.Jit; see ENVIRONMENT.md)
 #   libegl1 libegl-mesa0 libgl1-mesa-dri   headless OpenGL (EGL + Mesa llvmpipe) for moderngl
+#   chromium        the browser the report's tests drive through Playwright (no browser is downloaded)
 # Quiet on success. Exits 2 with one line naming the packages if it cannot install them.
 set -euo pipefail
 
-PACKAGES=(libllvm19 libegl1 libegl-mesa0 libgl1-mesa-dri)
+PACKAGES=(libllvm19 libegl1 libegl-mesa0 libgl1-mesa-dri chromium)
 
 missing=()
 for pkg in "${PACKAGES[@]}"; do

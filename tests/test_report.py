@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import html
+import json
 import math
 import re
 from html.parser import HTMLParser
@@ -19,22 +21,24 @@ from fxval.report import (
     write_report,
 )
 from fxval.results import CaseResult, RunResult
+from fxval.viewdata import write_view
 
 
 def _images(out_dir: Path, case_dir: str) -> dict[str, str]:
     rel = {
-        "reference": f"{case_dir}/reference.exr",
-        "realtime": f"{case_dir}/realtime.exr",
+        "reference_view": f"{case_dir}/reference.view.js",
+        "realtime_view": f"{case_dir}/realtime.view.js",
+        "error_view": f"{case_dir}/flip.view.js",
         "error": f"{case_dir}/error.png",
-        "reference_png": f"{case_dir}/reference.png",
-        "realtime_png": f"{case_dir}/realtime.png",
+        "plot_profile": f"{case_dir}/profile.png",
     }
     (out_dir / case_dir).mkdir(parents=True)
     img = np.linspace(0.0, 1.0, 4 * 4 * 3, dtype=np.float32).reshape(4, 4, 3)
-    for key in ("error", "reference_png", "realtime_png"):
+    for key in ("error", "plot_profile"):
         write_png(out_dir / rel[key], img)
-    for key in ("reference", "realtime"):
-        (out_dir / rel[key]).write_bytes(b"not really an exr")  # only linked, never read
+    write_view(out_dir / rel["reference_view"], rel["reference_view"], img)
+    write_view(out_dir / rel["realtime_view"], rel["realtime_view"], img * 0.5)
+    write_view(out_dir / rel["error_view"], rel["error_view"], img[..., 0], encoding="unorm8")
     return rel
 
 
@@ -61,6 +65,8 @@ def _case(out_dir: Path, **overrides) -> CaseResult:
             "reference_spp": 256,
             "reference_cached": True,
         },
+        exposure=1.5,
+        command="fxval run --effects ssao --variants hbao --scene cornell",
     )
     fields.update(overrides)
     case = CaseResult(**fields)
@@ -103,7 +109,7 @@ def _section(page: str, case_id: str) -> str:
 
 
 def _summary_row(page: str, case_id: str) -> str:
-    m = re.search(rf'<tr><td><a href="#{re.escape(case_id)}">.*?</tr>', page, re.S)
+    m = re.search(rf'<tr data-passed="\w+"><td><a href="#{re.escape(case_id)}">.*?</tr>', page, re.S)
     assert m, f"no summary row for {case_id}"
     return m.group(0)
 
@@ -162,19 +168,33 @@ def test_anchors_and_rows(report):
     assert "3.00 s, 64 spp" in row and "(cached)" not in row
 
 
-def test_images_are_relative_and_exist(report, tmp_path):
+def test_viewer_data_and_files_are_relative_and_exist(report, tmp_path):
     path, page, run = report
-    srcs = re.findall(r'<img src="([^"]+)"', page)
-    assert len(srcs) == 3 * len(run.cases)
     for case in run.cases:
         section = _section(page, case.case_id)
-        for key in ("reference_png", "realtime_png", "error"):
-            assert f'<img src="{case.images[key]}"' in section
-        for key in ("reference", "realtime"):
-            assert f'<a href="{case.images[key]}">' in section
-    for src in srcs:
-        assert not Path(src).is_absolute()
-        assert (path.parent / src).is_file()
+        viewer = re.search(r'<div class="viewer" data-images="([^"]+)" data-exposure="([^"]+)"', section)
+        assert viewer, "no viewer"
+        paths = json.loads(html.unescape(viewer.group(1)))
+        assert paths == {"reference": case.images["reference_view"], "realtime": case.images["realtime_view"],
+                         "error": case.images["error_view"]}
+        assert float(viewer.group(2)) == case.exposure  # the viewer starts at the metrics' exposure
+        assert f'<a href="{case.images["error"]}">' in section
+        assert f"<code>{case.command}</code>" in section
+        for rel in paths.values():
+            assert not Path(rel).is_absolute() and (path.parent / rel).is_file()
+    srcs = re.findall(r'<img src="([^"]+)"', page)
+    assert srcs and all((path.parent / src).is_file() and not Path(src).is_absolute() for src in srcs)
+
+
+def test_effect_sections_have_chart_front_and_plots(report, tmp_path):
+    _, page, run = report
+    for effect_name in {c.effect for c in run.cases}:
+        section = re.search(rf'<section class="effect" id="effect-{effect_name}">(.*?)</section>', page, re.S)
+        assert section, effect_name
+        assert f'<img src="effects/{effect_name}-quality-cost.png"' in section.group(1)
+        assert (tmp_path / "effects" / f"{effect_name}-quality-cost.png").is_file()
+        assert "profile.png" in section.group(1)  # the effect's own plot
+        assert "Pareto front" in section.group(1)
 
 
 def test_case_sections_have_tables(report):
@@ -211,15 +231,27 @@ def test_noise_floor_rules(tmp_path):
 
 def test_strings_are_escaped(report):
     _, page, _ = report
-    assert "<script>" not in page
+    assert "<script>alert" not in page  # the page's own two scripts are the only ones
+    assert page.count("<script") == 2
     assert "&lt;script&gt;alert(&#x27;x&#x27;)&lt;/script&gt; &amp; more" in page
 
 
 def test_self_contained(report):
     _, page, _ = report
     assert "http://" not in page and "https://" not in page
-    assert "<script" not in page.lower()
     assert "<link" not in page.lower()
+    assert not re.search(r"<script[^>]*\bsrc=", page)  # the page's own script is inline; data loads beside it
+    assert not re.search(r"\b(fetch|XMLHttpRequest|import\()", page)
+
+
+def test_matrix_cells_sort_by_number(report):
+    _, page, run = report
+    row = _summary_row(page, run.cases[0].case_id)
+    assert 'data-v="3.21e-05"' in row  # relmse, sortable as a number however it is shown
+    assert 'data-v="1.634"' in row  # GPU ms
+    noisy = _summary_row(page, run.cases[1].case_id)
+    assert 'data-v="Infinity"' in noisy  # psnr of None: identical images sort above every finite PSNR
+    assert '<tr data-passed="false">' in noisy
 
 
 def test_formatting():
@@ -268,6 +300,8 @@ def test_well_formed(report):
     parser.close()
     assert parser.errors == []
     assert parser.stack == []
-    assert page.count("<section") == page.count("</section>") == len(run.cases)
+    assert page.count("<section") == page.count("</section>")
+    assert page.count('<section class="case"') == len(run.cases)
+    assert page.count('<section class="effect"') == len({c.effect for c in run.cases})
     assert page.count("<tr") == page.count("</tr>")
     assert page.count("<td") == page.count("</td>")

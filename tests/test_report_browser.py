@@ -11,7 +11,6 @@ import io
 import json
 import os
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -22,13 +21,6 @@ from fxval.run import plan, run
 from fxval.viewdata import decode, read_view
 
 RES = (192, 108)
-
-
-def _chromium() -> str:
-    path = os.environ.get("FXVAL_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
-    if not path:
-        pytest.fail("no chromium: install Debian's chromium (scripts/setup-system.sh does) or set FXVAL_CHROMIUM")
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -45,9 +37,10 @@ def report(tmp_path_factory) -> Path:
 def browser():
     from playwright.sync_api import sync_playwright
 
+    from fxval.browser import launch
+
     with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=_chromium(),
-                              args=["--no-sandbox", "--disable-gpu", "--disable-background-networking"])
+        b = launch(p)
         yield b
         b.close()
 

@@ -294,7 +294,7 @@ def _kv_table(rows: dict, value_fmt, headers: tuple[str, str], numeric: bool = F
 
 
 def _figure(src: str | None, caption: str, cls: str = "") -> str:
-    img = (f'<img src="{_href(src)}" alt="{_esc(caption)}" loading="lazy">' if src
+    img = (f'<img src="{_href(src)}" alt="{_esc(caption)}">' if src
            else f"<p>({_esc(caption)}: no image)</p>")
     attr = f' class="{cls}"' if cls else ""
     return f"<figure{attr}>{img}<figcaption>{_esc(caption)}</figcaption></figure>"

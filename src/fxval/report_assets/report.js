@@ -253,8 +253,8 @@
         g.fillStyle = `rgb(${r},${gg},${b})`;
         g.fillRect(x, 0, 1, bar.height);
       }
-      this.q(".bar-mid").textContent = fmt(this.errMax / 2);
-      this.q(".bar-max").textContent = fmt(this.errMax);
+      this.q(".bar-mid").textContent = String(+(this.errMax / 2).toPrecision(3));
+      this.q(".bar-max").textContent = String(+this.errMax.toPrecision(3));
     }
 
     draw(c, picture, clipFrom) {
