@@ -63,7 +63,7 @@ def _viewer(page, case_id: str):
     viewer = page.locator(f'section.case[id="{case_id}"] .viewer')
     viewer.scroll_into_view_if_needed()
     page.wait_for_selector(f'section.case[id="{case_id}"] .viewer[data-state=ready]', timeout=30000)
-    viewer.hover()
+    viewer.locator(".toolbar").hover()  # the viewer is the active one (F keys), no pixel is marked
     return viewer
 
 
@@ -182,6 +182,13 @@ def test_pixel_values_under_the_cursor(page, report):
     flip = decode(read_view(report / case["images"]["error_view"])[1])[y, x]
     assert abs(float(re.search(r"FLIP (\S+)", text).group(1)) - flip) < 1e-3
     assert "in mask" in text or "outside mask" in text
+    # The same pixel is marked in the other images: a cyan cross in the reference and FLIP canvases.
+    for role in ("reference", "error"):
+        shot = _shot(viewer.locator(f'canvas[data-role="{role}"]'))
+        cyan = (shot[..., 0] < 60) & (shot[..., 1] > 200) & (shot[..., 2] > 230)
+        ys, xs = np.nonzero(cyan)
+        assert len(xs) > 10, role
+        assert abs(xs.mean() / shot.shape[1] - 0.5) < 0.03 and abs(ys.mean() / shot.shape[0] - 0.6) < 0.03
 
 
 def _column(page, name: str) -> list[str]:

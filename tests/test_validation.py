@@ -234,7 +234,7 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
                    "--out", str(out)])
     assert status == 1
     results = json.loads((out / "results.json").read_text())
-    assert results["schema_version"] == 1
+    assert results["schema_version"] == 2
     [case] = results["cases"]
     assert not case["passed"] and case["failures"]
     assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()

@@ -1,9 +1,9 @@
 """Typed results of a validation run, and ``results.json``, the contract that CI scripts read.
 
-``results.json`` (schema_version 1)::
+``results.json`` (schema_version 2; 1 had PNG previews and always-written EXRs in "images")::
 
     {
-      "schema_version": 1,
+      "schema_version": 2,
       "command": the command line that reproduces the run,
       "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
       "sweep": {"effect", "variant", "params": {name: [values]}, "charts": [paths]}  (fxval sweep only),
@@ -40,7 +40,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 @dataclass

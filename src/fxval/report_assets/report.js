@@ -168,6 +168,7 @@
         window.addEventListener("mouseup", up);
       });
       c.addEventListener("mousemove", (ev) => this.readout(c, ev));
+      c.addEventListener("mouseleave", () => { this.hover = null; this.paint(); });
     }
 
     canvasPoint(c, ev) {
@@ -302,9 +303,27 @@
         this.label(main, "reference"); this.label(main, "realtime", true);
       }
       this.draw(error, this.errorPicture); this.label(error, "FLIP");
+      for (const c of [main, reference, realtime, error]) this.marker(c);
       const z = this.q(".zoom-value");
       z.textContent = `${Math.round(this.scale() * 100)}%`;
       this.root.dataset.zoom = this.scale().toFixed(4);
+    }
+
+    // The pixel under the pointer, marked in every image (the readout lists its values in each).
+    marker(c) {
+      if (!this.hover) return;
+      const s = this.scale(), [tx, ty] = this.origin(c);
+      const x = tx + (this.hover[0] + 0.5) * s, y = ty + (this.hover[1] + 0.5) * s;
+      const r = Math.max(s / 2, 2), arm = 7;
+      const g = c.getContext("2d");
+      g.setTransform(1, 0, 0, 1, 0, 0);
+      for (const [style, width] of [["rgba(0,0,0,0.8)", 3], ["#00e5ff", 1]]) {
+        g.strokeStyle = style; g.lineWidth = width;
+        g.beginPath();
+        g.moveTo(x - r - arm, y); g.lineTo(x - r, y); g.moveTo(x + r, y); g.lineTo(x + r + arm, y);
+        g.moveTo(x, y - r - arm); g.lineTo(x, y - r); g.moveTo(x, y + r); g.lineTo(x, y + r + arm);
+        g.stroke();
+      }
     }
 
     readout(c, ev) {
@@ -312,8 +331,13 @@
       const [fx, fy] = this.toImage(mx, my);
       const x = Math.floor(fx), y = Math.floor(fy);
       const out = this.q(".readout");
-      if (x < 0 || y < 0 || x >= this.w || y >= this.h) { out.textContent = "outside the image"; return; }
+      if (x < 0 || y < 0 || x >= this.w || y >= this.h) {
+        out.textContent = "outside the image";
+        if (this.hover) { this.hover = null; this.paint(); }
+        return;
+      }
       const i = y * this.w + x;
+      if (!this.hover || this.hover[0] !== x || this.hover[1] !== y) { this.hover = [x, y]; this.paint(); }
       const rgb = (im) => `${fmt(im.data[3 * i])} ${fmt(im.data[3 * i + 1])} ${fmt(im.data[3 * i + 2])}`;
       let text = `x ${x} y ${y} | reference ${rgb(this.images.reference)} | realtime ${rgb(this.images.realtime)}`
         + ` | FLIP ${this.images.error.data[i].toFixed(3)}`;
