@@ -78,6 +78,7 @@ def test_opens_from_disk_without_network(page, report):
     assert page.locator(".banner").text_content().startswith(("PASS", "FAIL"))
     assert page.requests, "the page made no requests at all?"
     assert all(url.startswith(("file://", "data:")) for url in page.requests), page.requests
+    assert not list(report.rglob("*.exr"))  # EXRs only with --exr
     size = sum(f.stat().st_size for f in report.rglob("*") if f.is_file())
     assert size < 20e6 * (RES[0] * RES[1]) / (640 * 360)  # the 20 MB of a default run, scaled to this size
 

@@ -231,7 +231,7 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
     broken_variant("shadows", Variant("pcf", REALTIME / "deferred" / "unshadowed.glsl"))
     out = tmp_path / "out"
     status = main(["run", "--effects", "shadows", "--variants", "pcf", "--res", "160x90", "--quiet",
-                   "--out", str(out)])
+                   "--out", str(out), "--exr"])
     assert status == 1
     results = json.loads((out / "results.json").read_text())
     assert results["schema_version"] == 2
@@ -239,3 +239,12 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
     assert not case["passed"] and case["failures"]
     assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()
     assert "report:" in capsys.readouterr().out
+    # --exr: float32 images of both sides, and the viewer's data is those images to RGBE precision.
+    from fxval.imageio import read_image
+    from fxval.viewdata import decode, read_view
+
+    for side in ("reference", "realtime"):
+        exact = read_image(out / case["images"][side])
+        assert exact.dtype == np.float32 and exact.shape == (90, 160, 3)
+        shown = decode(read_view(out / case["images"][f"{side}_view"])[1])
+        assert np.all(np.abs(shown - exact) <= exact.max(axis=-1, keepdims=True) / 256 + 1e-30)

@@ -313,8 +313,9 @@
     marker(c) {
       if (!this.hover) return;
       const s = this.scale(), [tx, ty] = this.origin(c);
-      const x = tx + (this.hover[0] + 0.5) * s, y = ty + (this.hover[1] + 0.5) * s;
-      const r = Math.max(s / 2, 2), arm = 7;
+      // On a canvas pixel's centre, so that 1-pixel lines are crisp, not blended over two pixels.
+      const x = Math.floor(tx + (this.hover[0] + 0.5) * s) + 0.5, y = Math.floor(ty + (this.hover[1] + 0.5) * s) + 0.5;
+      const r = Math.round(Math.max(s / 2, 2)), arm = 7;
       const g = c.getContext("2d");
       g.setTransform(1, 0, 0, 1, 0, 0);
       for (const [style, width] of [["rgba(0,0,0,0.8)", 3], ["#00e5ff", 1]]) {
