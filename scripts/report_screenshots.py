@@ -4,7 +4,7 @@
 Opens REPORT_DIR/index.html in headless Chromium (fxval.browser) and saves, into OUT_DIR:
 summary.png (the top of the page, matrix sorted by FLIP), swipe.png, flip.png and side_zoomed.png (the
 viewer of the first case whose FLIP is highest, in each mode; zoomed in and +1 EV for the last),
-effect_chart.png (the quality-against-cost section of that case's effect).
+effect_chart.png (the quality-against-cost section of the effect with the most variants).
 """
 
 from __future__ import annotations
@@ -24,6 +24,10 @@ def main(report: Path, out: Path) -> None:
     cases = json.loads((report / "results.json").read_text())["cases"]
     worst = max(cases, key=lambda c: c["metrics"]["flip"] if c["effect"] != "ssao" else 0.0)
     case_id = "-".join(worst[k] for k in ("effect", "variant", "scene", "mode"))
+    variants: dict[str, set] = {}
+    for c in cases:
+        variants.setdefault(c["effect"], set()).add(c["variant"])
+    charted = max(variants, key=lambda e: len(variants[e]))
     with sync_playwright() as p:
         browser = launch(p)
         page = browser.new_page(viewport={"width": 1500, "height": 950})
@@ -51,7 +55,7 @@ def main(report: Path, out: Path) -> None:
             page.keyboard.press("ArrowRight")
         page.mouse.move(ref["x"] + ref["width"] * 0.52, ref["y"] + ref["height"] * 0.5)
         viewer.screenshot(path=str(out / "side_zoomed.png"))
-        page.locator(f'section.effect[id="effect-{worst["effect"]}"]').screenshot(path=str(out / "effect_chart.png"))
+        page.locator(f'section.effect[id="effect-{charted}"]').screenshot(path=str(out / "effect_chart.png"))
         browser.close()
     print(f"screenshots of {case_id} in {out}")
 
@@ -59,4 +63,4 @@ def main(report: Path, out: Path) -> None:
 if __name__ == "__main__":
     if len(sys.argv) != 3:
         sys.exit("usage: scripts/report_screenshots.py REPORT_DIR OUT_DIR")
-    main(Path(sys.argv[1]), Path(sys.argv[2]))
+    main(Path(sys.argv[1]).resolve(), Path(sys.argv[2]))
