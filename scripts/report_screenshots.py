@@ -60,7 +60,20 @@ def main(report: Path, out: Path) -> None:
     print(f"screenshots of {case_id} in {out}")
 
 
+def fail(message: str) -> None:
+    print(f"report_screenshots: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 if __name__ == "__main__":
     if len(sys.argv) != 3:
-        sys.exit("usage: scripts/report_screenshots.py REPORT_DIR OUT_DIR")
-    main(Path(sys.argv[1]).resolve(), Path(sys.argv[2]))
+        fail("usage: scripts/report_screenshots.py REPORT_DIR OUT_DIR")
+    from fxval.errors import InputError
+
+    report_dir = Path(sys.argv[1]).resolve()
+    if not (report_dir / "results.json").is_file():
+        fail(f"{report_dir}: no results.json here; give the folder of an `fxval run` (e.g. reports/latest)")
+    try:
+        main(report_dir, Path(sys.argv[2]))
+    except InputError as err:
+        fail(str(err))
