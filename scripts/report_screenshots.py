@@ -9,6 +9,7 @@ effect_chart.png (the quality-against-cost section of the effect with the most v
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -32,7 +33,7 @@ def main(report: Path, out: Path) -> None:
         browser = launch(p)
         page = browser.new_page(viewport={"width": 1500, "height": 950})
         page.goto((report / "index.html").as_uri())
-        page.locator("table.matrix thead th", has_text="flip").click()
+        page.locator("table.matrix thead th", has_text=re.compile(r"^flip$")).click()
         page.screenshot(path=str(out / "summary.png"))
         section = page.locator(f'section.case[id="{case_id}"]')
         viewer = section.locator(".viewer")

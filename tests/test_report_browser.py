@@ -105,6 +105,16 @@ def test_swipe_slider_moves_the_split(page):
         return np.flatnonzero(yellow.mean(axis=0) > 0.9).mean() / shot.shape[1]
 
     assert abs(split_at(before) - 0.5) < 0.02 and abs(split_at(after) - 0.1) < 0.03
+    # The line itself can be dragged too, and the slider follows it.
+    canvas = main.bounding_box()
+    page.mouse.move(canvas["x"] + split_at(after) * canvas["width"], canvas["y"] + canvas["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(canvas["x"] + 0.8 * canvas["width"], canvas["y"] + canvas["height"] / 2, steps=5)
+    page.mouse.up()
+    page.mouse.move(canvas["x"] - 20, canvas["y"] - 20)  # off the image: no pixel marker in the shot
+    dragged = _shot(main)
+    assert abs(split_at(dragged) - 0.8) < 0.03
+    assert abs(float(slider.input_value()) - 800) < 30
 
 
 def test_flip_key_toggles_reference_and_realtime(page):
@@ -205,7 +215,7 @@ def test_matrix_sorts_and_filters(page, report):
     by_flip = [f"{c['effect']}-{c['variant']}-{c['scene']}-{c['mode']}"
                for c in sorted(cases, key=lambda c: c["metrics"]["flip"])]
     assert _column(page, "case") != by_flip  # run order is not FLIP order, so sorting shows
-    flip = page.locator("table.matrix thead th", has_text="flip")
+    flip = page.locator("table.matrix thead th", has_text=re.compile(r"^flip$"))
     flip.click()
     assert _column(page, "case") == by_flip
     assert flip.get_attribute("aria-sort") == "ascending"

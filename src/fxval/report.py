@@ -246,8 +246,12 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
     rt, seconds, _, _ = _timings(case)
     res = case.resolution if isinstance(case.resolution, (list, tuple)) else (0, 0)
     pixels = res[0] * res[1] if len(res) == 2 and all(_is_number(v) for v in res) else None
+    error_png = (case.images or {}).get("error")
+    thumb = (f'<a href="#{_href(anchor)}"><img class="thumb" src="{_href(error_png)}" alt="FLIP map"></a>'
+             if error_png else "")
     cells = [
         f'<td><a href="#{_href(anchor)}">{_esc(case.case_id)}</a></td>',
+        f"<td>{thumb}</td>",
         f"<td>{_esc(case.effect)}</td>",
         f"<td>{_esc(case.variant)}</td>",
         f"<td>{_esc(case.scene)}</td>",
@@ -343,7 +347,7 @@ def _viewer(case: CaseResult) -> str:
         '<input type="range" class="swipe" min="0" max="1000" value="500" aria-label="swipe position">'
         '<div class="readout">Point at an image for the values of its pixel in every image.</div>'
         '<div class="status">Loading the images\u2026</div>'
-        '<p class="hint">Wheel: zoom (all images together) \u00b7 drag: pan \u00b7 F: flip between reference and '
+        '<p class="hint">Wheel: zoom (all images together) \u00b7 drag: pan (or move the swipe line) \u00b7 F: flip between reference and '
         "realtime \u00b7 values are linear radiance as rendered, before exposure</p>"
         "</div>"
     )
@@ -469,7 +473,7 @@ def render_report(run: RunResult, *, charts: bool = False) -> str:
                '<label><input type="checkbox" class="only-failing" data-table="matrix"> failing only</label>'
                f'<span class="shown" data-table="matrix">{n} of {n} cases shown</span>'
                "<span class=\"floor\">click a column to sort</span></div>")
-    header = ["case", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS,
+    header = ["case", "FLIP map", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS,
               "thresholds", "result", "failures", "realtime GPU ms", "reference"]
     out.append('<table class="summary matrix" id="matrix"><thead><tr>'
                + "".join(f"<th>{_esc(h)}</th>" for h in header) + "</tr></thead><tbody>")

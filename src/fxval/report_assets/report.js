@@ -157,9 +157,15 @@
         ev.preventDefault();
         activeViewer = this;
         let last = [ev.clientX, ev.clientY];
+        const onSplit = this.nearSplit(c, ev);  // grab the swipe line itself, or else pan
         const move = (e) => {
-          const s = this.scale();
-          this.cx -= (e.clientX - last[0]) / s; this.cy -= (e.clientY - last[1]) / s;
+          if (onSplit) {
+            this.swipe = Math.min(Math.max(this.canvasPoint(c, e)[0] / c.width, 0), 1);
+            this.q("input.swipe").value = Math.round(this.swipe * 1000);
+          } else {
+            const s = this.scale();
+            this.cx -= (e.clientX - last[0]) / s; this.cy -= (e.clientY - last[1]) / s;
+          }
           last = [e.clientX, e.clientY];
           this.paint();
         };
@@ -167,8 +173,16 @@
         window.addEventListener("mousemove", move);
         window.addEventListener("mouseup", up);
       });
-      c.addEventListener("mousemove", (ev) => this.readout(c, ev));
+      c.addEventListener("mousemove", (ev) => {
+        c.style.cursor = this.nearSplit(c, ev) ? "col-resize" : "crosshair";
+        this.readout(c, ev);
+      });
       c.addEventListener("mouseleave", () => { this.hover = null; this.paint(); });
+    }
+
+    nearSplit(c, ev) {
+      return this.mode === "swipe" && c === this.canvases.main
+        && Math.abs(this.canvasPoint(c, ev)[0] - this.swipe * c.width) <= 6;
     }
 
     canvasPoint(c, ev) {
