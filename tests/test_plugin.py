@@ -113,11 +113,11 @@ def test_case_fixture_failure_message_and_report(pytester, where):
     pytester.makepyfile(test_case=CASE_TEST)
     report = pytester.path / "fxval-report"
     if where == "ini":
-        pytester.makeini(f"[pytest]\nfxval_report = {report}\nfxval_quality = draft\n")
+        pytester.makeini(f"[pytest]\nfxval_report = {report}\nfxval_quality = draft\nfxval_exr = true\n")
         r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
     else:
         r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-report", str(report),
-                                          "--fxval-quality", "draft")
+                                          "--fxval-quality", "draft", "--fxval-exr")
     r.assert_outcomes(passed=1, failed=1)
     # The message names the metric, its value, the bound, the noise floor and the error map.
     r.stdout.fnmatch_lines(["*relmse = * > max_relmse = 0, noise floor *", "*error map: *error.png"])
@@ -127,6 +127,9 @@ def test_case_fixture_failure_message_and_report(pytester, where):
     assert results["schema_version"] == 2
     assert [c["passed"] for c in results["cases"]] == [True, False]
     assert (report / "index.html").is_file()
+    for case in results["cases"]:  # the viewer's data, and the EXRs asked for
+        for key in ("reference_view", "realtime_view", "error_view", "reference", "realtime"):
+            assert (report / case["images"][key]).is_file(), key
 
 
 def test_quality_option_is_checked(pytester):

@@ -13,6 +13,7 @@ Options, each on the command line and in ini (``[tool.pytest.ini_options]`` or p
 command line           ini                    meaning
 =====================  =====================  ====================================================
 --fxval-report DIR     fxval_report           write the session's index.html and results.json
+--fxval-exr            fxval_exr              also write float32 EXRs of both sides into the report
 --fxval-quality Q      fxval_quality          reference quality, draft (default) or final
 --fxval-refresh        fxval_refresh          render references again (ignore the cache)
 --fxval-cache DIR      fxval_cache            render cache folder
@@ -37,6 +38,7 @@ import pytest
 OPTIONS = {
     # dest: (flag, ini type, help)
     "fxval_report": ("--fxval-report", "string", "write the session's report (index.html, results.json) to DIR"),
+    "fxval_exr": ("--fxval-exr", "bool", "also write float32 EXRs of both sides of every case into the report"),
     "fxval_quality": ("--fxval-quality", "string", "reference quality: draft (default) or final"),
     "fxval_refresh": ("--fxval-refresh", "bool", "render references again instead of using the cache"),
     "fxval_cache": ("--fxval-cache", "string", "render cache folder"),
@@ -102,7 +104,7 @@ class FxvalSession:
             cache_dir = option(self.config, "fxval_cache")
             cache_dir = Path(cache_dir) if cache_dir else self.project.cache
             self._runner = Runner(cache=RenderCache(cache_dir, refresh=bool(option(self.config, "fxval_refresh"))),
-                                  quiet=True)
+                                  quiet=True, exr=bool(option(self.config, "fxval_exr")))
         return self._runner
 
     def output_dir(self) -> Path:
