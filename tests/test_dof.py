@@ -89,3 +89,25 @@ def test_coc_radius_taken_for_its_diameter_fails(fxval_case, broken_variant, tmp
     assert "figures.coc_error_px" in failed and "relmse" in failed, failed
     with pytest.raises(AssertionError):
         assert_passes(case)
+
+
+def test_gather_without_the_pixels_own_tap_fails(fxval_case, broken_variant, tmp_path):
+    """The physical gather as it was first written: no tap at the pixel itself, so the in-focus region
+    (CoC of 1-2 px) takes each pixel's colour from its nearest spiral tap, one pixel away."""
+    source = (DOF / "physical.glsl").read_text()
+    broken = source.replace("float far_weight = 1.0 / (PI * radius_p * radius_p * tap_area);",
+                            "float far_weight = 0.0;")
+    broken = broken.replace("vec3 far_sum = far_weight * color_at(px),", "vec3 far_sum = vec3(0.0),")
+    broken = broken.replace("vec3 far = far_sum / far_weight;",
+                            "vec3 far = far_weight > 0.0 ? far_sum / far_weight : color_at(px);")
+    assert broken.count("vec3(0.0)") == source.count("vec3(0.0)") + 1 and "far_weight > 0.0" in broken
+    path = tmp_path / "no_centre_tap.glsl"
+    path.write_text(broken)
+    import dataclasses
+
+    name = broken_variant("dof", Variant("no_centre_tap", path, effect("dof").variant("physical").params))
+    for mode in ("isolated", "end_to_end"):
+        case = fxval_case("dof", name, mode=mode, resolution=RES)
+        case = dataclasses.replace(case, thresholds=effect("dof").thresholds("physical"))
+        failed = {line.split()[0] for line in failure_lines(case)}
+        assert "figures.focus_relmse" in failed, (mode, failed)

@@ -17,8 +17,12 @@ vec3 depth_of_field(ivec2 px) {
     float gather_radius = 0.5 * max_coc;
     // The area (pixels) each tap stands for, and a disk's coverage of a tap at distance r.
     float tap_area = PI * gather_radius * gather_radius / float(samples);
-    vec3 far_sum = vec3(0.0), near_sum = vec3(0.0);
-    float far_weight = 0.0, near_weight = 0.0, near_coverage = 0.0;
+    // The pixel itself, standing for its own 1 pixel of area (a spiral tap stands for tap_area): without
+    // it, a CoC of 1-2 pixels would take its colour from the nearest spiral tap alone, a one-pixel shift.
+    float radius_p = 0.5 * max(coc_p, 1.0);
+    float far_weight = 1.0 / (PI * radius_p * radius_p * tap_area);
+    vec3 far_sum = far_weight * color_at(px), near_sum = vec3(0.0);
+    float near_weight = 0.0, near_coverage = 0.0;
     for (int i = 0; i < samples; ++i) {
         float r = gather_radius * sqrt((float(i) + 0.5) / float(samples));
         float a = float(i) * GOLDEN_ANGLE;
@@ -40,7 +44,7 @@ vec3 depth_of_field(ivec2 px) {
             far_weight += weight;
         }
     }
-    vec3 far = far_weight > 0.0 ? far_sum / far_weight : color_at(px);
+    vec3 far = far_sum / far_weight;
     if (near_weight <= 0.0) return far;
     vec3 near = near_sum / near_weight;
     return mix(far, near, clamp(near_coverage, 0.0, 1.0));
