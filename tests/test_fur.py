@@ -65,7 +65,7 @@ def test_strands_grow_from_the_skin():
     assert length.max() <= preset.length * (1 + 2 * (preset.comb + preset.gravity))
 
 
-@pytest.mark.parametrize("variant", ["shells", "shells_fins"])
+@pytest.mark.parametrize("variant", ["shells", "shells_fins", "shells_lit"])
 def test_variant_meets_its_thresholds(fxval_case, variant):
     case = fxval_case("fur", variant, resolution=RES)
     assert_passes(case)
@@ -95,6 +95,28 @@ def test_strands_twice_as_thick_fail(fxval_case, broken_variant, tmp_path):
     case = fxval_case("fur", name, resolution=RES)
     case = dataclasses.replace(case, thresholds=effect("fur").thresholds("shells"))
     assert "relmse" in {line.split()[0] for line in failure_lines(case)}
+
+
+def test_strands_lit_as_strands_beat_the_seeds_lighting(fxval_case):
+    seed = fxval_case("fur", "shells_fins", resolution=RES)
+    lit = fxval_case("fur", "shells_lit", resolution=RES)
+    assert lit.metrics["relmse"] < 0.25 * seed.metrics["relmse"]
+    assert lit.metrics["ssim"] > seed.metrics["ssim"] + 0.1
+    assert lit.metrics["flip"] < seed.metrics["flip"] - 0.08
+
+
+def test_strands_lit_without_fur_shadows_fail(fxval_case, broken_variant, tmp_path):
+    """shells_lit with the light reaching every strand unattenuated: its own bounds catch it."""
+    source = (FUR / "shells_lit.glsl").read_text()
+    broken = source.replace("float shadow = through_fur(depth, dot(N, l));", "float shadow = 1.0;")
+    assert broken != source
+    path = tmp_path / "unshadowed_fur.glsl"
+    path.write_text(broken)
+    name = broken_variant("fur", Variant("unshadowed_fur", path, effect("fur").variant("shells_lit").params))
+    case = fxval_case("fur", name, resolution=RES)
+    case = dataclasses.replace(case, thresholds=effect("fur").thresholds("shells_lit"))
+    failed = {line.split()[0] for line in failure_lines(case)}
+    assert {"relmse", "ssim"} <= failed, failed
 
 
 def test_short_combed_preset_renders_on_both_sides(tmp_path):

@@ -6,6 +6,9 @@ same cells, lengths, bends and colours. Variants:
 * ``shells``: the seed's method, the mesh drawn once per shell, pushed along the normal (and bent like
   the strands); square strand cross-sections, alpha falling towards the tips, inner shells darker.
 * ``shells_fins``: adds fins (Lengyel et al. 2001) on the silhouette edges, textured with the same strands.
+* ``shells_lit``: shells and fins, with each fragment shaded as the bit of strand it is (a Lambertian
+  cylinder along the strand's direction) and lit through the fur above it (a layer of strands of the
+  preset's density: the light's and the ambient's transmittance), instead of like the skin.
 
 Fur presets are effect parameters (``preset``: ``long_uncombed`` or ``short_combed``, after the seed's
 figures 7 and 8), shared by both sides. Figures: ``coverage_iou`` and ``coverage_error`` (the fraction of
@@ -42,10 +45,18 @@ VARIANTS = {
     "shells": Variant("shells", HERE / "shells.glsl", _params(0), summary="the seed's shells"),
     "shells_fins": Variant("shells_fins", HERE / "shells.glsl", _params(1),
                            summary="shells + fins on silhouette edges (Lengyel et al. 2001)"),
+    "shells_lit": Variant(
+        "shells_lit", HERE / "shells_lit.glsl",
+        (Param("shell_count", 16, "shells between the skin and the longest strand", minimum=1, maximum=128,
+               uniform=False),
+         Param("tip_fade", 0.0, "alpha lost at the tips (0: opaque, as the strands are)", minimum=0.0, maximum=1.0),
+         Param("fins", 1, "draw fins on silhouette edges (0 or 1)", minimum=0, maximum=1, uniform=False)),
+        summary="shells + fins, each fragment lit as a strand (Lambertian cylinder) through the fur above it"),
 }
 
 COMMON_UNIFORMS = {"cells_u", "cells_v", "coverage", "thickness", "fur_length", "skin_tex", "camera_position",
                    "light", "ambient_radiance", "view_proj", "comb", "gravity", "is_skin", "coverage_only",
+                   "torus_major", "torus_minor",
                    "shell_height", "light.position", "light.direction", "light.intensity", "light.cutoff",
                    "light.beam_width", "light.cos_cutoff", "light.cos_beam_width"}
 
@@ -61,6 +72,9 @@ class FurRenderer:
         self.spec, mesh = geometry.scene.meshes[index], geometry.meshes[index]
         self.mesh = mesh
         self.tangents = self._tangents(mesh.positions)
+        from fxval.scene.geometry import transform_matrix
+
+        self.scale = abs(np.linalg.det(transform_matrix(self.spec.transform)[:3, :3])) ** (1 / 3)  # as strands.py
         self.color = ctx.texture(self.size, 4, dtype="f4")
         self.depth = ctx.depth_texture(self.size)
         self.fbo = ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth)
@@ -109,6 +123,7 @@ class FurRenderer:
             "thickness": preset.thickness, "fur_length": preset.length, "comb": preset.comb,
             "gravity": preset.gravity, "skin_tex": 0, "camera_position": tuple(scene.camera.position),
             "ambient_radiance": tuple(scene.ambient.radiance),
+            "torus_major": self.spec.major_radius * self.scale, "torus_minor": self.spec.minor_radius * self.scale,
             "light.position": tuple(light.position), "light.direction": tuple(axis),
             "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
             "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),

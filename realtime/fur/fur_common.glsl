@@ -6,6 +6,8 @@ uniform float thickness;
 uniform float fur_length;  // metres
 uniform sampler2D skin_tex;
 uniform vec3 camera_position;
+uniform float torus_major;  // world units: the tube's centre-line radius and the tube's radius
+uniform float torus_minor;
 
 struct SpotLight {
     vec3 position; vec3 direction; vec3 intensity; float cutoff; float beam_width; float cos_cutoff;
@@ -25,6 +27,11 @@ float cell_random(ivec2 cell, int stream) {
 ivec2 cell_of(vec2 uv) {
     vec2 c = floor(fract(uv) * vec2(cells_u, cells_v));
     return ivec2(c) % ivec2(cells_u, cells_v);
+}
+// The side of a strand cell in world units at texture coordinate v (the geometric mean of its extents).
+float cell_size(float v) {
+    float around = 6.28318530718 * (torus_major + torus_minor * cos(6.28318530718 * v)) / float(cells_u);
+    return sqrt(around * 6.28318530718 * torus_minor / float(cells_v));
 }
 bool strand_present(ivec2 cell) { return cell_random(cell, 0) < coverage; }
 float strand_length(ivec2 cell) { return fur_length * (0.6 + 0.4 * cell_random(cell, 1)); }

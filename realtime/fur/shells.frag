@@ -1,14 +1,17 @@
 // The skin (shell_height 0) and the shells above it. The variant's strand_shell() decides, per fragment of
-// a shell, the strand's colour and alpha there.
+// a shell, the strand's colour and alpha there, and its fur_radiance() the light it reflects.
 in vec3 v_position;
 in vec3 v_normal;
 in vec2 v_uv;
 in float v_height;
+in vec3 v_strand;
 uniform bool is_skin;
 uniform bool coverage_only;
 out vec4 frag;
 
 vec4 strand_shell(vec2 uv, float z);
+// albedo at P (skin normal N, strand direction T, height z; skin: the skin itself, z = 0)
+vec3 fur_radiance(vec3 albedo, vec3 P, vec3 N, vec3 T, float z, bool skin);
 
 void main() {
     vec4 c;
@@ -22,5 +25,5 @@ void main() {
         frag = vec4(0.0, 0.0, 0.0, is_skin ? 0.0 : c.a);
         return;
     }
-    frag = vec4(lit(c.rgb, v_position, normalize(v_normal)), c.a);
+    frag = vec4(fur_radiance(c.rgb, v_position, normalize(v_normal), normalize(v_strand), v_height, is_skin), c.a);
 }

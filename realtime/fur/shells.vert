@@ -13,6 +13,7 @@ out vec3 v_position;
 out vec3 v_normal;
 out vec2 v_uv;
 out float v_height;
+out vec3 v_strand;  // the strand's direction at this height
 
 void main() {
     float z = shell_height;
@@ -21,5 +22,6 @@ void main() {
     v_normal = in_normal;
     v_uv = in_uv;
     v_height = z;
+    v_strand = normalize(in_normal + 2.0 * bend * z / fur_length);
     gl_Position = view_proj * vec4(v_position, 1.0);
 }
