@@ -1,3 +1,6 @@
+import dataclasses
+from pathlib import Path
+
 import pytest
 
 pytest_plugins = ["pytester"]
@@ -6,18 +9,55 @@ pytest_plugins = ["pytester"]
 collect_ignore = ["example_project"]
 
 
-@pytest.fixture()
-def broken_variant():
-    """``broken_variant(effect, Variant(...))`` registers a deliberately broken variant for one test."""
-    from fxval.effects import register_variant, unregister_variant
+class BrokenVariants:
+    """Deliberately broken variants, registered for one test and removed after it."""
 
-    added = []
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.added: list[tuple[str, str]] = []
 
-    def add(effect_name: str, variant):
+    def __call__(self, effect_name: str, variant):
+        """Register ``variant`` (a :class:`fxval.effects.Variant`) under ``effect_name``; returns its name."""
+        from fxval.effects import register_variant
+
         register_variant(effect_name, variant)
-        added.append((effect_name, variant.name))
+        self.added.append((effect_name, variant.name))
         return variant.name
 
-    yield add
-    for effect_name, name in added:
-        unregister_variant(effect_name, name)
+    def edited(self, effect_name: str, base: str, name: str, edits: dict[str, str]) -> str:
+        """Variant ``base``'s GLSL with each ``old: new`` edit made (each must match), as ``name``."""
+        from fxval.effects import Variant, effect
+
+        declared = effect(effect_name).variant(base)
+        source = Path(declared.glsl).read_text()
+        for old, new in edits.items():
+            assert old in source, f"{base}: no {old!r} to break"
+            source = source.replace(old, new)
+        path = self.folder / f"{name}.glsl"
+        path.write_text(source)
+        return self(effect_name, Variant(name, path, declared.params))
+
+    @staticmethod
+    def failures(case, effect_name: str, base: str) -> set[str]:
+        """What ``case`` fails when judged by variant ``base``'s own thresholds."""
+        from fxval.effects import effect
+        from fxval.testing import failure_lines
+
+        judged = dataclasses.replace(case, thresholds=effect(effect_name).thresholds(base))
+        return {line.split()[0] for line in failure_lines(judged)}
+
+    def remove(self):
+        from fxval.effects import unregister_variant
+
+        for effect_name, name in self.added:
+            unregister_variant(effect_name, name)
+
+
+@pytest.fixture()
+def broken_variant(tmp_path):
+    """``broken_variant(effect, Variant(...))`` registers a deliberately broken variant for one test;
+    ``broken_variant.edited(effect, base, name, {old: new})`` derives one from a variant's GLSL, and
+    ``broken_variant.failures(case, effect, base)`` names what it fails under ``base``'s thresholds."""
+    variants = BrokenVariants(tmp_path)
+    yield variants
+    variants.remove()

@@ -3,13 +3,15 @@ broken variant that fails them."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from pathlib import Path
 
 import pytest
 
-from fxval.effects import FigureInputs, RealtimeRequest, Variant, effect
-from fxval.testing import assert_passes, failure_lines
+from fxval.effects import FigureInputs, RealtimeRequest, effect
+from fxval.testing import assert_passes
 
 RES = (640, 360)
 DOF = Path(__file__).parent.parent / "realtime" / "dof"
@@ -73,41 +75,25 @@ def test_physical_beats_seed_clearly(fxval_case):
     assert seed.figures["coc_error_px"] > 10 * physical.figures["coc_error_px"]
 
 
-def test_coc_radius_taken_for_its_diameter_fails(fxval_case, broken_variant, tmp_path):
+def test_coc_radius_taken_for_its_diameter_fails(fxval_case, broken_variant):
     """A classic bug, made on purpose: the CoC diameter used as the radius of the disc."""
-    source = (DOF / "physical.glsl").read_text()
-    broken = source.replace("float radius_q = 0.5 * max(", "float radius_q = 1.0 * max(")
-    assert broken != source
-    path = tmp_path / "coc_as_radius.glsl"
-    path.write_text(broken)
-    import dataclasses
-
-    name = broken_variant("dof", Variant("coc_as_radius", path, effect("dof").variant("physical").params))
+    name = broken_variant.edited("dof", "physical", "coc_as_radius",
+                                 {"float radius_q = 0.5 * max(": "float radius_q = 1.0 * max("})
     case = fxval_case("dof", name, mode="isolated", resolution=RES)
-    case = dataclasses.replace(case, thresholds=effect("dof").thresholds("physical"))
-    failed = {line.split()[0] for line in failure_lines(case)}
+    failed = broken_variant.failures(case, "dof", "physical")
     assert "figures.coc_error_px" in failed and "relmse" in failed, failed
-    with pytest.raises(AssertionError):
-        assert_passes(case)
+    with pytest.raises(AssertionError):  # and the user-facing assertion says so
+        assert_passes(dataclasses.replace(case, thresholds=effect("dof").thresholds("physical")))
 
 
-def test_gather_without_the_pixels_own_tap_fails(fxval_case, broken_variant, tmp_path):
+def test_gather_without_the_pixels_own_tap_fails(fxval_case, broken_variant):
     """The physical gather as it was first written: no tap at the pixel itself, so the in-focus region
     (CoC of 1-2 px) takes each pixel's colour from its nearest spiral tap, one pixel away."""
-    source = (DOF / "physical.glsl").read_text()
-    broken = source.replace("float far_weight = 1.0 / (PI * radius_p * radius_p * tap_area);",
-                            "float far_weight = 0.0;")
-    broken = broken.replace("vec3 far_sum = far_weight * color_at(px),", "vec3 far_sum = vec3(0.0),")
-    broken = broken.replace("vec3 far = far_sum / far_weight;",
-                            "vec3 far = far_weight > 0.0 ? far_sum / far_weight : color_at(px);")
-    assert broken.count("vec3(0.0)") == source.count("vec3(0.0)") + 1 and "far_weight > 0.0" in broken
-    path = tmp_path / "no_centre_tap.glsl"
-    path.write_text(broken)
-    import dataclasses
-
-    name = broken_variant("dof", Variant("no_centre_tap", path, effect("dof").variant("physical").params))
+    name = broken_variant.edited("dof", "physical", "no_centre_tap", {
+        "float far_weight = 1.0 / (PI * radius_p * radius_p * tap_area);": "float far_weight = 0.0;",
+        "vec3 far_sum = far_weight * color_at(px),": "vec3 far_sum = vec3(0.0),",
+        "vec3 far = far_sum / far_weight;": "vec3 far = far_weight > 0.0 ? far_sum / far_weight : color_at(px);",
+    })
     for mode in ("isolated", "end_to_end"):
         case = fxval_case("dof", name, mode=mode, resolution=RES)
-        case = dataclasses.replace(case, thresholds=effect("dof").thresholds("physical"))
-        failed = {line.split()[0] for line in failure_lines(case)}
-        assert "figures.focus_relmse" in failed, (mode, failed)
+        assert "figures.focus_relmse" in broken_variant.failures(case, "dof", "physical"), mode

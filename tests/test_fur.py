@@ -3,13 +3,12 @@ silhouette, and variants that fail."""
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fxval.effects import Variant, effect
+from fxval.effects import effect
 from fxval.testing import assert_passes, failure_lines
 
 RES = (640, 360)
@@ -85,16 +84,10 @@ def test_too_few_shells_fail(fxval_case):
     assert {"figures.coverage_error", "figures.coverage_iou"} <= failed, failed
 
 
-def test_strands_twice_as_thick_fail(fxval_case, broken_variant, tmp_path):
-    source = (FUR / "shells.glsl").read_text()
-    broken = source.replace("vec2(0.5 * thickness)", "vec2(1.0 * thickness)")
-    assert broken != source
-    path = tmp_path / "fat.glsl"
-    path.write_text(broken)
-    name = broken_variant("fur", Variant("fat", path, effect("fur").variant("shells").params))
+def test_strands_twice_as_thick_fail(fxval_case, broken_variant):
+    name = broken_variant.edited("fur", "shells", "fat", {"0.5 * thickness": "1.0 * thickness"})
     case = fxval_case("fur", name, resolution=RES)
-    case = dataclasses.replace(case, thresholds=effect("fur").thresholds("shells"))
-    assert "relmse" in {line.split()[0] for line in failure_lines(case)}
+    assert "relmse" in broken_variant.failures(case, "fur", "shells")
 
 
 def test_strands_lit_as_strands_beat_the_seeds_lighting(fxval_case):
@@ -105,17 +98,12 @@ def test_strands_lit_as_strands_beat_the_seeds_lighting(fxval_case):
     assert lit.metrics["flip"] < seed.metrics["flip"] - 0.08
 
 
-def test_strands_lit_without_fur_shadows_fail(fxval_case, broken_variant, tmp_path):
+def test_strands_lit_without_fur_shadows_fail(fxval_case, broken_variant):
     """shells_lit with the light reaching every strand unattenuated: its own bounds catch it."""
-    source = (FUR / "shells_lit.glsl").read_text()
-    broken = source.replace("float shadow = through_fur(depth, dot(N, l));", "float shadow = 1.0;")
-    assert broken != source
-    path = tmp_path / "unshadowed_fur.glsl"
-    path.write_text(broken)
-    name = broken_variant("fur", Variant("unshadowed_fur", path, effect("fur").variant("shells_lit").params))
+    name = broken_variant.edited("fur", "shells_lit", "unshadowed_fur",
+                                 {"float shadow = through_fur(depth, dot(N, l));": "float shadow = 1.0;"})
     case = fxval_case("fur", name, resolution=RES)
-    case = dataclasses.replace(case, thresholds=effect("fur").thresholds("shells_lit"))
-    failed = {line.split()[0] for line in failure_lines(case)}
+    failed = broken_variant.failures(case, "fur", "shells_lit")
     assert {"relmse", "ssim"} <= failed, failed
 
 

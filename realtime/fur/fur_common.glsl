@@ -35,6 +35,15 @@ float cell_size(float v) {
 }
 bool strand_present(ivec2 cell) { return cell_random(cell, 0) < coverage; }
 float strand_length(ivec2 cell) { return fur_length * (0.6 + 0.4 * cell_random(cell, 1)); }
+// Whether height z above texture coordinate uv is inside a strand of square cross-section of half-side
+// half_width (in cells): its cell has a strand, long enough, and uv is within it. Sets the cell and length.
+bool in_strand(vec2 uv, float z, float half_width, out ivec2 cell, out float len) {
+    cell = cell_of(uv);
+    len = strand_length(cell);
+    if (!strand_present(cell) || z > len) return false;
+    vec2 local = fract(uv * vec2(cells_u, cells_v)) - 0.5;
+    return all(lessThanEqual(abs(local), vec2(half_width)));
+}
 vec3 strand_colour(ivec2 cell) {
     vec2 root = (vec2(cell) + 0.5) / vec2(cells_u, cells_v);
     ivec2 size = textureSize(skin_tex, 0);

@@ -5,12 +5,9 @@ uniform float tip_fade;    // how much alpha the tips lose (0 = opaque strands)
 uniform float inner_dark;  // how much darker the innermost shell is
 
 vec4 strand_shell(vec2 uv, float z) {
-    ivec2 cell = cell_of(uv);
-    if (!strand_present(cell)) return vec4(0.0);
-    float len = strand_length(cell);
-    if (z > len) return vec4(0.0);
-    vec2 local = fract(uv * vec2(cells_u, cells_v)) - 0.5;
-    if (any(greaterThan(abs(local), vec2(0.5 * thickness)))) return vec4(0.0);
+    ivec2 cell;
+    float len;
+    if (!in_strand(uv, z, 0.5 * thickness, cell, len)) return vec4(0.0);
     float h = z / len;
     vec3 colour = strand_colour(cell) * mix(1.0 - inner_dark, 1.0, h);
     return vec4(colour, 1.0 - tip_fade * h);

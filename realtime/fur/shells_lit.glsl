@@ -14,12 +14,9 @@ const float PI = 3.14159265358979;
 const int AMBIENT_STEPS = 8;
 
 vec4 strand_shell(vec2 uv, float z) {
-    ivec2 cell = cell_of(uv);
-    if (!strand_present(cell)) return vec4(0.0);
-    float len = strand_length(cell);
-    if (z > len) return vec4(0.0);
-    vec2 local = fract(uv * vec2(cells_u, cells_v)) - 0.5;
-    if (any(greaterThan(abs(local), vec2(0.5 * thickness)))) return vec4(0.0);
+    ivec2 cell;
+    float len;
+    if (!in_strand(uv, z, 0.5 * thickness, cell, len)) return vec4(0.0);
     return vec4(strand_colour(cell), 1.0 - tip_fade * z / len);
 }
 

@@ -134,9 +134,14 @@ def _ms(value) -> str:
     return _fixed(value, 2)
 
 
+def _url(path: str) -> str:
+    """A relative path as a URL: forward slashes, URL-quoted (spaces, '#', '%')."""
+    return quote(str(path).replace("\\", "/"), safe="/-._~")
+
+
 def _href(path: str) -> str:
-    """A relative path as an attribute value: URL-quoted (spaces, '#', '%') and HTML-escaped."""
-    return _esc(quote(str(path).replace("\\", "/"), safe="/-._~"))
+    """A relative path as an attribute value: URL-quoted and HTML-escaped."""
+    return _esc(_url(path))
 
 
 # --------------------------------------------------------------------------
@@ -313,7 +318,7 @@ def _viewer(case: CaseResult) -> str:
     paths = {role: images[key] for role, key in VIEW_KEYS.items() if images.get(key)}
     if not all(k in paths for k in ("reference", "realtime", "error")):
         return "<p>(no viewer data for this case)</p>"
-    data = _esc(json.dumps({k: quote(str(v).replace("\\", "/"), safe="/-._~") for k, v in paths.items()}))
+    data = _esc(json.dumps({k: _url(v) for k, v in paths.items()}))
     scales = "".join(f'<option value="{v:g}">{v:g}</option>' for v in ERROR_SCALES)
     mask = (f'<label title="dim the pixels the metrics leave out"><input type="checkbox" class="mask"> '
             f"dim outside the {_esc(case.mask)} mask</label>" if "mask" in paths else "")
