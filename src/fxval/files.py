@@ -1,0 +1,56 @@
+"""Writing files the way a user expects: atomically, and with the user's own umask.
+
+Every file fxval writes goes through :func:`atomic_write_bytes` (or :mod:`fxval.imageio`, which follows
+the same rule): a temporary file beside the target, created with ``O_EXCL`` and mode ``0o666`` so the
+umask applies exactly as for a plain ``open``, then moved onto the target with ``os.replace``. Folders
+that fxval makes with :func:`tempfile.mkdtemp` (mode 0700) are given the umask's mode with
+:func:`apply_umask_to_dir`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import threading
+from pathlib import Path
+
+_umask_lock = threading.Lock()
+
+
+def current_umask() -> int:
+    """The process's umask (read by setting it and setting it back, under a lock)."""
+    with _umask_lock:
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return mask
+
+
+def apply_umask_to_dir(path: Path) -> None:
+    """Give a folder made by ``mkdtemp`` (0700) the mode a plain ``mkdir`` would have given it."""
+    os.chmod(path, 0o777 & ~current_umask())
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file beside it, then ``os.replace``).
+
+    The parent folder is created when missing. On any error or interrupt the temporary file is removed
+    and ``path`` is left as it was.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        tmp = path.parent / f".{path.name[:200]}.{secrets.token_hex(4)}.tmp"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            break
+        except FileExistsError:
+            continue
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
