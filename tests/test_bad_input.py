@@ -97,7 +97,9 @@ def _assert_bad_input(tmp_path: Path, proc: subprocess.CompletedProcess, *needle
         assert needle.lower() in message.lower(), f"{needle!r} not in {message!r}"
     out = tmp_path / "out"
     assert not out.exists(), f"{out} was written"
-    assert not list(tmp_path.glob(".out.*")), f"staging folder left: {list(tmp_path.glob('.out.*'))}"
+    left = [p.name for p in tmp_path.iterdir() if p.name.startswith(".fxval-stage-")]
+    assert not left, f"staging folder left: {left}"
+    assert not getattr(proc, "changed", []), f"changed outside the cache: {proc.changed}"
     return message
 
 

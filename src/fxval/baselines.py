@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import secrets
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -34,6 +34,7 @@ DEFAULT_RESOLUTION = (320, 180)
 DEFAULT_MAX_RELMSE = 1e-4
 DEFAULT_FOLDER = "baselines"
 _HALF_MAX = float(np.finfo(np.float16).max)
+EXR_MARK = "fxval_baseline"  # a string attribute in the header of every baseline image fxval writes
 
 
 # --------------------------------------------------------------------------
@@ -96,9 +97,14 @@ def render_realtime(effect_name: str, variant_name: str, scene, resolution: tupl
 
 
 def _temp_beside(path: Path, suffix: str) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
+    """A new empty file beside ``path`` (mode 0666 less the umask, as ``open`` would make it)."""
+    while True:
+        tmp = path.parent / f".{path.name[:200]}.{secrets.token_hex(4)}{suffix}"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return tmp
+        except FileExistsError:
+            continue
 
 
 def _stored_precision(image: np.ndarray) -> type:
@@ -121,7 +127,8 @@ def write_baseline_image(path: Path, image) -> str:
     if not np.isfinite(arr).all():
         raise InputError(f"{path}: the image has non-finite pixels (NaN or Inf); it cannot be a baseline")
     dtype = _stored_precision(arr)
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              EXR_MARK: path.stem}  # lets a later approval tell its own image from a user's file
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temp_beside(path, ".exr")
     try:
@@ -171,6 +178,37 @@ def _atomic_write_text(path: Path, text: str) -> None:
 # --------------------------------------------------------------------------
 
 
+def _written_by_fxval(exr_path: Path) -> bool:
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(str(exr_path), header_only=True) as exr:
+            return EXR_MARK in exr.header()
+    except Exception:  # not an EXR at all, or unreadable: not one of ours
+        return False
+
+
+def check_approvable(folder: Path, exr_path: Path, json_path: Path) -> None:
+    """Raise InputError unless fxval may write this baseline: it replaces only a baseline it wrote itself."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"--baselines {folder}: is a file, not a folder")
+    for path in (exr_path, json_path):
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise InputError(f"--baselines {folder}: {path.name} exists and is not a baseline file fxval wrote")
+    if json_path.exists():
+        try:
+            record = json.loads(json_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            record = None
+        if not (isinstance(record, dict) and {"effect", "variant", "gl_renderer", "fxval_version"} <= set(record)):
+            raise InputError(f"--baselines {folder}: {json_path.name} is not a baseline record of fxval; "
+                             "move it away or give another folder")
+    elif exr_path.exists() and not _written_by_fxval(exr_path):
+        raise InputError(f"--baselines {folder}: {exr_path.name} exists without the record fxval writes beside "
+                         f"its baselines ({json_path.name}); move it away or give another folder")
+
+
 def approve(folder: Path, effect_name: str, variant_name: str, scene, resolution: tuple[int, int], *,
             params: dict | None = None) -> Path:
     """Render the case now and store it as the baseline ``folder/NAME.exr`` + ``folder/NAME.json``.
@@ -180,10 +218,13 @@ def approve(folder: Path, effect_name: str, variant_name: str, scene, resolution
     from fxval import __version__
     from fxval.gl import renderer_info
 
+    from fxval.scene import load_scene
+
+    name = baseline_name(effect_name, variant_name, load_scene(scene).name, resolution)
+    exr_path, json_path = _paths(folder, name)
+    check_approvable(folder, exr_path, json_path)  # before rendering: nothing of the user's is replaced
     r = _render(effect_name, variant_name, scene, resolution, params, "draft")
     gl = renderer_info()
-    name = baseline_name(effect_name, variant_name, r.scene_name, resolution)
-    exr_path, json_path = _paths(folder, name)
     exr_path.parent.mkdir(parents=True, exist_ok=True)
     record = {
         "effect": effect_name,

@@ -1,18 +1,22 @@
 """The ``fxval`` command line.
 
 Exit status: 0 when every case passes its thresholds, 1 when one fails, 2 on bad input (one line on
-stderr naming the file, key or value and what is wrong; ``--debug`` adds the traceback).
+stderr naming the file, key or value and what is wrong; ``--debug`` adds the traceback), 130 on SIGINT
+and 143 on SIGTERM ("fxval: interrupted"; the staging folder of the report is removed first).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from fxval.errors import InputError
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
 
 
 class _Parser(argparse.ArgumentParser):
@@ -99,7 +103,7 @@ def _reproduce(args) -> str:
         value = getattr(args, flag)
         if value:
             parts += [f"--{flag}", str(value)]
-    return " ".join(parts)
+    return shlex.join(parts)
 
 
 def _print_summary(console, result) -> None:
@@ -125,7 +129,9 @@ def cmd_sweep(args) -> int:
 
     from fxval.cache import RenderCache
     from fxval.config import load_project, register_project_variants
-    from fxval.run import parse_resolution, run
+    import shlex
+
+    from fxval.run import command_line, parse_resolution, run
     from fxval.sweep import grid_specs, parse_param
 
     project = load_project(Path.cwd())
@@ -134,8 +140,9 @@ def cmd_sweep(args) -> int:
     specs = grid_specs(args.effect, args.variant, grid, scene=args.scene, resolution=parse_resolution(args.res),
                        quality=args.quality, mode=args.mode)
     cache = RenderCache(Path(args.cache) if args.cache else project.cache, refresh=args.refresh)
-    command = " ".join(["fxval sweep", args.effect, "--variant", args.variant,
-                        *[f"--param {p}" for p in args.param], *(["--mode", args.mode] if args.mode else [])])
+    command = command_line() or shlex.join(
+        ["fxval", "sweep", args.effect, "--variant", args.variant, *[a for p in args.param for a in ("--param", p)],
+         *(["--mode", args.mode] if args.mode else [])])
     out = Path(args.out)
     result = run(specs, out, cache=cache, quiet=args.quiet, command=command, project=project, exr=args.exr,
                  sweep={"effect": args.effect, "variant": args.variant, "params": grid})
@@ -199,8 +206,18 @@ COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": c
             "compare": cmd_compare, "approve": cmd_approve, "sweep": cmd_sweep}
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that staging folders are removed as on Ctrl-C."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    in_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers live there only
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
         return COMMANDS[args.command](args)
     except InputError as err:
@@ -210,7 +227,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("fxval: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Terminated:
+        print("fxval: interrupted", file=sys.stderr)
+        return EXIT_TERMINATED
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

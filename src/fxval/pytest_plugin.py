@@ -27,8 +27,6 @@ Thresholds: effect default < project file ([tool.fxval]) < command line < marker
 
 from __future__ import annotations
 
-import os
-import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,6 +76,8 @@ class FxvalSession:
     _runner: object = None
     _project: object = None
     registered: list = field(default_factory=list)  # (effect, variant) the project added
+    _output: object = None  # the --fxval-report OutputFolder
+    interrupted: bool = False  # Ctrl-C: the staged report is removed, not landed half-done
 
     @property
     def project(self):
@@ -107,33 +107,45 @@ class FxvalSession:
                                   quiet=True, exr=bool(option(self.config, "fxval_exr")))
         return self._runner
 
-    def output_dir(self) -> Path:
-        if self.staging is None:
+    def output_folder(self):
+        """The ``--fxval-report`` folder (checked: fxval replaces only a folder it made), or None."""
+        if self._output is None:
             report = option(self.config, "fxval_report")
             if report:
-                target = Path(report).resolve()
-                target.parent.mkdir(parents=True, exist_ok=True)
-                self.staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-            else:
-                self.staging = Path(tempfile.mkdtemp(prefix="fxval-pytest-"))
+                from fxval.errors import InputError
+                from fxval.outdir import OutputFolder
+
+                try:
+                    self._output = OutputFolder(Path(report), option="--fxval-report")
+                except InputError as err:
+                    raise pytest.UsageError(f"fxval: {err}") from None
+        return self._output
+
+    def output_dir(self) -> Path:
+        if self.staging is None:
+            output = self.output_folder()
+            self.staging = output.stage() if output is not None else Path(tempfile.mkdtemp(prefix="fxval-pytest-"))
         return self.staging
 
     def finish(self) -> Path | None:
-        report = option(self.config, "fxval_report")
-        if not report or self.staging is None or not self.cases:
+        output = self.output_folder()
+        if output is None or self.staging is None:
+            return None
+        if not self.cases or self.interrupted:
+            output.discard()
             return None
         from fxval.report import write_report
         from fxval.results import RunResult, write_results
         from fxval.run import environment
 
-        target = Path(report).resolve()
-        result = RunResult(environment=environment(), cases=self.cases, command="pytest (fxval plugin)",
-                           stages_s=dict(self.runner.stages))
-        write_results(self.staging / "results.json", result)
-        write_report(self.staging, result)
-        if target.exists():
-            shutil.rmtree(target)
-        os.replace(self.staging, target)
+        try:
+            result = RunResult(environment=environment(), cases=self.cases, command="pytest (fxval plugin)",
+                               stages_s=dict(self.runner.stages))
+            write_results(self.staging / "results.json", result)
+            write_report(self.staging, result)
+            target = output.land()
+        finally:
+            output.discard()
         self.staging = None
         return target
 
@@ -152,6 +164,7 @@ def pytest_sessionstart(session):
     fx = session.config.stash.get(STASH, None)
     if fx is None:
         return
+    fx.output_folder()  # a --fxval-report folder that fxval may not replace is refused before any test runs
     try:
         fx.project
         for text in option(session.config, "fxval_thresholds") or []:
@@ -160,6 +173,12 @@ def pytest_sessionstart(session):
             parse_threshold_option(text)
     except InputError as err:
         raise pytest.UsageError(f"fxval: {err}") from None
+
+
+def pytest_sessionfinish(session, exitstatus):
+    fx = session.config.stash.get(STASH, None)
+    if fx is not None:
+        fx.interrupted = exitstatus == pytest.ExitCode.INTERRUPTED
 
 
 def pytest_unconfigure(config):

@@ -311,28 +311,60 @@ class Runner:
             images=images, exposure=float(eff.exposure), command=case_command(spec),
         )
 
+    def _error_case(self, spec: CaseSpec, thresholds, partial: dict, reason: str) -> CaseResult:
+        """The result of a case that could not be computed: the reason and what was computed before."""
+        try:
+            eff = effect(spec.effect)
+            mask_name = eff.mask.name if eff.mask else None
+            exposure = float(eff.exposure)
+            if thresholds is None:
+                thresholds = eff.thresholds(spec.variant)
+        except Exception:  # noqa: BLE001 - the effect itself is what failed
+            mask_name, exposure = None, 0.0
+        nan = float("nan")
+        unmeasured = {name: nan for name in compare.Metrics.__dataclass_fields__}
+        timings = {"realtime_ms": {"total": nan}, "realtime_cached": False, "reference_s": nan,
+                   "reference_spp": None, "reference_cached": False, **partial["timings"]}
+        return CaseResult(
+            effect=spec.effect, variant=spec.variant, scene=partial.get("scene", str(spec.scene)), mode=spec.mode,
+            overrides=partial.get("overrides", ",".join(f"{k}={v:g}" for k, v in spec.params)),
+            resolution=tuple(spec.resolution), quality=spec.quality,
+            params=partial.get("params", dict(spec.params)), mask=mask_name,
+            mask_fraction=partial.get("mask_fraction", float("nan")),
+            # Every key is there (NaN, null in results.json, where not computed), as in any other case.
+            metrics={**unmeasured, **partial.get("metrics", {})},
+            noise_floor={**unmeasured, **partial.get("noise_floor", {})},
+            thresholds=dict(thresholds or {}), failures=[], passed=False, status="error", error=reason,
+            figures=partial.get("figures", {}), timings=timings, images=partial["images"],
+            exposure=exposure, command=case_command(spec),
+        )
+
 
 def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
-        command: str = "", project=None, sweep: dict | None = None, exr: bool = False) -> RunResult:
+        command: str = "", project=None, sweep: dict | None = None, exr: bool = False,
+        out_option: str = "--out") -> RunResult:
     """Render and compare ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
     ``project`` (a :class:`fxval.config.ProjectConfig`) overrides the effects' default thresholds;
-    ``exr`` also writes float32 EXRs of both sides of every case.
+    ``exr`` also writes float32 EXRs of both sides of every case. ``out_dir`` is replaced only when fxval
+    made it (see :mod:`fxval.outdir`); ``out_option`` names it in the error otherwise.
     """
     from fxval.config import resolve_thresholds
 
+    from fxval.outdir import OutputFolder
+
+    output = OutputFolder(out_dir, option=out_option) if out_dir is not None else None  # refused before rendering
     runner = Runner(cache=cache, quiet=quiet, exr=exr)
     runner.check(specs)
     bounds = [resolve_thresholds(s.effect, s.variant, runner.geometry(s.scene).scene.name, project=project)
               for s in specs]
     env = environment()
-    staging = None
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    scratch = None
     try:
-        target = staging if staging is not None else Path(tempfile.mkdtemp(prefix="fxval-"))
+        if output is not None:
+            target = output.stage()
+        else:
+            target = scratch = Path(tempfile.mkdtemp(prefix="fxval-"))
         with Progress(quiet) as progress:
             cases = [runner.run_case(spec, target, progress, thresholds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
@@ -345,32 +377,29 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
             from fxval.report import write_report
 
             t = time.perf_counter()
-            write_results(staging / "results.json", result)
-            write_report(staging, result)
+            write_results(target / "results.json", result)
+            write_report(target, result)
             runner.stages["report"] += time.perf_counter() - t
-            write_results(staging / "results.json", result)
-            if out_dir.exists():
-                shutil.rmtree(out_dir)
-            os.replace(staging, out_dir)
-            staging = None
-        else:
-            shutil.rmtree(target, ignore_errors=True)
+            write_results(target / "results.json", result)
+            output.land()
         return result
     finally:
-        if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
+        if output is not None:
+            output.discard()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
 
 
 def case_command(spec: CaseSpec) -> str:
-    """The command line that renders and compares this one case again."""
+    """The command line that renders and compares this one case again (shell-quoted)."""
     import shlex
 
     w, h = spec.resolution
-    common = f"--scene {shlex.quote(str(spec.scene))} --mode {spec.mode} --res {w}x{h} --quality {spec.quality}"
+    common = ["--scene", str(spec.scene), "--mode", spec.mode, "--res", f"{w}x{h}", "--quality", spec.quality]
     if spec.params:
-        grid = " ".join(f"--param {k}={v:g}" for k, v in spec.params)
-        return f"fxval sweep {spec.effect} --variant {spec.variant} {grid} {common}"
-    return f"fxval run --effects {spec.effect} --variants {spec.variant} {common}"
+        grid = [a for k, v in spec.params for a in ("--param", f"{k}={v:g}")]
+        return shlex.join(["fxval", "sweep", spec.effect, "--variant", spec.variant, *grid, *common])
+    return shlex.join(["fxval", "run", "--effects", spec.effect, "--variants", spec.variant, *common])
 
 
 def as_rgb(image: np.ndarray) -> np.ndarray:
@@ -404,4 +433,7 @@ def _digest_images(images: dict) -> str:
 
 
 def command_line() -> str:
-    return " ".join(["fxval", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("fxval") else ""
+    """The command line of this process, shell-quoted, when it is the ``fxval`` command ('' otherwise)."""
+    import shlex
+
+    return shlex.join(["fxval", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("fxval") else ""
