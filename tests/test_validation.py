@@ -234,9 +234,9 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
                    "--out", str(out), "--exr"])
     assert status == 1
     results = json.loads((out / "results.json").read_text())
-    assert results["schema_version"] == 2
+    assert results["schema_version"] == 3
     [case] = results["cases"]
-    assert not case["passed"] and case["failures"]
+    assert not case["passed"] and case["failures"] and case["status"] == "fail" and case["error"] is None
     assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()
     assert "report:" in capsys.readouterr().out
     # --exr: float32 images of both sides, and the viewer's data is those images to RGBE precision.

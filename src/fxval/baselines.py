@@ -43,9 +43,15 @@ EXR_MARK = "fxval_baseline"  # a string attribute in the header of every baselin
 
 
 def baseline_name(effect: str, variant: str, scene_name: str, resolution: tuple[int, int]) -> str:
-    """``shading-blinn_phong-calibration-320x180``: the file stem of a baseline."""
+    """``shading-blinn_phong-calibration-320x180``: the file stem of a baseline.
+
+    A safe file name whatever the scene or variant is called (:func:`fxval.names.safe_filename`: a slug
+    and a short hash where the name is not already one), so a baseline never lands outside its folder.
+    """
+    from fxval.names import safe_filename
+
     w, h = resolution
-    return f"{effect}-{variant}-{scene_name}-{int(w)}x{int(h)}"
+    return safe_filename(f"{effect}-{variant}-{scene_name}-{int(w)}x{int(h)}", max_length=120)
 
 
 @dataclass
@@ -240,7 +246,9 @@ def approve(folder: Path, effect_name: str, variant_name: str, scene, resolution
     # (never compared), not a new image under the old record.
     json_path.unlink(missing_ok=True)
     record["pixel_type"] = write_baseline_image(exr_path, r.image)
-    _atomic_write_text(json_path, json.dumps(record, indent=2) + "\n")
+    from fxval.results import strict_json_dumps
+
+    _atomic_write_text(json_path, strict_json_dumps(record, indent=2) + "\n")  # never a NaN token
     return exr_path
 
 

@@ -107,21 +107,42 @@ def _reproduce(args) -> str:
 
 
 def _print_summary(console, result) -> None:
+    """The table of cases; a case that could not be computed shows ERROR and why, and is listed again
+    below the table, one line each (the table may cut long lines)."""
+    import math
+
+    from rich.markup import escape
     from rich.table import Table
+
+    def number(value, spec: str, suffix: str = "") -> str:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+            return "-"  # not measured (a case that could not be computed)
+        return (f"{value:{spec}}" if math.isfinite(value) else str(value)) + suffix
 
     table = Table(title="fxval results")
     table.add_column("case", no_wrap=True)
     for col in ("ssim", "relmse", "flip", "noise relmse", "GPU ms", "ref s", "result"):
         table.add_column(col)
     for c in result.cases:
-        m, n = c.metrics, c.noise_floor
+        m, n, t = c.metrics or {}, c.noise_floor or {}, c.timings or {}
+        if getattr(c, "status", None) == "error":
+            verdict = f"[bold red]ERROR[/bold red]: {escape(c.error or 'could not be computed')}"
+        elif c.passed:
+            verdict = "[green]pass[/green]"
+        else:
+            verdict = "[red]FAIL[/red]: " + escape("; ".join(c.failures))
         table.add_row(
-            c.case_id, f"{m['ssim']:.4f}", f"{m['relmse']:.3g}", f"{m['flip']:.4f}", f"{n['relmse']:.3g}",
-            f"{c.timings['realtime_ms']['total']:.1f}" + (" (cached)" if c.timings.get("realtime_cached") else ""),
-            f"{c.timings['reference_s']:.1f}" + (" (cached)" if c.timings.get("reference_cached") else ""),
-            "[green]pass[/green]" if c.passed else "[red]FAIL[/red]: " + "; ".join(c.failures),
+            escape(c.case_id), number(m.get("ssim"), ".4f"), number(m.get("relmse"), ".3g"),
+            number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"),
+            number((t.get("realtime_ms") or {}).get("total"), ".1f", " (cached)" if t.get("realtime_cached") else ""),
+            number(t.get("reference_s"), ".1f", " (cached)" if t.get("reference_cached") else ""),
+            verdict,
         )
     console.print(table)
+    for c in result.cases:
+        if getattr(c, "status", None) == "error":
+            console.print(f"[bold red]error[/bold red]: {escape(c.case_id)} could not be computed: "
+                          f"{escape(c.error or 'unknown')}", soft_wrap=True)
 
 
 def cmd_sweep(args) -> int:

@@ -9,7 +9,10 @@ Images
     returned by :func:`fxval.imageio.read_image`).  *ref* is always the
     reference (the Mitsuba ground truth), *test* the realtime image.  Both
     must have the same size and only finite values; anything else raises
-    :class:`fxval.errors.InputError`.
+    :class:`fxval.errors.InputError`.  What the images hold (NaN or Inf
+    pixels, a mask that selects no pixels, a reference with no positive
+    value) raises its subclass :class:`fxval.errors.CaseError`: in a run,
+    that case cannot be computed and is recorded as an error.
 Mask
     An optional ``(H, W)`` boolean array; ``True`` marks the pixels that
     count.  ``None`` means every pixel.  A metric is the mean of its
@@ -38,7 +41,7 @@ import math
 
 import numpy as np
 
-from fxval.errors import InputError
+from fxval.errors import CaseError, InputError
 from fxval.imageio import srgb_encode, write_png
 
 __all__ = [
@@ -87,7 +90,7 @@ def _check(ref, test, mask) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         bad = int(np.count_nonzero(~np.isfinite(img).all(axis=2)))
         if bad:
             noun = "pixel" if bad == 1 else "pixels"
-            raise InputError(f"{which} image has {bad} non-finite {noun} (NaN or Inf)")
+            raise CaseError(f"{which} image has {bad} non-finite {noun} (NaN or Inf)")
     if mask is not None:
         mask = np.asarray(mask)
         if mask.dtype != np.bool_:
@@ -96,7 +99,7 @@ def _check(ref, test, mask) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
             shown = _size(mask.shape) if mask.ndim == 2 else str(mask.shape)
             raise InputError(f"mask is {shown} but the images are {_size(ref.shape)}")
         if not mask.any():
-            raise InputError("mask selects no pixels (all False)")
+            raise CaseError("mask selects no pixels (all False)")
     return ref, test, mask
 
 
@@ -430,7 +433,7 @@ def compute_metrics(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[Met
     peak = float(np.max(ref if mask is None else ref[mask]))
     if not peak > 0:
         where = "image" if mask is None else "masked pixels"
-        raise InputError(f"reference image has no positive value over the {where} (max {peak:g}); PSNR needs a positive peak")
+        raise CaseError(f"reference image has no positive value over the {where} (max {peak:g}); PSNR needs a positive peak")
     flip_mean, flip_map = _flip(ref, test, mask, exposure)
     metrics = Metrics(
         ssim=_ssim(ref, test, mask, 1.0, exposure),

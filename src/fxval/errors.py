@@ -7,3 +7,10 @@ class InputError(Exception):
 
 class EnvironmentProblem(InputError):
     """The machine lacks something fxval needs (EGL, a usable Mitsuba variant); the message says what to fix."""
+
+
+class CaseError(InputError):
+    """One case cannot be computed: a render with NaN or Inf pixels, a mask that selects no pixels, a figure
+    that cannot be measured. In a run it is that case's error (status "error" in results.json; the other
+    cases go on, the run exits 1). Where the images are the user's own input (``fxval compare``, the
+    metric functions called directly), it is bad input like any other :class:`InputError`."""

@@ -246,6 +246,7 @@ def _sort_value(value) -> str:
 
 
 def _summary_row(case: CaseResult, anchor: str) -> str:
+    status = _status(case)
     metrics = case.metrics or {}
     floor = case.noise_floor or {}
     rt, seconds, _, _ = _timings(case)
@@ -266,19 +267,21 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
     ]
     for name in METRICS:
         raw = metrics.get(name)
-        value = _esc(format_metric(name, raw))
-        sort = "Infinity" if name == "psnr" and raw is None else _sort_value(raw)
+        unmeasured = name not in metrics or (status == "ERROR" and not _finite(raw))  # an error case's
+        value = DASH if unmeasured else _esc(format_metric(name, raw))
+        sort = "Infinity" if name == "psnr" and raw is None and not unmeasured else _sort_value(raw)
         if name in floor:
-            nf = _esc(format_metric(name, floor.get(name)))
+            nf_raw = floor.get(name)
+            nf = DASH if status == "ERROR" and not _finite(nf_raw) else _esc(format_metric(name, nf_raw))
             floor_html = f'<span class="floor" title="noise floor">floor {nf}</span>'
             cells.append(f'<td class="num" data-v="{sort}">{value}{floor_html}</td>')
         else:
             cells.append(f'<td class="num" data-v="{sort}">{value}</td>')
     thresholds = ", ".join(format_threshold(k, v) for k, v in (case.thresholds or {}).items())
     cells.append(f"<td>{_esc(thresholds) if thresholds else DASH}</td>")
-    status = "PASS" if case.passed else "FAIL"
     cells.append(f'<td class="{status.lower()}">{status}</td>')
-    notes = [_esc(f) for f in (case.failures or [])]
+    notes = [f'<span class="error">{_esc(_error_line(case))}</span>'] if status == "ERROR" else []
+    notes += [_esc(f) for f in (case.failures or [])]
     if noise_floor_too_high(case):
         notes.append(f'<span class="warning">{_esc(NOISE_FLOOR_WARNING)}</span>')
     cells.append(f'<td class="failures">{"<br>".join(notes) if notes else ""}</td>')
@@ -287,6 +290,17 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
     cells.append(f'<td class="num" data-v="{_sort_value(total)}">{_esc(_ms(total) + cached_rt)}</td>')
     cells.append(f'<td data-v="{_sort_value(seconds)}">{_reference_cell(case)}</td>')
     return f'<tr data-passed="{"true" if case.passed else "false"}">' + "".join(cells) + "</tr>"
+
+
+def _status(case: CaseResult) -> str:
+    """PASS, FAIL, or ERROR for a case that could not be computed."""
+    if getattr(case, "status", None) == "error":
+        return "ERROR"
+    return "PASS" if case.passed else "FAIL"
+
+
+def _error_line(case: CaseResult) -> str:
+    return f"could not be computed: {case.error or 'unknown error'}"
 
 
 def _kv_table(rows: dict, value_fmt, headers: tuple[str, str], numeric: bool = False) -> str:
@@ -318,7 +332,9 @@ def _viewer(case: CaseResult) -> str:
     paths = {role: images[key] for role, key in VIEW_KEYS.items() if images.get(key)}
     if not all(k in paths for k in ("reference", "realtime", "error")):
         return "<p>(no viewer data for this case)</p>"
-    data = _esc(json.dumps({k: _url(v) for k, v in paths.items()}))
+    # The paths as written: each view script registers its data under its own path (fxval.viewdata), and
+    # the viewer URL-encodes a path only where it loads the script (report.js).
+    data = _esc(json.dumps(paths))
     scales = "".join(f'<option value="{v:g}">{v:g}</option>' for v in ERROR_SCALES)
     mask = (f'<label title="dim the pixels the metrics leave out"><input type="checkbox" class="mask"> '
             f"dim outside the {_esc(case.mask)} mask</label>" if "mask" in paths else "")
@@ -361,7 +377,7 @@ def _viewer(case: CaseResult) -> str:
 def _case_section(case: CaseResult, anchor: str) -> str:
     rt, _, _, _ = _timings(case)
     images = case.images or {}
-    status = "PASS" if case.passed else "FAIL"
+    status = _status(case)
     parts = [
         f'<section class="case" id="{_esc(anchor)}">',
         f"<h2>{_esc(case.case_id)} &mdash; {status}</h2>",
@@ -370,6 +386,8 @@ def _case_section(case: CaseResult, anchor: str) -> str:
     ]
     if noise_floor_too_high(case):
         parts.append(f'<div class="warning">&#9888; {_esc(NOISE_FLOOR_WARNING)}</div>')
+    if status == "ERROR":
+        parts.append(f'<p class="case-error">{_esc(_error_line(case))}</p>')
     if case.failures:
         items = "".join(f"<li>{_esc(f)}</li>" for f in case.failures)
         parts.append(f'<ul class="failures">{items}</ul>')
@@ -414,7 +432,8 @@ def _effect_sections(cases: list[CaseResult], ids: dict[int, str], charts: bool)
     for name, members in by_effect.items():
         parts = [f'<section class="effect" id="effect-{_esc(name)}"><h2>Effect: {_esc(name)}</h2>']
         fronts = []
-        for (scene, mode, res), group in sorted(comparison_groups(members).items()):
+        measured = [c for c in members if _status(c) != "ERROR"]  # an error case has no cost or quality
+        for (scene, mode, res), group in sorted(comparison_groups(measured).items()):
             front = ", ".join(
                 f'<a href="#{_href(ids[id(c)])}">{_esc(case_label(c))}</a>' for c in front_of(group))
             fronts.append(f"<li>{_esc(scene)}, {_esc(mode)}, {res[0]}\u00d7{res[1]}: {front or DASH}</li>")
@@ -444,9 +463,12 @@ def render_report(run: RunResult, *, charts: bool = False) -> str:
     anchors = {id(c): a for c, a in zip(cases, ids)}
     n = len(cases)
     n_pass = sum(1 for c in cases if c.passed)
-    n_fail = n - n_pass
+    n_error = sum(1 for c in cases if _status(c) == "ERROR")
+    n_fail = n - n_pass - n_error
     ok = run.passed
     banner = f"{'PASS' if ok else 'FAIL'}: {n_pass} of {n} cases passed, {n_fail} of {n} failed"
+    if n_error:
+        banner += f", {n_error} of {n} could not be computed (error)"
     n_warn = sum(1 for c in cases if noise_floor_too_high(c))
 
     out = [
@@ -515,6 +537,7 @@ def write_report(out_dir: Path, run: RunResult) -> Path:
     for case in run.cases:
         by_effect.setdefault(case.effect, []).append(case)
     for name, members in by_effect.items():
+        members = [c for c in members if _status(c) != "ERROR"]
         path = out_dir / cost_chart_path(name)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_cost_chart(path, name, members)

@@ -1,9 +1,11 @@
 """Typed results of a validation run, and ``results.json``, the contract that CI scripts read.
 
-``results.json`` (schema_version 2; 1 had PNG previews and always-written EXRs in "images")::
+``results.json`` (schema_version 3; 2 had no "status" and "error" per case, and could hold NaN and
+Infinity tokens; 1 had PNG previews and always-written EXRs in "images"). It is strict JSON: a value that
+is not finite (a PSNR of identical images, a figure that could not be measured) is written as null::
 
     {
-      "schema_version": 2,
+      "schema_version": 3,
       "command": the command line that reproduces the run,
       "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
       "sweep": {"effect", "variant", "params": {name: [values]}, "charts": [paths]}  (fxval sweep only),
@@ -20,7 +22,11 @@
         "noise_floor": {same keys: the metrics between two references with independent seeds},
         "thresholds": {"max_relmse": bound, ...},
         "failures": ["relmse 2.1e-4 > max_relmse 1e-4", ...],
-        "passed": bool,
+        "status": "pass" | "fail" | "error": "error" when the case could not be computed (a render with
+            NaN or Inf pixels, a mask that selects no pixels, a figure that cannot be measured, an
+            exception inside the case); its metrics, noise floor and figures are then empty or partial,
+        "error": why the case could not be computed (one line), or null,
+        "passed": bool, true exactly when status is "pass",
         "figures": {name: number},
         "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "realtime_cached": bool,
                     "reference_s": s, "reference_spp": n, "reference_cached": bool},
@@ -40,7 +46,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
+STATUSES = ("pass", "fail", "error")
 
 
 @dataclass
@@ -68,8 +75,21 @@ class CaseResult:
     exposure: float = 0.0
     # The command line that reproduces this case alone.
     command: str = ""
+    # "pass", "fail" or "error" (the case could not be computed; ``error`` says why). Only "error" is
+    # kept as given: otherwise the status follows ``passed``, and an error case never passes.
+    status: str | None = None
+    error: str | None = None
     # Folder the image paths are relative to (where results.json lives); not written to results.json.
     root: str | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.status is not None and self.status not in STATUSES:
+            raise ValueError(f"case status '{self.status}': expected one of {', '.join(STATUSES)}")
+        if self.status == "error":
+            self.passed = False
+        else:
+            self.status = "pass" if self.passed else "fail"
+            self.error = None
 
     @property
     def case_id(self) -> str:
@@ -89,32 +109,55 @@ class RunResult:
     def passed(self) -> bool:
         return all(c.passed for c in self.cases)
 
+    @property
+    def errors(self) -> list[CaseResult]:
+        """The cases that could not be computed."""
+        return [c for c in self.cases if c.status == "error"]
+
     def to_json(self) -> dict:
-        return {
+        return _finite({
             "schema_version": SCHEMA_VERSION,
             "command": self.command,
             "environment": self.environment,
             "stages_s": self.stages_s,
             **({"sweep": self.sweep} if self.sweep else {}),
-            "cases": [_finite({k: v for k, v in asdict(c).items() if k != "root"}) for c in self.cases],
-        }
+            "cases": [{k: v for k, v in asdict(c).items() if k != "root"} for c in self.cases],
+        })
 
 
 def _finite(obj):
-    """JSON has no inf/nan: PSNR of identical images is written as null."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
+    """JSON has no inf/nan: such values (PSNR of identical images, anywhere else too) are written as null."""
+    if isinstance(obj, bool) or obj is None or isinstance(obj, (int, str)):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
         return {k: _finite(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [_finite(v) for v in obj]
+    try:  # numpy scalars and the like
+        import numpy as np
+
+        if isinstance(obj, np.bool_):
+            return bool(obj)
+        if isinstance(obj, np.integer):
+            return int(obj)
+        if isinstance(obj, np.floating):
+            return _finite(float(obj))
+    except ImportError:  # pragma: no cover
+        pass
     return obj
+
+
+def strict_json_dumps(obj, **kwargs) -> str:
+    """``json.dumps`` with every non-finite number as null: never a NaN or Infinity token."""
+    return json.dumps(_finite(obj), allow_nan=False, **kwargs)
 
 
 def write_results(path: Path, run: RunResult) -> None:
     from fxval.cache import atomic_write_bytes
 
-    atomic_write_bytes(path, json.dumps(run.to_json(), indent=2).encode())
+    atomic_write_bytes(path, strict_json_dumps(run.to_json(), indent=2).encode())
 
 
 def evaluate_thresholds(metrics: dict[str, float], figures: dict[str, float], thresholds: dict[str, float]):

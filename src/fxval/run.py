@@ -22,8 +22,9 @@ import numpy as np
 from fxval import __version__, compare
 from fxval.cache import RenderCache, content_key
 from fxval.effects import MODES, QUALITIES, Effect, FigureInputs, RealtimeOutput, RealtimeRequest, effect, effects
-from fxval.errors import InputError
+from fxval.errors import CaseError, InputError
 from fxval.imageio import write_exr
+from fxval.names import safe_filename
 from fxval.references import ReferenceResult, product, render_reference
 from fxval.results import CaseResult, RunResult, evaluate_thresholds, write_results
 from fxval.scene import load_scene
@@ -158,6 +159,7 @@ class Runner:
                                                               "metrics": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)
     _geometry: dict = field(default_factory=dict)
+    _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
 
     def geometry(self, scene: str) -> SceneGeometry:
         if scene not in self._geometry:
@@ -219,25 +221,112 @@ class Runner:
 
     def run_case(self, spec: CaseSpec, out_dir: Path, progress: Progress, *,
                  thresholds: dict[str, float] | None = None) -> CaseResult:
-        """Render and compare one case; ``thresholds`` replaces the effect's defaults when given."""
+        """Render and compare one case; ``thresholds`` replaces the effect's defaults when given.
+
+        A case that cannot be computed (a render with NaN or Inf pixels, a mask that selects no pixels,
+        a figure that cannot be measured, or any other exception inside this one case) does not end the
+        run: it comes back as a result with status "error" and the reason, holding whatever was computed
+        and written before. Bad input found while rendering (:class:`~fxval.errors.InputError`, e.g. a
+        shader that does not compile) and interrupts still propagate.
+        """
+        partial: dict = {"images": {}, "timings": {}}
+        try:
+            return self._compute_case(spec, out_dir, progress, thresholds, partial)
+        except CaseError as err:
+            reason = " ".join(str(err).split())
+        except InputError:
+            raise
+        except Exception as err:  # noqa: BLE001 - one case never sinks the run; KeyboardInterrupt passes
+            message = " ".join(str(err).split())
+            reason = f"{type(err).__name__}: {message}" if message else type(err).__name__
+        return self._error_case(spec, thresholds, partial, reason)
+
+    def _file_name(self, kind: str, readable: str, identity) -> str:
+        """A safe file name (:func:`fxval.names.safe_filename`) for ``readable``, unique in this runner's output.
+
+        Two different things (``identity``) that read the same (two scene files both named "studio", one
+        case at two resolutions in a pytest session) get two names; the same thing always gets one.
+        """
+        import hashlib
+
+        name = safe_filename(readable)
+        owner = self._names.setdefault((kind, name), identity)
+        if owner != identity:
+            tag = hashlib.sha256(repr(identity).encode("utf-8", "surrogatepass")).hexdigest()[:8]
+            name = f"{safe_filename(readable, max_length=70)}-{tag}"
+            self._names.setdefault((kind, name), identity)
+        return name
+
+    def _compute_case(self, spec: CaseSpec, out_dir: Path, progress: Progress, thresholds, partial: dict):
         eff = effect(spec.effect)
         variant = eff.variant(spec.variant)
         where = f"{spec.effect}/{spec.variant}"
         params = variant.resolve_params(dict(spec.params), where=where)
+        partial["params"] = params
         geometry = self.geometry(spec.scene)
+        partial["scene"] = geometry.scene.name
         ref, twin = (self.reference(eff, spec, seed, progress) for seed in NOISE_SEEDS)
+        partial["timings"].update(reference_s=ref.seconds, reference_spp=ref.spp, reference_cached=ref.cached)
         report = progress.task(f"realtime {where} / {spec.scene}", 1)
         t = time.perf_counter()
         out, realtime_cached = self.realtime(eff, variant, params, spec, geometry, ref)
         self.stages["realtime"] += time.perf_counter() - t
         report(1, 1)
+        partial["timings"].update(realtime_ms=out.timings_ms, realtime_cached=realtime_cached)
+
+        # Folders and files are named by safe_filename, whatever the scene (or variant) is called: nothing
+        # lands outside out_dir, and the report's paths need no quoting. case_id stays readable.
+        overrides = ",".join(f"{k}={v:g}" for k, v in spec.params)
+        partial["overrides"] = overrides
+        case_id = f"{spec.effect}-{spec.variant}-{geometry.scene.name}-{spec.mode}"
+        if overrides:
+            case_id += f"-{overrides}"
+        rel = "cases/" + self._file_name("case", case_id, (
+            spec.effect, spec.variant, geometry.digest, spec.mode, tuple(spec.params), tuple(spec.resolution),
+            spec.quality))
+        case_dir = out_dir / rel
+        ref_img = as_rgb(ref.images[eff.compared])
+        # A reference is written once per run, however many cases compare with it.
+        ref_rel = "references/" + self._file_name(
+            "reference", f"{eff.reference}-{geometry.scene.name}-{eff.compared}-{spec.resolution[0]}x{spec.resolution[1]}",
+            (eff.reference, geometry.digest, eff.compared, tuple(spec.resolution), spec.quality,
+             tuple(sorted((k, repr(v)) for k, v in eff.reference_params.items()))))
 
         t = time.perf_counter()
+        case_dir.mkdir(parents=True, exist_ok=True)
+        images = partial["images"]
+        # Both sides first (NaN and Inf show as black): an error case still shows what was rendered.
+        if not (out_dir / f"{ref_rel}.view.js").exists():
+            (out_dir / "references").mkdir(parents=True, exist_ok=True)
+            write_view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", ref_img)
+        images["reference_view"] = f"{ref_rel}.view.js"
+        write_view(case_dir / "realtime.view.js", f"{rel}/realtime.view.js", out.image)
+        images["realtime_view"] = f"{rel}/realtime.view.js"
+        if self.exr:  # full float32 images, for tev and the like; the viewer's data is 8-bit shared-exponent
+            if not (out_dir / f"{ref_rel}.exr").exists():
+                write_exr(out_dir / f"{ref_rel}.exr", ref_img)
+            images["reference"] = f"{ref_rel}.exr"
+            write_exr(case_dir / "realtime.exr", out.image)
+            images["realtime"] = f"{rel}/realtime.exr"
+        self.stages["report"] += time.perf_counter() - t
+
+        t = time.perf_counter()
+        _require_finite(out.image, f"realtime image of {where}")
+        _require_finite(ref_img, f"reference image ({eff.reference}, seed {NOISE_SEEDS[0]})")
+        twin_img = as_rgb(twin.images[eff.compared])
+        _require_finite(twin_img, f"reference image ({eff.reference}, seed {NOISE_SEEDS[1]})")
         mask = eff.mask.compute(out, ref.images) if eff.mask else None
-        ref_img = as_rgb(ref.images[eff.compared])
-        metrics, flip_map = compare.compute_metrics(ref_img, out.image, mask=mask, exposure=eff.exposure)
-        floor, _ = compare.compute_metrics(ref_img, as_rgb(twin.images[eff.compared]), mask=mask,
-                                           exposure=eff.exposure)
+        if mask is not None:
+            partial["mask_fraction"] = float(np.mean(mask))
+            if not np.any(mask):
+                raise CaseError(f"mask '{eff.mask.name}' selects no pixels: nothing of the scene is measured")
+        try:  # the images are checked: what compare still refuses makes this case, not the input, wrong
+            metrics, flip_map = compare.compute_metrics(ref_img, out.image, mask=mask, exposure=eff.exposure)
+            partial["metrics"] = metrics.as_dict()
+            floor, _ = compare.compute_metrics(ref_img, twin_img, mask=mask, exposure=eff.exposure)
+            partial["noise_floor"] = floor.as_dict()
+        except InputError as err:
+            raise CaseError(str(err)) from err
         if thresholds is None:
             thresholds = eff.thresholds(spec.variant)
         figures: dict[str, float] = {}
@@ -255,41 +344,30 @@ class Runner:
             request = RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
                                       FRAMES[spec.quality], reference=ref.images,
                                       effect_params=dict(eff.reference_params))
-            figures = {k: float(v) for k, v in eff.figures(FigureInputs(
-                geometry, spec.resolution, ref.images, out, mask, reference_with, request,
-                reference_of)).items()}
+            try:
+                measured = eff.figures(FigureInputs(geometry, spec.resolution, ref.images, out, mask,
+                                                    reference_with, request, reference_of))
+            except CaseError:
+                raise
+            except InputError as err:  # compare's refusals inside a figure (e.g. an empty sub-mask)
+                raise CaseError(f"figures of {spec.effect} cannot be measured: {err}") from err
+            figures = {k: float(v) for k, v in measured.items()}
+            partial["figures"] = figures
+            bad = {k: v for k, v in figures.items() if not np.isfinite(v)}
+            if bad:
+                listed = ", ".join(f"{k} = {v}" for k, v in bad.items())
+                raise CaseError(f"figure{'s' if len(bad) > 1 else ''} cannot be measured: {listed}")
         failures = evaluate_thresholds(metrics.as_dict(), figures, thresholds)
         self.stages["metrics"] += time.perf_counter() - t
 
         t = time.perf_counter()
-        overrides = ",".join(f"{k}={v:g}" for k, v in spec.params)
-        case_id = f"{spec.effect}-{spec.variant}-{geometry.scene.name}-{spec.mode}"  # a scene path has slashes
-        if overrides:
-            case_id += f"-{overrides}"
-        case_dir = out_dir / "cases" / case_id
-        case_dir.mkdir(parents=True, exist_ok=True)
-        rel = f"cases/{case_id}"
-        images = {"realtime_view": f"{rel}/realtime.view.js", "error_view": f"{rel}/flip.view.js",
-                  "error": f"{rel}/error.png"}
-        # A reference is written once per run, however many cases compare with it.
-        ref_name = f"{eff.reference}-{geometry.scene.name}-{eff.compared}-{spec.resolution[0]}x{spec.resolution[1]}"
-        ref_rel = f"references/{ref_name}"
-        images["reference_view"] = f"{ref_rel}.view.js"
-        if not (out_dir / images["reference_view"]).exists():
-            (out_dir / "references").mkdir(parents=True, exist_ok=True)
-            write_view(out_dir / images["reference_view"], images["reference_view"], ref_img)
-        write_view(case_dir / "realtime.view.js", images["realtime_view"], out.image)
+        images["error_view"] = f"{rel}/flip.view.js"
         write_view(case_dir / "flip.view.js", images["error_view"], flip_map, encoding="unorm8")
         compare.error_map_png(case_dir / "error.png", flip_map, vmax=1.0, label="FLIP")
+        images["error"] = f"{rel}/error.png"
         if mask is not None:
             images["mask_view"] = f"{rel}/mask.view.js"
             write_view(case_dir / "mask.view.js", images["mask_view"], mask.astype(np.float32), encoding="unorm8")
-        if self.exr:  # full float32 images, for tev and the like; the viewer's data is 8-bit shared-exponent
-            images["reference"] = f"{ref_rel}.exr"
-            images["realtime"] = f"{rel}/realtime.exr"
-            if not (out_dir / images["reference"]).exists():
-                write_exr(out_dir / images["reference"], ref_img)
-            write_exr(case_dir / "realtime.exr", out.image)
         self.stages["report"] += time.perf_counter() - t
         if eff.plots is not None:
             fig_inputs = FigureInputs(geometry, spec.resolution, ref.images, out, mask, None,
@@ -405,6 +483,19 @@ def case_command(spec: CaseSpec) -> str:
 def as_rgb(image: np.ndarray) -> np.ndarray:
     """A single-channel buffer (AO, coverage) as a grey RGB image, for the metrics and pictures."""
     return np.repeat(image[..., None], 3, axis=-1) if image.ndim == 2 else image
+
+
+def _require_finite(image: np.ndarray, what: str) -> None:
+    """A :class:`CaseError` naming ``what``, the count and the first pixel when ``image`` has NaN or Inf."""
+    arr = np.asarray(image)
+    bad = ~np.isfinite(arr)
+    if arr.ndim == 3:
+        bad = bad.any(axis=2)
+    count = int(np.count_nonzero(bad))
+    if count:
+        y, x = (int(v) for v in np.argwhere(bad)[0][:2])
+        noun = "pixel" if count == 1 else "pixels"
+        raise CaseError(f"{what} has {count} non-finite {noun} (NaN or Inf) of {bad.size}, the first at x={x}, y={y}")
 
 
 def _realtime_sources_digest(variant) -> str:

@@ -16,12 +16,15 @@
     return pending[name];
   }
   window.fxvalView = function (name, record) { entry(name).resolve(record); };
+  // A relative path as a URL: each segment encoded (spaces, '#', '%', non-ASCII), the slashes kept.
+  function pathURL(path) { return path.split("/").map(encodeURIComponent).join("/"); }
+  // `path` is the name the script registers its data under (as written, unencoded); only the URL is encoded.
   function load(path) {
     const e = entry(path);
     if (!e.requested) {
       e.requested = true;
       const s = document.createElement("script");
-      s.src = path;
+      s.src = pathURL(path);
       s.onerror = () => e.reject(new Error(`cannot load ${path}: is the report folder complete?`));
       document.head.appendChild(s);
     }
