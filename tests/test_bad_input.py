@@ -64,18 +64,39 @@ def _texture(file: str) -> str:
     return _scene("albedo = [0.7, 0.2, 0.2]", f'albedo_texture = "{file}"')
 
 
-def _run(tmp_path: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+def _snapshot(root: Path) -> dict[str, tuple]:
+    """Every path under ``root`` (but the render cache, a folder fxval is given) with its kind, size and
+    modification time."""
+    out = {}
+    for path in root.rglob("*"):
+        rel = path.relative_to(root)
+        if rel.parts[0] == "cache":
+            continue
+        st = path.lstat()
+        out[str(rel)] = (st.st_mode, st.st_size, st.st_mtime_ns)
+    return out
+
+
+def _run(tmp_path: Path, *args: str, env: dict | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """The CLI in a subprocess, run in ``cwd`` (default ``tmp_path``); ``.changed`` lists the paths under
+    ``tmp_path`` (but the cache) that the run created, removed or modified."""
     full_env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache"), **(env or {})}
-    return subprocess.run(
-        [sys.executable, "-m", "fxval.cli", *args], capture_output=True, text=True, env=full_env, timeout=120
+    before = _snapshot(tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fxval.cli", *args], capture_output=True, text=True, env=full_env, timeout=120,
+        cwd=cwd or tmp_path,
     )
+    after = _snapshot(tmp_path)
+    proc.changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+    return proc
 
 
 def _run_case(tmp_path: Path, *, scene: str = "scene.toml", effects: str = "shading", res: str = "64x36",
-              extra: tuple[str, ...] = (), env: dict | None = None) -> subprocess.CompletedProcess:
+              extra: tuple[str, ...] = (), env: dict | None = None, cwd: Path | None = None
+              ) -> subprocess.CompletedProcess:
     out = tmp_path / "out"
     return _run(tmp_path, "run", "--scene", scene, "--effects", effects, f"--res={res}", "--out", str(out),
-                "--quiet", *extra, env=env)
+                "--quiet", *extra, env=env, cwd=cwd)
 
 
 def _write_scene(tmp_path: Path, text: str, name: str = "scene.toml") -> Path:
@@ -293,3 +314,88 @@ def test_corrupted_cache_entry_is_not_trusted(tmp_path):
     cache.store(key, arrays, {"seconds": 1.5})
     next((tmp_path / "cache" / "renders").rglob("*.json")).unlink()
     assert RenderCache(tmp_path / "cache").load(key) is None
+
+
+# ---- numbers in scenes ----------------------------------------------------------------------------------
+
+
+def test_bool_is_not_a_number(tmp_path):
+    # pydantic's lax mode took `radius = true` as 1.0
+    path = _write_scene(tmp_path, _scene("radius = 1.0", "radius = true"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "'meshes[0].radius'",
+                      "expected a number, got true")
+
+
+@pytest.mark.parametrize(
+    "old, new, key",
+    [
+        ("position = [0.0, 0.0, 4.0]", "position = [0.0, 1e39, 4.0]", "'camera.position[1]'"),
+        ("intensity = [20.0, 20.0, 20.0]", "intensity = [1e39, 20.0, 20.0]", "'lights[0].intensity[0]'"),
+        ("radius = 1.0", "radius = 1e39", "'meshes[0].radius'"),
+    ],
+)
+def test_finite_in_float64_but_not_float32(tmp_path, old, new, key):
+    path = _write_scene(tmp_path, _scene(old, new))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), key, "1e+39",
+                      "infinite in float32")
+
+
+def test_near_clip_zero_in_float32(tmp_path):
+    path = _write_scene(tmp_path, _scene("fov = 40.0", "fov = 40.0\nnear = 1e-46"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), str(path), "'camera.near'", "1e-46",
+                      "0 in float32")
+
+
+def test_blender_names_work(tmp_path):
+    # Mitsuba reserves '.' in scene-dict keys; names are the user's, keys are fxval's.
+    text = _scene('name = "key"', 'name = "Spot.001"').replace('name = "ball"', 'name = "Sphere.001 / left"')
+    path = _write_scene(tmp_path, text)
+    proc = _run_case(tmp_path, scene=str(path))
+    assert proc.returncode in (0, 1), f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+    assert "Traceback" not in proc.stderr
+    assert len(json.loads((tmp_path / "out" / "results.json").read_text())["cases"]) == 1
+
+
+# ---- mesh and texture files -----------------------------------------------------------------------------
+
+
+def test_obj_two_coordinate_vertex(tmp_path):
+    (tmp_path / "flat.obj").write_text("v 1 2\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    path = _write_scene(tmp_path, _file_mesh("flat.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'flat.obj'",
+                      "2 coordinates, expected 3")
+
+
+def test_nan_texture_coordinates(tmp_path):
+    (tmp_path / "uv.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt nan 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    path = _write_scene(tmp_path, _file_mesh("uv.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'uv.obj'",
+                      "texture coordinates", "not finite")
+
+
+def test_numpy_warnings_stay_inside(tmp_path):
+    # Coordinates finite in float64 but far beyond float32: trimesh's and numpy's arithmetic on them prints
+    # RuntimeWarnings (overflow) unless fxval's loading silences them; the user gets one line.
+    (tmp_path / "huge.obj").write_text("v 0 0 0\nv 1e300 0 0\nv 0 1e300 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\n")
+    path = _write_scene(tmp_path, _file_mesh("huge.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'huge.obj'", "float32")
+
+
+@pytest.mark.parametrize("kind", ["folder", "device"])
+@pytest.mark.parametrize("where", ["scene", "mesh", "texture"])
+def test_path_is_not_a_regular_file(tmp_path, kind, where):
+    if kind == "folder":
+        target = tmp_path / "thing.obj"
+        target.mkdir()
+        target, reason = str(target), "is a folder"
+    else:
+        target, reason = "/dev/zero", "is not a regular file"  # reading it would never end
+    if where == "scene":
+        proc = _run_case(tmp_path, scene=target)
+        _assert_bad_input(tmp_path, proc, target, reason)
+        return
+    path = _write_scene(tmp_path, _file_mesh(target) if where == "mesh" else _texture(target))
+    message = _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), target, reason)
+    assert "not found" not in message
+    assert ("mesh 'ball'" if where == "mesh" else "material 'red'") in message

@@ -169,8 +169,10 @@ def sensor_dict(geometry: SceneGeometry, resolution: tuple[int, int], *, seed: i
 def light_dicts(geometry: SceneGeometry) -> dict:
     mi = mitsuba()
     out = {}
-    for light in geometry.scene.lights:
-        out[f"light_{light.name}"] = {
+    # Keys by index: Mitsuba reserves '.' in object keys (a Blender name like 'Spot.001' would be refused);
+    # the user's name stays in the scene model, for messages.
+    for i, light in enumerate(geometry.scene.lights):
+        out[f"light_{i}"] = {
             "type": "spot",
             "intensity": {"type": "rgb", "value": list(light.intensity)},
             "cutoff_angle": float(light.cutoff_angle),

@@ -7,8 +7,11 @@ texture coordinates: the pairing does not depend on two implementations of a tra
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import logging
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,7 +19,9 @@ import numpy as np
 import trimesh
 
 from fxval.errors import InputError
+from fxval.scene.load import file_problem
 from fxval.scene.model import (
+    FLOAT32_MAX,
     ArchMesh,
     BoxMesh,
     CylinderMesh,
@@ -110,8 +115,9 @@ def torus_corner_uvs(mesh: trimesh.Trimesh, major_radius: float) -> np.ndarray:
 def _load_file(scene: Scene, spec: FileMesh) -> trimesh.Trimesh:
     path = scene.resolve(spec.file)
     where = f"mesh '{spec.name}' file '{spec.file}'"
-    if not path.is_file():
-        raise InputError(f"{where}: not found ({path})")
+    problem = file_problem(path)
+    if problem is not None:
+        raise InputError(f"{where}: {problem} ({path})")
     try:
         loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
@@ -172,14 +178,52 @@ def crease_normals(mesh: trimesh.Trimesh, angle: float = SMOOTHING_ANGLE, uv: np
     return positions[first], normals[first], (corner_uv[first] if corner_uv is not None else None), indices
 
 
+@contextlib.contextmanager
+def _quiet():
+    """No numpy/trimesh warning or log line reaches stderr while a mesh is loaded and baked.
+
+    Bad input must be one line (``fxval: error: ...``), and what a warning points at (non-finite or
+    degenerate data) is checked explicitly and reported as such. Only fxval's own loading is silenced:
+    the process-wide warning filters are restored on exit.
+    """
+    log = logging.getLogger("trimesh")
+    level, propagate = log.level, log.propagate
+    log.setLevel(logging.CRITICAL + 1)
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        log.setLevel(level)
+        log.propagate = propagate
+
+
 def build_mesh(scene: Scene, spec) -> TriangleMesh:
+    with _quiet():
+        return _build_mesh(scene, spec)
+
+
+def _build_mesh(scene: Scene, spec) -> TriangleMesh:
     raw = _load_file(scene, spec) if isinstance(spec, FileMesh) else _procedural(spec)
+    label = f"mesh '{spec.name}'" + (f" file '{spec.file}'" if isinstance(spec, FileMesh) else "")
     file_uv = getattr(getattr(raw, "visual", None), "uv", None)
     verts = np.asarray(raw.vertices, dtype=np.float64)
+    if verts.ndim != 2 or verts.shape[1] != 3:
+        width = verts.shape[1] if verts.ndim == 2 else "?"
+        raise InputError(f"{label}: vertices have {width} coordinates, expected 3 (x y z)")
     if not np.all(np.isfinite(verts)):
         bad = int(np.sum(~np.all(np.isfinite(verts), axis=1)))
-        raise InputError(f"mesh '{spec.name}': {bad} vertices with non-finite coordinates")
-    uv_in = np.asarray(file_uv, dtype=np.float64) if file_uv is not None and len(file_uv) == len(verts) else None
+        raise InputError(f"{label}: {bad} vertices with non-finite coordinates")
+    if np.any(np.abs(verts) > FLOAT32_MAX):
+        raise InputError(f"{label}: vertex coordinates beyond float32's range ({FLOAT32_MAX:.6g})")
+    uv_in = None
+    if file_uv is not None and len(file_uv) == len(verts):
+        uv_in = np.asarray(file_uv, dtype=np.float64)
+        if uv_in.ndim != 2 or uv_in.shape[1] != 2:
+            raise InputError(f"{label}: texture coordinates have shape {uv_in.shape}, expected (N, 2)")
+        if not np.all(np.isfinite(uv_in)) or np.any(np.abs(uv_in) > FLOAT32_MAX):
+            bad = int(np.sum(~np.all(np.isfinite(uv_in) & (np.abs(uv_in) <= FLOAT32_MAX), axis=1)))
+            raise InputError(f"{label}: {bad} texture coordinates that are not finite (in float32)")
     if isinstance(spec, TorusMesh):
         uv_in = torus_corner_uvs(raw, spec.major_radius)
     # Normals are always derived from the triangles (the same for both renderers): smooth within
@@ -191,10 +235,14 @@ def build_mesh(scene: Scene, spec) -> TriangleMesh:
     normals = normals @ normal_matrix.T
     lengths = np.linalg.norm(normals, axis=1, keepdims=True)
     if not np.all(np.isfinite(normals)) or np.any(lengths < 1e-12):
-        raise InputError(f"mesh '{spec.name}': degenerate or non-finite vertex normals")
+        raise InputError(f"{label}: degenerate or non-finite vertex normals")
     normals /= lengths
     uvs = uv_obj if uv_obj is not None else _planar_uvs(positions, normals)
     uvs = uvs * scene.materials[spec.material].texture_scale
+    for what, values in (("world-space positions", positions), ("texture coordinates", uvs)):
+        if not np.all(np.abs(values) <= FLOAT32_MAX):  # also false for NaN
+            raise InputError(f"{label}: {what} not finite in float32 after its transform "
+                             f"(at most {FLOAT32_MAX:.6g})")
     return TriangleMesh(
         name=spec.name,
         material=spec.material,
@@ -259,10 +307,12 @@ def load_texture(scene: Scene, material_name: str, ref: str) -> Texture:
         import imageio.v3 as iio
 
         path = scene.resolve(ref)
-        if not path.is_file():
-            raise InputError(f"{where}: not found ({path})")
+        problem = file_problem(path)
+        if problem is not None:
+            raise InputError(f"{where}: {problem} ({path})")
         try:
-            data = np.asarray(iio.imread(path))
+            with _quiet():
+                data = np.asarray(iio.imread(path))
         except Exception as err:
             raise InputError(f"{where}: cannot be read as an image ({type(err).__name__})") from None
         if data.ndim == 2:

@@ -44,6 +44,28 @@ def _first_error(source: str, err: ValidationError) -> InputError:
     return InputError(f"{source}: {where}: {msg}{suffix}")
 
 
+def file_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be read as a file (None when it can): not found, a folder, or not a regular file.
+
+    Checked before opening: reading a device such as ``/dev/zero`` would never end.
+    """
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        return "not found"
+    except NotADirectoryError:
+        return "not found (a part of the path is a file, not a folder)"
+    except OSError as err:
+        return f"cannot be read ({err.strerror})"
+    if stat.S_ISDIR(mode):
+        return "is a folder, not a file"
+    if not stat.S_ISREG(mode):
+        return "is not a regular file (a device, pipe or socket)"
+    return None
+
+
 def scene_from_dict(data: dict, *, source: str, base_dir: Path | None = None) -> Scene:
     try:
         return Scene.model_validate({**data, "base_dir": base_dir})
@@ -67,10 +89,11 @@ def load_scene(name_or_path: str | Path) -> Scene:
     path = Path(text)
     if path.suffix != ".toml" and not path.exists():
         raise InputError(f"unknown scene '{text}': not an embedded scene ({', '.join(scene_names())}) nor a .toml file")
+    problem = file_problem(path)
+    if problem is not None:
+        raise InputError(f"{path}: scene file {problem}")
     try:
         raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: scene file not found") from None
     except OSError as err:
         raise InputError(f"{path}: cannot read scene file ({err.strerror})") from None
     try:

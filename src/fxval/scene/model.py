@@ -11,7 +11,10 @@ Materials are Lambert plus a normalised Blinn-Phong lobe::
 
 which both renderers evaluate (the realtime shader in GLSL, the reference as a Mitsuba BSDF plugin).
 
-Every model forbids unknown keys, so a misspelt key fails loudly (pbrt-v4's rule).
+Every model forbids unknown keys, so a misspelt key fails loudly (pbrt-v4's rule). Numbers are strict: a
+bool is not a number (pydantic would take ``radius = true`` as 1.0), every float must be finite in float32,
+the precision both renderers compute in (``1e39`` is finite in float64 but infinite there), and a value
+that must be positive must stay positive in float32 (a near clip of ``1e-46`` would become 0).
 """
 
 from __future__ import annotations
@@ -20,17 +23,44 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
-Vec3 = tuple[float, float, float]
-Colour = Annotated[tuple[float, float, float], Field(description="linear RGB")]
+FLOAT32_MAX = 3.4028234663852886e38  # numpy.finfo(numpy.float32).max
+FLOAT32_TINY = 1.1754943508222875e-38  # the smallest normal float32 (GPUs may flush subnormals to zero)
+
+
+def _not_bool(value):
+    """TOML's true/false are not numbers (pydantic's lax mode would take them as 1 and 0)."""
+    if isinstance(value, bool):
+        raise ValueError(f"expected a number, got {str(value).lower()}")
+    return value
+
+
+def _fits_float32(value: float) -> float:
+    if math.isfinite(value) and abs(value) > FLOAT32_MAX:
+        raise ValueError(f"{value!r} is infinite in float32, the renderers' precision (at most {FLOAT32_MAX:.6g})")
+    return value
+
+
+def _positive_in_float32(value: float) -> float:
+    if 0.0 < value < FLOAT32_TINY:
+        raise ValueError(f"{value!r} is 0 in float32, the renderers' precision (at least {FLOAT32_TINY:.6g})")
+    return value
+
+
+Float = Annotated[float, BeforeValidator(_not_bool), AfterValidator(_fits_float32)]
+Int = Annotated[int, BeforeValidator(_not_bool)]
+Pos = Annotated[Float, Field(gt=0.0), AfterValidator(_positive_in_float32)]
+
+Vec3 = tuple[Float, Float, Float]
+Colour = Annotated[tuple[Float, Float, Float], Field(description="linear RGB")]
 NonNegColour = tuple[
-    Annotated[float, Field(ge=0.0)], Annotated[float, Field(ge=0.0)], Annotated[float, Field(ge=0.0)]
+    Annotated[Float, Field(ge=0.0)], Annotated[Float, Field(ge=0.0)], Annotated[Float, Field(ge=0.0)]
 ]
 UnitColour = tuple[
-    Annotated[float, Field(ge=0.0, le=1.0)],
-    Annotated[float, Field(ge=0.0, le=1.0)],
-    Annotated[float, Field(ge=0.0, le=1.0)],
+    Annotated[Float, Field(ge=0.0, le=1.0)],
+    Annotated[Float, Field(ge=0.0, le=1.0)],
+    Annotated[Float, Field(ge=0.0, le=1.0)],
 ]
 
 
@@ -42,12 +72,12 @@ class Camera(Strict):
     position: Vec3
     target: Vec3
     up: Vec3 = (0.0, 1.0, 0.0)
-    fov: Annotated[float, Field(gt=0.0, lt=180.0, description="field of view in degrees")] = 45.0
+    fov: Annotated[Pos, Field(lt=180.0, description="field of view in degrees")] = 45.0
     fov_axis: Literal["x", "y"] = "x"
-    near: Annotated[float, Field(gt=0.0)] = 0.05
-    far: Annotated[float, Field(gt=0.0)] = 100.0
-    aperture_radius: Annotated[float, Field(ge=0.0, description="thin-lens aperture radius, metres")] = 0.0
-    focus_distance: Annotated[float, Field(gt=0.0, description="distance of the focal plane, metres")] = 5.0
+    near: Pos = 0.05
+    far: Pos = 100.0
+    aperture_radius: Annotated[Float, Field(ge=0.0, description="thin-lens aperture radius, metres")] = 0.0
+    focus_distance: Annotated[Pos, Field(description="distance of the focal plane, metres")] = 5.0
 
     @model_validator(mode="after")
     def _check(self) -> "Camera":
@@ -71,8 +101,8 @@ class Spotlight(Strict):
     position: Vec3
     target: Vec3
     intensity: NonNegColour = Field(description="radiant intensity, W/sr")
-    cutoff_angle: Annotated[float, Field(gt=0.0, le=90.0, description="degrees")] = 30.0
-    beam_width: Annotated[float, Field(gt=0.0, le=90.0, description="degrees")] = 20.0
+    cutoff_angle: Annotated[Pos, Field(le=90.0, description="degrees")] = 30.0
+    beam_width: Annotated[Pos, Field(le=90.0, description="degrees")] = 20.0
 
     @model_validator(mode="after")
     def _check(self) -> "Spotlight":
@@ -93,9 +123,9 @@ class Material(Strict):
         default=None,
         description="an sRGB image file (relative to the scene file) or 'builtin:NAME'",
     )
-    texture_scale: Annotated[float, Field(gt=0.0)] = 1.0
+    texture_scale: Pos = 1.0
     specular: UnitColour = (0.0, 0.0, 0.0)
-    exponent: Annotated[float, Field(ge=1.0, le=10000.0)] = 32.0
+    exponent: Annotated[Float, Field(ge=1.0, le=10000.0)] = 32.0
 
     @model_validator(mode="after")
     def _check(self) -> "Material":
@@ -104,21 +134,20 @@ class Material(Strict):
         return self
 
 
+def _uniform_scale(value):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (value, value, value)
+    return value
+
+
 class Transform(Strict):
     translate: Vec3 = (0.0, 0.0, 0.0)
     rotate: Vec3 = Field(default=(0.0, 0.0, 0.0), description="Euler angles in degrees, applied X, then Y, then Z")
-    scale: Union[Annotated[float, Field(gt=0.0)], tuple[float, float, float]] = 1.0
-
-    @field_validator("scale")
-    @classmethod
-    def _positive(cls, v):
-        if isinstance(v, tuple) and any(s <= 0 for s in v):
-            raise ValueError("every scale factor must be positive")
-        return v
+    # One factor or three; one is taken as three equal ones (a union would name pydantic's members in errors).
+    scale: Annotated[tuple[Pos, Pos, Pos], BeforeValidator(_uniform_scale)] = (1.0, 1.0, 1.0)
 
 
-Pos = Annotated[float, Field(gt=0.0)]
-Segments = Annotated[int, Field(ge=3, le=1024)]
+Segments = Annotated[Int, Field(ge=3, le=1024)]
 
 
 class _MeshBase(Strict):
@@ -130,7 +159,7 @@ class _MeshBase(Strict):
 class SphereMesh(_MeshBase):
     shape: Literal["sphere"]
     radius: Pos = 1.0
-    subdivisions: Annotated[int, Field(ge=1, le=7)] = 4
+    subdivisions: Annotated[Int, Field(ge=1, le=7)] = 4
 
 
 class BoxMesh(_MeshBase):
