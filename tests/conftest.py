@@ -9,6 +9,11 @@ pytest_plugins = ["pytester"]
 collect_ignore = ["example_project"]
 
 
+def pytest_addoption(parser):
+    parser.addoption("--fuzz-examples", type=int, default=None,
+                     help="examples per fuzz test in tests/test_fuzz.py (default: a bounded number for the suite)")
+
+
 class BrokenVariants:
     """Deliberately broken variants, registered for one test and removed after it."""
 

@@ -13,7 +13,7 @@ import sys
 import threading
 from pathlib import Path
 
-from fxval.errors import InputError
+from fxval.errors import InputError, one_line
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
@@ -244,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as err:
         if args.debug:
             raise
-        print(f"fxval: error: {err}", file=sys.stderr)
+        print(f"fxval: error: {one_line(str(err))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("fxval: interrupted", file=sys.stderr)
