@@ -43,8 +43,11 @@ INF = "\u221e"
 # --------------------------------------------------------------------------
 
 
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")  # no HTML may hold these (NUL in a scene name)
+
+
 def _esc(value) -> str:
-    return html.escape(str(value), quote=True)
+    return _CONTROL.sub("\ufffd", html.escape(str(value), quote=True))
 
 
 def _is_number(value) -> bool:
