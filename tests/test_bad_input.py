@@ -399,3 +399,161 @@ def test_path_is_not_a_regular_file(tmp_path, kind, where):
     message = _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), target, reason)
     assert "not found" not in message
     assert ("mesh 'ball'" if where == "mesh" else "material 'red'") in message
+
+
+# ---- the project's configuration ([tool.fxval]) ----------------------------------------------------------
+
+STUDIO_GLSL = (Path(__file__).parent / "example_project" / "glsl" / "studio_phong.glsl").read_text()
+VARIANT_DECL = """\
+[[variants]]
+effect = "shading"
+name = "mine"
+glsl = "mine.glsl"
+"""
+
+
+def _project(tmp_path: Path, tool: str, files: dict[str, str | bytes] | None = None) -> Path:
+    """A user's project in ``tmp_path``: a pyproject.toml whose tail is ``tool``, and other files."""
+    (tmp_path / "pyproject.toml").write_text(f'[project]\nname = "p"\nversion = "0"\n\n{tool}\n')
+    for name, content in (files or {}).items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(content, bytes):
+            path.write_bytes(content)
+        else:
+            path.write_text(content)
+    return tmp_path
+
+
+def _run_project(tmp_path: Path, *extra: str, scene: str = "calibration") -> subprocess.CompletedProcess:
+    return _run_case(tmp_path, scene=scene, cwd=tmp_path, extra=extra)
+
+
+LATIN1 = "# caf\xe9\n".encode("latin-1")
+
+
+@pytest.mark.parametrize(
+    "tool, files, needles",
+    [
+        # non-UTF-8 files: pyproject.toml itself, a variant declaration, a variant's GLSL
+        ("[tool.fxval]\n", {"pyproject.toml": LATIN1 + b"[tool.fxval]\n"}, ("pyproject.toml", "not UTF-8")),
+        ('[tool.fxval]\nvariants = ["v.toml"]', {"v.toml": LATIN1 + VARIANT_DECL.encode()},
+         ("v.toml", "not UTF-8")),
+        ('[tool.fxval]\nvariants = ["v.toml"]', {"v.toml": VARIANT_DECL, "mine.glsl": LATIN1},
+         ("mine.glsl", "not UTF-8")),
+        # wrong types anywhere in [tool.fxval]
+        ("[tool]\nfxval = 5", {}, ("pyproject.toml", "'tool.fxval' must be a table", "5")),
+        ("", {"pyproject.toml": 'tool = 5\n[project]\nname = "p"\n'}, ("pyproject.toml", "'tool' must be a table")),
+        ("[tool.fxval]\nvariants = 5", {}, ("[tool.fxval]", "'variants'", "got 5")),
+        ("[tool.fxval]\nvariants = [5]", {}, ("[tool.fxval]", "'variants'", "an array")),
+        ("[tool.fxval]\ncache = 5", {}, ("[tool.fxval]", "'cache'", "got 5")),
+        ("[tool.fxval]\nbaselines = 5", {}, ("[tool.fxval]", "'baselines'", "got 5")),
+        ("[tool.fxval]\nthresholds = 5", {}, ("[tool.fxval]", "'thresholds'", "got 5")),
+        ("[tool.fxval]\nthresholds = {shading = 5}", {}, ("thresholds 'shading'", "table of variants", "got 5")),
+        ('[tool.fxval]\nvariants = ["v.toml"]', {"v.toml": "variants = 5\n"}, ("v.toml", "'variants'", "got 5")),
+        ('[tool.fxval]\nvariants = ["v.toml"]', {"v.toml": "variants = [5]\n"},
+         ("v.toml", "variants[0]", "must be a table", "got 5")),
+        ('[tool.fxval]\nvariants = ["v.toml"]', {"v.toml": VARIANT_DECL + "params = 5\n", "mine.glsl": STUDIO_GLSL},
+         ("v.toml", "variants[0]", "'params'", "got 5")),
+        ('[tool.fxval]\nvariants = ["v.toml"]',
+         {"v.toml": VARIANT_DECL + "[variants.params.light_gain]\ndefault = true\n", "mine.glsl": STUDIO_GLSL},
+         ("v.toml", "parameter 'light_gain'", "'default' must be a number", "True")),
+        ('[tool.fxval]\nvariants = ["v.toml"]',
+         {"v.toml": VARIANT_DECL + "[variants.params.light_gain]\ndefault = 1.0\nminimum = \"0\"\n",
+          "mine.glsl": STUDIO_GLSL},
+         ("v.toml", "parameter 'light_gain'", "'minimum' must be a number", "'0'")),
+        ('[tool.fxval]\nvariants = ["v.toml"]',
+         {"v.toml": VARIANT_DECL + "[variants.params.light_gain]\ndefault = nan\n", "mine.glsl": STUDIO_GLSL},
+         ("v.toml", "parameter 'light_gain'", "finite", "nan")),
+        ('[tool.fxval]\nvariants = ["v.toml"]',
+         {"v.toml": VARIANT_DECL.replace('"shading"', '"shadng"'), "mine.glsl": STUDIO_GLSL},
+         ("v.toml", "variants[0]", "unknown effect 'shadng'", "shading")),
+        # a folder where a file is expected, a file where a folder is expected
+        ('[tool.fxval]\nvariants = ["v.toml"]', {"v.toml/x": ""}, ("v.toml", "is a folder")),
+        ('[tool.fxval]\nthresholds = "t.toml"', {"t.toml/x": ""}, ("t.toml", "is a folder")),
+        ('[tool.fxval]\nvariants = ["v.toml"]', {"v.toml": VARIANT_DECL, "mine.glsl/x": ""},
+         ("mine.glsl", "is a folder")),
+        ('[tool.fxval]\ncache = "c"', {"c": "a file"}, ("[tool.fxval]", "'cache'", "is a file, not a folder")),
+        ('[tool.fxval]\nbaselines = "b"', {"b": "a file"}, ("'baselines'", "is a file, not a folder")),
+    ],
+)
+def test_bad_project_config(tmp_path, tool, files, needles):
+    _project(tmp_path, tool, files)
+    _assert_bad_input(tmp_path, _run_project(tmp_path), *needles)
+
+
+# ---- thresholds -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_non_finite_bound(tmp_path, value):
+    _project(tmp_path, f"[tool.fxval.thresholds.shading.blinn_phong]\nmax_relmse = {value}")
+    _assert_bad_input(tmp_path, _run_project(tmp_path), "[tool.fxval]", "'shading.blinn_phong.max_relmse'",
+                      "finite", value)
+
+
+def test_non_finite_bound_in_a_thresholds_file(tmp_path):
+    _project(tmp_path, '[tool.fxval]\nthresholds = "t.toml"',
+             {"t.toml": "[shading.blinn_phong.calibration]\nmin_ssim = nan\n"})
+    _assert_bad_input(tmp_path, _run_project(tmp_path), "t.toml", "'shading.blinn_phong.calibration.min_ssim'",
+                      "finite")
+
+
+def test_non_finite_bound_on_the_command_line(tmp_path):
+    # pytest's --fxval-threshold goes through the same parser
+    from fxval.config import parse_threshold_option
+    from fxval.errors import InputError
+
+    with pytest.raises(InputError, match="finite"):
+        parse_threshold_option("shading/blinn_phong:max_relmse=nan")
+
+
+@pytest.mark.parametrize(
+    "table, needles",
+    [
+        ("[shading.negatve]", ("[shading.negatve]", "no variant 'negatve'", "blinn_phong")),
+        ("[shadng.blinn_phong]", ("[shadng]", "no effect", "shading")),
+        ("[shading.blinn_phong.calibraton]", ("[shading.blinn_phong.calibraton]", "no scene", "calibration")),
+    ],
+)
+def test_thresholds_name_unknown_things(tmp_path, table, needles):
+    _project(tmp_path, '[tool.fxval]\nthresholds = "t.toml"', {"t.toml": f"{table}\nmax_relmse = 1.0\n"})
+    _assert_bad_input(tmp_path, _run_project(tmp_path), "t.toml", *needles)
+
+
+def test_thresholds_of_the_projects_own_variant_and_scene_are_known(tmp_path):
+    # A variant declared by the project exists (its table is checked after it is registered), and a
+    # scene-level table may name the scene being run.
+    _project(tmp_path, '[tool.fxval]\nvariants = ["v.toml"]\nthresholds = "t.toml"',
+             {"v.toml": VARIANT_DECL + "[variants.params.light_gain]\ndefault = 1.0\n", "mine.glsl": STUDIO_GLSL,
+              "t.toml": "[shading.mine]\nmax_relmse = 1.0\n[shading.mine.tiny]\nmin_ssim = 0.0\n"
+                        "[shading.mine.calibration]\nmin_ssim = 0.0\n",
+              "scene.toml": VALID_SCENE})
+    proc = _run_case(tmp_path, scene="scene.toml", cwd=tmp_path, extra=("--variants", "mine"))
+    assert proc.returncode in (0, 1), f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+    case = json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]
+    assert case["variant"] == "mine" and case["thresholds"]["min_ssim"] == 0.0
+
+
+# ---- parameters -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("param", ["radius=nan", "radius=1,inf", "samples=nan", "samples=-inf"])
+def test_non_finite_parameter(tmp_path, param):
+    out = tmp_path / "out"
+    proc = _run(tmp_path, "sweep", "ssao", "--variant", "hemisphere", "--param", param, "--scene", "calibration",
+                "--res", "64x36", "--out", str(out), "--quiet")
+    _assert_bad_input(tmp_path, proc, f"--param '{param}'", "not a finite number")
+
+
+def test_non_finite_parameter_value_is_refused_by_the_declaration():
+    # The same check where parameters come from Python (the pytest plugin, a sweep grid)
+    from fxval.effects import effect
+    from fxval.errors import InputError
+
+    variant = effect("ssao").variant("hemisphere")
+    for value in (float("nan"), float("inf")):
+        with pytest.raises(InputError, match="parameter 'radius' must be a finite number"):
+            variant.resolve_params({"radius": value}, where="ssao/hemisphere")
+    with pytest.raises(InputError, match="parameter 'samples' must be a finite number"):
+        variant.resolve_params({"samples": float("nan")}, where="ssao/hemisphere")

@@ -31,15 +31,37 @@ Variants can also come from an installed package, through the entry-point group 
 entry point names an iterable of ``(effect_name, Variant)`` pairs, or a function returning one.
 
 Precedence of thresholds: effect default < project file < command line < pytest marker.
+
+What is checked, and when (every problem is one line naming the file, key or value):
+
+* When the configuration is read (:func:`load_project`): the files are UTF-8 TOML (a folder or a device
+  where a file is expected is said to be one); ``[tool]`` and ``[tool.fxval]`` are tables; ``thresholds``
+  is a file name or a table, ``variants`` a file name or a list of them, ``baselines`` and ``cache``
+  folder names (strings) that are not files; every bound is a known threshold name and a finite number
+  (TOML allows ``nan`` and ``inf``; a bound of NaN would pass everything).
+* When the project's variants are registered (:func:`register_project_variants`, which every command and
+  the pytest plugin call before looking anything up): each declaration's types, its GLSL file (UTF-8), and
+  that every thresholds table names a known effect and one of its variants (built-in, from an entry
+  point, or the project's own): a misspelt ``[shading.negatve]`` is an error, not a variant that silently
+  passes unjudged.
+* Per case (:func:`resolve_thresholds`), a scene-level table (a table inside a variant's table) must name
+  an embedded scene or the scene the case runs on (the ``name`` of the ``--scene`` file). A scene file's
+  name is only known once it is loaded, so this is where a misspelt scene key is found; ``fxval run`` and
+  ``fxval sweep`` resolve every case's thresholds before anything renders. Under pytest (a call with the
+  test's marker bounds) a session covers many of the project's scenes, known one test at a time, so a
+  key naming another of them cannot be told from a misspelling there; scene keys are not checked then
+  (``strict_scenes`` overrides either default).
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fxval.errors import InputError
+from fxval.inputfiles import file_problem, folder_problem, read_text
 
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
@@ -54,35 +76,54 @@ class ProjectConfig:
     root: Path | None = None
     source: str = "(no project configuration)"
     thresholds: dict = field(default_factory=dict)  # {effect: {variant: {bounds..., scene: {bounds}}}}
+    thresholds_source: str = ""  # the file (or the [tool.fxval] table) the thresholds come from
     variant_files: list[Path] = field(default_factory=list)
     baselines: Path | None = None
     cache: Path | None = None
 
 
-def _read_toml(path: Path) -> dict:
+def _read_toml(path: Path, what: str = "file") -> dict:
+    text = read_text(path, what)
     try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: not found") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{path}: malformed TOML: {err}") from None
 
 
+def _type_name(value) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
+            dict: "a table"}.get(type(value), type(value).__name__)
+
+
+def _got(value) -> str:
+    shown = repr(value) if not isinstance(value, (dict, list)) else _type_name(value)
+    return shown if len(shown) <= 60 else shown[:57] + "..."
+
+
 def check_thresholds(table: dict, source: str) -> dict:
-    """Validate a thresholds table (layout in the module docstring); returns it."""
+    """Validate a thresholds table (layout in the module docstring); returns it.
+
+    Names of effects, variants and scenes are checked later (see the module docstring): they may be the
+    project's own, registered after this is read.
+    """
     for effect_name, variants in table.items():
         if not isinstance(variants, dict):
-            raise InputError(f"{source}: thresholds '{effect_name}' must be a table of variants")
+            raise InputError(f"{source}: thresholds '{effect_name}' must be a table of variants, "
+                             f"got {_got(variants)}")
         for variant, bounds in variants.items():
             if not isinstance(bounds, dict):
-                raise InputError(f"{source}: thresholds '{effect_name}.{variant}' must be a table")
+                raise InputError(f"{source}: thresholds '{effect_name}.{variant}' must be a table, "
+                                 f"got {_got(bounds)}")
             for name, value in bounds.items():
-                where = f"{source}: thresholds '{effect_name}.{variant}.{name}'"
+                key = f"{effect_name}.{variant}.{name}"
                 if isinstance(value, dict):  # a scene's own bounds
                     for sub, bound in value.items():
-                        _check_bound(sub, bound, f"{where}.{sub}")
+                        where = f"{source}: thresholds '{key}.{sub}'"
+                        if isinstance(bound, dict):
+                            raise InputError(f"{where}: a scene's table holds bounds, not tables")
+                        _check_bound(sub, bound, where)
                 else:
-                    _check_bound(name, value, where)
+                    _check_bound(name, value, f"{source}: thresholds '{key}'")
     return table
 
 
@@ -94,7 +135,44 @@ def _check_bound(name: str, bound, where: str) -> None:
     except InputError as err:
         raise InputError(f"{where}: {err}") from None
     if isinstance(bound, bool) or not isinstance(bound, (int, float)):
-        raise InputError(f"{where}: bound must be a number, got {bound!r}")
+        raise InputError(f"{where}: bound must be a number, got {_got(bound)}")
+    if not math.isfinite(bound):
+        raise InputError(f"{where}: bound must be a finite number, got {bound!r}")
+
+
+def check_threshold_names(cfg: "ProjectConfig") -> None:
+    """Every thresholds table names a known effect and one of its variants (after registration)."""
+    if not cfg.thresholds:
+        return
+    from fxval.effects import effects
+
+    known = effects()
+    source = cfg.thresholds_source or cfg.source
+    for effect_name, variants in cfg.thresholds.items():
+        if effect_name not in known:
+            raise InputError(f"{source}: thresholds table [{effect_name}] names no effect "
+                             f"(known: {', '.join(sorted(known))})")
+        names = known[effect_name].variants
+        for variant in variants:
+            if variant not in names:
+                raise InputError(f"{source}: thresholds table [{effect_name}.{variant}]: effect '{effect_name}' "
+                                 f"has no variant '{variant}' (known: {', '.join(sorted(names))})")
+
+
+def check_threshold_scenes(cfg: "ProjectConfig", effect_name: str, variant: str, scene: str) -> None:
+    """The scene-level tables of ``effect_name.variant`` name an embedded scene or ``scene``."""
+    table = cfg.thresholds.get(effect_name, {}).get(variant, {})
+    scenes = sorted(k for k, v in table.items() if isinstance(v, dict))
+    if not scenes:
+        return
+    from fxval.scene import scene_names
+
+    known = set(scene_names()) | {scene}
+    for key in scenes:
+        if key not in known:
+            raise InputError(
+                f"{cfg.thresholds_source or cfg.source}: thresholds table [{effect_name}.{variant}.{key}] names "
+                f"no scene (this case's scene: {scene}; embedded: {', '.join(scene_names())})")
 
 
 def find_pyproject(start: Path) -> Path | None:
@@ -110,9 +188,14 @@ def load_project(start: Path | None = None, *, pyproject: Path | None = None) ->
     path = pyproject or find_pyproject(Path(start or Path.cwd()).resolve())
     if path is None:
         return ProjectConfig()
-    table = _read_toml(path).get("tool", {}).get("fxval")
+    tool = _read_toml(path, "pyproject.toml").get("tool", {})
+    if not isinstance(tool, dict):
+        raise InputError(f"{path}: 'tool' must be a table, got {_got(tool)}")
+    table = tool.get("fxval")
     if table is None:
         return ProjectConfig(root=path.parent)
+    if not isinstance(table, dict):
+        raise InputError(f"{path}: 'tool.fxval' must be a table ([tool.fxval]), got {_got(table)}")
     source = f"{path} [tool.fxval]"
     unknown = sorted(set(table) - KNOWN_KEYS)
     if unknown:
@@ -122,19 +205,30 @@ def load_project(start: Path | None = None, *, pyproject: Path | None = None) ->
     thresholds = table.get("thresholds", {})
     if isinstance(thresholds, str):
         file = root / thresholds
-        cfg.thresholds = check_thresholds(_read_toml(file), str(file))
+        cfg.thresholds = check_thresholds(_read_toml(file, "thresholds file"), str(file))
+        cfg.thresholds_source = str(file)
     elif isinstance(thresholds, dict):
         cfg.thresholds = check_thresholds(thresholds, source)
+        cfg.thresholds_source = source
     else:
-        raise InputError(f"{source}: 'thresholds' must be a file name or a table")
+        raise InputError(f"{source}: 'thresholds' must be a file name or a table, got {_got(thresholds)}")
     variants = table.get("variants", [])
     if isinstance(variants, str):
         variants = [variants]
+    if not isinstance(variants, list) or not all(isinstance(v, str) and v for v in variants):
+        raise InputError(f"{source}: 'variants' must be a file name or a list of file names, got {_got(variants)}")
     cfg.variant_files = [root / v for v in variants]
-    if "baselines" in table:
-        cfg.baselines = root / table["baselines"]
-    if "cache" in table:
-        cfg.cache = root / table["cache"]
+    for key in ("baselines", "cache"):
+        if key not in table:
+            continue
+        value = table[key]
+        if not isinstance(value, str) or not value:
+            raise InputError(f"{source}: '{key}' must be a folder name (a string), got {_got(value)}")
+        folder = root / value
+        problem = folder_problem(folder)
+        if problem is not None:
+            raise InputError(f"{source}: '{key}' = {value!r}: {folder} {problem}")
+        setattr(cfg, key, folder)
     return cfg
 
 
@@ -154,6 +248,8 @@ def parse_threshold_option(text: str) -> tuple[tuple[str, str, str | None], str,
         if len(parts) not in (2, 3) or not all(parts):
             raise ValueError
         bound = float(value)
+        if not math.isfinite(bound):
+            raise InputError(f"threshold '{text}': bound must be a finite number, got {value.strip()!r}")
     except ValueError:
         raise InputError(
             f"threshold '{text}': expected EFFECT/VARIANT[/SCENE]:NAME=BOUND, e.g. shading/blinn_phong:max_relmse=2e-4"
@@ -166,50 +262,86 @@ def parse_threshold_option(text: str) -> tuple[tuple[str, str, str | None], str,
 
 
 def load_variant_file(path: Path) -> list:
-    """Read a file of variant declarations (layout in the module docstring)."""
+    """Read a file of variant declarations (layout in the module docstring).
+
+    Returns ``(effect_name, Variant, where)`` triples, ``where`` naming the file and entry for messages.
+    """
     from fxval.effects import Param, Variant
 
-    data = _read_toml(path)
+    data = _read_toml(path, "variant file")
     unknown = sorted(set(data) - {"variants"})
     if unknown:
         raise InputError(f"{path}: unknown key '{unknown[0]}' (expected [[variants]] tables)")
+    entries = data.get("variants", [])
+    if not isinstance(entries, list):
+        raise InputError(f"{path}: 'variants' must be an array of tables ([[variants]]), got {_got(entries)}")
     out = []
-    for i, entry in enumerate(data.get("variants", [])):
+    for i, entry in enumerate(entries):
         where = f"{path}: variants[{i}]"
+        if not isinstance(entry, dict):
+            raise InputError(f"{where}: must be a table ([[variants]]), got {_got(entry)}")
         extra = sorted(set(entry) - VARIANT_KEYS)
         if extra:
             raise InputError(f"{where}: unknown key '{extra[0]}' (known: {', '.join(sorted(VARIANT_KEYS))})")
         for key in ("effect", "name", "glsl"):
-            if not isinstance(entry.get(key), str):
+            if not isinstance(entry.get(key), str) or not entry[key]:
                 raise InputError(f"{where}: '{key}' is required and must be a string")
+        if not isinstance(entry.get("summary", ""), str):
+            raise InputError(f"{where}: 'summary' must be a string, got {_got(entry['summary'])}")
         glsl = (path.parent / entry["glsl"]).resolve()
-        if not glsl.is_file():
-            raise InputError(f"{where}: GLSL file '{entry['glsl']}' not found ({glsl})")
+        problem = file_problem(glsl)
+        if problem is not None:
+            raise InputError(f"{where}: GLSL file '{entry['glsl']}' {problem} ({glsl})")
+        read_text(glsl, "GLSL file")  # UTF-8, or one line naming the file now rather than at compile time
+        specs = entry.get("params", {})
+        if not isinstance(specs, dict):
+            raise InputError(f"{where}: 'params' must be a table of parameters, got {_got(specs)}")
         params = []
-        for pname, spec in entry.get("params", {}).items():
+        for pname, spec in specs.items():
+            pwhere = f"{where}: parameter '{pname}'"
             if not isinstance(spec, dict) or "default" not in spec:
-                raise InputError(f"{where}: parameter '{pname}' needs a table with a 'default'")
+                raise InputError(f"{pwhere} needs a table with a 'default', got {_got(spec)}")
             bad = sorted(set(spec) - PARAM_KEYS)
             if bad:
-                raise InputError(f"{where}: parameter '{pname}': unknown key '{bad[0]}'")
-            params.append(Param(pname, spec["default"], spec.get("doc", ""), spec.get("minimum"),
-                                spec.get("maximum")))
-        out.append((entry["effect"], Variant(entry["name"], glsl, tuple(params), entry.get("summary", ""))))
+                raise InputError(f"{pwhere}: unknown key '{bad[0]}' (known: {', '.join(sorted(PARAM_KEYS))})")
+            for key in ("default", "minimum", "maximum"):
+                value = spec.get(key)
+                if value is None and key != "default":
+                    continue
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise InputError(f"{pwhere}: '{key}' must be a number, got {_got(value)}")
+                if not math.isfinite(value):
+                    raise InputError(f"{pwhere}: '{key}' must be a finite number, got {value!r}")
+            if not isinstance(spec.get("doc", ""), str):
+                raise InputError(f"{pwhere}: 'doc' must be a string, got {_got(spec['doc'])}")
+            param = Param(pname, spec["default"], spec.get("doc", ""), spec.get("minimum"), spec.get("maximum"))
+            try:
+                param.check(param.default, where)
+            except InputError as err:
+                raise InputError(f"{pwhere}: its default: {err}") from None
+            params.append(param)
+        out.append((entry["effect"], Variant(entry["name"], glsl, tuple(params), entry.get("summary", "")), where))
     return out
 
 
 def register_project_variants(cfg: ProjectConfig) -> list[tuple[str, str]]:
-    """Register the variants the project declares (files named in its config); returns (effect, name)."""
-    if not cfg.variant_files:
+    """Register the variants the project declares (files named in its config); returns (effect, name).
+
+    Then checks that the project's thresholds name known effects and variants (see the module docstring).
+    """
+    if not cfg.variant_files and not cfg.thresholds:
         return []  # keep pytest sessions of projects without fxval variants free of fxval's heavy imports
-    from fxval.effects import effect, register_variant
+    from fxval.effects import effects, register_variant
 
     added = []
     for path in cfg.variant_files:
-        for effect_name, variant in load_variant_file(path):
-            effect(effect_name)  # an unknown effect is an error here, naming the effect
+        for effect_name, variant, where in load_variant_file(path):
+            known = effects()
+            if effect_name not in known:  # named here, with the file that declares it
+                raise InputError(f"{where}: unknown effect '{effect_name}' (known: {', '.join(sorted(known))})")
             register_variant(effect_name, variant)
             added.append((effect_name, variant.name))
+    check_threshold_names(cfg)
     return added
 
 
@@ -221,12 +353,20 @@ def resolve_thresholds(
     project: ProjectConfig | None = None,
     command_line: list[str] | tuple[str, ...] = (),
     marker: dict | None = None,
+    strict_scenes: bool | None = None,
 ) -> dict[str, float]:
-    """The bounds of one case: effect default < project file < command line < marker (later wins)."""
+    """The bounds of one case: effect default < project file < command line < marker (later wins).
+
+    ``strict_scenes``: whether the project's scene-level tables of this variant must name an embedded
+    scene or ``scene`` (default: yes, unless ``marker`` is given, as the pytest plugin does; see the module
+    docstring).
+    """
     from fxval.effects import effect
 
     bounds = dict(effect(effect_name).thresholds(variant))
     if project is not None:
+        if strict_scenes if strict_scenes is not None else marker is None:
+            check_threshold_scenes(project, effect_name, variant, scene)
         bounds.update(project_bounds(project, effect_name, variant, scene))
     parsed = [parse_threshold_option(text) for text in command_line]
     for scene_level in (False, True):  # a scene's own bound beats the variant-wide one

@@ -8,6 +8,7 @@ beside it). The core finds effects by walking ``fxval.realtime``; it never names
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -18,6 +19,7 @@ import numpy as np
 
 from fxval.errors import InputError
 from fxval.scene.geometry import SceneGeometry
+from fxval.scene.model import FLOAT32_MAX
 
 QUALITIES = ("draft", "final")
 MODES = ("end_to_end", "isolated")
@@ -42,6 +44,13 @@ class Param:
         kind = type(self.default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(f"{where}: parameter '{self.name}' must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InputError(f"{where}: parameter '{self.name}' must be a finite number, got {value!r}")
+        if kind is float and abs(value) > FLOAT32_MAX:
+            raise InputError(f"{where}: parameter '{self.name}' = {value!r} is infinite in float32 (the GLSL's "
+                             f"precision; at most {FLOAT32_MAX:.6g})")
+        if kind is int and not -2**31 <= value < 2**31:
+            raise InputError(f"{where}: parameter '{self.name}' = {value!r} does not fit a 32-bit integer")
         if kind is int and float(value) != int(value):
             raise InputError(f"{where}: parameter '{self.name}' must be an integer, got {value!r}")
         if self.minimum is not None and value < self.minimum:
@@ -182,10 +191,15 @@ def _load_thresholds(path: Path) -> dict[str, dict[str, float]]:
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{path}: malformed TOML: {err}") from None
     for variant, table in data.items():
+        if not isinstance(table, dict):
+            raise InputError(f"{path}: '{variant}' must be a table of bounds")
         for name, bound in table.items():
-            parse_threshold(name)
-            if not isinstance(bound, (int, float)):
-                raise InputError(f"{path}: [{variant}] {name}: bound must be a number")
+            try:
+                parse_threshold(name)
+            except InputError as err:
+                raise InputError(f"{path}: [{variant}] {err}") from None
+            if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not math.isfinite(bound):
+                raise InputError(f"{path}: [{variant}] {name}: bound must be a finite number, got {bound!r}")
     return data
 
 

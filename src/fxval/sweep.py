@@ -9,6 +9,7 @@ parameter, one line per combination of the others.
 from __future__ import annotations
 
 import itertools
+import math
 from pathlib import Path
 
 from fxval.errors import InputError
@@ -27,6 +28,9 @@ def parse_param(text: str) -> tuple[str, list[float]]:
             raise ValueError
     except ValueError:
         raise InputError(f"--param '{text}': expected NAME=VALUE[,VALUE...], e.g. radius=0.5,1,2") from None
+    bad = [v for v in values.split(",") if v.strip() and not math.isfinite(float(v))]
+    if bad:
+        raise InputError(f"--param '{text}': value '{bad[0].strip()}' of '{name.strip()}' is not a finite number")
     return name.strip(), parsed
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import trimesh
 
 from fxval.errors import InputError
-from fxval.scene.load import file_problem
+from fxval.inputfiles import file_problem
 from fxval.scene.model import (
     FLOAT32_MAX,
     ArchMesh,

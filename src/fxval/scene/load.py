@@ -8,6 +8,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from fxval.errors import InputError
+from fxval.inputfiles import file_problem
 from fxval.scene.model import Scene
 
 
@@ -42,28 +43,6 @@ def _first_error(source: str, err: ValidationError) -> InputError:
     suffix = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
     where = f"key '{key}'" if key else "scene"
     return InputError(f"{source}: {where}: {msg}{suffix}")
-
-
-def file_problem(path: Path) -> str | None:
-    """Why ``path`` cannot be read as a file (None when it can): not found, a folder, or not a regular file.
-
-    Checked before opening: reading a device such as ``/dev/zero`` would never end.
-    """
-    import stat
-
-    try:
-        mode = path.stat().st_mode
-    except FileNotFoundError:
-        return "not found"
-    except NotADirectoryError:
-        return "not found (a part of the path is a file, not a folder)"
-    except OSError as err:
-        return f"cannot be read ({err.strerror})"
-    if stat.S_ISDIR(mode):
-        return "is a folder, not a file"
-    if not stat.S_ISREG(mode):
-        return "is not a regular file (a device, pipe or socket)"
-    return None
 
 
 def scene_from_dict(data: dict, *, source: str, base_dir: Path | None = None) -> Scene:

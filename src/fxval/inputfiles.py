@@ -1,0 +1,64 @@
+"""Reading the user's input files: one line that says why a path cannot be read, before it is opened.
+
+Light on purpose (standard library only): the pytest plugin reads a project's configuration through it at
+the start of every session.
+"""
+
+from __future__ import annotations
+
+import stat
+from pathlib import Path
+
+from fxval.errors import InputError
+
+
+def file_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be read as a file (None when it can): not found, a folder, or not a regular file.
+
+    Checked before opening: reading a device such as ``/dev/zero`` would never end, and "not found" is the
+    wrong thing to say about a folder.
+    """
+    try:
+        mode = Path(path).stat().st_mode
+    except FileNotFoundError:
+        return "not found"
+    except NotADirectoryError:
+        return "not found (a part of the path is a file, not a folder)"
+    except OSError as err:
+        return f"cannot be read ({err.strerror})"
+    if stat.S_ISDIR(mode):
+        return "is a folder, not a file"
+    if not stat.S_ISREG(mode):
+        return "is not a regular file (a device, pipe or socket)"
+    return None
+
+
+def folder_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be used as a folder fxval may create (None when it can)."""
+    for p in [Path(path), *Path(path).parents]:
+        try:
+            mode = p.stat().st_mode
+        except FileNotFoundError:
+            continue
+        except OSError as err:
+            return f"cannot be used ({p}: {err.strerror})"
+        if not stat.S_ISDIR(mode):
+            return "is a file, not a folder" if p == Path(path) else f"cannot be created: {p} is a file, not a folder"
+        return None
+    return None
+
+
+def read_text(path: Path, what: str = "file") -> str:
+    """The UTF-8 text of ``path``; an :class:`InputError` naming the file when it cannot be read as such."""
+    problem = file_problem(path)
+    if problem is not None:
+        raise InputError(f"{path}: {what} {problem}")
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as err:
+        raise InputError(f"{path}: cannot read {what} ({err.strerror})") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[: err.start].count(b"\n") + 1
+        raise InputError(f"{path}: {what} is not UTF-8 text (line {line}, byte {err.start})") from None
