@@ -290,7 +290,8 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
     cells.append(f'<td class="failures">{"<br>".join(notes) if notes else ""}</td>')
     cached_rt = " (cached)" if (case.timings or {}).get("realtime_cached") else ""
     total = rt.get("total")
-    cells.append(f'<td class="num" data-v="{_sort_value(total)}">{_esc(_ms(total) + cached_rt)}</td>')
+    ms = DASH if status == "ERROR" and not _finite(total) else _esc(_ms(total) + cached_rt)  # not rendered
+    cells.append(f'<td class="num" data-v="{_sort_value(total)}">{ms}</td>')
     cells.append(f'<td data-v="{_sort_value(seconds)}">{_reference_cell(case)}</td>')
     return f'<tr data-passed="{"true" if case.passed else "false"}">' + "".join(cells) + "</tr>"
 
@@ -408,6 +409,8 @@ def _case_section(case: CaseResult, anchor: str) -> str:
                      + "</div>")
     figures = _kv_table(case.figures or {}, _general, ("Figure", "Value"), True)
     parts.append("<div><h3>Figures</h3>" + figures + "</div>")
+    if status == "ERROR":  # what was not rendered or measured is not listed
+        rt = {k: v for k, v in rt.items() if _finite(v)}
     parts.append("<div><h3>Realtime passes</h3>" + _kv_table(rt, _ms, ("Pass", "GPU ms"), True) + "</div>")
     parts.append("</div>")
     parts.append("</section>")
