@@ -557,3 +557,73 @@ def test_non_finite_parameter_value_is_refused_by_the_declaration():
             variant.resolve_params({"radius": value}, where="ssao/hemisphere")
     with pytest.raises(InputError, match="parameter 'samples' must be a finite number"):
         variant.resolve_params({"samples": float("nan")}, where="ssao/hemisphere")
+
+
+def _without_root_privileges() -> list[str]:
+    """A command prefix under which file permissions hold: as root, drop the capabilities that bypass them."""
+    if os.geteuid() != 0:
+        return []
+    import shutil
+
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        pytest.skip("running as root without setpriv: a read-only folder cannot be made")
+    return [setpriv, "--bounding-set=-dac_override,-dac_read_search", "--"]
+
+
+def test_read_only_cache_folder(tmp_path):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    cache.chmod(0o555)
+    try:
+        full_env = {**os.environ, "FXVAL_CACHE_DIR": str(cache)}
+        before = _snapshot(tmp_path)
+        proc = subprocess.run(
+            [*_without_root_privileges(), sys.executable, "-m", "fxval.cli", "run", "--scene", "calibration",
+             "--effects", "shading", "--res=64x36", "--out", str(tmp_path / "out"), "--quiet"],
+            capture_output=True, text=True, env=full_env, timeout=120, cwd=tmp_path)
+        proc.changed = sorted(k for k, v in _snapshot(tmp_path).items() if before.get(k) != v)
+        _assert_bad_input(tmp_path, proc, f"render cache folder {cache}", "read-only")
+        assert list(cache.iterdir()) == []
+    finally:
+        cache.chmod(0o755)
+
+
+@pytest.mark.parametrize("where", ["cache", "cache/inner"])
+def test_file_where_the_cache_folder_should_be(tmp_path, where):
+    (tmp_path / "cache").write_text("not a folder")
+    target = tmp_path / where
+    proc = _run_case(tmp_path, scene="calibration", env={"FXVAL_CACHE_DIR": str(target)})
+    _assert_bad_input(tmp_path, proc, f"render cache folder {target}", "a file, not a folder")
+    assert (tmp_path / "cache").read_text() == "not a folder"
+
+
+def _one_entry(tmp_path: Path) -> tuple[RenderCache, str, dict, Path]:
+    cache = RenderCache(tmp_path / "cache")
+    key = "cd" + "1" * 62
+    arrays = {"color": np.ones((4, 4, 3), dtype=np.float32)}
+    cache.store(key, arrays, {"seconds": 2.0})
+    record = next((tmp_path / "cache" / "renders").rglob(f"{key}.json"))
+    return cache, key, arrays, record
+
+
+@pytest.mark.parametrize("content", ["null", "[1, 2, 3]", '"text"', "5", '{"sha256": 5, "info": []}'])
+def test_cache_record_of_the_wrong_shape_is_a_miss(tmp_path, content):
+    cache, key, _, record = _one_entry(tmp_path)
+    assert cache.load(key) is not None
+    record.write_text(content)
+    assert RenderCache(tmp_path / "cache").load(key) is None
+
+
+def test_cache_record_filed_under_another_key_is_a_miss(tmp_path):
+    cache, key, arrays, record = _one_entry(tmp_path)
+    other = "cd" + "2" * 62
+    data = record.with_suffix(".npz")
+    # The whole entry (arrays and their record, digest intact) copied under another key.
+    (record.parent / f"{other}.json").write_bytes(record.read_bytes())
+    (record.parent / f"{other}.npz").write_bytes(data.read_bytes())
+    assert cache.load(other) is None
+    assert cache.load(key) is not None
+    # Stored under its own key, it is a hit.
+    cache.store(other, arrays, {"seconds": 3.0})
+    assert cache.load(other)[1] == {"seconds": 3.0}
