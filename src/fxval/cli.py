@@ -98,6 +98,8 @@ def cmd_run(args) -> int:
 
 
 def _reproduce(args) -> str:
+    import shlex
+
     parts = ["fxval", "run"]
     for flag in ("effects", "variants", "scene", "mode", "res", "quality"):
         value = getattr(args, flag)

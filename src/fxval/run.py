@@ -446,12 +446,12 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
         with Progress(quiet) as progress:
             cases = [runner.run_case(spec, target, progress, thresholds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
-        if sweep is not None and staging is not None:
-            from fxval.sweep import write_charts
+        if output is not None:
+            if sweep is not None:
+                from fxval.sweep import write_charts
 
-            charts = write_charts(staging / "sweep", cases, sweep["params"])
-            result.sweep = {**sweep, "charts": [f"sweep/{name}" for name in charts]}
-        if staging is not None:
+                charts = write_charts(target / "sweep", cases, sweep["params"])
+                result.sweep = {**sweep, "charts": [f"sweep/{name}" for name in charts]}
             from fxval.report import write_report
 
             t = time.perf_counter()
