@@ -21,7 +21,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import pytest
 import tomli_w
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
