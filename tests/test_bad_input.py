@@ -627,3 +627,43 @@ def test_cache_record_filed_under_another_key_is_a_miss(tmp_path):
     # Stored under its own key, it is a hit.
     cache.store(other, arrays, {"seconds": 3.0})
     assert cache.load(other)[1] == {"seconds": 3.0}
+
+
+# ---- images (fxval compare) -----------------------------------------------------------------------------
+
+
+def _png_chunk(kind: bytes, body: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+
+
+def _png_declaring(path: Path, width: int, height: int, rows: int = 64) -> Path:
+    """A small 16-bit RGB PNG whose header declares ``width`` x ``height`` (only ``rows`` rows of data)."""
+    import struct
+    import zlib
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 16, 2, 0, 0, 0)
+    data = zlib.compress(b"".join(b"\x00" + bytes(width * 6) for _ in range(rows)), 9)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", data)
+                     + _png_chunk(b"IEND", b""))
+    return path
+
+
+def test_png_declaring_a_huge_image_is_refused_before_decoding(tmp_path):
+    big = _png_declaring(tmp_path / "big.png", 30000, 30000)
+    assert big.stat().st_size < 5_000_000
+    proc = _run(tmp_path, "compare", str(big), str(big), "--out", str(tmp_path / "out"))
+    message = _assert_bad_input(tmp_path, proc, str(big), "30000x30000", "8192x8192")
+    assert "MemoryError" not in message
+
+
+def test_exposure_that_overflows(tmp_path):
+    import imageio.v3 as iio
+
+    iio.imwrite(tmp_path / "a.png", np.full((16, 16, 3), 128, dtype=np.uint8))
+    for value in ("5000", "-5000", "1e308"):
+        proc = _run(tmp_path, "compare", str(tmp_path / "a.png"), str(tmp_path / "a.png"),
+                    f"--exposure={value}", "--out", str(tmp_path / "out"))
+        _assert_bad_input(tmp_path, proc, "--exposure", f"'{value}'", "overflows")

@@ -52,6 +52,11 @@ LINEAR, DISPLAY = "linear HDR", "display values"
 DOMAINS = {"ssim": DISPLAY, "psnr": LINEAR, "rmse": LINEAR, "relmse": LINEAR, "flip": DISPLAY}
 
 
+# Stops of --exposure: 2**128 spans float32's whole range (2**-149 to 2**128), so beyond it every pixel
+# is 0 or 1; and 2**5000 would overflow float64 itself (an OverflowError, not a tonemap).
+MAX_EXPOSURE = 128.0
+
+
 def _exposure(text: str) -> float:
     try:
         value = float(text)
@@ -59,6 +64,9 @@ def _exposure(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number of stops") from None
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"'{text}' is not a finite number of stops")
+    if abs(value) > MAX_EXPOSURE:
+        raise argparse.ArgumentTypeError(
+            f"'{text}' stops overflows: 2^{text} is beyond float32's range (at most {MAX_EXPOSURE:g} either way)")
     return value
 
 

@@ -37,6 +37,12 @@ from fxval.errors import InputError
 __all__ = ["read_image", "write_exr", "write_png", "srgb_encode", "srgb_decode"]
 
 _EXR_MAGIC = b"\x76\x2f\x31\x01"
+
+# The largest PNG read: 8K x 8K pixels. The largest image fxval renders is 8K (7680x4320), so every image
+# worth comparing fits; its float32 RGB is 0.8 GB, and decoding a 16-bit RGBA PNG of it takes a few GB
+# more. The header (IHDR, always the first chunk) is checked before any pixel is decoded: a 5 MB file may
+# declare 30000x30000 pixels, whose decoding would take 23 GB.
+MAX_PNG_PIXELS = 8192 * 8192
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 PathLike = str | os.PathLike
@@ -305,6 +311,12 @@ def _read_png(name: str) -> np.ndarray:
         # bit depth, colour type, compression, filter, interlace.
         if len(head) < 33 or head[12:16] != b"IHDR":
             raise ValueError("missing IHDR header")
+        width, height = struct.unpack(">II", head[16:24])
+        if width == 0 or height == 0:
+            raise InputError(f"{name}: PNG header declares an empty image ({width}x{height})")
+        if width * height > MAX_PNG_PIXELS:
+            raise InputError(f"{name}: PNG header declares {width}x{height} pixels, more than fxval reads "
+                             f"({MAX_PNG_PIXELS // 1_000_000} million, 8192x8192)")
         depth, colour_type = head[24], head[25]
         if depth == 16 and colour_type in (2, 4, 6):
             # Pillow (imageio's PNG backend) silently reduces 16-bit colour
