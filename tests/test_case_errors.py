@@ -254,3 +254,14 @@ def test_the_report_of_an_error_case(tmp_path):
     assert "shading-bad-s-end_to_end &mdash; ERROR" in page
     assert "FAIL: 1 of 2 cases passed, 0 of 2 failed, 1 of 2 could not be computed (error)" in page
     assert "NaN" not in page.split('id="environment"')[0].split('id="summary"')[1].split("</table>")[0]
+
+
+def test_assert_passes_never_passes_an_error_case():
+    from fxval.testing import assert_passes, failure_lines
+
+    nan = float("nan")
+    error = _case(status="error", error="realtime image has 3 non-finite pixels", thresholds={"max_relmse": 1.0},
+                  metrics={"relmse": nan})
+    with pytest.raises(AssertionError, match="could not be computed: realtime image has 3 non-finite pixels"):
+        assert_passes(error)
+    assert failure_lines(error) == ["relmse: no value, bound max_relmse = 1"]

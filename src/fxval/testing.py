@@ -17,7 +17,7 @@ def failure_lines(result: CaseResult, output_dir: Path | None = None) -> list[st
             value, floor = result.figures.get(key.split(".", 1)[1]), None
         else:
             value, floor = result.metrics.get(key), result.noise_floor.get(key)
-        if value is None:
+        if value is None or value != value:  # missing or NaN: not measured, so not within any bound
             lines.append(f"{key}: no value, bound {name} = {bound:g}")
             continue
         if (value > bound) if kind == "max" else (value < bound):
@@ -30,6 +30,8 @@ def failure_lines(result: CaseResult, output_dir: Path | None = None) -> list[st
 def assert_passes(result: CaseResult, *, output_dir: Path | None = None) -> None:
     """Fail with a message naming each metric, its value, the bound, the noise floor and the error map."""
     __tracebackhide__ = True
+    if result.status == "error":  # no metric to judge: never a pass
+        raise AssertionError(f"{result.case_id} could not be computed: {result.error}")
     lines = failure_lines(result)
     if lines:
         error_map = result.images.get("error", "")
