@@ -667,3 +667,38 @@ def test_exposure_that_overflows(tmp_path):
         proc = _run(tmp_path, "compare", str(tmp_path / "a.png"), str(tmp_path / "a.png"),
                     f"--exposure={value}", "--out", str(tmp_path / "out"))
         _assert_bad_input(tmp_path, proc, "--exposure", f"'{value}'", "overflows")
+
+
+# ---- resolutions the GL context cannot take -------------------------------------------------------------
+
+
+def test_resolution_beyond_the_contexts_maximum_texture_size(tmp_path):
+    query = ("import moderngl; ctx = moderngl.create_standalone_context(backend='egl', require=430); "
+             "print(ctx.info['GL_MAX_TEXTURE_SIZE'])")
+    max_size = int(subprocess.run([sys.executable, "-c", query], capture_output=True, text=True, timeout=60,
+                                  check=True).stdout.strip())
+    width = max_size // 4 + 1  # the realtime side supersamples 4x4
+    proc = _run_case(tmp_path, scene="calibration", res=f"{width}x16")
+    _assert_bad_input(tmp_path, proc, f"resolution {width}x16", f"maximum texture size {max_size}")
+    assert not (tmp_path / "cache" / "renders").exists()
+
+
+# ---- a user variant's GLSL ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("effect_name, glsl", [
+    ("shading", STUDIO_GLSL),  # a slot of the deferred lighting pass
+    ("ssao", "float ambient_occlusion(vec3 P, vec3 N, ivec2 px) {\n    return 1.0;\n}\n"),  # a variant program
+])
+def test_variant_compile_error_names_its_own_file_and_line(tmp_path, effect_name, glsl):
+    lines = glsl.splitlines()
+    lines.insert(3, "float broken_here() { return undeclared_thing; }")  # line 4 of the variant's file
+    params = "[variants.params.light_gain]\ndefault = 1.0\n" if effect_name == "shading" else ""
+    _project(tmp_path, '[tool.fxval]\nvariants = ["decl/v.toml"]',
+             {"decl/v.toml": VARIANT_DECL.replace('"shading"', f'"{effect_name}"').replace(
+                 '"mine.glsl"', '"../glsl/mine.glsl"') + params,
+              "glsl/mine.glsl": "\n".join(lines) + "\n"})
+    proc = _run_case(tmp_path, scene="calibration", effects=effect_name, cwd=tmp_path, extra=("--variants", "mine"))
+    glsl_path = (tmp_path / "glsl" / "mine.glsl").resolve()
+    _assert_bad_input(tmp_path, proc, f"{glsl_path}:4:", "does not compile", "undeclared_thing")
+    assert not (tmp_path / "cache" / "renders").exists(), "a reference was rendered before the GLSL compiled"

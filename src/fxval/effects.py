@@ -149,6 +149,10 @@ class Effect:
     compared: str = "color"  # the reference image the metrics compare the realtime output with
     # Effect-specific plots: (inputs, case folder) -> {"plot_NAME": file name in that folder}.
     plots: Callable[[FigureInputs, Path], dict[str, str]] | None = None
+    # Samples per pixel along each axis of the realtime side's largest framebuffers (the deferred
+    # renderer's ``supersample`` and fur's ``SUPERSAMPLE``, both 4): resolution x this must fit the GL
+    # context's maximum texture size, checked before anything renders.
+    supersample: int = 4
 
     def variant(self, name: str) -> Variant:
         if name not in self.variants:

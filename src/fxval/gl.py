@@ -49,14 +49,68 @@ def renderer_info() -> dict[str, str]:
 
 
 def read_glsl(path: Path) -> str:
-    try:
-        return Path(path).read_text()
-    except OSError as err:
-        raise InputError(f"{path}: cannot read GLSL ({err.strerror})") from None
+    from fxval.inputfiles import read_text
+
+    return read_text(Path(path), "GLSL file")
+
+
+class GlslCompileError(InputError):
+    """A shader that does not compile, located in the part (file) it came from and its own line there."""
+
+    def __init__(self, label: str, file: str, line: int | None, detail: str):
+        self.label, self.file, self.line, self.detail = label, file, line, detail
+        super().__init__(self.format())
+
+    def format(self, file: str | None = None) -> str:
+        where = f"{file or self.file}:{self.line}" if self.line is not None else (file or self.file)
+        return f"{where}: GLSL does not compile: {self.detail} ({self.label})"
+
+
+# Each part of a combined shader starts at line PART_LINES * (its index + 1) + 1 (a ``#line`` directive),
+# so a line number in the driver's message tells both the part and the line within that part's own file.
+# (Mesa prints source-string number 0 whatever ``#line`` sets, so the part is carried in the line itself.)
+PART_LINES = 100_000
 
 
 def _strip_version(src: str) -> str:
-    return re.sub(r"^\s*#version[^\n]*\n", "", src)
+    """The source without its ``#version`` line (the host sets it), keeping every other line's number."""
+    return re.sub(r"^(\s*)#version[^\n]*", r"\1", src, count=1)
+
+
+def _combine(parts: list[tuple[str, str]]) -> str:
+    return GLSL_VERSION + "".join(f"#line {PART_LINES * (i + 1) + 1}\n{_strip_version(src)}\n"
+                                  for i, (_, src) in enumerate(parts))
+
+
+# "0:12(5): error: ..." (Mesa), "0(12) : error C0000: ..." (NVIDIA), "ERROR: 0:12: ..." (AMD and others)
+_LOCATION = re.compile(r"^\s*(?:ERROR:\s*)?\d+[:(](\d+)\)?(?:\(\d+\))?\s*:?\s*")
+
+
+def _compile_error(err: Exception, label: str, vertex_parts, fragment_parts) -> GlslCompileError:
+    text = str(err)
+    lines = text.splitlines()
+    stage_parts = fragment_parts
+    first = None
+    stage = None
+    for line in lines:
+        low = line.strip().lower()
+        if low in ("vertex_shader", "fragment_shader"):
+            stage = low
+        elif "error" in low and first is None and _LOCATION.match(line):
+            first = line
+            stage_parts = vertex_parts if stage == "vertex_shader" else fragment_parts
+    if first is None:
+        first = next((l for l in lines if "error" in l.lower()), lines[0] if lines else type(err).__name__)
+        names = ", ".join(name for name, _ in fragment_parts)
+        return GlslCompileError(label, names, None, " ".join(first.split()))
+    m = _LOCATION.match(first)
+    combined = int(m.group(1))
+    detail = " ".join(first[m.end():].split())
+    index, local = divmod(combined - 1, PART_LINES)
+    if 1 <= index <= len(stage_parts):
+        return GlslCompileError(label, stage_parts[index - 1][0], local + 1, detail)
+    names = ", ".join(name for name, _ in stage_parts)
+    return GlslCompileError(label, names, None, detail)
 
 
 def build_program(
@@ -76,13 +130,11 @@ def build_program(
     """
     ctx = context()
     variant_params = variant_params or {}
-    fragment = GLSL_VERSION + "".join(f"// ---- {name}\n{_strip_version(src)}\n" for name, src in fragment_parts)
+    vertex_parts = [("vertex shader", vertex)]
     try:
-        prog = ctx.program(vertex_shader=GLSL_VERSION + _strip_version(vertex), fragment_shader=fragment)
+        prog = ctx.program(vertex_shader=_combine(vertex_parts), fragment_shader=_combine(fragment_parts))
     except Exception as err:
-        first = next((l for l in str(err).splitlines() if "error" in l.lower()), str(err).splitlines()[0])
-        parts = ", ".join(name for name, _ in fragment_parts)
-        raise InputError(f"{label}: GLSL does not compile ({parts}): {first.strip()}") from None
+        raise _compile_error(err, label, vertex_parts, fragment_parts) from None
     active = {name for name in prog if _is_uniform(prog[name])}
     active_base = {re.sub(r"\[\d+\]$", "", n) for n in active}
     missing = sorted(p for p in variant_params if p not in active_base)
@@ -110,12 +162,12 @@ def variant_program(variant, *, vertex: str, frame_parts: list[tuple[str, str]],
     The variant's uniform parameters (those not consumed by the host) are checked against the compiled
     program by :func:`build_program`.
     """
-    source = variant.glsl.read_text()
+    source = read_glsl(variant.glsl)
     params = {p.name: variant.declared_in for p in variant.params if p.uniform}
     key = (vertex, tuple(frame_parts), source, tuple(sorted(params)), frozenset(host_uniforms))
     if key not in _VARIANT_PROGRAMS:
         _VARIANT_PROGRAMS[key] = build_program(
-            vertex=vertex, fragment_parts=[*frame_parts, (variant.glsl.name, source)],
+            vertex=vertex, fragment_parts=[*frame_parts, (str(variant.glsl), source)],
             host_uniforms=host_uniforms, variant_params=params, label=f"{label} variant '{variant.name}'")
     return _VARIANT_PROGRAMS[key]
 

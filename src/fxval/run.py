@@ -167,7 +167,13 @@ class Runner:
         return self._geometry[scene]
 
     def check(self, specs: list[CaseSpec]) -> None:
-        """Everything that can be wrong with the input, before anything is rendered or written."""
+        """Everything that can be wrong with the input, before anything is rendered or written.
+
+        Besides names, parameters and scenes: each resolution against the GL context's maximum texture
+        size (the realtime side renders ``Effect.supersample`` times larger along each axis), and the GLSL
+        of every variant that does not ship with fxval (a user's), compiled by one realtime frame of the
+        case, so that a compile error names the variant's own file and line before any reference renders.
+        """
         from fxval.gl import context
         from fxval.mitsuba_env import active_choice
 
@@ -176,8 +182,45 @@ class Runner:
             eff.variant(spec.variant).resolve_params(dict(spec.params), where=f"{spec.effect}/{spec.variant}")
             self.geometry(spec.scene)
             product(eff.reference)
-        context()
+        ctx = context()
+        max_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
+        for spec in specs:
+            ss = effect(spec.effect).supersample
+            w, h = spec.resolution
+            if max(w, h) * ss > max_size:
+                raise InputError(
+                    f"resolution {w}x{h}: the realtime side renders it {ss}x{ss} supersampled "
+                    f"({w * ss}x{h * ss}), beyond this GL context's maximum texture size {max_size} "
+                    f"({ctx.info.get('GL_RENDERER', '?')}); at most {max_size // ss} pixels along each side")
+        compiled = set()
+        for spec in specs:
+            if (spec.effect, spec.variant) not in compiled:
+                compiled.add((spec.effect, spec.variant))
+                self._compile_user_variant(spec)
         active_choice()
+
+    def _compile_user_variant(self, spec: CaseSpec) -> None:
+        """One realtime frame of a user variant's case (end to end): its programs compile now."""
+        from fxval.gl import GlslCompileError
+
+        eff = effect(spec.effect)
+        variant = eff.variant(spec.variant)
+        if _ships_with_fxval(variant):
+            return
+        params = variant.resolve_params(dict(spec.params), where=f"{spec.effect}/{spec.variant}")
+        request = RealtimeRequest(self.geometry(spec.scene), spec.resolution, variant, params, "end_to_end",
+                                  (0, 1), effect_params=dict(eff.reference_params))
+        try:
+            eff.render(request)
+        except GlslCompileError as err:
+            glsl = Path(variant.glsl)
+            if err.file in (glsl.name, str(glsl)):  # the pass may name the part by its file name only
+                raise InputError(err.format(str(glsl))) from None
+            raise
+        except InputError:
+            raise
+        except Exception:
+            pass  # not bad input: the case itself reports it (see run_case)
 
     def reference(self, eff: Effect, spec: CaseSpec, seed: int, progress: Progress) -> ReferenceResult:
         prod = product(eff.reference)
@@ -466,6 +509,13 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
             output.discard()
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _ships_with_fxval(variant) -> bool:
+    import fxval.realtime
+
+    glsl = Path(variant.glsl).resolve()
+    return any(glsl.is_relative_to(Path(root).resolve()) for root in fxval.realtime.__path__)
 
 
 def case_command(spec: CaseSpec) -> str:
