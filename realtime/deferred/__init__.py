@@ -183,7 +183,10 @@ class DeferredRenderer:
             self.shadow_maps.append((depth, ctx.framebuffer(depth_attachment=depth)))
 
     def lighting_program(self, brdf: SlotSource, shadow: SlotSource):
-        key = (brdf.name + brdf.source, shadow.name + shadow.source)
+        # The declared parameters are part of the key: the same GLSL declared with another parameter must
+        # be checked against the program again, not handed the program checked for the first declaration.
+        key = (brdf.name, brdf.source, tuple(sorted(brdf.params)), shadow.name, shadow.source,
+               tuple(sorted(shadow.params)))
         if key not in self._lighting_programs:
             params = {name: brdf.declared_in for name in brdf.params}
             params.update({name: shadow.declared_in for name in shadow.params})

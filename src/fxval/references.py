@@ -11,12 +11,9 @@ samples. A result is cached by content (see :mod:`fxval.cache`).
 
 from __future__ import annotations
 
-import hashlib
-import inspect
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -72,14 +69,11 @@ def product(name: str) -> ReferenceProduct:
 
 
 def _source_digest(prod: ReferenceProduct) -> str:
-    """Digest of the code that renders the product, so editing it invalidates cached renders."""
-    import fxval.mitsuba_scene
+    """Digest of the code that renders the product (:mod:`fxval.provenance`: the modules its declaring
+    module imports, transitively, and their data files), so editing any of it invalidates cached renders."""
+    from fxval.provenance import declaring_module, source_digest
 
-    h = hashlib.sha256()
-    for obj in (inspect.getmodule(prod.prepare), fxval.mitsuba_scene):
-        path = Path(inspect.getfile(obj))
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    return source_digest(declaring_module(prod, "REFERENCE"))
 
 
 def render_reference(
@@ -112,6 +106,7 @@ def render_reference(
             "spp": spp,
             "seed": seed,
             "mitsuba": metadata.version("mitsuba"),
+            "drjit": metadata.version("drjit"),
             "variant": variant,
             "code": _source_digest(prod),
         }

@@ -248,7 +248,7 @@ class Runner:
         key = content_key({
             "kind": "realtime", "effect": eff.name, "variant": variant.name, "params": params,
             "mode": spec.mode, "scene": geometry.digest, "resolution": list(spec.resolution),
-            "frames": list(FRAMES[spec.quality]), "gl": renderer_info(), "code": _realtime_sources_digest(variant),
+            "frames": list(FRAMES[spec.quality]), "gl": renderer_info(), "code": _realtime_sources_digest(eff, variant),
             "reference": _digest_images(ref.images) if spec.mode == "isolated" else None,
         })
         hit = self.cache.load(key)
@@ -548,19 +548,13 @@ def _require_finite(image: np.ndarray, what: str) -> None:
         raise CaseError(f"{what} has {count} non-finite {noun} (NaN or Inf) of {bad.size}, the first at x={x}, y={y}")
 
 
-def _realtime_sources_digest(variant) -> str:
-    import hashlib
+def _realtime_sources_digest(eff: Effect, variant) -> str:
+    """Digest of what renders the effect's realtime output (:mod:`fxval.provenance`): the modules its
+    declaring module imports, their shaders, and the variant's own GLSL (which may lie outside fxval)."""
+    from fxval.provenance import declaring_module, source_digest
 
-    import fxval.gl
-    import fxval.realtime
-
-    h = hashlib.sha256()
-    roots = [Path(p) for p in fxval.realtime.__path__]
-    files = sorted(f for root in roots for f in root.rglob("*") if f.is_file() and f.suffix != ".pyc")
-    for f in [*files, Path(variant.glsl), Path(fxval.gl.__file__)]:
-        h.update(str(f.name).encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
+    others = tuple(Path(v.glsl) for v in eff.variants.values() if Path(v.glsl) != Path(variant.glsl))
+    return source_digest(declaring_module(eff, "EFFECT"), extra=(Path(variant.glsl),), exclude=others)
 
 
 def _digest_images(images: dict) -> str:

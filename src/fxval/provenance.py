@@ -1,0 +1,121 @@
+"""What produced a render: the digest of exactly the code and data it depends on.
+
+A cached render is reused only when nothing that produced it changed. What produced it is computed, not
+listed by hand: the closure of fxval's own modules that the producing module imports (every ``import``
+statement in it, at module level or inside functions, followed transitively), plus the shaders, TOML and
+other data files that lie in the folders of the effect and reference packages in that closure (GLSL is
+read from a module's own folder), plus any extra files a caller names (a user variant's own GLSL, which
+may live outside fxval). Modules found only at run time (the effect registry's walk over ``realtime/``)
+are not followed, so editing one effect never invalidates another effect's renders.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import importlib.util
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+ROOT_PACKAGE = "fxval"
+# Folders whose data files (not only their Python) belong to what their modules produce.
+DATA_PACKAGES = ("fxval.realtime.", "fxval.reference.")
+DATA_SUFFIXES = {".glsl", ".frag", ".vert", ".comp", ".geom", ".toml", ".json", ".txt"}
+NOT_PRODUCERS = {"thresholds.toml"}  # bounds judge a render; they never change one
+
+
+def _own(name: str) -> bool:
+    return name == ROOT_PACKAGE or name.startswith(ROOT_PACKAGE + ".")
+
+
+def _imported_names(path: Path, package: str) -> set[str]:
+    """Every fxval module name an import statement anywhere in ``path`` may name."""
+    tree = ast.parse(path.read_bytes(), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base_parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(base_parts + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            names.add(base)
+            names.update(f"{base}.{alias.name}" for alias in node.names)  # `from pkg import submodule`
+    return {n for n in names if _own(n)}
+
+
+def _spec_of(name: str):
+    try:
+        return importlib.util.find_spec(name)
+    except (ImportError, ValueError, AttributeError):  # `from fxval.x import function`: not a module
+        return None
+
+
+@lru_cache(maxsize=None)
+def module_closure(root: str) -> dict[str, Path]:
+    """fxval's modules that ``root`` imports, transitively (``root`` and parent packages included)."""
+    found: dict[str, Path] = {}
+    stack = [root]
+    while stack:
+        name = stack.pop()
+        if name in found:
+            continue
+        spec = _spec_of(name)
+        if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+            continue
+        path = Path(spec.origin)
+        found[name] = path
+        package = name if spec.submodule_search_locations is not None else name.rpartition(".")[0]
+        stack.extend(_imported_names(path, package))
+        parts = name.split(".")
+        stack.extend(".".join(parts[:i]) for i in range(1, len(parts)))  # importing a.b.c runs a and a.b
+    return found
+
+
+def declaring_module(value, attribute: str) -> str:
+    """The name of the loaded fxval module whose ``attribute`` is ``value`` (the module that declares an
+    ``EFFECT`` or a ``REFERENCE``), or a declaration of the same type and name: where the closure of what
+    produces its renders starts."""
+    modules = [(name, getattr(module, attribute, None)) for name, module in list(sys.modules.items()) if _own(name)]
+    for name, declared in modules:
+        if declared is value:
+            return name
+    for name, declared in modules:  # a copy of the declaration (an effect with a project's variants added)
+        if type(declared) is type(value) and getattr(declared, "name", None) == getattr(value, "name", object()):
+            return name
+    raise LookupError(f"no loaded fxval module declares this {attribute} ({getattr(value, 'name', value)!r})")
+
+
+def source_files(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, ...] = ()) -> dict[str, Path]:
+    """The files whose content produced what module ``root`` renders (see the module docstring).
+
+    ``exclude`` names data files that are known not to take part (the GLSL of an effect's other variants,
+    which lies in the same folder), so that editing one variant never re-renders another.
+
+    Keyed by a label that is the same wherever fxval is installed: a module's dotted name, ``MODULE:FILE``
+    for a data file in that module's folder, and ``extra:FILE`` for the files named in ``extra``.
+    """
+    modules = module_closure(root)
+    files = dict(modules)
+    skip = {Path(p).resolve() for p in exclude} - {Path(p).resolve() for p in extra}
+    for name, path in modules.items():
+        if name.startswith(DATA_PACKAGES) and path.name == "__init__.py":  # a package: its folder's data
+            for data in path.parent.iterdir():
+                if (data.is_file() and data.suffix in DATA_SUFFIXES and data.name not in NOT_PRODUCERS
+                        and data.resolve() not in skip):
+                    files[f"{name}:{data.name}"] = data
+    for data in extra:
+        files[f"extra:{Path(data).name}"] = Path(data)
+    return dict(sorted(files.items()))
+
+
+def source_digest(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, ...] = ()) -> str:
+    """SHA-256 of the labels and contents of :func:`source_files`."""
+    h = hashlib.sha256()
+    for label, path in source_files(root, extra, exclude).items():
+        h.update(label.encode("utf-8", "surrogateescape") + b"\0")
+        h.update(path.read_bytes() + b"\0")
+    return h.hexdigest()

@@ -1,0 +1,106 @@
+"""A cached render is reused only when nothing that produced it changed (``fxval.provenance``).
+
+The end-to-end test works on a temporary copy of fxval (``src/fxval`` with ``realtime/`` and
+``reference/`` inside it, first on ``PYTHONPATH``): for each file it renders a few effects at a small
+size until everything is cached, edits the file (a comment appended: the code still does the same) and
+runs again, reading ``reference_cached`` / ``realtime_cached`` of each case in ``results.json``. Each edit
+must re-render what depends on the file, and nothing else.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fxval.provenance import module_closure, source_files
+
+CHECKOUT = Path(__file__).resolve().parents[1]
+
+
+def test_closures_hold_what_each_product_imports():
+    fur_ref = module_closure("fxval.reference.fur")
+    assert "fxval.realtime.fur.strands" in fur_ref  # the strands the ground truth grows
+    for name in ("fxval.reference.thinlens", "fxval.reference.bloom"):
+        assert "fxval.reference.direct" in module_closure(name)
+    assert "fxval.reference.bloom" in module_closure("fxval.realtime.bloom")  # target_psf
+    assert "fxval.reference.thinlens" in module_closure("fxval.realtime.dof")  # horizontal_fov, CoC
+    assert "fxval.realtime.dof" not in module_closure("fxval.realtime.ssao")
+    assert "fxval.run" not in module_closure("fxval.realtime.ssao")  # the harness does not produce renders
+
+
+def test_data_files_of_packages_count_and_other_variants_glsl_does_not(tmp_path):
+    here = CHECKOUT / "realtime" / "ssao"
+    own = tmp_path / "mine.glsl"
+    own.write_text("float ambient_occlusion() { return 1.0; }\n")
+    files = {p.resolve() for p in source_files("fxval.realtime.ssao", extra=(own,),
+                                               exclude=(here / "sphere.glsl",)).values()}
+    assert (CHECKOUT / "realtime" / "deferred" / "gbuffer.frag").resolve() in files
+    assert (here / "ao.frag").resolve() in files
+    assert own.resolve() in files
+    assert (here / "sphere.glsl").resolve() not in files
+    assert (here / "thresholds.toml").resolve() not in files  # bounds judge renders, never change one
+
+
+@pytest.fixture(scope="module")
+def fxval_copy(tmp_path_factory):
+    """A copy of fxval that a subprocess imports instead of the installed one, and a warm cache."""
+    root = tmp_path_factory.mktemp("copy")
+    pkg = root / "lib" / "fxval"
+    shutil.copytree(CHECKOUT / "src" / "fxval", pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    for sub in ("realtime", "reference"):
+        shutil.copytree(CHECKOUT / sub, pkg / sub, ignore=shutil.ignore_patterns("__pycache__"))
+    env = {**os.environ, "PYTHONPATH": str(root / "lib"), "FXVAL_CACHE_DIR": str(root / "cache")}
+
+    def run(effects: str) -> dict[str, tuple[bool, bool]]:
+        out = root / "out"
+        proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", effects, "--res", "64x36",
+                               "--quiet", "--out", str(out)], capture_output=True, text=True, env=env, cwd=root,
+                              timeout=600)
+        assert proc.returncode in (0, 1), proc.stderr[-3000:]
+        doc = json.loads((out / "results.json").read_text())
+        assert Path(doc["cases"][0]["images"]["reference_view"]).parts  # the copy wrote the report
+        return {f"{c['effect']}/{c['variant']}/{c['mode']}": (c["timings"]["reference_cached"],
+                                                             c["timings"]["realtime_cached"]) for c in doc["cases"]}
+
+    check = subprocess.run([sys.executable, "-c", "import fxval, sys; print(fxval.__file__)"], env=env,
+                           capture_output=True, text=True, check=True)
+    assert Path(check.stdout.strip()).is_relative_to(root)  # the subprocesses import the copy
+    return pkg, run
+
+
+def _edit(path: Path) -> None:
+    comment = "// edited\n" if path.suffix in {".glsl", ".frag", ".vert"} else "# edited\n"
+    path.write_text(path.read_text() + comment)
+
+
+@pytest.mark.parametrize("edited, effects, rerendered_references, rerendered_realtime", [
+    # The fur ground truth grows its strands with realtime/fur/strands.py (it is stale without it).
+    ("realtime/fur/strands.py", "fur,ssao", {"fur"}, {"fur"}),
+    # thinlens and bloom import reference/direct.
+    ("reference/direct/__init__.py", "dof,bloom,ssao", {"dof", "bloom"}, {"dof", "bloom"}),
+    # The realtime bloom takes the target PSF from reference/bloom; DoF its field of view from thinlens.
+    ("reference/bloom/__init__.py", "bloom,dof", {"bloom"}, {"bloom"}),
+    ("reference/thinlens/__init__.py", "dof,shading", {"dof"}, {"dof"}),
+    # One variant's GLSL re-renders the variants that use it, no other case.
+    ("realtime/ssao/gtao.glsl", "ssao,dof", set(), {"ssao/gtao", "ssao/gtao_blur"}),
+    ("realtime/deferred/gbuffer.frag", "shading,ssao", set(), {"shading", "ssao"}),
+])
+def test_an_edit_renders_again_exactly_what_depends_on_it(fxval_copy, edited, effects, rerendered_references,
+                                                         rerendered_realtime):
+    pkg, run = fxval_copy
+    run(effects)  # renders what earlier edits (or none) left to render: now all of it is cached
+    _edit(pkg / edited)
+    cached = run(effects)
+
+    def hit(case: str, names: set[str]) -> bool:
+        return any(case == n or case.startswith(n + "/") for n in names)
+
+    for case, (ref_cached, rt_cached) in cached.items():
+        assert ref_cached != hit(case, rerendered_references), (edited, case, "reference", ref_cached)
+        assert rt_cached != hit(case, rerendered_realtime), (edited, case, "realtime", rt_cached)
