@@ -33,7 +33,9 @@ def _register_bsdf() -> None:
 
         def __init__(self, props):
             mi.BSDF.__init__(self, props)
-            self.albedo = props["albedo"]
+            # A texture object is kept as given; a colour or a number (a scene dict's {"type": "rgb"}) becomes
+            # a texture, as Mitsuba's own BSDFs take their reflectances.
+            self.albedo = props.get_texture("albedo")
             self.specular = mi.Color3f(props["specular"])
             self.exponent = mi.Float(props["exponent"])
             self.m_flags = (
@@ -88,10 +90,22 @@ def _register_bsdf() -> None:
             return self.albedo.eval(si, active)
 
         def traverse(self, callback):
-            pass
+            # The very objects eval reads: mi.traverse(...)[key] = value assigns into them in place.
+            callback.put("albedo", self.albedo, +mi.ParamFlags.Differentiable)
+            callback.put("specular", self.specular, +mi.ParamFlags.Differentiable)
+            callback.put("exponent", self.exponent, +mi.ParamFlags.Differentiable)
+
+        def parameters_changed(self, keys=None):
+            # Nothing is derived from the parameters; a changed value is evaluated once and kept opaque, so
+            # a sweep over values reuses one compiled kernel instead of baking each value in as a literal.
+            keys = keys or []
+            if "specular" in keys:
+                dr.make_opaque(self.specular)
+            if "exponent" in keys:
+                dr.make_opaque(self.exponent)
 
         def to_string(self):
-            return "BlinnPhongBSDF[]"
+            return f"BlinnPhongBSDF[albedo={self.albedo}, specular={self.specular}, exponent={self.exponent}]"
 
     mi.register_bsdf(BSDF_NAME, lambda props: BlinnPhongBSDF(props))
     _REGISTERED = True
