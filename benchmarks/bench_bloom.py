@@ -16,7 +16,8 @@ import time
 def main() -> int:
     import numpy as np
 
-    from fxval.reference.bloom import convolve, pixels_per_degree, psf_kernel
+    from fxval.optics import pixels_per_degree, psf_kernel
+    from fxval.reference.bloom import convolve
 
     w, h = 1920, 1080
     start = time.perf_counter()

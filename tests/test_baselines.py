@@ -134,7 +134,7 @@ def test_size_mismatch_is_refused(approved):
 
 
 def test_drifted_variant_fails(approved, tmp_path):
-    source = (REALTIME / "shading" / "blinn_phong.glsl").read_text()
+    source = (REALTIME / "deferred" / "blinn_phong.glsl").read_text()
     drifted = source.replace("s.albedo / 3.14159265358979", "s.albedo / 3.0")
     assert drifted != source
     path = tmp_path / "blinn_phong_drifted.glsl"

@@ -25,13 +25,38 @@ CHECKOUT = Path(__file__).resolve().parents[1]
 
 def test_closures_hold_what_each_product_imports():
     fur_ref = module_closure("fxval.reference.fur")
-    assert "fxval.realtime.fur.strands" in fur_ref  # the strands the ground truth grows
+    assert "fxval.fur_strands" in fur_ref  # the strands the ground truth grows (and the shells evaluate)
     for name in ("fxval.reference.thinlens", "fxval.reference.bloom"):
         assert "fxval.reference.direct" in module_closure(name)
-    assert "fxval.reference.bloom" in module_closure("fxval.realtime.bloom")  # target_psf
-    assert "fxval.reference.thinlens" in module_closure("fxval.realtime.dof")  # horizontal_fov, CoC
+    assert "fxval.optics" in module_closure("fxval.realtime.bloom")  # target_psf, the reference's own
+    assert "fxval.optics" in module_closure("fxval.reference.bloom")
+    assert "fxval.optics" in module_closure("fxval.realtime.dof")  # horizontal_fov, CoC
+    assert "fxval.realtime.deferred" in module_closure("fxval.realtime.dof")  # the lit frame it reads
     assert "fxval.realtime.dof" not in module_closure("fxval.realtime.ssao")
     assert "fxval.run" not in module_closure("fxval.realtime.ssao")  # the harness does not produce renders
+
+
+NEUTRAL = {"fxval.optics", "fxval.fur_strands"}  # what both sides share
+
+
+def test_no_import_cycle_between_the_realtime_and_the_reference_side():
+    """No reference imports the realtime side, no effect the reference side, and no effect another
+    effect: they share only the neutral modules (and the realtime pipeline, not an effect)."""
+    from fxval.effects import effects
+    from fxval.provenance import declaring_module
+    from fxval.references import products
+
+    references = [declaring_module(p, "REFERENCE") for p in products().values()]
+    realtime = [declaring_module(e, "EFFECT") for e in effects().values()]
+    assert len(references) >= 5 and len(realtime) >= 6
+    for name in references:
+        closure = set(module_closure(name))
+        assert not {m for m in closure if m.startswith("fxval.realtime.")}, name
+    for name in realtime:
+        closure = set(module_closure(name))
+        assert not {m for m in closure if m.startswith("fxval.reference.")}, name
+        assert not (closure & set(realtime)) - {name}, name  # no effect reads another's declarations
+    assert NEUTRAL <= {m for name in references + realtime for m in module_closure(name)}
 
 
 def test_data_files_of_packages_count_and_other_variants_glsl_does_not(tmp_path):
@@ -80,13 +105,16 @@ def _edit(path: Path) -> None:
 
 
 @pytest.mark.parametrize("edited, effects, rerendered_references, rerendered_realtime", [
-    # The fur ground truth grows its strands with realtime/fur/strands.py (it is stale without it).
-    ("realtime/fur/strands.py", "fur,ssao", {"fur"}, {"fur"}),
-    # thinlens and bloom import reference/direct.
-    ("reference/direct/__init__.py", "dof,bloom,ssao", {"dof", "bloom"}, {"dof", "bloom"}),
-    # The realtime bloom takes the target PSF from reference/bloom; DoF its field of view from thinlens.
-    ("reference/bloom/__init__.py", "bloom,dof", {"bloom"}, {"bloom"}),
-    ("reference/thinlens/__init__.py", "dof,shading", {"dof"}, {"dof"}),
+    # Both fur sides grow their strands from fxval/fur_strands.py (the ground truth is stale without it).
+    ("fur_strands.py", "fur,ssao", {"fur"}, {"fur"}),
+    # thinlens and bloom import reference/direct; the realtime side does not.
+    ("reference/direct/__init__.py", "dof,bloom,ssao", {"dof", "bloom"}, set()),
+    # The PSF, field of view and circle of confusion of both sides are fxval/optics.py's.
+    ("optics.py", "bloom,dof,ssao", {"dof", "bloom"}, {"dof", "bloom", "ssao"}),
+    ("reference/bloom/__init__.py", "bloom,dof", {"bloom"}, set()),
+    # The lit frame (the deferred pipeline's BRDF and PCF) feeds DoF and bloom end to end; shadows/hard
+    # does not use pcf.glsl.
+    ("realtime/deferred/pcf.glsl", "shadows,dof", set(), {"shadows/pcf", "dof"}),
     # One variant's GLSL re-renders the variants that use it, no other case.
     ("realtime/ssao/gtao.glsl", "ssao,dof", set(), {"ssao/gtao", "ssao/gtao_blur"}),
     ("realtime/deferred/gbuffer.frag", "shading,ssao", set(), {"shading", "ssao"}),

@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 REQUIRED_FILES = (
     "fxval/realtime/deferred/gbuffer.frag",
-    "fxval/realtime/shading/blinn_phong.glsl",
-    "fxval/realtime/shadows/pcf.glsl",
+    "fxval/realtime/deferred/blinn_phong.glsl",
+    "fxval/realtime/deferred/pcf.glsl",
     "fxval/realtime/shading/thresholds.toml",
     "fxval/reference/direct/__init__.py",
     "fxval/cli.py",
@@ -95,8 +95,8 @@ _CHILD = textwrap.dedent(
     import fxval.reference.direct
     for mod in (fxval, fxval.realtime.shading, fxval.reference.direct):
         assert inside(mod.__file__), f"{mod.__name__} imported from {mod.__file__}, not from {site_dir}"
-    glsl = Path(fxval.realtime.shading.__file__).with_name("blinn_phong.glsl")
-    assert glsl.is_file(), f"{glsl} is missing next to fxval.realtime.shading"
+    glsl = fxval.realtime.shading.VARIANTS["blinn_phong"].glsl
+    assert glsl.is_file() and inside(str(glsl)), f"{glsl} (shading's blinn_phong) is missing from the install"
 
     import fxval.effects
     names = sorted(fxval.effects.effects())

@@ -3,9 +3,10 @@
 * ``isolated`` mode: the effect applied to the reference's own (unconvolved) HDR image;
 * ``end_to_end`` mode: applied to the realtime pipeline's lit image.
 
-Variants run as one of two pipelines: ``gather`` (a single pass; the variant's GLSL defines ``bloom()``,
-see ``gather.frag``) or ``pyramid`` (down/upsample chain; the GLSL defines ``downsample()`` and
-``upsample()``, see ``pyramid.frag``), whose per-level weights are fitted to the target PSF.
+A variant picks one of two pipelines with its ``pipeline`` option: ``gather`` (a single pass; the variant's
+GLSL defines the hook ``bloom()``, see ``gather.frag``) or ``pyramid`` (down/upsample chain; the GLSL
+defines the hooks ``downsample()`` and ``upsample()``, see ``pyramid.frag``), whose per-level weights are
+fitted to the target PSF (:func:`fxval.optics.target_psf`, the reference's own).
 
 Figures: ``energy_ratio`` (output over input energy), ``hdr_flip`` (FLIP in its HDR mode) and a plot of
 the radial profile of each variant applied to one bright pixel, against the target PSF.
@@ -17,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
-from fxval.gl import GpuTimer, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms, variant_program
-from fxval.realtime.deferred import lit_frame, slot
+from fxval.effects import Effect, FigureInputs, FromReference, Option, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
+from fxval.optics import target_psf
+from fxval.realtime.deferred import LIT_COLOR
 
 HERE = Path(__file__).parent
 DEFAULT_PSF = "spencer"
@@ -37,40 +39,47 @@ VARIANTS = {
     "seed_low_threshold": Variant("seed_low_threshold", HERE / "seed.glsl", _SEED(0.02),
                                   summary="the seed's gather with its very low threshold (its figures 1 and 2)"),
     "mipchain": Variant("mipchain", HERE / "mipchain.glsl",
-                        (Param("levels", LEVELS, "pyramid levels", minimum=1, maximum=10, uniform=False),),
-                        summary="13-tap down / tent up pyramid, level weights fitted to the PSF, energy-conserving"),
+                        (Param("levels", LEVELS, "pyramid levels", minimum=1, maximum=10),),
+                        summary="13-tap down / tent up pyramid, level weights fitted to the PSF, energy-conserving",
+                        options={"pipeline": "pyramid"}),
 }
-PIPELINES = {"seed": "gather", "seed_low_threshold": "gather", "mipchain": "pyramid"}
+
+PIPELINE = Option("pipeline", "gather", "gather: one pass, the GLSL defines bloom(); pyramid: a down/up chain, "
+                  "the GLSL defines downsample() and upsample(), level weights fitted to the PSF",
+                  choices=("gather", "pyramid"))
+GATHER = FrameShader("bloom", (HERE / "gather.frag",), hooks=(Hook("vec3 bloom(ivec2 px)"),),
+                     host_uniforms=frozenset({"color_tex", "resolution"}))
+PYRAMID = FrameShader("bloom", (HERE / "pyramid.frag",),
+                      hooks=(Hook("vec3 downsample(sampler2D src, vec2 uv, vec2 texel)"),
+                             Hook("vec3 upsample(sampler2D src, vec2 uv, vec2 texel)")),
+                      host_uniforms=frozenset({"src", "level_tex", "src_texel", "dst_size", "stage", "level_weight",
+                                               "coarse_weight"}),
+                      host_params=frozenset({"levels"}))
+FRAMES = {"gather": GATHER, "pyramid": PYRAMID}
 
 
-class BloomPasses:
-    def __init__(self, resolution: tuple[int, int]):
-        ctx = self.ctx = context()
+class BloomPasses(Owned):
+    def __init__(self, session, resolution: tuple[int, int]):
+        ctx = self.ctx = session.ctx
+        self.session = session
         self.resolution = resolution
         w, h = resolution
         self.input = self._texture((w, h))
         self.output = self._texture((w, h))
-        self.output_fbo = ctx.framebuffer(color_attachments=[self.output])
+        self.output_fbo = self.own(ctx.framebuffer(color_attachments=[self.output]))
         self.levels = []  # (size, down texture, its fbo, accumulated texture, its fbo)
         size = (w, h)
         for _ in range(10):
             size = (max(1, (size[0] + 1) // 2), max(1, (size[1] + 1) // 2))
             down, acc = self._texture(size), self._texture(size)
-            self.levels.append((size, down, ctx.framebuffer(color_attachments=[down]), acc,
-                                ctx.framebuffer(color_attachments=[acc])))
+            self.levels.append((size, down, self.own(ctx.framebuffer(color_attachments=[down])), acc,
+                                self.own(ctx.framebuffer(color_attachments=[acc]))))
 
     def _texture(self, size):
-        t = self.ctx.texture(size, 4, dtype="f4")
+        t = self.own(self.ctx.texture(size, 4, dtype="f4"))
         t.filter = (0x2601, 0x2601)  # bilinear: the pyramid's taps rely on it
         t.repeat_x = t.repeat_y = False  # clamp to edge
         return t
-
-    def program(self, variant: Variant, pipeline: str):
-        frame = "gather.frag" if pipeline == "gather" else "pyramid.frag"
-        host = ({"color_tex", "resolution"} if pipeline == "gather" else
-                {"src", "level_tex", "src_texel", "dst_size", "stage", "level_weight", "coarse_weight"})
-        return variant_program(variant, vertex=fullscreen_vertex(), frame_parts=[(frame, read_glsl(HERE / frame))],
-                               host_uniforms=host, label="bloom")
 
     def upload(self, image: np.ndarray) -> None:
         rgba = np.concatenate([image, np.ones_like(image[..., :1])], axis=-1)
@@ -84,18 +93,18 @@ class BloomPasses:
         fbo.use()
         self.ctx.viewport = (0, 0, size[0], size[1])
         set_uniforms(prog, uniforms)
-        self.ctx.vertex_array(prog, []).render(vertices=3)
+        self.session.draw_fullscreen(prog)
 
     def gather(self, variant, params):
-        prog = self.program(variant, "gather")
+        prog = self.session.program(GATHER, variant)
         self.input.use(location=0)
         w, h = self.resolution
         self._draw(prog, self.output_fbo, self.resolution,
-                   {"color_tex": 0, "resolution": (float(w), float(h)), **variant.uniform_params(params)})
+                   {"color_tex": 0, "resolution": (float(w), float(h)), **GATHER.uniforms(params)})
 
     def pyramid(self, variant, params, weights: np.ndarray):
         """output = weights[0] * input + sum_k weights[k] * up^k(down^k(input)), k = 1..levels."""
-        prog = self.program(variant, "pyramid")
+        prog = self.session.program(PYRAMID, variant)
         n = len(weights) - 1
         src, src_size = self.input, self.resolution
         for size, down, fbo, _, _ in self.levels[:n]:
@@ -121,15 +130,8 @@ class BloomPasses:
         self.ctx.viewport = (0, 0, *self.resolution)
 
 
-_PASSES: dict[tuple, BloomPasses] = {}
-_FITS: dict[tuple, np.ndarray] = {}
-
-
-def passes_for(resolution) -> BloomPasses:
-    key = tuple(resolution)
-    if key not in _PASSES:
-        _PASSES[key] = BloomPasses(key)
-    return _PASSES[key]
+def passes_for(session, resolution) -> BloomPasses:
+    return session.resource(("bloom", tuple(resolution)), lambda: BloomPasses(session, tuple(resolution)))
 
 
 def impulse(resolution, value: float = 1.0) -> tuple[np.ndarray, tuple[int, int]]:
@@ -140,84 +142,66 @@ def impulse(resolution, value: float = 1.0) -> tuple[np.ndarray, tuple[int, int]
     return img, (y, x)
 
 
-def fitted_weights(variant: Variant, params: dict, geometry, resolution, psf_name: str) -> np.ndarray:
+def fitted_weights(session, variant: Variant, params: dict, geometry, resolution, psf_name: str) -> np.ndarray:
     """Level weights (finest first) whose pyramid best matches the target PSF, summing energy to 1.
 
     Each level's impulse response R_k is rendered by the pipeline itself; non-negative least squares
     fits sum_k a_k R_k to the PSF around the impulse, and the weights are scaled so that their responses'
     energies sum to 1.
     """
+    levels = int(params["levels"])
+    key = ("bloom weights", tuple(resolution), psf_name, levels, variant.glsl.read_text(), geometry.digest)
+    return session.memo(key, lambda: _fit(session, variant, params, geometry, resolution, psf_name, levels))
+
+
+def _fit(session, variant, params, geometry, resolution, psf_name, levels):
     from scipy.optimize import nnls
 
-    from fxval.reference.bloom import target_psf
-
-    levels = int(params["levels"])
-    key = (tuple(resolution), psf_name, levels, variant.glsl.read_text(), geometry.digest)
-    if key not in _FITS:
-        passes = passes_for(resolution)
-        img, (y, x) = impulse(resolution)
-        passes.upload(img)
-        responses = []
-        for k in range(levels + 1):
-            e = np.zeros(levels + 1)
-            e[k] = 1.0
-            passes.pyramid(variant, params, e)
-            responses.append(passes.read()[..., 0])
-        kernel = target_psf(psf_name, geometry, resolution)
-        h, w = resolution[1], resolution[0]
-        target = kernel[h - 1 - y : 2 * h - 1 - y, w - 1 - x : 2 * w - 1 - x]  # the PSF centred on the impulse
-        # Fit where the light goes: the energy in each 1-pixel ring around the impulse, each ring by its
-        # relative error (an absolute fit would match the centre pixel and ignore the halo).
-        reach = min(4 << levels, y, x)
-        rings = lambda img: ring_sums(img, (y, x), reach)  # noqa: E731
-        goal = rings(target)
-        scale = 1.0 / np.maximum(goal, 1e-12)
-        a = np.stack([rings(resp) * scale for resp in responses], axis=1)
-        weights, _ = nnls(a, goal * scale)
-        energies = np.array([resp.sum() for resp in responses])
-        _FITS[key] = weights / float(weights @ energies)
-    return _FITS[key]
+    passes = passes_for(session, resolution)
+    img, (y, x) = impulse(resolution)
+    passes.upload(img)
+    responses = []
+    for k in range(levels + 1):
+        e = np.zeros(levels + 1)
+        e[k] = 1.0
+        passes.pyramid(variant, params, e)
+        responses.append(passes.read()[..., 0])
+    kernel = target_psf(psf_name, geometry, resolution)
+    h, w = resolution[1], resolution[0]
+    target = kernel[h - 1 - y : 2 * h - 1 - y, w - 1 - x : 2 * w - 1 - x]  # the PSF centred on the impulse
+    # Fit where the light goes: the energy in each 1-pixel ring around the impulse, each ring by its
+    # relative error (an absolute fit would match the centre pixel and ignore the halo).
+    reach = min(4 << levels, y, x)
+    rings = lambda img: ring_sums(img, (y, x), reach)  # noqa: E731
+    goal = rings(target)
+    scale = 1.0 / np.maximum(goal, 1e-12)
+    a = np.stack([rings(resp) * scale for resp in responses], axis=1)
+    weights, _ = nnls(a, goal * scale)
+    energies = np.array([resp.sum() for resp in responses])
+    return weights / float(weights @ energies)
 
 
-def apply(variant: Variant, params: dict, image: np.ndarray, geometry, resolution, *, psf_name: str,
+def apply(session, variant: Variant, params: dict, image: np.ndarray, geometry, resolution, *, psf_name: str,
           frames=(1, 3)) -> tuple[np.ndarray, dict]:
     """Run the variant's bloom on an HDR image; returns (output, pass ms)."""
-    passes = passes_for(resolution)
-    pipeline = PIPELINES.get(variant.name, "pyramid" if "levels" in params else "gather")
-    weights = fitted_weights(variant, params, geometry, resolution, psf_name) if pipeline == "pyramid" else None
+    passes = passes_for(session, resolution)
+    pipeline = EFFECT.options_of(variant)["pipeline"]
+    weights = fitted_weights(session, variant, params, geometry, resolution, psf_name) if pipeline == "pyramid" else None
     passes.upload(image)
-    context().disable(context().DEPTH_TEST)
-    context().disable(context().BLEND)
-    timer = GpuTimer()
-    for frame in range(frames[0] + frames[1]):
-        timer.recording = frame >= frames[0]
-        with timer.measure("bloom"):
-            if pipeline == "gather":
-                passes.gather(variant, params)
-            else:
-                passes.pyramid(variant, params, weights)
-    return passes.read(), timer.medians()
+    ctx = session.ctx
+    ctx.disable(ctx.DEPTH_TEST)
+    ctx.disable(ctx.BLEND)
+    draw = (lambda: passes.gather(variant, params)) if pipeline == "gather" else \
+        (lambda: passes.pyramid(variant, params, weights))
+    timings = session.run_frames(frames, [("bloom", draw)])
+    return passes.read(), timings
 
 
 def render(request: RealtimeRequest) -> RealtimeOutput:
-    geometry, res = request.geometry, request.resolution
-    timings: dict[str, float] = {}
-    if request.mode == "isolated":
-        source = request.reference["sharp"]
-    else:
-        from fxval.realtime.shading import VARIANTS as SHADING
-        from fxval.realtime.shadows import VARIANTS as SHADOWS
-
-        pcf = SHADOWS["pcf"]
-        frame = lit_frame(geometry, res, slot(SHADING["blinn_phong"], {}),
-                          slot(pcf, pcf.resolve_params(None, where="shadows/pcf")), request.frames)
-        source = frame.image
-        timings.update(frame.timings_ms)
+    source = request.inputs["color"]
     psf = (request.effect_params or {}).get("psf", DEFAULT_PSF)
-    out, bloom_ms = apply(request.variant, request.params, source, geometry, res, psf_name=psf,
-                          frames=request.frames)
-    timings["bloom"] = bloom_ms["bloom"]
-    timings["total"] = sum(timings.values())
+    out, timings = apply(request.gpu, request.variant, request.params, source, request.geometry, request.resolution,
+                         psf_name=psf, frames=request.frames)
     return RealtimeOutput(image=out, timings_ms=timings, extras={"input": source})
 
 
@@ -248,15 +232,16 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
 
 def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     """The variant applied to one bright pixel, as a radial profile against the target PSF (log scale)."""
+    from fxval.gl import session
     from fxval.plots import pyplot, save_png
-    from fxval.reference.bloom import target_psf
 
     plt = pyplot()
 
     res, request = inputs.resolution, inputs.request
     psf = (request.effect_params or {}).get("psf", DEFAULT_PSF)
     img, centre = impulse(res)
-    response, _ = apply(request.variant, request.params, img, inputs.geometry, res, psf_name=psf, frames=(0, 1))
+    gpu = request.session if request.session is not None else session()
+    response, _ = apply(gpu, request.variant, request.params, img, inputs.geometry, res, psf_name=psf, frames=(0, 1))
     kernel = target_psf(psf, inputs.geometry, res)
     r = min(centre) - 1
     ring = np.arange(r)
@@ -281,9 +266,15 @@ EFFECT = Effect(
     reference="bloom",
     reference_params={"psf": DEFAULT_PSF},
     variants=VARIANTS,
-    render=render,
+    compute=render,
+    options=(PIPELINE,),
+    frames=lambda options: (FRAMES[options["pipeline"]],),
     thresholds_file=HERE / "thresholds.toml",
     modes=("isolated", "end_to_end"),
+    inputs={
+        "isolated": {"color": FromReference("sharp")},  # the reference's own unconvolved HDR image
+        "end_to_end": {"color": LIT_COLOR},  # the deferred pipeline's lit frame
+    },
     figures=figures,
     plots=plots,
 )

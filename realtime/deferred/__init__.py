@@ -1,8 +1,10 @@
 """The seed paper's base pipeline as a deferred renderer: G-buffer, shadow maps, per-spotlight lighting.
 
-Not an effect itself: the ``shading`` and ``shadows`` effects render through it, each plugging a variant
-into one of its two slots (``spot_radiance`` and ``shadow_visibility``, see ``lighting.frag``), and later
-effects read its G-buffer and HDR output.
+Not an effect itself: its lighting pass is a frame shader (:data:`LIGHTING`) with two hooks,
+``spot_radiance`` and ``shadow_visibility`` (see ``lighting.frag``); the ``shading`` and ``shadows`` effects
+each complete one with a variant and bind the other. It provides the realtime products later effects
+read: :data:`LIT` (the lit HDR frame and its depth: Blinn-Phong, PCF shadows, its own GLSL here) and
+:data:`GBUFFER` (normals and view depth, albedo).
 
 Pixel footprint: the scene is rasterised at ``supersample`` x ``supersample`` samples per pixel (a regular
 grid, one sample at the centre of each sub-pixel) and box-filtered down, which integrates the same pixel
@@ -13,12 +15,13 @@ along the camera's forward axis, in metres.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fxval.gl import GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms
+from fxval.effects import FromRealtime, MaskSpec, RealtimeOutput, RealtimeProduct
+from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
+from fxval.optics import vertical_fov
 from fxval.scene.geometry import SceneGeometry
 
 HERE = Path(__file__).parent
@@ -47,14 +50,6 @@ def perspective(fov_y: float, aspect: float, near: float, far: float) -> np.ndar
     return m
 
 
-def vertical_fov(fov_deg: float, axis: str, aspect: float) -> float:
-    """Mitsuba's ``fov`` spans the axis ``fov_axis``; GL projections want the vertical angle."""
-    fov = math.radians(fov_deg)
-    if axis == "y":
-        return fov
-    return 2 * math.atan(math.tan(fov / 2) / aspect)
-
-
 def camera_matrices(geometry: SceneGeometry, resolution: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     cam = geometry.scene.camera
     aspect = resolution[0] / resolution[1]
@@ -68,16 +63,6 @@ def gl_matrix(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(m.T, dtype="f4").tobytes()
 
 
-@dataclass
-class SlotSource:
-    """A variant's GLSL and parameter values for one slot of the lighting pass."""
-
-    name: str
-    source: str
-    params: dict
-    declared_in: str
-
-
 LIGHT_UNIFORMS = {
     "light.position", "light.direction", "light.intensity", "light.cutoff", "light.beam_width",
     "light.cos_cutoff", "light.cos_beam_width",
@@ -87,13 +72,41 @@ LIGHTING_UNIFORMS = LIGHT_UNIFORMS | {
     "shadow_map", "light_view_proj", "shadow_texel", "light",
 }
 
+# The lighting pass: a shading variant defines spot_radiance, a shadows variant shadow_visibility.
+LIGHTING = FrameShader(
+    "lighting pass", (HERE / "lighting.frag",),
+    hooks=(Hook("vec3 spot_radiance(Surface s, SpotLight L)"), Hook("float shadow_visibility(Surface s, SpotLight L)")),
+    host_uniforms=frozenset(LIGHTING_UNIFORMS))
+GBUFFER_PASS = FrameShader(
+    "deferred G-buffer pass", (HERE / "gbuffer.frag",), vertex=HERE / "gbuffer.vert",
+    host_uniforms=frozenset({"view_proj", "camera_position", "camera_forward", "albedo", "has_albedo_map",
+                             "albedo_map", "specular", "exponent", "object_id"}))
+SHADOW_PASS = FrameShader("deferred shadow-map pass", (HERE / "shadow_map.frag",), vertex=HERE / "shadow_map.vert",
+                          host_uniforms=frozenset({"light_view_proj"}))
+AMBIENT_PASS = FrameShader("deferred ambient pass", (HERE / "ambient.frag",),
+                           host_uniforms=frozenset({"g_albedo_tex", "ambient_radiance"}))
+RESOLVE_PASS = FrameShader("supersample resolve", (HERE / "resolve.frag",), host_uniforms=frozenset({"hdr_tex", "factor"}))
 
-class DeferredRenderer:
-    """Renders one scene at one resolution; GL resources live as long as the renderer."""
+# The pipeline's own hook implementations: its standard BRDF and shadow filter (the shading and shadows
+# effects declare them as their variants blinn_phong and pcf), and no shadows at all.
+BLINN_PHONG = HERE / "blinn_phong.glsl"
+PCF = HERE / "pcf.glsl"
+PCF_DEFAULTS = {"normal_offset": 0.01, "depth_bias": 0.01, "radius": 1}
+UNSHADOWED = HERE / "unshadowed.glsl"
 
-    def __init__(self, geometry: SceneGeometry, resolution: tuple[int, int], *, supersample: int = 4,
+UNSHADOWED_LIGHTING = LIGHTING.bind("shadow_visibility", UNSHADOWED)  # for a shading variant
+BLINN_PHONG_LIGHTING = LIGHTING.bind("spot_radiance", BLINN_PHONG)  # for a shadows variant
+LIT_LIGHTING = BLINN_PHONG_LIGHTING.bind("shadow_visibility", PCF, PCF_DEFAULTS)  # the lit frame
+
+
+class DeferredRenderer(Owned):
+    """Renders one scene at one resolution; its GL objects live as long as the renderer (a session
+    resource, see :func:`renderer_for`), its programs as long as the session."""
+
+    def __init__(self, session, geometry: SceneGeometry, resolution: tuple[int, int], *, supersample: int = 4,
                  shadow_map_size: int = 2048):
-        self.ctx = ctx = context()
+        self.session = session
+        self.ctx = session.ctx
         self.geometry = geometry
         self.resolution = resolution
         self.supersample = supersample
@@ -104,36 +117,12 @@ class DeferredRenderer:
         self.camera_position = np.asarray(cam.position, dtype="f4")
         fwd = np.subtract(cam.target, cam.position)
         self.camera_forward = (fwd / np.linalg.norm(fwd)).astype("f4")
-
-        self.gbuffer_prog = build_program(
-            vertex=read_glsl(HERE / "gbuffer.vert"),
-            fragment_parts=[("gbuffer.frag", read_glsl(HERE / "gbuffer.frag"))],
-            host_uniforms={"view_proj", "camera_position", "camera_forward", "albedo", "has_albedo_map",
-                           "albedo_map", "specular", "exponent", "object_id"},
-            label="deferred G-buffer pass",
-        )
-        self.shadow_prog = build_program(
-            vertex=read_glsl(HERE / "shadow_map.vert"),
-            fragment_parts=[("shadow_map.frag", read_glsl(HERE / "shadow_map.frag"))],
-            host_uniforms={"light_view_proj"},
-            label="deferred shadow-map pass",
-        )
-        self.ambient_prog = build_program(
-            vertex=fullscreen_vertex(),
-            fragment_parts=[("ambient.frag", read_glsl(HERE / "ambient.frag"))],
-            host_uniforms={"g_albedo_tex", "ambient_radiance"},
-            label="deferred ambient pass",
-        )
-        self.resolve_prog = build_program(
-            vertex=fullscreen_vertex(),
-            fragment_parts=[("resolve.frag", read_glsl(HERE / "resolve.frag"))],
-            host_uniforms={"hdr_tex", "factor"},
-            label="supersample resolve",
-        )
+        self.gbuffer_prog = session.program(GBUFFER_PASS)
+        self.shadow_prog = session.program(SHADOW_PASS)
+        self.ambient_prog = session.program(AMBIENT_PASS)
+        self.resolve_prog = session.program(RESOLVE_PASS)
         self._upload_meshes()
         self._allocate_targets()
-        self._lighting_programs: dict[tuple[str, str], object] = {}
-        self.empty_vao = ctx.vertex_array(self.resolve_prog, [])
 
     # ---- resources -------------------------------------------------------------------------------
     def _upload_meshes(self) -> None:
@@ -141,67 +130,46 @@ class DeferredRenderer:
         self.textures = {}
         for name, tex in self.geometry.textures.items():
             h, w, _ = tex.texels.shape
-            t = ctx.texture((w, h), 3, tex.texels.astype("f4").tobytes(), dtype="f4")
+            t = self.own(ctx.texture((w, h), 3, tex.texels.astype("f4").tobytes(), dtype="f4"))
             t.filter = (0x2601, 0x2601)  # GL_LINEAR, no mipmaps: as Mitsuba's bilinear bitmap
             t.repeat_x = t.repeat_y = True
             self.textures[name] = t
         self.draws = []
         for index, mesh in enumerate(self.geometry.meshes):
             interleaved = np.hstack([mesh.positions, mesh.normals, mesh.uvs]).astype("f4")
-            vbo = ctx.buffer(interleaved.tobytes())
-            ibo = ctx.buffer(mesh.indices.astype("u4").tobytes())
-            vao = ctx.vertex_array(
+            vbo = self.own(ctx.buffer(interleaved.tobytes()))
+            ibo = self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))
+            vao = self.own(ctx.vertex_array(
                 self.gbuffer_prog, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")], index_buffer=ibo,
                 index_element_size=4,
-            )
-            shadow_vao = ctx.vertex_array(
+            ))
+            shadow_vao = self.own(ctx.vertex_array(
                 self.shadow_prog, [(vbo, "3f 20x", "in_position")], index_buffer=ibo, index_element_size=4
-            )
+            ))
             mat = self.geometry.scene.materials[mesh.material]
             self.draws.append((index + 1, mesh, mat, vao, shadow_vao))
 
     def _allocate_targets(self) -> None:
         ctx = self.ctx
         size = self.ss_size
-        self.g_textures = [ctx.texture(size, 4, dtype="f4") for _ in range(4)]
+        self.g_textures = [self.own(ctx.texture(size, 4, dtype="f4")) for _ in range(4)]
         for t in self.g_textures:
             t.filter = (0x2600, 0x2600)  # GL_NEAREST
-        self.g_depth = ctx.depth_texture(size)
-        self.gbuffer_fbo = ctx.framebuffer(color_attachments=self.g_textures, depth_attachment=self.g_depth)
-        self.hdr_ss = ctx.texture(size, 4, dtype="f4")
+        self.g_depth = self.own(ctx.depth_texture(size))
+        self.gbuffer_fbo = self.own(ctx.framebuffer(color_attachments=self.g_textures, depth_attachment=self.g_depth))
+        self.hdr_ss = self.own(ctx.texture(size, 4, dtype="f4"))
         self.hdr_ss.filter = (0x2600, 0x2600)
-        self.hdr_fbo = ctx.framebuffer(color_attachments=[self.hdr_ss])
-        self.hdr = ctx.texture(self.resolution, 4, dtype="f4")
-        self.resolve_fbo = ctx.framebuffer(color_attachments=[self.hdr])
+        self.hdr_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr_ss]))
+        self.hdr = self.own(ctx.texture(self.resolution, 4, dtype="f4"))
+        self.resolve_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr]))
         n = self.shadow_map_size
         self.shadow_maps = []
         for _ in self.geometry.scene.lights:
-            depth = ctx.depth_texture((n, n))
+            depth = self.own(ctx.depth_texture((n, n)))
             depth.compare_func = "<="
             depth.filter = (0x2601, 0x2601)  # hardware 2x2 PCF on a sampler2DShadow
             depth.repeat_x = depth.repeat_y = False
-            self.shadow_maps.append((depth, ctx.framebuffer(depth_attachment=depth)))
-
-    def lighting_program(self, brdf: SlotSource, shadow: SlotSource):
-        # The declared parameters are part of the key: the same GLSL declared with another parameter must
-        # be checked against the program again, not handed the program checked for the first declaration.
-        key = (brdf.name, brdf.source, tuple(sorted(brdf.params)), shadow.name, shadow.source,
-               tuple(sorted(shadow.params)))
-        if key not in self._lighting_programs:
-            params = {name: brdf.declared_in for name in brdf.params}
-            params.update({name: shadow.declared_in for name in shadow.params})
-            self._lighting_programs[key] = build_program(
-                vertex=fullscreen_vertex(),
-                fragment_parts=[
-                    ("lighting.frag", read_glsl(HERE / "lighting.frag")),
-                    (brdf.name, brdf.source),
-                    (shadow.name, shadow.source),
-                ],
-                host_uniforms=LIGHTING_UNIFORMS,
-                variant_params=params,
-                label=f"lighting pass ({brdf.name} + {shadow.name})",
-            )
-        return self._lighting_programs[key]
+            self.shadow_maps.append((depth, self.own(ctx.framebuffer(depth_attachment=depth))))
 
     # ---- light frusta ----------------------------------------------------------------------------
     def light_view_proj(self, light) -> np.ndarray:
@@ -263,7 +231,7 @@ class DeferredRenderer:
         set_uniforms(prog, {"g_albedo_tex": 0, "g_normal_tex": 1, "g_position_tex": 2, "g_specular_tex": 3,
                             "camera_position": tuple(self.camera_position), "shadow_map": 4,
                             "shadow_texel": (1.0 / self.shadow_map_size,) * 2, **params})
-        vao = ctx.vertex_array(prog, [])
+        vao = self.session.fullscreen(prog)
         for light, (depth, _), m in zip(self.geometry.scene.lights, self.shadow_maps, light_matrices):
             depth.use(location=4)
             axis = np.subtract(light.target, light.position)
@@ -281,48 +249,32 @@ class DeferredRenderer:
             self.g_textures[0].use(location=0)
             set_uniforms(self.ambient_prog, {"g_albedo_tex": 0,
                                              "ambient_radiance": tuple(self.geometry.scene.ambient.radiance)})
-            ctx.vertex_array(self.ambient_prog, []).render(vertices=3)
+            self.session.draw_fullscreen(self.ambient_prog)
         ctx.disable(ctx.BLEND)
 
     def _resolve(self) -> None:
         self.resolve_fbo.use()
         self.hdr_ss.use(location=0)
         set_uniforms(self.resolve_prog, {"hdr_tex": 0, "factor": self.supersample})
-        self.empty_vao.render(vertices=3)
+        self.session.draw_fullscreen(self.resolve_prog)
 
-    def render(self, brdf: SlotSource, shadow: SlotSource, *, frames: tuple[int, int] = (1, 3),
-               ambient: bool = False, shadows: bool = True):
-        """Render warm-up + timed frames; returns (HDR image (H, W, 3), GPU ms per pass)."""
-        prog = self.lighting_program(brdf, shadow)
-        params = {**brdf.params, **shadow.params}
+    def render(self, prog, params: dict, *, frames: tuple[int, int] = (1, 3), ambient: bool = False,
+               shadows: bool = True):
+        """Warm-up + timed frames of the lighting program ``prog`` (a :data:`LIGHTING` frame completed, its
+        uniform values ``params``); returns (HDR image (H, W, 3), GPU ms per pass)."""
         light_matrices = [self.light_view_proj(l) for l in self.geometry.scene.lights]
-        timer = GpuTimer()
-        warmup, timed = frames
-        for frame in range(warmup + timed):
-            timer.recording = frame >= warmup
-            with timer.measure("gbuffer"):  # noqa: SIM117
-                self._draw_gbuffer()
-            if shadows and self.shadow_maps:
-                with timer.measure("shadow_maps"):
-                    self._draw_shadow_maps(light_matrices)
-            with timer.measure("lighting"):
-                self._draw_lighting(prog, params, light_matrices, ambient)
-            with timer.measure("resolve"):
-                self._resolve()
-        self.ctx.finish()
+        passes = [("gbuffer", self._draw_gbuffer)]
+        if shadows and self.shadow_maps:
+            passes.append(("shadow_maps", lambda: self._draw_shadow_maps(light_matrices)))
+        passes += [("lighting", lambda: self._draw_lighting(prog, params, light_matrices, ambient)),
+                   ("resolve", self._resolve)]
+        timings = self.session.run_frames(frames, passes)
         image = np.frombuffer(self.hdr.read(), dtype="f4").reshape(self.resolution[1], self.resolution[0], 4)
-        return flip_rows(image[..., :3]), timer.medians()
+        return flip_rows(image[..., :3]), timings
 
     def render_gbuffer(self, *, frames: tuple[int, int] = (1, 3)) -> dict[str, float]:
         """Only the G-buffer pass (for effects that start from it); returns its GPU ms."""
-        timer = GpuTimer()
-        warmup, timed = frames
-        for frame in range(warmup + timed):
-            timer.recording = frame >= warmup
-            with timer.measure("gbuffer"):
-                self._draw_gbuffer()
-        self.ctx.finish()
-        return timer.medians()
+        return self.session.run_frames(frames, [("gbuffer", self._draw_gbuffer)])
 
     @property
     def normal_depth_texture(self):
@@ -340,14 +292,6 @@ class DeferredRenderer:
         read = [flip_rows(np.frombuffer(t.read(), dtype="f4").reshape(h, w, 4)) for t in self.g_textures]
         return {"albedo": read[0][..., :3], "normal": read[1][..., :3], "depth": read[1][..., 3],
                 "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32)}
-
-    def release(self) -> None:
-        for obj in [*self.g_textures, self.g_depth, self.gbuffer_fbo, self.hdr_ss, self.hdr_fbo, self.hdr,
-                    self.resolve_fbo, *self.textures.values()]:
-            obj.release()
-        for depth, fbo in self.shadow_maps:
-            depth.release()
-            fbo.release()
 
 
 def geometry_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
@@ -379,54 +323,40 @@ def interior_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
     return out
 
 
-_RENDERERS: dict[tuple, DeferredRenderer] = {}
-
-
-def renderer_for(geometry: SceneGeometry, resolution: tuple[int, int], *, supersample: int = 4,
+def renderer_for(session, geometry: SceneGeometry, resolution: tuple[int, int], *, supersample: int = 4,
                  shadow_map_size: int = 2048) -> DeferredRenderer:
-    """One renderer per (scene, resolution, settings), reused by every variant of every effect."""
-    key = (geometry.digest, tuple(resolution), supersample, shadow_map_size)
-    if key not in _RENDERERS:
-        if len(_RENDERERS) >= 4:
-            _RENDERERS.pop(next(iter(_RENDERERS))).release()
-        _RENDERERS[key] = DeferredRenderer(geometry, resolution, supersample=supersample,
-                                           shadow_map_size=shadow_map_size)
-    return _RENDERERS[key]
+    """The session's renderer of (scene, resolution, settings), shared by every variant of every effect."""
+    key = ("deferred", geometry.digest, tuple(resolution), supersample, shadow_map_size)
+    return session.resource(key, lambda: DeferredRenderer(session, geometry, tuple(resolution),
+                                                          supersample=supersample, shadow_map_size=shadow_map_size))
 
 
-def slot(variant, params: dict) -> SlotSource:
-    from fxval.effects import load_declaration_glsl
-
-    return SlotSource(name=variant.glsl.name, source=load_declaration_glsl(variant), params=params,
-                      declared_in=variant.declared_in)
-
-
-UNSHADOWED = SlotSource(name="unshadowed.glsl", source=read_glsl(HERE / "unshadowed.glsl"), params={},
-                        declared_in="realtime/deferred")
-
-
-def render_direct(request, *, brdf: SlotSource, shadow: SlotSource, ambient: bool = False,
-                  also_unshadowed: bool = False):
-    """Direct light of the scene's spotlights through the deferred pipeline, as an effect's output.
+def render_direct(request, frame: FrameShader, *, ambient: bool = False, also_unshadowed: bool = False):
+    """Direct light of the scene's spotlights through the deferred pipeline: ``frame`` (:data:`LIGHTING`
+    with one hook bound) completed by the request's variant, as an effect's output.
 
     ``also_unshadowed`` adds the same frame without shadow lookups (extras["unshadowed"], one untimed
     frame), from which effects measure visibility.
     """
-    from fxval.effects import RealtimeOutput
-
-    r = renderer_for(request.geometry, request.resolution)
+    gpu = request.gpu
+    r = renderer_for(gpu, request.geometry, request.resolution)
+    prog = gpu.program(frame, request.variant)
+    params = {**frame.bound_params, **frame.uniforms(request.params)}
     extras = {}
     if also_unshadowed:
-        extras["unshadowed"], _ = r.render(brdf, UNSHADOWED, frames=(0, 1), ambient=ambient, shadows=False)
-    image, timings = r.render(brdf, shadow, frames=request.frames, ambient=ambient,
-                              shadows=shadow is not UNSHADOWED)
+        unshadowed = LIGHTING.bind("shadow_visibility", UNSHADOWED)
+        for b in frame.bound:
+            if b.hook != "shadow_visibility":
+                unshadowed = unshadowed.bind(b.hook, b.glsl, dict(b.params))
+        extras["unshadowed"], _ = r.render(gpu.program(unshadowed), unshadowed.bound_params, frames=(0, 1),
+                                           ambient=ambient, shadows=False)
+    shadowed = not any(b.glsl == UNSHADOWED for b in frame.bound)
+    image, timings = r.render(prog, params, frames=request.frames, ambient=ambient, shadows=shadowed)
     extras.update({"ids_ss": r.object_ids(), "supersample": np.array(r.supersample)})
     return RealtimeOutput(image=image, timings_ms=timings, extras=extras)
 
 
 def _mask_spec(name: str, doc: str, compute):
-    from fxval.effects import MaskSpec
-
     return MaskSpec(name=name, doc=doc,
                     compute=lambda out, ref: compute(out.extras["ids_ss"], int(out.extras["supersample"])))
 
@@ -441,34 +371,28 @@ GEOMETRY = _mask_spec("geometry", "pixels where any 4x4 sub-sample sees a surfac
                       geometry_mask)
 
 
-@dataclass
-class LitFrame:
-    """The pipeline's lit HDR image of a scene, for effects that post-process it (DoF, bloom)."""
+def _lit_frame(session, geometry, resolution, frames):
+    """The direct-lit frame (Blinn-Phong, PCF shadows) and its view depth at each pixel's centre sub-sample
+    (0 where no surface), as post-process effects (DoF, bloom) start from."""
+    r = renderer_for(session, geometry, resolution)
+    image, timings = r.render(session.program(LIT_LIGHTING), LIT_LIGHTING.bound_params, frames=frames)
+    s = r.supersample
+    centre = (slice(s // 2, None, s), slice(s // 2, None, s))
+    depth_ss = np.frombuffer(r.normal_depth_texture.read(), dtype="f4").reshape(r.ss_size[1], r.ss_size[0], 4)[..., 3]
+    depth = flip_rows(depth_ss)[centre]
+    depth = np.where(r.object_ids()[centre] > 0, depth, 0.0).astype(np.float32)
+    return {"color": image, "depth": depth}, timings
 
-    image: np.ndarray  # (H, W, 3) linear HDR
-    depth: np.ndarray  # (H, W) view depth at each pixel's centre sub-sample, 0 where no surface
-    timings_ms: dict
+
+def _gbuffer(session, geometry, resolution, frames):
+    """The G-buffer at one sample per pixel: its normal/depth target (a GL texture, world normal facing the
+    camera and view depth) and albedo (read back)."""
+    r = renderer_for(session, geometry, resolution, supersample=1)
+    timings = r.render_gbuffer(frames=frames)
+    return {"normal_depth": r.normal_depth_texture, "albedo": r.gbuffer()["albedo"]}, timings
 
 
-_FRAMES: dict[tuple, LitFrame] = {}
-
-
-def lit_frame(geometry: SceneGeometry, resolution: tuple[int, int], brdf: SlotSource, shadow: SlotSource,
-              frames: tuple[int, int]) -> LitFrame:
-    """Render (once per process for the same inputs) the direct-lit frame that post-process effects start
-    from: every variant of every such effect gets the same frame instead of rendering it again."""
-    key = (geometry.digest, tuple(resolution), brdf.source, tuple(sorted(brdf.params.items())), shadow.source,
-           tuple(sorted(shadow.params.items())), tuple(frames))
-    if key not in _FRAMES:
-        r = renderer_for(geometry, resolution)
-        image, timings = r.render(brdf, shadow, frames=frames)
-        s = r.supersample
-        centre = (slice(s // 2, None, s), slice(s // 2, None, s))
-        depth_ss = np.frombuffer(r.normal_depth_texture.read(), dtype="f4").reshape(
-            r.ss_size[1], r.ss_size[0], 4)[..., 3]
-        depth = flip_rows(depth_ss)[centre]
-        depth = np.where(r.object_ids()[centre] > 0, depth, 0.0).astype(np.float32)
-        if len(_FRAMES) >= 4:
-            _FRAMES.pop(next(iter(_FRAMES)))
-        _FRAMES[key] = LitFrame(image=image, depth=depth, timings_ms={k: v for k, v in timings.items() if k != "total"})
-    return _FRAMES[key]
+# Every variant of every effect that reads it gets the same lit frame, rendered once per session.
+LIT = RealtimeProduct("lit", ("color", "depth"), _lit_frame)
+GBUFFER = RealtimeProduct("gbuffer", ("normal_depth", "albedo"), _gbuffer, shared=False)
+LIT_COLOR, LIT_DEPTH = FromRealtime(LIT, "color"), FromRealtime(LIT, "depth")

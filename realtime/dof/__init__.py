@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
-from fxval.gl import GpuTimer, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms, variant_program
-from fxval.reference.thinlens import circle_of_confusion, horizontal_fov
-from fxval.realtime.deferred import lit_frame, slot
+from fxval.effects import Effect, FigureInputs, FromReference, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
+from fxval.optics import circle_of_confusion, horizontal_fov
+from fxval.realtime.deferred import LIT_COLOR, LIT_DEPTH
 
 HERE = Path(__file__).parent
 
@@ -37,77 +37,54 @@ VARIANTS = {
 
 PASS_UNIFORMS = {"color_tex", "depth_tex", "resolution", "focus_distance", "aperture_radius", "tan_half_fov_x",
                  "near_plane", "far_plane"}
+DOF_PASS = FrameShader("dof", (HERE / "dof.frag",), hooks=(Hook("vec3 depth_of_field(ivec2 px)"),),
+                       host_uniforms=frozenset(PASS_UNIFORMS))
 
 
-class DofPass:
-    def __init__(self, resolution: tuple[int, int]):
-        ctx = self.ctx = context()
+class DofPass(Owned):
+    def __init__(self, session, resolution: tuple[int, int]):
+        ctx = self.ctx = session.ctx
+        self.session = session
         self.resolution = resolution
-        self.color = ctx.texture(resolution, 4, dtype="f4")
-        self.depth = ctx.texture(resolution, 1, dtype="f4")
-        self.output = ctx.texture(resolution, 4, dtype="f4")
+        self.color = self.own(ctx.texture(resolution, 4, dtype="f4"))
+        self.depth = self.own(ctx.texture(resolution, 1, dtype="f4"))
+        self.output = self.own(ctx.texture(resolution, 4, dtype="f4"))
         for t in (self.color, self.depth, self.output):
             t.filter = (0x2600, 0x2600)
-        self.fbo = ctx.framebuffer(color_attachments=[self.output])
-
-    def program(self, variant: Variant):
-        return variant_program(variant, vertex=fullscreen_vertex(),
-                               frame_parts=[("dof.frag", read_glsl(HERE / "dof.frag"))],
-                               host_uniforms=PASS_UNIFORMS, label="dof")
+        self.fbo = self.own(ctx.framebuffer(color_attachments=[self.output]))
 
     def run(self, color: np.ndarray, depth: np.ndarray, camera, variant: Variant, params: dict,
             frames: tuple[int, int]) -> tuple[np.ndarray, dict]:
-        ctx = self.ctx
+        ctx, gpu = self.ctx, self.session
         w, h = self.resolution
         rgba = np.concatenate([color, np.ones_like(color[..., :1])], axis=-1)
         self.color.write(np.ascontiguousarray(rgba[::-1], dtype="f4").tobytes())
         self.depth.write(np.ascontiguousarray(depth[::-1], dtype="f4").tobytes())
-        prog = self.program(variant)
+        prog = gpu.program(DOF_PASS, variant)
         self.color.use(location=0)
         self.depth.use(location=1)
         set_uniforms(prog, {
             "color_tex": 0, "depth_tex": 1, "resolution": (float(w), float(h)),
             "focus_distance": float(camera.focus_distance), "aperture_radius": float(camera.aperture_radius),
             "tan_half_fov_x": math.tan(math.radians(horizontal_fov(camera, self.resolution)) / 2),
-            "near_plane": float(camera.near), "far_plane": float(camera.far), **variant.uniform_params(params)})
+            "near_plane": float(camera.near), "far_plane": float(camera.far), **DOF_PASS.uniforms(params)})
         ctx.disable(ctx.DEPTH_TEST)
         ctx.disable(ctx.BLEND)
-        vao = ctx.vertex_array(prog, [])
-        timer = GpuTimer()
-        warmup, timed = frames
-        for frame in range(warmup + timed):
-            timer.recording = frame >= warmup
-            with timer.measure("dof"):
-                self.fbo.use()
-                vao.render(vertices=3)
+
+        def dof():
+            self.fbo.use()
+            gpu.draw_fullscreen(prog)
+
+        timings = gpu.run_frames(frames, [("dof", dof)])
         image = flip_rows(np.frombuffer(self.output.read(), dtype="f4").reshape(h, w, 4))[..., :3]
-        return image, timer.medians()
-
-
-_PASSES: dict[tuple, DofPass] = {}
+        return image, timings
 
 
 def render(request: RealtimeRequest) -> RealtimeOutput:
-    geometry, res = request.geometry, request.resolution
-    key = tuple(res)
-    if key not in _PASSES:
-        _PASSES[key] = DofPass(key)
-    timings: dict[str, float] = {}
-    if request.mode == "isolated":
-        color, depth = request.reference["pinhole"], request.reference["depth"]
-    else:
-        from fxval.realtime.shading import VARIANTS as SHADING
-        from fxval.realtime.shadows import VARIANTS as SHADOWS
-
-        pcf = SHADOWS["pcf"]
-        frame = lit_frame(geometry, res, slot(SHADING["blinn_phong"], {}),
-                          slot(pcf, pcf.resolve_params(None, where="shadows/pcf")), request.frames)
-        color, depth = frame.image, frame.depth
-        timings.update(frame.timings_ms)
-    image, dof_timings = _PASSES[key].run(color, depth, geometry.scene.camera, request.variant, request.params,
-                                          request.frames)
-    timings.update({k: v for k, v in dof_timings.items() if k != "total"})
-    timings["total"] = sum(timings.values())
+    geometry, res, gpu = request.geometry, request.resolution, request.gpu
+    color, depth = request.inputs["color"], request.inputs["depth"]
+    dof = gpu.resource(("dof", tuple(res)), lambda: DofPass(gpu, tuple(res)))
+    image, timings = dof.run(color, depth, geometry.scene.camera, request.variant, request.params, request.frames)
     return RealtimeOutput(image=image, timings_ms=timings, extras={"depth": depth})
 
 
@@ -167,7 +144,7 @@ def coc_check(inputs: FigureInputs, *, spp: int = 256) -> list[dict]:
         reference = inputs.reference_of(geometry, res, spp)
         request = RealtimeRequest(geometry, res, inputs.request.variant, inputs.request.params,
                                   inputs.request.mode, (0, 1), reference=reference)
-        realtime = render(request).image
+        realtime = EFFECT.render(request).image
         predicted = float(circle_of_confusion(depth, focus_distance=camera.focus_distance,
                                               aperture_radius=camera.aperture_radius, width=res[0],
                                               fov_x_degrees=horizontal_fov(camera, res)))
@@ -209,8 +186,14 @@ EFFECT = Effect(
     default_scene="atrium",
     reference="thinlens",
     variants=VARIANTS,
-    render=render,
+    compute=render,
+    frames=lambda options: (DOF_PASS,),
     thresholds_file=HERE / "thresholds.toml",
     modes=("isolated", "end_to_end"),
+    inputs={
+        "isolated": {"color": FromReference("pinhole"), "depth": FromReference("depth")},  # the reference's own
+        "end_to_end": {"color": LIT_COLOR, "depth": LIT_DEPTH},  # the deferred pipeline's lit frame
+    },
+    reads=("depth", "pinhole"),
     figures=figures,
 )

@@ -1,7 +1,9 @@
 """Shell fur against explicit strands (``reference/fur``), on the embedded ``torus``.
 
-The strand field is shared (``strands.py``): the shells' hash in GLSL and the reference's curves pick the
-same cells, lengths, bends and colours. Variants:
+The strand field is shared (:mod:`fxval.fur_strands`, used by the reference too): the shells' hash in GLSL
+and the reference's curves pick the same cells, lengths, bends and colours. A variant's GLSL defines the
+hooks of the shell pass (``strand_shell`` and ``fur_radiance``, see ``shells.frag``); its ``fins`` option
+adds the fin pass, whose program the same GLSL completes. Variants:
 
 * ``shells``: the seed's method, the mesh drawn once per shell, pushed along the normal (and bent like
   the strands); square strand cross-sections, alpha falling towards the tips, inner shells darker.
@@ -24,48 +26,55 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Param, RealtimeOutput, RealtimeRequest, Variant
-from fxval.gl import GpuTimer, context, read_glsl, set_uniforms, variant_program
-from fxval.realtime.deferred import camera_matrices, gl_matrix
+from fxval.effects import Effect, FigureInputs, Option, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.fur_strands import PRESETS
+from fxval.gl import FrameShader, Hook, Owned, set_uniforms
+from fxval.realtime.deferred import camera_matrices, gl_matrix, renderer_for
 
 HERE = Path(__file__).parent
 DEFAULT_PRESET = "long_uncombed"
 SUPERSAMPLE = 4
 
 
-def _params(fins: int):
-    return (Param("shell_count", 16, "shells between the skin and the longest strand", minimum=1, maximum=128,
-                  uniform=False),
-            Param("tip_fade", 0.5, "alpha lost at the tips", minimum=0.0, maximum=1.0),
-            Param("inner_dark", 0.4, "darkening of the innermost shell", minimum=0.0, maximum=1.0),
-            Param("fins", fins, "draw fins on silhouette edges (0 or 1)", minimum=0, maximum=1, uniform=False))
-
+_SHELL_COUNT = Param("shell_count", 16, "shells between the skin and the longest strand", minimum=1, maximum=128)
+_PARAMS = (_SHELL_COUNT,
+           Param("tip_fade", 0.5, "alpha lost at the tips", minimum=0.0, maximum=1.0),
+           Param("inner_dark", 0.4, "darkening of the innermost shell", minimum=0.0, maximum=1.0))
 
 VARIANTS = {
-    "shells": Variant("shells", HERE / "shells.glsl", _params(0), summary="the seed's shells"),
-    "shells_fins": Variant("shells_fins", HERE / "shells.glsl", _params(1),
+    "shells": Variant("shells", HERE / "shells.glsl", _PARAMS, summary="the seed's shells"),
+    "shells_fins": Variant("shells_fins", HERE / "shells.glsl", _PARAMS, options={"fins": True},
                            summary="shells + fins on silhouette edges (Lengyel et al. 2001)"),
     "shells_lit": Variant(
         "shells_lit", HERE / "shells_lit.glsl",
-        (Param("shell_count", 16, "shells between the skin and the longest strand", minimum=1, maximum=128,
-               uniform=False),
-         Param("tip_fade", 0.0, "alpha lost at the tips (0: opaque, as the strands are)", minimum=0.0, maximum=1.0),
-         Param("fins", 1, "draw fins on silhouette edges (0 or 1)", minimum=0, maximum=1, uniform=False)),
+        (_SHELL_COUNT,
+         Param("tip_fade", 0.0, "alpha lost at the tips (0: opaque, as the strands are)", minimum=0.0, maximum=1.0)),
+        options={"fins": True},
         summary="shells + fins, each fragment lit as a strand (Lambertian cylinder) through the fur above it"),
 }
+FINS = Option("fins", False, "draw fins on silhouette edges")
 
 COMMON_UNIFORMS = {"cells_u", "cells_v", "coverage", "thickness", "fur_length", "skin_tex", "camera_position",
                    "light", "ambient_radiance", "view_proj", "comb", "gravity", "is_skin", "coverage_only",
                    "torus_major", "torus_minor",
                    "shell_height", "light.position", "light.direction", "light.intensity", "light.cutoff",
                    "light.beam_width", "light.cos_cutoff", "light.cos_beam_width"}
+_HOOKS = (Hook("vec4 strand_shell(vec2 uv, float z)"),
+          Hook("vec3 fur_radiance(vec3 albedo, vec3 P, vec3 N, vec3 T, float z, bool skin)"))
+SHELL_PASS = FrameShader("fur", (HERE / "fur_common.glsl", HERE / "shells.frag"), hooks=_HOOKS,
+                         host_uniforms=frozenset(COMMON_UNIFORMS), host_params=frozenset({"shell_count"}),
+                         vertex=HERE / "shells.vert")
+FIN_PASS = FrameShader("fur fins", (HERE / "fur_common.glsl", HERE / "shells.frag"), hooks=_HOOKS,
+                       host_uniforms=frozenset(COMMON_UNIFORMS), host_params=frozenset({"shell_count"}),
+                       vertex=HERE / "fins.vert")
 
 
-class FurRenderer:
-    def __init__(self, geometry, resolution):
+class FurRenderer(Owned):
+    def __init__(self, session, geometry, resolution):
         from fxval.scene.model import TorusMesh
 
-        ctx = self.ctx = context()
+        ctx = self.ctx = session.ctx
+        self.session = session
         self.geometry, self.resolution = geometry, resolution
         self.size = (resolution[0] * SUPERSAMPLE, resolution[1] * SUPERSAMPLE)
         index = next(i for i, m in enumerate(geometry.scene.meshes) if isinstance(m, TorusMesh))
@@ -75,16 +84,17 @@ class FurRenderer:
         from fxval.scene.geometry import transform_matrix
 
         self.scale = abs(np.linalg.det(transform_matrix(self.spec.transform)[:3, :3])) ** (1 / 3)  # as strands.py
-        self.color = ctx.texture(self.size, 4, dtype="f4")
-        self.depth = ctx.depth_texture(self.size)
-        self.fbo = ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth)
+        self.color = self.own(ctx.texture(self.size, 4, dtype="f4"))
+        self.depth = self.own(ctx.depth_texture(self.size))
+        self.fbo = self.own(ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth))
         tex = geometry.textures[mesh.material].texels
-        self.skin = ctx.texture((tex.shape[1], tex.shape[0]), 3, tex.astype("f4").tobytes(), dtype="f4")
+        self.skin = self.own(ctx.texture((tex.shape[1], tex.shape[0]), 3, tex.astype("f4").tobytes(), dtype="f4"))
         self.skin.filter = (0x2601, 0x2601)
         data = np.hstack([mesh.positions, mesh.normals, mesh.uvs, self.tangents]).astype("f4")
-        self.vbo = ctx.buffer(data.tobytes())
-        self.ibo = ctx.buffer(mesh.indices.astype("u4").tobytes())
+        self.vbo = self.own(ctx.buffer(data.tobytes()))
+        self.ibo = self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))
         self.edges = self._edges(mesh.indices)
+        self._draws: dict = {}  # (program, fin vertices) -> vertex arrays, made once
 
     def _tangents(self, positions):
         from fxval.scene.geometry import transform_matrix
@@ -97,18 +107,11 @@ class FurRenderer:
 
     @staticmethod
     def _edges(faces):
-        """Edges shared by two faces: (vertex a, vertex b, face 1, face 2). Seams (split vertices) are
-        matched by position so the torus is closed."""
+        """Every directed edge of every face, (vertex a, vertex b), and the face it belongs to; fin_vertices
+        matches each edge with its twin by position, so seams (split vertices) close the torus."""
         corners = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
         face_of = np.repeat(np.arange(len(faces)), 3)
         return corners, face_of
-
-    def program(self, variant: Variant, fins: bool):
-        return variant_program(
-            variant, vertex=read_glsl(HERE / ("fins.vert" if fins else "shells.vert")),
-            frame_parts=[("fur_common.glsl", read_glsl(HERE / "fur_common.glsl")),
-                         ("shells.frag", read_glsl(HERE / "shells.frag"))],
-            host_uniforms=COMMON_UNIFORMS, label="fur")
 
     def _uniforms(self, prog, preset, params, variant):
         scene = self.geometry.scene
@@ -127,7 +130,7 @@ class FurRenderer:
             "light.position": tuple(light.position), "light.direction": tuple(axis),
             "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
             "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
-            **variant.uniform_params(params)})
+            **SHELL_PASS.uniforms(params)})
 
     def fin_vertices(self, preset) -> np.ndarray:
         """Quads on the silhouette edges seen from the camera (two triangles each), interleaved."""
@@ -160,81 +163,87 @@ class FurRenderer:
         tris = np.stack([a0, b0, b1, a0, b1, a1], axis=1).reshape(-1, 12)
         return np.ascontiguousarray(tris, dtype="f4")
 
-    def render(self, variant, params, preset, frames, *, coverage_only=False):
+    def _vertex_arrays(self, prog, fin_prog, preset):
+        """The shells' vertex array of ``prog`` and the fins' of ``fin_prog`` (None: no fins), made once."""
         ctx = self.ctx
-        prog = self.program(variant, False)
-        fins = int(params.get("fins", 0)) > 0
-        fin_prog = self.program(variant, True) if fins else None
-        vao = ctx.vertex_array(prog, [(self.vbo, "3f 3f 2f 3f", "in_position", "in_normal", "in_uv", "in_tangent")],
-                               index_buffer=self.ibo, index_element_size=4)
-        fin_data = self.fin_vertices(preset) if fins else None
-        fin_vao = None
-        if fins and len(fin_data):
-            fin_vbo = ctx.buffer(fin_data.tobytes())
-            fin_vao = ctx.vertex_array(fin_prog, [(fin_vbo, "3f 3f 2f 3f 1f", "in_position", "in_normal", "in_uv",
-                                                   "in_tangent", "in_height")])
+        key = (id(prog), id(fin_prog), preset)
+        if key not in self._draws:
+            vao = self.own(ctx.vertex_array(prog, [(self.vbo, "3f 3f 2f 3f", "in_position", "in_normal", "in_uv",
+                                                    "in_tangent")], index_buffer=self.ibo, index_element_size=4))
+            fin_data = self.fin_vertices(preset) if fin_prog is not None else None
+            fin_vao = None
+            if fin_data is not None and len(fin_data):
+                fin_vbo = self.own(ctx.buffer(fin_data.tobytes()))
+                fin_vao = self.own(ctx.vertex_array(fin_prog, [(fin_vbo, "3f 3f 2f 3f 1f", "in_position", "in_normal",
+                                                                "in_uv", "in_tangent", "in_height")]))
+            self._draws[key] = (vao, fin_vao)
+        return self._draws[key]
+
+    def render(self, variant, params, preset, frames, *, fins: bool, coverage_only=False):
+        ctx = self.ctx
+        prog = self.session.program(SHELL_PASS, variant)
+        fin_prog = self.session.program(FIN_PASS, variant) if fins else None
+        vao, fin_vao = self._vertex_arrays(prog, fin_prog, preset)
         n = int(params["shell_count"])
         ambient = tuple(self.geometry.scene.ambient.radiance)
-        timer = GpuTimer()
-        for frame in range(frames[0] + frames[1]):
-            timer.recording = frame >= frames[0]
+
+        def target():
             self.fbo.use()
             ctx.viewport = (0, 0, *self.size)
-            with timer.measure("skin"):
-                if coverage_only:
-                    self.fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
-                else:
-                    self.fbo.clear(*ambient, 1.0, depth=1.0)  # the reference sees the ambient sky behind
-                ctx.enable(ctx.DEPTH_TEST)
-                ctx.disable(ctx.CULL_FACE)
-                ctx.disable(ctx.BLEND)
-                self.skin.use(location=0)
-                for p in (prog, fin_prog) if fin_prog else (prog,):
-                    self._uniforms(p, preset, params, variant)
-                    set_uniforms(p, {"coverage_only": coverage_only})
-                set_uniforms(prog, {"is_skin": True, "shell_height": 0.0})
-                if coverage_only:
-                    ctx.blend_func = (ctx.ZERO, ctx.ONE)
-                    ctx.enable(ctx.BLEND)
-                vao.render()
-            with timer.measure("shells"):
+
+        def skin():
+            if coverage_only:
+                self.fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+            else:
+                self.fbo.clear(*ambient, 1.0, depth=1.0)  # the reference sees the ambient sky behind
+            ctx.enable(ctx.DEPTH_TEST)
+            ctx.disable(ctx.CULL_FACE)
+            ctx.disable(ctx.BLEND)
+            self.skin.use(location=0)
+            for p in (prog, fin_prog) if fin_prog else (prog,):
+                self._uniforms(p, preset, params, variant)
+                set_uniforms(p, {"coverage_only": coverage_only})
+            set_uniforms(prog, {"is_skin": True, "shell_height": 0.0})
+            if coverage_only:
+                ctx.blend_func = (ctx.ZERO, ctx.ONE)
                 ctx.enable(ctx.BLEND)
-                ctx.depth_mask = False
-                ctx.blend_func = ((ctx.ZERO, ctx.ONE_MINUS_SRC_ALPHA) if coverage_only
-                                  else (ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA))
-                set_uniforms(prog, {"is_skin": False})
-                for k in range(1, n + 1):
-                    set_uniforms(prog, {"shell_height": preset.length * k / n})
-                    vao.render()
-            if fin_vao is not None:
-                with timer.measure("fins"):
-                    set_uniforms(fin_prog, {"is_skin": False})
-                    fin_vao.render()
+            vao.render()
+
+        def shells():
+            ctx.enable(ctx.BLEND)
+            ctx.depth_mask = False
+            ctx.blend_func = ((ctx.ZERO, ctx.ONE_MINUS_SRC_ALPHA) if coverage_only
+                              else (ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA))
+            set_uniforms(prog, {"is_skin": False})
+            for k in range(1, n + 1):
+                set_uniforms(prog, {"shell_height": preset.length * k / n})
+                vao.render()
+
+        def fin_pass():
+            set_uniforms(fin_prog, {"is_skin": False})
+            fin_vao.render()
+
+        def done():
             ctx.depth_mask = True
             ctx.disable(ctx.BLEND)
+
+        passes = [(None, target), ("skin", skin), ("shells", shells)]
+        if fin_vao is not None:
+            passes.append(("fins", fin_pass))
+        timings = self.session.run_frames(frames, [*passes, (None, done)])
         w, h = self.resolution
         ss = np.frombuffer(self.color.read(), dtype="f4").reshape(self.size[1], self.size[0], 4)[::-1]
         pixels = ss.reshape(h, SUPERSAMPLE, w, SUPERSAMPLE, 4).mean(axis=(1, 3))
-        return pixels, timer.medians()
-
-
-_RENDERERS: dict = {}
-
-
-def renderer(geometry, resolution) -> FurRenderer:
-    key = (geometry.digest, tuple(resolution))
-    if key not in _RENDERERS:
-        _RENDERERS[key] = FurRenderer(geometry, resolution)
-    return _RENDERERS[key]
+        return pixels, timings
 
 
 def render(request: RealtimeRequest) -> RealtimeOutput:
-    from fxval.realtime.fur.strands import PRESETS
-
     preset = PRESETS[(request.effect_params or {}).get("preset", DEFAULT_PRESET)]
-    r = renderer(request.geometry, request.resolution)
-    image, timings = r.render(request.variant, request.params, preset, request.frames)
-    cov, _ = r.render(request.variant, request.params, preset, (0, 1), coverage_only=True)
+    gpu, geometry, res = request.gpu, request.geometry, tuple(request.resolution)
+    r = gpu.resource(("fur", geometry.digest, res), lambda: FurRenderer(gpu, geometry, res))
+    fins = request.options["fins"]
+    image, timings = r.render(request.variant, request.params, preset, request.frames, fins=fins)
+    cov, _ = r.render(request.variant, request.params, preset, (0, 1), fins=fins, coverage_only=True)
     return RealtimeOutput(image=np.ascontiguousarray(image[..., :3]), timings_ms=timings,
                           extras={"coverage": np.ascontiguousarray(1.0 - cov[..., 3])})
 
@@ -272,9 +281,9 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
 
 def _skin_mask(geometry, resolution) -> np.ndarray:
     """Pixels where the bare torus (no fur) is seen, from the G-buffer of the deferred pipeline."""
-    from fxval.realtime.deferred import renderer_for
+    from fxval.gl import session
 
-    r = renderer_for(geometry, resolution)
+    r = renderer_for(session(), geometry, resolution)
     r.render_gbuffer(frames=(0, 1))
     ids = r.object_ids()
     s = r.supersample
@@ -294,7 +303,7 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     for n in SHELL_COUNTS:
         params = {**req.params, "shell_count": n}
         # The case's own shell count is the case's own render: not rendered again.
-        out = inputs.realtime if n == req.params["shell_count"] else render(RealtimeRequest(
+        out = inputs.realtime if n == req.params["shell_count"] else EFFECT.render(RealtimeRequest(
             inputs.geometry, inputs.resolution, req.variant, params, req.mode, (0, 1),
             effect_params=req.effect_params))
         errors.append(coverage_figures(inputs.reference["coverage"], out.extras["coverage"])["coverage_error"])
@@ -319,7 +328,9 @@ EFFECT = Effect(
     reference="fur",
     reference_params={"preset": DEFAULT_PRESET},
     variants=VARIANTS,
-    render=render,
+    compute=render,
+    options=(FINS,),
+    frames=lambda options: (SHELL_PASS, FIN_PASS) if options["fins"] else (SHELL_PASS,),
     thresholds_file=HERE / "thresholds.toml",
     figures=figures,
     plots=plots,

@@ -7,13 +7,14 @@ the comparison pins the pairing itself: camera, units, light falloff, BRDF and c
 from pathlib import Path
 
 from fxval.effects import Effect, Variant
-from fxval.realtime.deferred import INTERIOR, UNSHADOWED, render_direct, slot
+from fxval.realtime.deferred import BLINN_PHONG, INTERIOR, UNSHADOWED_LIGHTING, render_direct
 
 HERE = Path(__file__).parent
 
 VARIANTS = {
+    # The deferred pipeline's own BRDF (its lit frame's): its GLSL lies with the pipeline.
     "blinn_phong": Variant(
-        "blinn_phong", HERE / "blinn_phong.glsl",
+        "blinn_phong", BLINN_PHONG,
         summary="Lambert + normalised Blinn-Phong, Mitsuba's spot falloff (linear in angle, 1/d^2)",
     ),
 }
@@ -22,7 +23,7 @@ VARIANTS = {
 def render(request):
     # No shadow maps: shadow-map artefacts (acne at the terminator) would confound the BRDF and falloff
     # that this effect pins. The shadows effect measures them.
-    return render_direct(request, brdf=slot(request.variant, request.params), shadow=UNSHADOWED)
+    return render_direct(request, UNSHADOWED_LIGHTING)
 
 
 EFFECT = Effect(
@@ -31,7 +32,8 @@ EFFECT = Effect(
     default_scene="calibration",
     reference="direct",
     variants=VARIANTS,
-    render=render,
+    compute=render,
+    frames=lambda options: (UNSHADOWED_LIGHTING,),  # the variant defines spot_radiance
     thresholds_file=HERE / "thresholds.toml",
     mask=INTERIOR,
 )

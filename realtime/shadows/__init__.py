@@ -5,32 +5,28 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Param, Variant
-from fxval.realtime.deferred import GEOMETRY, render_direct, slot
+from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, render_direct
 
 HERE = Path(__file__).parent
 
-_OFFSET = Param("normal_offset", 0.01, "lookup offset along the normal, metres", minimum=0.0, maximum=1.0)
-_BIAS = Param("depth_bias", 0.01, "lookup offset towards the light, metres", minimum=0.0, maximum=1.0)
+_OFFSET = Param("normal_offset", PCF_DEFAULTS["normal_offset"], "lookup offset along the normal, metres",
+                minimum=0.0, maximum=1.0)
+_BIAS = Param("depth_bias", PCF_DEFAULTS["depth_bias"], "lookup offset towards the light, metres", minimum=0.0,
+              maximum=1.0)
 
 VARIANTS = {
     "hard": Variant("hard", HERE / "hard.glsl", (_OFFSET, _BIAS), summary="one depth test per pixel"),
+    # The deferred pipeline's own shadow filter (its lit frame's): its GLSL lies with the pipeline.
     "pcf": Variant(
-        "pcf", HERE / "pcf.glsl",
-        (_OFFSET, _BIAS, Param("radius", 1, "PCF kernel radius in texels", minimum=0, maximum=8)),
+        "pcf", PCF,
+        (_OFFSET, _BIAS, Param("radius", PCF_DEFAULTS["radius"], "PCF kernel radius in texels", minimum=0, maximum=8)),
         summary="percentage-closer filtering, (2r+1)^2 bilinear taps",
     ),
 }
 
 
 def render(request):
-    from fxval.realtime.shading import VARIANTS as SHADING_VARIANTS
-
-    return render_direct(
-        request,
-        brdf=slot(SHADING_VARIANTS["blinn_phong"], {}),
-        shadow=slot(request.variant, request.params),
-        also_unshadowed=True,
-    )
+    return render_direct(request, BLINN_PHONG_LIGHTING, also_unshadowed=True)
 
 
 def _visibility(shadowed: np.ndarray, unshadowed: np.ndarray, lit: np.ndarray) -> np.ndarray:
@@ -67,7 +63,8 @@ EFFECT = Effect(
     default_scene="atrium",
     reference="direct",
     variants=VARIANTS,
-    render=render,
+    compute=render,
+    frames=lambda options: (BLINN_PHONG_LIGHTING,),  # the variant defines shadow_visibility
     thresholds_file=HERE / "thresholds.toml",
     figures=figures,
     mask=GEOMETRY,

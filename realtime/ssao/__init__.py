@@ -19,11 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, MaskSpec, Param, RealtimeOutput, Variant
-from fxval.gl import (
-    GpuTimer, build_program, context, flip_rows, fullscreen_vertex, read_glsl, set_uniforms, variant_program,
-)
-from fxval.realtime.deferred import camera_matrices, gl_matrix, renderer_for
+from fxval.effects import Effect, FigureInputs, FromRealtime, FromReference, MaskSpec, Param, RealtimeOutput, Variant
+from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
+from fxval.realtime.deferred import GBUFFER, camera_matrices, gl_matrix
 
 HERE = Path(__file__).parent
 RADIUS = 1.0  # metres: the ground truth's ray length, and every variant's default radius
@@ -34,8 +32,7 @@ def _radius():
 
 
 def _blur(default: int):
-    return Param("blur_radius", default, "depth-aware blur radius in pixels, 0 = off", minimum=0, maximum=8,
-                 uniform=False)
+    return Param("blur_radius", default, "depth-aware blur radius in pixels, 0 = off", minimum=0, maximum=8)
 
 
 _SAMPLES = Param("samples", 16, "samples per pixel", minimum=1, maximum=256)
@@ -59,71 +56,68 @@ VARIANTS = {
 }
 
 PASS_UNIFORMS = {"normal_depth", "projection", "world_to_view", "resolution", "tan_half_fov"}
+AO_PASS = FrameShader("ssao", (HERE / "ao.frag",), hooks=(Hook("float ambient_occlusion(vec3 P, vec3 N, ivec2 px)"),),
+                      host_uniforms=frozenset(PASS_UNIFORMS), host_params=frozenset({"blur_radius"}))
+BLUR_PASS = FrameShader("ssao blur", (HERE / "blur.frag",),
+                        host_uniforms=frozenset({"ao_tex", "normal_depth", "blur_radius", "depth_sigma"}))
 
 
-class AOPass:
-    """The AO pass (a variant's GLSL) and the optional blur, at one resolution."""
+class AOPass(Owned):
+    """The targets of the AO pass (a variant's GLSL) and the optional blur, at one resolution."""
 
-    def __init__(self, resolution: tuple[int, int]):
-        ctx = self.ctx = context()
+    def __init__(self, session, resolution: tuple[int, int]):
+        ctx = self.ctx = session.ctx
+        self.session = session
         self.resolution = resolution
-        self.input = ctx.texture(resolution, 4, dtype="f4")
-        self.ao = ctx.texture(resolution, 1, dtype="f4")
-        self.blurred = ctx.texture(resolution, 1, dtype="f4")
+        self.input = self.own(ctx.texture(resolution, 4, dtype="f4"))
+        self.ao = self.own(ctx.texture(resolution, 1, dtype="f4"))
+        self.blurred = self.own(ctx.texture(resolution, 1, dtype="f4"))
         for t in (self.input, self.ao, self.blurred):
             t.filter = (0x2600, 0x2600)  # GL_NEAREST
-        self.ao_fbo = ctx.framebuffer(color_attachments=[self.ao])
-        self.blur_fbo = ctx.framebuffer(color_attachments=[self.blurred])
-        self.blur_prog = build_program(
-            vertex=fullscreen_vertex(), fragment_parts=[("blur.frag", read_glsl(HERE / "blur.frag"))],
-            host_uniforms={"ao_tex", "normal_depth", "blur_radius", "depth_sigma"}, label="ssao blur")
+        self.ao_fbo = self.own(ctx.framebuffer(color_attachments=[self.ao]))
+        self.blur_fbo = self.own(ctx.framebuffer(color_attachments=[self.blurred]))
+        self.result = self.ao
 
-    def program(self, variant: Variant):
-        return variant_program(variant, vertex=fullscreen_vertex(),
-                               frame_parts=[("ao.frag", read_glsl(HERE / "ao.frag"))],
-                               host_uniforms=PASS_UNIFORMS, label="ssao")
-
-    def run(self, normal_depth_tex, variant: Variant, params: dict, view: np.ndarray, proj: np.ndarray,
-            timer: GpuTimer) -> None:
-        ctx = self.ctx
-        prog = self.program(variant)
+    def passes(self, normal_depth_tex, variant: Variant, params: dict, view: np.ndarray, proj: np.ndarray):
+        """The frame's passes [(name, draw)], their uniforms set."""
+        ctx, gpu = self.ctx, self.session
+        prog = gpu.program(AO_PASS, variant)
         w, h = self.resolution
-        ctx.disable(ctx.DEPTH_TEST)
-        ctx.disable(ctx.BLEND)
-        normal_depth_tex.use(location=0)
         set_uniforms(prog, {"normal_depth": 0, "resolution": (float(w), float(h)),
-                            "tan_half_fov": (1.0 / proj[0, 0], 1.0 / proj[1, 1]), **variant.uniform_params(params)})
+                            "tan_half_fov": (1.0 / proj[0, 0], 1.0 / proj[1, 1]), **AO_PASS.uniforms(params)})
         if "projection" in prog:
             prog["projection"].write(gl_matrix(proj))
         if "world_to_view" in prog:
             prog["world_to_view"].write(np.ascontiguousarray(view[:3, :3].T, dtype="f4").tobytes())
-        with timer.measure("ssao"):
+
+        def setup():
+            ctx.disable(ctx.DEPTH_TEST)
+            ctx.disable(ctx.BLEND)
+            normal_depth_tex.use(location=0)
+
+        def ssao():
             self.ao_fbo.use()
-            ctx.vertex_array(prog, []).render(vertices=3)
+            gpu.draw_fullscreen(prog)
+
+        passes = [(None, setup), ("ssao", ssao)]
         radius = int(params.get("blur_radius", 0))
         self.result = self.ao
         if radius > 0:
-            with timer.measure("blur"):
+            blur = gpu.program(BLUR_PASS)
+            set_uniforms(blur, {"ao_tex": 1, "normal_depth": 0, "blur_radius": radius, "depth_sigma": 0.05})
+
+            def blur_pass():
                 self.blur_fbo.use()
                 self.ao.use(location=1)
-                set_uniforms(self.blur_prog, {"ao_tex": 1, "normal_depth": 0, "blur_radius": radius,
-                                              "depth_sigma": 0.05})
-                ctx.vertex_array(self.blur_prog, []).render(vertices=3)
+                gpu.draw_fullscreen(blur)
+
+            passes.append(("blur", blur_pass))
             self.result = self.blurred
+        return passes
 
     def read(self) -> np.ndarray:
         w, h = self.resolution
         return flip_rows(np.frombuffer(self.result.read(), dtype="f4").reshape(h, w))
-
-
-_PASSES: dict[tuple, AOPass] = {}
-
-
-def _ao_pass(resolution) -> AOPass:
-    key = tuple(resolution)
-    if key not in _PASSES:
-        _PASSES[key] = AOPass(key)
-    return _PASSES[key]
 
 
 def facing_camera(normals: np.ndarray, geometry, resolution) -> np.ndarray:
@@ -141,31 +135,20 @@ def facing_camera(normals: np.ndarray, geometry, resolution) -> np.ndarray:
 
 
 def render(request) -> RealtimeOutput:
-    geometry, res = request.geometry, request.resolution
-    timer = GpuTimer()
-    ao_pass = _ao_pass(res)
+    geometry, res, gpu = request.geometry, request.resolution, request.gpu
+    ao_pass = gpu.resource(("ssao", tuple(res)), lambda: AOPass(gpu, tuple(res)))
     view, proj = camera_matrices(geometry, res)
-    timings: dict[str, float] = {}
+    inputs = request.inputs
     if request.mode == "isolated":
-        ref = request.reference
-        normal = facing_camera(ref["normal"], geometry, res)
-        nd = np.concatenate([normal, np.where(ref["coverage"] > 0, ref["depth"], 0.0)[..., None]], axis=-1)
+        normal = facing_camera(inputs["normal"], geometry, res)
+        nd = np.concatenate([normal, np.where(inputs["coverage"] > 0, inputs["depth"], 0.0)[..., None]], axis=-1)
         ao_pass.input.write(np.ascontiguousarray(nd[::-1], dtype="f4").tobytes())
-        source, albedo = ao_pass.input, ref["albedo"]
+        source = ao_pass.input
     else:
-        deferred = renderer_for(geometry, res, supersample=1)
-        timings.update(deferred.render_gbuffer(frames=request.frames))
-        timings.pop("total", None)
-        source, albedo = deferred.normal_depth_texture, deferred.gbuffer()["albedo"]
-    warmup, timed = request.frames
-    for frame in range(warmup + timed):
-        timer.recording = frame >= warmup
-        ao_pass.run(source, request.variant, request.params, view, proj, timer)
-    context().finish()
+        source = inputs["normal_depth"]
+    timings = gpu.run_frames(request.frames, ao_pass.passes(source, request.variant, request.params, view, proj))
     ao = ao_pass.read()
-    timings.update({k: v for k, v in timer.medians().items() if k != "total"})
-    timings["total"] = sum(timings.values())
-    ambient = albedo * np.asarray(geometry.scene.ambient.radiance, dtype=np.float32) * ao[..., None]
+    ambient = inputs["albedo"] * np.asarray(geometry.scene.ambient.radiance, dtype=np.float32) * ao[..., None]
     return RealtimeOutput(image=np.repeat(ao[..., None], 3, axis=-1), timings_ms=timings,
                           extras={"ambient": ambient.astype(np.float32)})
 
@@ -192,6 +175,7 @@ COVERED = MaskSpec(
     name="covered",
     doc="pixels whose whole footprint sees a surface in the reference (coverage 1): no sky, no silhouette mix",
     compute=lambda out, ref: ref["coverage"] >= 0.999,
+    reads=("coverage",),
 )
 
 EFFECT = Effect(
@@ -201,10 +185,19 @@ EFFECT = Effect(
     reference="ao",
     reference_params={"radius": RADIUS},
     variants=VARIANTS,
-    render=render,
+    compute=render,
+    frames=lambda options: (AO_PASS,),
     thresholds_file=HERE / "thresholds.toml",
     mask=COVERED,
     modes=("isolated", "end_to_end"),
+    inputs={
+        # The reference's own pinhole AOVs (normals turned to the camera, depth where covered)...
+        "isolated": {name: FromReference(name) for name in ("normal", "depth", "coverage", "albedo")},
+        # ...or the rasterized G-buffer, one sample per pixel.
+        "end_to_end": {"normal_depth": FromRealtime(GBUFFER, "normal_depth"),
+                       "albedo": FromRealtime(GBUFFER, "albedo")},
+    },
+    reads=("ao", "color"),
     figures=figures,
     compared="ao",
 )

@@ -88,6 +88,7 @@ REFERENCE = ReferenceProduct(
     name="ao",
     summary="ray-traced ambient occlusion (cosine-weighted, rays limited to the radius) and the ambient-lit image",
     prepare=prepare,
+    outputs=("color", "ao", "coverage", "depth", "normal", "albedo"),
     defaults={"radius": 1.0},
     spp={"draft": 128, "final": 512},
     pass_spp=64,

@@ -4,82 +4,23 @@ Bloom is light scattered by the optics: the image is the scene's radiance convol
 The convolution is exact, by FFT (``scipy.fft``) over the whole image (every pixel reaches every other),
 with the PSF integrated over each pixel and normalised to sum to 1 so energy is conserved.
 
-PSFs (``psf`` parameter), evaluated in pixels through the camera's field of view (pixels per degree):
+The PSFs (``psf`` parameter: ``spencer``, the glare PSF of Spencer et al. 1995, or ``gaussians``) and
+their pixels per degree are :mod:`fxval.optics`' (:func:`fxval.optics.target_psf`), which the realtime bloom
+fits its pyramid to as well.
 
-* ``spencer``: the photopic glare PSF of Spencer et al. 1995, "Physically-based glare effects for digital
-  images": P(t) = 0.384 f0 + 0.478 f1 + 0.138 f2 with t in degrees and
-  f0 = 2.61e6 exp(-(t/0.02)^2), f1 = 20.91/(t + 0.02)^3, f2 = 72.37/(t + 0.02)^2;
-* ``gaussians``: a plain sum of Gaussians, 80% unscattered, 15% with sigma 0.4 degrees, 5% with sigma 3.
-
-Outputs: ``color`` (the convolved image), ``sharp`` (the unconvolved HDR image, the realtime input in
-isolated mode), ``coverage``.
+Outputs: ``color`` (the convolved image) and ``sharp`` (the unconvolved HDR image, the realtime input in
+isolated mode).
 """
 
 from __future__ import annotations
-
-import math
-from functools import lru_cache
 
 import numpy as np
 import scipy.fft
 
 from fxval.mitsuba_env import mitsuba
 from fxval.mitsuba_scene import scene_dict
+from fxval.optics import target_psf
 from fxval.references import ReferenceJob, ReferenceProduct
-
-PSFS = ("spencer", "gaussians")
-GAUSSIANS = ((0.15, 0.4), (0.05, 3.0))  # (weight, sigma in degrees); the rest (0.8) is unscattered
-
-
-def pixels_per_degree(width: int, fov_x_degrees: float) -> float:
-    """Pixels per degree at the image centre of a pinhole camera."""
-    return width / (2 * math.degrees(math.atan(math.tan(math.radians(fov_x_degrees) / 2))))
-
-
-def spencer(theta_deg: np.ndarray) -> np.ndarray:
-    t = np.asarray(theta_deg, dtype=np.float64)
-    f0 = 2.61e6 * np.exp(-((t / 0.02) ** 2))
-    f1 = 20.91 / (t + 0.02) ** 3
-    f2 = 72.37 / (t + 0.02) ** 2
-    return 0.384 * f0 + 0.478 * f1 + 0.138 * f2
-
-
-@lru_cache(maxsize=8)
-def psf_kernel(name: str, shape: tuple[int, int], ppd: float) -> np.ndarray:
-    """The PSF on a (2H-1, 2W-1) pixel grid centred on its middle pixel, integrated per pixel, sum 1."""
-    h, w = shape
-    ys = np.arange(-(h - 1), h, dtype=np.float64)
-    xs = np.arange(-(w - 1), w, dtype=np.float64)
-    if name == "gaussians":
-        r2 = ys[:, None] ** 2 + xs[None, :] ** 2
-        k = np.zeros((2 * h - 1, 2 * w - 1))
-        k[h - 1, w - 1] = 1.0 - sum(wt for wt, _ in GAUSSIANS)
-        for weight, sigma_deg in GAUSSIANS:
-            g = np.exp(-r2 / (2 * (sigma_deg * ppd) ** 2))
-            k += weight * g / g.sum()
-        return k / k.sum()
-    if name != "spencer":
-        raise ValueError(name)
-    # Integrate over each pixel: at its centre beyond 32 pixels (where the tail ~ 1/t^2 is so smooth that
-    # the midpoint rule's relative error is ~0.25/r^2 < 3e-4), with 4x4 sub-samples within 32 pixels, with
-    # 64x64 in the central 5x5 pixels, where the PSF is steep; and the core f0 (0.02 degrees wide, far
-    # below a pixel) analytically, into the centre pixel.
-    def integrate(yc, xc, n):
-        o = (np.arange(n) + 0.5) / n - 0.5
-        yy = yc[:, None, None, None] + o[None, None, :, None]
-        xx = xc[None, :, None, None] + o[None, None, None, :]
-        theta = np.sqrt(yy**2 + xx**2) / ppd
-        tail = 0.478 * 20.91 / (theta + 0.02) ** 3 + 0.138 * 72.37 / (theta + 0.02) ** 2
-        return tail.mean(axis=(2, 3)) / ppd**2  # per-degree^2 density times pixel area in degree^2
-
-    k = integrate(ys, xs, 1)
-    near = slice(max(0, h - 33), h + 32), slice(max(0, w - 33), w + 32)
-    k[near] = integrate(ys[near[0]], xs[near[1]], 4)
-    c = slice(h - 3, h + 2), slice(w - 3, w + 2)
-    k[c] = integrate(ys[c[0]], xs[c[1]], 64)
-    k[h - 1, w - 1] += 0.384 * 2.61e6 * math.pi * 0.02**2  # the Gaussian core's whole mass
-    return k / k.sum()
-
 
 _KERNEL_SPECTRA: dict = {}
 
@@ -115,13 +56,6 @@ def convolve(image: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(full[:h, :w], dtype=np.float32)
 
 
-def target_psf(name: str, geometry, resolution) -> np.ndarray:
-    from fxval.reference.thinlens import horizontal_fov
-
-    ppd = pixels_per_degree(resolution[0], horizontal_fov(geometry.scene.camera, resolution))
-    return psf_kernel(name, (resolution[1], resolution[0]), ppd)
-
-
 def prepare(job: ReferenceJob):
     from fxval.reference.direct import INTEGRATOR, register
 
@@ -142,6 +76,7 @@ REFERENCE = ReferenceProduct(
     name="bloom",
     summary="the HDR reference image convolved exactly (FFT) with the optics' PSF (Spencer 1995 or Gaussians)",
     prepare=prepare,
+    outputs=("sharp", "color"),
     defaults={"psf": "spencer"},
     spp={"draft": 64, "final": 256},
     pass_spp=64,

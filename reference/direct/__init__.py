@@ -75,6 +75,7 @@ REFERENCE = ReferenceProduct(
     name="direct",
     summary="direct light of every spotlight, ray-traced shadows, box pixel filter",
     prepare=prepare,
+    outputs=("color",),
     defaults={"shadows": True},
     spp={"draft": 64, "final": 256},
     pass_spp=64,  # one stratified (multijitter) pattern per pass

@@ -1,5 +1,5 @@
-"""Ground truth of fur: explicit strands grown from the realtime shells' own strand field
-(``realtime/fur/strands.py``), as Mitsuba ``linearcurve`` shapes with the strands' cross-section, on the
+"""Ground truth of fur: explicit strands grown from the strand field the realtime shells
+evaluate too (:mod:`fxval.fur_strands`), as Mitsuba ``linearcurve`` shapes with the strands' cross-section, on the
 same skin, under the same spotlight and ambient light (direct lighting, path tracer of depth 2).
 
 The strands are diffuse with their own colour by default (``strand_bsdf = "diffuse"``), so that differences
@@ -39,7 +39,7 @@ def _curve_files(strands, folder: Path) -> list[tuple[Path, np.ndarray]]:
 
 def fur_geometry(geometry, preset_name: str):
     """The scene's torus (the first torus mesh) and the strands grown on it."""
-    from fxval.realtime.fur.strands import PRESETS, grow
+    from fxval.fur_strands import PRESETS, grow
     from fxval.scene.model import TorusMesh
 
     spec = next(m for m in geometry.scene.meshes if isinstance(m, TorusMesh))
@@ -97,6 +97,7 @@ REFERENCE = ReferenceProduct(
     name="fur",
     summary="explicit strands (Mitsuba linearcurve) grown from the shells' strand field, direct light",
     prepare=prepare,
+    outputs=("color", "coverage"),
     defaults={"preset": "long_uncombed", "strand_bsdf": "diffuse"},
     spp={"draft": 64, "final": 256},
     pass_spp=64,  # multijitter wants a square sample count per pass

@@ -1,13 +1,18 @@
-"""What an effect declares, and the registry that finds them.
+"""What an effect declares, the checks of those declarations, and the registry that finds them.
 
 An effect is one folder of ``realtime/`` whose ``__init__.py`` defines ``EFFECT``, an :class:`Effect`: its
-variants (each one GLSL file and a declaration of its parameters), the ground truth it is compared with (a
-product of ``reference/``, by name), which pixels count, and its default thresholds (``thresholds.toml``
-beside it). The core finds effects by walking ``fxval.realtime``; it never names one.
+variants (each one GLSL file, its parameters and its typed options), the frame shaders a variant completes
+(:class:`fxval.gl.FrameShader`: the GLSL functions, hooks, a variant must define), the ground truth it is
+compared with (a product of ``reference/``, by name, whose declared outputs it reads), per mode the inputs
+it needs and where they come from (:class:`FromReference`, or :class:`FromRealtime`: a
+:class:`RealtimeProduct` such as the deferred pipeline's lit frame), which pixels count, and its default
+thresholds (``thresholds.toml`` beside it). :func:`check_cases` checks all of it before anything renders.
+The core finds effects by walking ``fxval.realtime``; it never names one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -27,18 +32,15 @@ MODES = ("end_to_end", "isolated")
 
 @dataclass(frozen=True)
 class Param:
-    """A variant parameter: set on the program as the uniform of the same name.
-
-    ``uniform=False`` marks a parameter the host consumes itself (a pass count, a blur radius that
-    configures another pass); it is then exempt from the check against the variant's GLSL.
-    """
+    """A variant parameter: set on the program as the uniform of the same name, unless the effect's pass
+    consumes it itself (its frame shader's ``host_params``: a pass count, a blur radius that configures
+    another pass)."""
 
     name: str
     default: float | int
     doc: str = ""
     minimum: float | None = None
     maximum: float | None = None
-    uniform: bool = True
 
     def check(self, value, where: str):
         kind = type(self.default)
@@ -61,13 +63,39 @@ class Param:
 
 
 @dataclass(frozen=True)
+class Option:
+    """A typed choice an effect offers its variants (bloom's ``pipeline``, fur's ``fins``): not a number to
+    sweep, but what the pass does. Declared by the effect, set by a variant (``Variant(options=...)``, or an
+    ``[variants.options]`` table of a user's TOML), checked by :meth:`Effect.options_of`."""
+
+    name: str
+    default: bool | int | str
+    doc: str = ""
+    choices: tuple = ()  # the allowed values, when not any value of the default's type
+
+    def check(self, value, where: str):
+        kind = type(self.default)
+        if type(value) is not kind:
+            raise InputError(f"{where}: option '{self.name}' must be a {kind.__name__}, got {value!r}")
+        if self.choices and value not in self.choices:
+            raise InputError(f"{where}: option '{self.name}' = {value!r} is not one of "
+                             f"{', '.join(map(repr, self.choices))}")
+        return value
+
+
+@dataclass(frozen=True)
 class Variant:
-    """One way of computing an effect: one GLSL file and the parameters it declares."""
+    """One way of computing an effect: one GLSL file, the parameters it declares, the options it sets."""
 
     name: str
     glsl: Path
     params: tuple[Param, ...] = ()
     summary: str = ""
+    options: tuple = ()  # (name, value) pairs; a dict is accepted
+
+    def __post_init__(self):
+        if isinstance(self.options, dict):
+            object.__setattr__(self, "options", tuple(sorted(self.options.items())))
 
     def resolve_params(self, overrides: dict | None, *, where: str) -> dict:
         overrides = dict(overrides or {})
@@ -77,11 +105,6 @@ class Variant:
             names = ", ".join(known) or "none"
             raise InputError(f"{where}: unknown parameter '{unknown[0]}' (parameters of this variant: {names})")
         return {name: p.check(overrides.get(name, p.default), where) for name, p in known.items()}
-
-    def uniform_params(self, values: dict) -> dict:
-        """The subset of resolved ``values`` that the variant's GLSL receives as uniforms."""
-        host = {p.name for p in self.params if not p.uniform}
-        return {k: v for k, v in values.items() if k not in host}
 
     @property
     def declared_in(self) -> str:
@@ -98,6 +121,16 @@ class RealtimeRequest:
     frames: tuple[int, int]  # (warm-up frames, timed frames)
     reference: dict[str, np.ndarray] | None = None  # the ground truth's images, for 'isolated' mode
     effect_params: dict = field(default_factory=dict)  # the effect's own parameters (e.g. bloom's PSF)
+    session: object | None = None  # the fxval.gl.GpuSession to render in (None: the process's)
+    # Set by Effect.render from the declarations: the mode's inputs by name, the variant's checked options.
+    inputs: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
+
+    @property
+    def gpu(self):
+        from fxval.gl import session
+
+        return self.session if self.session is not None else session()
 
 
 @dataclass
@@ -114,6 +147,7 @@ class MaskSpec:
     name: str
     doc: str
     compute: Callable[[RealtimeOutput, dict], np.ndarray | None]  # (realtime output, reference images)
+    reads: tuple[str, ...] = ()  # the reference outputs ``compute`` reads
 
 
 @dataclass
@@ -132,21 +166,65 @@ class FigureInputs:
 
 
 @dataclass(frozen=True)
+class FromReference:
+    """An input read from an output the effect's reference product declares (e.g. ``pinhole``)."""
+
+    output: str
+
+
+@dataclass(frozen=True)
+class RealtimeProduct:
+    """A realtime output that effects take as input (the deferred pipeline's lit frame, its G-buffer).
+
+    ``render(session, geometry, resolution, frames)`` returns (outputs by name, GPU ms per pass); with
+    ``shared`` it runs once per session for the same scene, resolution and frames, and every effect that
+    reads it gets the same outputs (and times).
+    """
+
+    name: str
+    outputs: tuple[str, ...]
+    render: Callable
+    shared: bool = True
+
+    def outputs_of(self, session, geometry, resolution, frames) -> tuple[dict, dict]:
+        compute = lambda: self.render(session, geometry, tuple(resolution), tuple(frames))  # noqa: E731
+        if not self.shared:
+            return compute()
+        return session.memo(("product", self.name, geometry.digest, tuple(resolution), tuple(frames)), compute)
+
+
+@dataclass(frozen=True)
+class FromRealtime:
+    """An input read from an output of a :class:`RealtimeProduct`."""
+
+    product: RealtimeProduct
+    output: str
+
+
+@dataclass(frozen=True)
 class Effect:
     name: str
     summary: str
     default_scene: str
     reference: str  # name of a product in reference/
     variants: dict[str, Variant]
-    render: Callable[[RealtimeRequest], RealtimeOutput]
+    # The effect's passes: (request with its inputs and options resolved) -> output and its own passes' ms.
+    compute: Callable[[RealtimeRequest], RealtimeOutput]
     thresholds_file: Path
+    # The frame shaders a variant completes, given its resolved options (each checked and compiled at plan
+    # time: the variant defines their hooks, declares the uniforms it adds).
+    frames: Callable[[dict], tuple]
     mask: MaskSpec | None = None
     reference_params: dict = field(default_factory=dict)
     modes: tuple[str, ...] = ("end_to_end",)
+    # Per mode, the inputs the passes read: name -> FromReference or FromRealtime.
+    inputs: dict[str, dict] = field(default_factory=dict)
+    options: tuple[Option, ...] = ()  # the options the effect offers its variants
     default_variants: tuple[str, ...] | None = None  # those `fxval run` takes; all variants if None
     exposure: float = 0.0  # stops, for display-value metrics and pictures
     figures: Callable[[FigureInputs], dict[str, float]] | None = None  # effect-specific measurements
     compared: str = "color"  # the reference image the metrics compare the realtime output with
+    reads: tuple[str, ...] = ()  # further reference outputs the figures read
     # Effect-specific plots: (inputs, case folder) -> {"plot_NAME": file name in that folder}.
     plots: Callable[[FigureInputs, Path], dict[str, str]] | None = None
     # Samples per pixel along each axis of the realtime side's largest framebuffers (the deferred
@@ -162,7 +240,87 @@ class Effect:
         return self.variants[name]
 
     def thresholds(self, variant: str) -> dict[str, float]:
-        return _load_thresholds(self.thresholds_file).get(variant, {})
+        """The variant's accuracy bounds (its flat keys); the regression bounds of each embedded scene,
+        mode and resolution are its sub-tables, read by :func:`fxval.config.stock_bounds`."""
+        table = _load_thresholds(self.thresholds_file).get(variant, {})
+        return {k: v for k, v in table.items() if not isinstance(v, dict)}
+
+    def options_of(self, variant: Variant) -> dict:
+        """The variant's options checked against the effect's, the effect's defaults for those it leaves."""
+        where = f"{self.name}/{variant.name}"
+        known = {o.name: o for o in self.options}
+        given = dict(variant.options)
+        unknown = sorted(set(given) - set(known))
+        if unknown:
+            raise InputError(f"{where}: unknown option '{unknown[0]}' (options of effect '{self.name}': "
+                             f"{', '.join(known) or 'none'})")
+        return {name: o.check(given.get(name, o.default), where) for name, o in known.items()}
+
+    def frame_shaders(self, variant: Variant) -> tuple:
+        return tuple(self.frames(self.options_of(variant)))
+
+    def check(self, variant: Variant, *, compile: bool = True) -> None:
+        """The declarations of this effect and ``variant`` agree, before anything renders (Falcor's
+        ``reflect()``): options, hooks the variant's GLSL must define, inputs and compared outputs that the
+        reference product and realtime products declare, and (``compile``) each program, whose active
+        uniforms must be exactly what the pass and the variant's declaration set."""
+        from fxval.gl import session
+        from fxval.references import product
+
+        prod = product(self.reference)
+        wanted = [(f"compared output '{self.compared}'", self.compared)]
+        wanted += [(f"figures' output '{o}'", o) for o in self.reads]
+        if self.mask is not None:
+            wanted += [(f"mask '{self.mask.name}'s output '{o}'", o) for o in self.mask.reads]
+        for mode, inputs in self.inputs.items():
+            if mode not in self.modes:
+                raise InputError(f"effect '{self.name}': inputs for mode '{mode}', which it does not have")
+            for name, source in inputs.items():
+                if isinstance(source, FromReference):
+                    wanted.append((f"input '{name}' ({mode})", source.output))
+                elif source.output not in source.product.outputs:
+                    raise InputError(
+                        f"effect '{self.name}': input '{name}' ({mode}) reads output '{source.output}' of realtime "
+                        f"product '{source.product.name}', which declares {', '.join(source.product.outputs)}")
+        for what, output in wanted:
+            if output not in prod.outputs:
+                raise InputError(f"effect '{self.name}': {what} is not an output of reference '{prod.name}' "
+                                 f"(it declares {', '.join(prod.outputs)})")
+        frames = self.frame_shaders(variant)
+        for frame in frames:
+            frame.check_variant(variant)
+        if compile:
+            for frame in frames:
+                session().program(frame, variant)
+
+    def render(self, request: RealtimeRequest) -> RealtimeOutput:
+        """The realtime output of ``request``: the mode's declared inputs resolved (reference outputs, or
+        realtime products rendered in the request's session), the variant's options checked, the effect's
+        passes run, and the ms of every pass (the inputs' and the effect's) with their ``total``."""
+        gpu = request.gpu
+        inputs, timings = {}, {}
+        for name, source in self.inputs.get(request.mode, {}).items():
+            if isinstance(source, FromReference):
+                inputs[name] = request.reference[source.output]
+            else:
+                outputs, ms = source.product.outputs_of(gpu, request.geometry, request.resolution, request.frames)
+                inputs[name] = outputs[source.output]
+                timings.update(ms)
+        request = dataclasses.replace(request, session=gpu, inputs=inputs, options=self.options_of(request.variant))
+        out = self.compute(request)
+        timings.update({k: v for k, v in out.timings_ms.items() if k != "total"})
+        timings["total"] = sum(timings.values())
+        return RealtimeOutput(image=out.image, timings_ms=timings, extras=out.extras)
+
+
+def check_cases(specs) -> None:
+    """:meth:`Effect.check` of each (effect, variant) that ``specs`` (``fxval.run.CaseSpec``) name, once."""
+    seen = set()
+    for spec in specs:
+        if (spec.effect, spec.variant) not in seen:
+            seen.add((spec.effect, spec.variant))
+            eff = effect(spec.effect)
+            eff.check(eff.variant(spec.variant))
 
 
 THRESHOLD_NAMES = {
@@ -198,6 +356,8 @@ def _load_thresholds(path: Path) -> dict[str, dict[str, float]]:
         if not isinstance(table, dict):
             raise InputError(f"{path}: '{variant}' must be a table of bounds")
         for name, bound in table.items():
+            if isinstance(bound, dict):
+                continue  # [VARIANT.SCENE.MODE."WxH"]: checked by fxval.config.stock_table
             try:
                 parse_threshold(name)
             except InputError as err:

@@ -1,6 +1,8 @@
-"""The realtime side's GL plumbing: one headless context per process, checked programs, GPU timers.
+"""The realtime side's GL plumbing: the GPU session (context, programs, passes, one frame loop), frame
+shaders and their hooks, checked programs, GPU timers.
 
-Nothing here knows an effect. Effects build their passes from these pieces; see ``realtime/``.
+Nothing here knows an effect. Effects declare their passes as :class:`FrameShader` s and render through the
+:class:`GpuSession`; see ``realtime/``.
 """
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ from __future__ import annotations
 import re
 import statistics
 from contextlib import contextmanager
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,28 +18,27 @@ import numpy as np
 
 from fxval.errors import EnvironmentProblem, InputError
 
-_CONTEXT = None
-
 GLSL_VERSION = "#version 430 core\n"
 
 
+def _create_context():
+    try:
+        import moderngl
+    except ImportError as err:  # pragma: no cover - a broken install
+        raise EnvironmentProblem(f"moderngl cannot be imported ({err}); reinstall fxval") from None
+    try:
+        return moderngl.create_standalone_context(backend="egl", require=430)
+    except Exception as err:
+        raise EnvironmentProblem(
+            "no usable EGL/OpenGL 4.3 context: "
+            f"{str(err).splitlines()[0] if str(err) else type(err).__name__} "
+            "(install Debian's libegl1, libegl-mesa0 and libgl1-mesa-dri, or a GPU driver with EGL)"
+        ) from None
+
+
 def context():
-    """The process's one headless GL 4.3+ context (EGL), created on first use and then reused."""
-    global _CONTEXT
-    if _CONTEXT is None:
-        try:
-            import moderngl
-        except ImportError as err:  # pragma: no cover - a broken install
-            raise EnvironmentProblem(f"moderngl cannot be imported ({err}); reinstall fxval") from None
-        try:
-            _CONTEXT = moderngl.create_standalone_context(backend="egl", require=430)
-        except Exception as err:
-            raise EnvironmentProblem(
-                "no usable EGL/OpenGL 4.3 context: "
-                f"{str(err).splitlines()[0] if str(err) else type(err).__name__} "
-                "(install Debian's libegl1, libegl-mesa0 and libgl1-mesa-dri, or a GPU driver with EGL)"
-            ) from None
-    return _CONTEXT
+    """The process's one headless GL 4.3+ context (EGL), owned by the :func:`session`."""
+    return session().ctx
 
 
 def renderer_info() -> dict[str, str]:
@@ -152,30 +154,266 @@ def build_program(
     return prog
 
 
-_VARIANT_PROGRAMS: dict[tuple, object] = {}
-
-
-def variant_program(variant, *, vertex: str, frame_parts: list[tuple[str, str]], host_uniforms: set[str],
-                    label: str):
-    """The program of an effect's pass with a variant's GLSL appended, built once per process.
-
-    The variant's uniform parameters (those not consumed by the host) are checked against the compiled
-    program by :func:`build_program`.
-    """
-    source = read_glsl(variant.glsl)
-    params = {p.name: variant.declared_in for p in variant.params if p.uniform}
-    key = (vertex, tuple(frame_parts), source, tuple(sorted(params)), frozenset(host_uniforms))
-    if key not in _VARIANT_PROGRAMS:
-        _VARIANT_PROGRAMS[key] = build_program(
-            vertex=vertex, fragment_parts=[*frame_parts, (str(variant.glsl), source)],
-            host_uniforms=host_uniforms, variant_params=params, label=f"{label} variant '{variant.name}'")
-    return _VARIANT_PROGRAMS[key]
-
-
 def _is_uniform(member) -> bool:
     import moderngl
 
     return isinstance(member, moderngl.Uniform)
+
+
+# ---- hooks and frame shaders ---------------------------------------------------------------------------
+
+_COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
+_FUNCTION = re.compile(r"(?:^|(?<=[;}\s]))(\w+)\s+(\w+)\s*\(([^()]*)\)\s*([{;])")
+_QUALIFIERS = {"in", "const", "highp", "mediump", "lowp"}
+
+
+def _param_types(params: str) -> tuple[str, ...]:
+    """``"in vec3 P, out vec2 px"`` -> ``("vec3", "out vec2")``: the types (and out/inout) of a parameter list."""
+    types = []
+    for param in params.split(","):
+        words = [w for w in param.split() if w not in _QUALIFIERS]
+        if not words or words == ["void"]:
+            continue
+        types.append(" ".join(words[:-1]) if len(words) > 1 else words[0])
+    return tuple(types)
+
+
+def glsl_functions(source: str, *, bodies: bool) -> dict[str, list[tuple[str, tuple[str, ...]]]]:
+    """The functions ``source`` defines (``bodies=True``) or only declares (``False``): name -> [(returns,
+    parameter types)]. Comments are ignored."""
+    found: dict[str, list] = {}
+    for m in _FUNCTION.finditer(_COMMENTS.sub(" ", source)):
+        returns, name, params, end = m.groups()
+        if returns in ("return", "else") or (end == "{") != bodies:
+            continue
+        found.setdefault(name, []).append((returns, _param_types(params)))
+    return found
+
+
+@dataclass(frozen=True)
+class Hook:
+    """A GLSL function a frame shader calls and leaves to a variant (or a bound part) to define, e.g.
+    ``Hook("float ambient_occlusion(vec3 P, vec3 N, ivec2 px)")``."""
+
+    signature: str
+
+    @property
+    def name(self) -> str:
+        return self._parsed()[1]
+
+    def _parsed(self):
+        m = _FUNCTION.match(self.signature.strip() + ";")
+        if m is None:
+            raise ValueError(f"hook {self.signature!r} is not a GLSL function prototype")
+        returns, name, params, _ = m.groups()
+        return returns, name, _param_types(params)
+
+    def problem(self, source: str) -> str | None:
+        """Why ``source`` does not define this hook, or None when it does."""
+        returns, name, types = self._parsed()
+        defined = glsl_functions(source, bodies=True).get(name, [])
+        if (returns, types) in defined:
+            return None
+        if defined:
+            got = ", ".join(f"{r} {name}({', '.join(t)})" for r, t in defined)
+            return f"defines {got} where the hook is `{self.signature}`"
+        return f"does not define the hook `{self.signature}`"
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A hook's implementation that the pass fixes itself (not the variant's): its GLSL and uniform values."""
+
+    hook: str
+    glsl: Path
+    params: tuple = ()  # sorted (uniform name, value) pairs the host sets for this part
+
+
+@dataclass(frozen=True)
+class FrameShader:
+    """One pass's program, less the variant: its fixed GLSL, the hooks a variant completes it with, the
+    uniforms the host sets (``host_uniforms``), and the variant parameters the host consumes itself instead
+    of the GLSL (``host_params``: a pass count, a blur radius that configures another pass).
+
+    The program's fragment shader is ``fragment`` (in order), then one part per hook in the order of
+    ``hooks``: a bound part (:meth:`bind`), or the variant's GLSL, at the first hook it fills.
+    """
+
+    label: str
+    fragment: tuple[Path, ...]
+    hooks: tuple[Hook, ...] = ()
+    host_uniforms: frozenset[str] = frozenset()
+    host_params: frozenset[str] = frozenset()
+    vertex: Path | None = None  # None: the fullscreen triangle of :func:`fullscreen_vertex`
+    bound: tuple[Bound, ...] = ()
+
+    def bind(self, hook: str, glsl: Path, params: dict | None = None) -> "FrameShader":
+        """This frame with ``hook`` defined by the pass's own ``glsl`` (its uniforms set to ``params``)."""
+        if hook not in {h.name for h in self.hooks}:
+            raise ValueError(f"{self.label}: no hook '{hook}' to bind")
+        import dataclasses
+
+        return dataclasses.replace(self, bound=(*self.bound, Bound(hook, Path(glsl), tuple(sorted((params or {}).items())))))
+
+    @property
+    def open_hooks(self) -> tuple[Hook, ...]:
+        """The hooks the variant must define."""
+        bound = {b.hook for b in self.bound}
+        return tuple(h for h in self.hooks if h.name not in bound)
+
+    @property
+    def bound_params(self) -> dict:
+        return {k: v for b in self.bound for k, v in b.params}
+
+    def uniforms(self, params: dict) -> dict:
+        """The variant parameters (resolved ``params``) that the program receives as uniforms."""
+        return {k: v for k, v in params.items() if k not in self.host_params}
+
+    def check_variant(self, variant) -> None:
+        """Every open hook is defined by the variant's GLSL (one line naming the variant and its file)."""
+        from fxval.effects import load_declaration_glsl
+
+        source = load_declaration_glsl(variant)
+        for hook in self.open_hooks:
+            problem = hook.problem(source)
+            if problem:
+                raise InputError(f"variant '{variant.name}' ({variant.glsl}): {problem}, which {self.label} "
+                                 "declares for its variant")
+
+    def parts(self, variant=None) -> list[tuple[str, str]]:
+        """``[(name, source), ...]`` of the fragment shader completed by ``variant`` (see the class)."""
+        from fxval.effects import load_declaration_glsl
+
+        parts = [(path.name, read_glsl(path)) for path in self.fragment]
+        bound = {b.hook: b for b in self.bound}
+        own = [(str(variant.glsl), load_declaration_glsl(variant))] if variant is not None else []
+        for hook in self.hooks:
+            if hook.name in bound:
+                parts.append((bound[hook.name].glsl.name, read_glsl(bound[hook.name].glsl)))
+            elif own:
+                parts.append(own.pop())
+            elif variant is None:
+                raise InputError(f"{self.label}: hook `{hook.signature}` is neither bound nor a variant's")
+        return parts + own
+
+
+# ---- the GPU session ---------------------------------------------------------------------------------------
+
+class GpuSession:
+    """Owns the GL context and everything made in it: programs (one per frame shader and variant), a
+    fullscreen vertex array per program, the passes and framebuffers of each (scene, resolution), and
+    products computed from them (a lit frame, fitted weights). :meth:`release` releases all of it.
+
+    Resources (anything with a ``release()``) and memos are kept for the ``limit`` most recently used keys;
+    an evicted resource is released at once. :meth:`run_frames` is the one frame loop of every effect.
+    """
+
+    def __init__(self, limit: int = 8):
+        self.limit = limit
+        self._ctx = None
+        self._programs: dict[tuple, object] = {}
+        self._vaos: dict[int, object] = {}
+        self._resources: OrderedDict = OrderedDict()
+        self._memo: OrderedDict = OrderedDict()
+
+    @property
+    def ctx(self):
+        if self._ctx is None:
+            self._ctx = _create_context()
+        return self._ctx
+
+    def program(self, frame: FrameShader, variant=None):
+        """The program of ``frame`` completed by ``variant`` (built and checked once per session).
+
+        The variant's parameters that the frame's host does not consume, and the bound parts' own, are
+        checked against the compiled program by :func:`build_program`.
+        """
+        parts = frame.parts(variant)
+        vertex = read_glsl(frame.vertex) if frame.vertex is not None else fullscreen_vertex()
+        params = {}
+        if variant is not None:
+            params = {p.name: variant.declared_in for p in variant.params if p.name not in frame.host_params}
+        params.update({name: f"{frame.label} ({b.glsl.name})" for b in frame.bound for name, _ in b.params})
+        key = (vertex, tuple(parts), tuple(sorted(params)), frame.host_uniforms)
+        if key not in self._programs:
+            label = f"{frame.label} variant '{variant.name}'" if variant is not None else frame.label
+            self._programs[key] = build_program(vertex=vertex, fragment_parts=parts,
+                                                host_uniforms=set(frame.host_uniforms), variant_params=params,
+                                                label=label)
+        return self._programs[key]
+
+    def fullscreen(self, prog):
+        """The (empty) vertex array that draws ``prog``'s fullscreen triangle, one per program."""
+        key = id(prog)
+        if key not in self._vaos:
+            self._vaos[key] = (prog, self.ctx.vertex_array(prog, []))
+        return self._vaos[key][1]
+
+    def draw_fullscreen(self, prog) -> None:
+        self.fullscreen(prog).render(vertices=3)
+
+    def resource(self, key, factory):
+        """The resource of ``key`` (passes, framebuffers of one scene and resolution), made once."""
+        if key in self._resources:
+            self._resources.move_to_end(key)
+        else:
+            while len(self._resources) >= self.limit:
+                _, old = self._resources.popitem(last=False)
+                old.release()
+            self._resources[key] = factory()
+        return self._resources[key]
+
+    def memo(self, key, compute):
+        """``compute()``, once per ``key`` while it is among the most recent ``limit`` keys."""
+        if key in self._memo:
+            self._memo.move_to_end(key)
+        else:
+            while len(self._memo) >= self.limit:
+                self._memo.popitem(last=False)
+            self._memo[key] = compute()
+        return self._memo[key]
+
+    def run_frames(self, frames: tuple[int, int], passes) -> dict[str, float]:
+        """Warm-up then timed frames of ``passes`` ``[(name, draw), ...]``; ``name`` None: untimed.
+
+        Returns the median ms of each named pass over the timed frames (see :class:`GpuTimer`).
+        """
+        timer = GpuTimer()
+        warmup, timed = frames
+        for frame in range(warmup + timed):
+            timer.recording = frame >= warmup
+            for name, draw in passes:
+                if name is None:
+                    draw()
+                    continue
+                with timer.measure(name):
+                    draw()
+        self.ctx.finish()
+        return {k: v for k, v in timer.medians().items() if k != "total"}
+
+    def release(self) -> None:
+        """Release every GL object of the session (the context stays, for the next use)."""
+        while self._resources:
+            _, res = self._resources.popitem()
+            res.release()
+        self._memo.clear()
+        for _, vao in self._vaos.values():
+            vao.release()
+        self._vaos.clear()
+        for prog in self._programs.values():
+            prog.release()
+        self._programs.clear()
+
+
+_SESSION: GpuSession | None = None
+
+
+def session() -> GpuSession:
+    """The process's GPU session (one GL context per process: EGL's headless context is per process)."""
+    global _SESSION
+    if _SESSION is None:
+        _SESSION = GpuSession()
+    return _SESSION
 
 
 def set_uniforms(prog, values: dict) -> None:
@@ -249,3 +487,15 @@ class GpuTimer:
 def flip_rows(image: np.ndarray) -> np.ndarray:
     """GL's row 0 is the bottom of the image; Mitsuba's (and every file's) is the top."""
     return np.ascontiguousarray(image[::-1])
+
+
+class Owned:
+    """Base of a session resource: every GL object made through :meth:`own` is released by :meth:`release`."""
+
+    def own(self, obj):
+        self.__dict__.setdefault("_owned", []).append(obj)
+        return obj
+
+    def release(self) -> None:
+        for obj in reversed(self.__dict__.pop("_owned", [])):
+            obj.release()

@@ -1,8 +1,10 @@
 """Ground-truth products: what ``reference/`` declares, and how the core renders and caches them.
 
-Each folder of ``reference/`` declares one :class:`ReferenceProduct` as ``REFERENCE``: a name and a
-``prepare`` function that builds its Mitsuba scene once and returns a function rendering ``spp`` samples
-with a given seed. The core never names a product; effects ask for one by the name they declare.
+Each folder of ``reference/`` declares one :class:`ReferenceProduct` as ``REFERENCE``: a name, the outputs
+it renders (``color``, ``depth``, ``coverage``...; effects declare which of them they read, checked before
+anything renders) and a ``prepare`` function that builds its Mitsuba scene once and returns a function
+rendering ``spp`` samples with a given seed, which must return exactly those outputs. The core never names
+a product; effects ask for one by the name they declare.
 
 Renders are split into passes, each with its own seed, so long renders show progress and stay within
 memory; with a box pixel filter the mean of equal passes is the same estimator as one render of all the
@@ -37,6 +39,7 @@ class ReferenceProduct:
     name: str
     summary: str
     prepare: Callable[[ReferenceJob], RenderPass]
+    outputs: tuple[str, ...]  # the images every render pass returns, by name
     defaults: dict = field(default_factory=dict)
     spp: dict = field(default_factory=lambda: {"draft": 32, "final": 256})
     pass_spp: int = 16  # samples per pass (progress granularity)
@@ -126,6 +129,9 @@ def render_reference(
         n = min(prod.pass_spp, spp - done)
         # Independent pass seeds derived from the run's seed; passes never share a seed across runs.
         images = render_pass(seed * 1_000_003 + index, n)
+        if set(images) != set(prod.outputs):
+            raise RuntimeError(f"reference '{prod.name}' rendered {', '.join(sorted(images))}, but declares the "
+                               f"outputs {', '.join(prod.outputs)}")
         for k, v in images.items():
             sums[k] = sums.get(k, 0.0) + v.astype(np.float64) * n
         done += n
