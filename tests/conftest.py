@@ -40,7 +40,7 @@ class BrokenVariants:
             source = source.replace(old, new)
         path = self.folder / f"{name}.glsl"
         path.write_text(source)
-        return self(effect_name, Variant(name, path, declared.params))
+        return self(effect_name, Variant(name, path, declared.params, options=declared.options))
 
     @staticmethod
     def failures(case, effect_name: str, base: str) -> set[str]:

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from scipy.signal import convolve2d
 
-from fxval.reference.bloom import convolve, pixels_per_degree, psf_kernel, spencer
+from fxval.optics import pixels_per_degree, psf_kernel, spencer
+from fxval.reference.bloom import convolve
 from fxval.testing import assert_passes, failure_lines
 
 RES = (640, 360)

@@ -18,7 +18,7 @@ DOF = Path(__file__).parent.parent / "realtime" / "dof"
 
 
 def test_circle_of_confusion_formula():
-    from fxval.reference.thinlens import circle_of_confusion
+    from fxval.optics import circle_of_confusion
 
     # In focus: no blur. Pinned by hand: R=0.05, W=640, z=7, d=3.5, tan(30 deg): 0.05*640*3.5/(7*3.5*tan 30).
     assert circle_of_confusion(3.5, focus_distance=3.5, aperture_radius=0.05, width=640, fov_x_degrees=60) == 0

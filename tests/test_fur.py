@@ -18,7 +18,7 @@ FUR = Path(__file__).parent.parent / "realtime" / "fur"
 def test_glsl_strand_field_is_the_python_one():
     """The shells' hash (fur_common.glsl) and the strands' (strands.py) agree bit for bit."""
     from fxval.gl import build_program, context, fullscreen_vertex, read_glsl, set_uniforms
-    from fxval.realtime.fur.strands import cell_random
+    from fxval.fur_strands import cell_random
 
     ctx = context()
     n = 64
@@ -41,7 +41,7 @@ def test_glsl_strand_field_is_the_python_one():
 
 
 def test_strands_grow_from_the_skin():
-    from fxval.realtime.fur.strands import PRESETS
+    from fxval.fur_strands import PRESETS
     from fxval.reference.fur import fur_geometry
     from fxval.scene import load_scene
     from fxval.scene.geometry import build_geometry

@@ -96,12 +96,13 @@ def calibration_reference(calibration, cache):
 
 
 def _realtime(geometry, res=RES, supersample=4):
-    from fxval.realtime.deferred import UNSHADOWED, DeferredRenderer, slot
+    from fxval.gl import session
+    from fxval.realtime.deferred import UNSHADOWED_LIGHTING, DeferredRenderer
 
     shading = effect("shading").variant("blinn_phong")
-    r = DeferredRenderer(geometry, res, supersample=supersample)
+    r = DeferredRenderer(session(), geometry, res, supersample=supersample)
     try:
-        image, _ = r.render(slot(shading, {}), UNSHADOWED, frames=(0, 1))
+        image, _ = r.render(session().program(UNSHADOWED_LIGHTING, shading), {}, frames=(0, 1))
         return image, r.object_ids(), r.gbuffer()
     finally:
         r.release()
@@ -197,11 +198,10 @@ def test_reference_cache_is_by_content(calibration, tmp_path):
 # ---- declarations are checked against the compiled GLSL ------------------------------------------
 
 def _build(variant: Variant):
-    from fxval.realtime.deferred import UNSHADOWED, renderer_for, slot
+    from fxval.gl import session
+    from fxval.realtime.deferred import UNSHADOWED_LIGHTING
 
-    geometry = build_geometry(load_scene("calibration"))
-    r = renderer_for(geometry, (64, 36))
-    return r.lighting_program(slot(variant, variant.resolve_params(None, where="test")), UNSHADOWED)
+    return session().program(UNSHADOWED_LIGHTING, variant)
 
 
 def test_uniform_not_declared_is_an_error():

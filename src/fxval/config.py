@@ -26,6 +26,8 @@ Variant declarations: one GLSL file and its parameters, checked against the comp
     default = 1.0
     minimum = 0.0
     doc = "overall gain"
+    [variants.options]              # the effect's typed options (e.g. bloom's pipeline = "pyramid")
+    pipeline = "pyramid"
 
 Variants can also come from an installed package, through the entry-point group ``fxval.variants``: each
 entry point names an iterable of ``(effect_name, Variant)`` pairs, or a function returning one.
@@ -67,7 +69,7 @@ from fxval.inputfiles import file_problem, folder_problem, read_text
 # this configuration at the start of every session of a project that has fxval installed.
 
 KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache"}
-VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params"}
+VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params", "options"}
 PARAM_KEYS = {"default", "minimum", "maximum", "doc"}
 
 
@@ -320,7 +322,11 @@ def load_variant_file(path: Path) -> list:
             except InputError as err:
                 raise InputError(f"{pwhere}: its default: {err}") from None
             params.append(param)
-        out.append((entry["effect"], Variant(entry["name"], glsl, tuple(params), entry.get("summary", "")), where))
+        options = entry.get("options", {})  # typed options of the effect (checked by it, at plan time)
+        if not isinstance(options, dict):
+            raise InputError(f"{where}: 'options' must be a table of option values, got {_got(options)}")
+        out.append((entry["effect"], Variant(entry["name"], glsl, tuple(params), entry.get("summary", ""), options),
+                    where))
     return out
 
 

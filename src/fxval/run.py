@@ -21,7 +21,7 @@ import numpy as np
 
 from fxval import __version__, compare
 from fxval.cache import RenderCache, content_key
-from fxval.effects import MODES, QUALITIES, Effect, FigureInputs, RealtimeOutput, RealtimeRequest, effect, effects
+from fxval.effects import MODES, QUALITIES, Effect, FigureInputs, RealtimeOutput, RealtimeRequest, check_cases, effect, effects
 from fxval.errors import CaseError, InputError
 from fxval.imageio import write_exr
 from fxval.names import safe_filename
@@ -192,6 +192,7 @@ class Runner:
                     f"resolution {w}x{h}: the realtime side renders it {ss}x{ss} supersampled "
                     f"({w * ss}x{h * ss}), beyond this GL context's maximum texture size {max_size} "
                     f"({ctx.info.get('GL_RENDERER', '?')}); at most {max_size // ss} pixels along each side")
+        check_cases(specs)  # declared options, hooks, inputs and outputs; every program compiled and reflected
         compiled = set()
         for spec in specs:
             if (spec.effect, spec.variant) not in compiled:
