@@ -1,0 +1,114 @@
+"""One GPU session owns every GL object of the realtime side: rendering again makes none, and releasing the
+session releases them all (counted in the GL itself, not in Python)."""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+
+from fxval.effects import RealtimeRequest, effect
+from fxval.scene import load_scene
+from fxval.scene.geometry import build_geometry
+
+RES = (32, 18)
+SCAN = 20_000  # GL names are small integers; every live one lies below this
+KINDS = ("Texture", "Buffer", "Framebuffer", "VertexArray", "Program", "Renderbuffer")
+
+
+def _gl_is():
+    egl = ctypes.CDLL("libEGL.so.1")
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    found = {}
+    for kind in KINDS:
+        address = egl.eglGetProcAddress(f"glIs{kind}".encode())
+        assert address, f"glIs{kind} not found"
+        found[kind] = ctypes.CFUNCTYPE(ctypes.c_ubyte, ctypes.c_uint)(address)
+    return found
+
+
+def live_gl_objects() -> dict[str, int]:
+    """How many names of each kind of GL object exist in the current context (the session's)."""
+    from fxval.gl import context
+
+    ctx = context()
+    ctx.finish()
+    probe = ctx.texture((1, 1), 1)  # names below SCAN: the next free name is far below it
+    assert probe.glo < SCAN // 2
+    probe.release()
+    gl_is = _gl_is()
+    return {kind: sum(1 for name in range(1, SCAN) if gl_is[kind](name)) for kind in KINDS}
+
+
+CASES = [  # (effect, variant, scene, mode): every pass, product and pipeline of the realtime side
+    ("shading", "blinn_phong", "calibration", "end_to_end"),
+    ("shadows", "pcf", "calibration", "end_to_end"),
+    ("ssao", "gtao_blur", "calibration", "end_to_end"),
+    ("dof", "physical", "calibration", "end_to_end"),
+    ("bloom", "seed", "calibration", "end_to_end"),
+    ("bloom", "mipchain", "calibration", "end_to_end"),
+    ("fur", "shells_fins", "torus", "end_to_end"),
+]
+
+
+def _render(case, geometries):
+    name, variant, scene, mode = case
+    eff = effect(name)
+    v = eff.variant(variant)
+    request = RealtimeRequest(geometries[scene], RES, v, v.resolve_params(None, where=name), mode, (0, 1),
+                              effect_params=dict(eff.reference_params))
+    out = eff.render(request)
+    assert np.isfinite(out.image).all()
+    return out
+
+
+def test_gl_object_count_stays_flat_over_200_renders():
+    geometries = {s: build_geometry(load_scene(s)) for s in {c[2] for c in CASES}}
+    for case in CASES:  # the first render of each case makes its programs, passes and targets
+        _render(case, geometries)
+    before = live_gl_objects()
+    assert before["VertexArray"] and before["Texture"] and before["Program"]
+    for i in range(200):
+        _render(CASES[i % len(CASES)], geometries)
+    assert live_gl_objects() == before
+
+
+def test_releasing_the_session_releases_every_gl_object():
+    from fxval.gl import session
+
+    geometries = {s: build_geometry(load_scene(s)) for s in {c[2] for c in CASES}}
+    session().release()
+    empty = live_gl_objects()
+    for case in CASES:
+        _render(case, geometries)
+    assert sum(live_gl_objects().values()) > sum(empty.values())
+    session().release()
+    assert live_gl_objects() == empty
+    _render(CASES[0], geometries)  # and it renders again afterwards
+
+
+@pytest.mark.parametrize("limit", [2])
+def test_evicted_resources_are_released(limit):
+    """A session keeps the passes of its most recent (scene, resolution)s and releases the others."""
+    from fxval.gl import session
+
+    geometries = {s: build_geometry(load_scene(s)) for s in {c[2] for c in CASES}}
+    gpu = session()
+    old = gpu.limit
+    try:
+        gpu.release()
+        gpu.limit = limit
+        _render(CASES[0], geometries)
+        one = live_gl_objects()
+        for res in ((32, 18), (48, 27), (64, 36), (32, 18)):
+            name, variant, scene, mode = CASES[0]
+            eff = effect(name)
+            v = eff.variant(variant)
+            eff.render(RealtimeRequest(geometries[scene], res, v, {}, mode, (0, 1)))
+        assert len(gpu._resources) <= limit
+        assert live_gl_objects()["Texture"] <= 2 * one["Texture"]
+    finally:
+        gpu.limit = old
+        gpu.release()
