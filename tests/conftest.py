@@ -1,4 +1,3 @@
-import dataclasses
 from pathlib import Path
 
 import pytest
@@ -44,12 +43,11 @@ class BrokenVariants:
 
     @staticmethod
     def failures(case, effect_name: str, base: str) -> set[str]:
-        """What ``case`` fails when judged by variant ``base``'s own thresholds."""
-        from fxval.effects import effect
-        from fxval.testing import failure_lines
+        """What ``case`` fails (metric names, from the structured failures) when judged by variant
+        ``base``'s own bounds on the same scene, mode and resolution."""
+        from fxval.testing import failed_metrics, judged_as
 
-        judged = dataclasses.replace(case, thresholds=effect(effect_name).thresholds(base))
-        return {line.split()[0] for line in failure_lines(judged)}
+        return failed_metrics(judged_as(case, base, effect_name))
 
     def remove(self):
         from fxval.effects import unregister_variant

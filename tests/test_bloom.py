@@ -9,7 +9,7 @@ from scipy.signal import convolve2d
 
 from fxval.optics import pixels_per_degree, psf_kernel, spencer
 from fxval.reference.bloom import convolve
-from fxval.testing import assert_passes, failure_lines
+from fxval.testing import assert_passes, failed_metrics
 
 RES = (640, 360)
 
@@ -69,12 +69,12 @@ def test_mipchain_beats_seed_and_conserves_energy(fxval_case):
 
 def test_a_pyramid_too_short_for_the_halo_fails(fxval_case):
     case = fxval_case("bloom", "mipchain", mode="isolated", resolution=RES, params={"levels": 2})
-    failed = {line.split()[0] for line in failure_lines(case)}
+    failed = failed_metrics(case)
     assert {"ssim", "flip", "figures.hdr_flip"} <= failed, failed
 
 
 def test_seed_with_too_much_strength_fails(fxval_case):
     case = fxval_case("bloom", "seed", mode="isolated", resolution=RES, params={"strength": 5.0})
-    assert "relmse" in {line.split()[0] for line in failure_lines(case)}
+    assert "relmse" in failed_metrics(case)
     with pytest.raises(AssertionError):
         assert_passes(case)

@@ -3,7 +3,6 @@ broken variant that fails them."""
 
 from __future__ import annotations
 
-import dataclasses
 
 import math
 from pathlib import Path
@@ -11,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from fxval.effects import FigureInputs, RealtimeRequest, effect
-from fxval.testing import assert_passes
+from fxval.testing import assert_passes, judged_as
 
 RES = (640, 360)
 DOF = Path(__file__).parent.parent / "realtime" / "dof"
@@ -83,7 +82,7 @@ def test_coc_radius_taken_for_its_diameter_fails(fxval_case, broken_variant):
     failed = broken_variant.failures(case, "dof", "physical")
     assert "figures.coc_error_px" in failed and "relmse" in failed, failed
     with pytest.raises(AssertionError):  # and the user-facing assertion says so
-        assert_passes(dataclasses.replace(case, thresholds=effect("dof").thresholds("physical")))
+        assert_passes(judged_as(case, "physical"))
 
 
 def test_gather_without_the_pixels_own_tap_fails(fxval_case, broken_variant):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fxval.effects import effect
-from fxval.testing import assert_passes, failure_lines
+from fxval.testing import assert_passes, failed_metrics
 
 RES = (640, 360)
 FUR = Path(__file__).parent.parent / "realtime" / "fur"
@@ -80,7 +80,7 @@ def test_fins_reduce_the_coverage_error_at_the_silhouette(fxval_case):
 
 def test_too_few_shells_fail(fxval_case):
     case = fxval_case("fur", "shells", resolution=RES, params={"shell_count": 2})
-    failed = {line.split()[0] for line in failure_lines(case)}
+    failed = failed_metrics(case)
     assert {"figures.coverage_error", "figures.coverage_iou"} <= failed, failed
 
 

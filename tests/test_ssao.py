@@ -3,14 +3,13 @@ thresholds in both modes, and broken variants that fail them."""
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fxval.effects import Variant, effect
-from fxval.testing import assert_passes, failure_lines
+from fxval.testing import assert_passes, failed_metrics, failure_lines, judged_as
 
 BROKEN = Path(__file__).parent / "broken_variants"
 RES = (640, 360)  # the resolution the thresholds were measured at
@@ -71,7 +70,7 @@ def test_isolated_ranking_on_atrium(fxval_case):
 
 
 def _judged_as(case, variant):
-    return dataclasses.replace(case, thresholds=effect("ssao").thresholds(variant))
+    return judged_as(case, variant)
 
 
 def test_hemisphere_without_range_check_fails(fxval_case, broken_variant):
@@ -80,13 +79,13 @@ def test_hemisphere_without_range_check_fails(fxval_case, broken_variant):
                                           hemisphere.params))
     case = _judged_as(fxval_case("ssao", name, mode="isolated", resolution=RES), "hemisphere")
     lines = failure_lines(case)
-    assert {l.split()[0] for l in lines} == {"relmse", "ssim", "figures.mean_bias"}, lines
+    assert failed_metrics(case) == {"relmse", "ssim", "figures.mean_bias"}, lines
     with pytest.raises(AssertionError):
         assert_passes(case)
 
 
 def test_gtao_with_the_wrong_radius_fails(fxval_case):
     case = fxval_case("ssao", "gtao", mode="isolated", resolution=RES, params={"radius": 3.0})
-    assert {l.split()[0] for l in failure_lines(case)} == {"relmse", "ssim", "figures.mean_bias"}
+    assert failed_metrics(case) == {"relmse", "ssim", "figures.mean_bias"}
     with pytest.raises(AssertionError, match="figures.mean_bias"):
         assert_passes(case)

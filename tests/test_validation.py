@@ -7,7 +7,6 @@ suite would; every threshold is shown to bite with a deliberately broken variant
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +50,9 @@ def test_shading_on_calibration_is_exact(fxval_case):
 
 def _judged_as(case, effect_name: str, variant: str):
     """A broken variant has no thresholds of its own: judge it by those of the variant it breaks."""
-    return dataclasses.replace(case, thresholds=effect(effect_name).thresholds(variant))
+    from fxval.testing import judged_as
+
+    return judged_as(case, variant, effect_name)
 
 
 def test_non_physical_distance_falloff_fails(fxval_case, broken_variant):
@@ -72,12 +73,12 @@ def test_shadow_maps_meet_thresholds(fxval_case, variant):
 
 
 def test_shadows_off_fails(fxval_case, broken_variant):
-    from fxval.testing import failure_lines
+    from fxval.testing import failure_lines, failures
 
     name = broken_variant("shadows", Variant("off", REALTIME / "deferred" / "unshadowed.glsl"))
     case = _judged_as(fxval_case("shadows", name, resolution=RES), "shadows", "pcf")
     lines = failure_lines(case)
-    assert [l.split()[0] for l in lines] == ["relmse", "ssim", "figures.shadow_mismatch"], lines
+    assert [f.metric for f in failures(case)] == ["relmse", "ssim", "figures.shadow_mismatch"], lines
     assert case.figures["shadow_mismatch"] > 0.05
     with pytest.raises(AssertionError):
         assert_passes(case)

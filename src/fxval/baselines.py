@@ -64,24 +64,23 @@ class _Render:
 
 
 def _render(effect_name: str, variant_name: str, scene, resolution, params, quality: str) -> _Render:
-    from fxval.effects import QUALITIES, RealtimeRequest, effect
-    from fxval.run import FRAMES, check_resolution
+    from fxval.case import make_case
+    from fxval.effects import RealtimeRequest, effect
+    from fxval.run import FRAMES
     from fxval.scene import load_scene
     from fxval.scene.geometry import build_geometry
 
-    if quality not in QUALITIES:
-        raise InputError(f"quality '{quality}': expected one of {', '.join(QUALITIES)}")
-    resolution = (int(resolution[0]), int(resolution[1]))
-    check_resolution(resolution)
     eff = effect(effect_name)
     if "end_to_end" not in eff.modes:
         raise InputError(f"effect '{effect_name}' has no 'end_to_end' mode (modes: {', '.join(eff.modes)}); "
                          "baselines need a realtime render that uses no reference images")
+    case = make_case(effect_name, variant_name, scene, mode="end_to_end",
+                     resolution=(int(resolution[0]), int(resolution[1])), quality=quality, params=params)
     variant = eff.variant(variant_name)
-    resolved = variant.resolve_params(params, where=f"{effect_name}/{variant_name}")
-    geometry = build_geometry(load_scene(scene))
-    out = eff.render(RealtimeRequest(geometry, resolution, variant, resolved, "end_to_end", FRAMES[quality],
-                                     reference=None))
+    resolved = variant.resolve_params(dict(case.params), where=f"{effect_name}/{variant_name}")
+    geometry = build_geometry(load_scene(case.scene))
+    out = eff.render(RealtimeRequest(geometry, case.resolution, variant, resolved, "end_to_end",
+                                     FRAMES[case.quality], reference=None))
     image = np.ascontiguousarray(out.image, dtype=np.float32)
     return _Render(image, dict(out.timings_ms), geometry.scene.name, resolved, float(eff.exposure))
 

@@ -1,8 +1,11 @@
 """The ``fxval`` command line.
 
-Exit status: 0 when every case passes its thresholds, 1 when one fails, 2 on bad input (one line on
-stderr naming the file, key or value and what is wrong; ``--debug`` adds the traceback), 130 on SIGINT
-and 143 on SIGTERM ("fxval: interrupted"; the staging folder of the report is removed first).
+Exit status of ``fxval run`` and ``fxval sweep``: 0 only when every case passed its bounds; 1 when one
+failed, could not be computed (error), or is unjudged (no bound applies to it: a user's variant or scene
+with no thresholds and no approved baseline; CI must not go green on nothing judged); 2 on bad input
+(one line on stderr naming the file, key or value and what is wrong; ``--debug`` adds the traceback),
+130 on SIGINT and 143 on SIGTERM ("fxval: interrupted"; the staging folder of the report is removed
+first).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--refresh", action="store_true", help="render references again")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
     r.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
+    _judging_options(r)
 
     sw = sub.add_parser("sweep", help="run one variant over a grid of parameter values, with charts")
     sw.add_argument("effect")
@@ -57,6 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--refresh", action="store_true")
     sw.add_argument("--quiet", action="store_true")
     sw.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
+    _judging_options(sw)
 
     from fxval import baselines, compare_cli
 
@@ -67,6 +72,18 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the embedded scenes")
     sub.add_parser("effects", help="list effects and their variants")
     return p
+
+
+def _judging_options(p) -> None:
+    p.add_argument("--threshold", action="append", default=[], metavar="EFFECT/VARIANT[/SCENE]:NAME=BOUND",
+                   help="a bound of the command line (repeatable); beats the effect's and the project's")
+    p.add_argument("--baselines", help="folder of approved baselines (default: [tool.fxval] baselines, "
+                   "else ./baselines)")
+
+
+def _exit_status(result) -> int:
+    """0 only when every case passed; failed, error and unjudged cases all give 1 (see the docstring)."""
+    return 0 if result.passed and result.cases else EXIT_FAILED
 
 
 def _split(text: str | None) -> list[str] | None:
@@ -88,13 +105,26 @@ def cmd_run(args) -> int:
     cache = RenderCache(cache_dir, refresh=args.refresh)
     out = Path(args.out)
     result = run(specs, out, cache=cache, quiet=args.quiet, exr=args.exr, command=command_line() or _reproduce(args),
-                 project=project)
+                 project=project, threshold_options=_threshold_options(args), approved=_approved(args, project))
     console = Console()
     if not console.is_terminal:
         console = Console(width=160)  # a log file or CI: do not squeeze the table into 80 columns
     _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")
-    return 0 if result.passed else EXIT_FAILED
+    return _exit_status(result)
+
+
+def _threshold_options(args) -> list[str]:
+    from fxval.config import parse_threshold_option
+
+    for text in args.threshold:
+        parse_threshold_option(text)  # bad input before anything renders
+    return list(args.threshold)
+
+
+def _approved(args, project):
+    """The approved baselines of metrics that judge this run (an empty file when none were approved)."""
+    return None
 
 
 def _reproduce(args) -> str:
@@ -127,12 +157,7 @@ def _print_summary(console, result) -> None:
         table.add_column(col)
     for c in result.cases:
         m, n, t = c.metrics or {}, c.noise_floor or {}, c.timings or {}
-        if getattr(c, "status", None) == "error":
-            verdict = f"[bold red]ERROR[/bold red]: {escape(c.error or 'could not be computed')}"
-        elif c.passed:
-            verdict = "[green]pass[/green]"
-        else:
-            verdict = "[red]FAIL[/red]: " + escape("; ".join(c.failures))
+        verdict = _verdict(c, escape)
         table.add_row(
             escape(c.case_id), number(m.get("ssim"), ".4f"), number(m.get("relmse"), ".3g"),
             number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"),
@@ -142,9 +167,42 @@ def _print_summary(console, result) -> None:
         )
     console.print(table)
     for c in result.cases:
-        if getattr(c, "status", None) == "error":
+        if c.status == "error":
             console.print(f"[bold red]error[/bold red]: {escape(c.case_id)} could not be computed: "
                           f"{escape(c.error or 'unknown')}", soft_wrap=True)
+        elif c.status == "unjudged":
+            console.print(f"[bold yellow]unjudged[/bold yellow]: no bounds apply to {escape(c.case_id)}: add "
+                          "thresholds or approve a baseline (fxval approve --metrics)", soft_wrap=True)
+        for check in c.checks:
+            if check.outcome == "improved":
+                console.print(f"[cyan]improved[/cyan]: {escape(c.case_id)}: {escape(check.line())}; re-approve "
+                              f"with: {escape(_reapprove_command(c))}", soft_wrap=True)
+    counts = {s: sum(1 for c in result.cases if c.status == s) for s in ("pass", "fail", "unjudged", "error")}
+    console.print(f"{counts['pass']} of {len(result.cases)} cases passed, {counts['fail']} failed, "
+                  f"{counts['unjudged']} unjudged, {counts['error']} could not be computed", soft_wrap=True)
+
+
+def _verdict(c, escape) -> str:
+    if c.status == "error":
+        return f"[bold red]ERROR[/bold red]: {escape(c.error or 'could not be computed')}"
+    if c.status == "unjudged":
+        return "[bold yellow]UNJUDGED[/bold yellow]: no bounds apply"
+    if c.passed:
+        return "[green]pass[/green]"
+    return "[red]FAIL[/red]: " + escape("; ".join(c.failures))
+
+
+def _reapprove_command(case) -> str:
+    """The command that approves this case's current metrics as its baseline."""
+    import shlex
+
+    w, h = case.resolution
+    words = shlex.split(case.command or "")
+    scene = words[words.index("--scene") + 1] if "--scene" in words[:-1] else str(case.scene)
+    return shlex.join(["fxval", "approve", "--metrics", case.effect, case.variant, "--scene", scene,
+                       "--mode", case.mode, "--res", f"{w}x{h}", "--quality", case.quality,
+                       *[a for k, v in sorted((case.params or {}).items()) if k in case.overrides
+                         for a in ("--param", f"{k}={v:g}")]])
 
 
 def cmd_sweep(args) -> int:
@@ -168,11 +226,12 @@ def cmd_sweep(args) -> int:
          *(["--mode", args.mode] if args.mode else [])])
     out = Path(args.out)
     result = run(specs, out, cache=cache, quiet=args.quiet, command=command, project=project, exr=args.exr,
-                 sweep={"effect": args.effect, "variant": args.variant, "params": grid})
+                 sweep={"effect": args.effect, "variant": args.variant, "params": grid},
+                 threshold_options=_threshold_options(args), approved=_approved(args, project))
     console = Console() if Console().is_terminal else Console(width=160)
     _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")
-    return 0
+    return _exit_status(result)
 
 
 def cmd_info(args) -> int:

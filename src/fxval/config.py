@@ -351,6 +351,47 @@ def register_project_variants(cfg: ProjectConfig) -> list[tuple[str, str]]:
     return added
 
 
+def stock_bounds(case, scene: str) -> list:
+    """The effect's own bounds of ``case`` (``realtime/EFFECT/thresholds.toml``), source "effect default"."""
+    from fxval.effects import effect
+    from fxval.judge import bounds_from
+
+    eff = effect(case.effect)
+    return bounds_from(eff.thresholds(case.variant), source="effect default", where=str(eff.thresholds_file))
+
+
+def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
+                   command_line: list[str] | tuple[str, ...] = (), marker: dict | None = None,
+                   strict_scenes: bool | None = None, approved=None, scene_digest: str | None = None) -> list:
+    """The bounds of one :class:`fxval.case.Case` on the scene named ``scene``, by name, later wins:
+    effect default < approved file (``approved``) < project file < command line < marker.
+
+    ``strict_scenes``: whether the project's scene-level tables of this variant must name an embedded
+    scene or ``scene`` (default: yes, unless ``marker`` is given, as the pytest plugin does; see the module
+    docstring).
+    """
+    from fxval.judge import Bound, bounds_from
+
+    merged = {b.name: b for b in stock_bounds(case, scene)}
+    if approved is not None:
+        merged.update({b.name: b for b in approved.bounds(case, scene_digest)})
+    if project is not None:
+        if strict_scenes if strict_scenes is not None else marker is None:
+            check_threshold_scenes(project, case.effect, case.variant, scene)
+        table = bounds_from(project_bounds(project, case.effect, case.variant, scene), source="project",
+                            where=project.thresholds_source or project.source)
+        merged.update({b.name: b for b in table})
+    parsed = [(text, parse_threshold_option(text)) for text in command_line]
+    for scene_level in (False, True):  # a scene's own bound beats the variant-wide one
+        for text, ((e, v, s), name, bound) in parsed:
+            if e == case.effect and v == case.variant and (s == scene if scene_level else s is None):
+                merged[name] = Bound(name, bound, source="command line", where=text)
+    for name, bound in (marker or {}).items():
+        _check_bound(name, bound, f"pytest marker fxval({name}=...)")
+        merged[name] = Bound(name, float(bound), source="marker", where=f"@pytest.mark.fxval({name}={bound!r})")
+    return list(merged.values())
+
+
 def resolve_thresholds(
     effect_name: str,
     variant: str,
@@ -360,26 +401,13 @@ def resolve_thresholds(
     command_line: list[str] | tuple[str, ...] = (),
     marker: dict | None = None,
     strict_scenes: bool | None = None,
+    mode: str = "end_to_end",
+    resolution: tuple[int, int] = (640, 360),
 ) -> dict[str, float]:
-    """The bounds of one case: effect default < project file < command line < marker (later wins).
+    """:func:`resolve_bounds` as ``{name: bound}``, for ``scene`` (its name) in ``mode`` at ``resolution``."""
+    from fxval.case import Case
 
-    ``strict_scenes``: whether the project's scene-level tables of this variant must name an embedded
-    scene or ``scene`` (default: yes, unless ``marker`` is given, as the pytest plugin does; see the module
-    docstring).
-    """
-    from fxval.effects import effect
-
-    bounds = dict(effect(effect_name).thresholds(variant))
-    if project is not None:
-        if strict_scenes if strict_scenes is not None else marker is None:
-            check_threshold_scenes(project, effect_name, variant, scene)
-        bounds.update(project_bounds(project, effect_name, variant, scene))
-    parsed = [parse_threshold_option(text) for text in command_line]
-    for scene_level in (False, True):  # a scene's own bound beats the variant-wide one
-        for (e, v, s), name, bound in parsed:
-            if e == effect_name and v == variant and (s == scene if scene_level else s is None):
-                bounds[name] = bound
-    for name, bound in (marker or {}).items():
-        _check_bound(name, bound, f"pytest marker fxval({name}=...)")
-        bounds[name] = float(bound)
-    return bounds
+    case = Case(effect_name, variant, scene, mode, tuple(resolution))
+    bounds = resolve_bounds(case, scene, project=project, command_line=command_line, marker=marker,
+                            strict_scenes=strict_scenes)
+    return {b.name: b.value for b in bounds}

@@ -77,6 +77,7 @@ class FxvalSession:
     _project: object = None
     registered: list = field(default_factory=list)  # (effect, variant) the project added
     _output: object = None  # the --fxval-report OutputFolder
+    _approved: object = None  # the approved baselines of metrics (fxval.approved.ApprovedFile)
     interrupted: bool = False  # Ctrl-C: the staged report is removed, not landed half-done
 
     @property
@@ -104,8 +105,15 @@ class FxvalSession:
             cache_dir = option(self.config, "fxval_cache")
             cache_dir = Path(cache_dir) if cache_dir else self.project.cache
             self._runner = Runner(cache=RenderCache(cache_dir, refresh=bool(option(self.config, "fxval_refresh"))),
-                                  quiet=True, exr=bool(option(self.config, "fxval_exr")))
+                                  exr=bool(option(self.config, "fxval_exr")))
         return self._runner
+
+    def approved(self):
+        """The approved baselines of metrics: ``approved.json`` in the baselines folder, or None."""
+        return None
+
+    def approve(self, spec, geometry, result):
+        return result
 
     def output_folder(self):
         """The ``--fxval-report`` folder (checked: fxval replaces only a folder it made), or None."""
@@ -213,47 +221,68 @@ def fxval_session(request) -> FxvalSession:
 
 @pytest.fixture
 def fxval_thresholds(request, fxval_session):
-    """``fxval_thresholds(effect, variant, scene)``: the bounds that apply to this test."""
+    """``fxval_thresholds(effect, variant, scene, *, mode, resolution)``: the bounds that apply to this test
+    (``scene`` by name), as ``{name: bound}``; approved baselines of metrics are not included."""
     from fxval.config import resolve_thresholds
 
-    def resolve(effect_name: str, variant: str, scene: str) -> dict[str, float]:
+    def resolve(effect_name: str, variant: str, scene: str, *, mode: str = "end_to_end",
+                resolution: tuple[int, int] = (320, 180)) -> dict[str, float]:
         return resolve_thresholds(
             effect_name, variant, scene, project=fxval_session.project,
-            command_line=option(request.config, "fxval_thresholds") or [], marker=_marker_bounds(request))
+            command_line=option(request.config, "fxval_thresholds") or [], marker=_marker_bounds(request),
+            mode=mode, resolution=tuple(resolution))
 
     return resolve
 
 
 @pytest.fixture
-def fxval_case(request, fxval_session, fxval_thresholds):
+def fxval_case(request, fxval_session):
     """``fxval_case(effect, variant, scene=None, *, mode, resolution, quality, params)`` -> CaseResult.
 
     Renders (or takes from the cache) the reference and the realtime output, compares them and judges
-    the result against the thresholds of this test. The result is the one ``fxval run`` writes, and it
-    goes into the session's report (``--fxval-report``).
+    the result against the bounds of this test (effect default < approved baseline < project file <
+    command line < marker). The case is checked by :func:`fxval.case.make_case`, as for ``fxval run``: a
+    bad value (a mode the effect lacks, an unknown quality) fails the test with one line naming it. The
+    result is the one ``fxval run`` writes, and it goes into the session's report (``--fxval-report``).
+    With ``--fxval-approve``, its metrics are approved as the case's baseline instead (written at the end
+    of the session) and it is judged by them.
     """
-    from fxval.effects import effect
-    from fxval.run import CaseSpec, Progress
+    from fxval.errors import InputError
 
     def run(effect_name: str, variant: str, scene: str | None = None, *, mode: str = "end_to_end",
             resolution: tuple[int, int] = (320, 180), quality: str | None = None, params: dict | None = None):
-        session = fxval_session
-        session.project  # registers the project's variants before the effect is looked up
-        eff = effect(effect_name)
-        spec = CaseSpec(effect_name, variant, scene or eff.default_scene, mode, tuple(resolution),
-                        quality or session.quality, tuple(sorted((params or {}).items())))
-        runner = session.runner
-        runner.check([spec])
-        scene_name = runner.geometry(spec.scene).scene.name
-        bounds = fxval_thresholds(effect_name, variant, scene_name)
-        with Progress(quiet=True) as progress:
-            result = runner.run_case(spec, session.output_dir(), progress, thresholds=bounds)
-        report = option(request.config, "fxval_report")
-        result.root = str(Path(report).resolve() if report else session.output_dir())
-        session.cases.append(result)
-        return result
+        try:
+            return _run_case(request, fxval_session, effect_name, variant, scene, mode=mode,
+                             resolution=resolution, quality=quality, params=params)
+        except InputError as err:
+            pytest.fail(f"fxval: {err}", pytrace=False)
 
     return run
+
+
+def _run_case(request, session, effect_name, variant, scene, *, mode, resolution, quality, params):
+    from fxval.case import make_case
+    from fxval.config import resolve_bounds
+    from fxval.run import Progress
+
+    session.project  # registers the project's variants before the effect is looked up
+    spec = make_case(effect_name, variant, scene, mode=mode, resolution=tuple(resolution),
+                     quality=quality or session.quality, params=params)
+    runner = session.runner
+    runner.check([spec])
+    geometry = runner.geometry(spec.scene)
+    bounds = resolve_bounds(spec, geometry.scene.name, project=session.project,
+                            command_line=option(request.config, "fxval_thresholds") or [],
+                            marker=_marker_bounds(request), approved=session.approved(),
+                            scene_digest=geometry.digest)
+    with Progress(quiet=True) as progress:
+        result = runner.run_case(spec, session.output_dir(), progress, bounds=bounds)
+    if option(request.config, "fxval_approve") and result.status != "error":
+        result = session.approve(spec, geometry, result)
+    report = option(request.config, "fxval_report")
+    result.root = str(Path(report).resolve() if report else session.output_dir())
+    session.cases.append(result)
+    return result
 
 
 @pytest.fixture

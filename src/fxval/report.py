@@ -280,10 +280,14 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
             cells.append(f'<td class="num" data-v="{sort}">{value}{floor_html}</td>')
         else:
             cells.append(f'<td class="num" data-v="{sort}">{value}</td>')
-    thresholds = ", ".join(format_threshold(k, v) for k, v in (case.thresholds or {}).items())
-    cells.append(f"<td>{_esc(thresholds) if thresholds else DASH}</td>")
+    thresholds = ", ".join(format_threshold(b.name, b.value) for b in case.bounds)
+    origins = "; ".join(f"{b.name}: {b.kind}, {b.source}" for b in case.bounds)
+    cells.append(f'<td title="{_esc(origins)}">{_esc(thresholds) if thresholds else DASH}</td>')
     cells.append(f'<td class="{status.lower()}">{status}</td>')
     notes = [f'<span class="error">{_esc(_error_line(case))}</span>'] if status == "ERROR" else []
+    if status == "UNJUDGED":
+        notes.append(f'<span class="warning">{_esc(UNJUDGED_NOTE)}</span>')
+    notes += [_esc(c.line()) for c in case.checks if c.outcome == "improved"]
     notes += [_esc(f) for f in (case.failures or [])]
     if noise_floor_too_high(case):
         notes.append(f'<span class="warning">{_esc(NOISE_FLOOR_WARNING)}</span>')
@@ -297,10 +301,44 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
 
 
 def _status(case: CaseResult) -> str:
-    """PASS, FAIL, or ERROR for a case that could not be computed."""
-    if getattr(case, "status", None) == "error":
+    """PASS, FAIL, UNJUDGED (no bound applies: never a pass), or ERROR for a case that could not be computed."""
+    status = getattr(case, "status", None)
+    if status == "error":
         return "ERROR"
+    if status == "unjudged":
+        return "UNJUDGED"
     return "PASS" if case.passed else "FAIL"
+
+
+UNJUDGED_NOTE = "no bounds apply to this case: add thresholds or approve a baseline (fxval approve --metrics)"
+
+
+def _margin(check) -> str:
+    """The distance to the bound, inside (+) or beyond (-) it, and relative to the bound."""
+    if check.margin is None:
+        return DASH
+    text = _general(check.margin)
+    if check.bound:
+        text += f" ({check.margin / abs(check.bound) * 100:+.1f}%)"
+    return text
+
+
+def _bounds_table(case: CaseResult) -> str:
+    """Each bound of the case: its kind, its source, the value, the margin to it and the outcome."""
+    checks = case.checks
+    if not checks:
+        return f"<p>{_esc(UNJUDGED_NOTE if _status(case) == 'UNJUDGED' else 'No bounds judged.')}</p>"
+    rows = []
+    for c in checks:
+        value = DASH if c.value is None else format_metric(c.metric, c.value)
+        approved = "" if c.approved is None else f"approved {_general(c.approved)}"
+        rows.append(
+            f'<tr class="{_esc(c.outcome)}"><td>{_esc(format_threshold(c.name, c.bound))}</td>'
+            f"<td>{_esc(c.kind)}</td><td title=\"{_esc(c.where)}\">{_esc(c.source)}</td>"
+            f'<td class="num">{_esc(value)}</td><td class="num">{_esc(_margin(c))}</td>'
+            f"<td>{_esc(approved)}</td><td>{_esc(c.outcome)}</td></tr>")
+    head = "".join(f"<th>{h}</th>" for h in ("bound", "kind", "source", "value", "margin", "baseline", "outcome"))
+    return f'<table class="bounds"><thead><tr>{head}</tr></thead><tbody>{"".join(rows)}</tbody></table>'
 
 
 def _error_line(case: CaseResult) -> str:
@@ -392,6 +430,8 @@ def _case_section(case: CaseResult, anchor: str) -> str:
         parts.append(f'<div class="warning">&#9888; {_esc(NOISE_FLOOR_WARNING)}</div>')
     if status == "ERROR":
         parts.append(f'<p class="case-error">{_esc(_error_line(case))}</p>')
+    if status == "UNJUDGED":
+        parts.append(f'<p class="warning">{_esc(UNJUDGED_NOTE)}</p>')
     if case.failures:
         items = "".join(f"<li>{_esc(f)}</li>" for f in case.failures)
         parts.append(f'<ul class="failures">{items}</ul>')
@@ -409,6 +449,8 @@ def _case_section(case: CaseResult, anchor: str) -> str:
                      + "</div>")
     figures = _kv_table(case.figures or {}, _general, ("Figure", "Value"), True)
     parts.append("<div><h3>Figures</h3>" + figures + "</div>")
+    if status != "ERROR":
+        parts.append("<div><h3>Bounds</h3>" + _bounds_table(case) + "</div>")
     if status == "ERROR":  # what was not rendered or measured is not listed
         rt = {k: v for k, v in rt.items() if _finite(v)}
     parts.append("<div><h3>Realtime passes</h3>" + _kv_table(rt, _ms, ("Pass", "GPU ms"), True) + "</div>")
@@ -470,9 +512,12 @@ def render_report(run: RunResult, *, charts: bool = False) -> str:
     n = len(cases)
     n_pass = sum(1 for c in cases if c.passed)
     n_error = sum(1 for c in cases if _status(c) == "ERROR")
-    n_fail = n - n_pass - n_error
-    ok = run.passed
+    n_unjudged = sum(1 for c in cases if _status(c) == "UNJUDGED")
+    n_fail = n - n_pass - n_error - n_unjudged
+    ok = run.passed and n > 0
     banner = f"{'PASS' if ok else 'FAIL'}: {n_pass} of {n} cases passed, {n_fail} of {n} failed"
+    if n_unjudged:
+        banner += f", {n_unjudged} of {n} unjudged (no bounds apply)"
     if n_error:
         banner += f", {n_error} of {n} could not be computed (error)"
     n_warn = sum(1 for c in cases if noise_floor_too_high(c))

@@ -1,11 +1,12 @@
 """Typed results of a validation run, and ``results.json``, the contract that CI scripts read.
 
-``results.json`` (schema_version 3; 2 had no "status" and "error" per case, and could hold NaN and
-Infinity tokens; 1 had PNG previews and always-written EXRs in "images"). It is strict JSON: a value that
-is not finite (a PSNR of identical images, a figure that could not be measured) is written as null::
+``results.json`` (schema_version 4; 3 had no "unjudged" status and no structured "bounds" and "checks";
+2 had no "status" and "error" per case, and could hold NaN and Infinity tokens; 1 had PNG previews and
+always-written EXRs in "images"). It is strict JSON: a value that is not finite (a PSNR of identical
+images, a figure that could not be measured) is written as null::
 
     {
-      "schema_version": 3,
+      "schema_version": 4,
       "command": the command line that reproduces the run,
       "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
       "sweep": {"effect", "variant", "params": {name: [values]}, "charts": [paths]}  (fxval sweep only),
@@ -20,11 +21,20 @@ is not finite (a PSNR of identical images, a figure that could not be measured) 
         "mask": name or null, "mask_fraction": fraction of pixels counted,
         "metrics": {"ssim", "psnr", "rmse", "relmse", "flip"},
         "noise_floor": {same keys: the metrics between two references with independent seeds},
-        "thresholds": {"max_relmse": bound, ...},
-        "failures": ["relmse 2.1e-4 > max_relmse 1e-4", ...],
-        "status": "pass" | "fail" | "error": "error" when the case could not be computed (a render with
-            NaN or Inf pixels, a mask that selects no pixels, a figure that cannot be measured, an
-            exception inside the case); its metrics, noise floor and figures are then empty or partial,
+        "thresholds": {"max_relmse": bound, ...}: the bounds that apply, by name,
+        "bounds": [{"name", "value", "kind": "accuracy" | "regression", "source": "effect default" |
+                    "approved file" | "project" | "command line" | "marker" | "given", "where": file or
+                    table, "approved": the approved value of a baseline's bound, or null}],
+        "checks": [{"metric", "name", "value", "bound", "op": "<=" | ">=", "noise_floor", "kind", "source",
+                    "where", "approved", "outcome": "pass" | "fail" | "improved", "margin": distance to the
+                    bound, positive inside}]: each bound judged (fxval.judge); empty for an error case,
+        "failures": ["relmse = 0.00021 > max_relmse = 0.0001, noise floor 1.9e-06", ...]: the failed
+            checks as readable lines (made from "checks"),
+        "status": "pass" | "fail" | "unjudged" | "error": "unjudged" when no bound applies to the case (a
+            user's variant or scene with no thresholds and no approved baseline: never a pass); "error"
+            when the case could not be computed (a render with NaN or Inf pixels, a mask that selects no
+            pixels, a figure that cannot be measured, an exception inside the case); its metrics, noise
+            floor and figures are then empty or partial,
         "error": why the case could not be computed (one line), or null,
         "passed": bool, true exactly when status is "pass",
         "figures": {name: number},
@@ -46,8 +56,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-SCHEMA_VERSION = 3
-STATUSES = ("pass", "fail", "error")
+SCHEMA_VERSION = 4
+STATUSES = ("pass", "fail", "unjudged", "error")
 
 
 @dataclass
@@ -75,21 +85,47 @@ class CaseResult:
     exposure: float = 0.0
     # The command line that reproduces this case alone.
     command: str = ""
-    # "pass", "fail" or "error" (the case could not be computed; ``error`` says why). Only "error" is
-    # kept as given: otherwise the status follows ``passed``, and an error case never passes.
+    # "pass", "fail", "unjudged" (no bound applies) or "error" (the case could not be computed; ``error``
+    # says why). "error" and "unjudged" are kept as given, and never pass; otherwise the status follows
+    # ``passed``.
     status: str | None = None
     error: str | None = None
+    # The bounds behind ``thresholds``, with their kind and source (fxval.judge.Bound). ``thresholds`` is
+    # their view by name, and wins where the two disagree (a test may judge a case by other thresholds
+    # with dataclasses.replace): a bound whose name and value it does not hold is dropped, and a name it
+    # holds that no bound has becomes a bound of source "given".
     # Folder the image paths are relative to (where results.json lives); not written to results.json.
     root: str | None = field(default=None, repr=False, compare=False)
+    bounds: list = field(default_factory=list)
 
     def __post_init__(self):
+        from fxval.judge import Bound
+
         if self.status is not None and self.status not in STATUSES:
             raise ValueError(f"case status '{self.status}': expected one of {', '.join(STATUSES)}")
-        if self.status == "error":
+        bounds = [b if isinstance(b, Bound) else Bound(**b) for b in self.bounds or []]
+        if not self.thresholds and bounds:
+            self.thresholds = {b.name: b.value for b in bounds}
+        thresholds = dict(self.thresholds or {})
+        kept = [b for b in bounds if b.name in thresholds and b.value == thresholds[b.name]]
+        named = {b.name for b in kept}
+        self.bounds = kept + [Bound(n, float(v)) for n, v in thresholds.items() if n not in named]
+        if self.status in ("error", "unjudged"):
             self.passed = False
+            if self.status == "unjudged":
+                self.error = None
         else:
             self.status = "pass" if self.passed else "fail"
             self.error = None
+
+    @property
+    def checks(self) -> list:
+        """Each bound judged now (:func:`fxval.judge.judge`); empty for a case that could not be computed."""
+        from fxval.judge import judge
+
+        if self.status == "error":
+            return []
+        return judge(self.metrics, self.figures, self.noise_floor, self.bounds).checks
 
     @property
     def case_id(self) -> str:
@@ -110,6 +146,11 @@ class RunResult:
         return all(c.passed for c in self.cases)
 
     @property
+    def unjudged(self) -> list[CaseResult]:
+        """The cases that no bound applies to (never a pass)."""
+        return [c for c in self.cases if c.status == "unjudged"]
+
+    @property
     def errors(self) -> list[CaseResult]:
         """The cases that could not be computed."""
         return [c for c in self.cases if c.status == "error"]
@@ -121,7 +162,8 @@ class RunResult:
             "environment": self.environment,
             "stages_s": self.stages_s,
             **({"sweep": self.sweep} if self.sweep else {}),
-            "cases": [{k: v for k, v in asdict(c).items() if k != "root"} for c in self.cases],
+            "cases": [{**{k: v for k, v in asdict(c).items() if k != "root"},
+                       "checks": [asdict(k) for k in c.checks]} for c in self.cases],
         })
 
 
@@ -158,21 +200,3 @@ def write_results(path: Path, run: RunResult) -> None:
     from fxval.cache import atomic_write_bytes
 
     atomic_write_bytes(path, strict_json_dumps(run.to_json(), indent=2).encode())
-
-
-def evaluate_thresholds(metrics: dict[str, float], figures: dict[str, float], thresholds: dict[str, float]):
-    """The failures of ``thresholds`` ('max_relmse': bound, ...) as readable lines; empty when all pass."""
-    from fxval.effects import parse_threshold
-
-    failures = []
-    for name, bound in thresholds.items():
-        key, kind = parse_threshold(name)
-        value = figures.get(key.split(".", 1)[1]) if key.startswith("figures.") else metrics.get(key)
-        if value is None or (isinstance(value, float) and math.isnan(value)):
-            failures.append(f"{key} is missing, bound {name} {bound:g}")
-            continue
-        bad = value > bound if kind == "max" else value < bound
-        if bad:
-            op = ">" if kind == "max" else "<"
-            failures.append(f"{key} {value:.4g} {op} {name} {bound:g}")
-    return failures

@@ -21,53 +21,22 @@ import numpy as np
 
 from fxval import __version__, compare
 from fxval.cache import RenderCache, content_key
-from fxval.effects import MODES, QUALITIES, Effect, FigureInputs, RealtimeOutput, RealtimeRequest, check_cases, effect, effects
+from fxval.case import MODES, Case, check_quality, check_resolution, make_case, parse_resolution  # noqa: F401
+from fxval.effects import Effect, FigureInputs, RealtimeOutput, RealtimeRequest, check_cases, effect, effects
 from fxval.errors import CaseError, InputError
+from fxval.judge import Bound, Verdict, judge
 from fxval.imageio import write_exr
 from fxval.names import safe_filename
 from fxval.references import ReferenceResult, product, render_reference
-from fxval.results import CaseResult, RunResult, evaluate_thresholds, write_results
+from fxval.results import CaseResult, RunResult, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
 from fxval.viewdata import write_view
 
-MAX_PIXELS = 7680 * 4320
 FRAMES = {"draft": (1, 2), "final": (3, 10)}  # (warm-up, timed) realtime frames
 NOISE_SEEDS = (0, 1)  # the reference and its independent twin, for the noise floor
 
-
-@dataclass(frozen=True)
-class CaseSpec:
-    effect: str
-    variant: str
-    scene: str
-    mode: str = "end_to_end"
-    resolution: tuple[int, int] = (640, 360)
-    quality: str = "draft"
-    params: tuple = ()  # sorted (name, value) pairs, overriding the variant's defaults
-
-    @property
-    def case_id(self) -> str:
-        return f"{self.effect}-{self.variant}-{self.scene}-{self.mode}"
-
-
-def parse_resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise InputError(f"resolution '{text}': expected WIDTHxHEIGHT, e.g. 640x360") from None
-    check_resolution((w, h))
-    return w, h
-
-
-def check_resolution(res: tuple[int, int]) -> None:
-    w, h = res
-    if w <= 0 or h <= 0:
-        raise InputError(f"resolution {w}x{h}: width and height must be positive")
-    if w < 16 or h < 16:
-        raise InputError(f"resolution {w}x{h}: too small for the metrics (at least 16x16)")
-    if w * h > MAX_PIXELS:
-        raise InputError(f"resolution {w}x{h}: absurdly large (more than 8K, {MAX_PIXELS} pixels)")
+CaseSpec = Case  # the one validated case (fxval.case); the name the CLI, sweeps and baselines knew
 
 
 def plan(
@@ -78,26 +47,22 @@ def plan(
     resolution: tuple[int, int] = (640, 360),
     quality: str = "draft",
     mode: str | None = None,
-) -> list[CaseSpec]:
-    """The cases of a run: each effect's variants on its default scene (or ``scene``)."""
-    if quality not in QUALITIES:
-        raise InputError(f"quality '{quality}': expected one of {', '.join(QUALITIES)}")
+) -> list[Case]:
+    """The cases of a run: each effect's variants on its default scene (or ``scene``), each checked by
+    :func:`fxval.case.make_case`; a ``mode`` an effect lacks is an error naming both."""
+    check_quality(quality)
     if mode is not None and mode not in MODES:
         raise InputError(f"mode '{mode}': expected one of {', '.join(MODES)}")
     check_resolution(resolution)
-    names = effect_names or sorted(effects())
     specs = []
-    for name in names:
+    for name in effect_names or sorted(effects()):
         eff = effect(name)
-        chosen = variants or list(eff.default_variants or eff.variants)
+        chosen = variants or list(eff.variants)
         for v in chosen:
             eff.variant(v)
-        modes = [mode] if mode else list(eff.modes)
-        for m in modes:
-            if m not in eff.modes:
-                raise InputError(f"effect '{name}' has no mode '{m}' (modes: {', '.join(eff.modes)})")
+        for m in [mode] if mode else list(eff.modes):
             for v in chosen:
-                specs.append(CaseSpec(name, v, scene or eff.default_scene, m, tuple(resolution), quality))
+                specs.append(make_case(name, v, scene, mode=m, resolution=resolution, quality=quality))
     return specs
 
 
@@ -153,7 +118,6 @@ class Progress:
 @dataclass
 class Runner:
     cache: RenderCache
-    quiet: bool = False
     exr: bool = False  # also write float32 EXRs of both sides beside the report
     stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
                                                               "metrics": 0.0, "report": 0.0})
@@ -263,19 +227,27 @@ class Runner:
         self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms})
         return out, False
 
-    def run_case(self, spec: CaseSpec, out_dir: Path, progress: Progress, *,
-                 thresholds: dict[str, float] | None = None) -> CaseResult:
-        """Render and compare one case; ``thresholds`` replaces the effect's defaults when given.
+    def run_case(self, spec: Case, out_dir: Path, progress: Progress, *,
+                 bounds: list[Bound] | None = None) -> CaseResult:
+        """Render and judge one case, in stages: references, realtime, measure, judge, write.
 
-        A case that cannot be computed (a render with NaN or Inf pixels, a mask that selects no pixels,
-        a figure that cannot be measured, or any other exception inside this one case) does not end the
-        run: it comes back as a result with status "error" and the reason, holding whatever was computed
-        and written before. Bad input found while rendering (:class:`~fxval.errors.InputError`, e.g. a
-        shader that does not compile) and interrupts still propagate.
+        ``bounds`` (:class:`fxval.judge.Bound`) are what the case is judged by; by default the effect's
+        own for this case (:func:`fxval.config.resolve_bounds`, no project). A case that cannot be
+        computed (a render with NaN or Inf pixels, a mask that selects no pixels, a figure that cannot be
+        measured, or any other exception inside this one case) does not end the run: it comes back as a
+        result with status "error" and the reason, holding whatever was computed and written before. Bad
+        input found while rendering (:class:`~fxval.errors.InputError`, e.g. a shader that does not
+        compile) and interrupts still propagate.
         """
-        partial: dict = {"images": {}, "timings": {}}
+        work = CaseWork(spec, out_dir)
         try:
-            return self._compute_case(spec, out_dir, progress, thresholds, partial)
+            work.bounds = bounds if bounds is not None else self.default_bounds(spec)
+            self._references(work, progress)
+            self._realtime(work, progress)
+            self._measure(work)
+            work.verdict = judge(work.metrics, work.figures, work.floor, work.bounds)
+            self._write(work)
+            return self._result(work)
         except CaseError as err:
             reason = " ".join(str(err).split())
         except InputError:
@@ -283,7 +255,17 @@ class Runner:
         except Exception as err:  # noqa: BLE001 - one case never sinks the run; KeyboardInterrupt passes
             message = " ".join(str(err).split())
             reason = f"{type(err).__name__}: {message}" if message else type(err).__name__
-        return self._error_case(spec, thresholds, partial, reason)
+        try:
+            self._write_sides(work)  # an error case still shows what was rendered
+        except Exception:  # noqa: BLE001 - best effort: the reason above is what the case reports
+            pass
+        return self._error_case(work, reason)
+
+    def default_bounds(self, spec: Case) -> list[Bound]:
+        from fxval.config import resolve_bounds
+
+        geometry = self.geometry(spec.scene)
+        return resolve_bounds(spec, geometry.scene.name, scene_digest=geometry.digest)
 
     def _file_name(self, kind: str, readable: str, identity) -> str:
         """A safe file name (:func:`fxval.names.safe_filename`) for ``readable``, unique in this runner's output.
@@ -301,185 +283,245 @@ class Runner:
             self._names.setdefault((kind, name), identity)
         return name
 
-    def _compute_case(self, spec: CaseSpec, out_dir: Path, progress: Progress, thresholds, partial: dict):
-        eff = effect(spec.effect)
-        variant = eff.variant(spec.variant)
-        where = f"{spec.effect}/{spec.variant}"
-        params = variant.resolve_params(dict(spec.params), where=where)
-        partial["params"] = params
-        geometry = self.geometry(spec.scene)
-        partial["scene"] = geometry.scene.name
-        ref, twin = (self.reference(eff, spec, seed, progress) for seed in NOISE_SEEDS)
-        partial["timings"].update(reference_s=ref.seconds, reference_spp=ref.spp, reference_cached=ref.cached)
-        report = progress.task(f"realtime {where} / {spec.scene}", 1)
+    # ---- stage 1: references ---------------------------------------------------------------------
+
+    def _references(self, work: "CaseWork", progress: Progress) -> None:
+        spec = work.spec
+        work.eff = eff = effect(spec.effect)
+        work.variant = eff.variant(spec.variant)
+        work.params = work.variant.resolve_params(dict(spec.params), where=work.where)
+        work.geometry = self.geometry(spec.scene)
+        work.ref, work.twin = (self.reference(eff, spec, seed, progress) for seed in NOISE_SEEDS)
+        ref = work.ref
+        work.timings.update(reference_s=ref.seconds, reference_spp=ref.spp, reference_cached=ref.cached)
+        work.ref_img = as_rgb(ref.images[eff.compared])
+
+    # ---- stage 2: realtime -----------------------------------------------------------------------
+
+    def _realtime(self, work: "CaseWork", progress: Progress) -> None:
+        spec = work.spec
+        report = progress.task(f"realtime {work.where} / {spec.scene}", 1)
         t = time.perf_counter()
-        out, realtime_cached = self.realtime(eff, variant, params, spec, geometry, ref)
+        work.out, cached = self.realtime(work.eff, work.variant, work.params, spec, work.geometry, work.ref)
         self.stages["realtime"] += time.perf_counter() - t
         report(1, 1)
-        partial["timings"].update(realtime_ms=out.timings_ms, realtime_cached=realtime_cached)
+        work.timings.update(realtime_ms=work.out.timings_ms, realtime_cached=cached)
 
-        # Folders and files are named by safe_filename, whatever the scene (or variant) is called: nothing
-        # lands outside out_dir, and the report's paths need no quoting. case_id stays readable.
-        overrides = ",".join(f"{k}={v:g}" for k, v in spec.params)
-        partial["overrides"] = overrides
-        case_id = f"{spec.effect}-{spec.variant}-{geometry.scene.name}-{spec.mode}"
-        if overrides:
-            case_id += f"-{overrides}"
-        rel = "cases/" + self._file_name("case", case_id, (
-            spec.effect, spec.variant, geometry.digest, spec.mode, tuple(spec.params), tuple(spec.resolution),
-            spec.quality))
-        case_dir = out_dir / rel
-        ref_img = as_rgb(ref.images[eff.compared])
-        # A reference is written once per run, however many cases compare with it.
-        ref_rel = "references/" + self._file_name(
-            "reference", f"{eff.reference}-{geometry.scene.name}-{eff.compared}-{spec.resolution[0]}x{spec.resolution[1]}",
-            (eff.reference, geometry.digest, eff.compared, tuple(spec.resolution), spec.quality,
-             tuple(sorted((k, repr(v)) for k, v in eff.reference_params.items()))))
+    # ---- stage 3: measure ------------------------------------------------------------------------
 
+    def _measure(self, work: "CaseWork") -> None:
         t = time.perf_counter()
-        case_dir.mkdir(parents=True, exist_ok=True)
-        images = partial["images"]
-        # Both sides first (NaN and Inf show as black): an error case still shows what was rendered.
-        if not (out_dir / f"{ref_rel}.view.js").exists():
-            (out_dir / "references").mkdir(parents=True, exist_ok=True)
-            write_view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", ref_img)
-        images["reference_view"] = f"{ref_rel}.view.js"
-        write_view(case_dir / "realtime.view.js", f"{rel}/realtime.view.js", out.image)
-        images["realtime_view"] = f"{rel}/realtime.view.js"
-        if self.exr:  # full float32 images, for tev and the like; the viewer's data is 8-bit shared-exponent
-            if not (out_dir / f"{ref_rel}.exr").exists():
-                write_exr(out_dir / f"{ref_rel}.exr", ref_img)
-            images["reference"] = f"{ref_rel}.exr"
-            write_exr(case_dir / "realtime.exr", out.image)
-            images["realtime"] = f"{rel}/realtime.exr"
-        self.stages["report"] += time.perf_counter() - t
-
-        t = time.perf_counter()
-        _require_finite(out.image, f"realtime image of {where}")
+        eff, ref_img = work.eff, work.ref_img
+        _require_finite(work.out.image, f"realtime image of {work.where}")
         _require_finite(ref_img, f"reference image ({eff.reference}, seed {NOISE_SEEDS[0]})")
-        twin_img = as_rgb(twin.images[eff.compared])
+        twin_img = as_rgb(work.twin.images[eff.compared])
         _require_finite(twin_img, f"reference image ({eff.reference}, seed {NOISE_SEEDS[1]})")
-        mask = eff.mask.compute(out, ref.images) if eff.mask else None
+        mask = work.mask = eff.mask.compute(work.out, work.ref.images) if eff.mask else None
         if mask is not None:
-            partial["mask_fraction"] = float(np.mean(mask))
+            work.mask_fraction = float(np.mean(mask))
             if not np.any(mask):
                 raise CaseError(f"mask '{eff.mask.name}' selects no pixels: nothing of the scene is measured")
         try:  # the images are checked: what compare still refuses makes this case, not the input, wrong
-            metrics, flip_map = compare.compute_metrics(ref_img, out.image, mask=mask, exposure=eff.exposure)
-            partial["metrics"] = metrics.as_dict()
+            metrics, work.flip_map = compare.compute_metrics(ref_img, work.out.image, mask=mask, exposure=eff.exposure)
+            work.metrics = metrics.as_dict()
             floor, _ = compare.compute_metrics(ref_img, twin_img, mask=mask, exposure=eff.exposure)
-            partial["noise_floor"] = floor.as_dict()
+            work.floor = floor.as_dict()
         except InputError as err:
             raise CaseError(str(err)) from err
-        if thresholds is None:
-            thresholds = eff.thresholds(spec.variant)
-        figures: dict[str, float] = {}
         if eff.figures is not None:
-            def reference_with(params: dict) -> dict:
-                merged = {**eff.reference_params, **params}
-                prod = product(eff.reference)
-                return render_reference(prod, geometry, spec.resolution, spp=prod.spp[spec.quality],
-                                        seed=NOISE_SEEDS[0], params=merged, cache=self.cache).images
-
-            def reference_of(other: SceneGeometry, resolution: tuple[int, int], spp: int) -> dict:
-                return render_reference(product(eff.reference), other, resolution, spp=spp,
-                                        seed=NOISE_SEEDS[0], params=eff.reference_params, cache=self.cache).images
-
-            request = RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
-                                      FRAMES[spec.quality], reference=ref.images,
-                                      effect_params=dict(eff.reference_params))
-            try:
-                measured = eff.figures(FigureInputs(geometry, spec.resolution, ref.images, out, mask,
-                                                    reference_with, request, reference_of))
-            except CaseError:
-                raise
-            except InputError as err:  # compare's refusals inside a figure (e.g. an empty sub-mask)
-                raise CaseError(f"figures of {spec.effect} cannot be measured: {err}") from err
-            figures = {k: float(v) for k, v in measured.items()}
-            partial["figures"] = figures
-            bad = {k: v for k, v in figures.items() if not np.isfinite(v)}
-            if bad:
-                listed = ", ".join(f"{k} = {v}" for k, v in bad.items())
-                raise CaseError(f"figure{'s' if len(bad) > 1 else ''} cannot be measured: {listed}")
-        failures = evaluate_thresholds(metrics.as_dict(), figures, thresholds)
+            self._figures(work)
         self.stages["metrics"] += time.perf_counter() - t
 
+    def _figures(self, work: "CaseWork") -> None:
+        eff, spec, geometry = work.eff, work.spec, work.geometry
+
+        def reference_with(params: dict) -> dict:
+            merged = {**eff.reference_params, **params}
+            prod = product(eff.reference)
+            return render_reference(prod, geometry, spec.resolution, spp=prod.spp[spec.quality],
+                                    seed=NOISE_SEEDS[0], params=merged, cache=self.cache).images
+
+        def reference_of(other: SceneGeometry, resolution: tuple[int, int], spp: int) -> dict:
+            return render_reference(product(eff.reference), other, resolution, spp=spp,
+                                    seed=NOISE_SEEDS[0], params=eff.reference_params, cache=self.cache).images
+
+        try:
+            measured = eff.figures(FigureInputs(geometry, spec.resolution, work.ref.images, work.out, work.mask,
+                                                reference_with, work.request(), reference_of))
+        except CaseError:
+            raise
+        except InputError as err:  # compare's refusals inside a figure (e.g. an empty sub-mask)
+            raise CaseError(f"figures of {spec.effect} cannot be measured: {err}") from err
+        work.figures = {k: float(v) for k, v in measured.items()}
+        bad = {k: v for k, v in work.figures.items() if not np.isfinite(v)}
+        if bad:
+            listed = ", ".join(f"{k} = {v}" for k, v in bad.items())
+            raise CaseError(f"figure{'s' if len(bad) > 1 else ''} cannot be measured: {listed}")
+
+    # ---- stage 5: write --------------------------------------------------------------------------
+
+    def _paths(self, work: "CaseWork") -> tuple[str, str]:
+        """(case folder, reference file stem), relative to the output folder; safe names whatever the scene
+        or variant is called (nothing lands outside it, and the report's paths need no quoting)."""
+        spec, eff, digest, name = work.spec, work.eff, work.geometry.digest, work.geometry.scene.name
+        rel = "cases/" + self._file_name("case", work.case_id(), (
+            spec.effect, spec.variant, digest, spec.mode, tuple(spec.params), tuple(spec.resolution),
+            spec.quality))
+        # A reference is written once per run, however many cases compare with it.
+        ref_rel = "references/" + self._file_name(
+            "reference", f"{eff.reference}-{name}-{eff.compared}-{spec.resolution[0]}x{spec.resolution[1]}",
+            (eff.reference, digest, eff.compared, tuple(spec.resolution), spec.quality,
+             tuple(sorted((k, repr(v)) for k, v in eff.reference_params.items()))))
+        return rel, ref_rel
+
+    def _write_sides(self, work: "CaseWork") -> None:
+        """Both sides' viewer data (and EXRs with ``exr``); NaN and Inf show as black."""
+        if work.ref_img is None or work.out is None:
+            return
         t = time.perf_counter()
-        images["error_view"] = f"{rel}/flip.view.js"
-        write_view(case_dir / "flip.view.js", images["error_view"], flip_map, encoding="unorm8")
-        compare.error_map_png(case_dir / "error.png", flip_map, vmax=1.0, label="FLIP")
-        images["error"] = f"{rel}/error.png"
-        if mask is not None:
-            images["mask_view"] = f"{rel}/mask.view.js"
-            write_view(case_dir / "mask.view.js", images["mask_view"], mask.astype(np.float32), encoding="unorm8")
+        out_dir, images = work.out_dir, work.images
+        rel, ref_rel = self._paths(work)
+        (out_dir / rel).mkdir(parents=True, exist_ok=True)
+        if not (out_dir / f"{ref_rel}.view.js").exists():
+            (out_dir / "references").mkdir(parents=True, exist_ok=True)
+            write_view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", work.ref_img)
+        images["reference_view"] = f"{ref_rel}.view.js"
+        write_view(out_dir / rel / "realtime.view.js", f"{rel}/realtime.view.js", work.out.image)
+        images["realtime_view"] = f"{rel}/realtime.view.js"
+        if self.exr:  # full float32 images, for tev and the like; the viewer's data is 8-bit shared-exponent
+            if not (out_dir / f"{ref_rel}.exr").exists():
+                write_exr(out_dir / f"{ref_rel}.exr", work.ref_img)
+            images["reference"] = f"{ref_rel}.exr"
+            write_exr(out_dir / rel / "realtime.exr", work.out.image)
+            images["realtime"] = f"{rel}/realtime.exr"
         self.stages["report"] += time.perf_counter() - t
+
+    def _write(self, work: "CaseWork") -> None:
+        self._write_sides(work)
+        t = time.perf_counter()
+        rel, _ = self._paths(work)
+        case_dir, images = work.out_dir / rel, work.images
+        images["error_view"] = f"{rel}/flip.view.js"
+        write_view(case_dir / "flip.view.js", images["error_view"], work.flip_map, encoding="unorm8")
+        compare.error_map_png(case_dir / "error.png", work.flip_map, vmax=1.0, label="FLIP")
+        images["error"] = f"{rel}/error.png"
+        if work.mask is not None:
+            images["mask_view"] = f"{rel}/mask.view.js"
+            write_view(case_dir / "mask.view.js", images["mask_view"], work.mask.astype(np.float32),
+                       encoding="unorm8")
+        self.stages["report"] += time.perf_counter() - t
+        eff = work.eff
         if eff.plots is not None:
-            fig_inputs = FigureInputs(geometry, spec.resolution, ref.images, out, mask, None,
-                                      RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
-                                                      FRAMES[spec.quality], reference=ref.images,
-                                                      effect_params=dict(eff.reference_params)))
+            fig_inputs = FigureInputs(work.geometry, work.spec.resolution, work.ref.images, work.out, work.mask,
+                                      None, work.request())
             for key, name in eff.plots(fig_inputs, case_dir).items():
                 images[key] = f"{rel}/{name}"
+
+    def _result(self, work: "CaseWork") -> CaseResult:
+        verdict = work.verdict
         return CaseResult(
-            effect=spec.effect, variant=spec.variant, scene=geometry.scene.name, mode=spec.mode,
-            overrides=overrides,
-            resolution=tuple(spec.resolution), quality=spec.quality, params=params,
-            mask=eff.mask.name if eff.mask else None,
-            mask_fraction=float(mask.mean()) if mask is not None else 1.0,
-            metrics=metrics.as_dict(), noise_floor=floor.as_dict(), thresholds=dict(thresholds),
-            failures=failures, passed=not failures, figures=figures,
-            timings={"realtime_ms": out.timings_ms, "realtime_cached": realtime_cached,
-                     "reference_s": ref.seconds, "reference_spp": ref.spp, "reference_cached": ref.cached},
-            images=images, exposure=float(eff.exposure), command=case_command(spec),
+            **work.identity(), params=work.params, mask=work.eff.mask.name if work.eff.mask else None,
+            mask_fraction=work.mask_fraction, metrics=work.metrics, noise_floor=work.floor,
+            thresholds={b.name: b.value for b in work.bounds}, bounds=list(work.bounds),
+            failures=[c.line() for c in verdict.failures], passed=verdict.status == "pass",
+            status="unjudged" if verdict.status == "unjudged" else None, figures=work.figures,
+            timings=dict(work.timings), images=work.images, exposure=float(work.eff.exposure),
+            command=case_command(work.spec),
         )
 
-    def _error_case(self, spec: CaseSpec, thresholds, partial: dict, reason: str) -> CaseResult:
+    def _error_case(self, work: "CaseWork", reason: str) -> CaseResult:
         """The result of a case that could not be computed: the reason and what was computed before."""
         try:
-            eff = effect(spec.effect)
-            mask_name = eff.mask.name if eff.mask else None
-            exposure = float(eff.exposure)
-            if thresholds is None:
-                thresholds = eff.thresholds(spec.variant)
+            eff = effect(work.spec.effect)
+            mask_name, exposure = (eff.mask.name if eff.mask else None), float(eff.exposure)
         except Exception:  # noqa: BLE001 - the effect itself is what failed
             mask_name, exposure = None, 0.0
         nan = float("nan")
         unmeasured = {name: nan for name in compare.Metrics.__dataclass_fields__}
         timings = {"realtime_ms": {"total": nan}, "realtime_cached": False, "reference_s": nan,
-                   "reference_spp": None, "reference_cached": False, **partial["timings"]}
+                   "reference_spp": None, "reference_cached": False, **work.timings}
+        bounds = list(work.bounds or [])
         return CaseResult(
-            effect=spec.effect, variant=spec.variant, scene=partial.get("scene", str(spec.scene)), mode=spec.mode,
-            overrides=partial.get("overrides", ",".join(f"{k}={v:g}" for k, v in spec.params)),
-            resolution=tuple(spec.resolution), quality=spec.quality,
-            params=partial.get("params", dict(spec.params)), mask=mask_name,
-            mask_fraction=partial.get("mask_fraction", float("nan")),
+            **work.identity(), params=work.params if work.params is not None else dict(work.spec.params),
+            mask=mask_name, mask_fraction=work.mask_fraction,
             # Every key is there (NaN, null in results.json, where not computed), as in any other case.
-            metrics={**unmeasured, **partial.get("metrics", {})},
-            noise_floor={**unmeasured, **partial.get("noise_floor", {})},
-            thresholds=dict(thresholds or {}), failures=[], passed=False, status="error", error=reason,
-            figures=partial.get("figures", {}), timings=timings, images=partial["images"],
-            exposure=exposure, command=case_command(spec),
+            metrics={**unmeasured, **work.metrics}, noise_floor={**unmeasured, **work.floor},
+            thresholds={b.name: b.value for b in bounds}, bounds=bounds, failures=[], passed=False,
+            status="error", error=reason, figures=work.figures, timings=timings, images=work.images,
+            exposure=exposure, command=case_command(work.spec),
         )
 
 
-def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
+@dataclass
+class CaseWork:
+    """What one case has computed so far, stage by stage (an error case keeps what it got)."""
+
+    spec: Case
+    out_dir: Path
+    eff: Effect | None = None
+    variant: object = None
+    params: dict | None = None
+    geometry: SceneGeometry | None = None
+    ref: ReferenceResult | None = None
+    twin: ReferenceResult | None = None
+    ref_img: np.ndarray | None = None
+    out: RealtimeOutput | None = None
+    mask: np.ndarray | None = None
+    mask_fraction: float = float("nan")
+    metrics: dict = field(default_factory=dict)
+    floor: dict = field(default_factory=dict)
+    flip_map: np.ndarray | None = None
+    figures: dict = field(default_factory=dict)
+    bounds: list | None = None
+    verdict: Verdict | None = None
+    timings: dict = field(default_factory=dict)
+    images: dict = field(default_factory=dict)
+
+    @property
+    def where(self) -> str:
+        return f"{self.spec.effect}/{self.spec.variant}"
+
+    def overrides(self) -> str:
+        return ",".join(f"{k}={v:g}" for k, v in self.spec.params)
+
+    def case_id(self) -> str:
+        spec = self.spec
+        base = f"{spec.effect}-{spec.variant}-{self.geometry.scene.name}-{spec.mode}"
+        return f"{base}-{self.overrides()}" if spec.params else base
+
+    def identity(self) -> dict:
+        spec = self.spec
+        scene = self.geometry.scene.name if self.geometry is not None else str(spec.scene)
+        return dict(effect=spec.effect, variant=spec.variant, scene=scene, mode=spec.mode,
+                    overrides=self.overrides(), resolution=tuple(spec.resolution), quality=spec.quality)
+
+    def request(self) -> RealtimeRequest:
+        spec = self.spec
+        return RealtimeRequest(self.geometry, spec.resolution, self.variant, self.params, spec.mode,
+                               FRAMES[spec.quality], reference=self.ref.images,
+                               effect_params=dict(self.eff.reference_params))
+
+
+def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
         command: str = "", project=None, sweep: dict | None = None, exr: bool = False,
-        out_option: str = "--out") -> RunResult:
-    """Render and compare ``specs``; write results.json and index.html into ``out_dir`` (if given).
+        out_option: str = "--out", threshold_options: list[str] | tuple = (), approved=None) -> RunResult:
+    """Render and judge ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
-    ``project`` (a :class:`fxval.config.ProjectConfig`) overrides the effects' default thresholds;
-    ``exr`` also writes float32 EXRs of both sides of every case. ``out_dir`` is replaced only when fxval
-    made it (see :mod:`fxval.outdir`); ``out_option`` names it in the error otherwise.
+    The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
+    (an :class:`fxval.approved.ApprovedFile`), ``project`` (a :class:`fxval.config.ProjectConfig`) and
+    ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr`` also writes float32 EXRs of
+    both sides of every case. ``out_dir`` is replaced only when fxval made it (see :mod:`fxval.outdir`);
+    ``out_option`` names it in the error otherwise.
     """
-    from fxval.config import resolve_thresholds
-
+    from fxval.config import resolve_bounds
     from fxval.outdir import OutputFolder
 
     output = OutputFolder(out_dir, option=out_option) if out_dir is not None else None  # refused before rendering
-    runner = Runner(cache=cache, quiet=quiet, exr=exr)
+    runner = Runner(cache=cache, exr=exr)
     runner.check(specs)
-    bounds = [resolve_thresholds(s.effect, s.variant, runner.geometry(s.scene).scene.name, project=project)
-              for s in specs]
+    bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, project=project,
+                             command_line=threshold_options, approved=approved,
+                             scene_digest=runner.geometry(s.scene).digest) for s in specs]
     env = environment()
     scratch = None
     try:
@@ -488,7 +530,7 @@ def run(specs: list[CaseSpec], out_dir: Path | None, *, cache: RenderCache, quie
         else:
             target = scratch = Path(tempfile.mkdtemp(prefix="fxval-"))
         with Progress(quiet) as progress:
-            cases = [runner.run_case(spec, target, progress, thresholds=b) for spec, b in zip(specs, bounds)]
+            cases = [runner.run_case(spec, target, progress, bounds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if output is not None:
             if sweep is not None:

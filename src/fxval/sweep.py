@@ -36,27 +36,20 @@ def parse_param(text: str) -> tuple[str, list[float]]:
 
 def grid_specs(effect_name: str, variant: str, grid: dict[str, list[float]], *, scene: str | None,
                resolution, quality: str, mode: str | None):
-    """One CaseSpec per grid point (parameter values checked against the variant's declaration)."""
+    """One checked case (:func:`fxval.case.make_case`) per grid point and mode (default: the effect's first)."""
+    from fxval.case import check_resolution, make_case
     from fxval.effects import effect
-    from fxval.run import CaseSpec, check_resolution
 
     check_resolution(resolution)
     eff = effect(effect_name)
-    declared = eff.variant(variant)
+    eff.variant(variant)
     modes = [mode] if mode else list(eff.modes[:1])
-    for m in modes:
-        if m not in eff.modes:
-            raise InputError(f"effect '{effect_name}' has no mode '{m}' (modes: {', '.join(eff.modes)})")
+    for m in modes:  # a mode the effect lacks is named before any grid point is
+        make_case(effect_name, variant, scene, mode=m, resolution=resolution, quality=quality)
     names = list(grid)
-    specs = []
-    for values in itertools.product(*(grid[n] for n in names)):
-        point = dict(zip(names, values))
-        resolved = declared.resolve_params(point, where=f"{effect_name}/{variant}")
-        overrides = tuple(sorted((k, resolved[k]) for k in names))
-        for m in modes:
-            specs.append(CaseSpec(effect_name, variant, scene or eff.default_scene, m, tuple(resolution), quality,
-                                  overrides))
-    return specs
+    return [make_case(effect_name, variant, scene, mode=m, resolution=resolution, quality=quality,
+                      params=dict(zip(names, values)))
+            for values in itertools.product(*(grid[n] for n in names)) for m in modes]
 
 
 def write_charts(folder: Path, cases, grid: dict[str, list[float]]) -> list[str]:

@@ -1,0 +1,156 @@
+"""The one judge: a case's metrics and figures against the bounds that apply to it.
+
+Every verdict of fxval comes from :func:`judge` (``results.json``, ``fxval run``'s summary and exit
+status, the report, :mod:`fxval.testing` and the pytest plugin): it returns structured
+:class:`Check` records, and the readable failure lines are made from them, never the other way round.
+
+A bound (:class:`Bound`) is one threshold name (``max_relmse``, ``min_ssim``, ``max_figures.NAME``, ...),
+its value, and where it comes from:
+
+* ``kind``: ``"accuracy"``, a claim about fxval that holds on every scene and resolution (e.g. direct
+  shading equals Mitsuba's), or ``"regression"``, the quality of an effect on one case, as approved;
+* ``source``: ``"effect default"`` (``realtime/EFFECT/thresholds.toml``), ``"approved file"`` (an approved
+  baseline of metrics, :mod:`fxval.approved`), ``"project"`` (``[tool.fxval]``), ``"command line"`` or
+  ``"marker"`` (``@pytest.mark.fxval``); ``where`` names the file or table;
+* ``approved``: for a bound made from an approved baseline, the approved value (the bound is that value
+  plus its tolerance, see :mod:`fxval.approved`); a value better than the approved one by more than the
+  tolerance is reported as ``improved``.
+
+A value that is missing or NaN is within no bound (it fails, "no value"). A case with no bound at all is
+``unjudged``: never a pass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+KINDS = ("accuracy", "regression")
+SOURCES = ("effect default", "approved file", "project", "command line", "marker", "given")
+OUTCOMES = ("pass", "fail", "improved")
+
+
+@dataclass(frozen=True)
+class Bound:
+    name: str  # a threshold name: max_relmse, min_ssim, max_figures.energy_ratio, ...
+    value: float
+    kind: str = "regression"
+    source: str = "given"
+    where: str = ""  # the file or table it comes from
+    approved: float | None = None  # the approved value behind a bound of an approved baseline
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"bound kind '{self.kind}': expected one of {', '.join(KINDS)}")
+        if self.source not in SOURCES:
+            raise ValueError(f"bound source '{self.source}': expected one of {', '.join(SOURCES)}")
+
+    @property
+    def metric(self) -> str:
+        """'relmse' or 'figures.NAME'."""
+        from fxval.effects import parse_threshold
+
+        return parse_threshold(self.name)[0]
+
+    @property
+    def op(self) -> str:
+        """The relation a value must hold: '<=' for a max_ bound, '>=' for a min_ bound."""
+        from fxval.effects import parse_threshold
+
+        return "<=" if parse_threshold(self.name)[1] == "max" else ">="
+
+
+@dataclass(frozen=True)
+class Check:
+    """One bound judged: the metric, its value, the bound, the relation, the noise floor, and the outcome."""
+
+    metric: str
+    name: str
+    value: float | None  # None: not measured
+    bound: float
+    op: str  # the relation the value must hold ('<=' or '>=')
+    noise_floor: float | None
+    kind: str
+    source: str
+    where: str = ""
+    approved: float | None = None
+    outcome: str = "pass"  # "pass", "fail" or "improved" (a pass, clearly better than the approved value)
+    margin: float | None = None  # distance to the bound, positive inside it; None when not measured
+
+    @property
+    def passed(self) -> bool:
+        return self.outcome != "fail"
+
+    def line(self) -> str:
+        """One readable line: 'relmse = 0.00021 > max_relmse = 0.0001, noise floor 1.9e-06'."""
+        if self.value is None:
+            return f"{self.metric}: no value, bound {self.name} = {self.bound:g}"
+        if self.outcome == "improved":
+            return (f"{self.metric} = {self.value:.4g} improved on its approved value {self.approved:.4g} "
+                    f"(bound {self.name} = {self.bound:g})")
+        violated = {"<=": ">", ">=": "<"}[self.op] if self.outcome == "fail" else self.op
+        text = f"{self.metric} = {self.value:.4g} {violated} {self.name} = {self.bound:g}"
+        if self.noise_floor is not None:
+            text += f", noise floor {self.noise_floor:.4g}"
+        if self.approved is not None:
+            text += f", approved {self.approved:.4g}" + (f" in {self.where}" if self.where else "")
+        return text
+
+
+@dataclass
+class Verdict:
+    checks: list[Check] = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        """'unjudged' (no bound applies), 'fail' (one fails) or 'pass'."""
+        if not self.checks:
+            return "unjudged"
+        return "fail" if self.failures else "pass"
+
+    @property
+    def failures(self) -> list[Check]:
+        return [c for c in self.checks if c.outcome == "fail"]
+
+    @property
+    def improved(self) -> list[Check]:
+        return [c for c in self.checks if c.outcome == "improved"]
+
+
+def _number(value) -> float | None:
+    if value is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    value = float(value)
+    return None if math.isnan(value) else value
+
+
+def check(bound: Bound, metrics: dict, figures: dict, noise_floor: dict) -> Check:
+    """Judge one bound (see the module docstring)."""
+    metric = bound.metric
+    if metric.startswith("figures."):
+        value, floor = _number((figures or {}).get(metric.split(".", 1)[1])), None
+    else:
+        value, floor = _number((metrics or {}).get(metric)), _number((noise_floor or {}).get(metric))
+    common = dict(metric=metric, name=bound.name, value=value, bound=float(bound.value), op=bound.op,
+                  noise_floor=floor, kind=bound.kind, source=bound.source, where=bound.where,
+                  approved=bound.approved)
+    if value is None:
+        return Check(**common, outcome="fail")
+    margin = bound.value - value if bound.op == "<=" else value - bound.value
+    outcome = "pass" if margin >= 0 else "fail"
+    if outcome == "pass" and bound.approved is not None and not metric.startswith("figures."):
+        tolerance = abs(bound.value - bound.approved)
+        better = bound.approved - value if bound.op == "<=" else value - bound.approved
+        if tolerance > 0 and better > tolerance:
+            outcome = "improved"
+    return Check(**common, outcome=outcome, margin=float(margin))
+
+
+def judge(metrics: dict, figures: dict, noise_floor: dict, bounds: list[Bound]) -> Verdict:
+    """Every bound of ``bounds`` judged, in order; the one function that decides a verdict."""
+    return Verdict([check(b, metrics, figures, noise_floor) for b in bounds])
+
+
+def bounds_from(thresholds: dict, *, kind: str = "regression", source: str = "given", where: str = "") -> list[Bound]:
+    """Plain ``{name: bound}`` thresholds as bounds of one kind and source."""
+    return [Bound(name, float(value), kind=kind, source=source, where=where) for name, value in thresholds.items()]
