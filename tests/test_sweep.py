@@ -11,8 +11,10 @@ def test_sweep_runs_the_grid_once_and_charts_it(tmp_path, monkeypatch, capsys):
     cache = tmp_path / "cache"
     monkeypatch.setenv("FXVAL_CACHE_DIR", str(cache))
     out = tmp_path / "sweep"
+    # 160x90 has no stock bounds (they are per embedded scene, mode and resolution): one from the command line.
     status = main(["sweep", "ssao", "--variant", "gtao", "--param", "slices=1,4", "--param", "steps=2,4",
-                   "--mode", "isolated", "--res", "160x90", "--quiet", "--out", str(out)])
+                   "--mode", "isolated", "--res", "160x90", "--quiet", "--out", str(out),
+                   "--threshold", "ssao/gtao:max_relmse=10"])
     assert status == 0
     results = json.loads((out / "results.json").read_text())
     assert results["sweep"]["params"] == {"slices": [1.0, 4.0], "steps": [2.0, 4.0]}
@@ -30,6 +32,17 @@ def test_sweep_runs_the_grid_once_and_charts_it(tmp_path, monkeypatch, capsys):
     assert len(list((cache / "renders").rglob("*.npz"))) == 2 + 4
     # Metrics move with the parameters (the grid is real, not four copies of one case).
     assert len({round(c["metrics"]["relmse"], 6) for c in cases}) == 4
+
+
+def test_sweep_exits_like_run(tmp_path, monkeypatch, capsys):
+    """Before: fxval sweep returned 0 whatever its points did."""
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path / "cache"))
+    args = ["sweep", "ssao", "--variant", "gtao", "--param", "slices=1,4", "--mode", "isolated", "--res", "160x90",
+            "--quiet"]
+    assert main([*args, "--out", str(tmp_path / "a"), "--threshold", "ssao/gtao:max_relmse=1e-9"]) == 1
+    assert {c["status"] for c in json.loads((tmp_path / "a" / "results.json").read_text())["cases"]} == {"fail"}
+    assert main([*args, "--out", str(tmp_path / "b")]) == 1  # no bound at 160x90: unjudged, never a pass
+    assert {c["status"] for c in json.loads((tmp_path / "b" / "results.json").read_text())["cases"]} == {"unjudged"}
 
 
 def test_sweep_bad_input_is_one_line(tmp_path, monkeypatch, capsys):

@@ -460,13 +460,22 @@ def parse_params(items: list[str] | None) -> dict:
 
 def add_approve_parser(subparsers):
     """Add ``fxval approve EFFECT VARIANT [--scene] [--res] [--baselines] [--param NAME=VALUE ...]``."""
-    p = subparsers.add_parser("approve", help="approve the current realtime output of a case as its baseline")
-    p.add_argument("effect", metavar="EFFECT", help="effect name (see `fxval effects`)")
-    p.add_argument("variant", metavar="VARIANT", help="variant of the effect")
+    p = subparsers.add_parser("approve", help="approve the current realtime output of a case as its baseline, "
+                              "or (--metrics) the metrics of cases as their regression bounds")
+    p.add_argument("effect", metavar="EFFECT", nargs="?", help="effect name (see `fxval effects`)")
+    p.add_argument("variant", metavar="VARIANT", nargs="?", help="variant of the effect")
+    p.add_argument("--metrics", action="store_true",
+                   help="approve the metrics and figures of each case (every effect, variant and mode unless "
+                   "named) into BASELINES/approved-metrics.json (see fxval.approved)")
+    p.add_argument("--mode", choices=["isolated", "end_to_end"], help="with --metrics: only this mode")
+    p.add_argument("--quality", default="draft", choices=["draft", "final"], help="with --metrics: reference quality")
+    p.add_argument("--cache", help="with --metrics: render cache folder")
+    p.add_argument("--quiet", action="store_true", help="with --metrics: no progress bars")
     p.add_argument("--scene", help="embedded scene name or a scene .toml (default: the effect's own)")
     p.add_argument("--res", default="x".join(map(str, DEFAULT_RESOLUTION)),
                    help="resolution WxH (default %(default)s)")
-    p.add_argument("--baselines", default=DEFAULT_FOLDER, help="baseline folder (default %(default)s)")
+    p.add_argument("--baselines", default=None, help=f"baseline folder (default: [tool.fxval] baselines for "
+                   f"--metrics, else {DEFAULT_FOLDER})")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a variant parameter (repeatable)")
     return p
@@ -479,6 +488,6 @@ def run_approve(args) -> int:
     resolution = parse_resolution(args.res)
     params = parse_params(args.param)
     scene = args.scene or effect(args.effect).default_scene
-    path = approve(Path(args.baselines), args.effect, args.variant, scene, resolution, params=params)
+    path = approve(Path(args.baselines or DEFAULT_FOLDER), args.effect, args.variant, scene, resolution, params=params)
     print(path)
     return 0

@@ -123,8 +123,10 @@ def _threshold_options(args) -> list[str]:
 
 
 def _approved(args, project):
-    """The approved baselines of metrics that judge this run (an empty file when none were approved)."""
-    return None
+    """The approved baselines of metrics that judge this run (fxval.approved; none approved: no bounds)."""
+    from fxval.approved import ApprovedFile, folder_for
+
+    return ApprovedFile(folder_for(args.baselines, project))
 
 
 def _reproduce(args) -> str:
@@ -280,8 +282,48 @@ def cmd_approve(args) -> int:
     from fxval import baselines
     from fxval.config import load_project, register_project_variants
 
-    register_project_variants(load_project(Path.cwd()))
+    project = load_project(Path.cwd())
+    register_project_variants(project)
+    if args.metrics:
+        return _approve_metrics(args, project)
+    if not args.effect or not args.variant:
+        raise InputError("fxval approve: EFFECT and VARIANT are required (or --metrics to approve the metrics "
+                         "of every case of a run)")
     return baselines.run_approve(args)
+
+
+def _approve_metrics(args, project) -> int:
+    """``fxval approve --metrics [EFFECT [VARIANT]]``: run the cases, record their metrics as approved."""
+    from fxval.approved import ApprovedFile, folder_for
+    from fxval.baselines import parse_params
+    from fxval.cache import RenderCache
+    from fxval.case import make_case, parse_resolution
+    from fxval.effects import effect, effects
+    from fxval.run import run
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    approved = ApprovedFile(folder_for(args.baselines, project))
+    resolution, params = parse_resolution(args.res), parse_params(args.param)
+    specs = []
+    for name in [args.effect] if args.effect else sorted(effects()):
+        eff = effect(name)
+        for v in [args.variant] if args.variant else list(eff.variants):
+            for m in [args.mode] if args.mode else list(eff.modes):
+                specs.append(make_case(name, v, args.scene, mode=m, resolution=resolution, quality=args.quality,
+                                       params=params or None))
+    cache = RenderCache(Path(args.cache) if args.cache else project.cache)
+    result = run(specs, None, cache=cache, quiet=args.quiet, project=None)
+    failed = 0
+    for spec, case in zip(specs, result.cases):
+        if case.status == "error":
+            print(f"fxval: not approved: {case.case_id} could not be computed: {case.error}", file=sys.stderr)
+            failed += 1
+            continue
+        geometry = build_geometry(load_scene(spec.scene))
+        print(f"approved {approved.record(spec, geometry.scene.name, geometry.digest, case)}")
+    print(approved.save())
+    return EXIT_FAILED if failed else 0
 
 
 COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": cmd_effects,

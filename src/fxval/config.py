@@ -351,13 +351,55 @@ def register_project_variants(cfg: ProjectConfig) -> list[tuple[str, str]]:
     return added
 
 
+def stock_table(path: Path) -> dict:
+    """An effect's ``thresholds.toml``, checked: ``{variant: {name: bound, scene: {mode: {"WxH": {name: bound}}}}}``.
+
+    The flat keys of ``[VARIANT]`` are accuracy bounds (claims that hold on every scene, mode and
+    resolution); ``[VARIANT.SCENE.MODE."WxH"]`` holds the regression bounds of an embedded scene in one
+    mode at one resolution (what was measured and approved there).
+    """
+    from fxval.case import MODES, parse_resolution
+
+    data = _read_toml(path, "thresholds file") if Path(path).exists() else {}
+    for variant, table in data.items():
+        if not isinstance(table, dict):
+            raise InputError(f"{path}: '{variant}' must be a table of bounds")
+        for key, value in table.items():
+            if not isinstance(value, dict):
+                _check_bound(key, value, f"{path}: [{variant}] {key}")
+                continue
+            for mode, by_res in value.items():
+                where = f"{path}: [{variant}.{key}.{mode}]"
+                if mode not in MODES or not isinstance(by_res, dict):
+                    raise InputError(f"{where}: expected a mode ({', '.join(MODES)}) holding \"WxH\" tables")
+                for res, bounds in by_res.items():
+                    parse_resolution(res)
+                    if not isinstance(bounds, dict):
+                        raise InputError(f"{where}.\"{res}\": must be a table of bounds")
+                    for name, bound in bounds.items():
+                        _check_bound(name, bound, f"{where}.\"{res}\" {name}")
+    return data
+
+
 def stock_bounds(case, scene: str) -> list:
-    """The effect's own bounds of ``case`` (``realtime/EFFECT/thresholds.toml``), source "effect default"."""
+    """The effect's own bounds of ``case`` on the scene named ``scene`` (``realtime/EFFECT/thresholds.toml``,
+    source "effect default"): its accuracy bounds, and, when the case's scene is that embedded scene,
+    the regression bounds measured on it in the case's mode at its resolution (none elsewhere)."""
     from fxval.effects import effect
     from fxval.judge import bounds_from
+    from fxval.scene import scene_names
 
     eff = effect(case.effect)
-    return bounds_from(eff.thresholds(case.variant), source="effect default", where=str(eff.thresholds_file))
+    path = Path(eff.thresholds_file)
+    table = stock_table(path).get(case.variant, {})
+    accuracy = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    out = bounds_from(accuracy, kind="accuracy", source="effect default", where=str(path))
+    w, h = case.resolution
+    if str(case.scene) in scene_names() and str(case.scene) == scene:
+        regression = table.get(scene, {}).get(case.mode, {}).get(f"{w}x{h}", {})
+        out += bounds_from(regression, kind="regression", source="effect default",
+                           where=f"{path} [{case.variant}.{scene}.{case.mode}.\"{w}x{h}\"]")
+    return out
 
 
 def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
@@ -374,7 +416,7 @@ def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
 
     merged = {b.name: b for b in stock_bounds(case, scene)}
     if approved is not None:
-        merged.update({b.name: b for b in approved.bounds(case, scene_digest)})
+        merged.update({b.name: b for b in approved.bounds(case, scene_digest, scene)})
     if project is not None:
         if strict_scenes if strict_scenes is not None else marker is None:
             check_threshold_scenes(project, case.effect, case.variant, scene)

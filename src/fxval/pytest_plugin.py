@@ -19,7 +19,8 @@ command line           ini                    meaning
 --fxval-cache DIR      fxval_cache            render cache folder
 --fxval-threshold T    fxval_thresholds       EFFECT/VARIANT[/SCENE]:NAME=BOUND (repeatable / lines)
 --fxval-baselines DIR  fxval_baselines        folder of approved realtime baselines
---fxval-approve        fxval_approve          approve realtime outputs as baselines instead of checking
+--fxval-approve        fxval_approve          approve realtime outputs (fxval_baseline) and the metrics of
+                                              cases (fxval_case, into BASELINES/approved-metrics.json)
 =====================  =====================  ====================================================
 
 Thresholds: effect default < project file ([tool.fxval]) < command line < marker.
@@ -78,6 +79,7 @@ class FxvalSession:
     registered: list = field(default_factory=list)  # (effect, variant) the project added
     _output: object = None  # the --fxval-report OutputFolder
     _approved: object = None  # the approved baselines of metrics (fxval.approved.ApprovedFile)
+    approvals: int = 0  # cases approved with --fxval-approve, written at the end of the session
     interrupted: bool = False  # Ctrl-C: the staged report is removed, not landed half-done
 
     @property
@@ -109,11 +111,35 @@ class FxvalSession:
         return self._runner
 
     def approved(self):
-        """The approved baselines of metrics: ``approved.json`` in the baselines folder, or None."""
-        return None
+        """The approved baselines of metrics (:mod:`fxval.approved`) of ``--fxval-baselines``, else
+        ``[tool.fxval] baselines``, else ``baselines`` beside the project's root."""
+        if self._approved is None:
+            from fxval.approved import ApprovedFile, folder_for
+
+            folder = folder_for(option(self.config, "fxval_baselines"), self.project)
+            if not option(self.config, "fxval_baselines") and self.project.baselines is None:
+                folder = Path(str(self.config.rootpath)) / folder
+            self._approved = ApprovedFile(folder)
+        return self._approved
 
     def approve(self, spec, geometry, result):
-        return result
+        """``--fxval-approve``: record ``result``'s metrics as the case's baseline (written when the session
+        ends), and judge it by them."""
+        import dataclasses
+
+        from fxval.judge import judge
+
+        approved = self.approved()
+        approved.record(spec, geometry.scene.name, geometry.digest, result)
+        self.approvals += 1
+        bounds = [b for b in result.bounds if b.source != "approved file"]
+        bounds = {b.name: b for b in bounds}
+        bounds.update({b.name: b for b in approved.bounds(spec, geometry.digest, geometry.scene.name)})
+        bounds = list(bounds.values())
+        verdict = judge(result.metrics, result.figures, result.noise_floor, bounds)
+        return dataclasses.replace(result, thresholds={b.name: b.value for b in bounds}, bounds=bounds,
+                                   status="unjudged" if verdict.status == "unjudged" else None,
+                                   passed=verdict.status == "pass", failures=[c.line() for c in verdict.failures])
 
     def output_folder(self):
         """The ``--fxval-report`` folder (checked: fxval replaces only a folder it made), or None."""
@@ -197,6 +223,9 @@ def pytest_unconfigure(config):
 
             for effect_name, name in session.registered:
                 unregister_variant(effect_name, name)
+        if session.approvals and not session.interrupted:
+            path = session.approved().save()
+            print(f"\nfxval: approved the metrics of {session.approvals} case(s) in {path}")
         target = session.finish()
         if target is not None:
             config.stash[STASH] = None

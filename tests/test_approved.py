@@ -1,0 +1,141 @@
+"""Regression bounds from approved baselines of metrics (issue 14): fxval approve --metrics, pytest
+--fxval-approve, and the stock constants as the approved bounds of the embedded scenes."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+EXAMPLE = Path(__file__).parent / "example_project"
+RUN = ["run", "--effects", "shading", "--variants", "studio_phong", "--scene", "studio.toml", "--res", "64x36",
+       "--quiet"]
+
+
+@pytest.fixture(autouse=True)
+def shared_cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "approved-cache"))
+
+
+@pytest.fixture
+def project(tmp_path, monkeypatch):
+    """The example project without its thresholds: its variant on its scene has no bound until approved."""
+    root = tmp_path / "project"
+    shutil.copytree(EXAMPLE, root, ignore=shutil.ignore_patterns("__pycache__", ".pytest_cache"))
+    pyproject = root / "pyproject.toml"
+    pyproject.write_text(pyproject.read_text().replace('thresholds = "fxval-thresholds.toml"\n',
+                                                       'baselines = "approved"\n'))
+    monkeypatch.chdir(root)
+    yield root
+    from fxval.effects import unregister_variant
+
+    unregister_variant("shading", "studio_phong")  # registered in this process by fxval.cli.main
+
+
+def _cases(out: Path) -> list[dict]:
+    return json.loads((out / "results.json").read_text())["cases"]
+
+
+def test_approve_metrics_then_judge_worse_and_improved(project, tmp_path, capsys):
+    from fxval.cli import main
+
+    assert main([*RUN, "--out", str(tmp_path / "r0")]) == 1  # nothing approved: unjudged
+    assert _cases(tmp_path / "r0")[0]["status"] == "unjudged"
+    assert main(["approve", "--metrics", "shading", "studio_phong", "--scene", "studio.toml", "--res", "64x36",
+                 "--quiet"]) == 0
+    path = project / "approved" / "approved-metrics.json"
+    text = path.read_text()
+    doc = json.loads(text)
+    [(key, entry)] = doc["cases"].items()
+    assert text == json.dumps(doc, indent=2, sort_keys=True) + "\n"  # sorted, diff-friendly
+    assert key.startswith("shading/studio_phong/defaults/studio@") and key.endswith("/end_to_end/64x36/draft/llvmpipe") \
+        or "/end_to_end/64x36/draft/" in key
+    assert entry["fxval_version"] and entry["approved_at"] and entry["scene_digest"]
+    assert set(entry["metrics"]) == {"relmse", "rmse", "flip", "ssim"} and entry["metrics"]["relmse"]["noise_floor"] > 0
+    # Judged by it now: passes, with kind, source and the approved value.
+    assert main([*RUN, "--out", str(tmp_path / "r1")]) == 0
+    [case] = _cases(tmp_path / "r1")
+    assert case["status"] == "pass"
+    assert {(c["kind"], c["source"]) for c in case["checks"]} == {("regression", "approved file")}
+    relmse = next(c for c in case["checks"] if c["metric"] == "relmse")
+    assert relmse["approved"] == entry["metrics"]["relmse"]["value"]
+    html = (tmp_path / "r1" / "index.html").read_text()
+    assert "<th>kind</th><th>source</th>" in html and "approved file" in html
+    # Worse: the GLSL's Lambert term twice too bright fails, naming the approved value.
+    glsl = project / "glsl" / "studio_phong.glsl"
+    good = glsl.read_text()
+    glsl.write_text(good.replace("s.albedo / PI", "s.albedo * 2.0 / PI"))
+    capsys.readouterr()
+    assert main([*RUN, "--out", str(tmp_path / "r2")]) == 1
+    [case] = _cases(tmp_path / "r2")
+    assert case["status"] == "fail" and any("approved" in f and "relmse" in f for f in case["failures"])
+    # Clearly better than approved (the approved relmse made ten times worse): improved, with the command.
+    glsl.write_text(good)
+    entry["metrics"]["relmse"]["value"] *= 10
+    path.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    capsys.readouterr()
+    assert main([*RUN, "--out", str(tmp_path / "r3")]) == 0
+    out = capsys.readouterr().out
+    assert "improved" in out and "fxval approve --metrics shading studio_phong --scene studio.toml" in out
+    assert next(c for c in _cases(tmp_path / "r3")[0]["checks"] if c["metric"] == "relmse")["outcome"] == "improved"
+
+
+def test_a_baseline_is_per_scene_and_resolution(project, tmp_path):
+    from fxval.cli import main
+
+    assert main(["approve", "--metrics", "shading", "studio_phong", "--scene", "studio.toml", "--res", "64x36",
+                 "--quiet"]) == 0
+    assert main([*RUN, "--out", str(tmp_path / "a")]) == 0
+    other_res = [a if a != "64x36" else "80x45" for a in RUN]
+    assert main([*other_res, "--out", str(tmp_path / "b")]) == 1
+    assert _cases(tmp_path / "b")[0]["status"] == "unjudged"
+    other_scene = ["run", "--effects", "shading", "--variants", "studio_phong", "--scene", "calibration",
+                   "--res", "64x36", "--quiet", "--out", str(tmp_path / "c")]
+    assert main(other_scene) == 1 and _cases(tmp_path / "c")[0]["status"] == "unjudged"
+
+
+APPROVE_TEST = """
+from fxval.testing import assert_passes
+
+def test_studio(fxval_case):
+    assert_passes(fxval_case("shading", "studio_phong", "studio.toml", resolution=(64, 36)))
+"""
+
+
+def test_pytest_approve_records_fxval_case_metrics(project, pytester):
+    for item in project.iterdir():
+        target = pytester.path / item.name
+        if item.name != "test_studio_phong.py":
+            shutil.copytree(item, target) if item.is_dir() else shutil.copy(item, target)
+    pytester.makepyfile(test_approve=APPROVE_TEST)
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    r.assert_outcomes(failed=1)
+    r.stdout.fnmatch_lines(["*no bounds apply to shading-studio_phong-studio-end_to_end*approve a baseline*"])
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-approve")
+    r.assert_outcomes(passed=1)
+    assert (pytester.path / "approved" / "approved-metrics.json").is_file()
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    r.assert_outcomes(passed=1)
+
+
+def test_stock_cases_are_judged_at_640x360_and_320x180_only():
+    """The stock constants are the regression bounds of the embedded scenes, by mode and resolution."""
+    from fxval.config import stock_bounds
+    from fxval.run import plan
+
+    for res in ((640, 360), (320, 180)):
+        for case in plan(resolution=res):
+            bounds = stock_bounds(case, case.scene)
+            assert bounds, (case, res)
+            assert all(b.source == "effect default" for b in bounds)
+    for case in plan(resolution=(160, 90)):
+        kinds = {b.kind for b in stock_bounds(case, case.scene)}
+        assert kinds <= {"accuracy"}, case  # only a claim that holds everywhere (shading's)
+    [shading] = plan(["shading"], resolution=(160, 90))
+    assert {(b.name, b.value, b.kind) for b in stock_bounds(shading, "calibration")} == {
+        ("max_relmse", 1e-4, "accuracy"), ("min_ssim", 0.995, "accuracy")}
+    # A user's scene file is not the embedded scene, whatever it is called.
+    [bloom] = plan(["bloom"], variants=["seed"], mode="isolated", scene="scenes/atrium.toml")
+    assert stock_bounds(bloom, "atrium") == []
