@@ -45,9 +45,11 @@ def scan_mesh(seed: int = 0, *, subdivisions: int = 5, radius: float = 0.5):
     return trimesh.Trimesh(vertices=vertices, faces=mesh.faces, process=False)
 
 
-def _material(rng) -> dict:
+def _material(rng, scale: float) -> dict:
+    """A random material; textures repeat per metre (planar uvs), so ``scale`` keeps their look at any scale
+    (``scale=1`` for shapes with parametric uvs, the torus)."""
     if rng.random() < 0.15:
-        return {"albedo_texture": "builtin:checker", "texture_scale": float(rng.uniform(0.5, 3.0)),
+        return {"albedo_texture": "builtin:checker", "texture_scale": float(rng.uniform(0.5, 3.0)) / scale,
                 "specular": [float(rng.uniform(0, 0.2))] * 3, "exponent": float(rng.uniform(4, 80))}
     albedo = rng.uniform(0.05, 0.85, size=3)
     ks = float(rng.uniform(0.0, min(0.6, 1.0 - albedo.max())))
@@ -111,7 +113,8 @@ def random_scene(seed: int, *, scale: float = 1.0, folder: Path | None = None,
     chosen = [str(rng.choice(shapes)) for _ in range(count)]
     meshes = [{"name": "floor", "shape": "plane", "size": [8.0 * scale, 8.0 * scale], "material": "floor"}]
     meshes += [_object(rng, i, shape, scale, folder) for i, shape in enumerate(chosen)]
-    materials = {"floor": _material(rng), **{f"m{i}": _material(rng) for i in range(count)}}
+    materials = {"floor": _material(rng, scale),
+                 **{f"m{i}": _material(rng, 1.0 if shape == "torus" else scale) for i, shape in enumerate(chosen)}}
     aim = np.array([0.0, 0.3 * scale, 0.0])
     azimuth, elevation = rng.uniform(0, 2 * math.pi), rng.uniform(math.radians(10), math.radians(50))
     distance = float(rng.uniform(4.0, 7.0)) * scale
@@ -148,7 +151,7 @@ def scan_scene(folder: Path, *, seed: int = 7, scale: float = 1.0) -> dict:
              "intensity": [10.0 * s * s, 12.0 * s * s, 16.0 * s * s], "cutoff_angle": 40.0, "beam_width": 20.0},
         ],
         "materials": {"clay": {"albedo": [0.62, 0.55, 0.48], "specular": [0.08, 0.08, 0.08], "exponent": 30.0},
-                      "ground": {"albedo_texture": "builtin:checker", "texture_scale": 4.0}},
+                      "ground": {"albedo_texture": "builtin:checker", "texture_scale": 4.0 / s}},
         "meshes": [
             {"name": "ground", "shape": "plane", "size": [4.0 * s, 4.0 * s], "material": "ground"},
             {"name": "scan", "shape": "file", "file": path.name, "material": "clay"},
