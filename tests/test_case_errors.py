@@ -63,7 +63,7 @@ def test_a_nan_variant_is_that_cases_error_and_the_good_case_is_judged(tmp_path)
     assert "Traceback" not in r.stdout + r.stderr
     out = project / "out"
     results = _load(out / "results.json")
-    assert results["schema_version"] == SCHEMA_VERSION == 3
+    assert results["schema_version"] == SCHEMA_VERSION == 4
     good, bad = results["cases"]
     assert (good["variant"], good["status"], good["passed"], good["error"]) == ("blinn_phong", "pass", True, None)
     assert (bad["variant"], bad["status"], bad["passed"]) == ("nan_phong", "error", False)
@@ -150,7 +150,7 @@ def test_interrupts_and_bad_input_still_propagate(tmp_path, monkeypatch, two_var
 
     monkeypatch.setattr(Runner, "realtime", _raising_realtime(exc))
     [_, spec] = plan(["shading"], variants=two_variants, resolution=(64, 36))
-    runner = Runner(cache=RenderCache(tmp_path / "cache"), quiet=True)
+    runner = Runner(cache=RenderCache(tmp_path / "cache"))
     with pytest.raises(type(exc)), Progress(quiet=True) as progress:
         runner.run_case(spec, tmp_path / "out", progress)
 
@@ -170,7 +170,7 @@ def test_a_figure_that_cannot_be_measured_is_an_error(tmp_path, monkeypatch):
     object.__setattr__(eff, "figures", figures)  # Effect is frozen; put back below
     try:
         [spec] = plan(["ssao"], variants=["flat"], mode="isolated", resolution=(64, 36))
-        runner = Runner(cache=RenderCache(tmp_path / "cache"), quiet=True)
+        runner = Runner(cache=RenderCache(tmp_path / "cache"))
         with Progress(quiet=True) as progress:
             case = runner.run_case(spec, tmp_path / "out", progress)
     finally:

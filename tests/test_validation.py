@@ -231,11 +231,13 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
     # 'pcf' with its shadow lookups removed: judged by pcf's own thresholds.
     broken_variant("shadows", Variant("pcf", REALTIME / "deferred" / "unshadowed.glsl"))
     out = tmp_path / "out"
+    # Stock regression bounds are per embedded scene, mode and resolution (none at 160x90): pcf's bound
+    # of 640x360 from the command line.
     status = main(["run", "--effects", "shadows", "--variants", "pcf", "--res", "160x90", "--quiet",
-                   "--out", str(out), "--exr"])
+                   "--out", str(out), "--exr", "--threshold", "shadows/pcf:max_relmse=1e-3"])
     assert status == 1
     results = json.loads((out / "results.json").read_text())
-    assert results["schema_version"] == 3
+    assert results["schema_version"] == 4
     [case] = results["cases"]
     assert not case["passed"] and case["failures"] and case["status"] == "fail" and case["error"] is None
     assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()

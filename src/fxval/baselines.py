@@ -307,7 +307,6 @@ def check(folder: Path, effect_name: str, variant_name: str, scene, resolution: 
     """
     from fxval import compare
     from fxval.effects import effect
-    from fxval.gl import renderer_info
     from fxval.scene import load_scene
 
     if not (isinstance(max_relmse, (int, float)) and math.isfinite(max_relmse) and max_relmse >= 0):
@@ -323,18 +322,7 @@ def check(folder: Path, effect_name: str, variant_name: str, scene, resolution: 
                          f"`{_approve_hint(effect_name, variant_name, scene, resolution, params, folder)}`")
     record = _load_record(json_path, exr_path, name)
 
-    current_renderer = renderer_info()["gl_renderer"]
-    baseline_renderer = str(record["gl_renderer"])
-    if baseline_renderer != current_renderer:
-        raise InputError(f"baseline {name} was approved on '{baseline_renderer}', this is '{current_renderer}': "
-                         "approve it again on this renderer")
-    recorded_res = tuple(record["resolution"]) if isinstance(record["resolution"], list) else None
-    if recorded_res != resolution:
-        raise InputError(f"{json_path}: baseline {name} was approved at {_res_text(record['resolution'])}, "
-                         f"not {resolution[0]}x{resolution[1]}")
-    if record["params"] != resolved:
-        raise InputError(f"{json_path}: baseline {name} was approved with parameters {_params_text(record['params'])}, "
-                         f"this check uses {_params_text(resolved)}: approve it again with these parameters")
+    current_renderer, baseline_renderer = _check_record(record, name, json_path, resolution, resolved)
 
     baseline, precision = read_baseline_image(exr_path)
     if baseline.shape[:2] != (resolution[1], resolution[0]):
@@ -351,12 +339,7 @@ def check(folder: Path, effect_name: str, variant_name: str, scene, resolution: 
     metrics, flip_map = compare.compute_metrics(baseline, current, exposure=r.exposure)
     m = metrics.as_dict()
 
-    error_map = None
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        error_map = out_dir / f"{name}-error.png"
-        compare.error_map_png(error_map, flip_map, vmax=1.0, label="FLIP")
+    error_map = _write_error_map(out_dir, name, flip_map)
 
     passed = m["relmse"] <= max_relmse
     others = f"ssim {m['ssim']:.4f}, flip {m['flip']:.4f}"
@@ -370,6 +353,37 @@ def check(folder: Path, effect_name: str, variant_name: str, scene, resolution: 
         baseline_renderer=baseline_renderer, current_renderer=current_renderer, error_map=error_map,
         message=message, baseline=exr_path, timings_ms=r.timings_ms,
     )
+
+
+def _write_error_map(out_dir: Path | None, name: str, flip_map) -> Path | None:
+    from fxval import compare
+
+    if out_dir is None:
+        return None
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    error_map = out_dir / f"{name}-error.png"
+    compare.error_map_png(error_map, flip_map, vmax=1.0, label="FLIP")
+    return error_map
+
+
+def _check_record(record: dict, name: str, json_path: Path, resolution, resolved: dict) -> tuple[str, str]:
+    """The record matches this renderer, size and parameters; returns (current, baseline) renderers."""
+    from fxval.gl import renderer_info
+
+    current_renderer = renderer_info()["gl_renderer"]
+    baseline_renderer = str(record["gl_renderer"])
+    if baseline_renderer != current_renderer:
+        raise InputError(f"baseline {name} was approved on '{baseline_renderer}', this is '{current_renderer}': "
+                         "approve it again on this renderer")
+    recorded_res = tuple(record["resolution"]) if isinstance(record["resolution"], list) else None
+    if recorded_res != resolution:
+        raise InputError(f"{json_path}: baseline {name} was approved at {_res_text(record['resolution'])}, "
+                         f"not {resolution[0]}x{resolution[1]}")
+    if record["params"] != resolved:
+        raise InputError(f"{json_path}: baseline {name} was approved with parameters {_params_text(record['params'])}, "
+                         f"this check uses {_params_text(resolved)}: approve it again with these parameters")
+    return current_renderer, baseline_renderer
 
 
 def _res_text(res) -> str:

@@ -268,7 +268,7 @@ def load_variant_file(path: Path) -> list:
 
     Returns ``(effect_name, Variant, where)`` triples, ``where`` naming the file and entry for messages.
     """
-    from fxval.effects import Param, Variant
+    from fxval.effects import Variant
 
     data = _read_toml(path, "variant file")
     unknown = sorted(set(data) - {"variants"})
@@ -298,36 +298,41 @@ def load_variant_file(path: Path) -> list:
         specs = entry.get("params", {})
         if not isinstance(specs, dict):
             raise InputError(f"{where}: 'params' must be a table of parameters, got {_got(specs)}")
-        params = []
-        for pname, spec in specs.items():
-            pwhere = f"{where}: parameter '{pname}'"
-            if not isinstance(spec, dict) or "default" not in spec:
-                raise InputError(f"{pwhere} needs a table with a 'default', got {_got(spec)}")
-            bad = sorted(set(spec) - PARAM_KEYS)
-            if bad:
-                raise InputError(f"{pwhere}: unknown key '{bad[0]}' (known: {', '.join(sorted(PARAM_KEYS))})")
-            for key in ("default", "minimum", "maximum"):
-                value = spec.get(key)
-                if value is None and key != "default":
-                    continue
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise InputError(f"{pwhere}: '{key}' must be a number, got {_got(value)}")
-                if not math.isfinite(value):
-                    raise InputError(f"{pwhere}: '{key}' must be a finite number, got {value!r}")
-            if not isinstance(spec.get("doc", ""), str):
-                raise InputError(f"{pwhere}: 'doc' must be a string, got {_got(spec['doc'])}")
-            param = Param(pname, spec["default"], spec.get("doc", ""), spec.get("minimum"), spec.get("maximum"))
-            try:
-                param.check(param.default, where)
-            except InputError as err:
-                raise InputError(f"{pwhere}: its default: {err}") from None
-            params.append(param)
+        params = [_param(pname, spec, where) for pname, spec in specs.items()]
         options = entry.get("options", {})  # typed options of the effect (checked by it, at plan time)
         if not isinstance(options, dict):
             raise InputError(f"{where}: 'options' must be a table of option values, got {_got(options)}")
         out.append((entry["effect"], Variant(entry["name"], glsl, tuple(params), entry.get("summary", ""), options),
                     where))
     return out
+
+
+def _param(pname: str, spec, where: str):
+    """One ``[variants.params.NAME]`` table of a variant declaration, checked, as a Param."""
+    from fxval.effects import Param
+
+    pwhere = f"{where}: parameter '{pname}'"
+    if not isinstance(spec, dict) or "default" not in spec:
+        raise InputError(f"{pwhere} needs a table with a 'default', got {_got(spec)}")
+    bad = sorted(set(spec) - PARAM_KEYS)
+    if bad:
+        raise InputError(f"{pwhere}: unknown key '{bad[0]}' (known: {', '.join(sorted(PARAM_KEYS))})")
+    for key in ("default", "minimum", "maximum"):
+        value = spec.get(key)
+        if value is None and key != "default":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{pwhere}: '{key}' must be a number, got {_got(value)}")
+        if not math.isfinite(value):
+            raise InputError(f"{pwhere}: '{key}' must be a finite number, got {value!r}")
+    if not isinstance(spec.get("doc", ""), str):
+        raise InputError(f"{pwhere}: 'doc' must be a string, got {_got(spec['doc'])}")
+    param = Param(pname, spec["default"], spec.get("doc", ""), spec.get("minimum"), spec.get("maximum"))
+    try:
+        param.check(param.default, where)
+    except InputError as err:
+        raise InputError(f"{pwhere}: its default: {err}") from None
+    return param
 
 
 def register_project_variants(cfg: ProjectConfig) -> list[tuple[str, str]]:

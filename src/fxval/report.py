@@ -510,16 +510,7 @@ def render_report(run: RunResult, *, charts: bool = False) -> str:
     ids = _case_ids(cases)
     anchors = {id(c): a for c, a in zip(cases, ids)}
     n = len(cases)
-    n_pass = sum(1 for c in cases if c.passed)
-    n_error = sum(1 for c in cases if _status(c) == "ERROR")
-    n_unjudged = sum(1 for c in cases if _status(c) == "UNJUDGED")
-    n_fail = n - n_pass - n_error - n_unjudged
-    ok = run.passed and n > 0
-    banner = f"{'PASS' if ok else 'FAIL'}: {n_pass} of {n} cases passed, {n_fail} of {n} failed"
-    if n_unjudged:
-        banner += f", {n_unjudged} of {n} unjudged (no bounds apply)"
-    if n_error:
-        banner += f", {n_error} of {n} could not be computed (error)"
+    ok, banner = _banner(run)
     n_warn = sum(1 for c in cases if noise_floor_too_high(c))
 
     out = [
@@ -545,21 +536,7 @@ def render_report(run: RunResult, *, charts: bool = False) -> str:
     out.append("<h2>Command</h2>")
     out.append(f'<pre class="command"><code>{_esc(run.command) if run.command else DASH}</code></pre>')
 
-    out.append('<h2 id="summary">Summary</h2>')
-    out.append('<div class="matrix-tools"><input type="search" class="filter" data-table="matrix" '
-               'placeholder="filter: words that a row must contain, e.g. ssao isolated" aria-label="filter cases">'
-               '<label><input type="checkbox" class="only-failing" data-table="matrix"> failing only</label>'
-               f'<span class="shown" data-table="matrix">{n} of {n} cases shown</span>'
-               "<span class=\"floor\">click a column to sort</span></div>")
-    header = ["case", "FLIP map", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS,
-              "thresholds", "result", "failures", "realtime GPU ms", "reference"]
-    out.append('<table class="summary matrix" id="matrix"><thead><tr>'
-               + "".join(f"<th>{_esc(h)}</th>" for h in header) + "</tr></thead><tbody>")
-    for case, anchor in zip(cases, ids):
-        out.append(_summary_row(case, anchor))
-    out.append("</tbody></table>")
-    out.append('<p class="floor">Grey values under each metric: the noise floor, the same metric between '
-               "two references rendered with independent seeds.</p>")
+    out += _summary(cases, ids)
 
     out.append('<h2 id="effects">Effects</h2>')
     out.append(_effect_sections(cases, anchors, charts))
@@ -577,6 +554,44 @@ def render_report(run: RunResult, *, charts: bool = False) -> str:
     out.append("</body>")
     out.append("</html>")
     return "\n".join(out) + "\n"
+
+
+def _banner(run: RunResult) -> tuple[bool, str]:
+    """(whether every case passed, the banner line): passed, failed, unjudged and error cases counted."""
+    cases = list(run.cases)
+    n = len(cases)
+    n_pass = sum(1 for c in cases if c.passed)
+    n_error = sum(1 for c in cases if _status(c) == "ERROR")
+    n_unjudged = sum(1 for c in cases if _status(c) == "UNJUDGED")
+    n_fail = n - n_pass - n_error - n_unjudged
+    ok = run.passed and n > 0
+    banner = f"{'PASS' if ok else 'FAIL'}: {n_pass} of {n} cases passed, {n_fail} of {n} failed"
+    if n_unjudged:
+        banner += f", {n_unjudged} of {n} unjudged (no bounds apply)"
+    if n_error:
+        banner += f", {n_error} of {n} could not be computed (error)"
+    return ok, banner
+
+
+def _summary(cases: list[CaseResult], ids: list[str]) -> list[str]:
+    n = len(cases)
+    out = ['<h2 id="summary">Summary</h2>']
+    out.append('<div class="matrix-tools"><input type="search" class="filter" data-table="matrix" '
+               'placeholder="filter: words that a row must contain, e.g. ssao isolated" aria-label="filter cases">'
+               '<label><input type="checkbox" class="only-failing" data-table="matrix"> failing only</label>'
+               f'<span class="shown" data-table="matrix">{n} of {n} cases shown</span>'
+               "<span class=\"floor\">click a column to sort</span></div>")
+    header = ["case", "FLIP map", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS,
+              "thresholds", "result", "failures", "realtime GPU ms", "reference"]
+    out.append('<table class="summary matrix" id="matrix"><thead><tr>'
+               + "".join(f"<th>{_esc(h)}</th>" for h in header) + "</tr></thead><tbody>")
+    for case, anchor in zip(cases, ids):
+        out.append(_summary_row(case, anchor))
+    out.append("</tbody></table>")
+    out.append('<p class="floor">Grey values under each metric: the noise floor, the same metric between '
+               "two references rendered with independent seeds. Each case's bounds, with their kind "
+               "(accuracy or regression), source and margin, are listed in its section.</p>")
+    return out
 
 
 def write_report(out_dir: Path, run: RunResult) -> Path:
