@@ -157,3 +157,38 @@ def scan_scene(folder: Path, *, seed: int = 7, scale: float = 1.0) -> dict:
             {"name": "scan", "shape": "file", "file": path.name, "material": "clay"},
         ],
     }
+
+
+def scaled_scene(scene: dict, factor: float) -> dict:
+    """``scene`` (a scene dict) with every length times ``factor``: the same picture at another scale.
+
+    Positions, sizes (through each mesh's transform), the camera's clip planes, aperture and focus,
+    and the lights' intensities times ``factor**2`` (W/sr: the same irradiance at the scaled distances);
+    textures keep their look (``texture_scale`` is per metre for planar uvs; see :func:`random_scene`).
+    """
+    import copy
+
+    out = copy.deepcopy(scene)
+    out["name"] = f"{scene['name']}_x{factor:g}"
+    cam = out["camera"]
+    for key in ("position", "target"):
+        cam[key] = [float(c) * factor for c in cam[key]]
+    for key in ("near", "far", "aperture_radius", "focus_distance"):
+        if key in cam:
+            cam[key] = float(cam[key]) * factor
+    cam.setdefault("near", 0.05 * factor)
+    cam.setdefault("far", 100.0 * factor)
+    for light in out.get("lights", []):
+        light["position"] = [float(c) * factor for c in light["position"]]
+        light["target"] = [float(c) * factor for c in light["target"]]
+        light["intensity"] = [float(i) * factor**2 for i in light["intensity"]]
+    for mesh in out["meshes"]:
+        t = mesh.setdefault("transform", {})
+        t["translate"] = [float(c) * factor for c in t.get("translate", (0.0, 0.0, 0.0))]
+        old = t.get("scale", 1.0)
+        t["scale"] = [float(v) * factor for v in old] if isinstance(old, (list, tuple)) else float(old) * factor
+    planar = {m["material"] for m in out["meshes"] if m["shape"] not in ("torus", "file")}
+    for name, material in out["materials"].items():
+        if "albedo_texture" in material and name in planar:
+            material["texture_scale"] = float(material.get("texture_scale", 1.0)) / factor
+    return out
