@@ -18,7 +18,7 @@ def main() -> int:
     from fxval.effects import RealtimeRequest, effect
     from fxval.gl import renderer_info, timing_source
     from fxval.mitsuba_env import active_choice
-    from fxval.realtime.fur import render
+    from fxval.realtime.fur import EFFECT
     from fxval.reference.fur import fur_geometry
     from fxval.references import product, render_reference
     from fxval.scene import load_scene
@@ -47,7 +47,7 @@ def main() -> int:
     for name, variant in effect("fur").variants.items():
         for shells in (4, 8, 16, 32):
             params = {**variant.resolve_params(None, where=name), "shell_count": shells}
-            out = render(RealtimeRequest(geometry, (640, 360), variant, params, "end_to_end", (1, 3),
+            out = EFFECT.render(RealtimeRequest(geometry, (640, 360), variant, params, "end_to_end", (1, 3),
                                          effect_params={"preset": "long_uncombed"}))
             t = out.timings_ms
             print(f"  {name:<12} {shells:>3} shells: skin {t['skin']:7.1f}  shells {t['shells']:8.1f}  "

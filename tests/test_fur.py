@@ -110,7 +110,7 @@ def test_strands_lit_without_fur_shadows_fail(fxval_case, broken_variant):
 def test_short_combed_preset_renders_on_both_sides(tmp_path):
     from fxval.cache import RenderCache
     from fxval.effects import RealtimeRequest
-    from fxval.realtime.fur import coverage_figures, render
+    from fxval.realtime.fur import coverage_figures
     from fxval.references import product, render_reference
     from fxval.scene import load_scene
     from fxval.scene.geometry import build_geometry
@@ -120,7 +120,7 @@ def test_short_combed_preset_renders_on_both_sides(tmp_path):
     ref = render_reference(product("fur"), geometry, res, spp=16, seed=0, params={"preset": "short_combed"},
                            cache=RenderCache(tmp_path))
     variant = effect("fur").variant("shells")
-    out = render(RealtimeRequest(geometry, res, variant, variant.resolve_params(None, where="fur"), "end_to_end",
+    out = effect("fur").render(RealtimeRequest(geometry, res, variant, variant.resolve_params(None, where="fur"), "end_to_end",
                                  (0, 1), effect_params={"preset": "short_combed"}))
     figures = coverage_figures(ref.images["coverage"], out.extras["coverage"])
     assert figures["coverage_iou"] > 0.7, figures
