@@ -109,8 +109,9 @@ def _edit(path: Path) -> None:
     ("fur_strands.py", "fur,ssao", {"fur"}, {"fur"}),
     # thinlens and bloom import reference/direct; the realtime side does not.
     ("reference/direct/__init__.py", "dof,bloom,ssao", {"dof", "bloom"}, set()),
-    # The PSF, field of view and circle of confusion of both sides are fxval/optics.py's.
-    ("optics.py", "bloom,dof,ssao", {"dof", "bloom"}, {"dof", "bloom", "ssao"}),
+    # The PSF, field of view and circle of confusion of both sides are fxval/optics.py's (the thin lens
+    # ground truth is Mitsuba's sensor, which uses none of it; the GL projection uses its vertical fov).
+    ("optics.py", "bloom,dof,ssao", {"bloom"}, {"dof", "bloom", "ssao"}),
     ("reference/bloom/__init__.py", "bloom,dof", {"bloom"}, set()),
     # The lit frame (the deferred pipeline's BRDF and PCF) feeds DoF and bloom end to end; shadows/hard
     # does not use pcf.glsl.
