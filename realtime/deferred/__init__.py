@@ -300,26 +300,80 @@ def geometry_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
     return ids_ss.reshape(h, supersample, w, supersample).max(axis=(1, 3)) > 0
 
 
-def interior_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
-    """Pixels away from silhouettes: all s x s samples of the pixel and of its 8 neighbours see one surface.
+# Where a surface "breaks" between two adjacent sub-samples: the shading normal turns by more than
+# MAX_TURN_DEG (a crease, or a silhouette against another surface), or the step between their positions
+# leaves the tangent plane of either by more than MAX_STEP_OUT (sin of the angle between the step and the
+# plane: a depth discontinuity). Both are ratios and angles, so the mask does not depend on the scene's
+# scale, and it uses no object ids, so it does not depend on how a scene is split into meshes.
+# A texture edge (or a uv seam) is a break too: the albedo of adjacent sub-samples differs by more than
+# MAX_ALBEDO_STEP of the brighter one. Box-filtering a step with 4x4 fixed samples and with Mitsuba's
+# stratified random ones gives different pixel values there, however exact both renderers are.
+MAX_TURN_DEG = 25.0
+MAX_STEP_OUT = 0.35
+MAX_ALBEDO_STEP = 0.15
 
-    Background pixels are excluded too. This is the mask of exactness checks: at a silhouette the two
-    renderers integrate the same footprint with different sample patterns, which is footprint noise, not
-    a shading difference.
+
+def _adjacent_pairs(shape: tuple[int, int]):
+    """Index pairs (a, b) of horizontally and vertically adjacent entries of an (H, W) grid."""
+    for axis in (0, 1):
+        a, b = [slice(None)] * 2, [slice(None)] * 2
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        yield tuple(a), tuple(b)
+
+
+def surface_breaks(normal_ss: np.ndarray, position_ss: np.ndarray, covered_ss: np.ndarray) -> np.ndarray:
+    """Sub-samples (H*s, W*s) at a break of the surface they see with a 4-neighbour, or that see none."""
+    broken = ~covered_ss
+    cos_turn = math.cos(math.radians(MAX_TURN_DEG))
+    for a, b in _adjacent_pairs(covered_ss.shape):
+        na, nb = normal_ss[a], normal_ss[b]
+        step = position_ss[b] - position_ss[a]
+        length = np.linalg.norm(step, axis=-1) + 1e-30
+        out_a = np.abs(np.sum(na * step, axis=-1)) / length
+        out_b = np.abs(np.sum(nb * step, axis=-1)) / length
+        cos = np.sum(na * nb, axis=-1) / (np.linalg.norm(na, axis=-1) * np.linalg.norm(nb, axis=-1) + 1e-30)
+        pair = (cos < cos_turn) | (out_a > MAX_STEP_OUT) | (out_b > MAX_STEP_OUT) | ~covered_ss[a] | ~covered_ss[b]
+        broken[a] |= pair
+        broken[b] |= pair
+    return broken
+
+
+def texture_edges(albedo_ss: np.ndarray) -> np.ndarray:
+    """Sub-samples (H*s, W*s) whose albedo differs from a 4-neighbour's by more than MAX_ALBEDO_STEP."""
+    edges = np.zeros(albedo_ss.shape[:2], dtype=bool)
+    for a, b in _adjacent_pairs(edges.shape):
+        aa, ab = albedo_ss[a], albedo_ss[b]
+        brighter = np.maximum(aa.max(axis=-1), ab.max(axis=-1))
+        pair = np.abs(aa - ab).max(axis=-1) > MAX_ALBEDO_STEP * np.maximum(brighter, 1e-3)
+        edges[a] |= pair
+        edges[b] |= pair
+    return edges
+
+
+def interior_mask(gbuffer: dict, supersample: int) -> np.ndarray:
+    """Pixels on smooth, continuous surface: no sub-sample of the pixel or of its 8 neighbours is at a
+    break of the surface (:func:`surface_breaks`: a silhouette, a depth discontinuity, a crease, the
+    background), and no sub-sample of the pixel itself is at a texture edge (:func:`texture_edges`).
+
+    This is the mask of exactness checks: across a break the two renderers integrate the same footprint
+    with different sample patterns, which is footprint noise, not a shading difference. It is computed
+    from per-pixel geometry only (``gbuffer``: the supersampled ``normal``, ``position``, ``albedo`` and
+    ``ids`` of :meth:`DeferredRenderer.gbuffer`, ids only for coverage), so one mesh or the same surface
+    cut into a hundred gives one mask, and it does not depend on the scene's scale.
     """
-    h, w = ids_ss.shape[0] // supersample, ids_ss.shape[1] // supersample
-    blocks = ids_ss.reshape(h, supersample, w, supersample)
-    first = blocks[:, :1, :, :1]
-    uniform = np.all(blocks == first, axis=(1, 3))
-    ids = first[:, 0, :, 0]
-    ok = uniform & (ids > 0)
-    padded_ok = np.pad(ok, 1, constant_values=False)
-    padded_id = np.pad(ids, 1, constant_values=-1)
-    out = ok.copy()
+    s = supersample
+
+    def per_pixel(sub: np.ndarray) -> np.ndarray:
+        h, w = sub.shape[0] // s, sub.shape[1] // s
+        return sub.reshape(h, s, w, s).any(axis=(1, 3))
+
+    bad = per_pixel(surface_breaks(gbuffer["normal"], gbuffer["position"], gbuffer["ids"] > 0))
+    h, w = bad.shape
+    padded = np.pad(bad, 1, constant_values=True)
+    out = ~per_pixel(texture_edges(gbuffer["albedo"])) if "albedo" in gbuffer else np.ones_like(bad)
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
-            out &= padded_ok[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
-            out &= padded_id[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] == ids
+            out &= ~padded[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
     return out
 
 
@@ -352,7 +406,9 @@ def render_direct(request, frame: FrameShader, *, ambient: bool = False, also_un
                                            ambient=ambient, shadows=False)
     shadowed = not any(b.glsl == UNSHADOWED for b in frame.bound)
     image, timings = r.render(prog, params, frames=request.frames, ambient=ambient, shadows=shadowed)
-    extras.update({"ids_ss": r.object_ids(), "supersample": np.array(r.supersample)})
+    g = r.gbuffer()
+    extras.update({"ids_ss": g["ids"], "supersample": np.array(r.supersample),
+                   "interior": interior_mask(g, r.supersample)})
     return RealtimeOutput(image=image, timings_ms=timings, extras=extras)
 
 
@@ -361,12 +417,13 @@ def _mask_spec(name: str, doc: str, compute):
                     compute=lambda out, ref: compute(out.extras["ids_ss"], int(out.extras["supersample"])))
 
 
-INTERIOR = _mask_spec(
-    "interior",
-    "pixels whose 4x4 sub-samples, and those of their 8 neighbours, all see one surface (no silhouettes,"
-    " no background)",
-    interior_mask,
-)
+def _interior_spec():
+    return MaskSpec(name="interior", doc="pixels on smooth, continuous surface: no silhouette, depth step, crease "
+                    "or background among the 4x4 sub-samples of the pixel and its 8 neighbours",
+                    compute=lambda out, ref: out.extras["interior"].astype(bool))
+
+
+INTERIOR = _interior_spec()
 GEOMETRY = _mask_spec("geometry", "pixels where any 4x4 sub-sample sees a surface (the open sky is left out)",
                       geometry_mask)
 

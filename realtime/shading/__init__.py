@@ -36,4 +36,7 @@ EFFECT = Effect(
     frames=lambda options: (UNSHADOWED_LIGHTING,),  # the variant defines spot_radiance
     thresholds_file=HERE / "thresholds.toml",
     mask=INTERIOR,
+    # The realtime side renders no shadows here (see render), so its ground truth has none either: on a
+    # scene where something casts a visible shadow, the claim is still "direct light equals Mitsuba's".
+    reference_params={"shadows": False},
 )
