@@ -113,17 +113,17 @@ def test_pixel_footprint_matches_box_filter(calibration, calibration_reference):
     """4x4 supersampling integrates Mitsuba's box-filter footprint: silhouette pixels agree too."""
     from fxval.realtime.deferred import interior_mask
 
-    img4, ids4, _ = _realtime(calibration, supersample=4)
+    img4, ids4, g4 = _realtime(calibration, supersample=4)
     img1, _, _ = _realtime(calibration, supersample=1)
     covered = ids4.reshape(RES[1], 4, RES[0], 4).max(axis=(1, 3)) > 0
-    edges = covered & ~interior_mask(ids4, 4)
+    edges = covered & ~interior_mask(g4, 4)
     assert edges.sum() > 2000
     err4 = compare.relmse(calibration_reference, img4, mask=edges)
     err1 = compare.relmse(calibration_reference, img1, mask=edges)
     assert err4 < 0.2 * err1, (err4, err1)
     assert err4 < 2e-3
     # Alignment: the same image shifted by one pixel is far worse (pins pixel centres and orientation).
-    interior = interior_mask(ids4, 4)
+    interior = interior_mask(g4, 4)
     shifted = np.roll(img4, 1, axis=1)
     assert compare.relmse(calibration_reference, shifted, mask=interior) > 50 * compare.relmse(
         calibration_reference, img4, mask=interior)
@@ -137,7 +137,7 @@ def test_view_depth_and_normals_agree(calibration):
     res = (320, 180)
     aovs = render_aovs(calibration, res, spp=16)
     _, ids, g = _realtime(calibration, res=res)
-    mask = interior_mask(ids, 4)
+    mask = interior_mask(g, 4)
     depth = g["depth"].reshape(res[1], 4, res[0], 4).mean(axis=(1, 3))
     normal = g["normal"].reshape(res[1], 4, res[0], 4, 3).mean(axis=(1, 3))
     assert np.max(np.abs(depth - aovs["depth"])[mask]) < 2e-3
@@ -156,8 +156,8 @@ def test_calibration_has_no_visible_shadows(calibration, cache):
     lit = render_reference(product("direct"), calibration, res, spp=16, seed=0, cache=cache).images["color"]
     unshadowed = render_reference(product("direct"), calibration, res, spp=16, seed=0, cache=cache,
                                   params={"shadows": False}).images["color"]
-    _, ids, _ = _realtime(calibration, res=res)
-    assert compare.relmse(unshadowed, lit, mask=interior_mask(ids, 4)) < 1e-6
+    _, _, g = _realtime(calibration, res=res)
+    assert compare.relmse(unshadowed, lit, mask=interior_mask(g, 4)) < 1e-6
 
 
 def test_all_lights_estimator_matches_stock_direct(calibration):

@@ -69,7 +69,7 @@ LIGHT_UNIFORMS = {
 }
 LIGHTING_UNIFORMS = LIGHT_UNIFORMS | {
     "g_albedo_tex", "g_normal_tex", "g_position_tex", "g_specular_tex", "camera_position",
-    "shadow_map", "light_view_proj", "shadow_texel", "light",
+    "shadow_map", "light_view_proj", "shadow_texel", "shadow_texel_size", "light",
 }
 
 # The lighting pass: a shading variant defines spot_radiance, a shadows variant shadow_visibility.
@@ -91,7 +91,10 @@ RESOLVE_PASS = FrameShader("supersample resolve", (HERE / "resolve.frag",), host
 # effects declare them as their variants blinn_phong and pcf), and no shadows at all.
 BLINN_PHONG = HERE / "blinn_phong.glsl"
 PCF = HERE / "pcf.glsl"
-PCF_DEFAULTS = {"normal_offset": 0.01, "depth_bias": 0.01, "radius": 1}
+# Offsets in shadow-map texels at the surface (shadow_texel_world() in lighting.frag): the same relative
+# bias at 1 cm and at 100 m, where a bias in metres leaks light at one scale and shows acne at the other.
+# PCF's taps reach radius + 1 texels (bilinear) from the lookup, so its offsets clear that footprint.
+PCF_DEFAULTS = {"normal_offset": 2.0, "depth_bias": 2.0, "radius": 1}
 UNSHADOWED = HERE / "unshadowed.glsl"
 
 UNSHADOWED_LIGHTING = LIGHTING.bind("shadow_visibility", UNSHADOWED)  # for a shading variant
@@ -180,10 +183,16 @@ class DeferredRenderer(Owned):
         d /= np.linalg.norm(d)
         up = (1.0, 0.0, 0.0) if abs(d[1]) > 0.99 else (0.0, 1.0, 0.0)
         view = look_at(light.position, light.target, up)
-        # A square frustum whose inscribed cone is the spotlight's cutoff cone (plus a texel of margin).
-        fov = 2 * math.radians(light.cutoff_angle) + 2.0 / self.shadow_map_size
-        near = max(0.02, far * 1e-3)
-        return perspective(min(fov, math.radians(179.0)), 1.0, near, far) @ view
+        near = far * 1e-3  # relative, so that a 1 cm scene is not clipped (depth precision is relative too)
+        return perspective(self.shadow_fov(light), 1.0, near, far) @ view
+
+    def shadow_fov(self, light) -> float:
+        """A square frustum whose inscribed cone is the spotlight's cutoff cone (plus a texel of margin)."""
+        return min(2 * math.radians(light.cutoff_angle) + 2.0 / self.shadow_map_size, math.radians(179.0))
+
+    def shadow_texel_size(self, light) -> float:
+        """The world size of one shadow-map texel at unit depth along the light's axis."""
+        return 2.0 * math.tan(self.shadow_fov(light) / 2) / self.shadow_map_size
 
     # ---- frame -----------------------------------------------------------------------------------
     def _draw_gbuffer(self) -> None:
@@ -241,6 +250,7 @@ class DeferredRenderer(Owned):
                 "light.position": tuple(light.position), "light.direction": tuple(axis),
                 "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
                 "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
+                "shadow_texel_size": self.shadow_texel_size(light),
             })
             if "light_view_proj" in prog:
                 prog["light_view_proj"].write(gl_matrix(m))

@@ -21,6 +21,7 @@ uniform SpotLight light;
 uniform sampler2DShadow shadow_map;
 uniform mat4 light_view_proj;
 uniform vec2 shadow_texel;  // 1 / shadow map size
+uniform float shadow_texel_size;  // world size of one shadow-map texel at unit depth along the light's axis
 
 struct Surface {
     vec3 position;
@@ -30,6 +31,12 @@ struct Surface {
     vec3 specular;
     float exponent;
 };
+
+// The world size of one shadow-map texel where the shadow map sees the surface: shadow variants give
+// their offsets in texels, so a bias means the same at every scene scale.
+float shadow_texel_world(Surface s, SpotLight L) {
+    return shadow_texel_size * max(dot(s.position - L.position, L.direction), 0.0);
+}
 
 vec3 spot_radiance(Surface s, SpotLight L);
 float shadow_visibility(Surface s, SpotLight L);

@@ -9,17 +9,20 @@ from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEF
 
 HERE = Path(__file__).parent
 
-_OFFSET = Param("normal_offset", PCF_DEFAULTS["normal_offset"], "lookup offset along the normal, metres",
-                minimum=0.0, maximum=1.0)
-_BIAS = Param("depth_bias", PCF_DEFAULTS["depth_bias"], "lookup offset towards the light, metres", minimum=0.0,
-              maximum=1.0)
+def _offsets(normal_offset: float, depth_bias: float) -> tuple[Param, Param]:
+    """The lookup's offsets, in shadow-map texels at the surface (so the same at every scene scale)."""
+    return (Param("normal_offset", normal_offset, "lookup offset along the normal, shadow-map texels at the surface",
+                  minimum=0.0, maximum=32.0),
+            Param("depth_bias", depth_bias, "lookup offset towards the light, shadow-map texels at the surface",
+                  minimum=0.0, maximum=32.0))
 
 VARIANTS = {
-    "hard": Variant("hard", HERE / "hard.glsl", (_OFFSET, _BIAS), summary="one depth test per pixel"),
+    "hard": Variant("hard", HERE / "hard.glsl", _offsets(1.0, 1.0), summary="one depth test per pixel"),
     # The deferred pipeline's own shadow filter (its lit frame's): its GLSL lies with the pipeline.
     "pcf": Variant(
         "pcf", PCF,
-        (_OFFSET, _BIAS, Param("radius", PCF_DEFAULTS["radius"], "PCF kernel radius in texels", minimum=0, maximum=8)),
+        (*_offsets(PCF_DEFAULTS["normal_offset"], PCF_DEFAULTS["depth_bias"]),
+         Param("radius", PCF_DEFAULTS["radius"], "PCF kernel radius in texels", minimum=0, maximum=8)),
         summary="percentage-closer filtering, (2r+1)^2 bilinear taps",
     ),
 }

@@ -1,11 +1,12 @@
 // Shadow mapping, one depth comparison per pixel (the seed paper's shadow maps).
-// The lookup moves off the surface by normal_offset along the normal and depth_bias towards the light
-// (both in metres: a bias in shadow-map depth units would grow with the square of the distance).
+// The lookup moves off the surface by normal_offset along the normal and depth_bias towards the light,
+// both in shadow-map texels at the surface (a bias in metres would depend on the scene's scale).
 uniform float normal_offset;
 uniform float depth_bias;
 
 float shadow_visibility(Surface s, SpotLight L) {
-    vec3 p = s.position + s.normal * normal_offset + normalize(L.position - s.position) * depth_bias;
+    float texel = shadow_texel_world(s, L);
+    vec3 p = s.position + (s.normal * normal_offset + normalize(L.position - s.position) * depth_bias) * texel;
     vec4 clip = light_view_proj * vec4(p, 1.0);
     vec3 ndc = clip.xyz / clip.w;
     vec3 uvz = ndc * 0.5 + 0.5;

@@ -1,0 +1,158 @@
+"""Accuracy bounds are claims about fxval: they hold on scenes it was never tuned on.
+
+The scenes come from :mod:`fxval.scenegen`: random convex and concave objects (spheres, boxes,
+cylinders, tori, arches, lumpy scanned-looking OBJ meshes), random materials and spotlights, at 0.01 m,
+1 m and 100 m scale and resolutions from 160x90 to 1280x720, plus a scanned-looking mesh on a plane.
+Each claim is also shown to bite: a deliberately broken variant fails it on the same scenes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+
+from fxval.cache import RenderCache
+from fxval.run import CaseSpec, plan, run
+from fxval.scenegen import random_scene, scaled_scene, scan_scene
+
+BROKEN = Path(__file__).parent / "broken_variants"
+# (seed, scale in metres, resolution): every seed at one scale/resolution pairing, the extremes crossed.
+GENERATED = [(seed, scale, res) for seed, (scale, res) in enumerate(
+    [(0.01, (160, 90)), (1.0, (320, 180)), (100.0, (640, 360)), (0.01, (640, 360)), (100.0, (160, 90)),
+     (1.0, (1280, 720)), (0.01, (320, 180)), (100.0, (320, 180))])]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> RenderCache:
+    return RenderCache(tmp_path_factory.mktemp("accuracy-cache"))
+
+
+def _write(scene: dict, folder: Path) -> str:
+    path = folder / "scene.toml"
+    path.write_text(tomli_w.dumps(scene))
+    return str(path)
+
+
+def _shading(scene_path: str, res, cache, variant: str = "blinn_phong"):
+    (case,) = run(plan(["shading"], scene=scene_path, variants=[variant], resolution=res), None, cache=cache,
+                  quiet=True).cases
+    return case
+
+
+@pytest.mark.parametrize("seed, scale, res", GENERATED, ids=[f"seed{s}-{m:g}m-{r[0]}x{r[1]}" for s, m, r in GENERATED])
+def test_direct_shading_equals_mitsuba_on_generated_scenes(tmp_path, cache, seed, scale, res):
+    case = _shading(_write(random_scene(seed, scale=scale, folder=tmp_path), tmp_path), res, cache)
+    bounds = {b.name: b for b in case.bounds}
+    assert bounds["max_relmse"].kind == "accuracy" and bounds["max_relmse"].value == 1e-4
+    assert case.status == "pass", (case.failures, case.metrics)
+    assert case.mask_fraction > 0.1  # the claim is about most of the picture, not a few pixels
+
+
+@pytest.mark.parametrize("scale", [0.01, 1.0, 100.0])
+def test_direct_shading_equals_mitsuba_on_a_scanned_mesh(tmp_path, cache, scale):
+    case = _shading(_write(scan_scene(tmp_path, scale=scale), tmp_path), (320, 180), cache)
+    assert case.status == "pass", (case.failures, case.metrics)
+    assert case.mask_fraction > 0.3
+
+
+def test_the_claim_bites_on_generated_scenes(tmp_path, cache, broken_variant):
+    from fxval.effects import Param, Variant
+
+    name = broken_variant("shading", Variant("linear_distance_falloff", BROKEN / "linear_distance_falloff.glsl",
+                                             (Param("reference_distance", 6.0, "where 1/d and 1/d^2 agree"),)))
+    from fxval.testing import failed_metrics, judged_as
+
+    for seed, scale, res in GENERATED[:3]:
+        folder = tmp_path / str(seed)
+        folder.mkdir()
+        case = judged_as(_shading(_write(random_scene(seed, scale=scale, folder=folder), folder), res, cache, name),
+                         "blinn_phong", "shading")
+        assert "relmse" in failed_metrics(case), case.metrics
+
+
+def _gbuffer_mask(scene: dict, res):
+    from fxval.realtime.deferred import interior_mask
+
+    g = _gbuffer(scene, res)
+    return interior_mask(g, 4)
+
+
+def _gbuffer(scene: dict, res) -> dict:
+    from fxval.gl import session
+    from fxval.realtime.deferred import renderer_for
+    from fxval.scene.geometry import build_geometry
+    from fxval.scene.load import scene_from_dict
+
+    r = renderer_for(session(), build_geometry(scene_from_dict(scene, source="test")), res)
+    assert r.supersample == 4
+    r.render_gbuffer(frames=(0, 1))
+    return r.gbuffer()
+
+
+def _tiled_floor(tiles: int) -> dict:
+    scene = random_scene(3, shapes=("sphere", "box"))
+    size = 8.0 / tiles
+    floor = [{"name": f"tile_{i}_{j}", "shape": "plane", "size": [size, size], "material": "floor",
+              "transform": {"translate": [-4.0 + (i + 0.5) * size, 0.0, -4.0 + (j + 0.5) * size]}}
+             for i in range(tiles) for j in range(tiles)]
+    scene["meshes"] = floor + scene["meshes"][1:]
+    scene["materials"]["floor"] = {"albedo": [0.5, 0.5, 0.5]}  # planar uvs differ per tile origin: no texture
+    return scene
+
+
+def test_interior_mask_does_not_depend_on_how_the_scene_is_cut_into_meshes():
+    one, hundred = _gbuffer_mask(_tiled_floor(1), (320, 180)), _gbuffer_mask(_tiled_floor(10), (320, 180))
+    assert one.mean() > 0.3
+    assert np.array_equal(one, hundred)
+
+
+def test_interior_mask_leaves_out_creases_and_silhouettes_inside_one_mesh():
+    scene = random_scene(0, shapes=("box",))
+    box = next(m for m in scene["meshes"] if m["shape"] == "box")
+    scene["meshes"] = [box]  # one mesh: only geometry can tell its edges
+    scene["materials"][box["material"]] = {"albedo": [0.6, 0.6, 0.6]}
+    mask = _gbuffer_mask(scene, (320, 180))
+    g = _gbuffer(scene, (320, 180))
+    covered = (g["ids"] > 0).reshape(180, 4, 320, 4).all(axis=(1, 3))
+    normals = g["normal"].reshape(180, 4, 320, 4, 3)
+    # A pixel whose sub-samples see two faces of the box (a crease) is never in the mask.
+    spread = np.linalg.norm(normals.max(axis=(1, 3)) - normals.min(axis=(1, 3)), axis=-1)
+    crease = covered & (spread > 0.5)
+    assert crease.sum() > 20  # the box is in view and shows its edges
+    assert not np.any(mask & crease)
+    assert mask[covered].mean() > 0.5
+
+
+@pytest.mark.parametrize("variant", ["hard", "pcf"])
+def test_shadow_bias_holds_at_every_scale(tmp_path, cache, variant):
+    """The shadow lookup's offsets are in shadow-map texels: the same picture at 0.01x, 1x and 100x."""
+    from fxval.scene.embedded import EMBEDDED
+
+    figures = {}
+    for factor in (0.01, 1.0, 100.0):
+        folder = tmp_path / f"x{factor:g}"
+        folder.mkdir()
+        path = _write(scaled_scene(EMBEDDED["atrium"](), factor), folder)
+        (case,) = run([CaseSpec("shadows", variant, path, "end_to_end", (320, 180))], None, cache=cache,
+                      quiet=True).cases
+        figures[factor] = case.figures
+        # The bounds measured on the atrium at 640x360 hold at every scale.
+        assert case.metrics["relmse"] <= 1e-3 and case.figures["shadow_mismatch"] <= 0.01, (factor, case.figures)
+    for factor in (0.01, 100.0):
+        assert abs(figures[factor]["visibility_mae"] - figures[1.0]["visibility_mae"]) < 0.002, figures
+
+
+def test_a_bias_in_metres_fails_at_another_scale(tmp_path, cache, broken_variant):
+    """The same check rejects the previous bias in metres (1 cm): light leaks at 0.01x."""
+    from fxval.scene.embedded import EMBEDDED
+
+    name = broken_variant.edited("shadows", "hard", "bias_in_metres", {
+        "float texel = shadow_texel_world(s, L);": "float texel = 0.01 / max(normal_offset, 1e-6);"})
+    folder = tmp_path / "small"
+    folder.mkdir()
+    path = _write(scaled_scene(EMBEDDED["atrium"](), 0.01), folder)
+    (case,) = run([CaseSpec("shadows", name, path, "end_to_end", (320, 180))], None, cache=cache, quiet=True).cases
+    assert case.figures["shadow_mismatch"] > 0.01 or case.metrics["relmse"] > 1e-3, case.figures
