@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, FromReference, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.effects import (Effect, FigureInputs, FromReference, NotMeasurable, Param, RealtimeOutput, RealtimeRequest,
+                           Variant)
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.optics import circle_of_confusion, horizontal_fov
 from fxval.realtime.deferred import LIT_COLOR, LIT_DEPTH
@@ -163,17 +164,25 @@ def focus_mask(inputs: FigureInputs) -> np.ndarray:
     return (inputs.reference["depth"] > 0) & (coc < 2.0)
 
 
-def figures(inputs: FigureInputs) -> dict[str, float]:
+MIN_REGION_PIXELS = 64  # fewer pixels in focus (or blurred) than this: its figures are not measurable
+
+
+def figures(inputs: FigureInputs) -> dict:
     from fxval import compare
 
     ref, rt = inputs.reference["color"], inputs.realtime.image
     in_focus = focus_mask(inputs)
     out: dict[str, float] = {"in_focus_fraction": float(in_focus.mean())}
     for name, mask in (("focus", in_focus), ("blur", ~in_focus)):
-        if mask.sum() >= 64:
+        count = int(mask.sum())
+        if count >= MIN_REGION_PIXELS:
             out[f"{name}_ssim"] = compare.ssim(ref, rt, data_range=1.0, mask=mask)
             out[f"{name}_relmse"] = compare.relmse(ref, rt, mask=mask)
             out[f"{name}_flip"] = compare.flip(ref, rt, mask=mask)[0]
+        else:  # a scene with (almost) nothing in focus, or nothing blurred: say so, do not fail the case
+            where = "in focus (CoC < 2 px)" if name == "focus" else "out of focus"
+            why = NotMeasurable(f"{count} pixels {where}, at least {MIN_REGION_PIXELS} needed")
+            out.update({f"{name}_{metric}": why for metric in ("ssim", "relmse", "flip")})
     rows = coc_check(inputs)
     out["coc_error_px"] = max(abs(r["realtime"] - r["predicted"]) for r in rows)
     out["reference_coc_error_px"] = max(abs(r["reference"] - r["predicted"]) for r in rows)

@@ -150,6 +150,14 @@ class MaskSpec:
     reads: tuple[str, ...] = ()  # the reference outputs ``compute`` reads
 
 
+@dataclass(frozen=True)
+class NotMeasurable:
+    """What an effect's ``figures`` returns for a figure it cannot measure on this case, with the reason
+    (e.g. too few pixels in focus): the figure's bounds are not applied and the case does not fail."""
+
+    reason: str
+
+
 @dataclass
 class FigureInputs:
     """What an effect's ``figures`` function may use: both sides' images, and more ground truth."""

@@ -16,8 +16,10 @@ its value, and where it comes from:
   plus its tolerance, see :mod:`fxval.approved`); a value better than the approved one by more than the
   tolerance is reported as ``improved``.
 
-A value that is missing or NaN is within no bound (it fails, "no value"). A case with no bound at all is
-``unjudged``: never a pass.
+A value that is missing or NaN is within no bound (it fails, "no value"). A figure that the effect
+reports as not measurable on this case (``not_measurable``: name -> reason, e.g. "12 pixels in focus, at
+least 64 needed") is neither: its checks say "not measurable" with the reason and do not fail the case.
+A case with no bound at all, or none that could be measured, is ``unjudged``: never a pass.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from dataclasses import dataclass, field
 
 KINDS = ("accuracy", "regression")
 SOURCES = ("effect default", "approved file", "project", "command line", "marker", "given")
-OUTCOMES = ("pass", "fail", "improved")
+OUTCOMES = ("pass", "fail", "improved", "not_measurable")
 
 
 @dataclass(frozen=True)
@@ -74,8 +76,10 @@ class Check:
     source: str
     where: str = ""
     approved: float | None = None
-    outcome: str = "pass"  # "pass", "fail" or "improved" (a pass, clearly better than the approved value)
+    # "pass", "fail", "improved" (a pass, clearly better than the approved value) or "not_measurable"
+    outcome: str = "pass"
     margin: float | None = None  # distance to the bound, positive inside it; None when not measured
+    reason: str = ""  # why a figure is not measurable on this case
 
     @property
     def passed(self) -> bool:
@@ -83,6 +87,8 @@ class Check:
 
     def line(self) -> str:
         """One readable line: 'relmse = 0.00021 > max_relmse = 0.0001, noise floor 1.9e-06'."""
+        if self.outcome == "not_measurable":
+            return f"{self.metric}: not measurable ({self.reason}), bound {self.name} = {self.bound:g} not applied"
         if self.value is None:
             return f"{self.metric}: no value, bound {self.name} = {self.bound:g}"
         if self.outcome == "improved":
@@ -103,14 +109,18 @@ class Verdict:
 
     @property
     def status(self) -> str:
-        """'unjudged' (no bound applies), 'fail' (one fails) or 'pass'."""
-        if not self.checks:
+        """'unjudged' (no bound applies, or none could be measured), 'fail' (one fails) or 'pass'."""
+        if all(c.outcome == "not_measurable" for c in self.checks):
             return "unjudged"
         return "fail" if self.failures else "pass"
 
     @property
     def failures(self) -> list[Check]:
         return [c for c in self.checks if c.outcome == "fail"]
+
+    @property
+    def not_measurable(self) -> list[Check]:
+        return [c for c in self.checks if c.outcome == "not_measurable"]
 
     @property
     def improved(self) -> list[Check]:
@@ -124,9 +134,14 @@ def _number(value) -> float | None:
     return None if math.isnan(value) else value
 
 
-def check(bound: Bound, metrics: dict, figures: dict, noise_floor: dict) -> Check:
+def check(bound: Bound, metrics: dict, figures: dict, noise_floor: dict, not_measurable: dict | None = None) -> Check:
     """Judge one bound (see the module docstring)."""
     metric = bound.metric
+    reason = (not_measurable or {}).get(metric.split(".", 1)[1]) if metric.startswith("figures.") else None
+    if reason is not None:
+        return Check(metric=metric, name=bound.name, value=None, bound=float(bound.value), op=bound.op,
+                     noise_floor=None, kind=bound.kind, source=bound.source, where=bound.where,
+                     approved=bound.approved, outcome="not_measurable", reason=str(reason))
     if metric.startswith("figures."):
         value, floor = _number((figures or {}).get(metric.split(".", 1)[1])), None
     else:
@@ -146,9 +161,12 @@ def check(bound: Bound, metrics: dict, figures: dict, noise_floor: dict) -> Chec
     return Check(**common, outcome=outcome, margin=float(margin))
 
 
-def judge(metrics: dict, figures: dict, noise_floor: dict, bounds: list[Bound]) -> Verdict:
-    """Every bound of ``bounds`` judged, in order; the one function that decides a verdict."""
-    return Verdict([check(b, metrics, figures, noise_floor) for b in bounds])
+def judge(metrics: dict, figures: dict, noise_floor: dict, bounds: list[Bound], *,
+          not_measurable: dict | None = None) -> Verdict:
+    """Every bound of ``bounds`` judged, in order; the one function that decides a verdict.
+
+    ``not_measurable``: the figures the effect could not measure on this case, name -> reason."""
+    return Verdict([check(b, metrics, figures, noise_floor, not_measurable) for b in bounds])
 
 
 def bounds_from(thresholds: dict, *, kind: str = "regression", source: str = "given", where: str = "") -> list[Bound]:

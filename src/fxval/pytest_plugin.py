@@ -136,7 +136,8 @@ class FxvalSession:
         bounds = {b.name: b for b in bounds}
         bounds.update({b.name: b for b in approved.bounds(spec, geometry.digest, geometry.scene.name)})
         bounds = list(bounds.values())
-        verdict = judge(result.metrics, result.figures, result.noise_floor, bounds)
+        verdict = judge(result.metrics, result.figures, result.noise_floor, bounds,
+                        not_measurable=result.not_measurable)
         return dataclasses.replace(result, thresholds={b.name: b.value for b in bounds}, bounds=bounds,
                                    status="unjudged" if verdict.status == "unjudged" else None,
                                    passed=verdict.status == "pass", failures=[c.line() for c in verdict.failures])

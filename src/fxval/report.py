@@ -287,7 +287,7 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
     notes = [f'<span class="error">{_esc(_error_line(case))}</span>'] if status == "ERROR" else []
     if status == "UNJUDGED":
         notes.append(f'<span class="warning">{_esc(UNJUDGED_NOTE)}</span>')
-    notes += [_esc(c.line()) for c in case.checks if c.outcome == "improved"]
+    notes += [_esc(c.line()) for c in case.checks if c.outcome in ("improved", "not_measurable")]
     notes += [_esc(f) for f in (case.failures or [])]
     if noise_floor_too_high(case):
         notes.append(f'<span class="warning">{_esc(NOISE_FLOOR_WARNING)}</span>')

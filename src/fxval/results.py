@@ -38,6 +38,8 @@ images, a figure that could not be measured) is written as null::
         "error": why the case could not be computed (one line), or null,
         "passed": bool, true exactly when status is "pass",
         "figures": {name: number},
+        "not_measurable": {name: reason}: figures the effect could not measure on this case (their
+            bounds are not applied; a check of such a bound has outcome "not_measurable"),
         "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "realtime_cached": bool,
                     "reference_s": s, "reference_spp": n, "reference_cached": bool},
         "exposure": display exposure in stops, of the metrics and the viewer,
@@ -97,6 +99,8 @@ class CaseResult:
     # Folder the image paths are relative to (where results.json lives); not written to results.json.
     root: str | None = field(default=None, repr=False, compare=False)
     bounds: list = field(default_factory=list)
+    # Figures the effect could not measure on this case, name -> reason (their bounds are not applied).
+    not_measurable: dict = field(default_factory=dict)
 
     def __post_init__(self):
         from fxval.judge import Bound
@@ -125,7 +129,8 @@ class CaseResult:
 
         if self.status == "error":
             return []
-        return judge(self.metrics, self.figures, self.noise_floor, self.bounds).checks
+        return judge(self.metrics, self.figures, self.noise_floor, self.bounds,
+                     not_measurable=self.not_measurable).checks
 
     @property
     def case_id(self) -> str:

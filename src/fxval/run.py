@@ -22,7 +22,8 @@ import numpy as np
 from fxval import __version__, compare
 from fxval.cache import RenderCache, content_key
 from fxval.case import MODES, Case, check_quality, check_resolution, make_case, parse_resolution  # noqa: F401
-from fxval.effects import Effect, FigureInputs, RealtimeOutput, RealtimeRequest, check_cases, effect, effects
+from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, RealtimeRequest, check_cases, effect,
+                           effects)
 from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
 from fxval.imageio import write_exr
@@ -245,7 +246,8 @@ class Runner:
             self._references(work, progress)
             self._realtime(work, progress)
             self._measure(work)
-            work.verdict = judge(work.metrics, work.figures, work.floor, work.bounds)
+            work.verdict = judge(work.metrics, work.figures, work.floor, work.bounds,
+                                 not_measurable=work.not_measurable)
             self._write(work)
             return self._result(work)
         except CaseError as err:
@@ -352,7 +354,10 @@ class Runner:
             raise
         except InputError as err:  # compare's refusals inside a figure (e.g. an empty sub-mask)
             raise CaseError(f"figures of {spec.effect} cannot be measured: {err}") from err
-        work.figures = {k: float(v) for k, v in measured.items()}
+        # A figure the effect reports as NotMeasurable on this case (too few pixels in focus, say) is kept
+        # with its reason: its bounds are not applied, and it does not make the case an error.
+        work.not_measurable = {k: v.reason for k, v in measured.items() if isinstance(v, NotMeasurable)}
+        work.figures = {k: float(v) for k, v in measured.items() if not isinstance(v, NotMeasurable)}
         bad = {k: v for k, v in work.figures.items() if not np.isfinite(v)}
         if bad:
             listed = ", ".join(f"{k} = {v}" for k, v in bad.items())
@@ -425,7 +430,7 @@ class Runner:
             thresholds={b.name: b.value for b in work.bounds}, bounds=list(work.bounds),
             failures=[c.line() for c in verdict.failures], passed=verdict.status == "pass",
             status="unjudged" if verdict.status == "unjudged" else None, figures=work.figures,
-            timings=dict(work.timings), images=work.images, exposure=float(work.eff.exposure),
+            not_measurable=dict(work.not_measurable), timings=dict(work.timings), images=work.images, exposure=float(work.eff.exposure),
             command=case_command(work.spec),
         )
 
@@ -472,6 +477,7 @@ class CaseWork:
     floor: dict = field(default_factory=dict)
     flip_map: np.ndarray | None = None
     figures: dict = field(default_factory=dict)
+    not_measurable: dict = field(default_factory=dict)  # figure name -> why it cannot be measured here
     bounds: list | None = None
     verdict: Verdict | None = None
     timings: dict = field(default_factory=dict)

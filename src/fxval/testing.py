@@ -17,7 +17,8 @@ def failures(result: CaseResult) -> list[Check]:
 
     A metric that is missing or NaN (a case that could not be computed) fails every bound on it.
     """
-    return judge(result.metrics, result.figures, result.noise_floor, result.bounds).failures
+    return judge(result.metrics, result.figures, result.noise_floor, result.bounds,
+                 not_measurable=result.not_measurable).failures
 
 
 def failed_metrics(result: CaseResult) -> set[str]:
@@ -57,7 +58,8 @@ def assert_passes(result: CaseResult, *, output_dir: Path | None = None) -> None
     __tracebackhide__ = True
     if result.status == "error":  # no metric to judge: never a pass
         raise AssertionError(f"{result.case_id} could not be computed: {result.error}")
-    verdict = judge(result.metrics, result.figures, result.noise_floor, result.bounds)
+    verdict = judge(result.metrics, result.figures, result.noise_floor, result.bounds,
+                    not_measurable=result.not_measurable)
     if verdict.status == "unjudged":
         raise AssertionError(
             f"no bounds apply to {result.case_id} ({result.scene}, {result.mode}, "
