@@ -91,7 +91,15 @@ def render(request: RealtimeRequest) -> RealtimeOutput:
 
 # ---- figures -------------------------------------------------------------------------------------------
 
-DISC_DEPTHS = (1.5, 6.0, 15.0)  # metres: in front of, a little behind and far behind a 3.5 m focus
+# In front of, a little behind and far behind the focal plane: these depths for a focus at 3.5 m (the
+# atrium's), scaled with the camera's focus distance, so the check means the same at every scene scale.
+DISC_DEPTHS, DISC_FOCUS = (1.5, 6.0, 15.0), 3.5
+
+
+def disc_depths(camera) -> list[float]:
+    """The view depths of the CoC check's discs for ``camera``, kept inside its clip planes."""
+    return [min(max(d * camera.focus_distance / DISC_FOCUS, 2.0 * camera.near), 0.9 * camera.far)
+            for d in DISC_DEPTHS]
 
 
 def disc_scene(camera, depth: float, resolution) -> dict:
@@ -134,13 +142,13 @@ def disc_diameter(blurred: np.ndarray, sharp: np.ndarray) -> float:
 
 
 def coc_check(inputs: FigureInputs, *, spp: int = 256) -> list[dict]:
-    """For each of DISC_DEPTHS: the predicted CoC, the reference's and the realtime variant's disc."""
+    """For each of :func:`disc_depths`: the predicted CoC, the reference's and the realtime variant's disc."""
     from fxval.scene.geometry import build_geometry
     from fxval.scene.load import scene_from_dict
 
     camera, res = inputs.geometry.scene.camera, inputs.resolution
     rows = []
-    for depth in DISC_DEPTHS:
+    for depth in disc_depths(camera):
         geometry = build_geometry(scene_from_dict(disc_scene(camera, depth, res), source="dof disc scene"))
         reference = inputs.reference_of(geometry, res, spp)
         request = RealtimeRequest(geometry, res, inputs.request.variant, inputs.request.params,
