@@ -120,6 +120,7 @@ def random_scene(seed: int, *, scale: float = 1.0, folder: Path | None = None,
     distance = float(rng.uniform(4.0, 7.0)) * scale
     eye = aim + distance * np.array([math.cos(elevation) * math.cos(azimuth), math.sin(elevation),
                                      math.cos(elevation) * math.sin(azimuth)])
+    fov = float(rng.uniform(30, 70))  # the order of the draws is that of the scenes before the lens
     lights = [_spotlight(rng, i, scale, aim) for i in range(int(rng.integers(1, 5)))]
     # Drawn last, so that the scenes of earlier seeds stay what they were: a lens for depth of field,
     # focused somewhere between the nearest and the farthest object.
@@ -128,7 +129,7 @@ def random_scene(seed: int, *, scale: float = 1.0, folder: Path | None = None,
         "name": f"generated_{seed}_{scale:g}m",
         "description": f"generated from seed {seed} at {scale:g} m scale: {', '.join(chosen)}",
         "camera": {"position": [float(e) for e in eye], "target": [float(a) for a in aim],
-                   "fov": float(rng.uniform(30, 70)), "near": 0.02 * scale, "far": 40.0 * scale,
+                   "fov": fov, "near": 0.02 * scale, "far": 40.0 * scale,
                    "aperture_radius": aperture, "focus_distance": focus},
         "ambient": {"radiance": [0.02, 0.02, 0.02]},
         "lights": lights,
