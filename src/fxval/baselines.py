@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import secrets
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -29,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.files import atomic_target, atomic_write_bytes
 
 DEFAULT_RESOLUTION = (320, 180)
 DEFAULT_MAX_RELMSE = 1e-4
@@ -101,17 +100,6 @@ def render_realtime(effect_name: str, variant_name: str, scene, resolution: tupl
 # --------------------------------------------------------------------------
 
 
-def _temp_beside(path: Path, suffix: str) -> Path:
-    """A new empty file beside ``path`` (mode 0666 less the umask, as ``open`` would make it)."""
-    while True:
-        tmp = path.parent / f".{path.name[:200]}.{secrets.token_hex(4)}{suffix}"
-        try:
-            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-            return tmp
-        except FileExistsError:
-            continue
-
-
 def _stored_precision(image: np.ndarray) -> type:
     """float16 when every value fits a half float, else float32 (HDR values beyond 65504)."""
     return np.float16 if float(np.max(np.abs(image), initial=0.0)) <= _HALF_MAX else np.float32
@@ -135,14 +123,8 @@ def write_baseline_image(path: Path, image) -> str:
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
               EXR_MARK: path.stem}  # lets a later approval tell its own image from a user's file
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temp_beside(path, ".exr")
-    try:
-        with OpenEXR.File(header, {"RGB": np.ascontiguousarray(arr, dtype=dtype)}) as exr:
-            exr.write(str(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_target(path) as tmp, OpenEXR.File(header, {"RGB": np.ascontiguousarray(arr, dtype=dtype)}) as exr:
+        exr.write(str(tmp))
     return "half" if dtype is np.float16 else "float"
 
 
@@ -170,12 +152,6 @@ def read_baseline_image(path: Path) -> tuple[np.ndarray, type]:
 def _paths(folder: Path, name: str) -> tuple[Path, Path]:
     folder = Path(folder)
     return folder / f"{name}.exr", folder / f"{name}.json"
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    from fxval.cache import atomic_write_bytes
-
-    atomic_write_bytes(path, text.encode())
 
 
 # --------------------------------------------------------------------------
@@ -247,7 +223,7 @@ def approve(folder: Path, effect_name: str, variant_name: str, scene, resolution
     record["pixel_type"] = write_baseline_image(exr_path, r.image)
     from fxval.results import strict_json_dumps
 
-    _atomic_write_text(json_path, strict_json_dumps(record, indent=2) + "\n")  # never a NaN token
+    atomic_write_bytes(json_path, (strict_json_dumps(record, indent=2) + "\n").encode())  # never a NaN token
     return exr_path
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.errors import InputError
-from fxval.files import atomic_write_bytes  # noqa: F401  (re-exported: the one atomic writer)
+from fxval.files import atomic_write_bytes
 
 
 def default_cache_dir() -> Path:

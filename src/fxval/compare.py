@@ -78,28 +78,50 @@ def _as_rgb(img, which: str) -> np.ndarray:
     return arr
 
 
-def _check(ref, test, mask) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Validate a pair of images and a mask; return them as arrays."""
+def non_finite(image, what: str, *, locate: bool = False) -> str | None:
+    """One line naming ``what`` and how many of its pixels hold a NaN or Inf (with ``locate``, the first
+    one's x and y), or None when every value of ``image`` (``(H, W)`` or ``(H, W, C)``) is finite."""
+    arr = np.asarray(image)
+    bad = ~np.isfinite(arr)
+    if arr.ndim == 3:
+        bad = bad.any(axis=2)
+    count = int(np.count_nonzero(bad))
+    if not count:
+        return None
+    text = f"{what} has {count} non-finite {'pixel' if count == 1 else 'pixels'} (NaN or Inf)"
+    if locate:
+        y, x = (int(v) for v in np.argwhere(bad)[0][:2])
+        text += f" of {bad.size}, the first at x={x}, y={y}"
+    return text
+
+
+def check_inputs(ref, test, mask=None, *, files: tuple | None = None):
+    """Validate a pair of images and a mask (see the module's conventions); return them as arrays.
+
+    ``files``: the (reference, test, mask) files they were read from, which the messages then name, with
+    the first non-finite pixel (``fxval compare``); otherwise they say "reference" and "test".
+    """
+    ref_name, test_name = (str(files[0]), str(files[1])) if files else ("reference", "test")
+    mask_name = f"mask {files[2]}" if files and files[2] is not None else "mask"
     ref = _as_rgb(ref, "reference")
     test = _as_rgb(test, "test")
     if ref.shape != test.shape:
-        raise InputError(f"images differ in size: reference {_size(ref.shape)}, test {_size(test.shape)}")
+        raise InputError(f"images differ in size: {ref_name} {_size(ref.shape)}, {test_name} {_size(test.shape)}")
     if ref.shape[0] == 0 or ref.shape[1] == 0:
         raise InputError(f"images are empty: {_size(ref.shape)}")
-    for which, img in (("reference", ref), ("test", test)):
-        bad = int(np.count_nonzero(~np.isfinite(img).all(axis=2)))
-        if bad:
-            noun = "pixel" if bad == 1 else "pixels"
-            raise CaseError(f"{which} image has {bad} non-finite {noun} (NaN or Inf)")
+    for name, img in ((ref_name, ref), (test_name, test)):
+        problem = non_finite(img, name if files else f"{name} image", locate=bool(files))
+        if problem:
+            raise CaseError(problem)
     if mask is not None:
         mask = np.asarray(mask)
         if mask.dtype != np.bool_:
-            raise InputError(f"mask must be a boolean HxW array, got dtype {mask.dtype}")
+            raise InputError(f"{mask_name} must be a boolean HxW array, got dtype {mask.dtype}")
         if mask.shape != ref.shape[:2]:
             shown = _size(mask.shape) if mask.ndim == 2 else str(mask.shape)
-            raise InputError(f"mask is {shown} but the images are {_size(ref.shape)}")
+            raise InputError(f"{mask_name} is {shown} but the images are {_size(ref.shape)}")
         if not mask.any():
-            raise CaseError("mask selects no pixels (all False)")
+            raise CaseError(f"{mask_name} selects no pixels (all False)")
     return ref, test, mask
 
 
@@ -190,7 +212,7 @@ def ssim(ref, test, *, data_range: float, mask=None, exposure: float = 0.0) -> f
     ValueError
         *data_range* is not a positive number.
     """
-    ref, test, mask = _check(ref, test, mask)
+    ref, test, mask = check_inputs(ref, test, mask)
     return _ssim(ref, test, mask, _positive("data_range", data_range), exposure)
 
 
@@ -242,7 +264,7 @@ def psnr(ref, test, *, data_range: float, mask=None) -> float:
     ValueError
         *data_range* is not a positive number.
     """
-    ref, test, mask = _check(ref, test, mask)
+    ref, test, mask = check_inputs(ref, test, mask)
     return _psnr(ref, test, mask, _positive("data_range", data_range))
 
 
@@ -274,7 +296,7 @@ def rmse(ref, test, *, mask=None) -> float:
     fxval.errors.InputError
         Images differ in size, have non-finite pixels, or the mask is bad.
     """
-    ref, test, mask = _check(ref, test, mask)
+    ref, test, mask = check_inputs(ref, test, mask)
     return math.sqrt(_mse(ref, test, mask))
 
 
@@ -308,7 +330,7 @@ def relmse(ref, test, *, mask=None, epsilon: float = 0.01) -> float:
     ValueError
         *epsilon* is not a positive number.
     """
-    ref, test, mask = _check(ref, test, mask)
+    ref, test, mask = check_inputs(ref, test, mask)
     return _relmse(ref, test, mask, _positive("epsilon", epsilon))
 
 
@@ -347,7 +369,7 @@ def flip(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[float, np.ndar
     fxval.errors.InputError
         Images differ in size, have non-finite pixels, or the mask is bad.
     """
-    ref, test, mask = _check(ref, test, mask)
+    ref, test, mask = check_inputs(ref, test, mask)
     return _flip(ref, test, mask, exposure)
 
 
@@ -429,7 +451,7 @@ def compute_metrics(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[Met
         7x7, the mask is bad, or the reference is not positive anywhere in
         the mask (no peak value for PSNR).
     """
-    ref, test, mask = _check(ref, test, mask)
+    ref, test, mask = check_inputs(ref, test, mask)
     peak = float(np.max(ref if mask is None else ref[mask]))
     if not peak > 0:
         where = "image" if mask is None else "masked pixels"

@@ -29,7 +29,6 @@ Wiring (in ``fxval.cli``)::
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import shutil
@@ -39,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.results import json_safe, strict_json_dumps
 
 __all__ = ["add_parser", "run"]
 
@@ -91,39 +91,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 # --------------------------------------------------------------------------
 
 
-def _size(img: np.ndarray) -> str:
-    return f"{img.shape[1]}x{img.shape[0]}"
-
-
-def _check_finite(name: str, img: np.ndarray) -> None:
-    bad = ~np.isfinite(img).all(axis=2)
-    count = int(np.count_nonzero(bad))
-    if count:
-        y, x = (int(v) for v in np.argwhere(bad)[0])
-        noun = "pixel" if count == 1 else "pixels"
-        raise InputError(f"{name}: {count} non-finite {noun} (NaN or Inf), the first at x={x}, y={y}")
-
-
 def _load(ref_path: str, test_path: str, mask_path: str | None):
+    """The two images and the mask, checked by :func:`fxval.compare.check_inputs` (messages name the files)."""
+    from fxval.compare import check_inputs, non_finite
     from fxval.imageio import read_image
 
-    ref = read_image(ref_path)
-    test = read_image(test_path)
-    if ref.shape != test.shape:
-        raise InputError(f"images differ in size: {ref_path} is {_size(ref)}, {test_path} is {_size(test)}")
-    _check_finite(ref_path, ref)
-    _check_finite(test_path, test)
+    ref, test = read_image(ref_path), read_image(test_path)
     mask = None
     if mask_path is not None:
         values = read_image(mask_path)
-        if values.shape != ref.shape:
-            raise InputError(f"mask {mask_path} is {_size(values)} but the images ({ref_path}, {test_path}) "
-                             f"are {_size(ref)}")
-        _check_finite(mask_path, values)
+        problem = non_finite(values, str(mask_path), locate=True)
+        if problem:
+            raise InputError(problem)
         mask = (values > MASK_THRESHOLD).any(axis=2)
-        if not mask.any():
-            raise InputError(f"mask {mask_path} selects no pixels (no channel above {MASK_THRESHOLD})")
-    return ref, test, mask
+    return check_inputs(ref, test, mask, files=(ref_path, test_path, mask_path))
 
 
 def _output_dir(out: str | None, inputs: list[str]) -> Path | None:
@@ -145,11 +126,6 @@ def _output_dir(out: str | None, inputs: list[str]) -> Path | None:
 # --------------------------------------------------------------------------
 
 
-def _finite(metrics: dict[str, float]) -> dict[str, float | None]:
-    """JSON has no inf/nan: PSNR of identical images is written as null (as in results.json)."""
-    return {k: (v if math.isfinite(v) else None) for k, v in metrics.items()}
-
-
 def _document(args, metrics: dict[str, float], pixels: int, out: Path | None) -> dict:
     doc = {
         "schema_version": SCHEMA_VERSION,
@@ -158,7 +134,7 @@ def _document(args, metrics: dict[str, float], pixels: int, out: Path | None) ->
         "mask": str(Path(args.mask).resolve()) if args.mask is not None else None,
         "exposure": args.exposure,
         "pixels": pixels,
-        "metrics": _finite(metrics),
+        "metrics": json_safe(metrics),  # PSNR of identical images: null
         "domains": dict(DOMAINS),
     }
     if out is not None:
@@ -189,7 +165,7 @@ def _write(folder: Path, doc: dict, flip_map: np.ndarray, ref_display, test_disp
     A new *folder* appears complete or not at all; into an existing one each file is moved with
     ``os.replace`` (other files there are left alone).
     """
-    from fxval.cache import atomic_write_bytes
+    from fxval.files import atomic_write_bytes
     from fxval.compare import error_map_png
     from fxval.imageio import write_png
 
@@ -202,8 +178,7 @@ def _write(folder: Path, doc: dict, flip_map: np.ndarray, ref_display, test_disp
         error_map_png(staging / OUTPUT_FILES["error_map"], flip_map, vmax=1.0, label="FLIP")
         write_png(staging / OUTPUT_FILES["reference"], ref_display)
         write_png(staging / OUTPUT_FILES["test"], test_display)
-        atomic_write_bytes(staging / OUTPUT_FILES["metrics"],
-                           (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode())
+        atomic_write_bytes(staging / OUTPUT_FILES["metrics"], (strict_json_dumps(doc, indent=2) + "\n").encode())
         if not folder.exists():
             os.replace(staging, folder)
         else:
@@ -239,7 +214,7 @@ def run(args) -> int:
         _write(out, doc, flip_map, tonemap(ref, exposure=args.exposure), tonemap(test, exposure=args.exposure))
 
     if args.json:
-        print(json.dumps(doc, allow_nan=False))
+        print(strict_json_dumps(doc))
     else:
         print(_table(args, metrics, pixels, total))
         if out is not None:

@@ -1,7 +1,7 @@
 """Writing files the way a user expects: atomically, and with the user's own umask.
 
-Every file fxval writes goes through :func:`atomic_write_bytes` (or :mod:`fxval.imageio`, which follows
-the same rule): a temporary file beside the target, created with ``O_EXCL`` and mode ``0o666`` so the
+Every file fxval writes goes through :func:`atomic_write_bytes`, or :func:`atomic_target` for a library
+that writes a file by name (:mod:`fxval.imageio`, :mod:`fxval.baselines`): a temporary file beside the target, created with ``O_EXCL`` and mode ``0o666`` so the
 umask applies exactly as for a plain ``open``, then moved onto the target with ``os.replace``. Folders
 that fxval makes with :func:`tempfile.mkdtemp` (mode 0700) are given the umask's mode with
 :func:`apply_umask_to_dir`.
@@ -13,6 +13,7 @@ import contextlib
 import os
 import secrets
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 _umask_lock = threading.Lock()
@@ -31,26 +32,41 @@ def apply_umask_to_dir(path: Path) -> None:
     os.chmod(path, 0o777 & ~current_umask())
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file beside it, then ``os.replace``).
+@contextlib.contextmanager
+def atomic_target(path: Path, *, fsync: bool = False) -> Iterator[Path]:
+    """A new empty temporary file beside ``path``, for the caller to write (by name: OpenEXR, PIL, ...);
+    moved onto ``path`` with ``os.replace`` when the block ends (after an ``fsync`` of it with ``fsync``).
 
-    The parent folder is created when missing. On any error or interrupt the temporary file is removed
-    and ``path`` is left as it was.
+    The file is created with ``O_EXCL`` and mode ``0o666``, so the umask applies exactly as for a plain
+    ``open``. On any error or interrupt it is removed and ``path`` is left as it was.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     while True:
         tmp = path.parent / f".{path.name[:200]}.{secrets.token_hex(4)}.tmp"
         try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
             break
         except FileExistsError:
             continue
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
+        yield tmp
+        if fsync:
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_target`); the parent folder is created when
+    missing."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_target(path) as tmp, open(tmp, "wb") as f:
+        f.write(data)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import secrets
 import struct
 import zlib
 from collections.abc import Iterator
@@ -33,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.files import atomic_target
 
 __all__ = ["read_image", "write_exr", "write_png", "srgb_encode", "srgb_decode"]
 
@@ -108,37 +108,12 @@ def srgb_decode(encoded) -> np.ndarray:
 
 @contextlib.contextmanager
 def _atomic_target(path: PathLike) -> Iterator[str]:
-    """Yield a temporary path next to *path*; move it onto *path* on success.
-
-    The temporary file is created with ``O_EXCL`` and mode ``0o666`` (so the
-    umask applies, as for a plain ``open``), flushed to disk, then renamed
-    with :func:`os.replace`.  On any error or interrupt it is removed and
-    *path* is left as it was.
-    """
-    target = os.path.abspath(os.fspath(path))
-    folder, name = os.path.split(target)
-    if not os.path.isdir(folder):
-        raise InputError(f"{os.fspath(path)}: output folder {folder} does not exist")
-    while True:
-        tmp = os.path.join(folder, f".{name}.{secrets.token_hex(4)}.tmp")
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        except FileExistsError:
-            continue
-        os.close(fd)
-        break
-    try:
-        yield tmp
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    """:func:`fxval.files.atomic_target` (flushed to disk) of *path*, whose folder must exist."""
+    target = Path(os.path.abspath(os.fspath(path)))
+    if not target.parent.is_dir():
+        raise InputError(f"{os.fspath(path)}: output folder {target.parent} does not exist")
+    with atomic_target(target, fsync=True) as tmp:
+        yield str(tmp)
 
 
 # --------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from importlib import metadata
 from pathlib import Path
 
 from fxval.errors import EnvironmentProblem
+from fxval.files import atomic_write_bytes
 
 _PROBE = r"""
 import sys
@@ -158,11 +159,8 @@ def choose(*, use_cache: bool = True) -> Choice:
     if chosen is None:
         raise EnvironmentProblem("no Mitsuba variant works here: " + "; ".join(reasons))
     try:
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"key": key, "variant": chosen.variant, "libllvm": chosen.libllvm,
-                                   "reasons": chosen.reasons}, indent=1))
-        os.replace(tmp, cache)
+        atomic_write_bytes(cache, json.dumps({"key": key, "variant": chosen.variant, "libllvm": chosen.libllvm,
+                                              "reasons": chosen.reasons}, indent=1).encode())
     except OSError:
         pass
     return chosen

@@ -17,7 +17,7 @@ def pyplot():
 
 
 def save_png(fig, path: Path) -> None:
-    from fxval.cache import atomic_write_bytes
+    from fxval.files import atomic_write_bytes
 
     fig.tight_layout()
     buf = io.BytesIO()

@@ -21,7 +21,7 @@ from importlib import resources
 from pathlib import Path
 from urllib.parse import quote
 
-from fxval.cache import atomic_write_bytes
+from fxval.files import atomic_write_bytes
 from fxval.results import CaseResult, RunResult
 
 __all__ = ["write_report", "noise_floor_too_high", "NOISE_FLOOR_WARNING"]

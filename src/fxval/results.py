@@ -161,7 +161,7 @@ class RunResult:
         return [c for c in self.cases if c.status == "error"]
 
     def to_json(self) -> dict:
-        return _finite({
+        return json_safe({
             "schema_version": SCHEMA_VERSION,
             "command": self.command,
             "environment": self.environment,
@@ -172,16 +172,17 @@ class RunResult:
         })
 
 
-def _finite(obj):
-    """JSON has no inf/nan: such values (PSNR of identical images, anywhere else too) are written as null."""
+def json_safe(obj):
+    """``obj`` for strict JSON, which has no inf/nan: such values (PSNR of identical images, anywhere else
+    too) become None (null); numpy scalars become Python numbers."""
     if isinstance(obj, bool) or obj is None or isinstance(obj, (int, str)):
         return obj
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
+        return [json_safe(v) for v in obj]
     try:  # numpy scalars and the like
         import numpy as np
 
@@ -190,7 +191,7 @@ def _finite(obj):
         if isinstance(obj, np.integer):
             return int(obj)
         if isinstance(obj, np.floating):
-            return _finite(float(obj))
+            return json_safe(float(obj))
     except ImportError:  # pragma: no cover
         pass
     return obj
@@ -198,10 +199,10 @@ def _finite(obj):
 
 def strict_json_dumps(obj, **kwargs) -> str:
     """``json.dumps`` with every non-finite number as null: never a NaN or Infinity token."""
-    return json.dumps(_finite(obj), allow_nan=False, **kwargs)
+    return json.dumps(json_safe(obj), allow_nan=False, **kwargs)
 
 
 def write_results(path: Path, run: RunResult) -> None:
-    from fxval.cache import atomic_write_bytes
+    from fxval.files import atomic_write_bytes
 
     atomic_write_bytes(path, strict_json_dumps(run.to_json(), indent=2).encode())

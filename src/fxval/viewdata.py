@@ -2,9 +2,12 @@
 
 A page opened from disk may not read pixels of images loaded from files (the canvas is "tainted"), nor
 ``fetch`` them, but it may run ``<script src>`` files and read pixels of ``data:`` images. So each image
-is a script ``data/NAME.js`` that hands the viewer a lossless WebP as a ``data:`` URI::
+is a script ``*.view.js`` beside the others of its case (``cases/CASE/realtime.view.js``, ``flip.view.js``,
+``mask.view.js``; ``references/NAME.view.js``, one per reference however many cases use it) that hands the
+viewer a lossless WebP as a ``data:`` URI, under the name it is loaded by (its path relative to the report)::
 
-    fxvalView("NAME", {"width": W, "height": H, "encoding": "rgbe", "image": "data:image/webp;base64,..."})
+    fxvalView("cases/CASE/realtime.view.js", {"width": W, "height": H, "encoding": "rgbe",
+                                              "image": "data:image/webp;base64,..."})
 
 Encodings:
 
@@ -28,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.cache import atomic_write_bytes
+from fxval.files import atomic_write_bytes
 
 __all__ = ["encode_rgbe", "decode_rgbe", "write_view", "read_view", "decode"]
 
