@@ -360,7 +360,8 @@ def stock_table(path: Path) -> dict:
     """An effect's ``thresholds.toml``, checked: ``{variant: {name: bound, scene: {mode: {"WxH": {name: bound}}}}}``.
 
     The flat keys of ``[VARIANT]`` are accuracy bounds (claims that hold on every scene, mode and
-    resolution); ``[VARIANT.SCENE.MODE."WxH"]`` holds the regression bounds of an embedded scene in one
+    resolution), those of ``["*"]`` accuracy bounds of every variant; ``[VARIANT.SCENE.MODE."WxH"]`` holds
+    the regression bounds of an embedded scene in one
     mode at one resolution (what was measured and approved there).
     """
     from fxval.case import MODES, parse_resolution
@@ -386,6 +387,9 @@ def stock_table(path: Path) -> dict:
     return data
 
 
+EVERY_VARIANT = "*"  # the table of a thresholds.toml that holds bounds of every variant
+
+
 def stock_bounds(case, scene: str) -> list:
     """The effect's own bounds of ``case`` on the scene named ``scene`` (``realtime/EFFECT/thresholds.toml``,
     source "effect default"): its accuracy bounds, and, when the case's scene is that embedded scene,
@@ -396,8 +400,10 @@ def stock_bounds(case, scene: str) -> list:
 
     eff = effect(case.effect)
     path = Path(eff.thresholds_file)
-    table = stock_table(path).get(case.variant, {})
-    accuracy = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    stock = stock_table(path)
+    table = stock.get(case.variant, {})
+    # ["*"]: bounds of every variant of the effect (e.g. a claim about its reference alone).
+    accuracy = {k: v for k, v in {**stock.get(EVERY_VARIANT, {}), **table}.items() if not isinstance(v, dict)}
     out = bounds_from(accuracy, kind="accuracy", source="effect default", where=str(path))
     w, h = case.resolution
     if str(case.scene) in scene_names() and str(case.scene) == scene:
@@ -405,6 +411,18 @@ def stock_bounds(case, scene: str) -> list:
         out += bounds_from(regression, kind="regression", source="effect default",
                            where=f"{path} [{case.variant}.{scene}.{case.mode}.\"{w}x{h}\"]")
     return out
+
+
+def _merge_keeping_accuracy(merged: dict, bound) -> None:
+    """Add ``bound`` by name, unless it would loosen an accuracy bound of the same name: a regression bound
+    of the effect or of an approved file never weakens a claim that holds on every scene (the user's own
+    project, command line and marker bounds still replace it, as they replace anything)."""
+    held = merged.get(bound.name)
+    if held is not None and held.kind == "accuracy" and bound.kind != "accuracy":
+        looser = bound.value > held.value if bound.op == "<=" else bound.value < held.value
+        if looser:
+            return
+    merged[bound.name] = bound
 
 
 def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
@@ -419,9 +437,9 @@ def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
     """
     from fxval.judge import Bound, bounds_from
 
-    merged = {b.name: b for b in stock_bounds(case, scene)}
-    if approved is not None:
-        merged.update({b.name: b for b in approved.bounds(case, scene_digest, scene)})
+    merged: dict = {}
+    for b in stock_bounds(case, scene) + (approved.bounds(case, scene_digest, scene) if approved else []):
+        _merge_keeping_accuracy(merged, b)
     if project is not None:
         if strict_scenes if strict_scenes is not None else marker is None:
             check_threshold_scenes(project, case.effect, case.variant, scene)
