@@ -28,8 +28,10 @@ class BrokenVariants:
         self.added.append((effect_name, variant.name))
         return variant.name
 
-    def edited(self, effect_name: str, base: str, name: str, edits: dict[str, str]) -> str:
-        """Variant ``base``'s GLSL with each ``old: new`` edit made (each must match), as ``name``."""
+    def edited(self, effect_name: str, base: str, name: str, edits: dict[str, str], params: tuple = ()) -> str:
+        """Variant ``base``'s GLSL with each ``old: new`` edit made (each must match), as ``name``, with
+        ``base``'s parameters and options and the further ``params`` (:class:`fxval.effects.Param`) that
+        the edits declare."""
         from fxval.effects import Variant, effect
 
         declared = effect(effect_name).variant(base)
@@ -39,7 +41,18 @@ class BrokenVariants:
             source = source.replace(old, new)
         path = self.folder / f"{name}.glsl"
         path.write_text(source)
-        return self(effect_name, Variant(name, path, declared.params, options=declared.options))
+        return self(effect_name, Variant(name, path, (*declared.params, *params), options=declared.options))
+
+    def linear_distance_falloff(self) -> str:
+        """shading's ``blinn_phong`` with a distance falloff of 1/d instead of the physical 1/d^2 (a common
+        "artistic" falloff), normalised to agree with 1/d^2 at ``reference_distance`` (6 m), so only the
+        shape of the falloff is wrong."""
+        from fxval.effects import Param
+
+        return self.edited("shading", "blinn_phong", "linear_distance_falloff", {
+            "float spot_falloff(": "uniform float reference_distance;  // metres\n\nfloat spot_falloff(",
+            "/ dist2 * n_dot_l;": "/ (sqrt(dist2) * reference_distance) * n_dot_l;",
+        }, (Param("reference_distance", 6.0, "where 1/d and 1/d^2 agree"),))
 
     @staticmethod
     def failures(case, effect_name: str, base: str) -> set[str]:

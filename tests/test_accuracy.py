@@ -18,7 +18,6 @@ from fxval.cache import RenderCache
 from fxval.run import CaseSpec, plan, run
 from fxval.scenegen import random_scene, scaled_scene, scan_scene
 
-BROKEN = Path(__file__).parent / "broken_variants"
 # (seed, scale in metres, resolution): every seed at one scale/resolution pairing, the extremes crossed.
 GENERATED = [(seed, scale, res) for seed, (scale, res) in enumerate(
     [(0.01, (160, 90)), (1.0, (320, 180)), (100.0, (640, 360)), (0.01, (640, 360)), (100.0, (160, 90)),
@@ -59,10 +58,7 @@ def test_direct_shading_equals_mitsuba_on_a_scanned_mesh(tmp_path, cache, scale)
 
 
 def test_the_claim_bites_on_generated_scenes(tmp_path, cache, broken_variant):
-    from fxval.effects import Param, Variant
-
-    name = broken_variant("shading", Variant("linear_distance_falloff", BROKEN / "linear_distance_falloff.glsl",
-                                             (Param("reference_distance", 6.0, "where 1/d and 1/d^2 agree"),)))
+    name = broken_variant.linear_distance_falloff()
     from fxval.testing import failed_metrics, judged_as
 
     for seed, scale, res in GENERATED[:3]:

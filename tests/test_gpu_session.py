@@ -112,3 +112,26 @@ def test_evicted_resources_are_released(limit):
     finally:
         gpu.limit = old
         gpu.release()
+
+
+def test_a_run_renders_in_its_own_session_and_releases_it(tmp_path):
+    """fxval.run.run: the Runner's own GpuSession (in the process's context) holds every program, pass and
+    framebuffer of the run, figures and plots included, and releases them at the end; the process's
+    session is left as it was."""
+    from fxval.cache import RenderCache
+    from fxval.gl import session
+    from fxval.run import Runner, plan, run
+
+    process = session()
+    process.release()
+    empty = live_gl_objects()
+    specs = plan(["shading", "fur"], resolution=(64, 36))
+    result = run(specs, tmp_path / "out", cache=RenderCache(tmp_path / "cache"), quiet=True)
+    assert [c.status for c in result.cases] and all(c.status != "error" for c in result.cases), \
+        [c.error for c in result.cases]
+    assert not process._programs and not process._resources and not process._vaos
+    assert live_gl_objects() == empty
+    runner = Runner(cache=RenderCache(tmp_path / "cache"))
+    assert runner.gpu is not process and runner.gpu.ctx is process.ctx
+    runner.release()
+    assert runner._gpu is None

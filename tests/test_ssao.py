@@ -3,15 +3,12 @@ thresholds in both modes, and broken variants that fail them."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from fxval.effects import Variant, effect
+from fxval.effects import effect
 from fxval.testing import assert_passes, failed_metrics, failure_lines, judged_as
 
-BROKEN = Path(__file__).parent / "broken_variants"
 RES = (640, 360)  # the resolution the thresholds were measured at
 
 
@@ -74,9 +71,9 @@ def _judged_as(case, variant):
 
 
 def test_hemisphere_without_range_check_fails(fxval_case, broken_variant):
-    hemisphere = effect("ssao").variant("hemisphere")
-    name = broken_variant("ssao", Variant("no_range_check", BROKEN / "hemisphere_no_range_check.glsl",
-                                          hemisphere.params))
+    # Without its range check, occluders far in front of the surface (a column before a wall) darken it.
+    name = broken_variant.edited("ssao", "hemisphere", "no_range_check", {
+        "float range = smoothstep(0.0, 1.0, radius / abs(-P.z - scene_depth));": "float range = 1.0;"})
     case = _judged_as(fxval_case("ssao", name, mode="isolated", resolution=RES), "hemisphere")
     lines = failure_lines(case)
     assert failed_metrics(case) == {"relmse", "ssim", "figures.mean_bias"}, lines

@@ -2,7 +2,8 @@
 
 Real renders on both sides: Mitsuba (the variant fxval chooses) and the GL context (llvmpipe here). The
 regression thresholds run through fxval's own pytest plugin (the ``fxval_case`` fixture), as a user's
-suite would; every threshold is shown to bite with a deliberately broken variant from tests/broken_variants/.
+suite would; every threshold is shown to bite with a deliberately broken variant, derived from the variant
+it breaks (the ``broken_variant`` fixture of tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from fxval.testing import assert_passes
 from fxval.scene import load_scene
 from fxval.scene.geometry import build_geometry
 
-BROKEN = Path(__file__).parent / "broken_variants"
 REALTIME = Path(__file__).parent.parent / "realtime"
 RES = (640, 360)  # the resolution the default thresholds were measured at
 
@@ -56,9 +56,7 @@ def _judged_as(case, effect_name: str, variant: str):
 
 
 def test_non_physical_distance_falloff_fails(fxval_case, broken_variant):
-    name = broken_variant("shading", Variant(
-        "linear_distance_falloff", BROKEN / "linear_distance_falloff.glsl",
-        (Param("reference_distance", 6.0, "where 1/d and 1/d^2 agree"),)))
+    name = broken_variant.linear_distance_falloff()
     case = fxval_case("shading", name, resolution=RES)
     with pytest.raises(AssertionError, match=r"relmse = \S+ > max_relmse = 0.0001, noise floor"):
         assert_passes(_judged_as(case, "shading", "blinn_phong"))
@@ -205,9 +203,12 @@ def _build(variant: Variant):
     return session().program(UNSHADOWED_LIGHTING, variant)
 
 
-def test_uniform_not_declared_is_an_error():
+def test_uniform_not_declared_is_an_error(broken_variant):
+    name = broken_variant.edited("shading", "blinn_phong", "undeclared", {  # uses a uniform it does not declare
+        "vec3 spot_radiance(": "uniform float secret_gain;\nvec3 spot_radiance(",
+        "return brdf * irradiance;": "return brdf * irradiance * secret_gain;"})
     with pytest.raises(InputError, match="uniform 'secret_gain'"):
-        _build(Variant("undeclared", BROKEN / "undeclared_uniform.glsl"))
+        _build(effect("shading").variant(name))
 
 
 def test_declared_parameter_not_in_glsl_is_an_error():

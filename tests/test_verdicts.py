@@ -118,6 +118,27 @@ def test_one_judge_returns_structured_failures_and_fails_nan():
     assert [c.outcome for c in case.checks] == ["fail", "pass", "fail"]
 
 
+def test_rejudged_cases_carry_the_new_verdict():
+    """rejudge and judged_as: status, passed and failures are those of the new bounds, whatever the case's
+    own were (a broken variant's case is unjudged: it has no bounds of its own)."""
+    from fxval.testing import judged_as, rejudge
+
+    unjudged = _case(status="unjudged", passed=False, metrics={**_case().metrics, "relmse": 2e-4, "ssim": 0.999})
+    assert unjudged.status == "unjudged" and not unjudged.bounds
+    failed = judged_as(unjudged, "blinn_phong")  # shading's accuracy bounds: relmse <= 1e-4, ssim >= 0.995
+    assert (failed.status, failed.passed) == ("fail", False)
+    assert failed.failures == ["relmse = 0.0002 > max_relmse = 0.0001, noise floor 1e-06"]
+    assert {b.name for b in failed.bounds} == {"max_relmse", "min_ssim"}
+    passed = rejudge(unjudged, {"max_relmse": 1e-3, "min_ssim": 0.99})
+    assert (passed.status, passed.passed, passed.failures) == ("pass", True, [])
+    # and back: a passing case judged by tighter bounds fails, with its lines; no bounds: unjudged again
+    tighter = rejudge(passed, {"max_relmse": 1e-4})
+    assert (tighter.status, tighter.passed, len(tighter.failures)) == ("fail", False, 1)
+    assert rejudge(passed, {}).status == "unjudged" and not rejudge(passed, {}).passed
+    error = _case(status="error", error="realtime image has non-finite pixels", passed=False)
+    assert judged_as(error, "blinn_phong").status == "error"
+
+
 def test_results_json_holds_bounds_and_checks(tmp_path):
     from fxval.judge import Bound
     from fxval.results import RunResult, write_results

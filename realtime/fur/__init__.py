@@ -268,7 +268,7 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     from fxval import compare
 
     ref, rt = inputs.reference, inputs.realtime
-    skin = _skin_mask(inputs.geometry, inputs.resolution)
+    skin = _skin_mask(inputs.request.gpu, inputs.geometry, inputs.resolution)
     out = coverage_figures(ref["coverage"], rt.extras["coverage"], _silhouette_band(ref["coverage"], skin))
     # Downsampled past the strand spacing (about 4 pixels at 640 wide): the fur's look, not its strands.
     f = 4
@@ -279,11 +279,10 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     return out
 
 
-def _skin_mask(geometry, resolution) -> np.ndarray:
-    """Pixels where the bare torus (no fur) is seen, from the G-buffer of the deferred pipeline."""
-    from fxval.gl import session
-
-    r = renderer_for(session(), geometry, resolution)
+def _skin_mask(gpu, geometry, resolution) -> np.ndarray:
+    """Pixels where the bare torus (no fur) is seen, from the G-buffer of the deferred pipeline (in ``gpu``,
+    the case's GPU session)."""
+    r = renderer_for(gpu, geometry, resolution)
     r.render_gbuffer(frames=(0, 1))
     ids = r.object_ids()
     s = r.supersample
@@ -305,7 +304,7 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
         # The case's own shell count is the case's own render: not rendered again.
         out = inputs.realtime if n == req.params["shell_count"] else EFFECT.render(RealtimeRequest(
             inputs.geometry, inputs.resolution, req.variant, params, req.mode, (0, 1),
-            effect_params=req.effect_params))
+            effect_params=req.effect_params, session=req.session))
         errors.append(coverage_figures(inputs.reference["coverage"], out.extras["coverage"])["coverage_error"])
         ms.append(out.timings_ms["total"])
     fig, ax = plt.subplots(figsize=(6.0, 3.4), dpi=100)

@@ -228,8 +228,6 @@ class Effect:
     # Per mode, the inputs the passes read: name -> FromReference or FromRealtime.
     inputs: dict[str, dict] = field(default_factory=dict)
     options: tuple[Option, ...] = ()  # the options the effect offers its variants
-    default_variants: tuple[str, ...] | None = None  # those `fxval run` takes; all variants if None
-    exposure: float = 0.0  # stops, for display-value metrics and pictures
     figures: Callable[[FigureInputs], dict[str, float]] | None = None  # effect-specific measurements
     compared: str = "color"  # the reference image the metrics compare the realtime output with
     reads: tuple[str, ...] = ()  # further reference outputs the figures read
@@ -267,11 +265,12 @@ class Effect:
     def frame_shaders(self, variant: Variant) -> tuple:
         return tuple(self.frames(self.options_of(variant)))
 
-    def check(self, variant: Variant, *, compile: bool = True) -> None:
+    def check(self, variant: Variant, *, compile: bool = True, gpu=None) -> None:
         """The declarations of this effect and ``variant`` agree, before anything renders (Falcor's
         ``reflect()``): options, hooks the variant's GLSL must define, inputs and compared outputs that the
-        reference product and realtime products declare, and (``compile``) each program, whose active
-        uniforms must be exactly what the pass and the variant's declaration set."""
+        reference product and realtime products declare, and (``compile``) each program, built in ``gpu``
+        (a :class:`fxval.gl.GpuSession`; None: the process's), whose active uniforms must be exactly what
+        the pass and the variant's declaration set."""
         from fxval.gl import session
         from fxval.references import product
 
@@ -298,8 +297,9 @@ class Effect:
         for frame in frames:
             frame.check_variant(variant)
         if compile:
+            gpu = gpu if gpu is not None else session()
             for frame in frames:
-                session().program(frame, variant)
+                gpu.program(frame, variant)
 
     def render(self, request: RealtimeRequest) -> RealtimeOutput:
         """The realtime output of ``request``: the mode's declared inputs resolved (reference outputs, or
@@ -321,14 +321,15 @@ class Effect:
         return RealtimeOutput(image=out.image, timings_ms=timings, extras=out.extras)
 
 
-def check_cases(specs) -> None:
-    """:meth:`Effect.check` of each (effect, variant) that ``specs`` (``fxval.run.CaseSpec``) name, once."""
+def check_cases(specs, gpu=None) -> None:
+    """:meth:`Effect.check` of each (effect, variant) that ``specs`` (:class:`fxval.case.Case`) name, once,
+    compiled in ``gpu`` (a :class:`fxval.gl.GpuSession`; None: the process's)."""
     seen = set()
     for spec in specs:
         if (spec.effect, spec.variant) not in seen:
             seen.add((spec.effect, spec.variant))
             eff = effect(spec.effect)
-            eff.check(eff.variant(spec.variant))
+            eff.check(eff.variant(spec.variant), gpu=gpu)
 
 
 THRESHOLD_NAMES = {
@@ -436,10 +437,9 @@ def effects() -> dict[str, Effect]:
 
 
 def effect(name: str) -> Effect:
-    found = effects()
-    if name not in found:
-        raise InputError(f"unknown effect '{name}' (known: {', '.join(sorted(found))})")
-    return found[name]
+    from fxval.registry import by_name
+
+    return by_name(effects(), "effect", name)
 
 
 def load_declaration_glsl(variant: Variant) -> str:

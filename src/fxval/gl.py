@@ -308,9 +308,9 @@ class GpuSession:
     an evicted resource is released at once. :meth:`run_frames` is the one frame loop of every effect.
     """
 
-    def __init__(self, limit: int = 8):
+    def __init__(self, limit: int = 8, ctx=None):
         self.limit = limit
-        self._ctx = None
+        self._ctx = ctx  # None: its own, made on first use; a run's session shares the process's (context())
         self._programs: dict[tuple, object] = {}
         self._vaos: dict[int, object] = {}
         self._resources: OrderedDict = OrderedDict()
@@ -403,6 +403,20 @@ class GpuSession:
         for prog in self._programs.values():
             prog.release()
         self._programs.clear()
+        if self._ctx is not None:
+            _use_no_program()  # GL deletes the program last used only once it is no longer current
+
+
+def _use_no_program() -> None:
+    """``glUseProgram(0)`` in the current (EGL) context: moderngl has no call for it."""
+    import ctypes
+
+    egl = ctypes.CDLL("libEGL.so.1")
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    address = egl.eglGetProcAddress(b"glUseProgram")
+    if address:
+        ctypes.CFUNCTYPE(None, ctypes.c_uint)(address)(0)
 
 
 _SESSION: GpuSession | None = None

@@ -114,17 +114,12 @@ class Verdict:
             return "unjudged"
         return "fail" if self.failures else "pass"
 
-    @property
-    def failures(self) -> list[Check]:
-        return [c for c in self.checks if c.outcome == "fail"]
+    def with_outcome(self, outcome: str) -> list[Check]:
+        return [c for c in self.checks if c.outcome == outcome]
 
-    @property
-    def not_measurable(self) -> list[Check]:
-        return [c for c in self.checks if c.outcome == "not_measurable"]
-
-    @property
-    def improved(self) -> list[Check]:
-        return [c for c in self.checks if c.outcome == "improved"]
+    failures = property(lambda self: self.with_outcome("fail"))
+    not_measurable = property(lambda self: self.with_outcome("not_measurable"))
+    improved = property(lambda self: self.with_outcome("improved"))
 
 
 def _number(value) -> float | None:

@@ -65,10 +65,9 @@ def products() -> dict[str, ReferenceProduct]:
 
 
 def product(name: str) -> ReferenceProduct:
-    found = products()
-    if name not in found:
-        raise InputError(f"unknown reference '{name}' (known: {', '.join(sorted(found))})")
-    return found[name]
+    from fxval.registry import by_name
+
+    return by_name(products(), "reference", name)
 
 
 def _source_digest(prod: ReferenceProduct) -> str:
@@ -79,49 +78,20 @@ def _source_digest(prod: ReferenceProduct) -> str:
     return source_digest(declaring_module(prod, "REFERENCE"))
 
 
-def render_reference(
-    prod: ReferenceProduct,
-    geometry: SceneGeometry,
-    resolution: tuple[int, int],
-    *,
-    spp: int,
-    seed: int,
-    params: dict | None = None,
-    cache: RenderCache,
-    progress: Callable[[int, int], None] | None = None,
-) -> ReferenceResult:
-    """Render (or fetch from the cache) ``spp`` samples per pixel of ``prod`` with ``seed``."""
+def _cache_key(prod: ReferenceProduct, geometry: SceneGeometry, resolution, spp: int, seed: int, params: dict,
+               variant: str) -> str:
+    """Everything that determines the render (:mod:`fxval.provenance` for its code)."""
     from importlib import metadata
 
-    from fxval.mitsuba_env import active_choice
+    return content_key({
+        "product": prod.name, "scene": geometry.digest, "params": params, "resolution": list(resolution),
+        "spp": spp, "seed": seed, "mitsuba": metadata.version("mitsuba"), "drjit": metadata.version("drjit"),
+        "variant": variant, "code": _source_digest(prod),
+    })
 
-    merged = {**prod.defaults, **(params or {})}
-    unknown = sorted(set(merged) - set(prod.defaults))
-    if unknown:
-        raise InputError(f"reference '{prod.name}': unknown parameter(s) {', '.join(unknown)}")
-    variant = active_choice().variant
-    key = content_key(
-        {
-            "product": prod.name,
-            "scene": geometry.digest,
-            "params": merged,
-            "resolution": list(resolution),
-            "spp": spp,
-            "seed": seed,
-            "mitsuba": metadata.version("mitsuba"),
-            "drjit": metadata.version("drjit"),
-            "variant": variant,
-            "code": _source_digest(prod),
-        }
-    )
-    hit = cache.load(key)
-    if hit is not None:
-        images, info = hit
-        if progress:
-            progress(spp, spp)
-        return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
-    start = time.perf_counter()
-    render_pass = prod.prepare(ReferenceJob(geometry, resolution, merged))
+
+def _accumulate(prod: ReferenceProduct, render_pass, spp: int, seed: int, progress) -> dict[str, np.ndarray]:
+    """The mean of ``spp`` samples per pixel, rendered ``prod.pass_spp`` at a time, each output as declared."""
     sums: dict[str, np.ndarray] = {}
     done = 0
     index = 0
@@ -138,7 +108,37 @@ def render_reference(
         index += 1
         if progress:
             progress(done, spp)
-    result = {k: (v / spp).astype(np.float32) for k, v in sums.items()}
+    return {k: (v / spp).astype(np.float32) for k, v in sums.items()}
+
+
+def render_reference(
+    prod: ReferenceProduct,
+    geometry: SceneGeometry,
+    resolution: tuple[int, int],
+    *,
+    spp: int,
+    seed: int,
+    params: dict | None = None,
+    cache: RenderCache,
+    progress: Callable[[int, int], None] | None = None,
+) -> ReferenceResult:
+    """Render (or fetch from the cache) ``spp`` samples per pixel of ``prod`` with ``seed``."""
+    from fxval.mitsuba_env import active_choice
+
+    merged = {**prod.defaults, **(params or {})}
+    unknown = sorted(set(merged) - set(prod.defaults))
+    if unknown:
+        raise InputError(f"reference '{prod.name}': unknown parameter(s) {', '.join(unknown)}")
+    variant = active_choice().variant
+    key = _cache_key(prod, geometry, resolution, spp, seed, merged, variant)
+    hit = cache.load(key)
+    if hit is not None:
+        images, info = hit
+        if progress:
+            progress(spp, spp)
+        return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
+    start = time.perf_counter()
+    result = _accumulate(prod, prod.prepare(ReferenceJob(geometry, resolution, merged)), spp, seed, progress)
     seconds = time.perf_counter() - start
     cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
     return ReferenceResult(result, seconds, spp, seed, False, variant)

@@ -15,3 +15,12 @@ def declarations(package, attribute: str, kind: type) -> list:
         if isinstance(value, kind):
             found.append(value)
     return found
+
+
+def by_name(found: dict, kind: str, name: str):
+    """``found[name]``, or an InputError naming the unknown ``kind`` and the known ones."""
+    from fxval.errors import InputError
+
+    if name not in found:
+        raise InputError(f"unknown {kind} '{name}' (known: {', '.join(sorted(found))})")
+    return found[name]

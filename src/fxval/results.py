@@ -17,7 +17,9 @@ images, a figure that could not be measured) is written as null::
       "cases": [{
         "effect", "variant", "scene", "mode": "end_to_end" | "isolated", "resolution": [w, h],
         "quality": "draft" | "final",
-        "params": {name: value},
+        "params": {name: value}: the variant's parameters (uniforms), with the case's overrides,
+        "options": {name: value}: the variant's options (fxval.effects.Option, e.g. fur's "fins"), which
+            choose its passes rather than set a uniform,
         "mask": name or null, "mask_fraction": fraction of pixels counted,
         "metrics": {"ssim", "psnr", "rmse", "relmse", "flip"},
         "noise_floor": {same keys: the metrics between two references with independent seeds},
@@ -53,6 +55,7 @@ images, a figure that could not be measured) is written as null::
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -85,6 +88,8 @@ class CaseResult:
     overrides: str = ""
     # Display exposure (stops) of the metrics and the viewer's starting exposure.
     exposure: float = 0.0
+    # The variant's options (typed switches such as fur's fins; fxval.effects.Option), by name.
+    options: dict = field(default_factory=dict)
     # The command line that reproduces this case alone.
     command: str = ""
     # "pass", "fail", "unjudged" (no bound applies) or "error" (the case could not be computed; ``error``
@@ -123,19 +128,36 @@ class CaseResult:
             self.error = None
 
     @property
-    def checks(self) -> list:
-        """Each bound judged now (:func:`fxval.judge.judge`); empty for a case that could not be computed."""
+    def verdict(self):
+        """Its bounds judged now (:func:`fxval.judge.judge`); a metric that is missing or NaN (as in a case
+        that could not be computed) fails every bound on it."""
         from fxval.judge import judge
 
+        return judge(self.metrics, self.figures, self.noise_floor, self.bounds, not_measurable=self.not_measurable)
+
+    @property
+    def checks(self) -> list:
+        """Each bound judged now; empty for a case that could not be computed."""
+        return [] if self.status == "error" else self.verdict.checks
+
+    def judged_by(self, bounds: list) -> "CaseResult":
+        """This case judged by ``bounds`` (:class:`fxval.judge.Bound`) instead of its own: ``status``,
+        ``passed`` and ``failures`` follow the new verdict (an error case stays an error)."""
+        judged = dataclasses.replace(self, thresholds={b.name: b.value for b in bounds}, bounds=list(bounds))
         if self.status == "error":
-            return []
-        return judge(self.metrics, self.figures, self.noise_floor, self.bounds,
-                     not_measurable=self.not_measurable).checks
+            return judged
+        return dataclasses.replace(judged, **verdict_fields(judged.verdict))
 
     @property
     def case_id(self) -> str:
         base = f"{self.effect}-{self.variant}-{self.scene}-{self.mode}"
         return f"{base}-{self.overrides}" if self.overrides else base
+
+
+def verdict_fields(verdict) -> dict:
+    """The fields of a :class:`CaseResult` that a :class:`fxval.judge.Verdict` decides."""
+    return {"failures": [c.line() for c in verdict.failures], "passed": verdict.status == "pass",
+            "status": "unjudged" if verdict.status == "unjudged" else None}
 
 
 @dataclass
@@ -150,15 +172,11 @@ class RunResult:
     def passed(self) -> bool:
         return all(c.passed for c in self.cases)
 
-    @property
-    def unjudged(self) -> list[CaseResult]:
-        """The cases that no bound applies to (never a pass)."""
-        return [c for c in self.cases if c.status == "unjudged"]
+    def with_status(self, status: str) -> list[CaseResult]:
+        return [c for c in self.cases if c.status == status]
 
-    @property
-    def errors(self) -> list[CaseResult]:
-        """The cases that could not be computed."""
-        return [c for c in self.cases if c.status == "error"]
+    unjudged = property(lambda self: self.with_status("unjudged"), doc="The cases no bound applies to (never a pass).")
+    errors = property(lambda self: self.with_status("error"), doc="The cases that could not be computed.")
 
     def to_json(self) -> dict:
         return json_safe({

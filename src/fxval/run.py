@@ -29,7 +29,7 @@ from fxval.judge import Bound, Verdict, judge
 from fxval.imageio import write_exr
 from fxval.names import safe_filename
 from fxval.references import ReferenceResult, product, render_reference
-from fxval.results import CaseResult, RunResult, write_results
+from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
 from fxval.viewdata import write_view
@@ -125,6 +125,23 @@ class Runner:
     _refs: dict = field(default_factory=dict)
     _geometry: dict = field(default_factory=dict)
     _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
+    _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
+
+    @property
+    def gpu(self):
+        """This runner's own :class:`fxval.gl.GpuSession` (in the process's GL context), made on first use;
+        every realtime render of the runner happens in it, and :meth:`release` releases what it holds."""
+        if self._gpu is None:
+            from fxval.gl import GpuSession, context
+
+            self._gpu = GpuSession(ctx=context())
+        return self._gpu
+
+    def release(self) -> None:
+        """Release every GL object of this runner's session (programs, passes, framebuffers)."""
+        if self._gpu is not None:
+            self._gpu.release()
+            self._gpu = None
 
     def geometry(self, scene: str) -> SceneGeometry:
         if scene not in self._geometry:
@@ -157,7 +174,7 @@ class Runner:
                     f"resolution {w}x{h}: the realtime side renders it {ss}x{ss} supersampled "
                     f"({w * ss}x{h * ss}), beyond this GL context's maximum texture size {max_size} "
                     f"({ctx.info.get('GL_RENDERER', '?')}); at most {max_size // ss} pixels along each side")
-        check_cases(specs)  # declared options, hooks, inputs and outputs; every program compiled and reflected
+        check_cases(specs, self.gpu)  # declared options, hooks, inputs and outputs; every program compiled and reflected
         compiled = set()
         for spec in specs:
             if (spec.effect, spec.variant) not in compiled:
@@ -175,7 +192,7 @@ class Runner:
             return
         params = variant.resolve_params(dict(spec.params), where=f"{spec.effect}/{spec.variant}")
         request = RealtimeRequest(self.geometry(spec.scene), spec.resolution, variant, params, "end_to_end",
-                                  (0, 1), effect_params=dict(eff.reference_params))
+                                  (0, 1), effect_params=dict(eff.reference_params), session=self.gpu)
         try:
             eff.render(request)
         except GlslCompileError as err:
@@ -224,7 +241,7 @@ class Runner:
             return RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True
         out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
                                          FRAMES[spec.quality], reference=ref.images,
-                                         effect_params=dict(eff.reference_params)))
+                                         effect_params=dict(eff.reference_params), session=self.gpu))
         self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms})
         return out, False
 
@@ -240,7 +257,7 @@ class Runner:
         input found while rendering (:class:`~fxval.errors.InputError`, e.g. a shader that does not
         compile) and interrupts still propagate.
         """
-        work = CaseWork(spec, out_dir)
+        work = CaseWork(spec, out_dir, gpu=self.gpu)
         try:
             work.bounds = bounds if bounds is not None else self.default_bounds(spec)
             self._references(work, progress)
@@ -324,9 +341,9 @@ class Runner:
             if not np.any(mask):
                 raise CaseError(f"mask '{eff.mask.name}' selects no pixels: nothing of the scene is measured")
         try:  # the images are checked: what compare still refuses makes this case, not the input, wrong
-            metrics, work.flip_map = compare.compute_metrics(ref_img, work.out.image, mask=mask, exposure=eff.exposure)
+            metrics, work.flip_map = compare.compute_metrics(ref_img, work.out.image, mask=mask)
             work.metrics = metrics.as_dict()
-            floor, _ = compare.compute_metrics(ref_img, twin_img, mask=mask, exposure=eff.exposure)
+            floor, _ = compare.compute_metrics(ref_img, twin_img, mask=mask)
             work.floor = floor.as_dict()
         except InputError as err:
             raise CaseError(str(err)) from err
@@ -423,24 +440,22 @@ class Runner:
                 images[key] = f"{rel}/{name}"
 
     def _result(self, work: "CaseWork") -> CaseResult:
-        verdict = work.verdict
         return CaseResult(
-            **work.identity(), params=work.params, mask=work.eff.mask.name if work.eff.mask else None,
+            **work.identity(), params=work.params, options=work.eff.options_of(work.variant),
+            mask=work.eff.mask.name if work.eff.mask else None,
             mask_fraction=work.mask_fraction, metrics=work.metrics, noise_floor=work.floor,
             thresholds={b.name: b.value for b in work.bounds}, bounds=list(work.bounds),
-            failures=[c.line() for c in verdict.failures], passed=verdict.status == "pass",
-            status="unjudged" if verdict.status == "unjudged" else None, figures=work.figures,
-            not_measurable=dict(work.not_measurable), timings=dict(work.timings), images=work.images, exposure=float(work.eff.exposure),
-            command=case_command(work.spec),
+            **verdict_fields(work.verdict), figures=work.figures, not_measurable=dict(work.not_measurable),
+            timings=dict(work.timings), images=work.images, command=case_command(work.spec),
         )
 
     def _error_case(self, work: "CaseWork", reason: str) -> CaseResult:
         """The result of a case that could not be computed: the reason and what was computed before."""
         try:
             eff = effect(work.spec.effect)
-            mask_name, exposure = (eff.mask.name if eff.mask else None), float(eff.exposure)
+            mask_name = eff.mask.name if eff.mask else None
         except Exception:  # noqa: BLE001 - the effect itself is what failed
-            mask_name, exposure = None, 0.0
+            mask_name = None
         nan = float("nan")
         unmeasured = {name: nan for name in compare.Metrics.__dataclass_fields__}
         timings = {"realtime_ms": {"total": nan}, "realtime_cached": False, "reference_s": nan,
@@ -453,7 +468,7 @@ class Runner:
             metrics={**unmeasured, **work.metrics}, noise_floor={**unmeasured, **work.floor},
             thresholds={b.name: b.value for b in bounds}, bounds=bounds, failures=[], passed=False,
             status="error", error=reason, figures=work.figures, timings=timings, images=work.images,
-            exposure=exposure, command=case_command(work.spec),
+            command=case_command(work.spec),
         )
 
 
@@ -463,6 +478,7 @@ class CaseWork:
 
     spec: Case
     out_dir: Path
+    gpu: object = None  # the runner's fxval.gl.GpuSession
     eff: Effect | None = None
     variant: object = None
     params: dict | None = None
@@ -505,7 +521,7 @@ class CaseWork:
         spec = self.spec
         return RealtimeRequest(self.geometry, spec.resolution, self.variant, self.params, spec.mode,
                                FRAMES[spec.quality], reference=self.ref.images,
-                               effect_params=dict(self.eff.reference_params))
+                               effect_params=dict(self.eff.reference_params), session=self.gpu)
 
 
 def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
@@ -524,13 +540,13 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
 
     output = OutputFolder(out_dir, option=out_option) if out_dir is not None else None  # refused before rendering
     runner = Runner(cache=cache, exr=exr)
-    runner.check(specs)
-    bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, project=project,
-                             command_line=threshold_options, approved=approved,
-                             scene_digest=runner.geometry(s.scene).digest) for s in specs]
-    env = environment()
     scratch = None
     try:
+        runner.check(specs)
+        bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, project=project,
+                                 command_line=threshold_options, approved=approved,
+                                 scene_digest=runner.geometry(s.scene).digest) for s in specs]
+        env = environment()
         if output is not None:
             target = output.stage()
         else:
@@ -539,25 +555,31 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             cases = [runner.run_case(spec, target, progress, bounds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if output is not None:
-            if sweep is not None:
-                from fxval.sweep import write_charts
-
-                charts = write_charts(target / "sweep", cases, sweep["params"])
-                result.sweep = {**sweep, "charts": [f"sweep/{name}" for name in charts]}
-            from fxval.report import write_report
-
-            t = time.perf_counter()
-            write_results(target / "results.json", result)
-            write_report(target, result)
-            runner.stages["report"] += time.perf_counter() - t
-            write_results(target / "results.json", result)
+            _write_run(target, result, runner, sweep)
             output.land()
         return result
     finally:
+        runner.release()
         if output is not None:
             output.discard()
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | None) -> None:
+    """results.json, the sweep's charts (``fxval sweep``) and index.html, into the staging folder."""
+    from fxval.report import write_report
+
+    if sweep is not None:
+        from fxval.sweep import write_charts
+
+        charts = write_charts(target / "sweep", result.cases, sweep["params"])
+        result.sweep = {**sweep, "charts": [f"sweep/{name}" for name in charts]}
+    t = time.perf_counter()
+    write_results(target / "results.json", result)
+    write_report(target, result)
+    runner.stages["report"] += time.perf_counter() - t
+    write_results(target / "results.json", result)  # again: with the report stage's time
 
 
 def _ships_with_fxval(variant) -> bool:
@@ -586,15 +608,9 @@ def as_rgb(image: np.ndarray) -> np.ndarray:
 
 def _require_finite(image: np.ndarray, what: str) -> None:
     """A :class:`CaseError` naming ``what``, the count and the first pixel when ``image`` has NaN or Inf."""
-    arr = np.asarray(image)
-    bad = ~np.isfinite(arr)
-    if arr.ndim == 3:
-        bad = bad.any(axis=2)
-    count = int(np.count_nonzero(bad))
-    if count:
-        y, x = (int(v) for v in np.argwhere(bad)[0][:2])
-        noun = "pixel" if count == 1 else "pixels"
-        raise CaseError(f"{what} has {count} non-finite {noun} (NaN or Inf) of {bad.size}, the first at x={x}, y={y}")
+    problem = compare.non_finite(image, what, locate=True)
+    if problem:
+        raise CaseError(problem)
 
 
 def _realtime_sources_digest(eff: Effect, variant) -> str:

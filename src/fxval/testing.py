@@ -5,10 +5,9 @@ Every verdict here comes from :func:`fxval.judge.judge`, the judge of ``fxval ru
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
-from fxval.judge import Check, judge
+from fxval.judge import Check, bounds_from
 from fxval.results import CaseResult
 
 
@@ -17,8 +16,7 @@ def failures(result: CaseResult) -> list[Check]:
 
     A metric that is missing or NaN (a case that could not be computed) fails every bound on it.
     """
-    return judge(result.metrics, result.figures, result.noise_floor, result.bounds,
-                 not_measurable=result.not_measurable).failures
+    return result.verdict.failures
 
 
 def failed_metrics(result: CaseResult) -> set[str]:
@@ -26,17 +24,16 @@ def failed_metrics(result: CaseResult) -> set[str]:
     return {f.metric for f in failures(result)}
 
 
-def failure_lines(result: CaseResult, output_dir: Path | None = None) -> list[str]:
+def failure_lines(result: CaseResult) -> list[str]:
     """One line per failed bound: metric, value, bound, noise floor (made from :func:`failures`)."""
     return [f.line() for f in failures(result)]
 
 
 def rejudge(result: CaseResult, thresholds) -> CaseResult:
-    """``result`` judged by other bounds (``{name: bound}`` or a list of :class:`fxval.judge.Bound`)."""
-    if isinstance(thresholds, dict):
-        return dataclasses.replace(result, thresholds=dict(thresholds), bounds=[])
-    bounds = list(thresholds)
-    return dataclasses.replace(result, thresholds={b.name: b.value for b in bounds}, bounds=bounds)
+    """``result`` judged by other bounds (``{name: bound}`` or a list of :class:`fxval.judge.Bound`): its
+    ``status``, ``passed`` and ``failures`` are those of the new verdict (an error case stays an error)."""
+    bounds = bounds_from(thresholds) if isinstance(thresholds, dict) else list(thresholds)
+    return result.judged_by(bounds)
 
 
 def judged_as(result: CaseResult, variant: str, effect_name: str | None = None) -> CaseResult:
@@ -58,8 +55,7 @@ def assert_passes(result: CaseResult, *, output_dir: Path | None = None) -> None
     __tracebackhide__ = True
     if result.status == "error":  # no metric to judge: never a pass
         raise AssertionError(f"{result.case_id} could not be computed: {result.error}")
-    verdict = judge(result.metrics, result.figures, result.noise_floor, result.bounds,
-                    not_measurable=result.not_measurable)
+    verdict = result.verdict
     if verdict.status == "unjudged":
         raise AssertionError(
             f"no bounds apply to {result.case_id} ({result.scene}, {result.mode}, "
