@@ -139,3 +139,43 @@ def test_stock_cases_are_judged_at_640x360_and_320x180_only():
     # A user's scene file is not the embedded scene, whatever it is called.
     [bloom] = plan(["bloom"], variants=["seed"], mode="isolated", scene="scenes/atrium.toml")
     assert stock_bounds(bloom, "atrium") == []
+
+
+def test_the_ssim_tolerance_is_on_its_dissimilarity():
+    """SSIM is a similarity: both terms of its tolerance are on 1 - SSIM, as the other metrics' are on an
+    error. 5% of an SSIM of 0.99 would be 0.05 of slack, five times its whole dissimilarity."""
+    from fxval.approved import tolerance
+
+    assert tolerance("ssim", 0.99, 0.999) == pytest.approx(2 * 0.001 + 0.05 * 0.01)
+    assert tolerance("ssim", 0.99, None) == pytest.approx(0.05 * 0.01)
+    assert tolerance("relmse", 1e-3, 1e-5) == pytest.approx(2 * 1e-5 + 0.05 * 1e-3)
+    assert tolerance("figures.energy_ratio", 1.0, None) == pytest.approx(0.05 + 0.001)
+
+
+def test_the_stock_320x180_ssim_bounds_are_the_formula_of_their_measurement():
+    """Each stock min_ssim at 320x180 that says what it was approved from ("measured A, noise floor S") is
+    fxval.approved's bound A - tolerance, rounded down to 3 digits: below it, and by less than a unit of
+    the third digit."""
+    import math
+    import re
+
+    from fxval.approved import tolerance
+
+    realtime = Path(__file__).parent.parent / "realtime"
+    found = 0
+    for path in sorted(realtime.glob("*/thresholds.toml")):
+        table = None
+        for line in path.read_text().splitlines():
+            if line.startswith("["):
+                table = line
+            m = re.match(r"min_ssim = ([0-9.e-]+)  # measured ([0-9.]+), noise floor ([0-9.]+)$", line)
+            if m and '"320x180"' in table:
+                bound, a, s = (float(v) for v in m.groups())
+                exact = a - tolerance("ssim", a, s)
+                digit = 10 ** (math.floor(math.log10(exact)) - 2)
+                # the comment's values are rounded: half a unit of their last digits, through the formula
+                half = [0.5 * 10 ** -len(v.split(".")[1]) for v in m.groups()[1:]]
+                slop = half[0] * (1 + 0.05) + 2 * half[1] + 1e-12
+                assert exact - digit - slop < bound <= exact + slop, (path.parent.name, table, bound, exact)
+                found += 1
+    assert found >= 20

@@ -11,9 +11,12 @@ e.g. ``llvmpipe``): a case on another scene, renderer or resolution has no basel
 Later runs judge each approved value ``a`` by a regression bound (kind "regression", source
 "approved file") with the tolerance::
 
-    tol = K * noise + M * |a|        for the metrics: K = 2, M = 0.05, noise = the metric's noise floor
-                                     (for SSIM its dissimilarity 1 - SSIM of the two references)
-    tol = M * |a| + A                for the figures: A = 0.001 (they have no noise floor)
+    tol = K * noise + M * |a|              for relmse, rmse, flip: K = 2, M = 0.05, noise = the metric's
+                                           noise floor (the metric between two independent references)
+    tol = K * (1 - s) + M * (1 - a)        for SSIM, s its noise floor: both terms on the dissimilarity
+                                           1 - SSIM, as the other metrics' are on an error (5% of an
+                                           SSIM of 0.99 is 0.0005, not 0.05)
+    tol = M * |a| + A                      for the figures: A = 0.001 (they have no noise floor)
 
     relmse, rmse, flip <= a + tol;   ssim >= a - tol;   a - tol <= figure <= a + tol
 
@@ -55,10 +58,12 @@ def case_key(case, scene_name: str, scene_digest: str, gl_class: str) -> str:
 
 
 def tolerance(metric: str, approved: float, noise: float | None) -> float:
+    """The tolerance of an approved value (see the module docstring)."""
     if metric.startswith("figures."):
         return MARGIN * abs(approved) + FIGURE_ABS
-    scale = 0.0 if noise is None else (1.0 - noise if metric == "ssim" else noise)
-    return K_NOISE * max(scale, 0.0) + MARGIN * abs(approved)
+    if metric == "ssim":  # a similarity: its error is the dissimilarity 1 - SSIM
+        noise, approved = (None if noise is None else 1.0 - noise), 1.0 - approved
+    return K_NOISE * max(0.0 if noise is None else noise, 0.0) + MARGIN * abs(approved)
 
 
 class ApprovedFile:
