@@ -702,3 +702,55 @@ def test_variant_compile_error_names_its_own_file_and_line(tmp_path, effect_name
     glsl_path = (tmp_path / "glsl" / "mine.glsl").resolve()
     _assert_bad_input(tmp_path, proc, f"{glsl_path}:4:", "does not compile", "undeclared_thing")
     assert not (tmp_path / "cache" / "renders").exists(), "a reference was rendered before the GLSL compiled"
+
+
+# ---- glTF and file materials (issue 15) ---------------------------------------------------------------
+
+
+def _quad_gltf(tmp_path: Path, **changes) -> None:
+    """A one-triangle glTF with one material; ``changes`` are merged into its top-level JSON."""
+    blob = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], "<f4").tobytes() + np.array([0, 1, 2], "<u4").tobytes()
+    (tmp_path / "m.bin").write_bytes(blob)
+    doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0}]}],
+           "materials": [{"name": "paint"}], "buffers": [{"uri": "m.bin", "byteLength": len(blob)}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36,
+                                                                              "byteLength": 12}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                          "min": [0, 0, 0], "max": [1, 1, 0]},
+                         {"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"}]}
+    doc.update(changes)
+    (tmp_path / "m.gltf").write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize("changes, needles", [
+    ({"extensionsUsed": ["KHR_materials_transmission"]}, ["extension KHR_materials_transmission"]),
+    ({"materials": [{"name": "paint", "emissiveFactor": [1, 1, 1]}]}, ["materials[0]", "emissive"]),
+    ({"materials": [{"name": "paint", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
+      "textures": [{"source": 0, "sampler": 0}], "images": [{"uri": "t.png"}],
+      "samplers": [{"wrapS": 33648, "wrapT": 33648}]}, ["wrap modes", "33648"]),
+    ({"materials": [{"name": "paint", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0, "texCoord": 1}}}],
+      "textures": [{"source": 0}], "images": [{"uri": "t.png"}]}, ["texture coordinate set 1"]),
+])
+def test_gltf_features_fxval_does_not_support_are_one_clear_line(tmp_path, changes, needles):
+    _quad_gltf(tmp_path, **changes)
+    path = _write_scene(tmp_path, _file_mesh("m.gltf").replace('material = "red"\n', ""))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'m.gltf'", *needles)
+
+
+def test_replacing_a_material_the_file_does_not_have(tmp_path):
+    _quad_gltf(tmp_path)
+    path = _write_scene(tmp_path, _file_mesh("m.gltf").replace('material = "red"\n',
+                                                                'materials = { varnish = "red" }\n'))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "'materials'", "'varnish'")
+
+
+def test_a_mesh_of_zero_area_triangles_only(tmp_path):
+    (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n")
+    path = _write_scene(tmp_path, _file_mesh("flat.obj"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "mesh 'ball'", "no triangles of non-zero area")
+
+
+def test_alpha_cutoff_without_a_texture(tmp_path):
+    path = _write_scene(tmp_path, _scene("albedo = [0.7, 0.2, 0.2]", "albedo = [0.7, 0.2, 0.2]\nalpha_cutoff = 0.5"))
+    _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "materials.red", "alpha_cutoff needs")

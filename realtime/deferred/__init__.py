@@ -80,9 +80,16 @@ LIGHTING = FrameShader(
 GBUFFER_PASS = FrameShader(
     "deferred G-buffer pass", (HERE / "gbuffer.frag",), vertex=HERE / "gbuffer.vert",
     host_uniforms=frozenset({"view_proj", "camera_position", "camera_forward", "albedo", "has_albedo_map",
-                             "albedo_map", "specular", "exponent", "object_id"}))
+                             "albedo_map", "specular", "exponent", "object_id", "alpha_cutoff"}))
 SHADOW_PASS = FrameShader("deferred shadow-map pass", (HERE / "shadow_map.frag",), vertex=HERE / "shadow_map.vert",
-                          host_uniforms=frozenset({"light_view_proj"}))
+                          host_uniforms=frozenset({"light_view_proj", "albedo_map", "alpha_cutoff"}))
+# The same passes with the alpha test (``#define ALPHA_TEST``), for alpha-tested materials only: a shader that
+# may discard costs every fragment its early depth test, which a software rasterizer feels the most.
+ALPHA_TEST = HERE / "alpha_test.glsl"
+GBUFFER_ALPHA_PASS = FrameShader("deferred G-buffer pass, alpha-tested", (ALPHA_TEST, HERE / "gbuffer.frag"),
+                                 vertex=HERE / "gbuffer.vert", host_uniforms=GBUFFER_PASS.host_uniforms)
+SHADOW_ALPHA_PASS = FrameShader("deferred shadow-map pass, alpha-tested", (ALPHA_TEST, HERE / "shadow_map.frag"),
+                                vertex=HERE / "shadow_map.vert", host_uniforms=SHADOW_PASS.host_uniforms)
 AMBIENT_PASS = FrameShader("deferred ambient pass", (HERE / "ambient.frag",),
                            host_uniforms=frozenset({"g_albedo_tex", "ambient_radiance"}))
 RESOLVE_PASS = FrameShader("supersample resolve", (HERE / "resolve.frag",), host_uniforms=frozenset({"hdr_tex", "factor"}))
@@ -100,6 +107,25 @@ UNSHADOWED = HERE / "unshadowed.glsl"
 UNSHADOWED_LIGHTING = LIGHTING.bind("shadow_visibility", UNSHADOWED)  # for a shading variant
 BLINN_PHONG_LIGHTING = LIGHTING.bind("spot_radiance", BLINN_PHONG)  # for a shadows variant
 LIT_LIGHTING = BLINN_PHONG_LIGHTING.bind("shadow_visibility", PCF, PCF_DEFAULTS)  # the lit frame
+
+
+GL_LINEAR_MIPMAP_LINEAR, GL_LINEAR = 0x2703, 0x2601
+ANISOTROPY = 16.0
+
+
+def upload_texture(ctx, tex):
+    """A material's texture as the G-buffer samples it: linear RGB and alpha (1 where it has none),
+    mipmapped (box-filtered in linear light), trilinear and anisotropic; the alpha test reads level 0
+    bilinearly, as Mitsuba's bitmap does (``gbuffer.frag``)."""
+    h, w, _ = tex.texels.shape
+    alpha = tex.alpha if tex.alpha is not None else np.ones((h, w), dtype=np.float32)
+    rgba = np.concatenate([tex.texels, alpha[..., None]], axis=2).astype("f4")
+    t = ctx.texture((w, h), 4, rgba.tobytes(), dtype="f4")
+    t.build_mipmaps()
+    t.filter = (GL_LINEAR_MIPMAP_LINEAR, GL_LINEAR)
+    t.anisotropy = ANISOTROPY
+    t.repeat_x = t.repeat_y = tex.wrap == "repeat"
+    return t
 
 
 class DeferredRenderer(Owned):
@@ -122,6 +148,8 @@ class DeferredRenderer(Owned):
         self.camera_forward = (fwd / np.linalg.norm(fwd)).astype("f4")
         self.gbuffer_prog = session.program(GBUFFER_PASS)
         self.shadow_prog = session.program(SHADOW_PASS)
+        self.gbuffer_alpha_prog = session.program(GBUFFER_ALPHA_PASS)
+        self.shadow_alpha_prog = session.program(SHADOW_ALPHA_PASS)
         self.ambient_prog = session.program(AMBIENT_PASS)
         self.resolve_prog = session.program(RESOLVE_PASS)
         self._upload_meshes()
@@ -130,27 +158,27 @@ class DeferredRenderer(Owned):
     # ---- resources -------------------------------------------------------------------------------
     def _upload_meshes(self) -> None:
         ctx = self.ctx
-        self.textures = {}
-        for name, tex in self.geometry.textures.items():
-            h, w, _ = tex.texels.shape
-            t = self.own(ctx.texture((w, h), 3, tex.texels.astype("f4").tobytes(), dtype="f4"))
-            t.filter = (0x2601, 0x2601)  # GL_LINEAR, no mipmaps: as Mitsuba's bilinear bitmap
-            t.repeat_x = t.repeat_y = True
-            self.textures[name] = t
+        self.textures = {name: self.own(upload_texture(ctx, tex)) for name, tex in self.geometry.textures.items()}
         self.draws = []
         for index, mesh in enumerate(self.geometry.meshes):
             interleaved = np.hstack([mesh.positions, mesh.normals, mesh.uvs]).astype("f4")
             vbo = self.own(ctx.buffer(interleaved.tobytes()))
             ibo = self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))
+            mat = self.geometry.material(mesh.material)
+            tested = self._alpha_tested(mesh, mat)
             vao = self.own(ctx.vertex_array(
-                self.gbuffer_prog, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")], index_buffer=ibo,
-                index_element_size=4,
+                self.gbuffer_alpha_prog if tested else self.gbuffer_prog,
+                [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")], index_buffer=ibo, index_element_size=4,
             ))
             shadow_vao = self.own(ctx.vertex_array(
-                self.shadow_prog, [(vbo, "3f 20x", "in_position")], index_buffer=ibo, index_element_size=4
-            ))
-            mat = self.geometry.scene.materials[mesh.material]
+                self.shadow_alpha_prog if tested else self.shadow_prog,
+                [(vbo, "3f 12x 2f", "in_position", "in_uv") if tested else (vbo, "3f 20x", "in_position")],
+                index_buffer=ibo, index_element_size=4))
             self.draws.append((index + 1, mesh, mat, vao, shadow_vao))
+
+    def _alpha_tested(self, mesh, mat) -> bool:
+        tex = self.geometry.textures.get(mesh.material)
+        return mat.alpha_cutoff is not None and tex is not None and tex.alpha is not None
 
     def _allocate_targets(self) -> None:
         ctx = self.ctx
@@ -202,11 +230,12 @@ class DeferredRenderer(Owned):
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)  # two-sided
         ctx.disable(ctx.BLEND)
-        prog = self.gbuffer_prog
-        prog["view_proj"].write(gl_matrix(self.proj @ self.view))
-        set_uniforms(prog, {"camera_position": tuple(self.camera_position),
-                            "camera_forward": tuple(self.camera_forward)})
+        for prog in (self.gbuffer_prog, self.gbuffer_alpha_prog):
+            prog["view_proj"].write(gl_matrix(self.proj @ self.view))
+            set_uniforms(prog, {"camera_position": tuple(self.camera_position),
+                                "camera_forward": tuple(self.camera_forward)})
         for object_id, mesh, mat, vao, _ in self.draws:
+            prog = vao.program
             textured = mesh.material in self.textures
             if textured:
                 self.textures[mesh.material].use(location=0)
@@ -214,6 +243,7 @@ class DeferredRenderer(Owned):
                 "albedo": tuple(mat.albedo) if mat.albedo is not None else (0.0, 0.0, 0.0),
                 "has_albedo_map": textured, "albedo_map": 0, "specular": tuple(mat.specular),
                 "exponent": float(mat.exponent), "object_id": float(object_id),
+                **({"alpha_cutoff": float(mat.alpha_cutoff)} if prog is self.gbuffer_alpha_prog else {}),
             })
             vao.render()
 
@@ -224,8 +254,12 @@ class DeferredRenderer(Owned):
         for (depth, fbo), m in zip(self.shadow_maps, light_matrices):
             fbo.use()
             fbo.clear(depth=1.0)
-            self.shadow_prog["light_view_proj"].write(gl_matrix(m))
-            for *_, shadow_vao in self.draws:
+            for prog in (self.shadow_prog, self.shadow_alpha_prog):
+                prog["light_view_proj"].write(gl_matrix(m))
+            for _, mesh, mat, _, shadow_vao in self.draws:
+                if shadow_vao.program is self.shadow_alpha_prog:
+                    self.textures[mesh.material].use(location=0)
+                    set_uniforms(self.shadow_alpha_prog, {"albedo_map": 0, "alpha_cutoff": float(mat.alpha_cutoff)})
                 shadow_vao.render()
 
     def _draw_lighting(self, prog, params: dict, light_matrices, ambient: bool) -> None:

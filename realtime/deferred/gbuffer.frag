@@ -6,7 +6,10 @@ uniform vec3 camera_position;
 uniform vec3 camera_forward;
 uniform vec3 albedo;
 uniform bool has_albedo_map;
-uniform sampler2D albedo_map;  // linear RGB texels, bilinear, repeat: as Mitsuba's bitmap
+uniform sampler2D albedo_map;  // linear RGB texels and alpha; mipmapped, trilinear and anisotropic
+#ifdef ALPHA_TEST
+uniform float alpha_cutoff;    // the surface exists where level 0's bilinear alpha >= this
+#endif
 uniform vec3 specular;
 uniform float exponent;
 uniform float object_id;
@@ -17,6 +20,10 @@ layout(location = 2) out vec4 g_position;  // xyz: world position, w: Blinn-Phon
 layout(location = 3) out vec4 g_specular;  // rgb: specular colour
 
 void main() {
+#ifdef ALPHA_TEST
+    // The alpha test: level 0, bilinear, exactly Mitsuba's bitmap lookup of the same texels and cutoff.
+    if (textureLod(albedo_map, v_uv, 0.0).a < alpha_cutoff) discard;
+#endif
     vec3 n = normalize(v_normal);
     // Two-sided materials, decided on the shading normal exactly as Mitsuba's BSDF does.
     if (dot(n, camera_position - v_position) < 0.0) n = -n;

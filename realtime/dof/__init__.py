@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import (Effect, FigureInputs, FromReference, NotMeasurable, Param, RealtimeOutput, RealtimeRequest,
-                           Variant)
+                           SceneNeed, Variant)
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.optics import circle_of_confusion, horizontal_fov
 from fxval.realtime.deferred import LIT_COLOR, LIT_DEPTH
@@ -213,4 +213,6 @@ EFFECT = Effect(
     },
     reads=("depth", "pinhole"),
     figures=figures,
+    needs=(SceneNeed("an aperture (camera.aperture_radius > 0)",
+                     lambda scene: None if scene.camera.aperture_radius > 0 else "the camera is a pinhole"),),
 )

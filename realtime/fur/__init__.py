@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Option, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.effects import Effect, FigureInputs, Option, Param, RealtimeOutput, RealtimeRequest, SceneNeed, Variant
 from fxval.fur_strands import PRESETS
 from fxval.gl import FrameShader, Hook, Owned, set_uniforms
 from fxval.realtime.deferred import camera_matrices, gl_matrix, renderer_for
@@ -69,15 +69,33 @@ FIN_PASS = FrameShader("fur fins", (HERE / "fur_common.glsl", HERE / "shells.fra
                        vertex=HERE / "fins.vert")
 
 
+def fur_mesh_index(scene) -> int:
+    """The index of the scene's fur-bearing mesh: the first mesh entry declared with ``fur = PRESET``."""
+    return next(i for i, m in enumerate(scene.meshes) if m.fur is not None)
+
+
+def fur_need(scene) -> str | None:
+    """None where the fur effect applies to ``scene``, else why not."""
+    from fxval.scene.model import TorusMesh
+
+    furred = [m for m in scene.meshes if m.fur is not None]
+    if not furred:
+        return "no mesh declares fur"
+    if not isinstance(furred[0], TorusMesh):
+        return (f"mesh '{furred[0].name}' is a {furred[0].shape}: the strand field is parametrised on a torus "
+                "(other shapes are not supported yet)")
+    if not scene.lights:
+        return "the scene has no lights"
+    return None
+
+
 class FurRenderer(Owned):
     def __init__(self, session, geometry, resolution):
-        from fxval.scene.model import TorusMesh
-
         ctx = self.ctx = session.ctx
         self.session = session
         self.geometry, self.resolution = geometry, resolution
         self.size = (resolution[0] * SUPERSAMPLE, resolution[1] * SUPERSAMPLE)
-        index = next(i for i, m in enumerate(geometry.scene.meshes) if isinstance(m, TorusMesh))
+        index = fur_mesh_index(geometry.scene)
         self.spec, mesh = geometry.scene.meshes[index], geometry.meshes[index]
         self.mesh = mesh
         self.tangents = self._tangents(mesh.positions)
@@ -333,4 +351,5 @@ EFFECT = Effect(
     thresholds_file=HERE / "thresholds.toml",
     figures=figures,
     plots=plots,
+    needs=(SceneNeed("a fur-bearing surface (a torus mesh with fur = PRESET) and a spotlight", fur_need),),
 )

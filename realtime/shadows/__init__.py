@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Param, Variant
+from fxval.effects import Effect, FigureInputs, Param, SceneNeed, Variant
 from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, render_direct
 
 HERE = Path(__file__).parent
@@ -71,4 +71,5 @@ EFFECT = Effect(
     thresholds_file=HERE / "thresholds.toml",
     figures=figures,
     mask=GEOMETRY,
+    needs=(SceneNeed("a spotlight", lambda scene: None if scene.lights else "the scene has no lights"),),
 )

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import render_aovs, scene_dict
+from fxval.mitsuba_scene import first_hit, has_alpha_test, occluded, render_aovs, scene_dict
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_ambient_occlusion"
@@ -43,14 +43,15 @@ def register() -> None:
             self.ambient = mi.Color3f(props.get("ambient", [1.0, 1.0, 1.0]))
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
-            si = scene.ray_intersect(ray, active)
+            masked = has_alpha_test(scene)  # alpha-tested surfaces: rays pass where the test cuts them
+            si = first_hit(scene, ray, active, masked)
             valid = active & si.is_valid()
             n = si.sh_frame.n
             n = dr.select(dr.dot(n, -ray.d) < 0, -n, n)  # two-sided: the hemisphere the viewer sees
             direction = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
             occlusion_ray = si.spawn_ray(direction)
             occlusion_ray.maxt = self.radius
-            visible = valid & ~scene.ray_test(occlusion_ray, valid)
+            visible = valid & ~occluded(scene, occlusion_ray, valid, masked)
             v = dr.select(visible | ~valid, 1.0, 0.0)  # no surface: unoccluded, as the realtime side reports
             albedo = si.bsdf(ray).eval_diffuse_reflectance(si, valid)
             return self.ambient * albedo * dr.select(valid, v, 0.0), valid, [v, dr.select(valid, 1.0, 0.0)]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import scene_dict
+from fxval.mitsuba_scene import first_hit, has_alpha_test, occluded, scene_dict
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_direct_all_lights"
@@ -34,7 +34,8 @@ def register() -> None:
             self.shadows = props.get("shadows", True)
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
-            si = scene.ray_intersect(ray, active)
+            masked = has_alpha_test(scene)  # alpha-tested surfaces: rays pass where the test cuts them
+            si = first_hit(scene, ray, active, masked)
             valid = active & si.is_valid()
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
@@ -43,7 +44,7 @@ def register() -> None:
                 ds, weight = emitter.sample_direction(si, sampler.next_2d(), valid)
                 lit = valid & (ds.pdf > 0)
                 if self.shadows:
-                    lit &= ~scene.ray_test(si.spawn_ray_to(ds.p), lit)
+                    lit &= ~occluded(scene, si.spawn_ray_to(ds.p), lit, masked)
                 f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)
                 result += dr.select(lit, f * weight, 0.0)
             return result, valid, []

@@ -38,11 +38,10 @@ def _curve_files(strands, folder: Path) -> list[tuple[Path, np.ndarray]]:
 
 
 def fur_geometry(geometry, preset_name: str):
-    """The scene's torus (the first torus mesh) and the strands grown on it."""
+    """The scene's fur-bearing torus (the first mesh declared with ``fur``) and the strands grown on it."""
     from fxval.fur_strands import PRESETS, grow
-    from fxval.scene.model import TorusMesh
 
-    spec = next(m for m in geometry.scene.meshes if isinstance(m, TorusMesh))
+    spec = next(m for m in geometry.scene.meshes if m.fur is not None)
     texture = geometry.textures[spec.material].texels
     return spec, grow(PRESETS[preset_name], spec, texture)
 

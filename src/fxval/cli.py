@@ -70,6 +70,9 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("info", help="GL renderer, Mitsuba variant and why it was chosen")
     sub.add_parser("scenes", help="list the embedded scenes")
+    from fxval import scene_info
+
+    scene_info.add_parser(sub)
     sub.add_parser("effects", help="list effects and their variants")
     return p
 
@@ -101,6 +104,7 @@ def cmd_run(args) -> int:
     register_project_variants(project)
     specs = plan(_split(args.effects), scene=args.scene, variants=_split(args.variants),
                  resolution=parse_resolution(args.res), quality=args.quality, mode=args.mode)
+    _print_skipped(args)
     cache_dir = Path(args.cache) if args.cache else project.cache
     cache = RenderCache(cache_dir, refresh=args.refresh)
     out = Path(args.out)
@@ -112,6 +116,17 @@ def cmd_run(args) -> int:
     _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")
     return _exit_status(result)
+
+
+def _print_skipped(args) -> None:
+    """The effects a run on ``--scene`` leaves out, and why (what each needs that the scene lacks)."""
+    if args.scene is None or args.effects:
+        return
+    from fxval.applies import skipped_effects
+    from fxval.scene import load_scene
+
+    for name, why in skipped_effects(load_scene(args.scene)).items():
+        print(f"skipped: {name} ({why})")
 
 
 def _threshold_options(args) -> list[str]:
@@ -327,7 +342,8 @@ def _approve_metrics(args, project) -> int:
 
 
 COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": cmd_effects,
-            "compare": cmd_compare, "approve": cmd_approve, "sweep": cmd_sweep}
+            "compare": cmd_compare, "approve": cmd_approve, "sweep": cmd_sweep,
+            "scene": lambda args: __import__("fxval.scene_info", fromlist=["cmd_scene"]).cmd_scene(args)}
 
 
 class Terminated(BaseException):

@@ -210,6 +210,15 @@ class FromRealtime:
 
 
 @dataclass(frozen=True)
+class SceneNeed:
+    """What an effect needs from a scene to apply to it (fur: a fur-bearing surface; dof: an aperture):
+    ``check(scene)`` (a :class:`fxval.scene.model.Scene`) is None where the scene has it, else why not."""
+
+    what: str
+    check: Callable[[object], str | None]
+
+
+@dataclass(frozen=True)
 class Effect:
     name: str
     summary: str
@@ -237,6 +246,16 @@ class Effect:
     # renderer's ``supersample`` and fur's ``SUPERSAMPLE``, both 4): resolution x this must fit the GL
     # context's maximum texture size, checked before anything renders.
     supersample: int = 4
+    # What the effect needs from a scene; `fxval run --scene X` plans only the effects whose needs X meets.
+    needs: tuple[SceneNeed, ...] = ()
+
+    def skip_reason(self, scene) -> str | None:
+        """Why the effect does not apply to ``scene`` (a Scene), or None where it does."""
+        for need in self.needs:
+            why = need.check(scene)
+            if why is not None:
+                return f"needs {need.what}: {why}"
+        return None
 
     def variant(self, name: str) -> Variant:
         if name not in self.variants:

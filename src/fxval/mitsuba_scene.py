@@ -14,6 +14,7 @@ from fxval.mitsuba_env import mitsuba
 from fxval.scene.geometry import SceneGeometry
 
 BSDF_NAME = "fxval_blinn_phong"
+PHONG_BSDF_NAME = "fxval_phong"  # the same materials read as reflection-vector Phong
 _REGISTERED = False
 
 
@@ -38,6 +39,9 @@ def _register_bsdf() -> None:
             self.albedo = props.get_texture("albedo")
             self.specular = mi.Color3f(props["specular"])
             self.exponent = mi.Float(props["exponent"])
+            # The alpha test: the surface exists where the alpha texture's bilinear lookup >= the cutoff.
+            self.alpha = props.get_texture("alpha") if "alpha" in props else None
+            self.alpha_cutoff = float(props.get("alpha_cutoff", 0.0))
             self.m_flags = (
                 mi.BSDFFlags.DiffuseReflection
                 | mi.BSDFFlags.GlossyReflection
@@ -89,6 +93,15 @@ def _register_bsdf() -> None:
         def eval_diffuse_reflectance(self, si, active=True):
             return self.albedo.eval(si, active)
 
+        def has_attribute(self, name, active=True):
+            return name == OPACITY and self.alpha is not None
+
+        def eval_attribute_1(self, name, si, active=True):
+            """``opacity``: 1 where the alpha test keeps the surface, 0 where it cuts it away."""
+            if self.alpha is None:
+                return mi.Float(1.0)
+            return dr.select(self.alpha.eval_1(si, active) >= self.alpha_cutoff, 1.0, 0.0)
+
         def traverse(self, callback):
             # The very objects eval reads: mi.traverse(...)[key] = value assigns into them in place.
             callback.put("albedo", self.albedo, +mi.ParamFlags.Differentiable)
@@ -107,28 +120,98 @@ def _register_bsdf() -> None:
         def to_string(self):
             return f"BlinnPhongBSDF[albedo={self.albedo}, specular={self.specular}, exponent={self.exponent}]"
 
+    class PhongBSDF(BlinnPhongBSDF):
+        """Two-sided Lambert + normalised Phong on the reflection vector (the seed paper's "Phong shading"):
+        albedo/pi + ks (n+2)/(2 pi) max(0, r.wo)^n, r = wi mirrored about the shading normal. Symmetric in
+        wi and wo; the lobe reflects exactly ks at normal incidence. Sampled as Blinn-Phong (cosine)."""
+
+        def _brdf(self, si, wi, wo, active):
+            r_dot_wo = dr.maximum(wi.z * wo.z - wi.x * wo.x - wi.y * wo.y, 0.0)
+            lobe = dr.power(r_dot_wo, self.exponent) * (self.exponent + 2.0) / (2.0 * dr.pi)
+            return self.albedo.eval(si, active) * dr.inv_pi + self.specular * lobe
+
+        def to_string(self):
+            return f"PhongBSDF[albedo={self.albedo}, specular={self.specular}, exponent={self.exponent}]"
+
     mi.register_bsdf(BSDF_NAME, lambda props: BlinnPhongBSDF(props))
+    mi.register_bsdf(PHONG_BSDF_NAME, lambda props: PhongBSDF(props))
     _REGISTERED = True
+
+
+def _bitmap(texels: np.ndarray, wrap: str):
+    mi = mitsuba()
+    # Texels are already linear (decoded once, for both renderers); Mitsuba's "clamp" is GL's CLAMP_TO_EDGE.
+    return mi.load_dict({"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(texels)), "raw": True,
+                         "filter_type": "bilinear", "wrap_mode": wrap})
 
 
 def _bsdf(geometry: SceneGeometry, material_name: str):
     mi = mitsuba()
-    mat = geometry.scene.materials[material_name]
-    if material_name in geometry.textures:
-        albedo = mi.load_dict(
-            {
-                "type": "bitmap",
-                "bitmap": mi.Bitmap(geometry.textures[material_name].texels),
-                "raw": True,  # texels are already linear (decoded once, for both renderers)
-                "filter_type": "bilinear",
-                "wrap_mode": "repeat",
-            }
-        )
-    else:
-        albedo = mi.load_dict({"type": "rgb", "value": list(mat.albedo)})
-    return mi.load_dict(
-        {"type": BSDF_NAME, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
-    )
+    mat = geometry.material(material_name)
+    tex = geometry.textures.get(material_name)
+    albedo = _bitmap(tex.texels, tex.wrap) if tex is not None else mi.load_dict(
+        {"type": "rgb", "value": list(mat.albedo)})
+    d = {"type": BSDF_NAME, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
+    if tex is not None and tex.alpha is not None and mat.alpha_cutoff is not None:
+        d.update(alpha=_bitmap(tex.alpha[..., None], tex.wrap), alpha_cutoff=float(mat.alpha_cutoff))
+    return mi.load_dict(d)
+
+
+OPACITY = "opacity"
+# Alpha-tested surfaces a ray passes through before it counts as a miss that far (the realtime side has no
+# limit; a stack of more cut-away surfaces than this along one ray is taken as opaque).
+MAX_ALPHA_LAYERS = 16
+
+
+def has_alpha_test(scene) -> bool:
+    """Whether any shape of a loaded Mitsuba scene has an alpha-tested fxval BSDF."""
+    return any(getattr(shape.bsdf(), "alpha", None) is not None for shape in scene.shapes())
+
+
+def _cut_away(si, ray, active):
+    import drjit as dr
+
+    return active & si.is_valid() & (si.bsdf(ray).eval_attribute_1(OPACITY, si, active) < 0.5)
+
+
+def first_hit(scene, ray, active, masked: bool):
+    """``scene.ray_intersect`` that passes through surfaces the alpha test cuts away (``masked``: the scene
+    has such surfaces, :func:`has_alpha_test`; else the plain intersection)."""
+    import drjit as dr
+
+    si = scene.ray_intersect(ray, active)
+    if not masked:
+        return si
+    for _ in range(MAX_ALPHA_LAYERS):
+        cut = _cut_away(si, ray, active)
+        if not dr.any(cut):
+            break
+        nxt = scene.ray_intersect(si.spawn_ray(ray.d), cut)
+        si = dr.select(cut, nxt, si)
+    return si
+
+
+def occluded(scene, ray, active, masked: bool):
+    """``scene.ray_test`` through the alpha test: occluded when an opaque surface lies within ``ray.maxt``."""
+    import drjit as dr
+
+    if not masked:
+        return scene.ray_test(ray, active)
+    mi = mitsuba()
+    hit = mi.Bool(False)
+    pending, r = mi.Bool(active), mi.Ray3f(ray)
+    for _ in range(MAX_ALPHA_LAYERS):
+        si = scene.ray_intersect(r, pending)
+        valid = pending & si.is_valid()
+        cut = _cut_away(si, r, valid)
+        hit |= valid & ~cut
+        pending = cut
+        if not dr.any(pending):
+            break
+        nxt = si.spawn_ray(r.d)
+        nxt.maxt = r.maxt - si.t
+        r = dr.select(pending, nxt, r)
+    return hit | pending
 
 
 def _mesh(geometry: SceneGeometry, tri, bsdf):
@@ -216,7 +299,7 @@ def scene_dict(
 ) -> dict:
     """The Mitsuba scene dict of ``geometry`` as seen by the scene camera at ``resolution``."""
     _register_bsdf()
-    bsdfs = {name: _bsdf(geometry, name) for name in geometry.scene.materials}
+    bsdfs = {name: _bsdf(geometry, name) for name in sorted({tri.material for tri in geometry.meshes})}
     d: dict = {
         "type": "scene",
         "integrator": integrator,
@@ -251,7 +334,7 @@ def _register_aov_integrator() -> None:
             self.forward = mi.Vector3f(props["forward"])
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
-            si = scene.ray_intersect(ray, active)
+            si = first_hit(scene, ray, active, has_alpha_test(scene))
             valid = active & si.is_valid()
             depth = dr.select(valid, dr.dot(si.p - self.origin, self.forward), 0.0)
             n = dr.select(valid, si.sh_frame.n, 0.0)

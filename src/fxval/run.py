@@ -55,8 +55,10 @@ def plan(
     if mode is not None and mode not in MODES:
         raise InputError(f"mode '{mode}': expected one of {', '.join(MODES)}")
     check_resolution(resolution)
+    from fxval.applies import applicable_effects
+
     specs = []
-    for name in effect_names or sorted(effects()):
+    for name in applicable_effects(scene, effect_names):  # on a given scene, the effects that apply to it
         eff = effect(name)
         chosen = variants or list(eff.variants)
         for v in chosen:

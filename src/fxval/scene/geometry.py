@@ -11,26 +11,36 @@ import contextlib
 import hashlib
 import logging
 import math
+import sys
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from fxval.errors import InputError
-from fxval.inputfiles import file_problem
+from fxval.scene.files import FileMaterial, Primitive, read_file_mesh, where_of
 from fxval.scene.model import (
     FLOAT32_MAX,
     ArchMesh,
     BoxMesh,
     CylinderMesh,
     FileMesh,
+    Material,
     PlaneMesh,
     Scene,
     SphereMesh,
     TorusMesh,
     Transform,
+)
+from fxval.scene.textures import (  # noqa: F401  (Texture and the texture helpers were defined here)
+    BUILTIN_TEXTURES,
+    Texture,
+    decode_image,
+    load_texture,
+    make_texture,
+    srgb_to_linear,
 )
 
 # Faces meeting at more than this angle keep separate normals (box corners, cylinder caps).
@@ -112,33 +122,6 @@ def torus_corner_uvs(mesh: trimesh.Trimesh, major_radius: float) -> np.ndarray:
     return uv
 
 
-def _load_file(scene: Scene, spec: FileMesh) -> trimesh.Trimesh:
-    path = scene.resolve(spec.file)
-    where = f"mesh '{spec.name}' file '{spec.file}'"
-    problem = file_problem(path)
-    if problem is not None:
-        raise InputError(f"{where}: {problem} ({path})")
-    try:
-        loaded = trimesh.load(str(path), force="mesh", process=False)
-    except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
-        reason = f"{type(err).__name__}: {' '.join(str(err).split())}"  # one line, whatever trimesh says
-        if isinstance(err, ImportError) and not _is_utf8(path):
-            # trimesh reaches for charset_normalizer (not installed) to guess the encoding of non-UTF-8 text
-            reason = "binary data or text that is not UTF-8"
-        raise InputError(f"{where}: cannot be read as a mesh ({reason})") from None
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise InputError(f"{where}: holds no triangles")
-    return loaded
-
-
-def _is_utf8(path: Path) -> bool:
-    try:
-        path.read_bytes().decode("utf-8")
-    except (OSError, UnicodeDecodeError):
-        return False
-    return True
-
-
 def _planar_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """Box-projected texture coordinates in world units (one texture repeat per metre)."""
     axis = np.argmax(np.abs(normals), axis=1)
@@ -147,39 +130,62 @@ def _planar_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
-def crease_normals(mesh: trimesh.Trimesh, angle: float = SMOOTHING_ANGLE, uv: np.ndarray | None = None):
+# Corner pairs (a corner and every corner at its vertex) formed at once by crease_normals: bounds its memory
+# (about 100 bytes a pair) whatever the mesh's size or the valence of its vertices.
+PAIRS_PER_CHUNK = 1 << 20
+
+
+def face_frames(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(twice the area, unit normal) of every face; the normal is 0 where the area is 0."""
+    p0, p1, p2 = (positions[faces[:, k]] for k in range(3))
+    cross = np.cross(p1 - p0, p2 - p0)
+    area2 = np.linalg.norm(cross, axis=1)
+    return area2, cross / np.where(area2 > 0, area2, 1.0)[:, None]
+
+
+def crease_normals(positions: np.ndarray, faces: np.ndarray, angle: float = SMOOTHING_ANGLE,
+                   uv: np.ndarray | None = None):
     """Per-corner normals that are smooth across edges flatter than ``angle`` and sharp across the others.
 
     Each corner averages the (area-weighted) normals of the faces around its vertex that lie within
-    ``angle`` of its own face; corners are then welded back where position, normal and uv agree.
+    ``angle`` of its own face; corners are then welded back where position, normal and uv agree. The
+    pairs of corners at a vertex are formed in chunks (:data:`PAIRS_PER_CHUNK`), so memory stays flat.
     Returns (positions, normals, uvs or None, indices).
     """
-    faces = np.asarray(mesh.faces)
-    face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
-    area = np.asarray(mesh.area_faces, dtype=np.float64)
-    vertex_faces = np.asarray(mesh.vertex_faces)  # (V, max degree), padded with -1
-    adjacent = vertex_faces[faces]  # (M, 3, D)
-    valid = adjacent >= 0
-    adj = np.where(valid, adjacent, 0)
-    cos = np.einsum("mc,mkdc->mkd", face_normals, face_normals[adj])
-    weight = np.where(valid & (cos >= math.cos(angle)), area[adj], 0.0)
-    normals = np.einsum("mkd,mkdc->mkc", weight, face_normals[adj])
+    area2, face_normals = face_frames(positions, faces)
+    corner_vertex = faces.ravel()
+    order = np.argsort(corner_vertex, kind="stable")
+    start = np.searchsorted(corner_vertex[order], corner_vertex[order], side="left")
+    degree = np.searchsorted(corner_vertex[order], corner_vertex[order], side="right") - start
+    ends = np.cumsum(degree)
+    normals = np.zeros((len(order), 3))
+    cos_min, i = math.cos(angle), 0
+    while i < len(order):
+        j = max(int(np.searchsorted(ends, ends[i] - degree[i] + PAIRS_PER_CHUNK, side="right")), i + 1)
+        a = np.repeat(np.arange(i, j), degree[i:j])
+        first = np.repeat(ends[i:j] - degree[i:j], degree[i:j])
+        b = start[a] + np.arange(len(a)) - (first - first[0])
+        fa, fb = order[a] // 3, order[b] // 3
+        weight = np.where(np.einsum("ij,ij->i", face_normals[fa], face_normals[fb]) >= cos_min, area2[fb], 0.0)
+        for k in range(3):
+            normals[order[i:j], k] = np.bincount(a - i, weights=weight * face_normals[fb, k], minlength=j - i)
+        i = j
+    normals = normals.reshape(len(faces), 3, 3)
     lengths = np.linalg.norm(normals, axis=-1, keepdims=True)
     normals = np.where(lengths > 1e-20, normals / np.maximum(lengths, 1e-20), face_normals[:, None, :])
-    positions = np.asarray(mesh.vertices, dtype=np.float64)[faces].reshape(-1, 3)
+    corner_pos = positions[faces].reshape(-1, 3)
     normals = normals.reshape(-1, 3)
-    if uv is not None and uv.ndim == 3:  # already per corner (M, 3, 2)
-        corner_uv = uv.reshape(-1, 2)
-    else:
-        corner_uv = uv[faces].reshape(-1, 2) if uv is not None else None
-    key = np.hstack([positions, normals] + ([corner_uv] if corner_uv is not None else []))
+    corner_uv = None
+    if uv is not None:
+        corner_uv = uv.reshape(-1, 2) if uv.ndim == 3 else uv[faces].reshape(-1, 2)
+    key = np.hstack([corner_pos, normals] + ([corner_uv] if corner_uv is not None else []))
     _, first, inverse = np.unique(np.round(key, 6), axis=0, return_index=True, return_inverse=True)
     indices = inverse.reshape(-1, 3)
-    return positions[first], normals[first], (corner_uv[first] if corner_uv is not None else None), indices
+    return corner_pos[first], normals[first], (corner_uv[first] if corner_uv is not None else None), indices
 
 
 @contextlib.contextmanager
-def _quiet():
+def quiet():
     """No numpy/trimesh warning or log line reaches stderr while a mesh is loaded and baked.
 
     Bad input must be one line (``fxval: error: ...``), and what a warning points at (non-finite or
@@ -198,16 +204,10 @@ def _quiet():
         log.propagate = propagate
 
 
-def build_mesh(scene: Scene, spec) -> TriangleMesh:
-    with _quiet():
-        return _build_mesh(scene, spec)
+_quiet = quiet
 
 
-def _build_mesh(scene: Scene, spec) -> TriangleMesh:
-    raw = _load_file(scene, spec) if isinstance(spec, FileMesh) else _procedural(spec)
-    label = f"mesh '{spec.name}'" + (f" file '{spec.file}'" if isinstance(spec, FileMesh) else "")
-    file_uv = getattr(getattr(raw, "visual", None), "uv", None)
-    verts = np.asarray(raw.vertices, dtype=np.float64)
+def _check_vertices(label: str, verts: np.ndarray, uv: np.ndarray | None) -> None:
     if verts.ndim != 2 or verts.shape[1] != 3:
         width = verts.shape[1] if verts.ndim == 2 else "?"
         raise InputError(f"{label}: vertices have {width} coordinates, expected 3 (x y z)")
@@ -216,113 +216,142 @@ def _build_mesh(scene: Scene, spec) -> TriangleMesh:
         raise InputError(f"{label}: {bad} vertices with non-finite coordinates")
     if np.any(np.abs(verts) > FLOAT32_MAX):
         raise InputError(f"{label}: vertex coordinates beyond float32's range ({FLOAT32_MAX:.6g})")
-    uv_in = None
-    if file_uv is not None and len(file_uv) == len(verts):
-        uv_in = np.asarray(file_uv, dtype=np.float64)
-        if uv_in.ndim != 2 or uv_in.shape[1] != 2:
-            raise InputError(f"{label}: texture coordinates have shape {uv_in.shape}, expected (N, 2)")
-        if not np.all(np.isfinite(uv_in)) or np.any(np.abs(uv_in) > FLOAT32_MAX):
-            bad = int(np.sum(~np.all(np.isfinite(uv_in) & (np.abs(uv_in) <= FLOAT32_MAX), axis=1)))
+    if uv is not None:
+        if uv.shape[-1] != 2 or uv.ndim not in (2, 3):
+            raise InputError(f"{label}: texture coordinates have shape {uv.shape}, expected (N, 2)")
+        if not np.all(np.isfinite(uv)) or np.any(np.abs(uv) > FLOAT32_MAX):
+            bad = int(np.sum(~np.all(np.isfinite(uv) & (np.abs(uv) <= FLOAT32_MAX), axis=-1)))
             raise InputError(f"{label}: {bad} texture coordinates that are not finite (in float32)")
-    if isinstance(spec, TorusMesh):
-        uv_in = torus_corner_uvs(raw, spec.major_radius)
-    # Normals are always derived from the triangles (the same for both renderers): smooth within
-    # SMOOTHING_ANGLE, creased beyond it, so a box stays flat-faced and a sphere stays round.
-    positions, normals, uv_obj, indices = crease_normals(raw, SMOOTHING_ANGLE, uv_in)
+
+
+def drop_degenerate(label: str, prim: Primitive) -> Primitive | None:
+    """``prim`` without its zero-area faces (one warning line counts them); None when none remain."""
+    faces = np.asarray(prim.faces, dtype=np.int64)
+    if faces.ndim != 2 or faces.shape[1] != 3 or (len(faces) and (faces.min() < 0 or faces.max() >= len(prim.positions))):
+        raise InputError(f"{label}: face indices out of range (vertices: {len(prim.positions)})")
+    area2, _ = face_frames(prim.positions, faces)
+    p = prim.positions[faces]
+    longest = np.max(np.sum((p - np.roll(p, 1, axis=1)) ** 2, axis=-1), axis=1)
+    keep = np.isfinite(area2) & (area2 > 1e-12 * longest)
+    dropped = int(len(faces) - np.count_nonzero(keep))
+    if dropped == len(faces):
+        return None
+    if dropped:
+        print(f"fxval: warning: {label}: dropped {dropped} zero-area triangle{'s' if dropped > 1 else ''} "
+              f"of {len(faces)}", file=sys.stderr)
+        uvs = prim.uvs[keep] if prim.uvs is not None and prim.uvs.ndim == 3 else prim.uvs
+        prim = Primitive(prim.name, prim.positions, faces[keep], uvs, prim.normals, prim.material)
+    return prim
+
+
+def _given_normals(prim: Primitive) -> np.ndarray | None:
+    """A primitive's own vertex normals, unit length, or None where there are none (or a bad one)."""
+    if prim.normals is None or prim.normals.shape != prim.positions.shape:
+        return None
+    lengths = np.linalg.norm(prim.normals, axis=1, keepdims=True)
+    if not np.all(np.isfinite(lengths)) or np.any(lengths < 1e-12):
+        return None  # creased normals of the triangles instead: the same on both sides
+    return prim.normals / lengths
+
+
+def _bake(spec, prim: Primitive, material: tuple[str, Material], label: str) -> TriangleMesh:
+    """One primitive in world space: normals (its own, else creased), uvs (its own, else planar), checked."""
+    normals = _given_normals(prim)
+    if normals is not None and (prim.uvs is None or prim.uvs.ndim == 2):
+        positions, uv_obj, indices = prim.positions, prim.uvs, prim.faces
+    else:
+        positions, normals, uv_obj, indices = crease_normals(prim.positions, prim.faces, SMOOTHING_ANGLE, prim.uvs)
     m = transform_matrix(spec.transform)
-    positions = trimesh.transformations.transform_points(positions, m)
-    normal_matrix = np.linalg.inv(m[:3, :3]).T
-    normals = normals @ normal_matrix.T
+    positions = positions @ m[:3, :3].T + m[:3, 3]
+    normals = normals @ np.linalg.inv(m[:3, :3])
     lengths = np.linalg.norm(normals, axis=1, keepdims=True)
     if not np.all(np.isfinite(normals)) or np.any(lengths < 1e-12):
-        raise InputError(f"{label}: degenerate or non-finite vertex normals")
+        bad = int(np.sum(~np.isfinite(lengths) | (lengths < 1e-12)))
+        raise InputError(f"{label}: {bad} degenerate or non-finite vertex normals")
     normals /= lengths
     uvs = uv_obj if uv_obj is not None else _planar_uvs(positions, normals)
-    uvs = uvs * scene.materials[spec.material].texture_scale
+    uvs = uvs * material[1].texture_scale
     for what, values in (("world-space positions", positions), ("texture coordinates", uvs)):
         if not np.all(np.abs(values) <= FLOAT32_MAX):  # also false for NaN
             raise InputError(f"{label}: {what} not finite in float32 after its transform "
                              f"(at most {FLOAT32_MAX:.6g})")
     return TriangleMesh(
-        name=spec.name,
-        material=spec.material,
+        name=label_name(spec, prim), material=material[0],
         positions=np.ascontiguousarray(positions, dtype=np.float32),
         normals=np.ascontiguousarray(normals, dtype=np.float32),
         uvs=np.ascontiguousarray(uvs, dtype=np.float32),
-        indices=np.ascontiguousarray(indices, dtype=np.uint32),
-    )
+        indices=np.ascontiguousarray(indices, dtype=np.uint32))
 
 
-@dataclass(frozen=True)
-class Texture:
-    """Linear-RGB float32 texels (H, W, 3); row 0 is the top of the image, as Mitsuba's bitmap expects."""
-
-    name: str
-    texels: np.ndarray
+def label_name(spec, prim: Primitive) -> str:
+    return spec.name if prim.name == "" else f"{spec.name}/{prim.name}"
 
 
-def _builtin_texture(name: str) -> np.ndarray:
-    """Deterministic procedural sRGB textures (uint8) for the embedded scenes."""
-    n = 256
-    y, x = np.mgrid[0:n, 0:n] / n
-    if name == "tiles":
-        # Stone tiles with darker grout and a per-tile tint.
-        tile = (np.floor(x * 4) + 7 * np.floor(y * 4)) % 5
-        grout = (np.minimum((x * 4) % 1, (y * 4) % 1) < 0.06)
-        base = np.stack([190 - 9 * tile, 170 - 7 * tile, 140 - 5 * tile], axis=-1)
-        base[grout] = (90, 80, 70)
-        return base.astype(np.uint8)
-    if name == "checker":
-        c = ((np.floor(x * 8) + np.floor(y * 8)) % 2).astype(bool)
-        img = np.where(c[..., None], np.array([230, 210, 60]), np.array([40, 90, 200]))
-        return img.astype(np.uint8)
-    if name == "fabric":
-        stripe = (np.sin(2 * np.pi * 12 * x) > 0.3)
-        img = np.where(stripe[..., None], np.array([170, 30, 35]), np.array([120, 20, 25]))
-        return img.astype(np.uint8)
-    if name == "fur":
-        # Two-tone pelt: ginger with dark brown patches (two colours only: strands take one each).
-        patches = (np.sin(2 * np.pi * 3 * x) * np.sin(2 * np.pi * 2 * y + 1.3) > 0.35)
-        img = np.where(patches[..., None], np.array([70, 45, 30]), np.array([205, 120, 55]))
-        return img.astype(np.uint8)
-    raise KeyError(name)
+def _primitives(scene: Scene, spec) -> tuple[list[Primitive], dict[str, FileMaterial]]:
+    if not isinstance(spec, FileMesh):
+        raw = _procedural(spec)
+        uv = torus_corner_uvs(raw, spec.major_radius) if isinstance(spec, TorusMesh) else None
+        return [Primitive("", np.asarray(raw.vertices, dtype=np.float64), np.asarray(raw.faces), uv)], {}
+    prims, materials = read_file_mesh(scene, spec)
+    if len(prims) == 1:
+        prims[0].name = ""
+    missing = sorted(set(spec.materials) - {p.material for p in prims})
+    if missing:
+        raise InputError(f"{where_of(spec)}: key 'materials' replaces '{missing[0]}', which the file does not "
+                         f"have (its materials: {', '.join(sorted({str(p.material) for p in prims}))})")
+    return prims, materials
 
 
-BUILTIN_TEXTURES = ("tiles", "checker", "fabric", "fur")
+def material_of(spec, prim: Primitive) -> str:
+    """The scene material name a primitive is drawn with: the entry's ``material``, a replacement named in
+    its ``materials``, or the file's own (as ``MESH/MATERIAL``)."""
+    if spec.material is not None:
+        return spec.material
+    if prim.material is None:
+        raise InputError(f"{where_of(spec)}: primitive '{prim.name}' has no material: give the mesh entry "
+                         "a 'material'")
+    return spec.materials.get(prim.material, f"{spec.name}/{prim.material}")
 
 
-def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
-    c = encoded.astype(np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+def build_meshes(scene: Scene, spec) -> tuple[list[TriangleMesh], dict[str, Material], dict[str, Texture]]:
+    """The baked primitives of one mesh entry, and the materials (with textures) it brings from its file."""
+    with quiet():
+        prims, file_materials = _primitives(scene, spec)
+    materials, textures = {}, {}
+    for name, fm in file_materials.items():
+        full = f"{spec.name}/{name}"
+        materials[full] = fm.material
+        if fm.image is not None:
+            textures[full] = _file_texture(fm, f"{where_of(spec)} material '{name}'")
+    label = f"mesh '{spec.name}'" + (f" file '{spec.file}'" if isinstance(spec, FileMesh) else "")
+    meshes = []
+    with quiet():
+        for prim in prims:
+            where = label if prim.name == "" else f"{label} primitive '{prim.name}'"
+            _check_vertices(where, prim.positions, prim.uvs)
+            kept = drop_degenerate(where, prim)
+            if kept is not None:
+                name = material_of(spec, kept)
+                material = scene.materials[name] if name in scene.materials else materials[name]
+                meshes.append(_bake(spec, kept, (name, material), where))
+    if not meshes:
+        raise InputError(f"{label}: holds no triangles of non-zero area")
+    return meshes, materials, textures
 
 
-def load_texture(scene: Scene, material_name: str, ref: str) -> Texture:
-    where = f"material '{material_name}' albedo_texture '{ref}'"
-    if ref.startswith("builtin:"):
-        name = ref.split(":", 1)[1]
-        if name not in BUILTIN_TEXTURES:
-            raise InputError(f"{where}: unknown builtin texture (known: {', '.join(BUILTIN_TEXTURES)})")
-        data = _builtin_texture(name)
-    else:
-        import imageio.v3 as iio
-
-        path = scene.resolve(ref)
-        problem = file_problem(path)
-        if problem is not None:
-            raise InputError(f"{where}: {problem} ({path})")
-        try:
-            with _quiet():
-                data = np.asarray(iio.imread(path))
-        except Exception as err:
-            raise InputError(f"{where}: cannot be read as an image ({type(err).__name__})") from None
-        if data.ndim == 2:
-            data = np.repeat(data[..., None], 3, axis=2)
-        if data.ndim != 3 or data.shape[2] < 3 or data.dtype not in (np.uint8, np.uint16):
-            raise InputError(f"{where}: expected an 8- or 16-bit RGB image, got {data.dtype} {data.shape}")
-        data = data[..., :3]
-    scale = 255.0 if data.dtype == np.uint8 else 65535.0
-    linear = srgb_to_linear(data / scale).astype(np.float32)
-    return Texture(name=ref, texels=np.ascontiguousarray(linear))
+def _file_texture(fm: FileMaterial, where: str) -> Texture:
+    colour, alpha = decode_image(fm.image, where)
+    if fm.alpha_image is not None:
+        own, separate = decode_image(fm.alpha_image, where + " map_d")
+        alpha = separate if separate is not None else own[..., 0]
+        if alpha.shape != colour.shape[:2]:
+            raise InputError(f"{where}: its opacity map is {alpha.shape[1]}x{alpha.shape[0]}, its colour map "
+                             f"{colour.shape[1]}x{colour.shape[0]}")
+    if fm.material.alpha_cutoff is None:
+        alpha = None
+    elif fm.dissolve < 1.0:
+        alpha = (alpha if alpha is not None else np.ones(colour.shape[:2])) * fm.dissolve
+    return make_texture(fm.material.albedo_texture, colour, alpha, fm.material)
 
 
 @dataclass(frozen=True)
@@ -331,6 +360,11 @@ class SceneGeometry:
     meshes: tuple[TriangleMesh, ...]
     textures: dict[str, Texture]  # by material name
     digest: str  # content hash of everything the renderers see
+    # Every material a mesh is drawn with: the scene's, and those its files bring ('MESH/MATERIAL').
+    materials: dict[str, Material] = field(default_factory=dict)
+
+    def material(self, name: str) -> Material:
+        return self.materials[name] if name in self.materials else self.scene.materials[name]
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -339,14 +373,18 @@ class SceneGeometry:
         return lo, hi
 
 
-def _digest(scene: Scene, meshes, textures) -> str:
+def _digest(scene: Scene, meshes, textures, materials) -> str:
     h = hashlib.sha256(scene.model_dump_json().encode())
+    for name in sorted(set(materials) - set(scene.materials)):  # imported: not in the scene's own JSON
+        h.update(f"{name}={materials[name].model_dump_json()}".encode())
     for m in meshes:
         for arr in (m.positions, m.normals, m.uvs, m.indices):
             h.update(arr.tobytes())
     for name in sorted(textures):
         h.update(name.encode())
         h.update(textures[name].texels.tobytes())
+        if textures[name].alpha is not None:
+            h.update(textures[name].alpha.tobytes() + textures[name].wrap.encode())
     return h.hexdigest()
 
 
@@ -364,10 +402,20 @@ def build_geometry(scene: Scene) -> SceneGeometry:
 
 
 def _build(scene: Scene) -> SceneGeometry:
-    meshes = tuple(build_mesh(scene, spec) for spec in scene.meshes)
-    textures = {
-        name: load_texture(scene, name, mat.albedo_texture)
-        for name, mat in scene.materials.items()
-        if mat.albedo_texture is not None
-    }
-    return SceneGeometry(scene=scene, meshes=meshes, textures=textures, digest=_digest(scene, meshes, textures))
+    meshes, materials, textures = [], dict(scene.materials), {}
+    for spec in scene.meshes:
+        baked, imported, imported_textures = build_meshes(scene, spec)
+        meshes += baked
+        materials.update(imported)
+        textures.update(imported_textures)
+    for name, mat in scene.materials.items():
+        if mat.albedo_texture is not None:
+            textures[name] = load_texture(scene, name, mat.albedo_texture)
+    return SceneGeometry(scene=scene, meshes=tuple(meshes), textures=textures,
+                         digest=_digest(scene, meshes, textures, materials), materials=materials)
+
+
+def build_mesh(scene: Scene, spec) -> TriangleMesh:
+    """The one baked mesh of a procedural mesh entry (or of a file with one primitive)."""
+    meshes, _, _ = build_meshes(scene, spec)
+    return meshes[0]

@@ -45,6 +45,14 @@ def _first_error(source: str, err: ValidationError) -> InputError:
     return InputError(f"{source}: {where}: {msg}{suffix}")
 
 
+def validated(model, data: dict, source: str):
+    """``model`` (a pydantic model) from ``data``, or the first problem as one line naming ``source``."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise _first_error(source, err) from None
+
+
 def scene_from_dict(data: dict, *, source: str, base_dir: Path | None = None) -> Scene:
     try:
         return Scene.model_validate({**data, "base_dir": base_dir})

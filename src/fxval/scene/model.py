@@ -123,14 +123,21 @@ class Material(Strict):
         default=None,
         description="an sRGB image file (relative to the scene file) or 'builtin:NAME'",
     )
+    albedo_factor: Annotated[UnitColour, Field(description="multiplies the texture (glTF's baseColorFactor)")] = (
+        1.0, 1.0, 1.0)
     texture_scale: Pos = 1.0
+    wrap: Literal["repeat", "clamp", "mirror"] = Field(default="repeat", description="the texture's wrap mode")
     specular: UnitColour = (0.0, 0.0, 0.0)
     exponent: Annotated[Float, Field(ge=1.0, le=10000.0)] = 32.0
+    alpha_cutoff: Annotated[Float, Field(gt=0.0, le=1.0)] | None = Field(
+        default=None, description="alpha test: the surface exists where the texture's alpha >= this")
 
     @model_validator(mode="after")
     def _check(self) -> "Material":
         if (self.albedo is None) == (self.albedo_texture is None):
             raise ValueError("give exactly one of albedo or albedo_texture")
+        if self.alpha_cutoff is not None and self.albedo_texture is None:
+            raise ValueError("alpha_cutoff needs an albedo_texture (its alpha channel is tested)")
         return self
 
 
@@ -150,10 +157,15 @@ class Transform(Strict):
 Segments = Annotated[Int, Field(ge=3, le=1024)]
 
 
+FUR_PRESETS = ("long_uncombed", "short_combed")  # fxval.fur_strands.PRESETS (checked there)
+
+
 class _MeshBase(Strict):
     name: str
     material: str
     transform: Transform = Transform()
+    fur: Literal[FUR_PRESETS] | None = Field(  # type: ignore[valid-type]
+        default=None, description="grow fur of this preset on the mesh (the fur effect's surface)")
 
 
 class SphereMesh(_MeshBase):
@@ -204,8 +216,15 @@ class ArchMesh(_MeshBase):
 
 
 class FileMesh(_MeshBase):
+    """A mesh file. glTF (.gltf, .glb) and OBJ with MTL bring their own materials, one per primitive, unless
+    ``material`` names one scene material for all of it; ``materials`` replaces the file's materials by name
+    with scene materials."""
+
     shape: Literal["file"]
     file: str = Field(description="OBJ, PLY or glTF file, relative to the scene file")
+    material: str | None = None  # type: ignore[assignment]
+    materials: dict[str, str] = Field(default_factory=dict,
+                                      description="the file's material name -> a scene material that replaces it")
 
 
 MeshSpec = Annotated[
@@ -227,10 +246,12 @@ class Scene(Strict):
 
     @model_validator(mode="after")
     def _check(self) -> "Scene":
+        known = ", ".join(sorted(self.materials))
         for i, mesh in enumerate(self.meshes):
-            if mesh.material not in self.materials:
-                known = ", ".join(sorted(self.materials))
-                raise ValueError(f"meshes[{i}] ('{mesh.name}'): unknown material '{mesh.material}' (known: {known})")
+            wanted = [mesh.material] + list(getattr(mesh, "materials", {}).values())
+            for name in wanted:
+                if name is not None and name not in self.materials:
+                    raise ValueError(f"meshes[{i}] ('{mesh.name}'): unknown material '{name}' (known: {known})")
         for kind, names in (("mesh", [m.name for m in self.meshes]), ("light", [l.name for l in self.lights])):
             dupes = sorted({n for n in names if names.count(n) > 1})
             if dupes:

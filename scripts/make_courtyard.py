@@ -1,0 +1,286 @@
+"""Make the Sponza-like test courtyard: one glTF 2.0 file (.gltf + .bin + PNG textures) and its scene TOML.
+
+    .venv/bin/python scripts/make_courtyard.py [OUT_DIR] [--sections N]
+
+OUT_DIR defaults to scenes/courtyard. The file is what a user brings: 100+ primitives under a node tree
+(translations, rotations), seven metallic-roughness materials, a tiled floor texture (REPEAT sampler),
+plaster and fabric textures, alpha-masked ivy (a leaf texture with alpha, alphaMode MASK), vertex normals
+on some primitives and none on others. ``--sections`` sets the columns' tessellation (the benchmark's
+300k-triangle scene uses it). Deterministic: the same bytes on every run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+MATERIALS = [  # name, base colour (linear), metallic, roughness, texture, alpha mode
+    ("floor_tiles", (1.0, 1.0, 1.0), 0.0, 0.55, "tiles.png", "OPAQUE"),
+    ("stone", (0.62, 0.57, 0.5), 0.0, 0.8, None, "OPAQUE"),
+    ("plaster", (0.9, 0.85, 0.8), 0.0, 0.9, "plaster.png", "OPAQUE"),
+    ("fabric", (1.0, 1.0, 1.0), 0.0, 0.7, "fabric.png", "OPAQUE"),
+    ("ivy", (1.0, 1.0, 1.0), 0.0, 0.6, "leaves.png", "MASK"),
+    ("bronze", (0.75, 0.5, 0.25), 1.0, 0.35, None, "OPAQUE"),
+    ("terracotta", (0.6, 0.3, 0.18), 0.0, 0.5, None, "OPAQUE"),
+]
+
+
+def _png(pixels: np.ndarray) -> bytes:
+    """A PNG (8-bit RGB or RGBA) written with zlib only, so the bytes never depend on an image library."""
+    h, w, c = pixels.shape
+    raw = b"".join(b"\x00" + pixels[y].tobytes() for y in range(h))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    header = struct.pack(">IIBBBBB", w, h, 8, 6 if c == 4 else 2, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
+
+
+def textures() -> dict[str, np.ndarray]:
+    n = 256
+    y, x = np.mgrid[0:n, 0:n] / n
+    rng = np.random.default_rng(7)
+    tile = (np.floor(x * 4) + 3 * np.floor(y * 4)) % 4
+    grout = np.minimum((x * 4) % 1, (y * 4) % 1) < 0.05
+    tiles = np.stack([180 - 12 * tile, 160 - 9 * tile, 130 - 6 * tile], axis=-1)
+    tiles[grout] = (80, 72, 64)
+    plaster = 200 + 20 * np.sin(2 * np.pi * (3 * x + 0.3 * np.sin(2 * np.pi * 2 * y)))[..., None] * np.array([1, 0.9, 0.8])
+    fabric = np.where((np.sin(2 * np.pi * 8 * x) > 0.2)[..., None], np.array([150, 30, 40]), np.array([200, 160, 60]))
+    leaves = np.zeros((n, n, 4))
+    for cx, cy, r, a in zip(rng.uniform(0, 1, 40), rng.uniform(0, 1, 40), rng.uniform(0.06, 0.12, 40),
+                            rng.uniform(0, np.pi, 40)):
+        dx, dy = (x - cx + 0.5) % 1 - 0.5, (y - cy + 0.5) % 1 - 0.5  # tiles seamlessly
+        u, v = dx * math.cos(a) + dy * math.sin(a), -dx * math.sin(a) + dy * math.cos(a)
+        inside = (u / r) ** 2 + (v / (0.45 * r)) ** 2 < 1.0
+        shade = 0.75 + 0.25 * math.cos(3 * a)
+        leaves[inside] = (60 * shade, 120 * shade, 40 * shade, 255)
+    return {"tiles.png": tiles, "plaster.png": plaster, "fabric.png": fabric, "leaves.png": leaves}
+
+
+class Builder:
+    """Accumulates one binary buffer, its views and accessors, meshes and nodes."""
+
+    def __init__(self):
+        self.blob = bytearray()
+        self.views, self.accessors, self.meshes, self.nodes = [], [], [], []
+
+    def _accessor(self, array: np.ndarray, kind: str, component: int, target: int) -> int:
+        while len(self.blob) % 4:
+            self.blob += b"\x00"
+        data = np.ascontiguousarray(array).tobytes()
+        self.views.append({"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data), "target": target})
+        self.blob += data
+        acc = {"bufferView": len(self.views) - 1, "componentType": component, "count": int(len(array)), "type": kind}
+        if kind == "VEC3" and component == 5126:
+            acc["min"], acc["max"] = array.min(axis=0).tolist(), array.max(axis=0).tolist()
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def mesh(self, name: str, parts, translation=(0.0, 0.0, 0.0), rotation=None) -> None:
+        """A node with one mesh of primitives ``parts``: (positions, faces, uvs or None, normals or None,
+        material index)."""
+        prims = []
+        for pos, faces, uv, normals, material in parts:
+            attrs = {"POSITION": self._accessor(pos.astype("<f4"), "VEC3", 5126, 34962)}
+            if normals is not None:
+                attrs["NORMAL"] = self._accessor(normals.astype("<f4"), "VEC3", 5126, 34962)
+            if uv is not None:
+                attrs["TEXCOORD_0"] = self._accessor(uv.astype("<f4"), "VEC2", 5126, 34962)
+            index = self._accessor(faces.astype("<u4").ravel(), "SCALAR", 5125, 34963)
+            prims.append({"attributes": attrs, "indices": index, "material": material})
+        self.meshes.append({"name": name, "primitives": prims})
+        node = {"name": name, "mesh": len(self.meshes) - 1, "translation": list(map(float, translation))}
+        if rotation is not None:
+            node["rotation"] = list(map(float, rotation))
+        self.nodes.append(node)
+
+
+def _box(size):
+    import trimesh
+
+    m = trimesh.creation.box(extents=size)
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def _quad(w: float, h: float, uv_scale=(1.0, 1.0)):
+    """A quad in the XY plane, y from 0 to h, facing +Z, uv (0, 0) at its top left (glTF's convention)."""
+    pos = np.array([[-w / 2, 0, 0], [w / 2, 0, 0], [w / 2, h, 0], [-w / 2, h, 0]], dtype=np.float64)
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], dtype=np.float64) * uv_scale
+    return pos, np.array([[0, 1, 2], [0, 2, 3]]), uv, np.tile([0.0, 0.0, 1.0], (4, 1))
+
+
+def _column(radius: float, height: float, sections: int):
+    import trimesh
+
+    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
+    m.apply_transform(trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0]))
+    return np.asarray(m.vertices) + [0, height / 2, 0], np.asarray(m.faces)
+
+
+def _arch(r0: float, r1: float, depth: float, sections: int):
+    import trimesh
+
+    profile = np.array([[r0, -depth / 2], [r1, -depth / 2], [r1, depth / 2], [r0, depth / 2], [r0, -depth / 2]])
+    m = trimesh.creation.revolve(profile, angle=math.pi, sections=sections)
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def _sphere(radius: float):
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=3, radius=radius)
+    v = np.asarray(m.vertices)
+    return v, np.asarray(m.faces), v / radius
+
+
+Y_TO_Z = (math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4))  # quaternion (x, y, z, w): +90 deg about X
+FACE_X = (0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4))  # +90 deg about Y: +Z turns to +X
+FACE_MX = (0.0, -math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4))
+
+
+def _court(b: Builder, sections: int) -> None:
+    hw, hl, bay = 6.0, 12.0, 2.4
+    pos, faces, uv, nrm = _quad(2 * hw, 2 * hl, (hw, hl))  # 2 m tiles, the sampler repeats
+    b.mesh("floor", [(pos, faces, uv, nrm, 0)], translation=(0.0, 0.0, hl), rotation=(-Y_TO_Z[0], 0, 0, Y_TO_Z[3]))
+    for side, sx, facing in (("west", -1.0, FACE_X), ("east", 1.0, FACE_MX)):
+        wall, wf, wuv, wn = _quad(2 * hl, 8.0, (6.0, 2.0))
+        b.mesh(f"wall_{side}", [(wall, wf, wuv, wn, 2)], translation=(sx * hw, 0.0, 0.0), rotation=facing)
+    back, bf, buv, bn = _quad(2 * hw, 8.0, (3.0, 2.0))
+    b.mesh("wall_north", [(back, bf, buv, bn, 2)], translation=(0.0, 0.0, -hl))
+    zs = [-hl + 1.2 + bay * i for i in range(10)]
+    for side, sx in (("west", -1.0), ("east", 1.0)):
+        for level, (y0, height) in enumerate([(0.0, 3.0), (4.4, 2.4)]):
+            for i, z in enumerate(zs):
+                p, f = _column(0.22, height, sections)
+                b.mesh(f"column_{side}_{level}_{i}", [(p, f, None, None, 1)], translation=(sx * 4.2, y0, z))
+            for i in range(len(zs) - 1):
+                p, f = _arch(bay / 2 - 0.22, bay / 2 + 0.05, 0.44, 24)
+                b.mesh(f"arch_{side}_{level}_{i}", [(p, f, None, None, 1)],
+                       translation=(sx * 4.2, y0 + height, (zs[i] + zs[i + 1]) / 2), rotation=FACE_X)
+            p, f = _box((0.6, 0.3, 2 * hl))
+            b.mesh(f"cornice_{side}_{level}", [(p, f, None, None, 1)],
+                   translation=(sx * 4.2, y0 + height + bay / 2 + 0.2, 0.0))
+    _dressing(b, zs, hw)
+
+
+def _dressing(b: Builder, zs, hw: float) -> None:
+    for k, z in enumerate(zs[1:-1:2]):  # ivy on both walls, 5 cm off the plaster: it casts shadows on it
+        for side, sx, facing in (("west", -1.0, FACE_X), ("east", 1.0, FACE_MX)):
+            p, f, uv, n = _quad(1.6, 2.6, (2.0, 3.0))
+            b.mesh(f"ivy_{side}_{k}", [(p, f, uv, n, 4)], translation=(sx * (hw - 0.05), 0.3 + 0.4 * k, z),
+                   rotation=facing)
+    for k, z in enumerate(zs[2:-1:3]):  # drapes hanging between the upper columns
+        for side, sx, facing in (("west", -1.0, FACE_X), ("east", 1.0, FACE_MX)):
+            p, f, uv, n = _quad(1.5, 2.2)
+            b.mesh(f"drape_{side}_{k}", [(p, f, uv, n, 3)], translation=(sx * 3.9, 4.6, z + 1.2), rotation=facing)
+    for k, z in enumerate(zs[1:-1:2]):  # urns on plinths along the court's axis
+        p, f = _box((0.6, 0.8, 0.6))
+        sp, sf, sn = _sphere(0.35)
+        b.mesh(f"urn_{k}", [(p + [0, 0.4, 0], f, None, None, 1), (sp + [0, 1.15, 0], sf, None, sn, 6 if k % 2 else 5)],
+               translation=(1.6 * (-1) ** k, 0.0, z))
+
+
+def build(folder: Path, *, sections: int = 24) -> Path:
+    """Write courtyard.gltf, courtyard.bin and the textures into ``folder``; returns the .gltf's path."""
+    folder.mkdir(parents=True, exist_ok=True)
+    b = Builder()
+    _court(b, sections)
+    images = textures()
+    for name, pixels in images.items():
+        (folder / name).write_bytes(_png(np.clip(pixels, 0, 255).astype(np.uint8)))
+    tex_names = list(images)
+    materials = []
+    for name, base, metallic, rough, tex, mode in MATERIALS:
+        pbr = {"baseColorFactor": [*base, 1.0], "metallicFactor": metallic, "roughnessFactor": rough}
+        if tex is not None:
+            pbr["baseColorTexture"] = {"index": tex_names.index(tex)}
+        m = {"name": name, "pbrMetallicRoughness": pbr, "doubleSided": True}
+        if mode == "MASK":
+            m.update(alphaMode="MASK", alphaCutoff=0.5)
+        materials.append(m)
+    (folder / "courtyard.bin").write_bytes(bytes(b.blob))
+    doc = {"asset": {"version": "2.0", "generator": "fxval scripts/make_courtyard.py"}, "scene": 0,
+           "scenes": [{"nodes": list(range(len(b.nodes)))}], "nodes": b.nodes, "meshes": b.meshes,
+           "materials": materials, "buffers": [{"uri": "courtyard.bin", "byteLength": len(b.blob)}],
+           "bufferViews": b.views, "accessors": b.accessors, "samplers": [{"wrapS": 10497, "wrapT": 10497}],
+           "images": [{"uri": n} for n in tex_names], "textures": [{"source": i, "sampler": 0} for i in range(len(tex_names))]}
+    path = folder / "courtyard.gltf"
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+    (folder / "courtyard.toml").write_text(SCENE_TOML)
+    return path
+
+
+SCENE_TOML = """\
+# The Sponza-like test courtyard (scripts/make_courtyard.py): one glTF mesh entry brings its materials.
+name = "courtyard"
+description = "A glTF courtyard: 100+ primitives, 7 materials, a tiled floor, alpha-masked ivy"
+
+[camera]
+position = [0.0, 1.7, 11.0]
+target = [0.0, 2.4, -4.0]
+fov = 70.0
+far = 60.0
+aperture_radius = 0.05
+focus_distance = 8.0
+
+[ambient]
+radiance = [0.04, 0.04, 0.045]
+
+[[lights]]
+name = "sun_west"
+position = [-1.5, 9.0, 6.0]
+target = [-5.5, 1.0, 2.0]
+intensity = [260.0, 240.0, 210.0]
+cutoff_angle = 35.0
+beam_width = 25.0
+
+[[lights]]
+name = "sun_east"
+position = [1.5, 9.0, -2.0]
+target = [5.5, 1.0, -6.0]
+intensity = [240.0, 230.0, 210.0]
+cutoff_angle = 35.0
+beam_width = 25.0
+
+[[lights]]
+name = "court"
+position = [0.0, 7.5, 3.0]
+target = [0.0, 0.0, -3.0]
+intensity = [150.0, 150.0, 160.0]
+cutoff_angle = 40.0
+beam_width = 30.0
+
+[[lights]]
+name = "far_end"
+position = [0.0, 5.0, -5.0]
+target = [0.0, 2.0, -12.0]
+intensity = [80.0, 70.0, 60.0]
+cutoff_angle = 45.0
+beam_width = 35.0
+
+[materials]  # none of its own: every primitive brings its glTF material
+
+[[meshes]]
+name = "courtyard"
+shape = "file"
+file = "courtyard.gltf"
+"""
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("out", nargs="?", default=str(Path(__file__).resolve().parent.parent / "scenes" / "courtyard"))
+    p.add_argument("--sections", type=int, default=24, help="sections of each column (tessellation)")
+    args = p.parse_args()
+    print(build(Path(args.out), sections=args.sections))
+
+
+if __name__ == "__main__":
+    main()

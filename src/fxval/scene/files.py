@@ -1,0 +1,147 @@
+"""Mesh files as primitives with their materials: OBJ (with MTL), PLY and the other formats trimesh reads;
+glTF through :mod:`fxval.scene.gltf`.
+
+Each primitive is one material's triangles in the object space of the scene's mesh entry (the file's own
+node transforms applied; the entry's ``transform`` is applied later, with the procedural shapes'). Texture
+coordinates follow the renderers' convention, v = 0 at the top row of the image (glTF's): OBJ and PLY put
+v = 0 at the bottom, so their v is flipped here, once.
+
+OBJ materials (MTL) map onto fxval's model directly: ``Kd`` is the albedo (the factor of ``map_Kd`` when
+there is one), ``Ks`` the specular colour, ``Ns`` the Blinn-Phong exponent (clamped to [1, 10000]). Opacity
+(``map_d``, else ``map_Kd``'s alpha, times ``d``) is an alpha test at 0.5: fxval renders no transparency on
+either side, so a dissolve below 1/2 removes the surface and one above keeps it whole.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from fxval.errors import InputError
+from fxval.inputfiles import file_problem
+
+GLTF_SUFFIXES = (".gltf", ".glb")
+MASK_FROM_OPACITY = 0.5  # the alpha test of MTL opacity and glTF BLEND (documented approximations)
+
+
+@dataclass
+class Primitive:
+    """Triangles of one material: positions (V, 3) float64, faces (M, 3), uvs (V, 2) or per corner
+    (M, 3, 2) or None (planar ones are made), normals (V, 3) or None (creased ones are made), the file's
+    material name (None: the entry's ``material``)."""
+
+    name: str
+    positions: np.ndarray
+    faces: np.ndarray
+    uvs: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    material: str | None = None
+
+
+@dataclass
+class FileMaterial:
+    """A material a file declares, in fxval's model, and its texture's pixels (as stored) if it has one."""
+
+    material: object  # fxval.scene.model.Material
+    image: np.ndarray | None = None
+    alpha_image: np.ndarray | None = None  # a separate opacity image (MTL map_d)
+    dissolve: float = 1.0  # a uniform opacity factor (MTL d)
+
+
+def where_of(spec) -> str:
+    return f"mesh '{spec.name}' file '{spec.file}'"
+
+
+def read_file_mesh(scene, spec) -> tuple[list[Primitive], dict[str, FileMaterial]]:
+    """The primitives and materials of a file mesh entry."""
+    path = scene.resolve(spec.file)
+    problem = file_problem(path)
+    if problem is not None:
+        raise InputError(f"{where_of(spec)}: {problem} ({path})")
+    if path.suffix.lower() in GLTF_SUFFIXES:
+        from fxval.scene.gltf import read_gltf
+
+        return read_gltf(path, spec)
+    return _read_trimesh(path, spec)
+
+
+def _trimesh_load(path: Path, spec):
+    try:
+        return trimesh.load(str(path), force="scene", process=False)
+    except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
+        reason = f"{type(err).__name__}: {' '.join(str(err).split())}"  # one line, whatever trimesh says
+        if isinstance(err, ImportError) and not _is_utf8(path):
+            # trimesh reaches for charset_normalizer (not installed) to guess the encoding of non-UTF-8 text
+            reason = "binary data or text that is not UTF-8"
+        raise InputError(f"{where_of(spec)}: cannot be read as a mesh ({reason})") from None
+
+
+def _is_utf8(path: Path) -> bool:
+    try:
+        path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return True
+
+
+def _read_trimesh(path: Path, spec) -> tuple[list[Primitive], dict[str, FileMaterial]]:
+    loaded = _trimesh_load(path, spec)
+    prims, materials = [], {}
+    for node in loaded.graph.nodes_geometry:
+        transform, geom_name = loaded.graph[node]
+        geom = loaded.geometry[geom_name]
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue
+        verts = np.asarray(geom.vertices, dtype=np.float64)
+        if verts.ndim == 2 and verts.shape[1] == 3 and not np.allclose(transform, np.identity(4)):
+            verts = trimesh.transformations.transform_points(verts, transform)
+        uv = getattr(geom.visual, "uv", None)
+        uvs = None
+        if uv is not None and len(uv) == len(verts):
+            uvs = np.asarray(uv, dtype=np.float64)
+            if uvs.ndim == 2 and uvs.shape[1] == 2:
+                uvs = np.stack([uvs[:, 0], 1.0 - uvs[:, 1]], axis=1)  # v = 0 at the image's top (see above)
+        mat = getattr(geom.visual, "material", None)
+        name = _mtl_material(mat, path, spec, materials) if hasattr(mat, "kwargs") and "kd" in mat.kwargs else None
+        prims.append(Primitive(str(geom_name), verts, np.asarray(geom.faces), uvs, None, name))
+    if not prims:
+        raise InputError(f"{where_of(spec)}: holds no triangles")
+    return prims, materials
+
+
+def _mtl_material(mat, path: Path, spec, materials: dict) -> str:
+    """An MTL material (trimesh's SimpleMaterial, its MTL keys in ``kwargs``) in fxval's model."""
+    from fxval.scene.load import validated
+    from fxval.scene.model import Material
+
+    name = str(mat.name)
+    if name in materials:
+        return name
+    kw = mat.kwargs
+    kd = [float(c) for c in np.ravel(kw["kd"])[:3]]
+    image = np.asarray(mat.image) if getattr(mat, "image", None) is not None else None
+    alpha_image = None
+    if "map_d" in kw:
+        from fxval.scene.textures import read_image
+
+        alpha_image = read_image(path.parent / " ".join(kw["map_d"]), f"{where_of(spec)} material '{name}' map_d")
+    dissolve = float(np.ravel(kw.get("d", [1.0]))[0])
+    masked = image is not None and (alpha_image is not None or dissolve < 1.0 or _has_alpha(image))
+    fields = {"specular": [float(c) for c in np.ravel(kw.get("ks", [0.0, 0.0, 0.0]))[:3]],
+              "exponent": float(np.clip(float(np.ravel(kw.get("ns", [32.0]))[0]), 1.0, 10000.0))}
+    if image is not None:
+        fields.update(albedo_texture=f"{spec.file}#{name}", albedo_factor=kd)
+        if masked:
+            fields["alpha_cutoff"] = MASK_FROM_OPACITY
+    else:
+        fields["albedo"] = kd
+    materials[name] = FileMaterial(validated(Material, fields, f"{where_of(spec)} material '{name}'"),
+                                   image, alpha_image, dissolve)
+    return name
+
+
+def _has_alpha(image: np.ndarray) -> bool:
+    return image.ndim == 3 and image.shape[2] in (2, 4) and bool(np.any(image[..., -1] < np.iinfo(image.dtype).max))

@@ -1,0 +1,104 @@
+"""``fxval scene SCENE``: what a scene holds and how it is lit, and a quick realtime preview, so that a user
+can place lights and camera before a full run (which renders references)."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("scene", help="describe a scene (bounds, meshes, materials, textures, lights, effects) "
+                       "and write a realtime preview")
+    p.add_argument("scene", help="embedded scene name or a scene .toml")
+    p.add_argument("--preview", default="scene-preview.png", help="preview PNG path (default scene-preview.png)")
+    p.add_argument("--res", default="640x360", help="preview resolution WxH (default 640x360)")
+    p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
+
+
+def light_coverage(gbuffer: dict, light) -> float:
+    """The fraction of the view's pixels that see a surface inside ``light``'s cone and facing it (its
+    shadows are not counted: the preview shows them)."""
+    covered = gbuffer["ids"] > 0
+    if not covered.any():
+        return 0.0
+    p, n = gbuffer["position"], gbuffer["normal"]
+    to_light = np.asarray(light.position, dtype=np.float64) - p
+    dist = np.linalg.norm(to_light, axis=-1, keepdims=True)
+    l = to_light / np.maximum(dist, 1e-30)
+    axis = np.subtract(light.target, light.position)
+    axis = axis / np.linalg.norm(axis)
+    in_cone = np.sum(-l * axis, axis=-1) > math.cos(math.radians(light.cutoff_angle))
+    facing = np.sum(n * l, axis=-1) > 0
+    return float(np.count_nonzero(in_cone & facing & covered)) / covered.size
+
+
+def describe(geometry) -> list[str]:
+    """Lines on the scene's geometry: bounds, meshes, triangles, materials and textures."""
+    scene = geometry.scene
+    lo, hi = geometry.bounds
+    tris = sum(len(m.indices) for m in geometry.meshes)
+    used = sorted({m.material for m in geometry.meshes})
+    lines = [f"scene: {scene.name}" + (f" ({scene.description})" if scene.description else ""),
+             f"bounds: min {_vec(lo)} max {_vec(hi)} (size {_vec(hi - lo)} m)",
+             f"meshes: {len(scene.meshes)} entries, {len(geometry.meshes)} primitives, {tris} triangles",
+             f"materials: {len(used)} used"]
+    for name in used:
+        mat = geometry.material(name)
+        kind = "texture" if name in geometry.textures else f"albedo {_vec(mat.albedo)}"
+        alpha = f", alpha test >= {mat.alpha_cutoff:g}" if mat.alpha_cutoff is not None else ""
+        lines.append(f"  {name}: {kind}, specular {_vec(mat.specular)}, exponent {mat.exponent:.4g}{alpha}")
+    lines.append(f"textures: {len(geometry.textures)}")
+    for name, tex in sorted(geometry.textures.items()):
+        h, w, _ = tex.texels.shape
+        lines.append(f"  {name}: {w}x{h}, {tex.wrap}" + (", with alpha" if tex.alpha is not None else ""))
+    return lines
+
+
+def _vec(v) -> str:
+    return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
+
+
+def preview(geometry, resolution: tuple[int, int], path: Path, exposure: float) -> tuple[dict, float]:
+    """The realtime lit frame (Blinn-Phong, PCF shadows, ambient) at one sample per pixel, as a PNG;
+    returns the G-buffer of the view and the seconds it took."""
+    from fxval.compare import tonemap
+    from fxval.gl import session
+    from fxval.imageio import write_png
+    from fxval.realtime.deferred import LIT_LIGHTING, renderer_for
+
+    start = time.perf_counter()
+    gpu = session()
+    r = renderer_for(gpu, geometry, resolution, supersample=1, shadow_map_size=1024)
+    image, _ = r.render(gpu.program(LIT_LIGHTING), LIT_LIGHTING.bound_params, frames=(0, 1), ambient=True)
+    write_png(path, tonemap(image, exposure=exposure))
+    return r.gbuffer(), time.perf_counter() - start
+
+
+def cmd_scene(args) -> int:
+    from fxval.applies import skipped_effects
+    from fxval.case import parse_resolution
+    from fxval.effects import effects
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    scene = load_scene(args.scene)
+    resolution = parse_resolution(args.res)
+    geometry = build_geometry(scene)
+    for line in describe(geometry):
+        print(line)
+    path = Path(args.preview)
+    g, seconds = preview(geometry, resolution, path, args.exposure)
+    print(f"lights: {len(scene.lights)}")
+    for light in scene.lights:
+        print(f"  {light.name}: lights {100 * light_coverage(g, light):.1f}% of the view "
+              f"(in its cone and facing it; shadows not counted)")
+    skipped = skipped_effects(scene)
+    print("effects that apply: " + (", ".join(n for n in sorted(effects()) if n not in skipped) or "none"))
+    for name, why in skipped.items():
+        print(f"  skipped: {name} ({why})")
+    print(f"preview: {path.resolve()} ({resolution[0]}x{resolution[1]}, realtime, {seconds:.1f} s)")
+    return 0
