@@ -13,19 +13,18 @@ from pathlib import Path
 
 
 def main() -> int:
+    from common import pass_times, print_renderers
+
     from fxval import compare
     from fxval.cache import RenderCache
-    from fxval.effects import RealtimeRequest, effect
-    from fxval.gl import renderer_info, timing_source
-    from fxval.mitsuba_env import active_choice
-    from fxval.realtime.fur import EFFECT
+    from fxval.effects import effect
     from fxval.reference.fur import fur_geometry
     from fxval.references import product, render_reference
     from fxval.scene import load_scene
     from fxval.scene.geometry import build_geometry
 
     geometry = build_geometry(load_scene("torus"))
-    print(f"GL renderer: {renderer_info()['gl_renderer']} ({timing_source()}); Mitsuba {active_choice().variant}")
+    print_renderers()
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         for preset in ("long_uncombed", "short_combed"):
@@ -44,12 +43,10 @@ def main() -> int:
                   f"noise-floor SSIM {ssim:.4f}")
     print(f"target: default preset in <= 60 s: {'met' if ok else 'MISSED'}")
     print("\nrealtime, ms per frame (median of 3 after 1 warm-up), 640x360 with 4x4 supersampling")
-    for name, variant in effect("fur").variants.items():
+    for name in effect("fur").variants:
         for shells in (4, 8, 16, 32):
-            params = {**variant.resolve_params(None, where=name), "shell_count": shells}
-            out = EFFECT.render(RealtimeRequest(geometry, (640, 360), variant, params, "end_to_end", (1, 3),
-                                         effect_params={"preset": "long_uncombed"}))
-            t = out.timings_ms
+            t = pass_times("fur", name, geometry, (640, 360), "end_to_end", (1, 3), params={"shell_count": shells},
+                           effect_params={"preset": "long_uncombed"})
             print(f"  {name:<12} {shells:>3} shells: skin {t['skin']:7.1f}  shells {t['shells']:8.1f}  "
                   f"fins {t.get('fins', 0.0):6.1f}  total {t['total']:8.1f}")
     return 0 if ok else 1

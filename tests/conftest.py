@@ -13,6 +13,19 @@ def pytest_addoption(parser):
                      help="examples per fuzz test in tests/test_fuzz.py (default: a bounded number for the suite)")
 
 
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium (fxval.browser.launch), one per test module that asks for it."""
+    from playwright.sync_api import sync_playwright
+
+    from fxval.browser import launch
+
+    with sync_playwright() as p:
+        b = launch(p)
+        yield b
+        b.close()
+
+
 class BrokenVariants:
     """Deliberately broken variants, registered for one test and removed after it."""
 

@@ -205,18 +205,6 @@ def test_a_baseline_of_such_a_scene_stays_in_its_folder(tmp_path):
 # --------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    from fxval.browser import launch
-
-    with sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
-
-
 def _open(browser, index: Path):
     page = browser.new_page(viewport={"width": 1200, "height": 800})
     page.errors = []

@@ -33,18 +33,6 @@ def report(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    from fxval.browser import launch
-
-    with sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
-
-
 @pytest.fixture()
 def page(browser, report):
     """The report page, with every request it makes and every script error it raises recorded."""

@@ -178,39 +178,19 @@ def tonemap(hdr, *, exposure: float = 0.0) -> np.ndarray:
 
 
 def ssim(ref, test, *, data_range: float, mask=None, exposure: float = 0.0) -> float:
-    """Structural similarity of the tonemapped images.
+    """Structural similarity of the tonemapped images (see the module's conventions for the images,
+    the mask and the errors raised).
 
     Both images go through :func:`tonemap` with *exposure*, then
     :func:`skimage.metrics.structural_similarity` (7x7 uniform window,
     colour channels separately, ``full=True``) gives a per-pixel,
-    per-channel SSIM map, whose mean over the masked pixels is returned.
-    Note that with ``mask=None`` this is the mean of the whole map, while
-    skimage's own mean leaves out a 3-pixel border, so the two differ
-    slightly.
-
-    Parameters
-    ----------
-    ref, test : array_like
-        ``(H, W, 3)`` linear HDR images, at least 7x7 pixels.
-    data_range : float
-        Dynamic range of the compared (tonemapped) values; pass 1.0.
-    mask : array_like of bool, optional
-        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
-    exposure : float, optional
-        Exposure in stops applied by :func:`tonemap` to both images.
-
-    Returns
-    -------
-    float
-        Mean SSIM over the mask: 1 for identical images, lower otherwise.
-
-    Raises
-    ------
-    fxval.errors.InputError
-        Images differ in size, have non-finite pixels, are smaller than
-        7x7, or the mask is bad.
-    ValueError
-        *data_range* is not a positive number.
+    per-channel SSIM map, whose mean over the masked pixels is returned:
+    1 for identical images, lower otherwise.  With ``mask=None`` this is
+    the mean of the whole map, while skimage's own mean leaves out a
+    3-pixel border, so the two differ slightly.  *data_range* is the
+    dynamic range of the tonemapped values: pass 1.0.  Images smaller than
+    7x7 raise :class:`~fxval.errors.InputError`; a *data_range* that is
+    not a positive number, ``ValueError``.
     """
     ref, test, mask = check_inputs(ref, test, mask)
     return _ssim(ref, test, mask, _positive("data_range", data_range), exposure)
@@ -237,32 +217,11 @@ def _mse(ref, test, mask) -> float:
 
 
 def psnr(ref, test, *, data_range: float, mask=None) -> float:
-    """Peak signal-to-noise ratio on the linear HDR values, in dB.
+    """Peak signal-to-noise ratio on the linear HDR values, in dB: ``10 * log10(data_range**2 / MSE)``,
+    the MSE over all channels of the masked pixels; ``inf`` for identical images.
 
-    ``10 * log10(data_range**2 / MSE)``, the MSE taken over all channels of
-    the masked pixels.
-
-    Parameters
-    ----------
-    ref, test : array_like
-        ``(H, W, 3)`` linear HDR images.
-    data_range : float
-        The peak value; :func:`compute_metrics` uses the maximum of the
-        reference over the mask.
-    mask : array_like of bool, optional
-        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
-
-    Returns
-    -------
-    float
-        PSNR in dB; ``inf`` when the images are identical over the mask.
-
-    Raises
-    ------
-    fxval.errors.InputError
-        Images differ in size, have non-finite pixels, or the mask is bad.
-    ValueError
-        *data_range* is not a positive number.
+    *data_range* is the peak value (:func:`compute_metrics` uses the maximum of the reference over the
+    mask); one that is not a positive number raises ``ValueError``.
     """
     ref, test, mask = check_inputs(ref, test, mask)
     return _psnr(ref, test, mask, _positive("data_range", data_range))
@@ -276,59 +235,19 @@ def _psnr(ref, test, mask, data_range: float) -> float:
 
 
 def rmse(ref, test, *, mask=None) -> float:
-    """Root mean squared error on the linear HDR values.
-
-    Parameters
-    ----------
-    ref, test : array_like
-        ``(H, W, 3)`` linear HDR images.
-    mask : array_like of bool, optional
-        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
-
-    Returns
-    -------
-    float
-        ``sqrt(mean((test - ref)**2))`` over all channels of the masked
-        pixels; 0 for identical images.
-
-    Raises
-    ------
-    fxval.errors.InputError
-        Images differ in size, have non-finite pixels, or the mask is bad.
-    """
+    """Root mean squared error on the linear HDR values: ``sqrt(mean((test - ref)**2))`` over all
+    channels of the masked pixels; 0 for identical images."""
     ref, test, mask = check_inputs(ref, test, mask)
     return math.sqrt(_mse(ref, test, mask))
 
 
 def relmse(ref, test, *, mask=None, epsilon: float = 0.01) -> float:
-    """Relative mean squared error on the linear HDR values.
+    """Relative mean squared error on the linear HDR values: ``mean((x - y)**2 / (y**2 + epsilon))``
+    with *y* the reference and *x* the test value, per channel, over all channels of the masked pixels;
+    0 for identical images.
 
-    ``mean((x - y)**2 / (y**2 + epsilon))`` with *y* the reference and *x*
-    the test value, per channel, averaged over all channels of the masked
-    pixels.  Dividing by the reference's square weights errors in dark
-    regions like those in bright ones; *epsilon* keeps black pixels from
-    dominating.
-
-    Parameters
-    ----------
-    ref, test : array_like
-        ``(H, W, 3)`` linear HDR images.
-    mask : array_like of bool, optional
-        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
-    epsilon : float, optional
-        Positive regulariser added to the squared reference.
-
-    Returns
-    -------
-    float
-        The relative MSE; 0 for identical images.
-
-    Raises
-    ------
-    fxval.errors.InputError
-        Images differ in size, have non-finite pixels, or the mask is bad.
-    ValueError
-        *epsilon* is not a positive number.
+    Dividing by the reference's square weights errors in dark regions like those in bright ones;
+    *epsilon* (positive, else ``ValueError``) keeps black pixels from dominating.
     """
     ref, test, mask = check_inputs(ref, test, mask)
     return _relmse(ref, test, mask, _positive("epsilon", epsilon))
@@ -341,33 +260,12 @@ def _relmse(ref, test, mask, epsilon: float) -> float:
 
 
 def flip(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[float, np.ndarray]:
-    """LDR-FLIP difference of the tonemapped images.
+    """LDR-FLIP difference of the tonemapped images: ``(mean over the mask, error map)``.
 
-    Both images go through :func:`tonemap` with *exposure* and are compared
-    with ``flip_evaluator.evaluate(ref, test, "LDR")`` at its default
-    viewing condition (67 pixels per degree).  FLIP filters the whole
-    image; the mean is then taken over the mask.
-
-    Parameters
-    ----------
-    ref, test : array_like
-        ``(H, W, 3)`` linear HDR images.
-    mask : array_like of bool, optional
-        ``(H, W)``; True marks the pixels that count.  Default: all pixels.
-    exposure : float, optional
-        Exposure in stops applied by :func:`tonemap` to both images.
-
-    Returns
-    -------
-    mean : float
-        Mean FLIP error over the mask, in ``[0, 1]``; 0 for identical images.
-    error_map : numpy.ndarray
-        ``float32`` ``(H, W)`` per-pixel FLIP error of the whole image.
-
-    Raises
-    ------
-    fxval.errors.InputError
-        Images differ in size, have non-finite pixels, or the mask is bad.
+    Both images go through :func:`tonemap` with *exposure* and are compared with
+    ``flip_evaluator.evaluate(ref, test, "LDR")`` at its default viewing condition (67 pixels per
+    degree). FLIP filters the whole image; the mean, in ``[0, 1]`` (0 for identical images), is taken
+    over the mask. The error map is the ``float32`` ``(H, W)`` per-pixel FLIP error of the whole image.
     """
     ref, test, mask = check_inputs(ref, test, mask)
     return _flip(ref, test, mask, exposure)
@@ -565,32 +463,12 @@ def _scale_bar(width: int, *, vmax: float, cmap: str, label: str) -> np.ndarray:
 
 
 def error_map_png(path, error, *, vmax: float = 1.0, label: str = "FLIP", cmap: str = "magma") -> None:
-    """Write a false-colour error map with a colour scale bar to a PNG.
+    """Write :func:`error_map_image` of *error* (same *vmax* and *cmap*) to a PNG, atomically.
 
-    The top of the PNG is :func:`error_map_image` pixel for pixel (no
-    resampling); under it is a white strip of ``_BAR_HEIGHT`` pixels (50)
-    with a horizontal colour bar ticked at 0, ``vmax / 2`` and *vmax* and
-    titled *label*.  The file is written atomically.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Destination ``.png`` file; replaced if it exists.
-    error : array_like
-        ``(H, W)`` finite error values (e.g. the FLIP map).
-    vmax : float, optional
-        The error shown with the top colour.
-    label : str, optional
-        Title under the colour bar.
-    cmap : str, optional
-        Name of a matplotlib colormap.
-
-    Raises
-    ------
-    ValueError
-        *error* is not 2-D or not finite, or *vmax* is not positive.
-    fxval.errors.InputError
-        The destination folder does not exist.
+    The top of the PNG is that picture pixel for pixel (no resampling); under it is a white strip of
+    ``_BAR_HEIGHT`` pixels (50) with a horizontal colour bar ticked at 0, ``vmax / 2`` and *vmax* and
+    titled *label*. *path* is replaced if it exists; a destination folder that does not exist raises
+    :class:`~fxval.errors.InputError`, a bad *error* or *vmax* ``ValueError``.
     """
     picture = error_map_image(error, vmax=vmax, cmap=cmap)
     bar = _scale_bar(picture.shape[1], vmax=float(vmax), cmap=cmap, label=label)

@@ -54,15 +54,20 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _sci(value) -> str:
-    """3 significant digits in scientific notation: 1.23e-4."""
+def _not_finite(value) -> str | None:
+    """How a value that is not a finite number reads ('-', 'NaN', the infinity sign); None for a finite one."""
     if not _is_number(value):
         return DASH
     if math.isnan(value):
         return "NaN"
     if math.isinf(value):
         return INF if value > 0 else "-" + INF
-    return _short_exponent(f"{value:.2e}")
+    return None
+
+
+def _sci(value) -> str:
+    """3 significant digits in scientific notation: 1.23e-4."""
+    return _not_finite(value) or _short_exponent(f"{value:.2e}")
 
 
 def _short_exponent(text: str) -> str:
@@ -71,13 +76,7 @@ def _short_exponent(text: str) -> str:
 
 
 def _fixed(value, digits: int) -> str:
-    if not _is_number(value):
-        return DASH
-    if math.isnan(value):
-        return "NaN"
-    if math.isinf(value):
-        return INF if value > 0 else "-" + INF
-    return f"{value:.{digits}f}"
+    return _not_finite(value) or f"{value:.{digits}f}"
 
 
 def _psnr(value) -> str:
@@ -153,7 +152,7 @@ def _href(path: str) -> str:
 
 
 def _finite(value) -> bool:
-    return _is_number(value) and math.isfinite(value)
+    return _not_finite(value) is None
 
 
 def noise_floor_too_high(case: CaseResult) -> bool:
