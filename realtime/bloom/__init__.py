@@ -20,6 +20,7 @@ import numpy as np
 
 from fxval.effects import Effect, FigureInputs, FromReference, Option, Param, RealtimeOutput, RealtimeRequest, Variant
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
+from fxval.imageio import luminance
 from fxval.optics import target_psf
 from fxval.realtime.deferred import LIT_COLOR
 
@@ -225,7 +226,7 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     import flip_evaluator
 
     out, source = inputs.realtime.image, inputs.realtime.extras["input"]
-    energy = lambda img: float(np.sum(img @ np.array([0.2126, 0.7152, 0.0722])))  # noqa: E731
+    energy = lambda img: float(np.sum(luminance(img, np.float64)))  # noqa: E731
     flip_map, hdr_flip, _ = flip_evaluator.evaluate(inputs.reference["color"], out, "HDR")
     return {"energy_ratio": energy(out) / max(energy(source), 1e-12), "hdr_flip": float(hdr_flip)}
 

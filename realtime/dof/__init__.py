@@ -18,6 +18,7 @@ import numpy as np
 from fxval.effects import (Effect, FigureInputs, FromReference, NotMeasurable, Param, RealtimeOutput, RealtimeRequest,
                            SceneNeed, Variant)
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
+from fxval.imageio import luminance
 from fxval.optics import circle_of_confusion, horizontal_fov
 from fxval.realtime.deferred import LIT_COLOR, LIT_DEPTH
 
@@ -122,7 +123,7 @@ def disc_scene(camera, depth: float, resolution) -> dict:
 
 def second_moment(image: np.ndarray) -> float:
     """Energy-weighted mean squared distance (pixels^2) of the image's light from its centroid."""
-    lum = (image @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)).astype(np.float64)
+    lum = luminance(image).astype(np.float64)
     lum = np.maximum(lum, 0.0)
     total = lum.sum()
     if total <= 0:

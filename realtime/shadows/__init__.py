@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Param, SceneNeed, Variant
+from fxval.imageio import luminance
 from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, render_direct
 
 HERE = Path(__file__).parent
@@ -34,8 +35,7 @@ def render(request):
 
 def _visibility(shadowed: np.ndarray, unshadowed: np.ndarray, lit: np.ndarray) -> np.ndarray:
     """The fraction of the direct light that reaches each pixel: shadowed over unshadowed luminance."""
-    lum = lambda img: img @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)  # noqa: E731
-    return np.clip(lum(shadowed)[lit] / np.maximum(lum(unshadowed)[lit], 1e-6), 0.0, 1.0)
+    return np.clip(luminance(shadowed)[lit] / np.maximum(luminance(unshadowed)[lit], 1e-6), 0.0, 1.0)
 
 
 def figures(inputs: FigureInputs) -> dict[str, float]:
@@ -50,7 +50,7 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     Lit pixels: the unshadowed reference's luminance is above 1e-3.
     """
     ref_unshadowed = inputs.reference_with({"shadows": False})["color"]
-    lit = ref_unshadowed @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32) > 1e-3
+    lit = luminance(ref_unshadowed) > 1e-3
     v_ref = _visibility(inputs.reference["color"], ref_unshadowed, lit)
     v_rt = _visibility(inputs.realtime.image, inputs.realtime.extras["unshadowed"], lit)
     return {

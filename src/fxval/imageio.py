@@ -101,6 +101,15 @@ def srgb_decode(encoded) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, power).astype(dtype, copy=False)
 
 
+REC709_LUMINANCE = (0.2126, 0.7152, 0.0722)  # relative luminance of linear Rec.709 RGB
+
+
+def luminance(rgb, dtype=np.float32) -> np.ndarray:
+    """Rec.709 relative luminance of linear RGB ``(..., 3)``, weights of type ``dtype`` (the result's type
+    for float32 input)."""
+    return np.asarray(rgb) @ np.array(REC709_LUMINANCE, dtype=dtype)
+
+
 # --------------------------------------------------------------------------
 # Atomic writes
 # --------------------------------------------------------------------------
