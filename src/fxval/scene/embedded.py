@@ -44,23 +44,9 @@ def calibration() -> dict:
     }
 
 
-def atrium() -> dict:
-    half_width, half_length = 4.0, 10.0
-    bay = 2.5
-    column_x = 3.0
-    materials = {
-        "floor": {"albedo_texture": "builtin:tiles", "texture_scale": 0.5, "specular": [0.04, 0.04, 0.04],
-                  "exponent": 24.0},
-        "stone": {"albedo": [0.62, 0.57, 0.5], "specular": [0.02, 0.02, 0.02], "exponent": 8.0},
-        "wall": {"albedo": [0.55, 0.48, 0.4]},
-        "drape": {"albedo_texture": "builtin:fabric", "texture_scale": 1.0},
-        "bronze": {"albedo": [0.35, 0.22, 0.1], "specular": [0.5, 0.4, 0.25], "exponent": 80.0},
-        "urn": {"albedo": [0.6, 0.3, 0.18], "specular": [0.1, 0.1, 0.1], "exponent": 20.0},
-    }
-    meshes: list[dict] = [
-        {"name": "floor", "shape": "plane", "size": [2 * half_width + 3.5, 2 * half_length + 1.0],
-         "material": "floor"},
-    ]
+def _atrium_arcades(half_length: float, bay: float, column_x: float) -> list[dict]:
+    """Both sides' two storeys of columns and arches, their cornices, the galleries and the walls."""
+    meshes: list[dict] = []
     zs = [-half_length + bay * i for i in range(int(2 * half_length / bay) + 1)]
     storeys = [(0.0, 3.0), (4.6, 2.4)]  # (floor level, column height)
     for side, sx in (("west", -1.0), ("east", 1.0)):
@@ -83,14 +69,12 @@ def atrium() -> dict:
                        "material": "stone", "transform": {"translate": [sx * 4.3, 4.45, 0.0]}})
         meshes.append({"name": f"wall_{side}", "shape": "box", "size": [0.4, 9.5, 2 * half_length + 1.0],
                        "material": "wall", "transform": {"translate": [sx * 5.7, 4.75, 0.0]}})
-    meshes.append({"name": "wall_north", "shape": "box", "size": [11.8, 9.5, 0.4], "material": "wall",
-                   "transform": {"translate": [0.0, 4.75, -half_length - 0.5]}})
-    # Drapes hang from the upper arches of the west side, the seed paper's Sponza banners.
-    for i, z in enumerate((-6.25, -1.25, 3.75)):
-        meshes.append({"name": f"drape_{i}", "shape": "box", "size": [0.03, 2.6, 1.5], "material": "drape",
-                       "transform": {"translate": [-column_x + 0.35, 5.6, z], "rotate": [0.0, 0.0, 0.0]}})
-    # Props in the court; the near urn doubles as the depth-of-field foreground object.
-    meshes += [
+    return meshes
+
+
+def _atrium_props() -> list[dict]:
+    """The props in the court."""
+    return [
         {"name": "fountain_base", "shape": "cylinder", "radius": 1.1, "height": 0.5, "sections": 64,
          "material": "stone", "transform": {"translate": [0.0, 0.25, -2.5]}},
         {"name": "fountain_bowl", "shape": "sphere", "radius": 0.55, "subdivisions": 4, "material": "bronze",
@@ -106,6 +90,10 @@ def atrium() -> dict:
         {"name": "ball", "shape": "sphere", "radius": 0.4, "subdivisions": 4, "material": "urn",
          "transform": {"translate": [1.7, 0.4, -6.5]}},
     ]
+
+
+def _atrium_lights() -> list[dict]:
+    """8 spotlights along the arcades, warm and cool in turn."""
     warm, cool = [140.0, 115.0, 80.0], [80.0, 95.0, 130.0]
     lights = []
     for i, z in enumerate((-7.5, -2.5, 2.5, 7.5)):
@@ -113,13 +101,41 @@ def atrium() -> dict:
             lights.append({"name": f"spot_{side}{i}", "position": [sx * 2.4, 7.2, z],
                            "target": [-sx * 0.6, 0.0, z + 0.6], "intensity": warm if (i + (sx > 0)) % 2 else cool,
                            "cutoff_angle": 32.0, "beam_width": 18.0})
+    return lights
+
+
+def atrium() -> dict:
+    half_width, half_length = 4.0, 10.0
+    bay = 2.5
+    column_x = 3.0
+    materials = {
+        "floor": {"albedo_texture": "builtin:tiles", "texture_scale": 0.5, "specular": [0.04, 0.04, 0.04],
+                  "exponent": 24.0},
+        "stone": {"albedo": [0.62, 0.57, 0.5], "specular": [0.02, 0.02, 0.02], "exponent": 8.0},
+        "wall": {"albedo": [0.55, 0.48, 0.4]},
+        "drape": {"albedo_texture": "builtin:fabric", "texture_scale": 1.0},
+        "bronze": {"albedo": [0.35, 0.22, 0.1], "specular": [0.5, 0.4, 0.25], "exponent": 80.0},
+        "urn": {"albedo": [0.6, 0.3, 0.18], "specular": [0.1, 0.1, 0.1], "exponent": 20.0},
+    }
+    meshes: list[dict] = [
+        {"name": "floor", "shape": "plane", "size": [2 * half_width + 3.5, 2 * half_length + 1.0],
+         "material": "floor"},
+    ]
+    meshes += _atrium_arcades(half_length, bay, column_x)
+    meshes.append({"name": "wall_north", "shape": "box", "size": [11.8, 9.5, 0.4], "material": "wall",
+                   "transform": {"translate": [0.0, 4.75, -half_length - 0.5]}})
+    # Drapes hang from the upper arches of the west side, the seed paper's Sponza banners.
+    for i, z in enumerate((-6.25, -1.25, 3.75)):
+        meshes.append({"name": f"drape_{i}", "shape": "box", "size": [0.03, 2.6, 1.5], "material": "drape",
+                       "transform": {"translate": [-column_x + 0.35, 5.6, z], "rotate": [0.0, 0.0, 0.0]}})
+    meshes += _atrium_props()  # the near urn doubles as the depth-of-field foreground object
     return {
         "name": "atrium",
         "description": "A Sponza-like courtyard with two storeys of arcades, lit by 8 spotlights.",
         "camera": {"position": [0.0, 1.6, 9.6], "target": [0.0, 2.4, -10.0], "fov": 75.0, "fov_axis": "x",
                    "near": 0.1, "far": 60.0, "aperture_radius": 0.05, "focus_distance": 3.5},
         "ambient": {"radiance": [0.06, 0.06, 0.07]},
-        "lights": lights,
+        "lights": _atrium_lights(),
         "materials": materials,
         "meshes": meshes,
     }
