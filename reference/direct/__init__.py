@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import first_hit, has_alpha_test, occluded, scene_dict
+from fxval.mitsuba_scene import BSDF_NAME, PHONG_BSDF_NAME, first_hit, has_alpha_test, occluded, scene_dict
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_direct_all_lights"
@@ -63,7 +63,8 @@ def prepare(job: ReferenceJob):
     mi = mitsuba()
     register()
     integrator = {"type": INTEGRATOR, "shadows": bool(job.params["shadows"])}
-    scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator))
+    bsdf = {"blinn_phong": BSDF_NAME, "phong": PHONG_BSDF_NAME}[job.params["brdf"]]  # the material model
+    scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, bsdf=bsdf))
 
     def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
         img = mi.render(scene, spp=spp, seed=seed)
@@ -77,7 +78,7 @@ REFERENCE = ReferenceProduct(
     summary="direct light of every spotlight, ray-traced shadows, box pixel filter",
     prepare=prepare,
     outputs=("color",),
-    defaults={"shadows": True},
+    defaults={"shadows": True, "brdf": "blinn_phong"},  # brdf: "blinn_phong" or "phong" (the BSDF plugin)
     spp={"draft": 64, "final": 256},
     pass_spp=64,  # one stratified (multijitter) pattern per pass
 )

@@ -284,6 +284,8 @@ def cmd_effects(args) -> int:
         for vname, v in eff.variants.items():
             params = ", ".join(f"{p.name}={p.default}" for p in v.params)
             print(f"  {vname}: {v.summary}" + (f" [{params}]" if params else ""))
+            for quoted, reading in v.readings:
+                print(f"    \"{quoted}\": {reading}")
     return 0
 
 

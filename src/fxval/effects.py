@@ -92,6 +92,9 @@ class Variant:
     params: tuple[Param, ...] = ()
     summary: str = ""
     options: tuple = ()  # (name, value) pairs; a dict is accepted
+    # Where a variant implements a paper: each choice the text leaves open, as (the sentence it interprets,
+    # quoted; the reading taken and why). Shown by `fxval effects`; no effect on rendering.
+    readings: tuple = ()
 
     def __post_init__(self):
         if isinstance(self.options, dict):

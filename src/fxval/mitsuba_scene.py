@@ -38,13 +38,13 @@ def _bitmap(texels: np.ndarray, wrap: str):
                          "filter_type": "bilinear", "wrap_mode": wrap})
 
 
-def _bsdf(geometry: SceneGeometry, material_name: str):
+def _bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
     mi = mitsuba()
     mat = geometry.material(material_name)
     tex = geometry.textures.get(material_name)
     albedo = _bitmap(tex.texels, tex.wrap) if tex is not None else mi.load_dict(
         {"type": "rgb", "value": list(mat.albedo)})
-    d = {"type": BSDF_NAME, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
+    d = {"type": plugin, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
     if tex is not None and tex.alpha is not None and mat.alpha_cutoff is not None:
         d.update(alpha=_bitmap(tex.alpha[..., None], tex.wrap), alpha_cutoff=float(mat.alpha_cutoff))
     return mi.load_dict(d)
@@ -189,10 +189,11 @@ def scene_dict(
     lights: bool = True,
     ambient: bool = False,
     thin_lens: bool = False,
+    bsdf: str = BSDF_NAME,  # the materials' plugin: BSDF_NAME, or PHONG_BSDF_NAME (the same read as Phong)
 ) -> dict:
     """The Mitsuba scene dict of ``geometry`` as seen by the scene camera at ``resolution``."""
     _register_bsdf()
-    bsdfs = {name: _bsdf(geometry, name) for name in sorted({tri.material for tri in geometry.meshes})}
+    bsdfs = {name: _bsdf(geometry, name, bsdf) for name in sorted({tri.material for tri in geometry.meshes})}
     d: dict = {
         "type": "scene",
         "integrator": integrator,
