@@ -152,7 +152,7 @@ def torus() -> dict:
                     "intensity": [30.0, 28.0, 25.0], "cutoff_angle": 30.0, "beam_width": 22.0}],
         "materials": {"pelt": {"albedo_texture": "builtin:fur", "texture_scale": 1.0}},
         "meshes": [{"name": "torus", "shape": "torus", "major_radius": 1.0, "minor_radius": 0.35,
-                    "major_sections": 160, "minor_sections": 64, "material": "pelt" "fur": "long_uncombed",
+                    "major_sections": 160, "minor_sections": 64, "material": "pelt", "fur": "long_uncombed",
                     "transform": {"rotate": [-70.0, 0.0, 0.0]}}],
     }
 
