@@ -7,7 +7,6 @@ Before, ``dof`` on a scene with fewer than 64 pixels in focus failed every bound
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 import tomli_w
