@@ -152,3 +152,55 @@ def test_a_bias_in_metres_fails_at_another_scale(tmp_path, cache, broken_variant
     path = _write(scaled_scene(EMBEDDED["atrium"](), 0.01), folder)
     (case,) = run([CaseSpec("shadows", name, path, "end_to_end", (320, 180))], None, cache=cache, quiet=True).cases
     assert case.figures["shadow_mismatch"] > 0.01 or case.metrics["relmse"] > 1e-3, case.figures
+
+
+# (seed, scale, resolution) for the claims about the thin-lens reference and the energy of bloom.
+LENS_SCENES = [(0, 0.01, (160, 90)), (1, 1.0, (320, 180)), (2, 100.0, (320, 180)), (5, 100.0, (160, 90))]
+
+
+def _checks(case, metric: str) -> list:
+    return [c for c in case.checks if c.metric == metric and c.kind == "accuracy"]
+
+
+@pytest.mark.parametrize("seed, scale, res", LENS_SCENES, ids=[f"seed{s}-{m:g}m" for s, m, _ in LENS_SCENES])
+def test_the_thin_lens_reference_matches_the_coc_formula_on_generated_scenes(tmp_path, cache, seed, scale, res):
+    path = _write(random_scene(seed, scale=scale, folder=tmp_path), tmp_path)
+    (case,) = run(plan(["dof"], scene=path, variants=["physical"], mode="isolated", resolution=res), None,
+                  cache=cache, quiet=True).cases
+    [check] = _checks(case, "figures.reference_coc_error_px")
+    assert check.outcome == "pass" and check.value <= 0.5, check.line()
+    assert case.status == "pass", case.failures
+
+
+def test_the_coc_measurement_bites(tmp_path, cache):
+    """The same disc measurement, of the realtime side, finds the seed's gather off by pixels: it can fail."""
+    seed, scale, res = LENS_SCENES[1]
+    path = _write(random_scene(seed, scale=scale, folder=tmp_path), tmp_path)
+    (case,) = run(plan(["dof"], scene=path, variants=["seed"], mode="isolated", resolution=res), None,
+                  cache=cache, quiet=True).cases
+    assert case.figures["coc_error_px"] > 0.5
+    assert "max_figures.reference_coc_error_px" in {b.name for b in case.bounds}  # every variant's claim
+
+
+@pytest.mark.parametrize("seed, scale, res", LENS_SCENES, ids=[f"seed{s}-{m:g}m" for s, m, _ in LENS_SCENES])
+def test_mipchain_bloom_conserves_energy_on_generated_scenes(tmp_path, cache, seed, scale, res):
+    path = _write(random_scene(seed, scale=scale, folder=tmp_path), tmp_path)
+    (case,) = run(plan(["bloom"], scene=path, variants=["mipchain"], mode="isolated", resolution=res), None,
+                  cache=cache, quiet=True).cases
+    checks = _checks(case, "figures.energy_ratio")
+    assert len(checks) == 2 and all(c.outcome == "pass" for c in checks), [c.line() for c in checks]
+
+
+def test_the_energy_claim_bites(tmp_path, cache, broken_variant):
+    """mipchain whose upsampling drops the bloom of the image's left quarter fails the claim (a break that
+    the host's fit, which normalises the pyramid on an impulse at the centre, cannot make up for)."""
+    seed, scale, res = LENS_SCENES[1]
+    name = broken_variant.edited("bloom", "mipchain", "mipchain_loses_light",
+                                 {"return s / 16.0;": "return uv.x < 0.25 ? vec3(0.0) : s / 16.0;"})
+    path = _write(random_scene(seed, scale=scale, folder=tmp_path), tmp_path)
+    (case,) = run(plan(["bloom"], scene=path, variants=[name], mode="isolated", resolution=res), None,
+                  cache=cache, quiet=True).cases
+    from fxval.testing import failed_metrics, judged_as
+
+    assert case.figures["energy_ratio"] < 0.99
+    assert "figures.energy_ratio" in failed_metrics(judged_as(case, "mipchain"))
