@@ -179,3 +179,26 @@ def test_the_stock_320x180_ssim_bounds_are_the_formula_of_their_measurement():
                 assert exact - digit - slop < bound <= exact + slop, (path.parent.name, table, bound, exact)
                 found += 1
     assert found >= 20
+
+
+def test_the_tighter_ssim_bound_bites(fxval_case, broken_variant):
+    """Hard shadows with a little noise on their lit samples (zero-mean, +-25%): at 320x180 the stock
+    min_ssim of `hard` (0.995, the margin on 1 - SSIM) fails it, where the margin of 5% of the SSIM itself
+    (0.94, as before) let it pass; its relMSE stays within its own bound."""
+    import re
+
+    from fxval.approved import K_NOISE, MARGIN
+    from fxval.testing import failed_metrics, judged_as
+
+    name = broken_variant.edited("shadows", "hard", "noisy_lit", {
+        "    return texture(shadow_map, vec3(uv, uvz.z));":
+            "    float j = fract(sin(dot(gl_FragCoord.xy, vec2(12.9898, 78.233))) * 43758.5453);\n"
+            "    return texture(shadow_map, vec3(uv, uvz.z)) * (1.0 + 0.5 * (j - 0.5));"})
+    case = judged_as(fxval_case("shadows", name, resolution=(320, 180)), "hard")
+    failed = failed_metrics(case)
+    assert "ssim" in failed and "relmse" not in failed, case.failures
+    table = (Path(__file__).parent.parent / "realtime" / "shadows" / "thresholds.toml").read_text()
+    a, s = (float(v) for v in re.search(r'\[hard\.atrium\.end_to_end\."320x180"\][^\[]*?min_ssim = [0-9.]+  '
+                                        r"# measured ([0-9.]+), noise floor ([0-9.]+)", table).groups())
+    old_bound = a - (K_NOISE * (1 - s) + MARGIN * a)  # the former tolerance, 5% of the SSIM itself
+    assert case.metrics["ssim"] > old_bound + 0.01, (case.metrics["ssim"], old_bound)
