@@ -24,17 +24,65 @@ from fxval.realtime.deferred import LIT_COLOR, LIT_DEPTH
 
 HERE = Path(__file__).parent
 
+def _seed(*, running_mix: int = 0, linear_depth: int = 0):
+    return (Param("blur_scale", 400.0, "pixels of half-size per unit of depth difference (not in the paper: "
+                  "tuned by eye)", minimum=0.0),
+            Param("max_radius", 12, "largest half-size, pixels (not in the paper)", minimum=0, maximum=64),
+            Param("mix_scale", 1.0, "scale of the mix weight abs(FocusPoint - depth_np); 1 = the formula as "
+                  "printed", minimum=0.0),
+            Param("running_mix", running_mix, "1: each nearer neighbour mixed into the running result; 0: the "
+                  "mean of mix(cp, np, w) over the square", minimum=0, maximum=1),
+            Param("linear_depth", linear_depth, "1: linearised depth (the paper's fix); 0: depth-buffer values",
+                  minimum=0, maximum=1))
+
+
+# The seed paper's sentences (section 2.2, discussion 4.2) and how each is read.
+_SEED_READINGS = (
+    ("we calculate the distance between our adjustable focal plane and the depth in our depth buffer as "
+     "abs(FocusPoint - depth_cp)",
+     "depth_cp is the depth-buffer value (window depth in [0, 1], non-linear: the paper's discussion blames "
+     "it); FocusPoint is the camera's focus distance written in the same units"),
+    ("This value determines how big area we will blur the point with",
+     "the square's half-size is that distance times blur_scale (400 px per unit), capped at max_radius (12 px): "
+     "the paper gives no numbers; both are sweep parameters"),
+    ("the pixel is blurred by looking at nearby pixels quadratically",
+     "a square of (2 extent + 1)^2 taps around the pixel, every pixel of it"),
+    ("For each of those pixels that have less depth than the current pixel",
+     "strictly nearer (depth_np < depth_cp); the pixel itself and farther taps are not mixed"),
+    ("mix(colorBuffer_cp, colorBuffer_np, abs(FocusPoint - depth_np))",
+     "taken as printed: each nearer tap gives mix(cp, np, w) with w = abs(FocusPoint - depth_np) (mix_scale "
+     "= 1, clamped to [0, 1]), a tap not mixed gives cp, and the pixel is the mean over the square: the "
+     "paper names no running result, and the formula's first argument is the current pixel's colour"),
+)
+_RUNNING = (("mix(colorBuffer_cp, colorBuffer_np, abs(FocusPoint - depth_np))",
+             "read as a running mix: colorBuffer_cp is the result so far, each nearer tap mixed into it in "
+             "scan order (the former `seed`); the weights then depend on the order of the taps"),)
+_LINEAR = (("Due to the non-linear depth buffer, the in focus depth becomes larger far away from the camera "
+            "[...] This could be fixed by [...] calculating more on the depth",
+            "the fix as one change: depth linearised (view depth), in the depth buffer's units at the focus "
+            "plane (its slope there), so the seed's tuning means the same at the focus plane"),)
+
 VARIANTS = {
     "seed": Variant(
-        "seed", HERE / "seed.glsl",
-        (Param("blur_scale", 400.0, "pixels of half-size per unit of depth-buffer difference", minimum=0.0),
-         Param("max_radius", 12, "largest half-size, pixels", minimum=0, maximum=64)),
-        summary="the seed's blur by |FocusPoint - depth| in non-linear depth-buffer units, square kernel"),
+        "seed", HERE / "seed.glsl", _seed(),
+        summary="the seed paper's DoF as printed: mean over a square of mix(cp, np, |FocusPoint - depth_np|) "
+                "for nearer taps, non-linear depth-buffer units (paper's own)",
+        readings=_SEED_READINGS),
+    "seed_running_mix": Variant(
+        "seed_running_mix", HERE / "seed.glsl", _seed(running_mix=1),
+        summary="the seed with each nearer tap mixed into the running result (the other reading of its mix; "
+                "paper's own)",
+        readings=_SEED_READINGS[:4] + _RUNNING),
+    "seed_linear": Variant(
+        "seed_linear", HERE / "seed.glsl", _seed(linear_depth=1),
+        summary="the seed with linearised depth (the paper's proposed fix, alone)",
+        readings=_SEED_READINGS + _LINEAR),
     "physical": Variant(
         "physical", HERE / "physical.glsl",
         (Param("samples", 128, "gather taps", minimum=8, maximum=1024),
          Param("max_coc", 32.0, "largest circle of confusion gathered, pixels", minimum=1.0, maximum=256.0)),
-        summary="thin-lens CoC, scatter-as-gather with per-tap CoC test, separate near and far fields"),
+        summary="thin-lens CoC, scatter-as-gather with per-tap CoC test, separate near and far fields "
+                "(fxval's addition; the paper's 'physical camera' suggestion)"),
 }
 
 PASS_UNIFORMS = {"color_tex", "depth_tex", "resolution", "focus_distance", "aperture_radius", "tan_half_fov_x",
