@@ -158,3 +158,69 @@ def torus() -> dict:
 
 
 EMBEDDED: dict[str, Callable[[], dict]] = {"atrium": atrium, "calibration": calibration, "torus": torus}
+
+
+# ---- the seed paper's failure cases (issue 19), appended -------------------------------------------------
+
+
+def atrium_far_focus() -> dict:
+    """``atrium`` focused far away: the seed paper's reported failure of its depth of field ("Due to the
+    non-linear depth buffer, the in focus depth becomes larger far away from the camera and the effect does
+    not work too good"). Focus on the fountain (12 m), a wider aperture (10 cm) so that the far court still
+    blurs a few pixels and the near urn and floor a lot."""
+    scene = atrium()
+    scene["name"] = "atrium_far_focus"
+    scene["description"] = "The atrium focused far away (12 m, on the fountain), aperture radius 10 cm."
+    scene["camera"] = {**scene["camera"], "focus_distance": 12.0, "aperture_radius": 0.1}
+    return scene
+
+
+def _box(name: str, size, centre, material: str) -> dict:
+    return {"name": name, "shape": "box", "size": list(size), "material": material,
+            "transform": {"translate": list(centre)}}
+
+
+def sunlit_window() -> dict:
+    """A dim room and a small window onto a sunlit wall, with a patch of sun on the floor: the very bright
+    small source of the seed paper's bloom discussion ("sunlight coming in from a window bleeding out on the
+    window frame"), about a hundred times brighter than the room."""
+    wall, t = -3.0, 0.2  # the window wall's plane (z) and thickness
+    meshes = [
+        {"name": "floor", "shape": "plane", "size": [6.0, 12.0], "material": "floor"},
+        _box("ceiling", (6.0, 0.2, 6.0), (0.0, 3.1, 0.0), "plaster"),
+        _box("wall_west", (0.2, 3.0, 6.0), (-3.1, 1.5, 0.0), "plaster"),
+        _box("wall_east", (0.2, 3.0, 6.0), (3.1, 1.5, 0.0), "plaster"),
+        _box("wall_back", (6.0, 3.0, 0.2), (0.0, 1.5, 3.1), "plaster"),
+        # The window wall around a 1.2 m x 1.0 m opening, its sill at 1.1 m.
+        _box("window_left", (2.4, 3.0, t), (-1.8, 1.5, wall), "plaster"),
+        _box("window_right", (2.4, 3.0, t), (1.8, 1.5, wall), "plaster"),
+        _box("window_sill", (1.2, 1.1, t), (0.0, 0.55, wall), "plaster"),
+        _box("window_lintel", (1.2, 0.9, t), (0.0, 2.55, wall), "plaster"),
+        # Outside: a sunlit facade across the street.
+        _box("facade", (10.0, 6.0, 0.2), (0.0, 2.0, -6.5), "facade"),
+        _box("table", (0.8, 0.7, 0.8), (-1.2, 0.35, -0.8), "wood"),
+    ]
+    lights = [
+        {"name": "sun_on_facade", "position": [0.0, 2.9, -3.5], "target": [0.0, 1.6, -6.4],
+         "intensity": [6000.0, 5600.0, 5000.0], "cutoff_angle": 50.0, "beam_width": 40.0},
+        {"name": "sun_through_window", "position": [0.0, 4.4, -6.2], "target": [0.0, 0.0, -0.4],
+         "intensity": [9000.0, 8400.0, 7600.0], "cutoff_angle": 14.0, "beam_width": 10.0},
+        {"name": "lamp", "position": [1.5, 2.8, 1.5], "target": [0.0, 0.8, -1.5],
+         "intensity": [12.0, 10.0, 8.0], "cutoff_angle": 45.0, "beam_width": 30.0},
+    ]
+    return {
+        "name": "sunlit_window",
+        "description": "A dim room with a small window onto a sunlit facade and a patch of sun on the floor.",
+        "camera": {"position": [0.6, 1.4, 2.6], "target": [0.0, 1.4, -3.0], "fov": 70.0, "fov_axis": "x",
+                   "near": 0.05, "far": 30.0},
+        "ambient": {"radiance": [0.01, 0.01, 0.012]},
+        "lights": lights,
+        "materials": {"plaster": {"albedo": [0.6, 0.58, 0.55]}, "facade": {"albedo": [0.7, 0.62, 0.5]},
+                      "floor": {"albedo": [0.35, 0.25, 0.16], "specular": [0.04, 0.04, 0.04], "exponent": 30.0},
+                      "wood": {"albedo": [0.3, 0.2, 0.12]}},
+        "meshes": meshes,
+    }
+
+
+EMBEDDED["atrium_far_focus"] = atrium_far_focus
+EMBEDDED["sunlit_window"] = sunlit_window
