@@ -59,7 +59,6 @@ class _Render:
     timings_ms: dict
     scene_name: str
     params: dict
-    exposure: float
 
 
 def _render(effect_name: str, variant_name: str, scene, resolution, params, quality: str) -> _Render:
@@ -81,7 +80,7 @@ def _render(effect_name: str, variant_name: str, scene, resolution, params, qual
     out = eff.render(RealtimeRequest(geometry, case.resolution, variant, resolved, "end_to_end",
                                      FRAMES[case.quality], reference=None))
     image = np.ascontiguousarray(out.image, dtype=np.float32)
-    return _Render(image, dict(out.timings_ms), geometry.scene.name, resolved, float(eff.exposure))
+    return _Render(image, dict(out.timings_ms), geometry.scene.name, resolved)
 
 
 def render_realtime(effect_name: str, variant_name: str, scene, resolution: tuple[int, int], *,
@@ -312,7 +311,7 @@ def check(folder: Path, effect_name: str, variant_name: str, scene, resolution: 
     current = r.image
     if precision is np.float16 and _stored_precision(current) is np.float16:
         current = current.astype(np.float16).astype(np.float32)
-    metrics, flip_map = compare.compute_metrics(baseline, current, exposure=r.exposure)
+    metrics, flip_map = compare.compute_metrics(baseline, current)
     m = metrics.as_dict()
 
     error_map = _write_error_map(out_dir, name, flip_map)
