@@ -139,3 +139,41 @@ def test_hair_bsdf_option_changes_shading_not_coverage(tmp_path):
     assert np.array_equal(renders["diffuse"]["coverage"], renders["hair"]["coverage"])
     assert not np.allclose(renders["diffuse"]["color"], renders["hair"]["color"], atol=1e-3)
     assert np.all(np.isfinite(renders["hair"]["color"]))
+
+
+def test_fins_are_chosen_per_frame_on_the_gpu():
+    """The fin pass's vertex buffer holds a quad on every edge of the mesh, found once and the same from any
+    camera; which quads are silhouettes is fins.vert's per-frame test, inside the timed frame. That test, run
+    here in numpy on the buffer's own attributes, keeps the edges whose two faces (each judged from its first
+    corner) face the camera differently, as the fins' former CPU selection did; and the timed frame has the
+    fin pass."""
+    from fxval.effects import RealtimeRequest
+    from fxval.fur_strands import PRESETS
+    from fxval.gl import session
+    from fxval.realtime.fur import EFFECT, FurRenderer
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    geometry = build_geometry(load_scene("torus"))
+    gpu = session()
+    r = gpu.resource(("fur", geometry.digest, RES), lambda: FurRenderer(gpu, geometry, RES))  # render's own
+    m = r.mesh
+    quads = r.fin_vertices(next(iter(PRESETS.values())))
+    assert len(quads) == 6 * (3 * len(m.indices) // 2)  # a closed mesh: every edge once, two triangles each
+    eye = np.asarray(geometry.scene.camera.position, dtype=np.float32)
+    corner, face_a, face_b = quads[::6, 0:3], quads[::6, 12:15], quads[::6, 15:18]
+    towards = lambda n, at: np.einsum("ij,ij->i", n, eye - at) > 0  # noqa: E731
+    kept = int(np.sum(towards(face_a, corner) != towards(face_b, corner)))
+    p = m.positions[m.indices]
+    facing = towards(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 0])
+    corners, face_of = r.edges
+    ends = np.round(m.positions[corners], 5)  # (edges, 2, 3): seams' split vertices share positions
+    faces_of_edge: dict = {}
+    for (a, b), f in zip(ends, face_of):
+        faces_of_edge.setdefault(frozenset((tuple(a), tuple(b))), []).append(f)
+    cpu = sum(1 for fs in faces_of_edge.values() if facing[fs[0]] != facing[fs[1]])
+    assert abs(kept - cpu) <= 2, (kept, cpu)  # a grazing face may tie differently from another corner
+    variant = EFFECT.variant("shells_fins")
+    out = EFFECT.render(RealtimeRequest(geometry, RES, variant, variant.resolve_params(None, where="fur"),
+                                        "end_to_end", (0, 1)))
+    assert out.timings_ms["fins"] > 0

@@ -7,7 +7,8 @@ adds the fin pass, whose program the same GLSL completes. Variants:
 
 * ``shells``: the seed's method, the mesh drawn once per shell, pushed along the normal (and bent like
   the strands); square strand cross-sections, alpha falling towards the tips, inner shells darker.
-* ``shells_fins``: adds fins (Lengyel et al. 2001) on the silhouette edges, textured with the same strands.
+* ``shells_fins``: adds fins (Lengyel et al. 2001) on the silhouette edges, textured with the same strands;
+  the silhouette test runs per frame in the fin pass's vertex shader, so the fins' cost is timed whole.
 * ``shells_lit``: shells and fins, with each fragment shaded as the bit of strand it is (a Lambertian
   cylinder along the strand's direction) and lit through the fur above it (a layer of strands of the
   preset's density: the light's and the ambient's transmittance), instead of like the skin.
@@ -150,35 +151,42 @@ class FurRenderer(Owned):
             "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
             **SHELL_PASS.uniforms(params)})
 
+    def edge_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every edge of the mesh once: its vertices (n, 2) and the normals of its two faces (n, 3) each.
+        View-independent, found once; which of them are silhouettes is decided per frame on the GPU."""
+        if getattr(self, "_edge_pairs", None) is None:
+            m = self.mesh
+            corners, face_of = self.edges
+            p = m.positions[m.indices]
+            fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]).astype("f4")
+            # Match each directed edge with its twin by (rounded) endpoint positions.
+            pa, pb = np.round(m.positions[corners[:, 0]], 5), np.round(m.positions[corners[:, 1]], 5)
+            key_fwd = {(*a, *b): i for i, (a, b) in enumerate(zip(map(tuple, pa), map(tuple, pb)))}
+            mine, twin = [], []
+            for i, (a, b) in enumerate(zip(map(tuple, pa), map(tuple, pb))):
+                j = key_fwd.get((*b, *a))
+                if j is not None and j > i:
+                    mine.append(i)
+                    twin.append(j)
+            mine, twin = np.array(mine, dtype=int), np.array(twin, dtype=int)
+            self._edge_pairs = (corners[mine], fn[face_of[mine]], fn[face_of[twin]])
+        return self._edge_pairs
+
     def fin_vertices(self, preset) -> np.ndarray:
-        """Quads on the silhouette edges seen from the camera (two triangles each), interleaved."""
+        """A quad (two triangles) on every edge, interleaved, with the normals of the edge's two faces: the fin
+        pass's vertex shader (fins.vert) keeps the quads of the edges that are silhouettes from the camera in
+        this frame and collapses the others, so the timed frame holds all of the fins' work."""
+        q, na, nb = self.edge_pairs()
+        if not len(q):
+            return np.zeros((0, 18), "f4")
         m = self.mesh
-        corners, face_of = self.edges
-        p = m.positions[m.indices]
-        fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-        eye = np.asarray(self.geometry.scene.camera.position, dtype=np.float32)
-        facing = np.einsum("ij,ij->i", fn, eye - p[:, 0]) > 0
-        # Match each directed edge with its twin by (rounded) endpoint positions.
-        pa, pb = np.round(m.positions[corners[:, 0]], 5), np.round(m.positions[corners[:, 1]], 5)
-        key_fwd = {(*a, *b): i for i, (a, b) in enumerate(zip(map(tuple, pa), map(tuple, pb)))}
-        quads = []
-        for i, (a, b) in enumerate(zip(map(tuple, pa), map(tuple, pb))):
-            j = key_fwd.get((*b, *a))
-            if j is None or j < i:
-                continue
-            if facing[face_of[i]] != facing[face_of[j]]:
-                va, vb = corners[i]
-                quads.append((va, vb))
-        if not quads:
-            return np.zeros((0, 12), "f4")
-        q = np.array(quads)
 
         def vert(idx, height):
             return np.hstack([m.positions[idx], m.normals[idx], m.uvs[idx], self.tangents[idx],
-                              np.full((len(idx), 1), height, "f4")])
+                              np.full((len(idx), 1), height, "f4"), na, nb])
         a0, b0 = vert(q[:, 0], 0.0), vert(q[:, 1], 0.0)
         a1, b1 = vert(q[:, 0], preset.length), vert(q[:, 1], preset.length)
-        tris = np.stack([a0, b0, b1, a0, b1, a1], axis=1).reshape(-1, 12)
+        tris = np.stack([a0, b0, b1, a0, b1, a1], axis=1).reshape(-1, 18)
         return np.ascontiguousarray(tris, dtype="f4")
 
     def _vertex_arrays(self, prog, fin_prog, preset):
@@ -192,8 +200,9 @@ class FurRenderer(Owned):
             fin_vao = None
             if fin_data is not None and len(fin_data):
                 fin_vbo = self.own(ctx.buffer(fin_data.tobytes()))
-                fin_vao = self.own(ctx.vertex_array(fin_prog, [(fin_vbo, "3f 3f 2f 3f 1f", "in_position", "in_normal",
-                                                                "in_uv", "in_tangent", "in_height")]))
+                fin_vao = self.own(ctx.vertex_array(fin_prog, [(fin_vbo, "3f 3f 2f 3f 1f 3f 3f", "in_position",
+                                                                "in_normal", "in_uv", "in_tangent", "in_height",
+                                                                "in_face_a", "in_face_b")]))
             self._draws[key] = (vao, fin_vao)
         return self._draws[key]
 
