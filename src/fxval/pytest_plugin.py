@@ -228,6 +228,8 @@ def pytest_unconfigure(config):
             path = session.approved().save()
             print(f"\nfxval: approved the metrics of {session.approvals} case(s) in {path}")
         target = session.finish()
+        if session._runner is not None:
+            session._runner.release()  # the GL objects of the session's cases
         if target is not None:
             config.stash[STASH] = None
             print(f"\nfxval report: {target / 'index.html'}")
