@@ -120,7 +120,7 @@ def test_pytest_approve_records_fxval_case_metrics(project, pytester):
     r.assert_outcomes(passed=1)
 
 
-def test_stock_cases_are_judged_at_640x360_and_320x180_only():
+def test_stock_cases_are_judged_at_640x360_and_320x180_only(tmp_path):
     """The stock constants are the regression bounds of the embedded scenes, by mode and resolution."""
     from fxval.config import stock_bounds
     from fxval.run import plan
@@ -136,8 +136,14 @@ def test_stock_cases_are_judged_at_640x360_and_320x180_only():
     [shading] = plan(["shading"], resolution=(160, 90))
     assert {(b.name, b.value, b.kind) for b in stock_bounds(shading, "calibration")} == {
         ("max_relmse", 1e-4, "accuracy"), ("min_ssim", 0.995, "accuracy")}
-    # A user's scene file is not the embedded scene, whatever it is called.
-    [bloom] = plan(["bloom"], variants=["seed"], mode="isolated", scene="scenes/atrium.toml")
+    # A user's scene file is not the embedded scene, whatever it is called (here: the atrium itself).
+    import tomli_w
+
+    from fxval.scene.embedded import EMBEDDED
+
+    path = tmp_path / "atrium.toml"
+    path.write_text(tomli_w.dumps(EMBEDDED["atrium"]()))
+    [bloom] = plan(["bloom"], variants=["seed"], mode="isolated", scene=str(path))
     assert stock_bounds(bloom, "atrium") == []
 
 
