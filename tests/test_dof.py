@@ -67,10 +67,17 @@ def test_variant_meets_its_thresholds(fxval_case, variant, mode):
 
 
 def test_physical_beats_seed_clearly(fxval_case):
-    seed = fxval_case("dof", "seed", mode="isolated", resolution=RES)
     physical = fxval_case("dof", "physical", mode="isolated", resolution=RES)
+    # The running mix (the former `seed`, the same computation): the claim as it was.
+    running = fxval_case("dof", "seed_running_mix", mode="isolated", resolution=RES)
+    assert physical.metrics["ssim"] > running.metrics["ssim"] + 0.05
+    assert physical.metrics["flip"] < 0.5 * running.metrics["flip"]
+    assert running.figures["coc_error_px"] > 10 * physical.figures["coc_error_px"]
+    # The formula as printed (issue 19's `seed`) blurs less wrongly, and is still clearly behind: measured
+    # at 640x360 SSIM 0.888 vs 0.977, FLIP 0.042 vs 0.023, CoC error 11.2 px vs 0.42 px.
+    seed = fxval_case("dof", "seed", mode="isolated", resolution=RES)
     assert physical.metrics["ssim"] > seed.metrics["ssim"] + 0.05
-    assert physical.metrics["flip"] < 0.5 * seed.metrics["flip"]
+    assert physical.metrics["flip"] < 0.6 * seed.metrics["flip"]
     assert seed.figures["coc_error_px"] > 10 * physical.figures["coc_error_px"]
 
 
