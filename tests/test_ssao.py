@@ -59,11 +59,11 @@ def test_variant_meets_its_thresholds(fxval_case, variant, mode):
 
 
 def test_isolated_ranking_on_atrium(fxval_case):
-    """The issue's expectation: hemisphere beats sphere, gtao beats both (isolated, by relMSE and FLIP)."""
-    rows = {v: fxval_case("ssao", v, mode="isolated", resolution=RES).metrics for v in ("sphere", "hemisphere", "gtao")}
+    """The issue's expectation: hemisphere beats the seed (sphere), gtao beats both (isolated, by relMSE and FLIP)."""
+    rows = {v: fxval_case("ssao", v, mode="isolated", resolution=RES).metrics for v in ("seed", "hemisphere", "gtao")}
     for metric in ("relmse", "flip"):
-        assert rows["gtao"][metric] < rows["hemisphere"][metric] < rows["sphere"][metric], (metric, rows)
-    assert rows["hemisphere"]["ssim"] > rows["sphere"]["ssim"]
+        assert rows["gtao"][metric] < rows["hemisphere"][metric] < rows["seed"][metric], (metric, rows)
+    assert rows["hemisphere"]["ssim"] > rows["seed"]["ssim"]
 
 
 def _judged_as(case, variant):
@@ -86,3 +86,33 @@ def test_gtao_with_the_wrong_radius_fails(fxval_case):
     assert failed_metrics(case) == {"relmse", "ssim", "figures.mean_bias"}
     with pytest.raises(AssertionError, match="figures.mean_bias"):
         assert_passes(case)
+
+
+# The seed's SSAO and the paper's fixes one at a time (issue 19), each broken on purpose: every regression
+# bound of each variant is shown to bite.
+SPHERE_COUNTED_TWICE = {"return 1.0 - occluded / float(samples);":  # each hidden point counted twice
+                        "return 1.0 - 2.0 * occluded / float(samples);"}
+HALF_SPHERE_ABOUT_THE_VIEW_AXIS = {"+ z * N;": "+ z * vec3(0.0, 0.0, 1.0);"}  # not about the normal
+
+
+@pytest.mark.parametrize("base, edits", [
+    ("seed", SPHERE_COUNTED_TWICE), ("seed_blur", SPHERE_COUNTED_TWICE),
+    ("half_sphere", HALF_SPHERE_ABOUT_THE_VIEW_AXIS), ("half_sphere_blur", HALF_SPHERE_ABOUT_THE_VIEW_AXIS),
+    ("half_sphere_cosine", HALF_SPHERE_ABOUT_THE_VIEW_AXIS), ("half_sphere_range", HALF_SPHERE_ABOUT_THE_VIEW_AXIS),
+])
+def test_seed_and_its_fixes_broken_fail(fxval_case, broken_variant, base, edits):
+    name = broken_variant.edited("ssao", base, f"{base}_broken", edits)
+    case = judged_as(fxval_case("ssao", name, mode="isolated", resolution=RES), base)
+    assert failed_metrics(case) == {"relmse", "ssim", "figures.mean_bias"}, failure_lines(case)
+
+
+def test_each_fix_alone_on_atrium(fxval_case):
+    """The paper's half sphere alone removes most of the seed's darkening of flat surfaces (its mean bias);
+    its blur alone leaves the bias as it was (it only smooths the noise)."""
+    rows = {v: fxval_case("ssao", v, mode="isolated", resolution=RES)
+            for v in ("seed", "seed_blur", "half_sphere", "half_sphere_blur")}
+    bias = {v: c.figures["mean_bias"] for v, c in rows.items()}
+    assert abs(bias["half_sphere"]) < 0.5 * abs(bias["seed"]), bias
+    assert bias["seed_blur"] == pytest.approx(bias["seed"], abs=0.01), bias
+    assert rows["seed_blur"].metrics["ssim"] > rows["seed"].metrics["ssim"]
+    assert rows["half_sphere_blur"].metrics["ssim"] > rows["half_sphere"].metrics["ssim"]

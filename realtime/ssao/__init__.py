@@ -41,18 +41,65 @@ _GTAO = (_radius(), Param("slices", 4, "slices of the hemisphere", minimum=1, ma
          Param("steps", 8, "horizon search steps per side", minimum=1, maximum=64),
          Param("falloff", 0.1, "fraction of the radius over which occluders fade", minimum=0.0, maximum=1.0))
 
+def _half_sphere(blur: int = 0, *, cosine: int = 0, range_check: int = 0):
+    return (_radius(), _SAMPLES, _BIAS, _blur(blur),
+            Param("cosine", cosine, "1: cosine-weighted directions (fxval's addition); 0: uniform", minimum=0, maximum=1),
+            Param("range_check", range_check, "1: occluders beyond the radius fade out (fxval's addition)",
+                  minimum=0, maximum=1))
+
+
+# The seed paper's sentences (section 2.3, discussion 4.3) and how each is read.
+_SEED_READINGS = (
+    ("This is done by taking random sampling points in a sphere around the current pixel",
+     "points uniform in the volume of a ball (cube-root radius) around the pixel's view-space position, of "
+     "radius 1 m (none is given: the ground truth's), 16 of them (none given), from a per-pixel hash"),
+    ("For each of those sampling points we compare the depth of the random point with the corresponding depth "
+     "from the depth buffer",
+     "the point is projected to the screen and the depth buffer's view depth at that pixel read"),
+    ("If the value in the depth buffer is lower than the depth in the sampling point, it means that the point "
+     "is hidden behind an object",
+     "hidden when buffer depth < point depth - 2 cm: the bias (not in the paper) keeps a surface from "
+     "occluding itself through depth quantisation; no range check (none is described)"),
+    ("In this case we make the ambient factor lower",
+     "ambient factor = 1 - the hidden fraction of the points"),
+)
+_HALF = (("A half sphere with the z-axis in the direction of the surface normal would probably give a better "
+          "effect since planar areas such as walls should have no occlusion",
+          "the same points restricted to the half ball about the normal: cos(theta) uniform in [0, 1], "
+          "distances uniform in volume; nothing else changed"),)
+_BLURRED = (("The noise that is inevitable with the random generation algorithm could also be blurred for a "
+             "more smooth effect",
+             "fxval's depth-aware blur pass (radius 2 px, depth sigma 5 cm; the paper names no filter)"),)
+
 VARIANTS = {
     "flat": Variant("flat", HERE / "flat.glsl", summary="AO = 1: the flat ambient term (the seed's baseline)"),
-    "sphere": Variant("sphere", HERE / "sphere.glsl", (_radius(), _SAMPLES, _BIAS, _blur(0)),
-                      summary="the seed's SSAO: points in a sphere, no range check"),
+    "seed": Variant("seed", HERE / "sphere.glsl", (_radius(), _SAMPLES, _BIAS, _blur(0)), readings=_SEED_READINGS,
+                    summary="the seed's SSAO: points in a sphere, no range check (paper's own)"),
+    "seed_blur": Variant("seed_blur", HERE / "sphere.glsl", (_radius(), _SAMPLES, _BIAS, _blur(2)),
+                         readings=_SEED_READINGS + _BLURRED,
+                         summary="the seed + depth-aware blur (the paper's second proposed fix, alone)"),
+    "half_sphere": Variant("half_sphere", HERE / "half_sphere.glsl", _half_sphere(),
+                           readings=_SEED_READINGS + _HALF,
+                           summary="points in the normal's half sphere (the paper's first proposed fix, alone)"),
+    "half_sphere_blur": Variant("half_sphere_blur", HERE / "half_sphere.glsl", _half_sphere(2),
+                                readings=_SEED_READINGS + _HALF + _BLURRED,
+                                summary="half sphere + blur (both of the paper's proposed fixes)"),
+    "half_sphere_cosine": Variant("half_sphere_cosine", HERE / "half_sphere.glsl", _half_sphere(cosine=1),
+                                  readings=_SEED_READINGS + _HALF,
+                                  summary="half sphere, cosine-weighted directions (fxval's addition, alone)"),
+    "half_sphere_range": Variant("half_sphere_range", HERE / "half_sphere.glsl", _half_sphere(range_check=1),
+                                 readings=_SEED_READINGS + _HALF,
+                                 summary="half sphere with a range check (fxval's addition, alone)"),
     "hemisphere": Variant("hemisphere", HERE / "hemisphere.glsl", (_radius(), _SAMPLES, _BIAS, _blur(0)),
-                          summary="normal-oriented hemisphere with a range check (the seed's first fix)"),
+                          summary="normal-oriented hemisphere, cosine-weighted, distances over the radius, range "
+                                  "check (fxval's additions together)"),
     "hemisphere_blur": Variant("hemisphere_blur", HERE / "hemisphere.glsl",
                                (_radius(), _SAMPLES, _BIAS, _blur(2)),
-                               summary="hemisphere + depth-aware blur (the seed's second fix)"),
+                               summary="hemisphere + depth-aware blur (fxval's additions + the paper's blur)"),
     "gtao": Variant("gtao", HERE / "gtao.glsl", (*_GTAO, _blur(0)),
-                    summary="horizon-based, cosine-weighted (Jimenez et al. 2016, after XeGTAO)"),
-    "gtao_blur": Variant("gtao_blur", HERE / "gtao.glsl", (*_GTAO, _blur(2)), summary="gtao + depth-aware blur"),
+                    summary="horizon-based, cosine-weighted (Jimenez et al. 2016, after XeGTAO; fxval's addition)"),
+    "gtao_blur": Variant("gtao_blur", HERE / "gtao.glsl", (*_GTAO, _blur(2)),
+                         summary="gtao + depth-aware blur (fxval's addition)"),
 }
 
 PASS_UNIFORMS = {"normal_depth", "projection", "world_to_view", "resolution", "tan_half_fov"}

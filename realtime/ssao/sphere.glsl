@@ -1,7 +1,7 @@
-// The seed paper's SSAO: random points in a sphere around the pixel's view-space position; a point counts
-// as occluded when the depth buffer at its projection lies in front of it. The ambient factor falls with
-// the occluded fraction. No range check, and half of the sphere lies below any surface, so flat
-// surfaces come out occluded: the drawback the paper's discussion names.
+// The seed paper's SSAO (variants `seed`, `seed_blur`): random points in a sphere around the pixel's
+// view-space position; a point counts as occluded when the depth buffer at its projection lies in front
+// of it. The ambient factor falls with the occluded fraction. No range check, and half of the sphere lies
+// below any surface, so flat surfaces come out occluded: the drawback the paper's discussion names.
 uniform float radius;
 uniform int samples;
 uniform float bias;
