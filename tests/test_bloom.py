@@ -53,7 +53,7 @@ def test_convolution_conserves_energy_inside_the_kernel():
 
 
 @pytest.mark.parametrize("mode", ["isolated", "end_to_end"])
-@pytest.mark.parametrize("variant", ["seed", "seed_low_threshold", "mipchain"])
+@pytest.mark.parametrize("variant", ["seed", "seed_high_threshold", "seed_inner_weighted", "mipchain"])
 def test_variant_meets_its_thresholds(fxval_case, variant, mode):
     assert_passes(fxval_case("bloom", variant, mode=mode, resolution=RES))
 
@@ -73,8 +73,40 @@ def test_a_pyramid_too_short_for_the_halo_fails(fxval_case):
     assert {"ssim", "flip", "figures.hdr_flip"} <= failed, failed
 
 
-def test_seed_with_too_much_strength_fails(fxval_case):
-    case = fxval_case("bloom", "seed", mode="isolated", resolution=RES, params={"strength": 5.0})
+@pytest.mark.parametrize("variant", ["seed", "seed_high_threshold"])
+def test_seed_with_too_much_strength_fails(fxval_case, variant):
+    case = fxval_case("bloom", variant, mode="isolated", resolution=RES, params={"strength": 5.0})
     assert "relmse" in failed_metrics(case)
     with pytest.raises(AssertionError):
         assert_passes(case)
+
+
+# Two slips in the seed's gather, made on purpose, and what each must fail under a seed variant's bounds:
+# the sum not divided by the number of taps (the normalisation the paper leaves open, dropped: light), and
+# the pixel's own colour left out (only the added light returned: the picture).
+SLIPS = {"unnormalised": {"strength * added / n": "strength * added"},
+         "pixel_left_out": {"return color_at(px) + strength * added / n;": "return strength * added / n;"}}
+SEED_BREAKS = [
+    ("seed", "unnormalised", {"relmse", "ssim", "flip", "figures.energy_ratio"}),
+    ("seed_high_threshold", "unnormalised", {"relmse"}),
+    ("seed_high_threshold", "pixel_left_out", {"ssim", "flip", "relmse"}),
+    ("seed_inner_weighted", "unnormalised", {"relmse", "figures.energy_ratio"}),
+    ("seed_inner_weighted", "pixel_left_out", {"ssim", "flip", "relmse"}),
+]
+
+
+@pytest.mark.parametrize("base, slip, expected", SEED_BREAKS, ids=[f"{b}-{s}" for b, s, _ in SEED_BREAKS])
+def test_seed_gather_broken_fails(fxval_case, broken_variant, base, slip, expected):
+    name = broken_variant.edited("bloom", base, f"{base}_{slip}", SLIPS[slip])
+    case = fxval_case("bloom", name, mode="isolated", resolution=RES)
+    failed = broken_variant.failures(case, "bloom", base)
+    assert expected <= failed, failed
+
+
+def test_inner_weighting_alone_on_atrium(fxval_case):
+    """At the same higher threshold, the paper's other weighting changes the gather by little on `atrium`,
+    whose sources are smooth cones (the paper had not tested it)."""
+    outer = fxval_case("bloom", "seed_high_threshold", mode="isolated", resolution=RES)
+    inner = fxval_case("bloom", "seed_inner_weighted", mode="isolated", resolution=RES)
+    assert inner.metrics["relmse"] < outer.metrics["relmse"]
+    assert abs(inner.figures["energy_ratio"] - outer.figures["energy_ratio"]) < 0.01

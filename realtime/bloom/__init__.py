@@ -28,20 +28,53 @@ HERE = Path(__file__).parent
 DEFAULT_PSF = "spencer"
 LEVELS = 6
 
-_SEED = lambda threshold: (  # noqa: E731
-    Param("threshold", threshold, "luminance a sample must exceed to bloom", minimum=0.0),
-    Param("radius", 8, "half-size of the square, pixels", minimum=1, maximum=64),
-    Param("strength", 1.0, "gain of the added light", minimum=0.0),
+def _seed(threshold: float, inner_weighted: int = 0):
+    return (Param("threshold", threshold, "luminance a sample must exceed to bloom", minimum=0.0),
+            Param("radius", 8, "half-size of the square, pixels", minimum=1, maximum=64),
+            Param("strength", 1.0, "gain of the added light", minimum=0.0),
+            Param("inner_weighted", inner_weighted, "0: sample weight r / radius (outer samples more, the "
+                  "paper's); 1: the ramp reversed, (sqrt(2) radius - r) / radius", minimum=0, maximum=1))
+
+
+# The seed paper's sentences (section 2.1, results 3.1, discussion 4.1) and how each is read.
+_SEED_READINGS = (
+    ("The algorithm starts by sampling pixels in an area around the current pixel",
+     "every pixel of a square ('the quadratic area we are blending in', 4.1) of half-size 8 px: the paper "
+     "gives no size; a sweep parameter"),
+    ("For each of those samples with intensity higher than a threshold",
+     "intensity = Rec.709 luminance of the linear HDR sample"),
+    ("we add extra intensity to the current pixel",
+     "the whole sample's colour is added (not its excess over the threshold), times its weight, the sum "
+     "divided by the number of taps and scaled by strength = 1 (no normalisation is given)"),
+    ("We weight the light from the outermost samples higher because it gave the best result",
+     "weight r / radius, linear in the tap's distance (0 at the pixel, sqrt(2) at the corners)"),
 )
+_LOW = (("We therefore display the bloom effect with a very low threshold to make the bloom effect appear over "
+         "the whole light cone",
+         "threshold 0.02 (no number is given): low enough that every lit surface of `atrium` blooms, the "
+         "cones over their whole extent (output energy 1.8 times the input's there); a sweep parameter"),)
+_HIGH = (("In other cases you may want only very intense light sources to bleed over. Like sunlight coming in "
+          "from a window [...] This can be done with a higher threshold value",
+          "threshold 1.0: only what is brighter than a white surface at unit irradiance blooms"),)
+_INNER = (("But it would probably in other situations give a better effect the other way around, especially "
+           "with higher threshold (we have not tested those situations)",
+           "the same linear ramp reversed over the square, (sqrt(2) radius - r) / radius, so the weights "
+           "stay positive to the corners; with the higher threshold of 1.0"),)
 
 VARIANTS = {
-    "seed": Variant("seed", HERE / "seed.glsl", _SEED(1.0),
-                    summary="the seed's thresholded square gather, outer samples weighted more"),
-    "seed_low_threshold": Variant("seed_low_threshold", HERE / "seed.glsl", _SEED(0.02),
-                                  summary="the seed's gather with its very low threshold (its figures 1 and 2)"),
+    "seed": Variant("seed", HERE / "seed.glsl", _seed(0.02), readings=_SEED_READINGS + _LOW,
+                    summary="the seed's thresholded square gather, outer samples weighted more, its very low "
+                            "threshold (its figures 1 and 2; paper's own)"),
+    "seed_high_threshold": Variant(
+        "seed_high_threshold", HERE / "seed.glsl", _seed(1.0), readings=_SEED_READINGS + _HIGH,
+        summary="the seed with a higher threshold, for very intense sources only (the paper's proposed fix)"),
+    "seed_inner_weighted": Variant(
+        "seed_inner_weighted", HERE / "seed.glsl", _seed(1.0, 1), readings=_SEED_READINGS + _HIGH + _INNER,
+        summary="the seed with a higher threshold and inner samples weighted more (the paper's proposed fix)"),
     "mipchain": Variant("mipchain", HERE / "mipchain.glsl",
                         (Param("levels", LEVELS, "pyramid levels", minimum=1, maximum=10),),
-                        summary="13-tap down / tent up pyramid, level weights fitted to the PSF, energy-conserving",
+                        summary="13-tap down / tent up pyramid, level weights fitted to the PSF, energy-conserving "
+                                "(fxval's addition)",
                         options={"pipeline": "pyramid"}),
 }
 
