@@ -43,7 +43,9 @@ def test_shading_on_calibration_is_exact(fxval_case):
     assert_passes(case)  # the plugin's thresholds: here the effect's defaults
     assert case.metrics["relmse"] <= 1e-4
     assert case.metrics["ssim"] >= 0.995
-    assert case.mask == "interior" and 0.25 < case.mask_fraction < 0.6
+    # The interior mask is from geometry (issue 14): it also leaves out the box's creases and the checker's
+    # texel edges, which the id-based mask kept (0.28 of the picture then, 0.249 now at 640x360).
+    assert case.mask == "interior" and 0.2 < case.mask_fraction < 0.6
     # The reference is converged well past the measured error.
     assert case.noise_floor["relmse"] < case.metrics["relmse"]
 
