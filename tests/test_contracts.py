@@ -165,3 +165,30 @@ def test_fxval_run_refuses_a_variant_missing_a_hook_before_anything_renders(tmp_
     assert "variant 'typo'" in err and "vec3 depth_of_field(ivec2 px)" in err, err
     renders = [p for p in cache.rglob("*") if p.is_file() and "renders" in p.parts] if cache.exists() else []
     assert not renders and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("text", "said"), [
+    ('name = "x"\nsummary = "s"\ndefault_scene = "atrium"\nreference = "direct"\nmode = ["isolated"]\n',
+     "unknown key 'mode'"),  # misspelt: 'modes'
+    ('name = "x"\nsummary = "s"\nreference = "direct"\n', "missing key 'default_scene'"),
+    ('name = "x"\nsummary = "s"\ndefault_scene = "atrium"\nreference = "direct"\nmodes = "isolated"\n',
+     "'modes' must be a list of strings"),
+    ('name = "x"\nsummary = "s"\ndefault_scene = "atrium"\nreference = "direct"\nsupersample = true\n',
+     "'supersample' must be int"),
+    ('name = "x"\nsummary = "s"\ndefault_scene = "atrium"\nreference = "direct"\nreference_params = {}\n',
+     "'reference_params' is declared both here and in the effect's code"),
+    ('name = "x"\nsummary = \n', "malformed TOML"),
+])
+def test_an_effect_toml_key_nobody_reads_or_of_the_wrong_type_names_file_and_key(tmp_path, text, said):
+    from fxval.effects import Effect
+
+    (tmp_path / "effect.toml").write_text(text)
+    with pytest.raises(InputError) as err:
+        Effect.declared(tmp_path, {}, lambda request: None, frames=lambda options: (), reference_params={"a": 1})
+    assert str(tmp_path / "effect.toml") in str(err.value) and said in str(err.value)
+
+
+def test_every_shipped_effect_is_declared_beside_its_code():
+    for eff in effects().values():
+        folder = eff.thresholds_file.parent
+        assert (folder / "effect.toml").is_file() and folder.name == eff.name

@@ -293,22 +293,8 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     return {"plot_radial_profile": "radial_profile.png"}
 
 
-EFFECT = Effect(
-    name="bloom",
-    summary="bloom against the exact convolution of the HDR image with the optics' PSF",
-    default_scene="atrium",
-    reference="bloom",
-    reference_params={"psf": DEFAULT_PSF},
-    variants=VARIANTS,
-    compute=render,
-    options=(PIPELINE,),
-    frames=lambda options: (FRAMES[options["pipeline"]],),
-    thresholds_file=HERE / "thresholds.toml",
-    modes=("isolated", "end_to_end"),
-    inputs={
-        "isolated": {"color": FromReference("sharp")},  # the reference's own unconvolved HDR image
-        "end_to_end": {"color": LIT_COLOR},  # the deferred pipeline's lit frame
-    },
-    figures=figures,
-    plots=plots,
-)
+EFFECT = Effect.declared(HERE, VARIANTS, render, reference_params={"psf": DEFAULT_PSF}, options=(PIPELINE,),
+                         frames=lambda options: (FRAMES[options["pipeline"]],), figures=figures, plots=plots, inputs={
+    "isolated": {"color": FromReference("sharp")},  # the reference's own unconvolved HDR image
+    "end_to_end": {"color": LIT_COLOR},  # the deferred pipeline's lit frame
+})

@@ -246,22 +246,8 @@ def figures(inputs: FigureInputs) -> dict:
     return out
 
 
-EFFECT = Effect(
-    name="dof",
-    summary="depth of field against Mitsuba's thin lens",
-    default_scene="atrium",
-    reference="thinlens",
-    variants=VARIANTS,
-    compute=render,
-    frames=lambda options: (DOF_PASS,),
-    thresholds_file=HERE / "thresholds.toml",
-    modes=("isolated", "end_to_end"),
-    inputs={
-        "isolated": {"color": FromReference("pinhole"), "depth": FromReference("depth")},  # the reference's own
-        "end_to_end": {"color": LIT_COLOR, "depth": LIT_DEPTH},  # the deferred pipeline's lit frame
-    },
-    reads=("depth", "pinhole"),
-    figures=figures,
-    needs=(SceneNeed("an aperture (camera.aperture_radius > 0)",
-                     lambda scene: None if scene.camera.aperture_radius > 0 else "the camera is a pinhole"),),
-)
+EFFECT = Effect.declared(HERE, VARIANTS, render, frames=lambda options: (DOF_PASS,), figures=figures, inputs={
+    "isolated": {"color": FromReference("pinhole"), "depth": FromReference("depth")},  # the reference's own
+    "end_to_end": {"color": LIT_COLOR, "depth": LIT_DEPTH},  # the deferred pipeline's lit frame
+}, needs=(SceneNeed("an aperture (camera.aperture_radius > 0)",
+                    lambda scene: None if scene.camera.aperture_radius > 0 else "the camera is a pinhole"),))

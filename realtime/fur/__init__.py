@@ -347,18 +347,7 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     return {"plot_shell_count_sweep": "shell_count_sweep.png"}
 
 
-EFFECT = Effect(
-    name="fur",
-    summary="shell fur against explicit strands grown from the same strand field",
-    default_scene="torus",
-    reference="fur",
-    reference_params={"preset": DEFAULT_PRESET},
-    variants=VARIANTS,
-    compute=render,
-    options=(FINS,),
-    frames=lambda options: (SHELL_PASS, FIN_PASS) if options["fins"] else (SHELL_PASS,),
-    thresholds_file=HERE / "thresholds.toml",
-    figures=figures,
-    plots=plots,
-    needs=(SceneNeed("a fur-bearing surface (a torus mesh with fur = PRESET) and a spotlight", fur_need),),
-)
+EFFECT = Effect.declared(
+    HERE, VARIANTS, render, reference_params={"preset": DEFAULT_PRESET}, options=(FINS,), figures=figures,
+    frames=lambda options: (SHELL_PASS, FIN_PASS) if options["fins"] else (SHELL_PASS,), plots=plots,
+    needs=(SceneNeed("a fur-bearing surface (a torus mesh with fur = PRESET) and a spotlight", fur_need),))

@@ -30,15 +30,4 @@ def render(request):
     return render_direct(request, UNSHADOWED_LIGHTING)  # no shadow maps, as `shading` (see there)
 
 
-EFFECT = Effect(
-    name="phong",
-    summary="reflection-vector Phong direct shading under spotlights (no shadows visible)",
-    default_scene="calibration",
-    reference="direct",
-    variants=VARIANTS,
-    compute=render,
-    frames=lambda options: (UNSHADOWED_LIGHTING,),
-    thresholds_file=HERE / "thresholds.toml",
-    mask=INTERIOR,
-    reference_params={"shadows": False, "brdf": "phong"},
-)
+EFFECT = Effect.declared(HERE, VARIANTS, render, frames=lambda options: (UNSHADOWED_LIGHTING,), mask=INTERIOR)

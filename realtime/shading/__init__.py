@@ -26,17 +26,5 @@ def render(request):
     return render_direct(request, UNSHADOWED_LIGHTING)
 
 
-EFFECT = Effect(
-    name="shading",
-    summary="Phong-family direct shading under spotlights (no shadows visible)",
-    default_scene="calibration",
-    reference="direct",
-    variants=VARIANTS,
-    compute=render,
-    frames=lambda options: (UNSHADOWED_LIGHTING,),  # the variant defines spot_radiance
-    thresholds_file=HERE / "thresholds.toml",
-    mask=INTERIOR,
-    # The realtime side renders no shadows here (see render), so its ground truth has none either: on a
-    # scene where something casts a visible shadow, the claim is still "direct light equals Mitsuba's".
-    reference_params={"shadows": False},
-)
+# The variant defines spot_radiance; no shadows on either side (see effect.toml).
+EFFECT = Effect.declared(HERE, VARIANTS, render, frames=lambda options: (UNSHADOWED_LIGHTING,), mask=INTERIOR)

@@ -60,16 +60,6 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     }
 
 
-EFFECT = Effect(
-    name="shadows",
-    summary="shadow mapping of spotlights against ray-traced shadows",
-    default_scene="atrium",
-    reference="direct",
-    variants=VARIANTS,
-    compute=render,
-    frames=lambda options: (BLINN_PHONG_LIGHTING,),  # the variant defines shadow_visibility
-    thresholds_file=HERE / "thresholds.toml",
-    figures=figures,
-    mask=GEOMETRY,
-    needs=(SceneNeed("a spotlight", lambda scene: None if scene.lights else "the scene has no lights"),),
-)
+EFFECT = Effect.declared(  # the variant defines shadow_visibility
+    HERE, VARIANTS, render, frames=lambda options: (BLINN_PHONG_LIGHTING,), figures=figures, mask=GEOMETRY,
+    needs=(SceneNeed("a spotlight", lambda scene: None if scene.lights else "the scene has no lights"),))

@@ -225,26 +225,9 @@ COVERED = MaskSpec(
     reads=("coverage",),
 )
 
-EFFECT = Effect(
-    name="ssao",
-    summary="screen-space ambient occlusion against ray-traced AO (radius 1 m)",
-    default_scene="atrium",
-    reference="ao",
-    reference_params={"radius": RADIUS},
-    variants=VARIANTS,
-    compute=render,
-    frames=lambda options: (AO_PASS,),
-    thresholds_file=HERE / "thresholds.toml",
-    mask=COVERED,
-    modes=("isolated", "end_to_end"),
-    inputs={
-        # The reference's own pinhole AOVs (normals turned to the camera, depth where covered)...
-        "isolated": {name: FromReference(name) for name in ("normal", "depth", "coverage", "albedo")},
-        # ...or the rasterized G-buffer, one sample per pixel.
-        "end_to_end": {"normal_depth": FromRealtime(GBUFFER, "normal_depth"),
-                       "albedo": FromRealtime(GBUFFER, "albedo")},
-    },
-    reads=("ao", "color"),
-    figures=figures,
-    compared="ao",
-)
+EFFECT = Effect.declared(HERE, VARIANTS, render, reference_params={"radius": RADIUS}, mask=COVERED, inputs={
+    # The reference's own pinhole AOVs (normals turned to the camera, depth where covered)...
+    "isolated": {name: FromReference(name) for name in ("normal", "depth", "coverage", "albedo")},
+    # ...or the rasterized G-buffer, one sample per pixel.
+    "end_to_end": {"normal_depth": FromRealtime(GBUFFER, "normal_depth"), "albedo": FromRealtime(GBUFFER, "albedo")},
+}, frames=lambda options: (AO_PASS,), figures=figures)

@@ -252,6 +252,19 @@ class Effect:
     # What the effect needs from a scene; `fxval run --scene X` plans only the effects whose needs X meets.
     needs: tuple[SceneNeed, ...] = ()
 
+    @classmethod
+    def declared(cls, folder: Path, variants: dict[str, Variant], compute, **code) -> "Effect":
+        """The effect whose folder is ``folder``: what it is (name, summary, default scene, reference,
+        modes, ...) from ``effect.toml`` there, its bounds from ``thresholds.toml`` beside it, and what is
+        code (its variants, passes, frame shaders, inputs, figures, masks, needs) from ``code``."""
+        path = Path(folder) / DECLARATION_FILE
+        data = _load_declaration(path)
+        both = sorted(set(data) & set(code))
+        if both:
+            raise InputError(f"{path}: '{both[0]}' is declared both here and in the effect's code")
+        return cls(**data, variants=variants, compute=compute, thresholds_file=Path(folder) / "thresholds.toml",
+                   **code)
+
     def skip_reason(self, scene) -> str | None:
         """Why the effect does not apply to ``scene`` (a Scene), or None where it does."""
         for need in self.needs:
@@ -373,6 +386,37 @@ def parse_threshold(name: str) -> tuple[str, str]:
     raise InputError(
         f"unknown threshold '{name}' (known: {', '.join(THRESHOLD_NAMES)}, or min_/max_figures.NAME)"
     )
+
+
+DECLARATION_FILE = "effect.toml"
+# The keys an effect's ``effect.toml`` may hold, with their types; lists become tuples.
+_DECLARATION_KEYS = {"name": str, "summary": str, "default_scene": str, "reference": str, "modes": list,
+                     "reads": list, "compared": str, "reference_params": dict, "supersample": int}
+_REQUIRED_KEYS = ("name", "summary", "default_scene", "reference")
+
+
+def _load_declaration(path: Path) -> dict:
+    """``path`` (an effect's ``effect.toml``) checked as pbrt checks a scene: a key nobody reads, a
+    missing one or one of the wrong type is an error that names the file and the key."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise InputError(f"{path}: cannot read the effect's declaration ({err.strerror})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{path}: malformed TOML: {err}") from None
+    unknown = sorted(set(data) - set(_DECLARATION_KEYS))
+    if unknown:
+        raise InputError(f"{path}: unknown key '{unknown[0]}' (known: {', '.join(_DECLARATION_KEYS)})")
+    missing = [k for k in _REQUIRED_KEYS if k not in data]
+    if missing:
+        raise InputError(f"{path}: missing key '{missing[0]}'")
+    for key, value in data.items():
+        kind = _DECLARATION_KEYS[key]
+        if not isinstance(value, kind) or isinstance(value, bool) or (
+                kind is list and not all(isinstance(v, str) for v in value)):
+            raise InputError(f"{path}: '{key}' must be {'a list of strings' if kind is list else kind.__name__}, "
+                             f"got {value!r}")
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
 
 
 @lru_cache(maxsize=None)
