@@ -63,9 +63,10 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
     _judging_options(sw)
 
-    from fxval import baselines, compare_cli
+    from fxval import baselines, compare_cli, diff
 
     compare_cli.add_parser(sub)
+    diff.add_parser(sub)
     baselines.add_approve_parser(sub)
 
     sub.add_parser("info", help="GL renderer, Mitsuba variant and why it was chosen")
@@ -345,6 +346,7 @@ def _approve_metrics(args, project) -> int:
 
 COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": cmd_effects,
             "compare": cmd_compare, "approve": cmd_approve, "sweep": cmd_sweep,
+            "diff": lambda args: __import__("fxval.diff", fromlist=["cmd_diff"]).cmd_diff(args),
             "scene": lambda args: __import__("fxval.scene_info", fromlist=["cmd_scene"]).cmd_scene(args)}
 
 
