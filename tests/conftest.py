@@ -63,8 +63,10 @@ class BrokenVariants:
         from fxval.effects import Param
 
         return self.edited("shading", "blinn_phong", "linear_distance_falloff", {
-            "float spot_falloff(": "uniform float reference_distance;  // metres\n\nfloat spot_falloff(",
-            "/ dist2 * n_dot_l;": "/ (sqrt(dist2) * reference_distance) * n_dot_l;",
+            "vec3 spot_radiance(": "uniform float reference_distance;  // metres\n\nvec3 spot_radiance(",
+            # 1/d^2 -> 1/(d reference_distance): the irradiance times d / reference_distance
+            "vec3 irradiance = spot_irradiance(s, L, l);":
+                "vec3 irradiance = spot_irradiance(s, L, l) * length(L.position - s.position) / reference_distance;",
         }, (Param("reference_distance", 6.0, "where 1/d and 1/d^2 agree"),))
 
     @staticmethod

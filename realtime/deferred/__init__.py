@@ -183,13 +183,10 @@ class DeferredRenderer(Owned):
     def _allocate_targets(self) -> None:
         ctx = self.ctx
         size = self.ss_size
-        self.g_textures = [self.own(ctx.texture(size, 4, dtype="f4")) for _ in range(4)]
-        for t in self.g_textures:
-            t.filter = (0x2600, 0x2600)  # GL_NEAREST
+        self.g_textures = self.float_textures(size, 4, 4, 4, 4)
         self.g_depth = self.own(ctx.depth_texture(size))
         self.gbuffer_fbo = self.own(ctx.framebuffer(color_attachments=self.g_textures, depth_attachment=self.g_depth))
-        self.hdr_ss = self.own(ctx.texture(size, 4, dtype="f4"))
-        self.hdr_ss.filter = (0x2600, 0x2600)
+        (self.hdr_ss,) = self.float_textures(size, 4)
         self.hdr_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr_ss]))
         self.hdr = self.own(ctx.texture(self.resolution, 4, dtype="f4"))
         self.resolve_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr]))

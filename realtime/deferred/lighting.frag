@@ -32,10 +32,40 @@ struct Surface {
     float exponent;
 };
 
+// Mitsuba's spot falloff (the light model both sides share, so the frame owns it and every shading variant
+// uses it): full intensity inside the beam width, linear in angle down to zero at the cutoff.
+float spot_falloff(SpotLight L, vec3 to_surface_unit) {
+    float cos_theta = dot(to_surface_unit, L.direction);
+    if (cos_theta <= L.cos_cutoff) return 0.0;
+    if (cos_theta >= L.cos_beam_width) return 1.0;
+    return (L.cutoff - acos(cos_theta)) / (L.cutoff - L.beam_width);
+}
+
+// The irradiance L gives s (intensity x falloff / d^2 x cos, W/m^2) and l, the unit direction to the light;
+// exactly 0 where the light is behind the surface or outside its cone.
+vec3 spot_irradiance(Surface s, SpotLight L, out vec3 l) {
+    vec3 to_light = L.position - s.position;
+    float dist2 = dot(to_light, to_light);
+    l = to_light * inversesqrt(dist2);
+    float n_dot_l = dot(s.normal, l);
+    if (n_dot_l <= 0.0) return vec3(0.0);
+    return L.intensity * spot_falloff(L, -l) / dist2 * n_dot_l;
+}
+
 // The world size of one shadow-map texel where the shadow map sees the surface: shadow variants give
 // their offsets in texels, so a bias means the same at every scene scale.
 float shadow_texel_world(Surface s, SpotLight L) {
     return shadow_texel_size * max(dot(s.position - L.position, L.direction), 0.0);
+}
+
+// Where a shadows variant looks the surface up in the shadow map (uv, and depth in [0, 1]): moved off the
+// surface by normal_offset along the normal and depth_bias towards the light, both in shadow-map texels at
+// the surface (a bias in metres would depend on the scene's scale).
+vec3 shadow_map_coord(Surface s, SpotLight L, float normal_offset, float depth_bias) {
+    float texel = shadow_texel_world(s, L);
+    vec3 p = s.position + (s.normal * normal_offset + normalize(L.position - s.position) * depth_bias) * texel;
+    vec4 clip = light_view_proj * vec4(p, 1.0);
+    return (clip.xyz / clip.w) * 0.5 + 0.5;
 }
 
 vec3 spot_radiance(Surface s, SpotLight L);

@@ -5,10 +5,7 @@ uniform float depth_bias;
 uniform int radius;
 
 float shadow_visibility(Surface s, SpotLight L) {
-    float texel = shadow_texel_world(s, L);
-    vec3 p = s.position + (s.normal * normal_offset + normalize(L.position - s.position) * depth_bias) * texel;
-    vec4 clip = light_view_proj * vec4(p, 1.0);
-    vec3 uvz = (clip.xyz / clip.w) * 0.5 + 0.5;
+    vec3 uvz = shadow_map_coord(s, L, normal_offset, depth_bias);
     float sum = 0.0;
     for (int y = -radius; y <= radius; ++y)
         for (int x = -radius; x <= radius; ++x)

@@ -96,11 +96,7 @@ class DofPass(Owned):
         ctx = self.ctx = session.ctx
         self.session = session
         self.resolution = resolution
-        self.color = self.own(ctx.texture(resolution, 4, dtype="f4"))
-        self.depth = self.own(ctx.texture(resolution, 1, dtype="f4"))
-        self.output = self.own(ctx.texture(resolution, 4, dtype="f4"))
-        for t in (self.color, self.depth, self.output):
-            t.filter = (0x2600, 0x2600)
+        self.color, self.depth, self.output = self.float_textures(resolution, 4, 1, 4)
         self.fbo = self.own(ctx.framebuffer(color_attachments=[self.output]))
 
     def run(self, color: np.ndarray, depth: np.ndarray, camera, variant: Variant, params: dict,

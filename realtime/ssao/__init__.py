@@ -116,11 +116,7 @@ class AOPass(Owned):
         ctx = self.ctx = session.ctx
         self.session = session
         self.resolution = resolution
-        self.input = self.own(ctx.texture(resolution, 4, dtype="f4"))
-        self.ao = self.own(ctx.texture(resolution, 1, dtype="f4"))
-        self.blurred = self.own(ctx.texture(resolution, 1, dtype="f4"))
-        for t in (self.input, self.ao, self.blurred):
-            t.filter = (0x2600, 0x2600)  # GL_NEAREST
+        self.input, self.ao, self.blurred = self.float_textures(resolution, 4, 1, 1)
         self.ao_fbo = self.own(ctx.framebuffer(color_attachments=[self.ao]))
         self.blur_fbo = self.own(ctx.framebuffer(color_attachments=[self.blurred]))
         self.result = self.ao

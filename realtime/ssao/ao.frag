@@ -36,6 +36,12 @@ float random01(ivec2 px, int index, int stream) {
     return float(h >> 8) / 16777216.0;
 }
 
+// An orthonormal frame about the unit normal N: (t, b, N), for variants that sample around the normal.
+mat3 tangent_frame(vec3 N) {
+    vec3 t = normalize(abs(N.z) < 0.999 ? cross(N, vec3(0.0, 0.0, 1.0)) : cross(N, vec3(1.0, 0.0, 0.0)));
+    return mat3(t, cross(N, t), N);
+}
+
 float ambient_occlusion(vec3 P, vec3 N, ivec2 px);
 
 void main() {

@@ -5,8 +5,8 @@ uniform int samples;
 uniform float bias;
 
 float ambient_occlusion(vec3 P, vec3 N, ivec2 px) {
-    vec3 t = normalize(abs(N.z) < 0.999 ? cross(N, vec3(0.0, 0.0, 1.0)) : cross(N, vec3(1.0, 0.0, 0.0)));
-    vec3 b = cross(N, t);
+    mat3 frame = tangent_frame(N);
+    vec3 t = frame[0], b = frame[1];
     float occluded = 0.0;
     for (int i = 0; i < samples; ++i) {
         float u = random01(px, i, 0), v = random01(px, i, 1);

@@ -22,20 +22,14 @@ from __future__ import annotations
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import first_hit, has_alpha_test, occluded, render_aovs, scene_dict
+from fxval.mitsuba_scene import (first_surface, has_alpha_test, occluded, register_integrator, render_aovs,
+                                 scene_dict)
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_ambient_occlusion"
-_REGISTERED = False
 
 
-def register() -> None:
-    global _REGISTERED
-    if _REGISTERED:
-        return
-    mi = mitsuba()
-    import drjit as dr
-
+def _ambient_occlusion(mi, dr):
     class AmbientOcclusion(mi.SamplingIntegrator):
         def __init__(self, props):
             mi.SamplingIntegrator.__init__(self, props)
@@ -44,8 +38,7 @@ def register() -> None:
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             masked = has_alpha_test(scene)  # alpha-tested surfaces: rays pass where the test cuts them
-            si = first_hit(scene, ray, active, masked)
-            valid = active & si.is_valid()
+            si, valid = first_surface(scene, ray, active)
             n = si.sh_frame.n
             n = dr.select(dr.dot(n, -ray.d) < 0, -n, n)  # two-sided: the hemisphere the viewer sees
             direction = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
@@ -62,13 +55,12 @@ def register() -> None:
         def to_string(self):
             return f"AmbientOcclusion[radius={self.radius}]"
 
-    mi.register_integrator(INTEGRATOR, lambda props: AmbientOcclusion(props))
-    _REGISTERED = True
+    return AmbientOcclusion
 
 
 def prepare(job: ReferenceJob):
     mi = mitsuba()
-    register()
+    register_integrator(INTEGRATOR, _ambient_occlusion)
     ambient = [float(v) for v in job.geometry.scene.ambient.radiance]
     integrator = {"type": INTEGRATOR, "radius": float(job.params["radius"]), "ambient": ambient}
     scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, lights=False))

@@ -14,20 +14,14 @@ from __future__ import annotations
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import BSDF_NAME, PHONG_BSDF_NAME, first_hit, has_alpha_test, occluded, scene_dict
+from fxval.mitsuba_scene import (BSDF_NAME, PHONG_BSDF_NAME, first_surface, has_alpha_test, occluded,
+                                 register_integrator, scene_dict)
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_direct_all_lights"
-_REGISTERED = False
 
 
-def register() -> None:
-    global _REGISTERED
-    if _REGISTERED:
-        return
-    mi = mitsuba()
-    import drjit as dr
-
+def _direct_all_lights(mi, dr):
     class DirectAllLights(mi.SamplingIntegrator):
         def __init__(self, props):
             mi.SamplingIntegrator.__init__(self, props)
@@ -35,8 +29,7 @@ def register() -> None:
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             masked = has_alpha_test(scene)  # alpha-tested surfaces: rays pass where the test cuts them
-            si = first_hit(scene, ray, active, masked)
-            valid = active & si.is_valid()
+            si, valid = first_surface(scene, ray, active)
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
             result = mi.Spectrum(0.0)
@@ -55,8 +48,12 @@ def register() -> None:
         def to_string(self):
             return f"DirectAllLights[shadows={self.shadows}]"
 
-    mi.register_integrator(INTEGRATOR, lambda props: DirectAllLights(props))
-    _REGISTERED = True
+    return DirectAllLights
+
+
+def register() -> None:
+    """Register this product's integrator (bloom and thinlens render their images with it too)."""
+    register_integrator(INTEGRATOR, _direct_all_lights)
 
 
 def prepare(job: ReferenceJob):

@@ -19,6 +19,7 @@ import numpy as np
 from fxval.errors import EnvironmentProblem, InputError
 
 GLSL_VERSION = "#version 430 core\n"
+GL_NEAREST = 0x2600  # moderngl takes GL enums for a texture's filter
 
 
 def _create_context():
@@ -509,6 +510,14 @@ class Owned:
     def own(self, obj):
         self.__dict__.setdefault("_owned", []).append(obj)
         return obj
+
+    def float_textures(self, size: tuple[int, int], *components: int) -> list:
+        """One owned float32 texture of ``size`` per entry of ``components`` (its channel count), sampled
+        nearest: a pass reads its inputs texel by texel, so nothing may blend neighbours."""
+        textures = [self.own(self.ctx.texture(tuple(size), n, dtype="f4")) for n in components]
+        for t in textures:
+            t.filter = (GL_NEAREST, GL_NEAREST)
+        return textures
 
     def release(self) -> None:
         for obj in reversed(self.__dict__.pop("_owned", [])):

@@ -31,6 +31,29 @@ def _register_bsdf() -> None:
     _REGISTERED = True
 
 
+_INTEGRATORS: set[str] = set()
+
+
+def register_integrator(name: str, define) -> None:
+    """Register, once per process, the Python integrator class that ``define(mi, dr)`` returns (a subclass
+    of the chosen variant's ``mi.SamplingIntegrator``, so it can only be defined once Mitsuba is loaded)
+    under ``name``; a scene dict names it as ``{"type": name}``."""
+    if name in _INTEGRATORS:
+        return
+    import drjit as dr
+
+    mi = mitsuba()
+    integrator = define(mi, dr)
+    mi.register_integrator(name, lambda props: integrator(props))
+    _INTEGRATORS.add(name)
+
+
+def first_surface(scene, ray, active):
+    """The first surface ``ray`` hits where the alpha test keeps it, and where there is one."""
+    si = first_hit(scene, ray, active, has_alpha_test(scene))
+    return si, active & si.is_valid()
+
+
 def _bitmap(texels: np.ndarray, wrap: str):
     mi = mitsuba()
     # Texels are already linear (decoded once, for both renderers); Mitsuba's "clamp" is GL's CLAMP_TO_EDGE.
@@ -62,8 +85,6 @@ def has_alpha_test(scene) -> bool:
 
 
 def _cut_away(si, ray, active):
-    import drjit as dr
-
     return active & si.is_valid() & (si.bsdf(ray).eval_attribute_1(OPACITY, si, active) < 0.5)
 
 
@@ -209,16 +230,9 @@ def scene_dict(
 
 
 AOV_INTEGRATOR = "fxval_pinhole_aovs"
-_AOVS_REGISTERED = False
 
 
-def _register_aov_integrator() -> None:
-    global _AOVS_REGISTERED
-    if _AOVS_REGISTERED:
-        return
-    mi = mitsuba()
-    import drjit as dr
-
+def _pinhole_aovs(mi, dr):
     class PinholeAovs(mi.SamplingIntegrator):
         """Per sample: view depth, shading normal, albedo and 1 for a hit (0 for a miss), as AOVs."""
 
@@ -228,8 +242,7 @@ def _register_aov_integrator() -> None:
             self.forward = mi.Vector3f(props["forward"])
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
-            si = first_hit(scene, ray, active, has_alpha_test(scene))
-            valid = active & si.is_valid()
+            si, valid = first_surface(scene, ray, active)
             depth = dr.select(valid, dr.dot(si.p - self.origin, self.forward), 0.0)
             n = dr.select(valid, si.sh_frame.n, 0.0)
             albedo = dr.select(valid, si.bsdf(ray).eval_diffuse_reflectance(si, valid), 0.0)
@@ -242,8 +255,7 @@ def _register_aov_integrator() -> None:
         def to_string(self):
             return "PinholeAovs[]"
 
-    mi.register_integrator(AOV_INTEGRATOR, lambda props: PinholeAovs(props))
-    _AOVS_REGISTERED = True
+    return PinholeAovs
 
 
 def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: int = 16, seed: int = 0) -> dict:
@@ -255,7 +267,7 @@ def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: in
     it); albedo is the footprint mean. Pixels that see no surface have coverage 0 and depth 0.
     """
     mi = mitsuba()
-    _register_aov_integrator()
+    register_integrator(AOV_INTEGRATOR, _pinhole_aovs)
     cam = geometry.scene.camera
     forward = np.subtract(cam.target, cam.position)
     forward = forward / np.linalg.norm(forward)
