@@ -77,6 +77,12 @@ class BrokenVariants:
 
         return failed_metrics(judged_as(case, base, effect_name))
 
+    def slip_failures(self, fxval_case, effect_name: str, base: str, slip: str, edits: dict, **case) -> set[str]:
+        """What ``base`` with one deliberate slip (``edits`` of its GLSL, named ``slip``) fails under
+        ``base``'s own bounds, rendered by ``fxval_case(effect_name, ..., **case)``."""
+        name = self.edited(effect_name, base, f"{base}_{slip}", edits)
+        return self.failures(fxval_case(effect_name, name, **case), effect_name, base)
+
     def remove(self):
         from fxval.effects import unregister_variant
 

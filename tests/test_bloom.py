@@ -97,9 +97,7 @@ SEED_BREAKS = [
 
 @pytest.mark.parametrize("base, slip, expected", SEED_BREAKS, ids=[f"{b}-{s}" for b, s, _ in SEED_BREAKS])
 def test_seed_gather_broken_fails(fxval_case, broken_variant, base, slip, expected):
-    name = broken_variant.edited("bloom", base, f"{base}_{slip}", SLIPS[slip])
-    case = fxval_case("bloom", name, mode="isolated", resolution=RES)
-    failed = broken_variant.failures(case, "bloom", base)
+    failed = broken_variant.slip_failures(fxval_case, "bloom", base, slip, SLIPS[slip], mode="isolated", resolution=RES)
     assert expected <= failed, failed
 
 

@@ -129,9 +129,7 @@ SEED_BREAKS = [
 
 @pytest.mark.parametrize("base, slip, expected", SEED_BREAKS, ids=[f"{b}-{s}" for b, s, _ in SEED_BREAKS])
 def test_seed_readings_broken_fail(fxval_case, broken_variant, base, slip, expected):
-    name = broken_variant.edited("dof", base, f"{base}_{slip}", SLIPS[slip])
-    case = fxval_case("dof", name, mode="isolated", resolution=RES)
-    failed = broken_variant.failures(case, "dof", base)
+    failed = broken_variant.slip_failures(fxval_case, "dof", base, slip, SLIPS[slip], mode="isolated", resolution=RES)
     assert expected <= failed, failed
 
 

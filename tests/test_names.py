@@ -11,10 +11,12 @@ import os
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 
 from fxval.names import MAX_LENGTH, safe_filename
 
@@ -75,62 +77,22 @@ def test_baseline_names_are_safe_and_unchanged_for_safe_names():
 # --------------------------------------------------------------------------
 
 
-def _toml(value: str) -> str:
-    return json.dumps(value)  # a JSON string (\uXXXX escapes) is a TOML basic string
+STUDIO = Path(__file__).parent / "example_project" / "studio.toml"
 
 
 def weird_scene(scene_name: str) -> str:
     """The example project's studio with every name (scene, lights, materials, meshes) from NAMES."""
     rot = NAMES[NAMES.index(scene_name):] + NAMES[:NAMES.index(scene_name)] if scene_name in NAMES else NAMES
     light_a, light_b, mat_a, mat_b, mesh_a, mesh_b = (rot * 2)[1:7]
-    return f"""
-name = {_toml(scene_name)}
-description = "names that are not file names"
-
-[camera]
-position = [0.0, 1.0, 4.0]
-target = [0.0, 0.8, 0.0]
-fov = 45.0
-
-[[lights]]
-name = {_toml(light_a)}
-position = [-0.8, 2.4, 4.4]
-target = [-0.5, 0.8, 0.0]
-intensity = [40.0, 38.0, 34.0]
-cutoff_angle = 20.0
-beam_width = 8.0
-
-[[lights]]
-name = {_toml(light_b)}
-position = [1.2, 0.6, 4.0]
-target = [0.6, 0.9, 0.0]
-intensity = [12.0, 16.0, 24.0]
-cutoff_angle = 18.0
-beam_width = 6.0
-
-[materials.{_toml(mat_a)}]
-albedo = [0.6, 0.2, 0.1]
-specular = [0.3, 0.3, 0.3]
-exponent = 40.0
-
-[materials.{_toml(mat_b)}]
-albedo = [0.2, 0.5, 0.3]
-
-[[meshes]]
-name = {_toml(mesh_a)}
-shape = "sphere"
-radius = 0.5
-material = {_toml(mat_a)}
-transform = {{ translate = [-0.6, 0.8, 0.0] }}
-
-[[meshes]]
-name = {_toml(mesh_b)}
-shape = "cylinder"
-radius = 0.35
-height = 1.0
-material = {_toml(mat_b)}
-transform = {{ translate = [0.7, 0.8, 0.0] }}
-"""
+    scene = tomllib.loads(STUDIO.read_text())
+    scene.update(name=scene_name, description="names that are not file names")
+    for light, name in zip(scene["lights"], (light_a, light_b), strict=True):
+        light["name"] = name
+    materials = dict(zip((mat_a, mat_b), scene["materials"].values(), strict=True))
+    for mesh, name, material in zip(scene["meshes"], (mesh_a, mesh_b), materials, strict=True):
+        mesh.update(name=name, material=material)
+    scene["materials"] = materials
+    return tomli_w.dumps(scene)
 
 
 def snapshot(root: Path) -> dict[str, tuple]:
