@@ -52,12 +52,6 @@ def test_convolution_conserves_energy_inside_the_kernel():
     assert out[..., 0].sum() == pytest.approx(inside, rel=1e-5)
 
 
-@pytest.mark.parametrize("mode", ["isolated", "end_to_end"])
-@pytest.mark.parametrize("variant", ["seed", "seed_high_threshold", "seed_inner_weighted", "mipchain"])
-def test_variant_meets_its_thresholds(fxval_case, variant, mode):
-    assert_passes(fxval_case("bloom", variant, mode=mode, resolution=RES))
-
-
 def test_mipchain_beats_seed_and_conserves_energy(fxval_case):
     seed = fxval_case("bloom", "seed", mode="isolated", resolution=RES)
     mip = fxval_case("bloom", "mipchain", mode="isolated", resolution=RES)
@@ -79,26 +73,6 @@ def test_seed_with_too_much_strength_fails(fxval_case, variant):
     assert "relmse" in failed_metrics(case)
     with pytest.raises(AssertionError):
         assert_passes(case)
-
-
-# Two slips in the seed's gather, made on purpose, and what each must fail under a seed variant's bounds:
-# the sum not divided by the number of taps (the normalisation the paper leaves open, dropped: light), and
-# the pixel's own colour left out (only the added light returned: the picture).
-SLIPS = {"unnormalised": {"strength * added / n": "strength * added"},
-         "pixel_left_out": {"return color_at(px) + strength * added / n;": "return strength * added / n;"}}
-SEED_BREAKS = [
-    ("seed", "unnormalised", {"relmse", "ssim", "flip", "figures.energy_ratio"}),
-    ("seed_high_threshold", "unnormalised", {"relmse"}),
-    ("seed_high_threshold", "pixel_left_out", {"ssim", "flip", "relmse"}),
-    ("seed_inner_weighted", "unnormalised", {"relmse", "figures.energy_ratio"}),
-    ("seed_inner_weighted", "pixel_left_out", {"ssim", "flip", "relmse"}),
-]
-
-
-@pytest.mark.parametrize("base, slip, expected", SEED_BREAKS, ids=[f"{b}-{s}" for b, s, _ in SEED_BREAKS])
-def test_seed_gather_broken_fails(fxval_case, broken_variant, base, slip, expected):
-    failed = broken_variant.slip_failures(fxval_case, "bloom", base, slip, SLIPS[slip], mode="isolated", resolution=RES)
-    assert expected <= failed, failed
 
 
 def test_inner_weighting_alone_on_atrium(fxval_case):

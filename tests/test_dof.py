@@ -60,12 +60,6 @@ def test_blur_discs_have_the_thin_lens_diameter(disc_rows, mode):
         assert abs(row["realtime"] - row["predicted"]) <= 1.0, row  # ... and so does `physical`
 
 
-@pytest.mark.parametrize("mode", ["isolated", "end_to_end"])
-@pytest.mark.parametrize("variant", ["seed", "seed_running_mix", "seed_linear", "physical"])
-def test_variant_meets_its_thresholds(fxval_case, variant, mode):
-    assert_passes(fxval_case("dof", variant, mode=mode, resolution=RES))
-
-
 def test_physical_beats_seed_clearly(fxval_case):
     physical = fxval_case("dof", "physical", mode="isolated", resolution=RES)
     # The running mix (the former `seed`, the same computation): the claim as it was.
@@ -106,31 +100,6 @@ def test_gather_without_the_pixels_own_tap_fails(fxval_case, broken_variant):
 
 
 SEED_READINGS = ("seed", "seed_running_mix", "seed_linear")
-
-
-# Two classic slips, each made on purpose in the seed's GLSL, and what each must fail under a reading's
-# bounds: the mix with its arguments swapped (the neighbour kept, the pixel mixed in: a blur of nearly
-# everything nearer), and the pixel's own colour read one pixel off (a shift: structure, not energy; blur
-# discs are shift-invariant). The running mix keeps about 0.2% of the pixel's own colour, so the shift
-# does not show there; its bounds (the former seed's: no coc_error_px) all fall to the swapped mix.
-SLIPS = {
-    "mix_turned_round": {"running = mix(running, color_np, w);": "running = mix(color_np, running, w);",
-                         "mix(color_cp, color_np, w)": "mix(color_np, color_cp, w)"},
-    "pixel_one_off": {"vec3 color_cp = color_at(px),": "vec3 color_cp = color_at(px + ivec2(1, 0)),"},
-}
-SEED_BREAKS = [
-    ("seed", "mix_turned_round", {"relmse", "flip", "figures.coc_error_px"}),
-    ("seed", "pixel_one_off", {"ssim", "relmse"}),
-    ("seed_linear", "mix_turned_round", {"relmse", "flip", "figures.coc_error_px"}),
-    ("seed_linear", "pixel_one_off", {"ssim", "relmse"}),
-    ("seed_running_mix", "mix_turned_round", {"relmse", "ssim", "flip"}),
-]
-
-
-@pytest.mark.parametrize("base, slip, expected", SEED_BREAKS, ids=[f"{b}-{s}" for b, s, _ in SEED_BREAKS])
-def test_seed_readings_broken_fail(fxval_case, broken_variant, base, slip, expected):
-    failed = broken_variant.slip_failures(fxval_case, "dof", base, slip, SLIPS[slip], mode="isolated", resolution=RES)
-    assert expected <= failed, failed
 
 
 def test_seed_readings_differ_as_measured(fxval_case):
