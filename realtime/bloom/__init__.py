@@ -94,9 +94,8 @@ FRAMES = {"gather": GATHER, "pyramid": PYRAMID}
 
 class BloomPasses(Owned):
     def __init__(self, session, resolution: tuple[int, int]):
-        ctx = self.ctx = session.ctx
-        self.session = session
-        self.resolution = resolution
+        super().__init__(session, resolution)
+        ctx = self.ctx
         w, h = resolution
         self.input = self._texture((w, h))
         self.output = self._texture((w, h))

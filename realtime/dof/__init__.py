@@ -93,9 +93,8 @@ DOF_PASS = FrameShader("dof", (HERE / "dof.frag",), hooks=(Hook("vec3 depth_of_f
 
 class DofPass(Owned):
     def __init__(self, session, resolution: tuple[int, int]):
-        ctx = self.ctx = session.ctx
-        self.session = session
-        self.resolution = resolution
+        super().__init__(session, resolution)
+        ctx = self.ctx
         self.color, self.depth, self.output = self.float_textures(resolution, 4, 1, 4)
         self.fbo = self.own(ctx.framebuffer(color_attachments=[self.output]))
 

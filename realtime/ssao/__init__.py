@@ -113,9 +113,8 @@ class AOPass(Owned):
     """The targets of the AO pass (a variant's GLSL) and the optional blur, at one resolution."""
 
     def __init__(self, session, resolution: tuple[int, int]):
-        ctx = self.ctx = session.ctx
-        self.session = session
-        self.resolution = resolution
+        super().__init__(session, resolution)
+        ctx = self.ctx
         self.input, self.ao, self.blurred = self.float_textures(resolution, 4, 1, 1)
         self.ao_fbo = self.own(ctx.framebuffer(color_attachments=[self.ao]))
         self.blur_fbo = self.own(ctx.framebuffer(color_attachments=[self.blurred]))

@@ -505,7 +505,11 @@ def flip_rows(image: np.ndarray) -> np.ndarray:
 
 
 class Owned:
-    """Base of a session resource: every GL object made through :meth:`own` is released by :meth:`release`."""
+    """Base of a session resource at one resolution: every GL object made through :meth:`own` is released
+    by :meth:`release`."""
+
+    def __init__(self, session, resolution: tuple[int, int]):
+        self.session, self.ctx, self.resolution = session, session.ctx, resolution
 
     def own(self, obj):
         self.__dict__.setdefault("_owned", []).append(obj)
