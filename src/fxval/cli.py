@@ -46,6 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bars")
     r.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
     _judging_options(r)
+    _junit_option(r)
 
     sw = sub.add_parser("sweep", help="run one variant over a grid of parameter values, with charts")
     sw.add_argument("effect")
@@ -62,6 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true")
     sw.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
     _judging_options(sw)
+    _junit_option(sw)
 
     from fxval import baselines, compare_cli, diff
 
@@ -85,6 +87,27 @@ def _judging_options(p) -> None:
                    "else ./baselines)")
 
 
+def _junit_option(p) -> None:
+    p.add_argument("--junit-xml", metavar="FILE", help="also write the cases as JUnit XML for CI (fxval.junit: a new "
+                   "file or a JUnit file is replaced, anything else refused)")
+
+
+def _junit_target(args) -> Path | None:
+    """``--junit-xml FILE`` checked before anything renders (:func:`fxval.junit.check_target`)."""
+    if not args.junit_xml:
+        return None
+    from fxval.junit import check_target
+
+    return check_target(Path(args.junit_xml), out=Path(args.out))
+
+
+def _write_junit(args, result) -> None:
+    if args.junit_xml:
+        from fxval.junit import write_junit
+
+        print(f"junit: {write_junit(Path(args.junit_xml), result, report=Path(args.out))}")
+
+
 def _exit_status(result) -> int:
     """0 only when every case passed; failed, error and unjudged cases all give 1 (see the docstring)."""
     return 0 if result.passed and result.cases else EXIT_FAILED
@@ -106,6 +129,7 @@ def cmd_run(args) -> int:
     specs = plan(_split(args.effects), scene=args.scene, variants=_split(args.variants),
                  resolution=parse_resolution(args.res), quality=args.quality, mode=args.mode)
     _print_skipped(args)
+    _junit_target(args)
     cache_dir = Path(args.cache) if args.cache else project.cache
     cache = RenderCache(cache_dir, refresh=args.refresh)
     out = Path(args.out)
@@ -116,6 +140,7 @@ def cmd_run(args) -> int:
         console = Console(width=160)  # a log file or CI: do not squeeze the table into 80 columns
     _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")
+    _write_junit(args, result)
     return _exit_status(result)
 
 
@@ -238,6 +263,7 @@ def cmd_sweep(args) -> int:
     grid = dict(parse_param(text) for text in args.param)
     specs = grid_specs(args.effect, args.variant, grid, scene=args.scene, resolution=parse_resolution(args.res),
                        quality=args.quality, mode=args.mode)
+    _junit_target(args)
     cache = RenderCache(Path(args.cache) if args.cache else project.cache, refresh=args.refresh)
     command = command_line() or shlex.join(
         ["fxval", "sweep", args.effect, "--variant", args.variant, *[a for p in args.param for a in ("--param", p)],
@@ -249,6 +275,7 @@ def cmd_sweep(args) -> int:
     console = Console() if Console().is_terminal else Console(width=160)
     _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")
+    _write_junit(args, result)
     return _exit_status(result)
 
 

@@ -1,0 +1,171 @@
+"""JUnit XML of a run (``fxval run --junit-xml FILE``, ``fxval sweep --junit-xml FILE``), for CI systems.
+
+The file follows the JUnit schema that Jenkins' xUnit plugin defines and pytest's own ``--junitxml``
+(family xunit2) writes, ``junit-10.xsd`` (tests/data holds it; tests validate against it)::
+
+    <testsuites name="fxval" tests= failures= errors= skipped= time=>
+      <testsuite name="fxval" tests= failures= errors= skipped= time= timestamp= hostname=>
+        <properties>  fxval.report (the report's index.html), fxval.results (its results.json),
+                      fxval.command, gl_renderer, mitsuba_variant, libllvm  </properties>
+        <testcase classname="EFFECT.VARIANT" name="SCENE-MODE-WxH[overrides]">
+          <failure type="fxval.bounds" message="the failing checks">one line per failing check: its
+              readable line, then metric=... value=... op=... bound=... noise_floor=... kind=... source=...
+          </failure>                              (status "fail")
+          <error type="fxval.case_error" message="why it could not be computed"/>   (status "error")
+          <skipped type="fxval.unjudged" message="no bound applies ..."/>            (status "unjudged")
+          <system-out>the case id, the command that reproduces it, the report</system-out>
+        </testcase>
+
+An unjudged case is "skipped" there because CI tools have no other word for it; fxval's exit status
+still counts it as no pass (1), so a pipeline does not go green on nothing judged.
+
+Which FILE fxval writes: a new path, or a file that already is JUnit XML (a root element
+``testsuites`` or ``testsuite``, whoever wrote it: CI tools overwrite their JUnit files on each run, and so
+does fxval). Anything else (a user's file that is not JUnit XML, a folder, a symbolic link, a path inside
+the ``--out`` folder, which fxval replaces whole) is refused before anything renders: one line, exit 2.
+The file is written atomically (:func:`fxval.files.atomic_write_bytes`: a temporary file beside it, then
+renamed), so a reader never sees half of it; nothing else is written.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import socket
+import xml.etree.ElementTree as ET
+from datetime import datetime
+from pathlib import Path
+
+from fxval.errors import InputError
+
+__all__ = ["check_target", "junit_xml", "write_junit"]
+
+JUNIT_ROOTS = ("testsuites", "testsuite")
+# Characters XML 1.0 cannot hold at all (most C0 controls, surrogates, U+FFFE/U+FFFF): a scene or variant
+# may be named anything, so such characters are written escaped, as Python shows them.
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def _text(value) -> str:
+    return _NOT_XML.sub(lambda m: repr(m.group())[1:-1], str(value))
+
+
+def _is_junit(path: Path) -> bool:
+    try:
+        for _, element in ET.iterparse(path, events=("start",)):
+            return element.tag in JUNIT_ROOTS
+    except (ET.ParseError, OSError, UnicodeDecodeError):
+        return False
+    return False
+
+
+def check_target(path: Path, *, option: str = "--junit-xml", out: Path | None = None) -> Path:
+    """The absolute path fxval may write the JUnit file to (see the module docstring); InputError else."""
+    target = Path(os.path.abspath(path))
+    if out is not None and target.is_relative_to(Path(os.path.abspath(out))):
+        raise InputError(f"{option} {path}: is inside the report folder {out}, which fxval replaces whole; "
+                         "give a path outside it")
+    if target.is_symlink():
+        raise InputError(f"{option} {path}: is a symbolic link; give the path of a file")
+    if target.exists():
+        if not target.is_file():
+            raise InputError(f"{option} {path}: is not a file")
+        if not _is_junit(target):
+            raise InputError(f"{option} {path}: exists and is not JUnit XML; fxval replaces only a JUnit "
+                             "file (give a new path or move the file away)")
+        return target
+    for parent in target.parents:  # the part of the path that exists must be a folder
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{option} {path}: {parent} is not a folder")
+            break
+    return target
+
+
+def _name(case) -> str:
+    w, h = case.resolution
+    name = f"{case.scene}-{case.mode}-{w}x{h}"
+    return _text(f"{name}[{case.overrides}]" if case.overrides else name)
+
+
+def check_details(check) -> str:
+    """'metric=relmse value=0.00021 op=<= bound=0.0001 noise_floor=1.9e-06 kind=... source="..."' of a
+    :class:`fxval.judge.Check`."""
+    def number(v):
+        return "none" if v is None else f"{v:.6g}"
+
+    fields = [f"metric={check.metric}", f"value={number(check.value)}", f"op={check.op}",
+              f"bound={number(check.bound)}", f"noise_floor={number(check.noise_floor)}",
+              f"kind={check.kind}", f'source="{check.source}"']
+    if check.approved is not None:
+        fields.append(f"approved={number(check.approved)}")
+    return " ".join(fields)
+
+
+def _verdict_element(case) -> ET.Element | None:
+    """The <failure>, <error> or <skipped> of a case; None for a pass."""
+    if case.status == "error":
+        return ET.Element("error", type="fxval.case_error", message=_text(case.error or "could not be computed"))
+    if case.status == "unjudged":
+        return ET.Element("skipped", type="fxval.unjudged", message="unjudged: no bound applies to this case "
+                          "(add thresholds or approve a baseline: fxval approve --metrics); not a pass")
+    if case.status != "fail":
+        return None
+    failed = [c for c in case.checks if c.outcome == "fail"]
+    lines = [line for c in failed for line in (c.line(), "  " + check_details(c))] or list(case.failures)
+    element = ET.Element("failure", type="fxval.bounds",
+                         message=_text("; ".join(case.failures) or "failed its bounds"))
+    element.text = _text("\n".join(lines or ["failed its bounds"]))
+    return element
+
+
+def _testcase(case, report: Path | None) -> ET.Element:
+    element = ET.Element("testcase", classname=_text(f"{case.effect}.{case.variant}"), name=_name(case))
+    verdict = _verdict_element(case)
+    if verdict is not None:
+        element.append(verdict)
+    out = ET.SubElement(element, "system-out")
+    lines = [f"case: {case.case_id}", f"status: {case.status}", f"reproduce: {case.command}"]
+    if report is not None:
+        lines.append(f"report: {report / 'index.html'}")
+    out.text = _text("\n".join(lines))
+    return element
+
+
+def _properties(result, report: Path | None) -> ET.Element:
+    properties = ET.Element("properties")
+    env = result.environment or {}
+    values = {"fxval.report": report and report / "index.html", "fxval.results": report and report / "results.json",
+              "fxval.command": result.command, **{k: env.get(k) for k in ("gl_renderer", "mitsuba_variant", "libllvm")}}
+    for name, value in values.items():
+        if value:
+            ET.SubElement(properties, "property", name=name, value=_text(value))
+    return properties
+
+
+def junit_xml(result, *, report: Path | None = None) -> bytes:
+    """The JUnit XML document of ``result`` (a :class:`fxval.results.RunResult`); ``report`` is the report
+    folder it was written to, named in the properties."""
+    report = Path(os.path.abspath(report)) if report is not None else None
+    counts = {s: sum(1 for c in result.cases if c.status == s) for s in ("fail", "error", "unjudged")}
+    totals = {"tests": str(len(result.cases)), "failures": str(counts["fail"]), "errors": str(counts["error"]),
+              "skipped": str(counts["unjudged"]), "time": f"{sum((result.stages_s or {}).values()):.3f}"}
+    root = ET.Element("testsuites", name="fxval", **{k: v for k, v in totals.items() if k != "skipped"})
+    suite = ET.SubElement(root, "testsuite", name="fxval", **totals,
+                          timestamp=datetime.now().astimezone().isoformat(timespec="seconds"),
+                          hostname=_text(socket.gethostname() or "localhost"))
+    suite.append(_properties(result, report))
+    for case in result.cases:
+        suite.append(_testcase(case, report))
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
+
+
+def write_junit(path: Path, result, *, report: Path | None = None, option: str = "--junit-xml") -> Path:
+    """Write ``result``'s JUnit XML to ``path`` atomically, after :func:`check_target` (again: the file may
+    have changed while the run rendered); returns the path written."""
+    from fxval.files import atomic_write_bytes
+
+    target = check_target(path, option=option, out=report)
+    atomic_write_bytes(target, junit_xml(result, report=report))
+    return target
