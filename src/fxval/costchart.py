@@ -13,7 +13,7 @@ from pathlib import Path
 
 from fxval.results import CaseResult
 
-__all__ = ["pareto_front", "comparison_groups", "write_cost_chart", "case_label"]
+__all__ = ["pareto_front", "comparison_groups", "cost_chart", "write_cost_chart", "case_label"]
 
 QUALITY = ("flip", "FLIP (lower is better)")
 
@@ -65,16 +65,14 @@ def front_of(cases: list[CaseResult]) -> list[CaseResult]:
     return sorted(front, key=_cost)
 
 
-def write_cost_chart(path: Path, effect: str, cases: list[CaseResult]) -> None:
-    """A PNG chart of FLIP against realtime ms for ``cases`` (one effect), front marked per group."""
-    from fxval.plots import pyplot, save_png
+def cost_chart(effect: str, cases: list[CaseResult]):
+    """The figure of FLIP against realtime ms for ``cases`` (one effect): one colour per comparison
+    group (:func:`fxval.plots.distinct_colours`), its Pareto front as a staircase, the legend outside."""
+    from fxval.plots import distinct_colours, legend_outside, pyplot
 
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=100)
-    groups = comparison_groups(cases)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for n, ((scene, mode, res), members) in enumerate(sorted(groups.items())):
-        colour = colours[n % len(colours)]
+    fig, ax = pyplot().subplots(figsize=(6.4, 3.8), dpi=100)
+    groups = sorted(comparison_groups(cases).items())
+    for colour, ((scene, mode, res), members) in zip(distinct_colours(len(groups)), groups):
         front = front_of(members)
         tag = f"{scene}, {mode.replace('_', ' ')}, {res[0]}x{res[1]}"
         for case in members:
@@ -91,6 +89,13 @@ def write_cost_chart(path: Path, effect: str, cases: list[CaseResult]) -> None:
     ax.set_ylabel(QUALITY[1])
     ax.set_title(f"{effect}: quality against cost (filled: on the front)", fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    legend_outside(ax)
     ax.margins(0.15)
-    save_png(fig, path)
+    return fig
+
+
+def write_cost_chart(path: Path, effect: str, cases: list[CaseResult]) -> None:
+    """A PNG chart of FLIP against realtime ms for ``cases`` (one effect), front marked per group."""
+    from fxval.plots import save_png
+
+    save_png(cost_chart(effect, cases), path)
