@@ -62,6 +62,11 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--refresh", action="store_true")
     sw.add_argument("--quiet", action="store_true")
     sw.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
+    sw.add_argument("--best", action="store_true", help="find the setting closest to ground truth (lowest relMSE, "
+                    "ties within the noise floor by SSIM); the report shows the declared setting, the best one "
+                    "and the ground truth side by side (fxval.best)")
+    sw.add_argument("--refine", type=int, default=None, metavar="N",
+                    help="with --best: N rounds of refinement around the best point (0-4, default 1)")
     _judging_options(sw)
     _junit_option(sw)
 
@@ -263,20 +268,67 @@ def cmd_sweep(args) -> int:
     grid = dict(parse_param(text) for text in args.param)
     specs = grid_specs(args.effect, args.variant, grid, scene=args.scene, resolution=parse_resolution(args.res),
                        quality=args.quality, mode=args.mode)
+    _check_best_options(args)
     _junit_target(args)
     cache = RenderCache(Path(args.cache) if args.cache else project.cache, refresh=args.refresh)
     command = command_line() or shlex.join(
         ["fxval", "sweep", args.effect, "--variant", args.variant, *[a for p in args.param for a in ("--param", p)],
-         *(["--mode", args.mode] if args.mode else [])])
+         *(["--mode", args.mode] if args.mode else []), *(["--best"] if args.best else [])])
     out = Path(args.out)
-    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, project=project, exr=args.exr,
-                 sweep={"effect": args.effect, "variant": args.variant, "params": grid},
-                 threshold_options=_threshold_options(args), approved=_approved(args, project))
+    judging = {"project": project, "threshold_options": _threshold_options(args), "approved": _approved(args, project)}
+    sweep = {"effect": args.effect, "variant": args.variant, "params": grid}
+    if args.best:
+        from fxval.errors import CaseError
+
+        try:
+            specs, sweep["best"] = _best_search(args, grid, cache, judging)
+        except CaseError as err:  # nothing measurable: no best, and no report that would pretend one
+            print(f"fxval: no best setting of {args.effect}/{args.variant}: {err}", file=sys.stderr)
+            return EXIT_FAILED
+    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, exr=args.exr or args.best,
+                 sweep=sweep, **judging)
     console = Console() if Console().is_terminal else Console(width=160)
     _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")
     _write_junit(args, result)
     return _exit_status(result)
+
+
+def _check_best_options(args) -> None:
+    """``--best``/``--refine`` and the output folder, before the search renders anything."""
+    from fxval.best import check_refine
+    from fxval.outdir import check_replaceable
+
+    if args.refine is not None and not args.best:
+        raise InputError(f"--refine {args.refine}: only with --best (a plain sweep evaluates its grid as given)")
+    if args.best:
+        check_refine(1 if args.refine is None else args.refine)
+        check_replaceable(Path(args.out).absolute(), option="--out")
+
+
+def _best_search(args, grid: dict, cache, judging: dict) -> tuple[list, dict]:
+    """``fxval sweep --best``: search the grid (:func:`fxval.best.search`, each round run without a report);
+    returns the report's cases (the declared setting and the best one) and the search's summary."""
+    from fxval.best import check_refine, search, settings_of
+    from fxval.case import make_case
+    from fxval.run import parse_resolution, run
+
+    refine = check_refine(1 if args.refine is None else args.refine)
+    resolution = parse_resolution(args.res)
+
+    def evaluate(specs):
+        return run(specs, None, cache=cache, quiet=args.quiet, **judging).cases
+
+    found = search(args.effect, args.variant, grid, scene=args.scene, resolution=resolution, quality=args.quality,
+                   mode=args.mode, refine=refine, evaluate=evaluate)
+    summary = found.summary()
+    chosen = ", ".join(f"{k}={v:g}" for k, v in found.best.params.items())
+    print(f"best setting of {args.effect}/{args.variant} ({found.mode}, {len(found.points)} points): {chosen} "
+          f"(relMSE {found.best.metrics['relmse']:.4g}, SSIM {found.best.metrics['ssim']:.4f}; declared setting "
+          f"relMSE {found.declared.metrics.get('relmse', float('nan')):.4g})")
+    specs = [make_case(args.effect, args.variant, args.scene, mode=found.mode, resolution=resolution,
+                       quality=args.quality, params=overrides or None) for overrides in settings_of(summary)]
+    return specs, summary
 
 
 def cmd_info(args) -> int:

@@ -494,13 +494,15 @@ def _effect_sections(cases: list[CaseResult], ids: dict[int, str], charts: bool)
 
 
 def _sweep_section(run: RunResult) -> str:
+    from fxval.best import best_html  # a best search's side-by-side (fxval sweep --best)
+
     sweep = getattr(run, "sweep", None)
     if not sweep:
         return ""
     grid = ", ".join(f"{_esc(k)} = {_esc(', '.join(f'{v:g}' for v in vs))}" for k, vs in sweep["params"].items())
     figures = "".join(_figure(c, Path(c).stem.replace("_", " ")) for c in sweep.get("charts", []))
     return (f'<section class="sweep" id="sweep"><h2>Sweep: {_esc(sweep["effect"])} / {_esc(sweep["variant"])}</h2>'
-            f"<p>{grid}</p><div class=\"images\">{figures}</div></section>")
+            f"<p>{grid}</p><div class=\"images\">{figures}</div>{best_html(sweep)}</section>")
 
 
 def render_report(run: RunResult, *, charts: bool = False) -> str:

@@ -573,10 +573,9 @@ def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | No
     from fxval.report import write_report
 
     if sweep is not None:
-        from fxval.sweep import write_charts
+        from fxval.sweep import write_sweep
 
-        charts = write_charts(target / "sweep", result.cases, sweep["params"])
-        result.sweep = {**sweep, "charts": [f"sweep/{name}" for name in charts]}
+        result.sweep = write_sweep(target, result.cases, sweep)
     t = time.perf_counter()
     write_results(target / "results.json", result)
     write_report(target, result)

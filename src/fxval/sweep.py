@@ -3,7 +3,9 @@
 ``fxval sweep ssao --variant gtao --param slices=2,4,8 --param steps=4,8`` runs the 6 grid points; the
 references are shared (a variant's parameters do not change the ground truth) and cached, so nothing is
 rendered twice. The report adds, per metric and for the realtime cost, a chart against the first
-parameter, one line per combination of the others.
+parameter, one line per combination of the others. With ``--best`` (:mod:`fxval.best`) the grid is searched
+for the setting closest to ground truth, and the report holds the declared and the best setting side by side
+with the ground truth; its charts are those of the grid's points.
 """
 
 from __future__ import annotations
@@ -81,3 +83,17 @@ def write_charts(folder: Path, cases, grid: dict[str, list[float]]) -> list[str]
         save_png(fig, folder / name)
         files.append(name)
     return files
+
+
+def write_sweep(target: Path, cases, sweep: dict) -> dict:
+    """The sweep's files in the report folder ``target`` (its charts; a best search's pictures); returns
+    ``sweep`` with their paths, as ``results.json`` holds it."""
+    from fxval.best import Point, columns
+
+    best = sweep.get("best")
+    charted = [Point(**p) for p in best["points"] if p["source"] == "grid"] if best else cases
+    charts = write_charts(target / "sweep", charted, sweep["params"])
+    out = {**sweep, "charts": [f"sweep/{name}" for name in charts]}
+    if best:
+        out["best"] = {**best, "columns": columns(target, cases, best)}
+    return out

@@ -1,0 +1,121 @@
+"""`fxval sweep --best`: the setting closest to ground truth, the declared one beside it and the ground truth."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from fxval.best import Point, choose_best, refined_grid
+from fxval.cli import main
+from fxval.effects import Param
+from fxval.errors import CaseError
+
+RES = "160x90"
+
+
+def gained(broken_variant) -> str:
+    """shading's blinn_phong with its direct light times ``gain``, declared at 2: the ground truth is the
+    pairing's own (relMSE <= 1e-4 at gain 1), so the optimum is known to be gain = 1 and the declared
+    setting is off it."""
+    return broken_variant.edited("shading", "blinn_phong", "gained", {
+        "vec3 spot_radiance(": "uniform float gain;\n\nvec3 spot_radiance(",
+        "return brdf * irradiance;": "return gain * brdf * irradiance;",
+    }, (Param("gain", 2.0, "a light gain that only gain = 1 makes right", minimum=0.0),))
+
+
+def test_best_search_finds_the_known_optimum(tmp_path, monkeypatch, capsys, broken_variant):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(cache))
+    name, out = gained(broken_variant), tmp_path / "best"
+    status = main(["sweep", "shading", "--variant", name, "--param", "gain=0.5,0.9,1.6,3", "--best", "--refine", "2",
+                   "--res", RES, "--quiet", "--out", str(out), "--threshold", f"shading/{name}:max_relmse=10"])
+    assert status == 0, capsys.readouterr()
+    results = json.loads((out / "results.json").read_text())
+    best = results["sweep"]["best"]
+    gains = [p["params"]["gain"] for p in best["points"]]
+    # The grid, the declared setting (2, off the grid) and two rounds of two new midpoints each: 0.9 is the
+    # grid's best; the first round (0.67, 1.2) keeps it, the second (0.78, 1.04) gets within 4% of 1.
+    assert sorted(gains) == pytest.approx(sorted([0.5, 0.9, 1.6, 3, 2, math.sqrt(0.45), math.sqrt(1.44),
+                                                  math.sqrt(0.9 * math.sqrt(0.45)), math.sqrt(0.9 * 1.2)]))
+    assert [p["source"] for p in best["points"]].count("declared") == 1
+    chosen = best["best_params"]["gain"]
+    assert chosen == min(gains, key=lambda g: abs(g - 1.0)) and abs(chosen - 1.0) < 0.05
+    assert best["declared_params"]["gain"] == 2.0
+    # The report's cases: the declared setting and the best one, each once; relMSE far apart.
+    by_gain = {c["params"]["gain"]: c for c in results["cases"]}
+    assert sorted(by_gain) == sorted([2.0, chosen])
+    assert by_gain[chosen]["metrics"]["relmse"] < 0.05 * by_gain[2.0]["metrics"]["relmse"]
+    # Nothing rendered twice: each round after the first reads the shared reference from the cache, and
+    # the report's best case is the last round's point, read back (in a tree whose shaders change while the
+    # test runs, an earlier round's point may be rendered again: its cache key holds the code).
+    assert all(p["timings"]["reference_cached"] for p in best["points"] if p["source"] != "grid")
+    assert by_gain[chosen]["timings"]["realtime_cached"] and by_gain[chosen]["timings"]["reference_cached"]
+    # The three columns, with their pictures and metrics; the ground truth's metrics are its noise floor.
+    cols = best["columns"]
+    assert cols["paper"]["params"]["gain"] == 2.0 and cols["best"]["params"]["gain"] == chosen
+    assert cols["reference"]["metrics"] == by_gain[2.0]["noise_floor"]
+    for col in cols.values():
+        assert (out / col["picture"]).is_file()
+    html = (out / "index.html").read_text()
+    assert "<th>declared setting</th><th>best setting</th><th>ground truth</th>" in html
+    assert all(f'src="{col["picture"]}"' in html for col in cols.values())
+    assert f"<td>{by_gain[chosen]['metrics']['relmse']:.4g}</td>" in html
+    assert "best setting of shading/gained" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--refine", "1"], "only with --best"),
+    (["--best", "--refine", "9"], "from 0 to 4"),
+    (["--best", "--param", "slicez=1,2"], "unknown parameter 'slicez'"),
+    (["--best", "--param", "slices=0,2"], "below its minimum"),
+])
+def test_best_bad_input_is_one_line(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path / "cache"))
+    if "--param" not in args:
+        args = [*args, "--param", "slices=1,2"]
+    status = main(["sweep", "ssao", "--variant", "gtao", *args, "--res", RES, "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert status == 2 and message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists() and not (tmp_path / "cache").exists()
+
+
+def test_best_refuses_a_users_folder_before_searching(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path / "cache"))
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    status = main(["sweep", "ssao", "--variant", "gtao", "--param", "slices=1,2", "--best", "--res", RES, "--quiet",
+                   "--out", str(mine)])
+    err = capsys.readouterr().err
+    assert status == 2 and str(mine) in err and err.count("\n") == 1, err
+    assert (mine / "notes.txt").read_text() == "keep" and not (tmp_path / "cache").exists()
+
+
+def point(relmse, ssim, *, floor=1e-3, status="pass", **params) -> Point:
+    return Point(params, "isolated", status, {"relmse": relmse, "ssim": ssim}, {"relmse": floor}, {}, {}, "grid")
+
+
+def test_choose_best_fails_closed():
+    """A NaN, an infinity or an error is never the best, however good its other number looks."""
+    good = point(0.5, 0.5, x=3)
+    assert choose_best([point(math.nan, 1.0, x=1), point(0.01, math.inf, x=2), good,
+                        point(0.0, 1.0, status="error", x=4)]) is good
+    with pytest.raises(CaseError, match="no setting"):
+        choose_best([point(math.nan, 0.9, x=1), point(0.1, 0.9, status="error", x=2)])
+
+
+def test_choose_best_breaks_ties_within_the_noise_floor_by_ssim():
+    lowest, tied_sharper, beyond = point(0.100, 0.80, x=1), point(0.1009, 0.85, x=2), point(0.1011, 0.99, x=3)
+    assert choose_best([lowest, tied_sharper, beyond]) is tied_sharper  # 0.1011 is past the floor (0.001)
+    assert choose_best([point(0.100, 0.80, floor=math.nan, x=1), point(0.1001, 0.99, floor=math.nan, x=2)]).params == {
+        "x": 1}  # no floor: no tie but equality
+
+
+def test_refined_grid_halves_around_the_best():
+    declared = {"radius": Param("radius", 1.0), "samples": Param("samples", 16)}
+    grid = {"radius": [0.25, 1.0, 4.0], "samples": [8, 16, 32]}
+    assert refined_grid(grid, {"radius": 1.0, "samples": 8}, declared) == {
+        "radius": [0.5, 1.0, 2.0], "samples": [8.0, 11.0]}  # geometric midpoints; an edge keeps its side
+    assert refined_grid({"bias": [0.0, 0.02]}, {"bias": 0.0}, {"bias": Param("bias", 0.02)}) == {"bias": [0.0, 0.01]}
