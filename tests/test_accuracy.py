@@ -146,10 +146,10 @@ def test_a_bias_in_metres_fails_at_another_scale(tmp_path, cache, broken_variant
     from fxval.scene.embedded import EMBEDDED
 
     name = broken_variant.edited("shadows", "hard", "bias_in_metres", {
-        # hard's offsets are 1 texel each: 1 cm each instead, along the normal and towards the light
+        # hard's offsets (1 each) in centimetres instead of shadow-map texels
         "vec3 uvz = shadow_map_coord(s, L, normal_offset, depth_bias);":
-            "vec4 c = light_view_proj * vec4(s.position + (s.normal + normalize(L.position - s.position)) * 0.01, 1.0);"
-            " vec3 uvz = c.xyz / c.w * 0.5 + 0.5;"})
+            "vec3 p = s.position + (s.normal * normal_offset + normalize(L.position - s.position) * depth_bias) * 0.01;"
+            " vec4 c = light_view_proj * vec4(p, 1.0); vec3 uvz = c.xyz / c.w * 0.5 + 0.5;"})
     folder = tmp_path / "small"
     folder.mkdir()
     path = _write(scaled_scene(EMBEDDED["atrium"](), 0.01), folder)
