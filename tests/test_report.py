@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import json
 import math
@@ -21,7 +22,7 @@ from fxval.report import (
     write_report,
 )
 from fxval.results import CaseResult, RunResult
-from fxval.viewdata import write_view
+from fxval.viewdata import read_view, write_view
 
 
 def _images(out_dir: Path, case_dir: str) -> dict[str, str]:
@@ -103,7 +104,7 @@ def report(tmp_path):
 
 
 def _section(page: str, case_id: str) -> str:
-    m = re.search(rf'<section class="case" id="{re.escape(case_id)}">(.*?)</section>', page, re.S)
+    m = re.search(rf'<section class="case" id="{re.escape(case_id)}"[^>]*>(.*?)</section>', page, re.S)
     assert m, f"no section for {case_id}"
     return m.group(1)
 
@@ -305,3 +306,83 @@ def test_well_formed(report):
     assert page.count('<section class="effect"') == len({c.effect for c in run.cases})
     assert page.count("<tr") == page.count("</tr>")
     assert page.count("<td") == page.count("</td>")
+
+
+def test_failures_open_the_page(report):
+    path, page, run = report
+    passing, failing = run.cases  # run order: the passing case first
+    rows = re.findall(r'<tr data-passed="(true|false)">', page)
+    assert rows == ["false", "true"]  # the matrix lists the failing case first
+    sections = re.findall(r'<section class="case" id="([^"]+)" data-status="(\w+)"><details( open)?>', page)
+    assert sections == [(failing.case_id, "fail", " open"), (passing.case_id, "pass", "")]
+    assert page.index("Failed or could not be computed: 1") < page.index("Passed: 1")
+
+
+def test_obtained_images_are_linked(report, tmp_path):
+    path, page, run = report
+    case = run.cases[0]
+    for key, name in (("realtime", "realtime.exr"), ("error_exr", "error.exr"), ("realtime_png", "realtime.png")):
+        case.images[key] = f"{case.case_id}/{name}"
+    html_text = write_report(tmp_path, run).read_text(encoding="utf-8")
+    links = re.findall(r'<a href="([^"]+)">([^<]+)</a>', _section(html_text, case.case_id))
+    assert (f"{case.case_id}/realtime.exr", "realtime EXR") in links
+    assert (f"{case.case_id}/error.exr", "FLIP EXR") in links and (f"{case.case_id}/realtime.png", "realtime PNG") in links
+
+
+def _old_run(folder: Path, run: RunResult) -> Path:
+    """An earlier report of the same cases, written as fxval writes one: the ssao case's FLIP was worse
+    then (0.05), the bloom case passed (its noise floor is too high for its metrics to move), and it had
+    a case this run has not."""
+    from fxval.results import write_results
+
+    folder.mkdir()
+    ssao = dataclasses.replace(run.cases[0], images={}, metrics={**run.cases[0].metrics, "flip": 0.05})
+    bloom = dataclasses.replace(run.cases[1], images={}, passed=True, failures=[])
+    gone = dataclasses.replace(ssao, variant="retired", images={})
+    cases = [ssao, bloom, gone]
+    for case in cases:
+        case.images = _images(folder, case.case_id)
+    old = RunResult(environment=run.environment, cases=cases, command="fxval run (OLD)")
+    write_results(folder / "results.json", old)
+    write_report(folder, old)
+    return folder
+
+
+def test_since_old_column_and_two_run_view(report, tmp_path):
+    path, page, run = report
+    old = _old_run(tmp_path / "old", run)
+    files = {f: f.read_bytes() for f in old.rglob("*") if f.is_file()}
+    new_folder = tmp_path / "new"
+    new_folder.mkdir()
+    for case in run.cases:
+        case.images = _images(new_folder, case.case_id)
+    write_results_and_report = write_report(new_folder, run, compare_to=old)
+    text = write_results_and_report.read_text(encoding="utf-8")
+    assert {f: f.read_bytes() for f in old.rglob("*") if f.is_file()} == files  # OLD is only read
+    ssao, bloom = run.cases
+    assert "<th" in text and ">since OLD</th>" in text
+    assert re.search(r'<td class="since-better" title="[^"]*flip 0\.05 -&gt; 0\.01234[^"]*">better</td>',
+                     _summary_row(text, ssao.case_id))
+    assert re.search(r'<td class="since-worse" title="status pass -&gt; fail">worse</td>',
+                     _summary_row(text, bloom.case_id))
+    assert "1 removed (not in this run)" in text and "ssao/retired/" in text
+    for case in run.cases:  # OLD's realtime data, copied into this report under its own name
+        images = json.loads(html.unescape(re.search(r'data-images="([^"]+)"', _section(text, case.case_id)).group(1)))
+        assert images["old"] == f"since/{case.images['realtime_view']}"
+        name, record = read_view(new_folder / images["old"])
+        assert name == images["old"]
+        assert read_view(old / f"{case.case_id}/realtime.view.js")[1] == record
+    assert 'data-mode="runs"' in _section(text, ssao.case_id)
+
+
+def test_compare_to_what_is_not_a_report_is_refused_before_rendering(tmp_path):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "notes.json"
+    bad.write_text("{}")
+    out = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--compare-to", str(bad),
+                          "--out", str(tmp_path / "out"), "--quiet"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.strip().splitlines() == [f"fxval: error: {bad}: not a results.json of fxval (no schema_version and cases)"]
+    assert not (tmp_path / "out").exists()

@@ -240,7 +240,7 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
                    "--out", str(out), "--exr", "--threshold", "shadows/pcf:max_relmse=1e-3"])
     assert status == 1
     results = json.loads((out / "results.json").read_text())
-    assert results["schema_version"] == 4
+    assert results["schema_version"] == 5
     [case] = results["cases"]
     assert not case["passed"] and case["failures"] and case["status"] == "fail" and case["error"] is None
     assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()

@@ -147,7 +147,7 @@ def test_results_json_holds_bounds_and_checks(tmp_path):
                  failures=["relmse = 0.0002 > max_relmse = 0.0001, noise floor 1e-06"])
     write_results(tmp_path / "results.json", RunResult(environment={}, cases=[case]))
     doc = json.loads((tmp_path / "results.json").read_text())
-    assert doc["schema_version"] == 4
+    assert doc["schema_version"] == 5
     [c] = doc["cases"]
     assert c["thresholds"] == {"max_relmse": 1e-4}
     assert c["bounds"] == [{"name": "max_relmse", "value": 1e-4, "kind": "regression", "source": "effect default",

@@ -1,11 +1,26 @@
-"""The viewer's HDR data (fxval.viewdata): shared-exponent RGBE in a lossless WebP, in a script file."""
+"""The viewer's data (fxval.viewdata): half floats, deflated, in a script file (RGBE in a lossless WebP
+for reports written before); the obtained images of a case as files."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from PIL import Image
 
-from fxval.viewdata import decode, decode_rgbe, encode_rgbe, read_view, write_view
+from fxval.compare import tonemap
+from fxval.imageio import read_image
+from fxval.viewdata import (
+    HALF_MAX,
+    copy_view,
+    decode,
+    decode_half,
+    decode_rgbe,
+    encode_half,
+    encode_rgbe,
+    read_view,
+    write_obtained,
+    write_view,
+)
 
 
 def _hdr(shape=(37, 53)) -> np.ndarray:
@@ -34,23 +49,71 @@ def test_negative_and_non_finite_values_are_black():
     assert np.allclose(back[0, 1], [0.5, 0.25, 0.125], rtol=0, atol=0.5 / 256)  # half a step of the peak
 
 
+def test_half_keeps_each_value_to_a_2048th():
+    img = _hdr()
+    img[5, 5] = [-0.25, -1e3, 0.0]  # a signed difference keeps its sign
+    back = decode_half(encode_half(img), img.shape)
+    assert back.dtype == np.float32 and back.shape == img.shape
+    normal = np.abs(img) >= 2.0 ** -14  # below it, half floats are subnormal: absolute steps of 2**-24
+    assert np.all(np.abs(back - img)[normal] <= np.abs(img)[normal] / 2048)
+    assert np.all(np.abs(back - img)[~normal] <= 2.0 ** -25)
+    assert np.all(back[:3] == 0.0) and np.array_equal(back[5, 5], [-0.25, -1000.0, 0.0])
+
+
+def test_half_writes_nan_as_zero_and_clamps_to_the_half_range():
+    img = np.array([[[np.nan, np.inf, -np.inf], [1e6, -1e6, 65504.0]]], dtype=np.float32)
+    back = decode_half(encode_half(img), img.shape)
+    assert np.array_equal(back, [[[0.0, HALF_MAX, -HALF_MAX], [HALF_MAX, -HALF_MAX, HALF_MAX]]])
+
+
 @pytest.mark.parametrize("grey", [False, True])
 def test_view_script_round_trip(tmp_path, grey):
     img = _hdr()[..., 0] if grey else _hdr()
     path = tmp_path / "ref.view.js"
     write_view(path, "references/ref.view.js", img)
     text = path.read_text()
-    assert text.startswith('fxvalView("references/ref.view.js", {') and "data:image/webp;base64," in text
+    assert text.startswith('fxvalView("references/ref.view.js", {') and '"encoding": "half"' in text
     name, record = read_view(path)
     assert name == "references/ref.view.js"
-    assert (record["width"], record["height"], record["encoding"]) == (53, 37, "rgbe")
+    assert (record["width"], record["height"], record["channels"]) == (53, 37, 1 if grey else 3)
     back = decode(record)
-    rgb = np.repeat(img[..., None], 3, axis=-1) if grey else img
-    assert np.array_equal(back, decode_rgbe(encode_rgbe(rgb)))  # the WebP is lossless
+    assert np.array_equal(back, img.astype(np.float16).astype(np.float32))  # nothing lost but the rounding
+
+
+def test_rgbe_scripts_of_older_reports_still_decode(tmp_path):
+    img = _hdr()
+    write_view(tmp_path / "ref.view.js", "ref", img, encoding="rgbe")
+    record = read_view(tmp_path / "ref.view.js")[1]
+    assert record["encoding"] == "rgbe" and "data:image/webp;base64," in record["image"]
+    assert np.array_equal(decode(record), decode_rgbe(encode_rgbe(img)))  # the WebP is lossless
+
+
+def test_copy_view_registers_the_copy_under_its_own_name(tmp_path):
+    source = tmp_path / "old" / "realtime.view.js"
+    source.parent.mkdir()
+    write_view(source, "cases/a/realtime.view.js", _hdr())
+    before = source.read_bytes()
+    copy_view(source, tmp_path / "copy.view.js", "since/cases/a/realtime.view.js")
+    name, record = read_view(tmp_path / "copy.view.js")
+    assert name == "since/cases/a/realtime.view.js"
+    assert np.array_equal(decode(record), decode(read_view(source)[1]))
+    assert source.read_bytes() == before
+
+
+def test_obtained_images_as_files(tmp_path):
+    realtime, reference = _hdr(), _hdr()[::-1].copy()
+    flip = np.linspace(0.0, 1.0, 37 * 53, dtype=np.float32).reshape(37, 53)
+    names = write_obtained(tmp_path, realtime=realtime, flip_map=flip, reference=reference)
+    assert sorted(names) == ["error_exr", "realtime", "realtime_png", "reference_png"]
+    assert np.array_equal(read_image(tmp_path / names["realtime"]), realtime)  # float32, exact
+    assert np.array_equal(read_image(tmp_path / names["error_exr"])[..., 0], flip)
+    for key, image in (("realtime_png", realtime), ("reference_png", reference)):
+        shown = np.asarray(Image.open(tmp_path / names[key]).convert("RGB")) / 255.0  # display values
+        assert np.abs(shown - tonemap(image)).max() <= 0.5 / 255 + 1e-6
 
 
 def test_unorm8_for_maps_in_0_1(tmp_path):
-    flip = np.linspace(0.0, 1.0, 20 * 30).reshape(20, 30)
+    flip = np.linspace(0.0, 1.0, 20 * 30).reshape(20, 30)  # a mask's encoding
     write_view(tmp_path / "flip.view.js", "flip", flip, encoding="unorm8")
     back = decode(read_view(tmp_path / "flip.view.js")[1])
     assert back.shape == (20, 30) and np.abs(back - flip).max() <= 0.5 / 255 + 1e-7

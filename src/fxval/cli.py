@@ -44,7 +44,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--cache", help="render cache folder (default: FXVAL_CACHE_DIR or the user cache)")
     r.add_argument("--refresh", action="store_true", help="render references again")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
-    r.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
+    r.add_argument("--exr", action="store_true", help="kept for old command lines (the EXRs are always written now)")
+    r.add_argument("--compare-to", metavar="OLD", help="an earlier report folder or its results.json: the "
+                   "report shows what changed since it (a 'since OLD' column, old and new realtime images)")
     _judging_options(r)
     _junit_option(r)
 
@@ -61,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--cache")
     sw.add_argument("--refresh", action="store_true")
     sw.add_argument("--quiet", action="store_true")
-    sw.add_argument("--exr", action="store_true", help="also write float32 EXRs of both sides of every case")
+    sw.add_argument("--exr", action="store_true", help="kept for old command lines (the EXRs are always written now)")
     sw.add_argument("--best", action="store_true", help="find the setting closest to ground truth (lowest relMSE, "
                     "ties within the noise floor by SSIM); the report shows the declared setting, the best one "
                     "and the ground truth side by side (fxval.best)")
@@ -139,7 +141,8 @@ def cmd_run(args) -> int:
     cache = RenderCache(cache_dir, refresh=args.refresh)
     out = Path(args.out)
     result = run(specs, out, cache=cache, quiet=args.quiet, exr=args.exr, command=command_line() or _reproduce(args),
-                 project=project, threshold_options=_threshold_options(args), approved=_approved(args, project))
+                 project=project, threshold_options=_threshold_options(args), approved=_approved(args, project),
+                 compare_to=Path(args.compare_to) if args.compare_to else None)
     console = Console()
     if not console.is_terminal:
         console = Console(width=160)  # a log file or CI: do not squeeze the table into 80 columns

@@ -17,14 +17,19 @@ import html
 import json
 import math
 import re
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import quote
 
 from fxval.files import atomic_write_bytes
 from fxval.results import CaseResult, RunResult
 
-__all__ = ["write_report", "noise_floor_too_high", "NOISE_FLOOR_WARNING"]
+if TYPE_CHECKING:
+    from fxval.diff import RunDiff
+
+__all__ = ["write_report", "noise_floor_too_high", "NOISE_FLOOR_WARNING", "failures_first", "Since", "since_run"]
 
 METRICS = ("ssim", "psnr", "rmse", "relmse", "flip")
 
@@ -247,7 +252,7 @@ def _sort_value(value) -> str:
     return ""
 
 
-def _summary_row(case: CaseResult, anchor: str) -> str:
+def _summary_row(case: CaseResult, anchor: str, extra: str = "") -> str:
     status = _status(case)
     metrics = case.metrics or {}
     floor = case.noise_floor or {}
@@ -296,7 +301,7 @@ def _summary_row(case: CaseResult, anchor: str) -> str:
     ms = DASH if status == "ERROR" and not _finite(total) else _esc(_ms(total) + cached_rt)  # not rendered
     cells.append(f'<td class="num" data-v="{_sort_value(total)}">{ms}</td>')
     cells.append(f'<td data-v="{_sort_value(seconds)}">{_reference_cell(case)}</td>')
-    return f'<tr data-passed="{"true" if case.passed else "false"}">' + "".join(cells) + "</tr>"
+    return f'<tr data-passed="{"true" if case.passed else "false"}">' + "".join(cells) + extra + "</tr>"
 
 
 def _status(case: CaseResult) -> str:
@@ -366,62 +371,99 @@ def _figure(src: str | None, caption: str, cls: str = "") -> str:
 
 VIEW_KEYS = {"reference": "reference_view", "realtime": "realtime_view", "error": "error_view",
              "mask": "mask_view"}
+ERROR_MODES = (("flip", "FLIP"), ("absolute", "absolute"), ("squared", "squared"),
+               ("relative_absolute", "relative absolute"), ("relative_squared", "relative squared"),
+               ("signed", "signed (red +, blue \u2212)"))
+TONEMAPS = (("srgb", "sRGB"), ("gamma", "gamma 2.2"), ("false", "false colour"))
 
 
-def _viewer(case: CaseResult) -> str:
+def _options(pairs) -> str:
+    return "".join(f'<option value="{_esc(value)}">{_esc(label)}</option>' for value, label in pairs)
+
+
+def _viewer(case: CaseResult, old_view: str | None = None) -> str:
+    """The case's viewer; ``old_view``: the viewer data of an earlier run's realtime image (the two-run view)."""
     images = case.images or {}
     paths = {role: images[key] for role, key in VIEW_KEYS.items() if images.get(key)}
     if not all(k in paths for k in ("reference", "realtime", "error")):
         return "<p>(no viewer data for this case)</p>"
+    if old_view:
+        paths["old"] = old_view
     # The paths as written: each view script registers its data under its own path (fxval.viewdata), and
     # the viewer URL-encodes a path only where it loads the script (report.js).
     data = _esc(json.dumps(paths))
-    scales = "".join(f'<option value="{v:g}">{v:g}</option>' for v in ERROR_SCALES)
-    mask = (f'<label title="dim the pixels the metrics leave out"><input type="checkbox" class="mask"> '
-            f"dim outside the {_esc(case.mask)} mask</label>" if "mask" in paths else "")
     exposure = case.exposure if _finite(case.exposure) else 0.0
+    return (
+        f'<div class="viewer" data-images="{data}" data-exposure="{exposure:g}" data-mode="swipe" '
+        'data-state="idle">'
+        f"{_viewer_toolbar(case, exposure, 'mask' in paths, bool(old_view))}"
+        f'<div class="stage">{_panes()}</div>'
+        '<input type="range" class="swipe" min="0" max="1000" value="500" aria-label="swipe position">'
+        '<div class="readout">Point at an image for the values of its pixel in every image.</div>'
+        '<div class="statistics" hidden><span class="selection-size"></span> '
+        '<button type="button" class="clear-selection">Clear (Esc)</button>'
+        '<table><thead><tr><th>image</th><th>mean</th><th>min</th><th>max</th><th>histogram</th></tr></thead>'
+        "<tbody></tbody></table></div>"
+        '<div class="status">Loading the images\u2026</div>'
+        '<p class="hint">Wheel: zoom (all images together; far in, each pixel shows its values) \u00b7 drag: pan '
+        "(or move the swipe line) \u00b7 Shift+drag: a rectangle's mean, min, max and histograms \u00b7 "
+        "F: flip between reference and realtime \u00b7 E / Shift+E: exposure \u00b1 half a stop \u00b7 "
+        "O / Shift+O: offset \u00b1 0.1 \u00b7 R: reset both \u00b7 values are linear radiance as "
+        "rendered, before exposure</p>"
+        "</div>"
+    )
+
+
+def _panes() -> str:
     panes = "".join(
         f'<figure class="pane {role}"><canvas data-role="{role}" width="2" height="2" '
         f'aria-label="{label}"></canvas></figure>'
         for role, label in (("main", "reference and realtime"), ("reference", "reference"),
-                            ("realtime", "realtime"))
+                            ("realtime", "realtime"), ("old", "realtime of the OLD run"))
     )
-    error_pane = (
-        '<figure class="pane error"><canvas data-role="error" width="2" height="2" aria-label="FLIP map">'
+    return panes + (
+        '<figure class="pane error"><canvas data-role="error" width="2" height="2" aria-label="error image">'
         '</canvas><div class="scale">0 <canvas class="bar" width="160" height="12"></canvas>'
         '<span class="bar-mid"></span> <span class="bar-max"></span> FLIP</div></figure>'
     )
+
+
+def _viewer_toolbar(case: CaseResult, exposure: float, has_mask: bool, has_old: bool) -> str:
+    scales = "".join(f'<option value="{v:g}">{v:g}</option>' for v in ERROR_SCALES)
+    mask = (f'<label title="dim the pixels the metrics leave out"><input type="checkbox" class="mask"> '
+            f"dim outside the {_esc(case.mask)} mask</label>" if has_mask else "")
+    runs = (' <button type="button" data-mode="runs" aria-pressed="false" title="the OLD run\'s realtime, '
+            'this run\'s and the reference">OLD vs new</button>' if has_old else "")
     return (
-        f'<div class="viewer" data-images="{data}" data-exposure="{exposure:g}" data-mode="swipe" '
-        'data-state="idle">'
         '<div class="toolbar">'
         '<span class="modes"><button type="button" data-mode="swipe" aria-pressed="true">Swipe</button> '
         '<button type="button" data-mode="flip" aria-pressed="false">Flip (F)</button> '
-        '<button type="button" data-mode="side" aria-pressed="false">Side by side</button></span>'
+        f'<button type="button" data-mode="side" aria-pressed="false">Side by side</button>{runs}</span>'
         '<label>Exposure <input type="range" class="exposure" min="-10" max="10" step="0.25" '
         f'value="{exposure:g}"> <output class="exposure-value"></output></label>'
+        '<label>Offset <input type="range" class="offset" min="-1" max="1" step="0.05" value="0"> '
+        '<output class="offset-value"></output></label>'
+        f'<label>Tonemap <select class="tonemap">{_options(TONEMAPS)}</select></label>'
+        f'<label>Error <select class="error-mode">{_options(ERROR_MODES)}</select></label>'
         f'<label>FLIP scale 0 to <select class="errmax">{scales}</select></label>'
         f"{mask}"
         '<span>Zoom <span class="zoom-value">fit</span></span> '
         '<button type="button" class="fit">Fit</button> <button type="button" class="one">1:1</button>'
         "</div>"
-        f'<div class="stage">{panes}{error_pane}</div>'
-        '<input type="range" class="swipe" min="0" max="1000" value="500" aria-label="swipe position">'
-        '<div class="readout">Point at an image for the values of its pixel in every image.</div>'
-        '<div class="status">Loading the images\u2026</div>'
-        '<p class="hint">Wheel: zoom (all images together) \u00b7 drag: pan (or move the swipe line) \u00b7 F: flip between reference and '
-        "realtime \u00b7 values are linear radiance as rendered, before exposure</p>"
-        "</div>"
     )
 
 
-def _case_section(case: CaseResult, anchor: str) -> str:
-    rt, _, _, _ = _timings(case)
-    images = case.images or {}
+FILE_LINKS = (("realtime", "realtime EXR"), ("reference", "reference EXR"), ("error_exr", "FLIP EXR"),
+              ("realtime_png", "realtime PNG"), ("reference_png", "reference PNG"), ("error", "FLIP map (PNG)"))
+
+
+def _case_section(case: CaseResult, anchor: str, since: "Since | None" = None) -> str:
+    """The case's section: open when it failed or could not be computed, collapsed otherwise."""
     status = _status(case)
+    opened = " open" if status in ("FAIL", "ERROR") else ""
     parts = [
-        f'<section class="case" id="{_esc(anchor)}">',
-        f"<h2>{_esc(case.case_id)} &mdash; {status}</h2>",
+        f'<section class="case" id="{_esc(anchor)}" data-status="{status.lower()}"><details{opened}>',
+        f"<summary><h2>{_esc(case.case_id)} &mdash; {status}</h2></summary>",
         f"<p>{_esc(case.effect)} / {_esc(case.variant)} on {_esc(case.scene)}, {_esc(case.mode)}, "
         f"{_esc(_resolution(case))}, quality {_esc(case.quality)}</p>",
     ]
@@ -434,15 +476,23 @@ def _case_section(case: CaseResult, anchor: str) -> str:
     if case.failures:
         items = "".join(f"<li>{_esc(f)}</li>" for f in case.failures)
         parts.append(f'<ul class="failures">{items}</ul>')
+    if since is not None:
+        parts.append(since.case_lines(case))
     if case.command:
         parts.append(f'<pre class="command"><code>{_esc(case.command)}</code></pre>')
-    parts.append(_viewer(case))
-    links = [f'<a href="{_href(images[k])}">{_esc(label)}</a>'
-             for k, label in (("error", "FLIP map (PNG)"), ("reference", "reference EXR"),
-                              ("realtime", "realtime EXR")) if images.get(k)]
+    parts.append(_viewer(case, since.old_view(case) if since is not None else None))
+    images = case.images or {}
+    links = [f'<a href="{_href(images[k])}">{_esc(label)}</a>' for k, label in FILE_LINKS if images.get(k)]
     if links:
         parts.append(f"<p>Files: {' &middot; '.join(links)}</p>")
-    parts.append('<div class="tables">')
+    parts.append(_case_tables(case, status))
+    parts.append("</details></section>")
+    return "\n".join(parts)
+
+
+def _case_tables(case: CaseResult, status: str) -> str:
+    rt, _, _, _ = _timings(case)
+    parts = ['<div class="tables">']
     if case.params:
         parts.append("<div><h3>Parameters</h3>" + _kv_table(case.params, _general, ("Parameter", "Value"))
                      + "</div>")
@@ -454,8 +504,34 @@ def _case_section(case: CaseResult, anchor: str) -> str:
         rt = {k: v for k, v in rt.items() if _finite(v)}
     parts.append("<div><h3>Realtime passes</h3>" + _kv_table(rt, _ms, ("Pass", "GPU ms"), True) + "</div>")
     parts.append("</div>")
-    parts.append("</section>")
     return "\n".join(parts)
+
+
+# Failures first: the groups of cases in the page's order (status, heading); the first opens the page.
+GROUPS = ((("FAIL", "ERROR"), "Failed or could not be computed"),
+          (("UNJUDGED",), "Unjudged: no bounds apply (never a pass)"),
+          (("PASS",), "Passed"))
+
+
+def failures_first(cases: list[CaseResult], ids: list[str]) -> list[tuple[CaseResult, str]]:
+    """(case, anchor) in the page's order: failed and error cases, then unjudged, then passed, each group
+    in run order."""
+    rank = {status: n for n, (statuses, _) in enumerate(GROUPS) for status in statuses}
+    return sorted(zip(cases, ids), key=lambda pair: rank[_status(pair[0])])
+
+
+def _case_groups(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> str:
+    out = []
+    for n, (statuses, heading) in enumerate(GROUPS):
+        members = [(c, a) for c, a in ordered if _status(c) in statuses]
+        if not members:
+            continue
+        hint = "" if n == 0 else " (collapsed: click a case to open it)"
+        out.append(f'<section class="group" id="group-{statuses[0].lower()}" data-count="{len(members)}">'
+                   f"<h2>{_esc(heading)}: {len(members)}{hint}</h2>")
+        out += [_case_section(c, a, since) for c, a in members]
+        out.append("</section>")
+    return "\n".join(out)
 
 
 def _plots(case: CaseResult) -> list[tuple[str, str]]:
@@ -505,11 +581,13 @@ def _sweep_section(run: RunResult) -> str:
             f"<p>{grid}</p><div class=\"images\">{figures}</div>{best_html(sweep)}</section>")
 
 
-def render_report(run: RunResult, *, charts: bool = False) -> str:
-    """The report page as a string; ``charts``: the quality-against-cost charts were written."""
+def render_report(run: RunResult, *, charts: bool = False, since: "Since | None" = None) -> str:
+    """The report page as a string; ``charts``: the quality-against-cost charts were written; ``since``:
+    what changed since an earlier run (:func:`since_run`)."""
     cases = list(run.cases)
     ids = _case_ids(cases)
     anchors = {id(c): a for c, a in zip(cases, ids)}
+    ordered = failures_first(cases, ids)
     n = len(cases)
     ok, banner = _banner(run)
     n_warn = sum(1 for c in cases if noise_floor_too_high(c))
@@ -537,15 +615,16 @@ def render_report(run: RunResult, *, charts: bool = False) -> str:
     out.append("<h2>Command</h2>")
     out.append(f'<pre class="command"><code>{_esc(run.command) if run.command else DASH}</code></pre>')
 
-    out += _summary(cases, ids)
+    if since is not None:
+        out.append(since.banner())
+    out += _summary(ordered, since)
 
     out.append('<h2 id="effects">Effects</h2>')
     out.append(_effect_sections(cases, anchors, charts))
     out.append(_sweep_section(run))
 
     out.append('<h2 id="cases">Cases</h2>')
-    for case, anchor in zip(cases, ids):
-        out.append(_case_section(case, anchor))
+    out.append(_case_groups(ordered, since))
 
     out.append('<h2 id="environment">Environment</h2>')
     out.append(_kv_table(run.environment or {}, _general, ("Key", "Value")))
@@ -574,8 +653,9 @@ def _banner(run: RunResult) -> tuple[bool, str]:
     return ok, banner
 
 
-def _summary(cases: list[CaseResult], ids: list[str]) -> list[str]:
-    n = len(cases)
+def _summary(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> list[str]:
+    """The summary matrix, failures first; with ``since``, its "since OLD" column."""
+    n = len(ordered)
     out = ['<h2 id="summary">Summary</h2>']
     out.append('<div class="matrix-tools"><input type="search" class="filter" data-table="matrix" '
                'placeholder="filter: words that a row must contain, e.g. ssao isolated" aria-label="filter cases">'
@@ -584,10 +664,11 @@ def _summary(cases: list[CaseResult], ids: list[str]) -> list[str]:
                "<span class=\"floor\">click a column to sort</span></div>")
     header = ["case", "FLIP map", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS,
               "thresholds", "result", "failures", "realtime GPU ms", "reference"]
+    since_head = f'<th title="{_esc(since.old)}">{SINCE_COLUMN}</th>' if since is not None else ""
     out.append('<table class="summary matrix" id="matrix"><thead><tr>'
-               + "".join(f"<th>{_esc(h)}</th>" for h in header) + "</tr></thead><tbody>")
-    for case, anchor in zip(cases, ids):
-        out.append(_summary_row(case, anchor))
+               + "".join(f"<th>{_esc(h)}</th>" for h in header) + since_head + "</tr></thead><tbody>")
+    for case, anchor in ordered:
+        out.append(_summary_row(case, anchor, since.cell(case) if since is not None else ""))
     out.append("</tbody></table>")
     out.append('<p class="floor">Grey values under each metric: the noise floor, the same metric between '
                "two references rendered with independent seeds. Each case's bounds, with their kind "
@@ -595,11 +676,23 @@ def _summary(cases: list[CaseResult], ids: list[str]) -> list[str]:
     return out
 
 
-def write_report(out_dir: Path, run: RunResult) -> Path:
-    """Write ``out_dir/index.html`` (and its quality-against-cost charts) and return its path."""
+def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = None) -> Path:
+    """Write ``out_dir/index.html`` (and its quality-against-cost charts) and return its path.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The report folder (results.json and the cases' files are in it).
+    run : RunResult
+        The run.
+    compare_to : Path, optional
+        An earlier report folder or its results.json (only read): the page gets a "since OLD" column
+        and, per case, OLD's realtime image beside this run's and the reference (:func:`since_run`).
+    """
     from fxval.costchart import write_cost_chart
 
     out_dir = Path(out_dir)
+    since = since_run(out_dir, run, compare_to) if compare_to is not None else None
     by_effect: dict[str, list[CaseResult]] = {}
     for case in run.cases:
         by_effect.setdefault(case.effect, []).append(case)
@@ -609,5 +702,93 @@ def write_report(out_dir: Path, run: RunResult) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_cost_chart(path, name, members)
     path = out_dir / "index.html"
-    atomic_write_bytes(path, render_report(run, charts=True).encode("utf-8"))
+    atomic_write_bytes(path, render_report(run, charts=True, since=since).encode("utf-8"))
     return path
+
+
+# --------------------------------------------------------------------------
+# Since an earlier run (fxval run --compare-to OLD)
+# --------------------------------------------------------------------------
+
+SINCE_COLUMN = "since OLD"
+
+
+@dataclass(frozen=True)
+class Since:
+    """What changed since an earlier run, for the page: :class:`fxval.diff.RunDiff` and the copies of
+    OLD's realtime viewer data inside this report (OLD itself is only read)."""
+
+    old: str  # OLD as given
+    diff: "RunDiff"
+    old_views: dict[str, str]  # case key -> the copy of OLD's realtime viewer data, relative to the report
+
+    def verdict(self, case: CaseResult) -> str:
+        """'worse', 'better', 'changed' (a figure with no direction moved), 'same' or 'new'."""
+        found = self.diff.for_case(case)
+        if found is None or found.change == "added":
+            return "new"
+        if found.worse or found.better:
+            return "worse" if found.worse else "better"
+        return "changed" if found.changed else "same"
+
+    def _why(self, case: CaseResult) -> list[str]:
+        found = self.diff.for_case(case)
+        if found is None or found.change == "added":
+            return ["not in OLD"]
+        lines = [f"status {found.old_status} -> {found.new_status}"] if found.status_changed else []
+        return lines + [m.line() for m in found.moves]
+
+    def cell(self, case: CaseResult) -> str:
+        verdict = self.verdict(case)
+        why = "; ".join(self._why(case)) or "nothing moved beyond its noise floor"
+        return f'<td class="since-{verdict}" title="{_esc(why)}">{verdict}</td>'
+
+    def case_lines(self, case: CaseResult) -> str:
+        items = "".join(f"<li>{_esc(line)}</li>" for line in self._why(case))
+        return (f'<div class="since"><p>Since {_esc(self.old)}: <b>{self.verdict(case)}</b></p>'
+                f"{f'<ul>{items}</ul>' if items else ''}</div>")
+
+    def old_view(self, case: CaseResult) -> str | None:
+        from fxval.diff import case_key
+
+        return self.old_views.get(case_key(case))
+
+    def banner(self) -> str:
+        removed = [c.case_id for c in self.diff.by_case.values() if c.change == "removed"]
+        worse = sum(1 for c in self.diff.worse if c.change != "removed")
+        text = (f"Since {self.old}: {worse} cases worse, {len(self.diff.better)} better, "
+                f"{len(removed)} removed (not in this run)")
+        listed = f"<ul>{''.join(f'<li>{_esc(r)}</li>' for r in removed)}</ul>" if removed else ""
+        tone = "fail" if self.diff.got_worse else "pass"
+        return f'<div class="since-banner {tone}">{_esc(text)}</div>{listed}'
+
+
+def since_run(out_dir: Path, run: RunResult, compare_to: Path) -> Since:
+    """The changes since ``compare_to`` (a report folder or its results.json; :func:`fxval.diff.diff_runs`),
+    with OLD's realtime viewer data of every case in both runs copied to ``out_dir/since/`` (a report is
+    opened and archived as one folder, so it holds what it shows)."""
+    from fxval.diff import diff_runs
+    from fxval.viewdata import copy_view
+
+    diff = diff_runs(compare_to, run)
+    views = {}
+    for key, found in diff.by_case.items():
+        if found.change != "kept" or diff.old_root is None:
+            continue
+        source = _old_file(diff.old_root, (found.old_case.get("images") or {}).get("realtime_view"))
+        ours = (found.new_case.get("images") or {}).get("realtime_view")
+        if source is None or not ours:
+            continue
+        target = f"since/{ours}"
+        (out_dir / target).parent.mkdir(parents=True, exist_ok=True)
+        copy_view(source, out_dir / target, target)
+        views[key] = target
+    return Since(str(compare_to), diff, views)
+
+
+def _old_file(root: Path, rel) -> Path | None:
+    """OLD's file ``rel`` when it is one inside OLD's folder (a results.json's paths are not trusted)."""
+    if not isinstance(rel, str) or not rel:
+        return None
+    path = (root / rel).resolve()
+    return path if path.is_relative_to(root.resolve()) and path.is_file() else None

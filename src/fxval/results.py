@@ -1,12 +1,13 @@
 """Typed results of a validation run, and ``results.json``, the contract that CI scripts read.
 
-``results.json`` (schema_version 4; 3 had no "unjudged" status and no structured "bounds" and "checks";
-2 had no "status" and "error" per case, and could hold NaN and Infinity tokens; 1 had PNG previews and
+``results.json`` (schema_version 5; 4 had the viewer's data as 8-bit RGBE, the EXRs with --exr only and
+no "error_exr", "realtime_png" and "reference_png" images, and is read as before; 3 had no "unjudged"
+status and no structured "bounds" and "checks"; 2 had no "status" and "error" per case, and could hold NaN and Infinity tokens; 1 had PNG previews and
 always-written EXRs in "images"). It is strict JSON: a value that is not finite (a PSNR of identical
 images, a figure that could not be measured) is written as null::
 
     {
-      "schema_version": 4,
+      "schema_version": 5,
       "command": the command line that reproduces the run,
       "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
       "sweep": {"effect", "variant", "params": {name: [values]}, "charts": [paths]}  (fxval sweep only),
@@ -46,9 +47,13 @@ images, a figure that could not be measured) is written as null::
                     "reference_s": s, "reference_spp": n, "reference_cached": bool},
         "exposure": display exposure in stops, of the metrics and the viewer,
         "command": the command line that reproduces this case alone,
-        "images": {"reference_view", "realtime_view", "error_view", "mask_view": the viewer's HDR data
-                       (see fxval.viewdata), "error": the FLIP map as a PNG, "plot_NAME": an effect's plots,
-                   "reference", "realtime": float32 EXRs, with --exr only}  (paths relative to results.json)
+        "images": {"reference_view", "realtime_view", "error_view", "mask_view": the viewer's data (half
+                       floats; see fxval.viewdata), "plot_NAME": an effect's plots, and the obtained images
+                       as files, for CI artefacts: "reference", "realtime": float32 EXRs of both sides
+                       (the reference's shared by the cases that compare with it), "error_exr": the FLIP
+                       map as a float32 EXR (channel Y), "error": the FLIP map as a PNG in false colour,
+                       "realtime_png", "reference_png": both sides' display values (fxval.compare.tonemap)
+                   }  (paths relative to results.json; an error case has those it got to)
       }]
     }
 """
@@ -61,7 +66,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 STATUSES = ("pass", "fail", "unjudged", "error")
 
 

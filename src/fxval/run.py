@@ -32,7 +32,7 @@ from fxval.references import ReferenceResult, product, render_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
-from fxval.viewdata import write_view
+from fxval.viewdata import write_obtained, write_view
 
 FRAMES = {"draft": (1, 2), "final": (3, 10)}  # (warm-up, timed) realtime frames
 NOISE_SEEDS = (0, 1)  # the reference and its independent twin, for the noise floor
@@ -121,7 +121,7 @@ class Progress:
 @dataclass
 class Runner:
     cache: RenderCache
-    exr: bool = False  # also write float32 EXRs of both sides beside the report
+    exr: bool = False  # kept for old callers: the EXRs of both sides are always written now
     stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
                                                               "metrics": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)
@@ -399,7 +399,7 @@ class Runner:
         return rel, ref_rel
 
     def _write_sides(self, work: "CaseWork") -> None:
-        """Both sides' viewer data (and EXRs with ``exr``); NaN and Inf show as black."""
+        """Both sides' viewer data, and the reference's EXR once per run."""
         if work.ref_img is None or work.out is None:
             return
         t = time.perf_counter()
@@ -409,15 +409,11 @@ class Runner:
         if not (out_dir / f"{ref_rel}.view.js").exists():
             (out_dir / "references").mkdir(parents=True, exist_ok=True)
             write_view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", work.ref_img)
+            write_exr(out_dir / f"{ref_rel}.exr", work.ref_img)  # once per run; each case's own images: _write
         images["reference_view"] = f"{ref_rel}.view.js"
+        images["reference"] = f"{ref_rel}.exr"
         write_view(out_dir / rel / "realtime.view.js", f"{rel}/realtime.view.js", work.out.image)
         images["realtime_view"] = f"{rel}/realtime.view.js"
-        if self.exr:  # full float32 images, for tev and the like; the viewer's data is 8-bit shared-exponent
-            if not (out_dir / f"{ref_rel}.exr").exists():
-                write_exr(out_dir / f"{ref_rel}.exr", work.ref_img)
-            images["reference"] = f"{ref_rel}.exr"
-            write_exr(out_dir / rel / "realtime.exr", work.out.image)
-            images["realtime"] = f"{rel}/realtime.exr"
         self.stages["report"] += time.perf_counter() - t
 
     def _write(self, work: "CaseWork") -> None:
@@ -426,9 +422,13 @@ class Runner:
         rel, _ = self._paths(work)
         case_dir, images = work.out_dir / rel, work.images
         images["error_view"] = f"{rel}/flip.view.js"
-        write_view(case_dir / "flip.view.js", images["error_view"], work.flip_map, encoding="unorm8")
+        write_view(case_dir / "flip.view.js", images["error_view"], work.flip_map)
         compare.error_map_png(case_dir / "error.png", work.flip_map, vmax=1.0, label="FLIP")
         images["error"] = f"{rel}/error.png"
+        if work.ref_img is not None and work.out is not None:  # the obtained images, for CI artefacts
+            obtained = write_obtained(case_dir, realtime=work.out.image, flip_map=work.flip_map,
+                                      reference=work.ref_img)
+            images.update({key: f"{rel}/{name}" for key, name in obtained.items()})
         if work.mask is not None:
             images["mask_view"] = f"{rel}/mask.view.js"
             write_view(case_dir / "mask.view.js", images["mask_view"], work.mask.astype(np.float32),
@@ -528,19 +528,26 @@ class CaseWork:
 
 def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
         command: str = "", project=None, sweep: dict | None = None, exr: bool = False,
-        out_option: str = "--out", threshold_options: list[str] | tuple = (), approved=None) -> RunResult:
+        out_option: str = "--out", threshold_options: list[str] | tuple = (), approved=None,
+        compare_to: Path | None = None) -> RunResult:
     """Render and judge ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
     The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
     (an :class:`fxval.approved.ApprovedFile`), ``project`` (a :class:`fxval.config.ProjectConfig`) and
-    ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr`` also writes float32 EXRs of
-    both sides of every case. ``out_dir`` is replaced only when fxval made it (see :mod:`fxval.outdir`);
-    ``out_option`` names it in the error otherwise.
+    ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr`` is kept for old callers (the
+    float32 EXRs of both sides are always written). ``compare_to`` (an earlier report folder or its
+    results.json, only read; refused before rendering when it is not one) adds what changed since it to
+    the report (:func:`fxval.report.write_report`). ``out_dir`` is replaced only when fxval made it (see
+    :mod:`fxval.outdir`); ``out_option`` names it in the error otherwise.
     """
     from fxval.config import resolve_bounds
     from fxval.outdir import OutputFolder
 
     output = OutputFolder(out_dir, option=out_option) if out_dir is not None else None  # refused before rendering
+    if compare_to is not None:
+        from fxval.diff import load_run
+
+        load_run(compare_to)  # an InputError naming the file, before anything renders
     runner = Runner(cache=cache, exr=exr)
     scratch = None
     try:
@@ -557,7 +564,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             cases = [runner.run_case(spec, target, progress, bounds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if output is not None:
-            _write_run(target, result, runner, sweep)
+            _write_run(target, result, runner, sweep, compare_to)
             output.land()
         return result
     finally:
@@ -568,7 +575,8 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | None) -> None:
+def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | None,
+               compare_to: Path | None = None) -> None:
     """results.json, the sweep's charts (``fxval sweep``) and index.html, into the staging folder."""
     from fxval.report import write_report
 
@@ -578,7 +586,7 @@ def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | No
         result.sweep = write_sweep(target, result.cases, sweep)
     t = time.perf_counter()
     write_results(target / "results.json", result)
-    write_report(target, result)
+    write_report(target, result, compare_to=compare_to)
     runner.stages["report"] += time.perf_counter() - t
     write_results(target / "results.json", result)  # again: with the report stage's time
 

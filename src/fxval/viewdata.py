@@ -6,20 +6,28 @@ is a script ``*.view.js`` beside the others of its case (``cases/CASE/realtime.v
 ``mask.view.js``; ``references/NAME.view.js``, one per reference however many cases use it) that hands the
 viewer a lossless WebP as a ``data:`` URI, under the name it is loaded by (its path relative to the report)::
 
-    fxvalView("cases/CASE/realtime.view.js", {"width": W, "height": H, "encoding": "rgbe",
-                                              "image": "data:image/webp;base64,..."})
+    fxvalView("cases/CASE/realtime.view.js", {"width": W, "height": H, "encoding": "half", "channels": 3,
+                                              "data": "base64..."})
 
 Encodings:
 
-``rgbe``
+``half`` (the default)
+    Linear values as IEEE half floats (11 significant bits: 1/2048 of each value, the precision the
+    viewer's pixel values, error modes and rectangle statistics are computed in), ``channels`` (1 or 3)
+    per pixel, row-major from the top: the low bytes of every value, then their high bytes (bytes of
+    one significance side by side compress better), deflated (zlib) and base64-encoded in ``data``.
+    The browser inflates it with ``DecompressionStream``, which a page opened from ``file://`` may use.
+    NaN is written as 0 and values beyond the half range as +-65504 (the largest half).
+``rgbe`` (reports before half floats; still read)
     Linear HDR values in Greg Ward's shared-exponent form, the one of Radiance ``.hdr`` files: the upper
     H rows hold the 8-bit mantissas (R, G, B), the lower H rows the exponent byte E (in all three
     channels). A channel is ``(m + 0.5) * 2**(E - 136)``, and 0 where E is 0: 1/256 of the pixel's
     brightest channel is the precision, about a third of a percent, and the range covers any float.
 ``unorm8``
-    Values in [0, 1] (the FLIP map, a mask) as 8-bit grey in an image of H rows.
+    Values in [0, 1] (a mask) as 8-bit grey in an image of H rows.
 
-The viewer decodes these on a canvas; ``decode`` here does the same, for the tests.
+The viewer decodes these in the page; :func:`decode` here does the same, for the tests. The obtained
+images of a case are also written as plain files for CI artefacts (:func:`write_obtained`).
 """
 
 from __future__ import annotations
@@ -27,15 +35,19 @@ from __future__ import annotations
 import base64
 import io
 import json
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from fxval.files import atomic_write_bytes
 
-__all__ = ["encode_rgbe", "decode_rgbe", "write_view", "read_view", "decode"]
+__all__ = ["encode_rgbe", "decode_rgbe", "encode_half", "decode_half", "write_view", "read_view", "decode",
+           "copy_view", "write_obtained"]
 
 FUNCTION = "fxvalView"
+ENCODINGS = ("half", "rgbe", "unorm8")
+HALF_MAX = float(np.finfo(np.float16).max)
 
 
 def encode_rgbe(rgb: np.ndarray) -> np.ndarray:
@@ -60,6 +72,21 @@ def decode_rgbe(packed: np.ndarray) -> np.ndarray:
     return values.astype(np.float32)
 
 
+def encode_half(values: np.ndarray) -> str:
+    """``(H, W)`` or ``(H, W, C)`` values as the base64 text of the ``half`` encoding (module docstring)."""
+    arr = np.nan_to_num(np.asarray(values, dtype=np.float32), nan=0.0, posinf=HALF_MAX, neginf=-HALF_MAX)
+    half = np.clip(arr, -HALF_MAX, HALF_MAX).astype("<f2")
+    planes = half.reshape(-1).view(np.uint8).reshape(-1, 2).T  # row 0: low bytes, row 1: high bytes
+    return base64.b64encode(zlib.compress(np.ascontiguousarray(planes).tobytes(), 6)).decode("ascii")
+
+
+def decode_half(text: str, shape: tuple[int, ...]) -> np.ndarray:
+    """The inverse of :func:`encode_half` (as the viewer decodes it), float32 of ``shape``."""
+    planes = np.frombuffer(zlib.decompress(base64.b64decode(text)), dtype=np.uint8).reshape(2, -1)
+    half = np.ascontiguousarray(planes.T).view("<f2").reshape(shape)
+    return half.astype(np.float32)
+
+
 def _webp(pixels: np.ndarray) -> bytes:
     from PIL import Image
 
@@ -69,11 +96,30 @@ def _webp(pixels: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def write_view(path: Path, name: str, image: np.ndarray, *, encoding: str = "rgbe") -> None:
-    """Write the viewer script ``path`` for ``image`` (``(H, W, 3)`` or ``(H, W)``), atomically."""
+def write_view(path: Path, name: str, image: np.ndarray, *, encoding: str = "half") -> None:
+    """Write the viewer script ``path`` for ``image`` (``(H, W, 3)`` or ``(H, W)``), atomically.
+
+    Parameters
+    ----------
+    path : Path
+        The script file to write.
+    name : str
+        The name the script registers its data under: its path relative to the report.
+    image : numpy.ndarray
+        Linear values, ``(H, W, 3)`` or ``(H, W)``.
+    encoding : str
+        ``"half"`` (the default), ``"rgbe"`` or ``"unorm8"`` (see the module docstring).
+    """
     arr = np.asarray(image)
     if arr.ndim == 3 and arr.shape[2] == 1:
         arr = arr[..., 0]
+    if encoding not in ENCODINGS:
+        raise ValueError(f"unknown view encoding '{encoding}' ({', '.join(ENCODINGS)})")
+    if encoding == "half":
+        record = {"width": int(arr.shape[1]), "height": int(arr.shape[0]), "encoding": encoding,
+                  "channels": 1 if arr.ndim == 2 else int(arr.shape[2]), "data": encode_half(arr)}
+        _write_record(Path(path), name, record)
+        return
     if encoding == "rgbe":
         rgb = arr if arr.ndim == 3 else np.repeat(arr[..., None], 3, axis=-1)
         pixels = encode_rgbe(rgb)
@@ -81,14 +127,23 @@ def write_view(path: Path, name: str, image: np.ndarray, *, encoding: str = "rgb
         grey = arr if arr.ndim == 2 else arr.mean(axis=-1)
         grey = np.clip(np.nan_to_num(np.asarray(grey, dtype=np.float64)), 0.0, 1.0)
         pixels = np.repeat(np.round(grey * 255.0).astype(np.uint8)[..., None], 3, axis=-1)
-    else:
-        raise ValueError(f"unknown view encoding '{encoding}' (rgbe, unorm8)")
     record = {
         "width": int(arr.shape[1]), "height": int(arr.shape[0]), "encoding": encoding,
         "image": "data:image/webp;base64," + base64.b64encode(_webp(pixels)).decode("ascii"),
     }
+    _write_record(Path(path), name, record)
+
+
+def _write_record(path: Path, name: str, record: dict) -> None:
     text = f"{FUNCTION}({json.dumps(name)}, {json.dumps(record)});\n"
-    atomic_write_bytes(Path(path), text.encode("ascii"))
+    atomic_write_bytes(path, text.encode("ascii"))
+
+
+def copy_view(source: Path, path: Path, name: str) -> None:
+    """The viewer script ``source`` (of another report, which is only read) as ``path``, registered
+    under ``name``: a script's data is looked up by the name it registers, so a copy needs its own."""
+    _, record = read_view(source)
+    _write_record(Path(path), name, record)
 
 
 def read_view(path: Path) -> tuple[str, dict]:
@@ -102,11 +157,51 @@ def read_view(path: Path) -> tuple[str, dict]:
 
 
 def decode(record: dict) -> np.ndarray:
-    """The values a view record carries: float32 ``(H, W, 3)`` for rgbe, ``(H, W)`` in [0, 1] for unorm8."""
+    """The values a view record carries, float32: ``(H, W, C)`` (``(H, W)`` for one channel) for half,
+    ``(H, W, 3)`` for rgbe, ``(H, W)`` in [0, 1] for unorm8."""
     from PIL import Image
+
+    if record["encoding"] == "half":
+        shape = (record["height"], record["width"], record["channels"])
+        values = decode_half(record["data"], shape)
+        return values[..., 0] if record["channels"] == 1 else values
 
     data = base64.b64decode(record["image"].split(",", 1)[1])
     pixels = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
     if record["encoding"] == "rgbe":
         return decode_rgbe(pixels)
     return pixels[..., 0].astype(np.float32) / 255.0
+
+
+def write_obtained(folder: Path, *, realtime: np.ndarray, flip_map: np.ndarray,
+                   reference: np.ndarray) -> dict[str, str]:
+    """The obtained images of one case as files in its folder, for CI artefacts and other viewers.
+
+    Parameters
+    ----------
+    folder : Path
+        The case's folder (it exists).
+    realtime, reference : numpy.ndarray
+        The linear ``(H, W, 3)`` images compared.
+    flip_map : numpy.ndarray
+        The ``(H, W)`` FLIP map.
+
+    Returns
+    -------
+    dict
+        File names in ``folder`` by ``results.json`` image key: ``realtime`` and ``error_exr`` (float32,
+        exact), ``realtime_png`` and ``reference_png`` (display values: :func:`fxval.compare.tonemap`, as the metrics see them).
+        The reference's own float32 EXR is written once per run, beside its viewer data.
+    """
+    from fxval.compare import tonemap
+    from fxval.imageio import write_exr, write_png
+
+    folder = Path(folder)
+    names = {"realtime": "realtime.exr", "error_exr": "error.exr",
+             "realtime_png": "realtime.png", "reference_png": "reference.png"}
+    write_exr(folder / names["realtime"], realtime)
+    write_exr(folder / names["error_exr"], flip_map)
+    for key, image in (("realtime_png", realtime), ("reference_png", reference)):
+        finite = np.nan_to_num(np.asarray(image, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+        write_png(folder / names[key], tonemap(finite))
+    return names
