@@ -113,8 +113,9 @@ def test_pytest_approve_records_fxval_case_metrics(project, pytester):
     r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
     r.assert_outcomes(failed=1)
     r.stdout.fnmatch_lines(["*no bounds apply to shading-studio_phong-studio-end_to_end*approve a baseline*"])
-    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-approve")
-    r.assert_outcomes(passed=1)
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-rs", "--fxval-approve")
+    r.assert_outcomes(skipped=1)  # it approved, it checked nothing
+    r.stdout.fnmatch_lines(["SKIPPED*approved"])
     assert (pytester.path / "approved" / "approved-metrics.json").is_file()
     r = pytester.runpytest_subprocess("-p", "no:cacheprovider")
     r.assert_outcomes(passed=1)

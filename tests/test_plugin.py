@@ -124,7 +124,7 @@ def test_case_fixture_failure_message_and_report(pytester, where):
     error_map = next(l for l in r.outlines if "error map:" in l).split("error map:")[1].strip()
     assert Path(error_map).is_file()
     results = json.loads((report / "results.json").read_text())
-    assert results["schema_version"] == 5
+    assert results["schema_version"] == 4
     assert [c["passed"] for c in results["cases"]] == [True, False]
     assert [c["status"] for c in results["cases"]] == ["pass", "fail"]
     assert (report / "index.html").is_file()
@@ -195,7 +195,7 @@ def test_realtime_baselines_approve_check_and_renderer_guard(pytester):
     r.stdout.fnmatch_lines(["*no baseline*fxval approve*"])
     # Approve (command line), then check (folder from ini): passes.
     r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-baselines", str(folder), "--fxval-approve")
-    r.assert_outcomes(passed=1)
+    r.assert_outcomes(skipped=1)  # approved: reported as skipped ("approved"), not as a pass
     [record] = folder.glob("*.json")
     pytester.makeini(f"[pytest]\nfxval_baselines = {folder}\n")
     r = pytester.runpytest_subprocess("-p", "no:cacheprovider")

@@ -16,7 +16,9 @@ command line           ini                    meaning
 --fxval-exr            fxval_exr              also write float32 EXRs of both sides into the report
 --fxval-quality Q      fxval_quality          reference quality, draft (default) or final
 --fxval-refresh        fxval_refresh          render references again (ignore the cache)
---fxval-cache DIR      fxval_cache            render cache folder
+--fxval-cache DIR      fxval_cache            render cache folder, or a store URL (s3://bucket/prefix)
+--fxval-cluster ADDR   fxval_cluster          render references on the Dask scheduler at ADDR (fxval.farm)
+--fxval-workers N      fxval_workers          render references on N local Dask worker processes
 --fxval-threshold T    fxval_thresholds       EFFECT/VARIANT[/SCENE]:NAME=BOUND (repeatable / lines)
 --fxval-baselines DIR  fxval_baselines        folder of approved realtime baselines
 --fxval-approve        fxval_approve          approve realtime outputs (fxval_baseline) and the metrics of
@@ -24,10 +26,26 @@ command line           ini                    meaning
 =====================  =====================  ====================================================
 
 Thresholds: effect default < project file ([tool.fxval]) < command line < marker.
+
+The header of the session names the GL renderer, the Mitsuba variant and libLLVM, and the render cache.
+A test that approved something (``--fxval-approve``) and did not fail is reported as skipped, with the
+reason "approved": it checked nothing. Each case a test ran is also in the test's ``user_properties``
+(what ``record_property`` records, so pytest's ``--junitxml`` holds them as the testcase's properties):
+``fxval.case``, ``fxval.status``, one ``fxval.failure`` per failing bound (metric, value, op, bound, noise
+floor), ``fxval.error`` and ``fxval.report``.
+
+With pytest-xdist (``pytest -n N --fxval-report DIR``) there is still one report: the controller stages
+the folder and each worker writes its cases' files into it (under names that start with the worker's id,
+so two workers never write one file), then sends its cases (and its approvals) to the controller, which
+writes results.json and index.html of them all and lands the folder (cases sorted by test id). The
+workers share the render cache, whose per-key claim (:meth:`fxval.cache.RenderCache.claim`) has one
+worker render a reference while another that needs it waits and reads it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,13 +58,16 @@ OPTIONS = {
     "fxval_exr": ("--fxval-exr", "bool", "also write float32 EXRs of both sides of every case into the report"),
     "fxval_quality": ("--fxval-quality", "string", "reference quality: draft (default) or final"),
     "fxval_refresh": ("--fxval-refresh", "bool", "render references again instead of using the cache"),
-    "fxval_cache": ("--fxval-cache", "string", "render cache folder"),
+    "fxval_cache": ("--fxval-cache", "string", "render cache folder, or a store URL (s3://bucket/prefix)"),
+    "fxval_cluster": ("--fxval-cluster", "string", "render references on the Dask scheduler at ADDRESS"),
+    "fxval_workers": ("--fxval-workers", "string", "render references on N local Dask worker processes"),
     "fxval_thresholds": ("--fxval-threshold", "linelist", "EFFECT/VARIANT[/SCENE]:NAME=BOUND, repeatable"),
     "fxval_baselines": ("--fxval-baselines", "string", "folder of approved realtime baselines"),
     "fxval_approve": ("--fxval-approve", "bool", "approve realtime outputs as baselines instead of checking"),
 }
 
 STASH = pytest.StashKey["FxvalSession"]()
+APPROVED = pytest.StashKey[int]()  # on a test item: how many cases or baselines it approved
 
 
 def pytest_addoption(parser):
@@ -81,6 +102,15 @@ class FxvalSession:
     _approved: object = None  # the approved baselines of metrics (fxval.approved.ApprovedFile)
     approvals: int = 0  # cases approved with --fxval-approve, written at the end of the session
     interrupted: bool = False  # Ctrl-C: the staged report is removed, not landed half-done
+    tests: list = field(default_factory=list)  # the test id of each of ``cases``
+    approved_keys: list = field(default_factory=list)  # keys of the approvals of this session
+    merged_stages: dict = field(default_factory=dict)  # the stage times of xdist workers (on the controller)
+
+    @property
+    def worker(self) -> str | None:
+        """This process's xdist worker id ('gw0', ...), or None outside a worker."""
+        workerinput = getattr(self.config, "workerinput", None)
+        return workerinput.get("workerid") if workerinput is not None else None
 
     @property
     def project(self):
@@ -102,12 +132,16 @@ class FxvalSession:
     def runner(self):
         if self._runner is None:
             from fxval.cache import RenderCache
+            from fxval.farm import engine_for
             from fxval.run import Runner
 
             cache_dir = option(self.config, "fxval_cache")
-            cache_dir = Path(cache_dir) if cache_dir else self.project.cache
-            self._runner = Runner(cache=RenderCache(cache_dir, refresh=bool(option(self.config, "fxval_refresh"))),
-                                  exr=bool(option(self.config, "fxval_exr")))
+            cache_dir = cache_dir or self.project.cache  # a folder or a store URL (fxval.store)
+            kind = _worker_runner(self.worker) if self.worker else Runner
+            self._runner = kind(cache=RenderCache(cache_dir, refresh=bool(option(self.config, "fxval_refresh"))),
+                                exr=bool(option(self.config, "fxval_exr")))
+            self._runner.engine = engine_for(cluster=option(self.config, "fxval_cluster"),
+                                             workers=option(self.config, "fxval_workers"), project=self.project)
         return self._runner
 
     def approved(self):
@@ -130,7 +164,7 @@ class FxvalSession:
         from fxval.judge import judge
 
         approved = self.approved()
-        approved.record(spec, geometry.scene.name, geometry.digest, result)
+        self.approved_keys.append(approved.record(spec, geometry.scene.name, geometry.digest, result))
         self.approvals += 1
         bounds = [b for b in result.bounds if b.source != "approved file"]
         bounds = {b.name: b for b in bounds}
@@ -159,12 +193,37 @@ class FxvalSession:
     def output_dir(self) -> Path:
         if self.staging is None:
             output = self.output_folder()
-            self.staging = output.stage() if output is not None else Path(tempfile.mkdtemp(prefix="fxval-pytest-"))
+            shared = getattr(self.config, "workerinput", {}).get("fxval_staging")
+            if shared:  # an xdist worker writes into the controller's staging folder
+                self.staging = Path(shared)
+            else:
+                self.staging = output.stage() if output is not None else Path(tempfile.mkdtemp(prefix="fxval-pytest-"))
         return self.staging
+
+    def worker_part(self) -> str:
+        """What an xdist worker sends the controller: its cases (as results.json holds them), their tests,
+        its stage times and its approvals, as JSON."""
+        from fxval.results import RunResult
+
+        cases = RunResult(environment={}, cases=self.cases).to_json()["cases"]
+        approved = self.approved().cases if self.approved_keys else {}
+        return json.dumps({"cases": cases, "tests": self.tests, "stages": dict(self._runner.stages if self._runner else {}),
+                           "approved": {k: approved[k] for k in self.approved_keys}})
+
+    def merge(self, part: str) -> None:
+        """Take in an xdist worker's :meth:`worker_part` (on the controller)."""
+        doc = json.loads(part)
+        self.cases += [_case_from_json(c) for c in doc["cases"]]
+        self.tests += doc["tests"]
+        for stage, seconds in doc["stages"].items():
+            self.merged_stages[stage] = self.merged_stages.get(stage, 0.0) + seconds
+        if doc["approved"]:
+            self.approved().cases.update(doc["approved"])
+            self.approvals += len(doc["approved"])
 
     def finish(self) -> Path | None:
         output = self.output_folder()
-        if output is None or self.staging is None:
+        if output is None or self.staging is None or self.worker:
             return None
         if not self.cases or self.interrupted:
             output.discard()
@@ -173,9 +232,15 @@ class FxvalSession:
         from fxval.results import RunResult, write_results
         from fxval.run import environment
 
+        stages = dict(self.merged_stages)
+        for stage, seconds in (self._runner.stages if self._runner else {}).items():
+            stages[stage] = stages.get(stage, 0.0) + seconds
+        cases = self.cases
+        if self.merged_stages:  # from xdist workers, in the order they finished: by test id instead
+            cases = [self.cases[i] for i in sorted(range(len(self.cases)), key=lambda i: self.tests[i])]
         try:
-            result = RunResult(environment=environment(), cases=self.cases, command="pytest (fxval plugin)",
-                               stages_s=dict(self.runner.stages))
+            result = RunResult(environment=environment(), cases=cases, command="pytest (fxval plugin)",
+                               stages_s=stages)
             write_results(self.staging / "results.json", result)
             write_report(self.staging, result)
             target = output.land()
@@ -190,6 +255,97 @@ def pytest_configure(config):
         "markers", "fxval(**bounds): fxval thresholds for this test (max_relmse=..., min_ssim=...); "
         "they override the effect's defaults, the project file and --fxval-threshold")
     config.stash[STASH] = FxvalSession(config)
+    if config.pluginmanager.hasplugin("xdist"):
+        config.pluginmanager.register(XdistMerge(config.stash[STASH]), "fxval-xdist")
+
+
+def _case_from_json(doc: dict):
+    """A :class:`fxval.results.CaseResult` from its results.json form (an xdist worker's case)."""
+    from fxval.results import CaseResult
+
+    names = {f.name for f in dataclasses.fields(CaseResult)}
+    case = CaseResult(**{k: v for k, v in doc.items() if k in names})
+    case.resolution = tuple(case.resolution)
+    return case
+
+
+def _worker_runner(worker: str):
+    """A :class:`fxval.run.Runner` whose file names start with ``worker``: each runner keeps its names
+    unique only among its own cases, and xdist workers write into one folder."""
+    from fxval.run import Runner
+
+    @dataclass
+    class WorkerRunner(Runner):
+        def _file_name(self, kind: str, readable: str, identity) -> str:
+            return super()._file_name(kind, f"{worker}-{readable}", identity)
+
+    return WorkerRunner
+
+
+class XdistMerge:
+    """The controller's side of a pytest-xdist session: one staging folder for every worker, and their
+    cases merged into one report (see the module docstring)."""
+
+    def __init__(self, session: FxvalSession):
+        self.session = session
+
+    @pytest.hookimpl(optionalhook=True)
+    def pytest_configure_node(self, node):
+        if self.session.output_folder() is not None:
+            node.workerinput["fxval_staging"] = str(self.session.output_dir())
+
+    @pytest.hookimpl(optionalhook=True)
+    def pytest_testnodedown(self, node, error):
+        part = getattr(node, "workeroutput", {}).get("fxval")
+        if part:
+            self.session.merge(part)
+
+
+def pytest_report_header(config):
+    """The GL renderer, the Mitsuba variant and libLLVM, and the render cache (on the controller only)."""
+    if hasattr(config, "workerinput"):
+        return None
+    from fxval.errors import one_line
+
+    lines = []
+    try:
+        from fxval.gl import renderer_info
+
+        lines.append(f"fxval: GL renderer {renderer_info()['gl_renderer']}")
+    except Exception as err:  # noqa: BLE001 - the header never stops a session; the first case says why
+        lines.append(f"fxval: GL renderer unavailable ({one_line(str(err))})")
+    try:
+        from fxval.mitsuba_env import choose
+
+        choice = choose()  # the cached probe: Mitsuba itself is not imported for the header
+        lines.append(f"fxval: Mitsuba variant {choice.variant}, libLLVM {choice.libllvm or 'not used'}")
+    except Exception as err:  # noqa: BLE001
+        lines.append(f"fxval: Mitsuba unavailable ({one_line(str(err))})")
+    lines.append(f"fxval: render cache {_cache_location(config)}")
+    return lines
+
+
+def _cache_location(config) -> str:
+    from fxval.cache import default_cache_dir
+
+    given = option(config, "fxval_cache")
+    if given:
+        return str(given)
+    try:
+        project_cache = config.stash[STASH].project.cache
+    except Exception:  # noqa: BLE001 - a bad [tool.fxval] is reported by pytest_sessionstart
+        project_cache = None
+    return str(project_cache or default_cache_dir())
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A test that approved something and did not fail is skipped ("approved"): it judged nothing."""
+    report = yield
+    if call.when == "call" and report.passed and item.stash.get(APPROVED, 0):
+        report.outcome = "skipped"
+        report.longrepr = (str(item.path), (item.location[1] or 0) + 1, "approved")
+    return report
 
 
 def pytest_sessionstart(session):
@@ -214,6 +370,8 @@ def pytest_sessionfinish(session, exitstatus):
     fx = session.config.stash.get(STASH, None)
     if fx is not None:
         fx.interrupted = exitstatus == pytest.ExitCode.INTERRUPTED
+        if fx.worker and (fx.cases or fx.approved_keys):
+            session.config.workeroutput["fxval"] = fx.worker_part()
 
 
 def pytest_unconfigure(config):
@@ -224,7 +382,7 @@ def pytest_unconfigure(config):
 
             for effect_name, name in session.registered:
                 unregister_variant(effect_name, name)
-        if session.approvals and not session.interrupted:
+        if session.approvals and not session.interrupted and not session.worker:  # workers: the controller saves
             path = session.approved().save()
             print(f"\nfxval: approved the metrics of {session.approvals} case(s) in {path}")
         target = session.finish()
@@ -311,10 +469,31 @@ def _run_case(request, session, effect_name, variant, scene, *, mode, resolution
         result = runner.run_case(spec, session.output_dir(), progress, bounds=bounds)
     if option(request.config, "fxval_approve") and result.status != "error":
         result = session.approve(spec, geometry, result)
+        _approved_by(request)
     report = option(request.config, "fxval_report")
     result.root = str(Path(report).resolve() if report else session.output_dir())
     session.cases.append(result)
+    session.tests.append(request.node.nodeid)
+    _record_properties(request, result, report)
     return result
+
+
+def _approved_by(request) -> None:
+    request.node.stash[APPROVED] = request.node.stash.get(APPROVED, 0) + 1
+
+
+def _record_properties(request, result, report: str | None) -> None:
+    """The case in the test's ``user_properties`` (as ``record_property`` would; see the module docstring)."""
+    from fxval.diff import case_key
+    from fxval.junit import check_details
+
+    properties = request.node.user_properties
+    properties += [("fxval.case", case_key(result)), ("fxval.status", result.status)]
+    properties += [("fxval.failure", f"{c.line()} ({check_details(c)})") for c in result.checks if c.outcome == "fail"]
+    if result.error:
+        properties.append(("fxval.error", result.error))
+    if report:
+        properties.append(("fxval.report", str(Path(report).resolve() / "index.html")))
 
 
 @pytest.fixture
@@ -340,6 +519,7 @@ def fxval_baseline(request, fxval_session):
         scene = scene or effect(effect_name).default_scene
         try:
             if option(request.config, "fxval_approve"):
+                _approved_by(request)
                 return baselines.approve(folder, effect_name, variant, scene, tuple(resolution), params=params)
             check = baselines.check(folder, effect_name, variant, scene, tuple(resolution), params=params,
                                     max_relmse=max_relmse, out_dir=fxval_session.output_dir() / "baselines")

@@ -132,13 +132,18 @@ def render_reference(
     variant = active_choice().variant
     key = _cache_key(prod, geometry, resolution, spp, seed, merged, variant)
     hit = cache.load(key)
-    if hit is not None:
-        images, info = hit
-        if progress:
-            progress(spp, spp)
-        return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
-    start = time.perf_counter()
-    result = _accumulate(prod, prod.prepare(ReferenceJob(geometry, resolution, merged)), spp, seed, progress)
-    seconds = time.perf_counter() - start
-    cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
-    return ReferenceResult(result, seconds, spp, seed, False, variant)
+    if hit is None:
+        # One process renders a key at a time (two xdist workers, two runs); one that waited here reads it.
+        with cache.claim(key):
+            hit = cache.load(key)
+            if hit is None:
+                start = time.perf_counter()
+                result = _accumulate(prod, prod.prepare(ReferenceJob(geometry, resolution, merged)), spp, seed,
+                                     progress)
+                seconds = time.perf_counter() - start
+                cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
+                return ReferenceResult(result, seconds, spp, seed, False, variant)
+    images, info = hit
+    if progress:
+        progress(spp, spp)
+    return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
