@@ -24,7 +24,7 @@ import numpy as np
 from fxval.mitsuba_env import mitsuba
 from fxval.mitsuba_scene import (first_surface, has_alpha_test, occluded, register_integrator, render_aovs,
                                  scene_dict)
-from fxval.references import ReferenceJob, ReferenceProduct
+from fxval.references import OncePerReference, ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_ambient_occlusion"
 
@@ -64,14 +64,13 @@ def prepare(job: ReferenceJob):
     ambient = [float(v) for v in job.geometry.scene.ambient.radiance]
     integrator = {"type": INTEGRATOR, "radius": float(job.params["radius"]), "ambient": ambient}
     scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, lights=False))
-    aovs_done = []
+    # The pinhole AOVs converge fast: one render of 16 spp per reference, weighted like the passes.
+    aovs = OncePerReference(lambda seed: render_aovs(job.geometry, job.resolution, spp=16, seed=seed))
 
     def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
         img = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
         out = {"color": img[..., :3], "ao": img[..., -2], "coverage": img[..., -1]}
-        if not aovs_done:  # the pinhole AOVs converge fast: one pass of 16 spp, weighted like the others
-            aovs_done.append(render_aovs(job.geometry, job.resolution, spp=16, seed=seed))
-        out.update({k: aovs_done[0][k] for k in ("depth", "normal", "albedo")})
+        out.update({k: aovs(seed)[k] for k in ("depth", "normal", "albedo")})
         return out
 
     return render_pass

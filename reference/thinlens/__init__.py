@@ -14,7 +14,7 @@ import numpy as np
 
 from fxval.mitsuba_env import mitsuba
 from fxval.mitsuba_scene import render_aovs, scene_dict
-from fxval.references import ReferenceJob, ReferenceProduct
+from fxval.references import OncePerReference, ReferenceJob, ReferenceProduct
 
 
 def prepare(job: ReferenceJob):
@@ -25,15 +25,13 @@ def prepare(job: ReferenceJob):
     integrator = {"type": INTEGRATOR, "shadows": True}
     lens = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, thin_lens=True))
     pinhole = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator))
-    aovs = []
+    aovs = OncePerReference(lambda seed: render_aovs(job.geometry, job.resolution, spp=16, seed=seed))
 
     def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
         out = {"color": np.array(mi.render(lens, spp=spp, seed=seed), dtype=np.float32)[..., :3],
                # The pinhole image converges much faster (footprint noise only): a quarter of the samples.
                "pinhole": np.array(mi.render(pinhole, spp=max(4, spp // 4), seed=seed), dtype=np.float32)[..., :3]}
-        if not aovs:
-            aovs.append(render_aovs(job.geometry, job.resolution, spp=16, seed=seed))
-        out.update({"depth": aovs[0]["depth"], "coverage": aovs[0]["coverage"]})
+        out.update({"depth": aovs(seed)["depth"], "coverage": aovs(seed)["coverage"]})
         return out
 
     return render_pass

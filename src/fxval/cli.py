@@ -41,7 +41,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--res", default="640x360", help="resolution WxH (default 640x360)")
     r.add_argument("--quality", default="draft", choices=["draft", "final"], help="reference quality")
     r.add_argument("--out", default="reports/latest", help="output folder (default reports/latest)")
-    r.add_argument("--cache", help="render cache folder (default: FXVAL_CACHE_DIR or the user cache)")
+    r.add_argument("--cache", help="render cache: a folder or a store URL such as s3://bucket/prefix (default: "
+                   "FXVAL_CACHE_DIR or the user cache)")
+    _farm_options(r)
     r.add_argument("--refresh", action="store_true", help="render references again")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
     r.add_argument("--exr", action="store_true", help="kept for old command lines (the EXRs are always written now)")
@@ -115,6 +117,13 @@ def _write_junit(args, result) -> None:
         print(f"junit: {write_junit(Path(args.junit_xml), result, report=Path(args.out))}")
 
 
+def _farm_options(p) -> None:
+    p.add_argument("--cluster", metavar="ADDRESS", help="render references on the Dask scheduler at ADDRESS "
+                   "(e.g. tcp://host:8786; fxval.farm)")
+    p.add_argument("--workers", type=int, metavar="N", help="render references on N local worker processes "
+                   "(a Dask LocalCluster)")
+
+
 def _exit_status(result) -> int:
     """0 only when every case passed; failed, error and unjudged cases all give 1 (see the docstring)."""
     return 0 if result.passed and result.cases else EXIT_FAILED
@@ -129,6 +138,7 @@ def cmd_run(args) -> int:
 
     from fxval.cache import RenderCache
     from fxval.config import load_project, register_project_variants
+    from fxval.farm import engine_for
     from fxval.run import command_line, parse_resolution, plan, run
 
     project = load_project(Path.cwd())  # [tool.fxval] of the nearest pyproject.toml: variants, thresholds
@@ -137,10 +147,11 @@ def cmd_run(args) -> int:
                  resolution=parse_resolution(args.res), quality=args.quality, mode=args.mode)
     _print_skipped(args)
     _junit_target(args)
-    cache_dir = Path(args.cache) if args.cache else project.cache
-    cache = RenderCache(cache_dir, refresh=args.refresh)
+    cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     out = Path(args.out)
-    result = run(specs, out, cache=cache, quiet=args.quiet, exr=args.exr, command=command_line() or _reproduce(args),
+    engine = engine_for(cluster=args.cluster, workers=args.workers, project=project, quiet=args.quiet)  # closed by run() when it ends (a LocalCluster also at exit)
+    result = run(specs, out, cache=cache, engine=engine, quiet=args.quiet, exr=args.exr,
+                 command=command_line() or _reproduce(args),
                  project=project, threshold_options=_threshold_options(args), approved=_approved(args, project),
                  compare_to=Path(args.compare_to) if args.compare_to else None)
     console = Console()
@@ -273,7 +284,7 @@ def cmd_sweep(args) -> int:
                        quality=args.quality, mode=args.mode)
     _check_best_options(args)
     _junit_target(args)
-    cache = RenderCache(Path(args.cache) if args.cache else project.cache, refresh=args.refresh)
+    cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     command = command_line() or shlex.join(
         ["fxval", "sweep", args.effect, "--variant", args.variant, *[a for p in args.param for a in ("--param", p)],
          *(["--mode", args.mode] if args.mode else []), *(["--best"] if args.best else [])])
@@ -412,7 +423,7 @@ def _approve_metrics(args, project) -> int:
             for m in [args.mode] if args.mode else list(eff.modes):
                 specs.append(make_case(name, v, args.scene, mode=m, resolution=resolution, quality=args.quality,
                                        params=params or None))
-    cache = RenderCache(Path(args.cache) if args.cache else project.cache)
+    cache = RenderCache(args.cache or project.cache)
     result = run(specs, None, cache=cache, quiet=args.quiet, project=None)
     failed = 0
     for spec, case in zip(specs, result.cases):

@@ -6,7 +6,9 @@
     thresholds = "fxval-thresholds.toml"   # or an inline table, same layout as the file
     variants = ["fxval-variants.toml"]     # declarations of the project's own variants
     baselines = "baselines"                # folder of approved realtime baselines
-    cache = ".fxval-cache"                 # render cache (default: FXVAL_CACHE_DIR or the user cache)
+    cache = ".fxval-cache"                 # render cache, a folder or a store URL (s3://bucket/prefix)
+    cluster = "tcp://scheduler:8786"       # render references on this Dask scheduler (fxval.farm)
+    workers = 4                            # or on a LocalCluster of this many worker processes
 
 Thresholds, in the file or inline, per effect and variant, optionally per scene::
 
@@ -68,7 +70,7 @@ from fxval.inputfiles import file_problem, folder_problem, read_text
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
 
-KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache"}
+KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers"}
 VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params", "options"}
 PARAM_KEYS = {"default", "minimum", "maximum", "doc"}
 
@@ -81,7 +83,9 @@ class ProjectConfig:
     thresholds_source: str = ""  # the file (or the [tool.fxval] table) the thresholds come from
     variant_files: list[Path] = field(default_factory=list)
     baselines: Path | None = None
-    cache: Path | None = None
+    cache: Path | str | None = None  # a folder, or a store URL (fxval.store)
+    cluster: str | None = None  # a Dask scheduler's address (fxval.farm)
+    workers: int | None = None  # worker processes of a local Dask cluster
 
 
 def _read_toml(path: Path, what: str = "file") -> dict:
@@ -220,18 +224,34 @@ def load_project(start: Path | None = None, *, pyproject: Path | None = None) ->
     if not isinstance(variants, list) or not all(isinstance(v, str) and v for v in variants):
         raise InputError(f"{source}: 'variants' must be a file name or a list of file names, got {_got(variants)}")
     cfg.variant_files = [root / v for v in variants]
+    _read_farm(table, source, cfg)
     for key in ("baselines", "cache"):
         if key not in table:
             continue
         value = table[key]
         if not isinstance(value, str) or not value:
             raise InputError(f"{source}: '{key}' must be a folder name (a string), got {_got(value)}")
+        if key == "cache" and "://" in value:  # a store URL (fxval.store), checked when the cache opens it
+            cfg.cache = value
+            continue
         folder = root / value
         problem = folder_problem(folder)
         if problem is not None:
             raise InputError(f"{source}: '{key}' = {value!r}: {folder} {problem}")
         setattr(cfg, key, folder)
     return cfg
+
+
+def _read_farm(table: dict, source: str, cfg: ProjectConfig) -> None:
+    """``cluster`` (a scheduler address, a string) and ``workers`` (a positive integer), not both."""
+    cluster, workers = table.get("cluster"), table.get("workers")
+    if cluster is not None and (not isinstance(cluster, str) or not cluster):
+        raise InputError(f"{source}: 'cluster' must be a Dask scheduler address (a string), got {_got(cluster)}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError(f"{source}: 'workers' must be a positive integer, got {_got(workers)}")
+    if cluster is not None and workers is not None:
+        raise InputError(f"{source}: 'cluster' and 'workers' both given; give one of them")
+    cfg.cluster, cfg.workers = cluster, workers
 
 
 def project_bounds(cfg: ProjectConfig, effect_name: str, variant: str, scene: str) -> dict[str, float]:

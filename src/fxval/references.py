@@ -8,7 +8,9 @@ a product; effects ask for one by the name they declare.
 
 Renders are split into passes, each with its own seed, so long renders show progress and stay within
 memory; with a box pixel filter the mean of equal passes is the same estimator as one render of all the
-samples. A result is cached by content (see :mod:`fxval.cache`).
+samples. The passes are also the task unit of a reference farm (:mod:`fxval.farm`): its workers render
+them and the client adds them up in the same order with the same arithmetic (:class:`PassSum`). A result
+is cached by content (see :mod:`fxval.cache`).
 """
 
 from __future__ import annotations
@@ -90,28 +92,141 @@ def _cache_key(prod: ReferenceProduct, geometry: SceneGeometry, resolution, spp:
     })
 
 
+@dataclass(frozen=True)
+class Pass:
+    """One pass of a render: its place in the order, its own seed and its sample count."""
+
+    index: int
+    seed: int
+    spp: int
+
+
+PASS_SEED_STRIDE = 1_000_003  # pass seeds of one reference: seed * stride + pass index
+
+
+def pass_plan(prod: ReferenceProduct, spp: int, seed: int) -> list[Pass]:
+    """The passes of ``spp`` samples with ``seed``, ``prod.pass_spp`` at a time (the farm's task unit)."""
+    # Independent pass seeds derived from the run's seed; passes never share a seed across runs.
+    return [Pass(index, seed * PASS_SEED_STRIDE + index, min(prod.pass_spp, spp - done))
+            for index, done in enumerate(range(0, spp, prod.pass_spp))]
+
+
+class OncePerReference:
+    """A value that a product's render passes compute once per reference (pinhole AOVs that converge in one
+    pass, say), from the seed of the reference's first pass: the same value whichever pass renders first,
+    here or on any worker of a farm, so that every pass depends only on its own seed."""
+
+    def __init__(self, compute: Callable[[int], dict]):
+        self._compute = compute
+        self._seed: int | None = None
+        self._value = None
+
+    def __call__(self, pass_seed: int):
+        first = pass_seed - pass_seed % PASS_SEED_STRIDE
+        if first != self._seed:
+            self._value, self._seed = self._compute(first), first
+        return self._value
+
+
+def check_outputs(prod: ReferenceProduct, images: dict) -> None:
+    if set(images) != set(prod.outputs):
+        raise RuntimeError(f"reference '{prod.name}' rendered {', '.join(sorted(images))}, but declares the "
+                           f"outputs {', '.join(prod.outputs)}")
+
+
+class PassSum:
+    """The estimator: the sample-weighted mean of passes, added in pass order (the same arithmetic, so the
+    same bits, whether the passes were rendered here or by a farm's workers)."""
+
+    def __init__(self, spp: int):
+        self.spp = spp
+        self.sums: dict[str, np.ndarray] = {}
+
+    def add(self, spp: int, images: dict[str, np.ndarray]) -> None:
+        for k, v in images.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v.astype(np.float64) * spp
+
+    def mean(self) -> dict[str, np.ndarray]:
+        return {k: (v / self.spp).astype(np.float32) for k, v in self.sums.items()}
+
+
 def _accumulate(prod: ReferenceProduct, render_pass, spp: int, seed: int, progress) -> dict[str, np.ndarray]:
     """The mean of ``spp`` samples per pixel, rendered ``prod.pass_spp`` at a time, each output as declared."""
-    sums: dict[str, np.ndarray] = {}
+    total = PassSum(spp)
     done = 0
-    index = 0
-    while done < spp:
-        n = min(prod.pass_spp, spp - done)
-        # Independent pass seeds derived from the run's seed; passes never share a seed across runs.
-        images = render_pass(seed * 1_000_003 + index, n)
-        if set(images) != set(prod.outputs):
-            raise RuntimeError(f"reference '{prod.name}' rendered {', '.join(sorted(images))}, but declares the "
-                               f"outputs {', '.join(prod.outputs)}")
-        for k, v in images.items():
-            sums[k] = sums.get(k, 0.0) + v.astype(np.float64) * n
-        done += n
-        index += 1
+    for one in pass_plan(prod, spp, seed):
+        images = render_pass(one.seed, one.spp)
+        check_outputs(prod, images)
+        total.add(one.spp, images)
+        done += one.spp
         if progress:
             progress(done, spp)
-    return {k: (v / spp).astype(np.float32) for k, v in sums.items()}
+    return total.mean()
 
 
-def render_reference(
+@dataclass(frozen=True, kw_only=True)
+class ReferenceRequest:
+    """One reference to render: the product, the scene, the resolution, samples, seed and parameters."""
+
+    product: ReferenceProduct
+    geometry: SceneGeometry
+    resolution: tuple[int, int]
+    spp: int
+    seed: int
+    params: dict  # the product's defaults updated with the caller's
+
+    def job(self) -> ReferenceJob:
+        return ReferenceJob(self.geometry, self.resolution, self.params)
+
+    def code_digest(self) -> str:
+        return _source_digest(self.product)
+
+
+class InProcess:
+    """The engine of a run without a farm (:mod:`fxval.farm` has the others): references render in this
+    process, pass after pass, when their result is asked for."""
+
+    remote = False
+
+    def variant(self) -> str:
+        from fxval.mitsuba_env import active_choice
+
+        return active_choice().variant
+
+    def start(self, request: ReferenceRequest, progress) -> "_RenderHere":
+        return _RenderHere(request, progress)
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass
+class _RenderHere:
+    request: ReferenceRequest
+    progress: Callable[[int, int], None] | None
+
+    def wait(self) -> tuple[dict[str, np.ndarray], float]:
+        req = self.request
+        start = time.perf_counter()
+        images = _accumulate(req.product, req.product.prepare(req.job()), req.spp, req.seed, self.progress)
+        return images, time.perf_counter() - start
+
+
+class PendingReference:
+    """A reference that is being (or will be) rendered: :meth:`result` waits for it, renders it here when
+    nothing else does, stores it in the cache and returns it."""
+
+    def __init__(self, finish: Callable[[], ReferenceResult]):
+        self._finish = finish
+        self._result: ReferenceResult | None = None
+
+    def result(self) -> ReferenceResult:
+        if self._result is None:
+            self._result = self._finish()
+        return self._result
+
+
+def submit_reference(
     prod: ReferenceProduct,
     geometry: SceneGeometry,
     resolution: tuple[int, int],
@@ -120,30 +235,41 @@ def render_reference(
     seed: int,
     params: dict | None = None,
     cache: RenderCache,
+    engine=None,
     progress: Callable[[int, int], None] | None = None,
-) -> ReferenceResult:
-    """Render (or fetch from the cache) ``spp`` samples per pixel of ``prod`` with ``seed``."""
-    from fxval.mitsuba_env import active_choice
-
+) -> PendingReference:
+    """Look ``spp`` samples of ``prod`` with ``seed`` up in the cache, or start rendering them on ``engine``
+    (:mod:`fxval.farm`; None: :class:`InProcess`, when the result is asked for)."""
     merged = {**prod.defaults, **(params or {})}
     unknown = sorted(set(merged) - set(prod.defaults))
     if unknown:
         raise InputError(f"reference '{prod.name}': unknown parameter(s) {', '.join(unknown)}")
-    variant = active_choice().variant
+    engine = engine or InProcess()
+    request = ReferenceRequest(product=prod, geometry=geometry, resolution=tuple(resolution), spp=spp, seed=seed,
+                               params=merged)
+    variant = engine.variant()
     key = _cache_key(prod, geometry, resolution, spp, seed, merged, variant)
     hit = cache.load(key)
-    if hit is None:
-        # One process renders a key at a time (two xdist workers, two runs); one that waited here reads it.
-        with cache.claim(key):
-            hit = cache.load(key)
-            if hit is None:
-                start = time.perf_counter()
-                result = _accumulate(prod, prod.prepare(ReferenceJob(geometry, resolution, merged)), spp, seed,
-                                     progress)
-                seconds = time.perf_counter() - start
-                cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
-                return ReferenceResult(result, seconds, spp, seed, False, variant)
-    images, info = hit
-    if progress:
-        progress(spp, spp)
-    return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
+    if hit is not None:
+        images, info = hit
+        if progress:
+            progress(spp, spp)
+        done = ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
+        return PendingReference(lambda: done)
+    rendering = engine.start(request, progress)
+
+    def finish() -> ReferenceResult:
+        result, seconds = rendering.wait()
+        cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
+        return ReferenceResult(result, seconds, spp, seed, False, variant)
+
+    return PendingReference(finish)
+
+
+def render_reference(prod: ReferenceProduct, geometry: SceneGeometry, resolution: tuple[int, int], *, spp: int,
+                     seed: int, params: dict | None = None, cache: RenderCache, engine=None,
+                     progress: Callable[[int, int], None] | None = None) -> ReferenceResult:
+    """Render (or fetch from the cache) ``spp`` samples per pixel of ``prod`` with ``seed``
+    (:func:`submit_reference`, waited for)."""
+    return submit_reference(prod, geometry, resolution, spp=spp, seed=seed, params=params, cache=cache,
+                            engine=engine, progress=progress).result()

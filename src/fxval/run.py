@@ -28,7 +28,7 @@ from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
 from fxval.imageio import write_exr
 from fxval.names import safe_filename
-from fxval.references import ReferenceResult, product, render_reference
+from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
@@ -124,7 +124,8 @@ class Runner:
     exr: bool = False  # kept for old callers: the EXRs of both sides are always written now
     stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
                                                               "metrics": 0.0, "report": 0.0})
-    _refs: dict = field(default_factory=dict)
+    _refs: dict = field(default_factory=dict)  # reference key -> fxval.references.PendingReference
+    engine: object = None  # where references render (fxval.farm.open_engine); None: in this process
     _geometry: dict = field(default_factory=dict)
     _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
@@ -140,7 +141,10 @@ class Runner:
         return self._gpu
 
     def release(self) -> None:
-        """Release every GL object of this runner's session (programs, passes, framebuffers)."""
+        """Release every GL object of this runner's session (programs, passes, framebuffers), and close
+        its engine (a farm's client and the local cluster it started)."""
+        if self.engine is not None:
+            self.engine.close()
         if self._gpu is not None:
             self._gpu.release()
             self._gpu = None
@@ -208,18 +212,31 @@ class Runner:
             pass  # not bad input: the case itself reports it (see run_case)
 
     def reference(self, eff: Effect, spec: CaseSpec, seed: int, progress: Progress) -> ReferenceResult:
+        t = time.perf_counter()
+        result = self._submit(eff, spec, seed, progress).result()
+        self.stages["reference"] += time.perf_counter() - t
+        return result
+
+    def _submit(self, eff: Effect, spec: CaseSpec, seed: int, progress: Progress):
+        """The case's reference with ``seed``, looked up or started once per run (its progress bar too)."""
         prod = product(eff.reference)
         key = (prod.name, spec.scene, spec.resolution, spec.quality, seed, tuple(sorted(eff.reference_params.items())))
         if key not in self._refs:
             spp = prod.spp[spec.quality]
             report = progress.task(f"reference {prod.name} / {spec.scene} (seed {seed})", spp)
-            t = time.perf_counter()
-            self._refs[key] = render_reference(
+            self._refs[key] = submit_reference(
                 prod, self.geometry(spec.scene), spec.resolution, spp=spp, seed=seed,
-                params=eff.reference_params, cache=self.cache, progress=report,
+                params=eff.reference_params, cache=self.cache, engine=self.engine, progress=report,
             )
-            self.stages["reference"] += time.perf_counter() - t
         return self._refs[key]
+
+    def prefetch(self, specs: list[CaseSpec], progress: Progress) -> None:
+        """On a farm, start every reference of ``specs`` now, so that its workers render them side by side
+        while the cases are judged one after the other (in this process, nothing: they render when used)."""
+        if getattr(self.engine, "remote", False):
+            for spec in specs:
+                for seed in NOISE_SEEDS:
+                    self._submit(effect(spec.effect), spec, seed, progress)
 
     def realtime(self, eff: Effect, variant, params: dict, spec: CaseSpec, geometry, ref):
         """The effect's realtime output, cached by content like references.
@@ -360,11 +377,12 @@ class Runner:
             merged = {**eff.reference_params, **params}
             prod = product(eff.reference)
             return render_reference(prod, geometry, spec.resolution, spp=prod.spp[spec.quality],
-                                    seed=NOISE_SEEDS[0], params=merged, cache=self.cache).images
+                                    seed=NOISE_SEEDS[0], params=merged, cache=self.cache, engine=self.engine).images
 
         def reference_of(other: SceneGeometry, resolution: tuple[int, int], spp: int) -> dict:
             return render_reference(product(eff.reference), other, resolution, spp=spp,
-                                    seed=NOISE_SEEDS[0], params=eff.reference_params, cache=self.cache).images
+                                    seed=NOISE_SEEDS[0], params=eff.reference_params, cache=self.cache,
+                                    engine=self.engine).images
 
         try:
             measured = eff.figures(FigureInputs(geometry, spec.resolution, work.ref.images, work.out, work.mask,
@@ -529,7 +547,7 @@ class CaseWork:
 def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
         command: str = "", project=None, sweep: dict | None = None, exr: bool = False,
         out_option: str = "--out", threshold_options: list[str] | tuple = (), approved=None,
-        compare_to: Path | None = None) -> RunResult:
+        compare_to: Path | None = None, engine=None) -> RunResult:
     """Render and judge ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
     The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
@@ -548,7 +566,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
         from fxval.diff import load_run
 
         load_run(compare_to)  # an InputError naming the file, before anything renders
-    runner = Runner(cache=cache, exr=exr)
+    runner = Runner(cache=cache, exr=exr, engine=engine)  # releasing it closes the engine
     scratch = None
     try:
         runner.check(specs)
@@ -561,6 +579,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
         else:
             target = scratch = Path(tempfile.mkdtemp(prefix="fxval-"))
         with Progress(quiet) as progress:
+            runner.prefetch(specs, progress)  # a farm's workers start on every reference at once
             cases = [runner.run_case(spec, target, progress, bounds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if output is not None:

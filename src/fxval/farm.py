@@ -1,0 +1,403 @@
+"""Where references are rendered: in this process (the default), or on a Dask cluster (a reference farm).
+
+``fxval run --cluster tcp://host:8786`` sends reference renders to a running Dask scheduler;
+``--workers N`` starts a :class:`~dask.distributed.LocalCluster` of N worker processes on this machine;
+with neither, nothing of Dask is imported and :class:`fxval.references.InProcess` renders as fxval always
+did (the same as
+``cluster`` / ``workers`` in ``[tool.fxval]`` and ``--fxval-cluster`` / ``--fxval-workers`` under pytest).
+
+The task unit is one pass of a reference (:func:`fxval.references.pass_plan`): product, scene digest,
+resolution, parameters, pass seed and sample count (:class:`ChunkTask`). The client adds the passes up in
+pass order with the estimator of the in-process path (:class:`fxval.references.PassSum`), so a farm's
+render is the in-process render of the same seeds. A scene's geometry goes to the cluster once per scene
+and run, as a task of its own (each worker receives it once, however many of its passes it renders), and a worker
+prepares a product's Mitsuba scene once per (product, scene, resolution, parameters), not once per pass.
+A task's key is the digest of everything it holds, so two clients asking for the same pass share it.
+
+Each worker probes its own Mitsuba variant (:func:`fxval.mitsuba_env.choose`, on its machine); the client
+renders with the variant most workers have (a GPU's ``cuda_ad_rgb`` first among equals), keys the cache
+with it, sends the passes only to workers that have it and checks the variant every pass comes back with.
+A worker whose fxval code for a product differs from the client's refuses its pass (the cache key holds the
+client's code). A worker that dies mid-pass is replaced by the scheduler and its pass runs elsewhere; the
+pass's seed makes the result the same.
+
+GPU workers: start them with ``--resources GPU=1``; passes of a ``cuda_*`` variant ask for
+``resources={"GPU": 1}``. :func:`dask_setup` (``dask worker --preload fxval.farm``; else the first fxval
+function a worker runs calls it) runs before the worker imports Mitsuba: it gives each worker process its own
+Dr.Jit kernel cache folder (``DRJIT_CACHE_DIR``; a shared network folder corrupts) and, with
+``FXVAL_WORKER_GPUS=0,1,...``, one of those devices (``CUDA_VISIBLE_DEVICES``), claimed by a lock so that
+the worker processes of one machine take different ones.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import logging
+import os
+import pickle
+import socket
+import threading
+import time
+from collections import Counter, OrderedDict
+from dataclasses import asdict, dataclass, field
+
+from fxval.errors import InputError
+
+# Preference among variants that equally many workers have: a GPU's first, then LLVM's, then scalar.
+VARIANT_ORDER = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+CONNECT_TIMEOUT_S = 5
+PREPARED_PER_WORKER = 4  # Mitsuba scenes a worker keeps prepared (memory: a scene and its kernels each)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ChunkTask:
+    """One pass of one reference, as a worker renders it."""
+
+    product: str
+    code: str  # the client's digest of the product's code (fxval.provenance)
+    scene: str  # the scene geometry's digest
+    resolution: tuple[int, int]
+    params: str  # the product's parameters, as canonical JSON
+    variant: str  # the Mitsuba variant the client keys the render with
+    index: int  # the pass's place in the order
+    seed: int  # the pass's own seed
+    spp: int
+
+    def key(self) -> str:
+        from fxval.cache import content_key
+
+        return f"fxval-pass-{content_key(asdict(self))}"
+
+
+@dataclass(frozen=True)
+class ChunkResult:
+    """A rendered pass, with the worker that rendered it and that worker's Mitsuba variant."""
+
+    index: int
+    spp: int
+    images: dict
+    seconds: float  # on the worker, preparing the scene (when it had to) and rendering
+    worker: str
+    variant: str
+    libllvm: str | None
+
+
+@dataclass(frozen=True)
+class WorkerProbe:
+    """What a worker runs: its Mitsuba variant and libLLVM (probed on its machine), versions, devices."""
+
+    variant: str
+    libllvm: str | None
+    versions: tuple[str, str]  # mitsuba, drjit
+    cuda_visible_devices: str | None
+    drjit_cache_dir: str | None
+    host: str
+
+
+# ---- the worker side -----------------------------------------------------------------------------------
+
+_PREPARED: OrderedDict = OrderedDict()
+_GEOMETRY: OrderedDict = OrderedDict()  # scene digest -> SceneGeometry, on a worker
+_PREPARED_LOCK = threading.Lock()
+_GPU_CLAIM: list = []  # the open lock file of the device this worker process took (held for its life)
+_SET_UP: list = []  # [True] once dask_setup ran in this process
+
+
+def dask_setup(worker=None) -> None:
+    """Before Mitsuba is imported in a worker process: its own Dr.Jit kernel cache folder, and one device
+    of ``FXVAL_WORKER_GPUS`` (see the module docstring). ``dask worker --preload fxval.farm`` calls it."""
+    from fxval.cache import default_cache_dir
+    from fxval.names import safe_filename
+
+    _SET_UP.append(True)
+    name = safe_filename(f"{socket.gethostname()}-{getattr(worker, 'name', None) or os.getpid()}")
+    os.environ.setdefault("DRJIT_CACHE_DIR", str(default_cache_dir() / "drjit" / name))
+    devices = [d.strip() for d in os.environ.get("FXVAL_WORKER_GPUS", "").split(",") if d.strip()]
+    if devices and "CUDA_VISIBLE_DEVICES" not in os.environ:
+        os.environ["CUDA_VISIBLE_DEVICES"] = _claim_device(devices, default_cache_dir() / "gpu-claims")
+
+
+def _claim_device(devices: list[str], folder) -> str:
+    """The first of ``devices`` no other worker process of this machine holds (an flock per device)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for device in devices:
+        handle = open(folder / f"device-{device}.lock", "a")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _GPU_CLAIM.append(handle)
+        return device
+    raise RuntimeError(f"every device of FXVAL_WORKER_GPUS ({','.join(devices)}) is taken by another worker")
+
+
+def _set_up_once(worker=None) -> None:
+    """:func:`dask_setup` in a worker that was started without ``--preload fxval.farm``: every worker-side
+    function calls it first, before anything imports Mitsuba there."""
+    if not _SET_UP:
+        dask_setup(worker or _current_worker())
+
+
+def worker_probe(dask_worker=None) -> WorkerProbe:
+    """Run by ``Client.run`` on every worker (which passes it as ``dask_worker``)."""
+    from importlib import metadata
+
+    _set_up_once(dask_worker)
+    from fxval.mitsuba_env import active_choice
+
+    choice = active_choice()
+    return WorkerProbe(choice.variant, choice.libllvm, (metadata.version("mitsuba"), metadata.version("drjit")),
+                       os.environ.get("CUDA_VISIBLE_DEVICES"), os.environ.get("DRJIT_CACHE_DIR"),
+                       socket.gethostname())
+
+
+def render_chunk(task: ChunkTask, scene: bytes) -> ChunkResult:
+    """Render one pass on a worker (the scene prepared once per worker, see :data:`PREPARED_PER_WORKER`)."""
+    _set_up_once()
+    from fxval.mitsuba_env import active_choice
+    from fxval.references import ReferenceJob, _source_digest, check_outputs, product
+
+    prod = product(task.product)
+    if _source_digest(prod) != task.code:
+        raise RuntimeError(f"worker {socket.gethostname()}: its fxval code of reference '{prod.name}' differs "
+                           "from the client's; install the same fxval on every worker")
+    choice = active_choice()
+    if choice.variant != task.variant:
+        raise RuntimeError(f"worker {socket.gethostname()} renders with {choice.variant}, the run with {task.variant}")
+    start = time.perf_counter()
+    geometry = _geometry(task.scene, scene)
+    slot = (task.product, task.scene, tuple(task.resolution), task.params)
+    with _PREPARED_LOCK:
+        render = _PREPARED.pop(slot, None)
+        if render is None:
+            render = prod.prepare(ReferenceJob(geometry, tuple(task.resolution), json.loads(task.params)))
+        _PREPARED[slot] = render
+        while len(_PREPARED) > PREPARED_PER_WORKER:
+            _PREPARED.popitem(last=False)
+        images = render(task.seed, task.spp)
+    check_outputs(prod, images)
+    return ChunkResult(task.index, task.spp, images, time.perf_counter() - start, _worker_address(),
+                       choice.variant, choice.libllvm)
+
+
+def _current_worker():
+    try:
+        from distributed import get_worker
+
+        return get_worker()
+    except (ImportError, ValueError):  # not in a worker (a test calling render_chunk itself)
+        return None
+
+
+def _scene(blob: bytes) -> bytes:
+    return blob
+
+
+def _geometry(digest: str, blob: bytes):
+    """The scene of ``blob``, unpickled once per worker process. Pickled by the client, not left to Dask:
+    arrays that Dask deserialises may be views of its message buffers, not 4-byte aligned, and Embree then
+    drops the geometry (a wrong render, not an error)."""
+    with _PREPARED_LOCK:
+        if digest not in _GEOMETRY:
+            _GEOMETRY[digest] = pickle.loads(blob)
+            while len(_GEOMETRY) > PREPARED_PER_WORKER:
+                _GEOMETRY.popitem(last=False)
+        _GEOMETRY.move_to_end(digest)
+        return _GEOMETRY[digest]
+
+
+def _worker_address() -> str:
+    worker = _current_worker()
+    return worker.address if worker is not None else f"{socket.gethostname()}:{os.getpid()}"
+
+
+# ---- the client side -----------------------------------------------------------------------------------
+
+
+@dataclass
+class DaskFarm:
+    """References rendered by a Dask cluster's workers (see the module docstring)."""
+
+    client: object
+    cluster: object = None  # the LocalCluster this farm started (closed with it), or None
+    remote = True
+    probes: dict = field(default_factory=dict)  # worker address -> WorkerProbe
+    chosen: str = ""
+    _scenes: dict = field(default_factory=dict)  # geometry digest -> the future of its task
+
+    def __post_init__(self):
+        self.probes = self.client.run(worker_probe)
+        if not self.probes:
+            raise InputError(f"the Dask cluster at {self.client.scheduler.address} has no workers")
+        self.chosen = _majority_variant(self.probes)
+        _check_versions(self.probes)
+
+    def variant(self) -> str:
+        return self.chosen
+
+    def _workers(self) -> list[str] | None:
+        """The workers that render with the chosen variant (None: all of them do)."""
+        able = [a for a, p in self.probes.items() if p.variant == self.chosen]
+        return None if len(able) == len(self.probes) else able
+
+    def start(self, request, progress) -> "FarmRendering":
+        from fxval.references import pass_plan
+
+        geometry = request.geometry
+        if geometry.digest not in self._scenes:
+            # A task rather than scattered data: a worker that dies holding the scene loses nothing, the
+            # scheduler makes it again from the task; the other workers fetch it from one another, once each.
+            blob = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
+            self._scenes[geometry.digest] = self.client.submit(_scene, blob, key=f"fxval-scene-{geometry.digest}")
+        base = dict(product=request.product.name, code=request.code_digest(), scene=geometry.digest,
+                    resolution=tuple(request.resolution), variant=self.chosen,
+                    params=json.dumps(request.params, sort_keys=True, default=str))
+        tasks = [ChunkTask(**base, index=p.index, seed=p.seed, spp=p.spp)
+                 for p in pass_plan(request.product, request.spp, request.seed)]
+        options = {"resources": {"GPU": 1}} if self.chosen.startswith("cuda") else {}
+        workers = self._workers()
+        if workers is not None:
+            options.update(workers=workers, allow_other_workers=False)
+        futures = [self.client.submit(render_chunk, t, self._scenes[geometry.digest], key=t.key(), **options)
+                   for t in tasks]
+        return FarmRendering(request, futures, self.chosen, _progress_of(futures, request.spp, progress))
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.client.cancel(list(self._scenes.values()))  # released before the workers go: no warnings
+            self._scenes.clear()
+            self.client.close()
+        if self.cluster is not None:
+            with contextlib.suppress(Exception):
+                self.cluster.close()
+
+
+def _progress_of(futures, spp: int, progress):
+    """Report samples done to ``progress`` as each pass completes (callbacks run on the client's thread)."""
+    if progress is None:
+        return None
+    done = [0]
+    lock = threading.Lock()
+
+    def one_done(future) -> None:
+        if future.status == "finished":
+            with lock:
+                done[0] += future.result().spp
+                progress(done[0], spp)
+
+    for future in futures:
+        future.add_done_callback(one_done)
+    return done
+
+
+@dataclass
+class FarmRendering:
+    request: object
+    futures: list
+    variant: str
+    progress: object = None
+    chunks: list = field(default_factory=list)  # the rendered passes, in order, once waited for
+
+    def wait(self) -> tuple[dict, float]:
+        """The mean of the passes, added up in pass order (:class:`fxval.references.PassSum`), and the
+        seconds the workers spent on them."""
+        from fxval.references import PassSum
+
+        chunks = sorted((f.result() for f in self.futures), key=lambda c: c.index)
+        wrong = {c.variant for c in chunks} - {self.variant}
+        if wrong:
+            raise RuntimeError(f"passes rendered with {', '.join(sorted(wrong))}, the run keys {self.variant}")
+        total = PassSum(self.request.spp)
+        for chunk in chunks:
+            total.add(chunk.spp, chunk.images)
+        self.chunks = chunks
+        return total.mean(), sum(c.seconds for c in chunks)
+
+
+def _majority_variant(probes: dict) -> str:
+    counts = Counter(p.variant for p in probes.values())
+    rank = {v: i for i, v in enumerate(VARIANT_ORDER)}
+    return min(counts, key=lambda v: (-counts[v], rank.get(v, len(rank)), v))
+
+
+def _check_versions(probes: dict) -> None:
+    from importlib import metadata
+
+    here = (metadata.version("mitsuba"), metadata.version("drjit"))
+    for address, probe in probes.items():
+        if tuple(probe.versions) != here:
+            raise InputError(f"Dask worker {address}: mitsuba {probe.versions[0]}, drjit {probe.versions[1]}; "
+                             f"this client has mitsuba {here[0]}, drjit {here[1]} (install the same on every worker)")
+
+
+def open_engine(*, cluster: str | None = None, workers: int | None = None, quiet: bool = True):
+    """:class:`InProcess` (neither given), a farm on the scheduler at ``cluster``, or on a new
+    :class:`~dask.distributed.LocalCluster` of ``workers`` processes. Bad input (both given, a worker count
+    that is not a positive integer, a scheduler that does not answer) is an :class:`InputError`, before
+    anything renders."""
+    if cluster is not None and workers is not None:
+        raise InputError(f"--cluster {cluster} and --workers {workers}: give one of them")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError(f"--workers {workers!r}: expected a positive number of worker processes")
+    if cluster is None and workers is None:
+        from fxval.references import InProcess
+
+        return InProcess()
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise InputError(f"{'--workers' if workers else '--cluster'}: a reference farm needs Dask: "
+                         "pip install 'fxval[farm]'") from None
+    _quiet_dask_logs(quiet)
+    if workers is not None:
+        return _local_farm(workers)
+    return _connect(cluster)
+
+
+def engine_for(*, cluster: str | None, workers, project=None, quiet: bool = True):
+    """:func:`open_engine` of the command line's ``cluster`` / ``workers`` (a count, or its text from an
+    ini file) when either is given, else of the project's (``[tool.fxval]``, :mod:`fxval.config`)."""
+    if isinstance(workers, str):
+        try:
+            workers = int(workers)
+        except ValueError:
+            raise InputError(f"--workers {workers!r}: expected a positive number of worker processes") from None
+    if cluster is None and workers is None and project is not None:
+        cluster, workers = project.cluster, project.workers
+    return open_engine(cluster=cluster, workers=workers, quiet=quiet)
+
+
+def _connect(address: str) -> DaskFarm:
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+    except (OSError, ValueError, TypeError) as err:  # refused, timed out, or not an address
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise InputError(f"--cluster {address}: no Dask scheduler answers there ({reason})") from None
+    try:
+        return DaskFarm(client)
+    except BaseException:
+        client.close()
+        raise
+
+
+def _local_farm(workers: int) -> DaskFarm:
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=":0", silence_logs=logging.ERROR)
+    try:
+        return DaskFarm(Client(cluster, set_as_default=False), cluster)
+    except BaseException:
+        cluster.close()
+        raise
+
+
+def _quiet_dask_logs(quiet: bool) -> None:
+    """Dask's INFO lines would drown the progress bars; its warnings and errors still show."""
+    for name in ("distributed", "distributed.scheduler", "distributed.worker", "distributed.nanny"):
+        logging.getLogger(name).setLevel(logging.ERROR if quiet else logging.WARNING)

@@ -1,0 +1,177 @@
+"""The reference farm (fxval.farm) on a real Dask LocalCluster of two worker processes.
+
+A farm's render is the in-process render of the same seeds (the passes are added up in pass order with the
+same arithmetic: identical to the last bit here), a worker killed mid-pass costs nothing but time, and a
+scheduler that does not answer is one line and exit status 2 before anything renders.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fxval.cache import RenderCache
+from fxval.errors import InputError
+from fxval.farm import DaskFarm, open_engine
+from fxval.references import pass_plan, product, render_reference
+from fxval.scene import load_scene
+from fxval.scene.geometry import build_geometry
+
+RES = (64, 36)
+
+
+@pytest.fixture(scope="module")
+def farm():
+    engine = open_engine(workers=2)
+    try:
+        yield engine
+    finally:
+        engine.close()
+
+
+@pytest.fixture(scope="module")
+def atrium():
+    return build_geometry(load_scene("atrium"))
+
+
+def assert_same_render(farm_images: dict, local_images: dict) -> None:
+    """Identical to the last bit, else within 1e-6 relative (the issue's rule), output by output."""
+    assert set(farm_images) == set(local_images)
+    for name, local in local_images.items():
+        got = farm_images[name]
+        assert got.dtype == local.dtype and got.shape == local.shape, name
+        if not np.array_equal(got, local):
+            scale = np.maximum(np.abs(local), 1e-30)
+            assert float(np.max(np.abs(got - local) / scale)) <= 1e-6, name
+
+
+def test_a_farm_render_equals_the_local_one(farm, atrium, tmp_path):
+    """AO (pinhole AOVs once per reference, whichever worker renders which pass) and thin lens."""
+    assert isinstance(farm, DaskFarm) and len(farm.probes) == 2
+    for name, spp, seed in (("ao", 128, 0), ("thinlens", 128, 1)):
+        prod = product(name)
+        assert len(pass_plan(prod, spp, seed)) == spp // prod.pass_spp > 1
+        reported = []
+        remote = render_reference(prod, atrium, RES, spp=spp, seed=seed, cache=RenderCache(tmp_path / "farm"),
+                                  engine=farm, progress=lambda done, total: reported.append((done, total)))
+        local = render_reference(prod, atrium, RES, spp=spp, seed=seed, cache=RenderCache(tmp_path / "here"))
+        assert not remote.cached and remote.variant == local.variant == farm.chosen
+        assert_same_render(remote.images, local.images)
+        # A progress report per pass as it completes, up to all of the samples.
+        assert [d for d, _ in reported] == sorted(d for d, _ in reported) and reported[-1] == (spp, spp)
+        assert len(reported) == spp // prod.pass_spp
+
+
+def test_each_pass_carries_its_workers_variant_probe(farm, atrium):
+    prod = product("direct")
+    from fxval.references import ReferenceRequest
+
+    request = ReferenceRequest(product=prod, geometry=atrium, resolution=RES, spp=128, seed=5,
+                               params=dict(prod.defaults))
+    rendering = farm.start(request, None)
+    rendering.wait()
+    assert [c.index for c in rendering.chunks] == [0, 1]
+    for chunk in rendering.chunks:
+        probe = next(p for a, p in farm.probes.items() if a == chunk.worker)
+        assert chunk.variant == probe.variant == farm.chosen and chunk.libllvm == probe.libllvm
+        assert probe.drjit_cache_dir and "drjit" in probe.drjit_cache_dir  # each worker its own kernel cache
+    assert len({p.drjit_cache_dir for p in farm.probes.values()}) == 2
+
+
+def test_a_worker_killed_mid_pass_is_replaced_and_the_result_is_the_same(farm, atrium, tmp_path):
+    prod = product("direct")
+    params = {"shadows": False}  # a scene neither worker has prepared: its first pass takes a while
+    pids = farm.client.run(os.getpid)
+
+    from fxval.references import ReferenceRequest
+
+    request = ReferenceRequest(product=prod, geometry=atrium, resolution=RES, spp=256, seed=7,
+                               params={**prod.defaults, **params})
+    rendering = farm.start(request, None)
+    victim = None
+    deadline = time.monotonic() + 60
+    while victim is None and time.monotonic() < deadline:
+        busy = [address for address, keys in farm.client.processing().items()
+                if any(str(k).startswith("fxval-pass-") for k in keys)]
+        if busy:
+            victim = busy[0]
+        else:
+            time.sleep(0.02)
+    assert victim is not None, "no worker took a pass"
+    os.kill(pids[victim], signal.SIGKILL)
+    images, _ = rendering.wait()
+    assert victim not in {c.worker for c in rendering.chunks}  # its pass was rendered again elsewhere
+    local = render_reference(prod, atrium, RES, spp=256, seed=7, params=params, cache=RenderCache(tmp_path))
+    assert_same_render(images, local.images)
+
+
+def test_a_run_on_the_farm_judges_as_the_run_in_process(farm, tmp_path):
+    """fxval.run.run with the farm as its engine: every reference started at once, the same metrics."""
+    from fxval.run import plan, run
+
+    specs = plan(["shading"], resolution=RES)
+    here = run(specs, None, cache=RenderCache(tmp_path / "here"), quiet=True)
+    there = run(specs, None, cache=RenderCache(tmp_path / "farm"), quiet=True, engine=_borrowed(farm))
+    assert [c.metrics for c in there.cases] == [c.metrics for c in here.cases]
+    assert all(not c.timings["reference_cached"] for c in there.cases)
+
+
+def _borrowed(farm):
+    """The module's farm, for a run that closes its engine when it ends (the next test still needs it)."""
+
+    class Borrowed:
+        remote = True
+
+        def __getattr__(self, name):
+            return getattr(farm, name)
+
+        def close(self):
+            pass
+
+    return Borrowed()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_before_rendering(tmp_path):
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--res", "64x36",
+                           "--quiet", "--cluster", address, "--out", str(tmp_path / "out")],
+                          env={**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")},
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"fxval: error: --cluster {address}: no Dask scheduler answers")
+    assert not (tmp_path / "out").exists()
+    assert not list((tmp_path / "cache").rglob("*.npz"))  # nothing rendered
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"cluster": "tcp://127.0.0.1:1", "workers": 2}, "give one of them"),
+    ({"workers": 0}, "--workers 0: expected a positive number"),
+    ({"workers": True}, "--workers True: expected a positive number"),
+])
+def test_bad_farm_options_are_bad_input(options, message):
+    with pytest.raises(InputError, match=message):
+        open_engine(**options)
+
+
+def test_a_laptop_run_imports_nothing_of_dask_or_s3fs(tmp_path):
+    """The in-process path with a local folder: neither Dask nor fsspec/s3fs is imported."""
+    code = ("import sys; from fxval.cache import RenderCache; from fxval import cli, run, references, farm; "
+            f"RenderCache({str(tmp_path / 'c')!r}); farm.open_engine(); "
+            "print(sorted(m for m in ('dask', 'distributed', 'fsspec', 's3fs', 'botocore') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
