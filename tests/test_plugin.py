@@ -124,7 +124,7 @@ def test_case_fixture_failure_message_and_report(pytester, where):
     error_map = next(l for l in r.outlines if "error map:" in l).split("error map:")[1].strip()
     assert Path(error_map).is_file()
     results = json.loads((report / "results.json").read_text())
-    assert results["schema_version"] == 4
+    assert results["schema_version"] == 5
     assert [c["passed"] for c in results["cases"]] == [True, False]
     assert [c["status"] for c in results["cases"]] == ["pass", "fail"]
     assert (report / "index.html").is_file()
