@@ -92,8 +92,14 @@ def test_opens_from_disk_without_network(page, report):
     assert page.locator(".banner").text_content().startswith(("PASS", "FAIL"))
     assert page.requests, "the page made no requests at all?"
     assert all(url.startswith(("file://", "data:")) for url in page.requests), page.requests
+    for case in json.loads((report / "results.json").read_text())["cases"]:  # the obtained images as files
+        images = case["images"]
+        for key, suffix in (("realtime", ".exr"), ("reference", ".exr"), ("error_exr", ".exr"),
+                            ("realtime_png", ".png"), ("reference_png", ".png"), ("error", ".png")):
+            assert images[key].endswith(suffix) and (report / images[key]).is_file(), (key, images)
+        assert images["realtime"].startswith("cases/") and images["reference"].startswith("references/")
     size = sum(f.stat().st_size for f in report.rglob("*") if f.is_file())
-    assert size < 60e6 * (RES[0] * RES[1]) / (640 * 360)  # 60 MB for these 5 cases at 640x360, scaled
+    assert size < 30e6 * (RES[0] * RES[1]) / (640 * 360)  # these 5 cases at 640x360: about 19 MB
 
 
 def test_swipe_slider_moves_the_split(page):

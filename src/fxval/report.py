@@ -2,13 +2,18 @@
 
 The page needs no network: its CSS and script (``report_assets/``) are inlined, and everything else it
 shows lies beside it, by the relative paths of each :class:`~fxval.results.CaseResult` (``case.images``):
-the viewer's HDR data (:mod:`fxval.viewdata`, scripts, so that it works from ``file://``), the FLIP maps
-and the charts. The output folder can be copied or archived as a whole and opened from disk.
+the viewer's data (:mod:`fxval.viewdata`, half floats in scripts, so that it works from ``file://``), the
+obtained images as files, the FLIP maps and the charts. The output folder can be copied or archived as a
+whole and opened from disk.
 
-Sections: the summary matrix (sortable, filterable), per effect a quality-against-cost chart with its
-Pareto front and the effect's own plots, a sweep's charts, the environment, and per case a viewer
-(swipe, flip, side by side, zoom and pan in step, exposure on the HDR data, the FLIP map in false colour
-with its scale, the values under the cursor) with the command that reproduces the case.
+Sections, failures first (:func:`failures_first`): the summary matrix (sortable, filterable, its state in
+the page's query string), per effect a quality-against-cost chart with its Pareto front and the effect's
+own plots, a sweep's charts, the cases (failed and error ones open, unjudged and passed ones collapsed),
+the environment. Each case has a viewer after tev (swipe, flip, side by side, zoom and pan in step;
+exposure, offset and tonemap on the linear data; error modes beside FLIP; a rectangle's statistics and
+histograms; pixel values printed when zoomed far in; the values under the cursor) and the command that
+reproduces it. With ``compare_to`` (``fxval run --compare-to OLD``, :func:`since_run`) the matrix has a
+"since OLD" column and each viewer OLD's realtime image beside this run's and the reference.
 """
 
 from __future__ import annotations
