@@ -36,6 +36,8 @@ def main(report: Path, out: Path) -> None:
         page.locator("table.matrix thead th", has_text=re.compile(r"^flip$")).click()
         page.screenshot(path=str(out / "summary.png"))
         section = page.locator(f'section.case[id="{case_id}"]')
+        if not section.locator("details").evaluate("d => d.open"):  # passed and unjudged cases are collapsed
+            section.locator("summary").click()
         viewer = section.locator(".viewer")
         viewer.scroll_into_view_if_needed()
         page.wait_for_selector(f'section.case[id="{case_id}"] .viewer[data-state=ready]', timeout=60000)
