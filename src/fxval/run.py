@@ -151,7 +151,7 @@ class Runner:
 
     def geometry(self, scene: str) -> SceneGeometry:
         if scene not in self._geometry:
-            self._geometry[scene] = build_geometry(load_scene(scene))
+            self._geometry[scene] = build_geometry(load_scene(scene), cache=self.cache)
         return self._geometry[scene]
 
     def check(self, specs: list[CaseSpec]) -> None:
@@ -187,6 +187,9 @@ class Runner:
                 compiled.add((spec.effect, spec.variant))
                 self._compile_user_variant(spec)
         active_choice()
+        from fxval.scene.baked import keep_baked
+
+        keep_baked(self.cache, self._geometry.values())  # the input is good: new bakes are kept for later runs
 
     def _compile_user_variant(self, spec: CaseSpec) -> None:
         """One realtime frame of a user variant's case (end to end): its programs compile now."""

@@ -14,6 +14,10 @@ either side, so a dissolve below 1/2 removes the surface and one above keeps it 
 
 from __future__ import annotations
 
+import contextlib
+import os
+from collections.abc import Iterator
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -51,6 +55,42 @@ class FileMaterial:
     dissolve: float = 1.0  # a uniform opacity factor (MTL d)
 
 
+_READS: ContextVar[list[Path] | None] = ContextVar("fxval_scene_reads", default=None)
+
+
+def note_read(path) -> None:
+    """Note that the bake read the file ``path``: the baked scene's cache (:mod:`fxval.scene.baked`) checks
+    the content of every such file before it trusts an entry."""
+    reads = _READS.get()
+    if reads is not None:
+        reads.append(Path(path).resolve())
+
+
+@contextlib.contextmanager
+def recording_reads() -> Iterator[list[Path]]:
+    """The files noted by :func:`note_read` while the block runs (mesh files, their buffers, MTL files and
+    textures), in the order read."""
+    reads: list[Path] = []
+    token = _READS.set(reads)
+    try:
+        yield reads
+    finally:
+        _READS.reset(token)
+
+
+class _RecordingResolver(trimesh.resolvers.FilePathResolver):
+    """trimesh's resolver of the files a mesh file names (an OBJ's MTL, its textures), noting each one read."""
+
+    def get(self, name: str):
+        data = super().get(name)
+        for candidate in (name.strip(), name.strip().lstrip("/"), os.path.split(name)[-1]):  # as super().get
+            with contextlib.suppress(ValueError):
+                if self.absolute(candidate).exists():
+                    note_read(self.absolute(candidate))
+                    break
+        return data
+
+
 def where_of(spec) -> str:
     return f"mesh '{spec.name}' file '{spec.file}'"
 
@@ -69,8 +109,9 @@ def read_file_mesh(scene, spec) -> tuple[list[Primitive], dict[str, FileMaterial
 
 
 def _trimesh_load(path: Path, spec):
+    note_read(path)
     try:
-        return trimesh.load(str(path), force="scene", process=False)
+        return trimesh.load(str(path), force="scene", process=False, resolver=_RecordingResolver(str(path)))
     except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
         reason = f"{type(err).__name__}: {' '.join(str(err).split())}"  # one line, whatever trimesh says
         if isinstance(err, ImportError) and not _is_utf8(path):

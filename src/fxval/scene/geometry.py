@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 
 from fxval.errors import InputError
-from fxval.scene.files import FileMaterial, Primitive, read_file_mesh, where_of
+from fxval.scene.files import FileMaterial, Primitive, read_file_mesh, recording_reads, where_of
 from fxval.scene.model import (
     FLOAT32_MAX,
     ArchMesh,
@@ -130,9 +130,12 @@ def _planar_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
-# Corner pairs (a corner and every corner at its vertex) formed at once by crease_normals: bounds its memory
-# (about 100 bytes a pair) whatever the mesh's size or the valence of its vertices.
+# (corner, normal group) pairs formed at once by crease_normals: bounds its memory (about 100 bytes a pair)
+# whatever the mesh's size or the valence of its vertices.
 PAIRS_PER_CHUNK = 1 << 20
+# Faces at a vertex whose unit normals agree to this many decimals are one group: a fan of 1800 coplanar
+# triangles round a cylinder cap's centre is then one group, not 1800^2 pairs of corners.
+NORMAL_GROUP_DECIMALS = 9
 
 
 def face_frames(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -143,34 +146,63 @@ def face_frames(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     return area2, cross / np.where(area2 > 0, area2, 1.0)[:, None]
 
 
+@dataclass(frozen=True)
+class _NormalGroups:
+    """The faces round each vertex grouped by their normal: per group its area-weighted normal sum and one
+    member's unit normal (the crease test's); per corner the first group of its vertex and how many."""
+
+    weighted_sum: np.ndarray  # (G, 3)
+    test_normal: np.ndarray  # (G, 3)
+    first: np.ndarray  # (C,) per corner
+    count: np.ndarray  # (C,) per corner
+
+
+def _normal_groups(corner_vertex: np.ndarray, area2: np.ndarray, face_normals: np.ndarray) -> _NormalGroups:
+    corner_face = np.arange(len(corner_vertex)) // 3
+    quantised = np.round(face_normals * 10.0 ** NORMAL_GROUP_DECIMALS).astype(np.int64)[corner_face]
+    order = np.lexsort((quantised[:, 2], quantised[:, 1], quantised[:, 0], corner_vertex))
+    key = np.column_stack([corner_vertex[order], quantised[order]])
+    starts = np.concatenate([[True], np.any(key[1:] != key[:-1], axis=1)])
+    group = np.cumsum(starts) - 1
+    weighted = area2[corner_face[order], None] * face_normals[corner_face[order]]
+    weighted_sum = np.stack([np.bincount(group, weights=weighted[:, k]) for k in range(3)], axis=1)
+    group_vertex = corner_vertex[order][starts]
+    first = np.searchsorted(group_vertex, corner_vertex, side="left")
+    count = np.searchsorted(group_vertex, corner_vertex, side="right") - first
+    return _NormalGroups(weighted_sum, face_normals[corner_face[order][starts]], first, count)
+
+
+def _crease_sums(face_normals: np.ndarray, groups: _NormalGroups, cos_min: float) -> np.ndarray:
+    """Per corner, the sum of its vertex's groups that lie within the crease angle of its own face."""
+    corners = len(groups.first)
+    normals = np.zeros((corners, 3))
+    ends, i = np.cumsum(groups.count), 0
+    while i < corners:
+        j = max(int(np.searchsorted(ends, ends[i] - groups.count[i] + PAIRS_PER_CHUNK, side="right")), i + 1)
+        count = groups.count[i:j]
+        corner = np.repeat(np.arange(i, j), count)
+        offset = np.arange(len(corner)) - np.repeat(np.cumsum(count) - count, count)
+        g = np.repeat(groups.first[i:j], count) + offset
+        smooth = np.einsum("ij,ij->i", face_normals[corner // 3], groups.test_normal[g]) >= cos_min
+        for k in range(3):
+            normals[i:j, k] = np.bincount(corner - i, weights=smooth * groups.weighted_sum[g, k], minlength=j - i)
+        i = j
+    return normals
+
+
 def crease_normals(positions: np.ndarray, faces: np.ndarray, angle: float = SMOOTHING_ANGLE,
                    uv: np.ndarray | None = None):
     """Per-corner normals that are smooth across edges flatter than ``angle`` and sharp across the others.
 
     Each corner averages the (area-weighted) normals of the faces around its vertex that lie within
-    ``angle`` of its own face; corners are then welded back where position, normal and uv agree. The
-    pairs of corners at a vertex are formed in chunks (:data:`PAIRS_PER_CHUNK`), so memory stays flat.
-    Returns (positions, normals, uvs or None, indices).
+    ``angle`` of its own face; corners are then welded back where position, normal and uv agree. The faces
+    round a vertex are grouped by normal first (:data:`NORMAL_GROUP_DECIMALS`), so the work is per corner
+    and group, not per pair of corners, and the pairs are formed in chunks (:data:`PAIRS_PER_CHUNK`), so
+    memory stays flat. Returns (positions, normals, uvs or None, indices).
     """
     area2, face_normals = face_frames(positions, faces)
-    corner_vertex = faces.ravel()
-    order = np.argsort(corner_vertex, kind="stable")
-    start = np.searchsorted(corner_vertex[order], corner_vertex[order], side="left")
-    degree = np.searchsorted(corner_vertex[order], corner_vertex[order], side="right") - start
-    ends = np.cumsum(degree)
-    normals = np.zeros((len(order), 3))
-    cos_min, i = math.cos(angle), 0
-    while i < len(order):
-        j = max(int(np.searchsorted(ends, ends[i] - degree[i] + PAIRS_PER_CHUNK, side="right")), i + 1)
-        a = np.repeat(np.arange(i, j), degree[i:j])
-        first = np.repeat(ends[i:j] - degree[i:j], degree[i:j])
-        b = start[a] + np.arange(len(a)) - (first - first[0])
-        fa, fb = order[a] // 3, order[b] // 3
-        weight = np.where(np.einsum("ij,ij->i", face_normals[fa], face_normals[fb]) >= cos_min, area2[fb], 0.0)
-        for k in range(3):
-            normals[order[i:j], k] = np.bincount(a - i, weights=weight * face_normals[fb, k], minlength=j - i)
-        i = j
-    normals = normals.reshape(len(faces), 3, 3)
+    groups = _normal_groups(faces.ravel(), area2, face_normals)
+    normals = _crease_sums(face_normals, groups, math.cos(angle)).reshape(len(faces), 3, 3)
     lengths = np.linalg.norm(normals, axis=-1, keepdims=True)
     normals = np.where(lengths > 1e-20, normals / np.maximum(lengths, 1e-20), face_normals[:, None, :])
     corner_pos = positions[faces].reshape(-1, 3)
@@ -178,10 +210,22 @@ def crease_normals(positions: np.ndarray, faces: np.ndarray, angle: float = SMOO
     corner_uv = None
     if uv is not None:
         corner_uv = uv.reshape(-1, 2) if uv.ndim == 3 else uv[faces].reshape(-1, 2)
-    key = np.hstack([corner_pos, normals] + ([corner_uv] if corner_uv is not None else []))
-    _, first, inverse = np.unique(np.round(key, 6), axis=0, return_index=True, return_inverse=True)
+    first, inverse = _weld(np.hstack([corner_pos, normals] + ([corner_uv] if corner_uv is not None else [])))
     indices = inverse.reshape(-1, 3)
     return corner_pos[first], normals[first], (corner_uv[first] if corner_uv is not None else None), indices
+
+
+def _weld(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first row of each distinct row of ``key`` rounded to 6 decimals, in sorted order; every row's index
+    into them): ``np.unique(axis=0, return_index=True, return_inverse=True)``'s result, from a lexsort of
+    the columns, which is twice as fast as unique's sort of whole rows."""
+    rounded = np.round(key, 6)
+    order = np.lexsort(rounded.T[::-1])
+    ordered = rounded[order]
+    starts = np.concatenate([[True], np.any(ordered[1:] != ordered[:-1], axis=1)])
+    inverse = np.empty(len(key), dtype=np.int64)
+    inverse[order] = np.cumsum(starts) - 1
+    return order[starts], inverse
 
 
 @contextlib.contextmanager
@@ -362,6 +406,8 @@ class SceneGeometry:
     digest: str  # content hash of everything the renderers see
     # Every material a mesh is drawn with: the scene's, and those its files bring ('MESH/MATERIAL').
     materials: dict[str, Material] = field(default_factory=dict)
+    # The files its bake read (fxval.scene.baked keeps it by them), or None: loaded from the cache.
+    read_files: tuple[Path, ...] | None = field(default=(), compare=False, repr=False)
 
     def material(self, name: str) -> Material:
         return self.materials[name] if name in self.materials else self.scene.materials[name]
@@ -391,28 +437,49 @@ def _digest(scene: Scene, meshes, textures, materials) -> str:
 _GEOMETRY_CACHE: dict[tuple[str, str], SceneGeometry] = {}
 
 
-def build_geometry(scene: Scene) -> SceneGeometry:
-    """Bake every mesh and texture of the scene (cached: both renderers of a process share one copy)."""
+def build_geometry(scene: Scene, *, cache=None) -> SceneGeometry:
+    """Bake every mesh and texture of the scene, or load them from ``cache``.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+    cache : fxval.cache.RenderCache, optional
+        Where an earlier run kept this scene baked, by content and code (:mod:`fxval.scene.baked`): read
+        only; :func:`fxval.scene.baked.keep_baked` stores a new bake there once a run's input is checked.
+        Within a process, both renderers share one copy either way.
+
+    Returns
+    -------
+    SceneGeometry
+    """
     key = (scene.model_dump_json(), str(scene.base_dir))
     if key not in _GEOMETRY_CACHE:
         if len(_GEOMETRY_CACHE) >= 8:
             _GEOMETRY_CACHE.pop(next(iter(_GEOMETRY_CACHE)))
-        _GEOMETRY_CACHE[key] = _build(scene)
+        loaded = None
+        if cache is not None:
+            from fxval.scene.baked import load_baked
+
+            loaded = load_baked(cache, scene)
+        _GEOMETRY_CACHE[key] = loaded if loaded is not None else _build(scene)
     return _GEOMETRY_CACHE[key]
 
 
 def _build(scene: Scene) -> SceneGeometry:
     meshes, materials, textures = [], dict(scene.materials), {}
-    for spec in scene.meshes:
-        baked, imported, imported_textures = build_meshes(scene, spec)
-        meshes += baked
-        materials.update(imported)
-        textures.update(imported_textures)
-    for name, mat in scene.materials.items():
-        if mat.albedo_texture is not None:
-            textures[name] = load_texture(scene, name, mat.albedo_texture)
+    with recording_reads() as files:
+        for spec in scene.meshes:
+            baked, imported, imported_textures = build_meshes(scene, spec)
+            meshes += baked
+            materials.update(imported)
+            textures.update(imported_textures)
+        for name, mat in scene.materials.items():
+            if mat.albedo_texture is not None:
+                textures[name] = load_texture(scene, name, mat.albedo_texture)
     return SceneGeometry(scene=scene, meshes=tuple(meshes), textures=textures,
-                         digest=_digest(scene, meshes, textures, materials), materials=materials)
+                         digest=_digest(scene, meshes, textures, materials), materials=materials,
+                         read_files=tuple(files))
 
 
 def build_mesh(scene: Scene, spec) -> TriangleMesh:

@@ -32,7 +32,7 @@ import numpy as np
 
 from fxval.errors import InputError
 from fxval.inputfiles import file_problem
-from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, where_of
+from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, note_read, where_of
 
 COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
@@ -55,6 +55,7 @@ class _Reader:
         import pygltflib
 
         self.path, self.spec, self.where = path, spec, where_of(spec)
+        note_read(path)
         try:
             self.gltf = pygltflib.GLTF2.load(str(path))
         except Exception as err:
@@ -87,6 +88,7 @@ class _Reader:
         problem = file_problem(file)
         if problem is not None:
             raise self.fail(f"{what} '{uri}': {problem} ({file})")
+        note_read(file)
         return file.read_bytes()
 
     def buffer(self, index: int) -> bytes:

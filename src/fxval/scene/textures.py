@@ -78,11 +78,13 @@ def read_image(path, where: str) -> np.ndarray:
     """The pixels of an image file (any format imageio reads), as stored."""
     import imageio.v3 as iio
 
+    from fxval.scene.files import note_read
     from fxval.scene.geometry import quiet
 
     problem = file_problem(path)
     if problem is not None:
         raise InputError(f"{where}: {problem} ({path})")
+    note_read(path)
     try:
         with quiet():
             return np.asarray(iio.imread(path))

@@ -1,0 +1,95 @@
+"""Baked scenes on disk: a second run of a scene loads its geometry from the render cache instead of baking
+it again (a 300k-triangle glTF takes seconds to bake, and well under one to load).
+
+An entry is keyed by content and code: the scene's own description (its JSON and the folder its file names
+are resolved against), the digest of the code that bakes it (:func:`fxval.provenance.source_digest` of
+:mod:`fxval.scene.geometry`'s closure) and the versions of the libraries it reads files and makes shapes
+with. The files the bake reads (mesh files, their buffers, MTL files, textures) are noted as they are read
+(:func:`fxval.scene.files.note_read`) and their SHA-256 stored with the entry; a load re-reads and checks
+every one, so an entry whose files changed since is a miss and the scene is baked again. A run stores a
+new bake only once its whole input is checked (:func:`keep_baked`, from ``Runner.check``): bad input writes
+nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from fxval.cache import RenderCache, content_key
+from fxval.provenance import source_digest
+from fxval.scene.model import Material, Scene
+
+LIBRARIES = ("numpy", "trimesh", "pygltflib", "imageio")  # what reads the files and makes the shapes
+MESH_ARRAYS = ("positions", "normals", "uvs", "indices")
+
+
+def bake_key(scene: Scene) -> str:
+    """The cache key of ``scene``'s baked geometry (without the files it reads: see the module)."""
+    return content_key({"kind": "baked-scene", "scene": scene.model_dump_json(), "base_dir": str(scene.base_dir),
+                        "code": source_digest("fxval.scene.geometry"),
+                        "libraries": {name: metadata.version(name) for name in LIBRARIES}})
+
+
+def file_digests(paths: list[Path]) -> dict[str, str]:
+    """SHA-256 of each file, by its resolved path."""
+    return {str(p): hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in dict.fromkeys(paths)}
+
+
+def _files_unchanged(recorded: dict) -> bool:
+    try:
+        return file_digests([Path(p) for p in recorded]) == recorded
+    except OSError:  # a file the bake read is gone
+        return False
+
+
+_KEPT: set[tuple[str, str]] = set()  # (cache, key) this process has stored: a run's scenes are stored once
+
+
+def keep_baked(cache: RenderCache, geometries) -> None:
+    """Store each SceneGeometry of ``geometries`` that was baked (not loaded) in ``cache``, with the digests
+    of the files its bake read; a run calls it once its input is checked, so bad input writes nothing."""
+    for geometry in geometries:
+        key = bake_key(geometry.scene)
+        if geometry.read_files is None or (str(cache.root), key) in _KEPT:
+            continue
+        store_baked(cache, geometry)
+        _KEPT.add((str(cache.root), key))
+
+
+def store_baked(cache: RenderCache, geometry) -> None:
+    """Store a baked ``geometry`` (a SceneGeometry) with the digests of the files its bake read."""
+    arrays = {f"mesh{i}.{k}": getattr(m, k) for i, m in enumerate(geometry.meshes) for k in MESH_ARRAYS}
+    textures = []
+    for i, (key, tex) in enumerate(sorted(geometry.textures.items())):
+        arrays[f"texture{i}.texels"] = tex.texels
+        if tex.alpha is not None:
+            arrays[f"texture{i}.alpha"] = tex.alpha
+        textures.append({"key": key, "name": tex.name, "wrap": tex.wrap, "alpha": tex.alpha is not None})
+    info = {"files": file_digests(list(geometry.read_files)), "digest": geometry.digest, "textures": textures,
+            "meshes": [{"name": m.name, "material": m.material} for m in geometry.meshes],
+            "materials": {name: m.model_dump(mode="json") for name, m in geometry.materials.items()}}
+    cache.store(bake_key(geometry.scene), arrays, info)
+
+
+def load_baked(cache: RenderCache, scene: Scene):
+    """The SceneGeometry of ``scene`` from ``cache``, or None (no entry, or a file its bake read changed)."""
+    from fxval.scene.geometry import SceneGeometry, TriangleMesh
+    from fxval.scene.textures import Texture
+
+    entry = cache.load(bake_key(scene))
+    if entry is None or not _files_unchanged(entry[1].get("files", {})):
+        return None
+    arrays, info = entry
+    meshes = tuple(TriangleMesh(name=m["name"], material=m["material"],
+                                **{k: np.ascontiguousarray(arrays[f"mesh{i}.{k}"]) for k in MESH_ARRAYS})
+                   for i, m in enumerate(info["meshes"]))
+    textures = {t["key"]: Texture(name=t["name"], texels=arrays[f"texture{i}.texels"], wrap=t["wrap"],
+                                  alpha=arrays[f"texture{i}.alpha"] if t["alpha"] else None)
+                for i, t in enumerate(info["textures"])}
+    materials = {name: Material.model_validate(m) for name, m in info["materials"].items()}
+    return SceneGeometry(scene=scene, meshes=meshes, textures=textures, digest=info["digest"], materials=materials,
+                         read_files=None)
