@@ -245,7 +245,8 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
     assert not case["passed"] and case["failures"] and case["status"] == "fail" and case["error"] is None
     assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()
     assert "report:" in capsys.readouterr().out
-    # --exr: float32 images of both sides, and the viewer's data is those images to RGBE precision.
+    # float32 images of both sides (always written; --exr is kept for old command lines), and the viewer's
+    # data is those images as half floats.
     from fxval.imageio import read_image
     from fxval.viewdata import decode, read_view
 
@@ -253,4 +254,4 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
         exact = read_image(out / case["images"][side])
         assert exact.dtype == np.float32 and exact.shape == (90, 160, 3)
         shown = decode(read_view(out / case["images"][f"{side}_view"])[1])
-        assert np.all(np.abs(shown - exact) <= exact.max(axis=-1, keepdims=True) / 256 + 1e-30)
+        assert np.all(np.abs(shown - exact) <= np.abs(exact) / 2048 + 2.0 ** -25)
