@@ -82,8 +82,12 @@ def test_each_pass_carries_its_workers_variant_probe(farm, atrium):
     for chunk in rendering.chunks:
         probe = next(p for a, p in farm.probes.items() if a == chunk.worker)
         assert chunk.variant == probe.variant == farm.chosen and chunk.libllvm == probe.libllvm
-        assert probe.drjit_cache_dir and "drjit" in probe.drjit_cache_dir  # each worker its own kernel cache
-    assert len({p.drjit_cache_dir for p in farm.probes.values()}) == 2
+    # Each worker its own Dr.Jit kernel cache, named by the worker (the same folder in the next run).
+    from fxval.names import safe_filename
+
+    folders = {Path(p.drjit_cache_dir) for p in farm.probes.values()}
+    assert {f.name for f in folders} == {safe_filename(f"{socket.gethostname()}-{n}") for n in (0, 1)}
+    assert all(f.parent.name == "drjit" for f in folders)
 
 
 def test_a_worker_killed_mid_pass_is_replaced_and_the_result_is_the_same(farm, atrium, tmp_path):
@@ -175,3 +179,30 @@ def test_a_laptop_run_imports_nothing_of_dask_or_s3fs(tmp_path):
             "print(sorted(m for m in ('dask', 'distributed', 'fsspec', 's3fs', 'botocore') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize("table, expected", [
+    ('cluster = "tcp://sched:8786"', ("tcp://sched:8786", None)),
+    ("workers = 3", (None, 3)),
+    ("cluster = 5", "'cluster' must be a Dask scheduler address (a string), got 5"),
+    ("workers = 0", "'workers' must be a positive integer, got 0"),
+    ("workers = true", "'workers' must be a positive integer, got True"),
+    ('cluster = "tcp://a:1"\nworkers = 2', "'cluster' and 'workers' both given"),
+])
+def test_the_farm_in_tool_fxval(tmp_path, table, expected):
+    from fxval.config import load_project
+
+    (tmp_path / "pyproject.toml").write_text(f"[tool.fxval]\n{table}\n")
+    if isinstance(expected, str):
+        with pytest.raises(InputError, match=expected.replace("(", r"\(").replace(")", r"\)")):
+            load_project(tmp_path)
+    else:
+        project = load_project(tmp_path)
+        assert (project.cluster, project.workers) == expected
+
+
+def test_a_store_url_in_tool_fxval_is_kept_as_a_url(tmp_path):
+    from fxval.config import load_project
+
+    (tmp_path / "pyproject.toml").write_text('[tool.fxval]\ncache = "s3://bucket/prefix"\n')
+    assert load_project(tmp_path).cache == "s3://bucket/prefix"

@@ -112,7 +112,8 @@ def dask_setup(worker=None) -> None:
     from fxval.names import safe_filename
 
     _SET_UP.append(True)
-    name = safe_filename(f"{socket.gethostname()}-{getattr(worker, 'name', None) or os.getpid()}")
+    own = worker.name if worker is not None else os.getpid()  # a LocalCluster's workers are named 0, 1, ...
+    name = safe_filename(f"{socket.gethostname()}-{own}")
     os.environ.setdefault("DRJIT_CACHE_DIR", str(default_cache_dir() / "drjit" / name))
     devices = [d.strip() for d in os.environ.get("FXVAL_WORKER_GPUS", "").split(",") if d.strip()]
     if devices and "CUDA_VISIBLE_DEVICES" not in os.environ:
