@@ -217,6 +217,19 @@ def build(folder: Path, *, sections: int = 24) -> Path:
     return path
 
 
+LIGHTS = [  # name, position, target, intensity (W/sr), cutoff angle, beam width (degrees)
+    ("sun_west", (-1.5, 9.0, 6.0), (-5.5, 1.0, 2.0), (260.0, 240.0, 210.0), 35.0, 25.0),
+    ("sun_east", (1.5, 9.0, -2.0), (5.5, 1.0, -6.0), (240.0, 230.0, 210.0), 35.0, 25.0),
+    ("court", (0.0, 7.5, 3.0), (0.0, 0.0, -3.0), (150.0, 150.0, 160.0), 40.0, 30.0),
+    ("far_end", (0.0, 5.0, -5.0), (0.0, 2.0, -12.0), (80.0, 70.0, 60.0), 45.0, 35.0),
+]
+
+
+def _light_toml(name: str, position, target, intensity, cutoff_angle: float, beam_width: float) -> str:
+    return (f'[[lights]]\nname = "{name}"\nposition = {list(position)}\ntarget = {list(target)}\n'
+            f"intensity = {list(intensity)}\ncutoff_angle = {cutoff_angle}\nbeam_width = {beam_width}\n")
+
+
 SCENE_TOML = """\
 # The Sponza-like test courtyard (scripts/make_courtyard.py): one glTF mesh entry brings its materials.
 name = "courtyard"
@@ -233,38 +246,7 @@ focus_distance = 8.0
 [ambient]
 radiance = [0.04, 0.04, 0.045]
 
-[[lights]]
-name = "sun_west"
-position = [-1.5, 9.0, 6.0]
-target = [-5.5, 1.0, 2.0]
-intensity = [260.0, 240.0, 210.0]
-cutoff_angle = 35.0
-beam_width = 25.0
-
-[[lights]]
-name = "sun_east"
-position = [1.5, 9.0, -2.0]
-target = [5.5, 1.0, -6.0]
-intensity = [240.0, 230.0, 210.0]
-cutoff_angle = 35.0
-beam_width = 25.0
-
-[[lights]]
-name = "court"
-position = [0.0, 7.5, 3.0]
-target = [0.0, 0.0, -3.0]
-intensity = [150.0, 150.0, 160.0]
-cutoff_angle = 40.0
-beam_width = 30.0
-
-[[lights]]
-name = "far_end"
-position = [0.0, 5.0, -5.0]
-target = [0.0, 2.0, -12.0]
-intensity = [80.0, 70.0, 60.0]
-cutoff_angle = 45.0
-beam_width = 35.0
-
+""" + "\n".join(_light_toml(*light) for light in LIGHTS) + """
 [materials]  # none of its own: every primitive brings its glTF material
 
 [[meshes]]

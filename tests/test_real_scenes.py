@@ -22,7 +22,6 @@ from fxval.scene.geometry import build_geometry
 
 ROOT = Path(__file__).resolve().parent.parent
 COURTYARD = ROOT / "scenes" / "courtyard" / "courtyard.toml"
-STOCK = ("bloom", "dof", "shading", "shadows", "ssao")  # the issue's effects that apply to the courtyard
 
 
 @pytest.fixture(scope="module")
@@ -179,6 +178,80 @@ def test_zero_area_triangles_are_dropped_with_one_warning_line(tmp_path, capfd):
     assert len(err) == 1 and "dropped 2 zero-area triangles of 4" in err[0] and "mesh 'quad'" in err[0], err
 
 
+def _pairwise_crease_normals(positions: np.ndarray, faces: np.ndarray, angle: float) -> np.ndarray:
+    """The definition, corner by corner: the area-weighted normals of the faces at the corner's vertex that
+    lie within ``angle`` of its own face, normalised (M, 3, 3)."""
+    cross = np.cross(positions[faces[:, 1]] - positions[faces[:, 0]], positions[faces[:, 2]] - positions[faces[:, 0]])
+    unit = cross / np.linalg.norm(cross, axis=1, keepdims=True)
+    out = np.zeros((len(faces), 3, 3))
+    for f, face in enumerate(faces):
+        for k, v in enumerate(face):
+            around = np.nonzero(np.any(faces == v, axis=1))[0]
+            near = around[unit[around] @ unit[f] >= np.cos(angle)]
+            total = cross[near].sum(axis=0)
+            out[f, k] = total / np.linalg.norm(total)
+    return out
+
+
+@pytest.mark.parametrize("chunk", [7, 1 << 20], ids=["small-chunks", "default-chunks"])
+def test_crease_normals_equal_their_pairwise_definition(monkeypatch, chunk):
+    """The bake's normals, found per corner and group of equal face normals at a vertex (a 300k-triangle
+    bake: 36 s per pair of corners, 2 s so), equal the definition on fans, cones, boxes and noisy spheres."""
+    import trimesh
+
+    from fxval.scene import geometry
+
+    monkeypatch.setattr(geometry, "PAIRS_PER_CHUNK", chunk)
+    bumpy = trimesh.creation.icosphere(subdivisions=2)
+    bumpy.vertices += np.random.default_rng(1).normal(0.0, 0.04, bumpy.vertices.shape)
+    for mesh in (trimesh.creation.cylinder(radius=0.3, height=1.0, sections=300),
+                 trimesh.creation.cone(radius=0.5, height=1.0, sections=64), trimesh.creation.box(), bumpy):
+        positions, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+        welded, normals, _, indices = geometry.crease_normals(positions, faces, geometry.SMOOTHING_ANGLE)
+        np.testing.assert_allclose(welded[indices], positions[faces], atol=1e-12)
+        np.testing.assert_allclose(normals[indices], _pairwise_crease_normals(positions, faces,
+                                                                              geometry.SMOOTHING_ANGLE), atol=1e-9)
+
+
+def test_a_baked_scene_is_loaded_from_the_cache_until_a_file_it_read_changes(tmp_path):
+    """A later run loads the baked scene (the same arrays, textures and materials); a change to any file the
+    bake read (the glTF's texture, its buffer; an OBJ's MTL and its texture) is a miss."""
+    from fxval.scene.baked import keep_baked, load_baked
+
+    _red_on_top(tmp_path)
+    cache = RenderCache(tmp_path / "cache")
+    gltf_scene = load_scene(_quad_scene(tmp_path, _gltf(tmp_path), own_material=True))
+    baked = build_geometry(gltf_scene, cache=cache)
+    assert load_baked(cache, gltf_scene) is None  # stored only once a run's input is checked
+    keep_baked(cache, [baked])
+    loaded = load_baked(cache, gltf_scene)
+    assert loaded is not None and loaded.digest == baked.digest and loaded.materials == baked.materials
+    for a, b in zip(loaded.meshes, baked.meshes, strict=True):
+        assert (a.name, a.material) == (b.name, b.material)
+        assert all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("positions", "normals", "uvs", "indices"))
+    assert np.array_equal(loaded.textures["quad/quad"].texels, baked.textures["quad/quad"].texels)
+    for changed in ("redtop.png", "quad.bin"):
+        original = (tmp_path / changed).read_bytes()
+        (tmp_path / changed).write_bytes(original + b"\0")  # the same image and buffer to a reader, other bytes
+        assert load_baked(cache, gltf_scene) is None, changed
+        (tmp_path / changed).write_bytes(original)
+        assert load_baked(cache, gltf_scene) is not None, changed
+
+    img = np.zeros((4, 4, 3), np.uint8)
+    _png(tmp_path / "leaf.png", img)
+    (tmp_path / "one.mtl").write_text("newmtl leaf\nKd 1 1 1\nmap_Kd leaf.png\n")
+    (tmp_path / "one.obj").write_text("mtllib one.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\n"
+                                      "usemtl leaf\nf 1/1 2/2 3/3\n")
+    obj_scene = load_scene(_quad_scene(tmp_path, "one.obj", own_material=True))
+    keep_baked(cache, [build_geometry(obj_scene, cache=cache)])
+    for changed in ("one.mtl", "leaf.png"):
+        original = (tmp_path / changed).read_bytes()
+        assert load_baked(cache, obj_scene) is not None, changed
+        (tmp_path / changed).write_bytes(original + (b"\n" if changed.endswith(".mtl") else b"\0"))
+        assert load_baked(cache, obj_scene) is None, changed
+        (tmp_path / changed).write_bytes(original)
+
+
 def _alpha_scene(folder: Path) -> str:
     """Ivy-like alpha-tested quads in front of a textured wall, lit from the side: leaf shadows on the wall."""
     rng = np.random.default_rng(3)
@@ -295,15 +368,65 @@ def test_the_courtyard_is_a_sponza_like_gltf(tmp_path):
     assert path.exists()
 
 
-def test_every_applicable_effect_runs_on_the_courtyard(tmp_path, cache):
-    """The suite's run of the courtyard: every effect that applies, its default variants, at 160x90."""
+def _courtyard_cases(resolution: tuple[int, int]) -> list:
+    """Per effect that applies to the courtyard, end to end (the effect on the realtime frame): its first
+    variant that an accuracy bound judges on any scene, and its first that no bound judges here."""
     from fxval.applies import applicable_effects
+    from fxval.case import make_case
+    from fxval.config import stock_bounds
+    from fxval.effects import effect
 
-    names = applicable_effects(str(COURTYARD), None)
-    assert "fur" not in names and {"shading", "shadows", "dof", "ssao", "bloom"} <= set(names)
-    names = [n for n in names if n in STOCK]  # effects another change is adding are left to its own tests
-    result = run(plan(names, scene=str(COURTYARD), resolution=(160, 90)), tmp_path / "out", cache=cache, quiet=True)
-    errors = [(c.effect, c.variant, c.error) for c in result.cases if getattr(c, "error", None)]
-    assert not errors, errors
-    shading = [c for c in result.cases if c.effect == "shading" and c.variant == "blinn_phong"]
-    assert shading and shading[0].status == "pass", shading[0].metrics
+    cases = []
+    for name in applicable_effects(str(COURTYARD), None):
+        eff = effect(name)
+        every = [make_case(name, v, str(COURTYARD), mode=eff.modes[-1], resolution=resolution) for v in eff.variants]
+        judged = [c for c in every if stock_bounds(c, "courtyard")]
+        cases += judged[:1] + [c for c in every if c not in judged][:1]
+    return cases
+
+
+def _bound(case, name: str):
+    (bound,) = [b for b in case.bounds if b.name == name]
+    return bound
+
+
+def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
+    """The suite's run of the courtyard, a user's glTF scene, at 160x90, draft quality.
+
+    What a user's scene is judged against: fxval's accuracy bounds, which hold on every scene (shading and
+    phong: relMSE <= 1e-4 and SSIM >= 0.995 on the interior mask; dof: the thin-lens reference's CoC error
+    <= 0.5 px; bloom/mipchain: its energy within 1%), and, once approved on it, regression bounds from the
+    approved file (fxval approve --metrics --scene ...). A variant with neither is unjudged: listed as such,
+    never a pass, and the run does not pass.
+    """
+    from fxval.applies import applicable_effects
+    from fxval.approved import ApprovedFile
+
+    cases = _courtyard_cases((160, 90))
+    assert {c.effect for c in cases} == set(applicable_effects(str(COURTYARD), None))
+    assert {"bloom", "dof", "phong", "shading", "shadows", "ssao"} <= {c.effect for c in cases}
+    result = run(cases, tmp_path / "out", cache=cache, quiet=True)
+    judged = {c.effect: c for c in result.cases if c.bounds}
+    for c in result.cases:
+        kinds = {b.kind for b in c.bounds}
+        assert kinds <= {"accuracy"}, (c.case_id, kinds)  # no regression bound on a scene nothing approved
+        assert c.status == ("pass" if kinds else "unjudged"), (c.case_id, c.status, c.error, c.failures)
+    for effect_name, name, value in (("shading", "max_relmse", 1e-4), ("phong", "max_relmse", 1e-4),
+                                     ("dof", "max_figures.reference_coc_error_px", 0.5),
+                                     ("bloom", "min_figures.energy_ratio", 0.99)):
+        assert _bound(judged[effect_name], name).value == value, effect_name
+    assert judged["shading"].mask_fraction > 0.2  # the interior mask is most of the view
+    unjudged = {c.effect for c in result.unjudged}
+    assert {"bloom", "shadows", "ssao"} <= unjudged and not result.passed
+    written = json.loads((tmp_path / "out" / "results.json").read_text())["cases"]
+    assert [c["status"] for c in written] == [c.status for c in result.cases]
+
+    approved = ApprovedFile(tmp_path / "baselines")  # approved on the courtyard: judged from now on
+    digest = build_geometry(load_scene(str(COURTYARD)), cache=cache).digest
+    for spec, c in zip(cases, result.cases):
+        if c.status == "unjudged":
+            approved.record(spec, "courtyard", digest, c)
+    approved.save()
+    again = run(cases, None, cache=cache, quiet=True, approved=ApprovedFile(tmp_path / "baselines"))
+    assert again.passed, [(c.case_id, c.status, c.failures) for c in again.cases if c.status != "pass"]
+    assert all(b.source == "approved file" for c in again.cases if c.effect in unjudged - {"bloom"} for b in c.bounds)
