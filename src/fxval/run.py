@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval import __version__, compare
+from fxval import __version__, compare, derived
 from fxval.cache import RenderCache, content_key
 from fxval.case import MODES, Case, check_quality, check_resolution, make_case, parse_resolution  # noqa: F401
 from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, RealtimeRequest, check_cases, effect,
@@ -128,6 +128,7 @@ class Runner:
     engine: object = None  # where references render (fxval.farm.open_engine); None: in this process
     _geometry: dict = field(default_factory=dict)
     _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
+    _codes: dict = field(default_factory=dict)  # what _code computed: the code does not change within a run
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
 
     @property
@@ -242,7 +243,8 @@ class Runner:
                     self._submit(effect(spec.effect), spec, seed, progress)
 
     def realtime(self, eff: Effect, variant, params: dict, spec: CaseSpec, geometry, ref):
-        """The effect's realtime output, cached by content like references.
+        """The effect's realtime output, cached by content like references; whether it came from the cache;
+        and when its ms were measured (seconds since the epoch; None for a cache entry older than that record).
 
         The key holds every realtime source file (GLSL and Python of ``realtime/`` and the variant's own
         GLSL, which may live outside it), the parameters, scene, resolution, frames and the GL renderer,
@@ -260,12 +262,14 @@ class Runner:
         if hit is not None:
             arrays, info = hit
             image = arrays.pop("image")
-            return RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True
+            return RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True, info.get("measured_at")
         out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
                                          FRAMES[spec.quality], reference=ref.images,
                                          effect_params=dict(eff.reference_params), session=self.gpu))
-        self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms})
-        return out, False
+        measured_at = time.time()
+        self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms,
+                                                                    "measured_at": measured_at})
+        return out, False, measured_at
 
     def run_case(self, spec: Case, out_dir: Path, progress: Progress, *,
                  bounds: list[Bound] | None = None) -> CaseResult:
@@ -343,10 +347,13 @@ class Runner:
         spec = work.spec
         report = progress.task(f"realtime {work.where} / {spec.scene}", 1)
         t = time.perf_counter()
-        work.out, cached = self.realtime(work.eff, work.variant, work.params, spec, work.geometry, work.ref)
+        work.out, cached, measured_at = self.realtime(work.eff, work.variant, work.params, spec, work.geometry,
+                                                      work.ref)
         self.stages["realtime"] += time.perf_counter() - t
         report(1, 1)
-        work.timings.update(realtime_ms=work.out.timings_ms, realtime_cached=cached)
+        # A cached frame's ms were measured when it was rendered: say so, and when (None: not recorded).
+        work.timings.update(realtime_ms=work.out.timings_ms, realtime_cached=cached,
+                            realtime_measured_at=_utc(measured_at))
 
     # ---- stage 3: measure ------------------------------------------------------------------------
 
@@ -363,10 +370,8 @@ class Runner:
             if not np.any(mask):
                 raise CaseError(f"mask '{eff.mask.name}' selects no pixels: nothing of the scene is measured")
         try:  # the images are checked: what compare still refuses makes this case, not the input, wrong
-            metrics, work.flip_map = compare.compute_metrics(ref_img, work.out.image, mask=mask)
-            work.metrics = metrics.as_dict()
-            floor, _ = compare.compute_metrics(ref_img, twin_img, mask=mask)
-            work.floor = floor.as_dict()
+            work.metrics, work.flip_map = self._metrics(ref_img, work.out.image, mask)
+            work.floor, _ = self._metrics(ref_img, twin_img, mask)
         except InputError as err:
             raise CaseError(str(err)) from err
         if eff.figures is not None:
@@ -387,21 +392,76 @@ class Runner:
                                     seed=NOISE_SEEDS[0], params=eff.reference_params, cache=self.cache,
                                     engine=self.engine).images
 
+        inputs = FigureInputs(geometry, spec.resolution, work.ref.images, work.out, work.mask, reference_with,
+                              work.request(), reference_of)
         try:
-            measured = eff.figures(FigureInputs(geometry, spec.resolution, work.ref.images, work.out, work.mask,
-                                                reference_with, work.request(), reference_of))
+            measured = self._case_derived(
+                work, "figures", lambda: derived.Derived(_figures_value(eff.figures(inputs)))).value
         except CaseError:
             raise
         except InputError as err:  # compare's refusals inside a figure (e.g. an empty sub-mask)
             raise CaseError(f"figures of {spec.effect} cannot be measured: {err}") from err
         # A figure the effect reports as NotMeasurable on this case (too few pixels in focus, say) is kept
         # with its reason: its bounds are not applied, and it does not make the case an error.
-        work.not_measurable = {k: v.reason for k, v in measured.items() if isinstance(v, NotMeasurable)}
-        work.figures = {k: float(v) for k, v in measured.items() if not isinstance(v, NotMeasurable)}
+        work.not_measurable = {k: v[NOT_MEASURABLE] for k, v in measured.items() if isinstance(v, dict)}
+        work.figures = {k: float(v) for k, v in measured.items() if not isinstance(v, dict)}
         bad = {k: v for k, v in work.figures.items() if not np.isfinite(v)}
         if bad:
             listed = ", ".join(f"{k} = {v}" for k, v in bad.items())
             raise CaseError(f"figure{'s' if len(bad) > 1 else ''} cannot be measured: {listed}")
+
+    # ---- derived values, cached by the content of their inputs and code (fxval.derived) -------------
+
+    def _code(self, *modules: str, **parts) -> str:
+        """:func:`fxval.derived.code_digest` of ``modules`` and ``parts``, once per runner."""
+        key = (modules, tuple(sorted(parts.items())))
+        if key not in self._codes:
+            self._codes[key] = derived.code_digest(*modules, parts=parts)
+        return self._codes[key]
+
+    def _metrics(self, ref: np.ndarray, test: np.ndarray, mask) -> tuple[dict, np.ndarray]:
+        """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref``: the metrics and the FLIP map."""
+        def compute() -> derived.Derived:
+            metrics, flip_map = compare.compute_metrics(ref, test, mask=mask)
+            return derived.Derived(metrics.as_dict(), {"flip_map": flip_map})
+
+        made = derived.cached(self.cache, "metrics", inputs={"reference": ref, "test": test, "mask": mask},
+                              code=self._code("fxval.compare"), compute=compute)
+        return made.value, made.arrays["flip_map"]
+
+    def _case_derived(self, work: "CaseWork", kind: str, compute=None, *, write=None) -> derived.Derived:
+        """An effect's figures or plots of this case, cached by what they read: both sides' images, the
+        case (variant, parameters, mode, scene, size, quality) and the code of both sides (they may render
+        more of either, as DoF's discs or fur's shell counts do), with the GL renderer and Mitsuba variant.
+        With ``write`` (plots), the files it writes land in the case's folder."""
+        from fxval.gl import renderer_info
+        from fxval.mitsuba_env import active_choice
+        from fxval.references import _source_digest
+
+        spec, eff = work.spec, work.eff
+        inputs = {"reference": work.ref.images, "realtime": work.out.image, "extras": work.out.extras,
+                  "mask": work.mask, "case": {
+                      "effect": spec.effect, "variant": spec.variant, "params": work.params, "mode": spec.mode,
+                      "scene": work.geometry.digest, "resolution": list(spec.resolution), "quality": spec.quality,
+                      "effect_params": eff.reference_params}}
+        code = self._code(realtime=_realtime_sources_digest(eff, work.variant),
+                          reference=_source_digest(product(eff.reference)), gl=str(renderer_info()),
+                          mitsuba=active_choice().variant)
+        if write is None:
+            return derived.cached(self.cache, kind, inputs=inputs, code=code, compute=compute)
+        folder = work.out_dir / self._paths(work)[0]
+        return derived.cached_files(self.cache, kind, inputs=inputs, code=code, folder=folder, write=write)
+
+    def _derived_file(self, kind: str, path: Path, *, inputs: dict, module: str, write) -> None:
+        """The file ``write(path)`` makes, cached by ``inputs`` and the code of ``module`` (a file that costs
+        more to make than to copy: a WebP encoding, a matplotlib figure)."""
+        derived.cached_files(self.cache, kind, inputs=inputs, code=self._code(module), folder=path.parent,
+                             write=lambda scratch: write(scratch / path.name))
+
+    def _view(self, path: Path, name: str, image: np.ndarray, **options) -> None:
+        """:func:`fxval.viewdata.write_view`, cached."""
+        self._derived_file("view", path, inputs={"image": image, "name": name, "options": options},
+                           module="fxval.viewdata", write=lambda to: write_view(to, name, image, **options))
 
     # ---- stage 5: write --------------------------------------------------------------------------
 
@@ -429,11 +489,12 @@ class Runner:
         (out_dir / rel).mkdir(parents=True, exist_ok=True)
         if not (out_dir / f"{ref_rel}.view.js").exists():
             (out_dir / "references").mkdir(parents=True, exist_ok=True)
-            write_view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", work.ref_img)
-            write_exr(out_dir / f"{ref_rel}.exr", work.ref_img)  # once per run; each case's own images: _write
+            self._view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", work.ref_img)
+            self._derived_file("exr", out_dir / f"{ref_rel}.exr", inputs={"image": work.ref_img},
+                               module="fxval.imageio", write=lambda to: write_exr(to, work.ref_img))  # once per run
         images["reference_view"] = f"{ref_rel}.view.js"
         images["reference"] = f"{ref_rel}.exr"
-        write_view(out_dir / rel / "realtime.view.js", f"{rel}/realtime.view.js", work.out.image)
+        self._view(out_dir / rel / "realtime.view.js", f"{rel}/realtime.view.js", work.out.image)
         images["realtime_view"] = f"{rel}/realtime.view.js"
         self.stages["report"] += time.perf_counter() - t
 
@@ -443,23 +504,29 @@ class Runner:
         rel, _ = self._paths(work)
         case_dir, images = work.out_dir / rel, work.images
         images["error_view"] = f"{rel}/flip.view.js"
-        write_view(case_dir / "flip.view.js", images["error_view"], work.flip_map)
-        compare.error_map_png(case_dir / "error.png", work.flip_map, vmax=1.0, label="FLIP")
+        self._view(case_dir / "flip.view.js", images["error_view"], work.flip_map)
+        self._derived_file("error picture", case_dir / "error.png", inputs={"flip_map": work.flip_map},
+                           module="fxval.compare",
+                           write=lambda to: compare.error_map_png(to, work.flip_map, vmax=1.0, label="FLIP"))
         images["error"] = f"{rel}/error.png"
         if work.ref_img is not None and work.out is not None:  # the obtained images, for CI artefacts
-            obtained = write_obtained(case_dir, realtime=work.out.image, flip_map=work.flip_map,
-                                      reference=work.ref_img)
-            images.update({key: f"{rel}/{name}" for key, name in obtained.items()})
+            sides = {"realtime": work.out.image, "flip_map": work.flip_map, "reference": work.ref_img}
+            obtained = derived.cached_files(self.cache, "obtained", inputs=sides, code=self._code("fxval.viewdata"),
+                                            folder=case_dir, write=lambda scratch: write_obtained(scratch, **sides))
+            images.update({key: f"{rel}/{name}" for key, name in obtained.value.items()})
         if work.mask is not None:
             images["mask_view"] = f"{rel}/mask.view.js"
-            write_view(case_dir / "mask.view.js", images["mask_view"], work.mask.astype(np.float32),
+            self._view(case_dir / "mask.view.js", images["mask_view"], work.mask.astype(np.float32),
                        encoding="unorm8")
         self.stages["report"] += time.perf_counter() - t
         eff = work.eff
         if eff.plots is not None:
             fig_inputs = FigureInputs(work.geometry, work.spec.resolution, work.ref.images, work.out, work.mask,
                                       None, work.request())
-            for key, name in eff.plots(fig_inputs, case_dir).items():
+            made = self._case_derived(work, "plots", write=lambda scratch: eff.plots(fig_inputs, scratch))
+            # A plot may show ms (fur's shell-count sweep): a cached one's were measured when it was made.
+            work.timings.update(plots_cached=made.cached, plots_measured_at=_utc(made.computed_at))
+            for key, name in made.value.items():
                 images[key] = f"{rel}/{name}"
 
     def _result(self, work: "CaseWork") -> CaseResult:
@@ -651,6 +718,22 @@ def _realtime_sources_digest(eff: Effect, variant) -> str:
 
     others = tuple(Path(v.glsl) for v in eff.variants.values() if Path(v.glsl) != Path(variant.glsl))
     return source_digest(declaring_module(eff, "EFFECT"), extra=(Path(variant.glsl),), exclude=others)
+
+
+NOT_MEASURABLE = "not_measurable"  # a figure's cached form when the effect could not measure it: its reason
+
+
+def _figures_value(measured: dict) -> dict:
+    """An effect's figures as a cacheable value: numbers as floats, a NotMeasurable as its reason."""
+    return {name: {NOT_MEASURABLE: v.reason} if isinstance(v, NotMeasurable) else float(v)
+            for name, v in measured.items()}
+
+
+def _utc(seconds: float | None) -> str | None:
+    """``seconds`` since the epoch as an ISO 8601 UTC time, to the second (None stays None)."""
+    from datetime import datetime, timezone
+
+    return None if seconds is None else datetime.fromtimestamp(seconds, tz=timezone.utc).isoformat(timespec="seconds")
 
 
 def _digest_images(images: dict) -> str:
