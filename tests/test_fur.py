@@ -1,74 +1,263 @@
-"""Shell fur against explicit strands: the shared strand field, both variants' thresholds, fins at the
-silhouette, and variants that fail."""
+"""Shell fur against explicit strands, on any mesh: the fur flag of a scene, the strand field both sides share
+(roots area-uniform over the triangles), every variant's bounds on the torus and on the seed paper's failure
+cases (a cube, a tetrahedron), fins at the silhouette of any mesh, and variants that fail."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fxval.effects import effect
+from fxval.errors import InputError
 from fxval.testing import assert_passes, failed_metrics
 
-RES = (640, 360)
+RES = (320, 180)
 FUR = Path(__file__).parent.parent / "realtime" / "fur"
+VARIANTS = ("seed", "seed_fins", "shells", "shells_fins", "shells_lit")
 
 
-def test_glsl_strand_field_is_the_python_one():
-    """The shells' hash (fur_common.glsl) and the strands' (strands.py) agree bit for bit."""
-    from fxval.gl import build_program, context, fullscreen_vertex, read_glsl, set_uniforms
-    from fxval.fur_strands import cell_random
-
-    ctx = context()
-    n = 64
-    prog = build_program(
-        vertex=fullscreen_vertex(),
-        fragment_parts=[("fur_common.glsl", read_glsl(FUR / "fur_common.glsl")),
-                        ("probe", "uniform int stream; out vec4 o;\n"
-                                  "void main() { o = vec4(cell_random(ivec2(gl_FragCoord.xy), stream)); }\n")],
-        host_uniforms={"stream"}, label="strand field probe")
-    target = ctx.texture((n, n), 1, dtype="f4")
-    fbo = ctx.framebuffer(color_attachments=[target])
-    j, i = np.mgrid[0:n, 0:n]
-    for stream in range(3):
-        fbo.use()
-        ctx.viewport = (0, 0, n, n)
-        set_uniforms(prog, {"stream": stream})
-        ctx.vertex_array(prog, []).render(vertices=3)
-        glsl = np.frombuffer(target.read(), dtype="f4").reshape(n, n)
-        assert np.array_equal(glsl, cell_random(i, j, stream).astype(np.float32))
-
-
-def test_strands_grow_from_the_skin():
-    from fxval.fur_strands import PRESETS
-    from fxval.reference.fur import fur_geometry
+def _geometry(scene: str):
     from fxval.scene import load_scene
     from fxval.scene.geometry import build_geometry
 
-    geometry = build_geometry(load_scene("torus"))
-    spec, strands = fur_geometry(geometry, "long_uncombed")
-    preset = PRESETS["long_uncombed"]
-    cells = preset.cells_u * preset.cells_v
-    assert abs(len(strands.radius) / cells - preset.coverage) < 0.01
-    # Roots lie on the baked torus surface (within its tessellation error).
-    mesh = geometry.meshes[0]
-    from scipy.spatial import cKDTree
+    return build_geometry(load_scene(scene))
 
-    distance, _ = cKDTree(mesh.positions).query(strands.points[::97, 0])
-    assert np.max(distance) < 0.03
-    # Each strand rises 0.6 to 1 times the preset's length along the normal; the bend's speed along the
-    # strand is at most 2 (comb + gravity) times that, which bounds the arc length both ways.
+
+def _scene_with_fur(fur) -> dict:
+    from fxval.scene.embedded import fur_cube
+
+    scene = fur_cube()
+    scene["meshes"][0]["fur"] = fur
+    return scene
+
+
+# ---- the fur flag -------------------------------------------------------------------------------------------
+
+def test_fur_flag_is_a_preset_or_a_table():
+    from fxval.scene.load import scene_from_dict
+
+    short = scene_from_dict(_scene_with_fur("short_combed"), source="test").meshes[0].fur
+    table = scene_from_dict(_scene_with_fur({"preset": "short_combed", "seed": 7}), source="test").meshes[0].fur
+    assert (short.preset, short.seed) == ("short_combed", 0)
+    assert (table.preset, table.seed) == ("short_combed", 7)
+
+
+@pytest.mark.parametrize("fur, message", [
+    ({"preset": "long_uncombed", "sede": 1}, "meshes[0].fur.sede': unknown key"),
+    ("long_uncombd", "meshes[0].fur.preset'"),
+    ({"preset": "long_uncombed", "seed": -1}, "meshes[0].fur.seed'"),
+    ({"seed": 3}, "meshes[0].fur.preset'"),
+    (True, "meshes[0].fur'"),
+])
+def test_a_bad_fur_flag_names_its_key(fur, message):
+    from fxval.scene.load import scene_from_dict
+
+    with pytest.raises(InputError, match=message.replace("[", r"\[").replace(".", r"\.")):
+        scene_from_dict(_scene_with_fur(fur), source="test")
+
+
+def test_a_misspelt_fur_key_in_a_scene_file_is_one_line_and_exit_2(tmp_path):
+    path = tmp_path / "cube.toml"
+    path.write_text('name = "cube"\n[camera]\nposition = [0.0, 1.5, 2.7]\ntarget = [0.0, 0.0, 0.0]\n'
+                    '[[lights]]\nname = "key"\nposition = [2.0, 3.0, 2.0]\ntarget = [0.0, 0.0, 0.0]\n'
+                    'intensity = [30.0, 30.0, 30.0]\n[materials.pelt]\nalbedo = [0.5, 0.4, 0.3]\n'
+                    '[[meshes]]\nname = "cube"\nshape = "box"\nmaterial = "pelt"\n'
+                    'fur = { preset = "long_uncombed", seeed = 2 }\n')
+    run = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "fur", "--scene", str(path),
+                          "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "meshes[0].fur.seeed" in lines[0] and str(path) in lines[0], run.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_fur_applies_where_one_mesh_declares_it():
+    from fxval.realtime.fur import fur_need
+    from fxval.scene import load_scene
+    from fxval.scene.load import scene_from_dict
+
+    for name in ("torus", "fur_cube", "fur_tetra"):
+        assert fur_need(load_scene(name)) is None, name
+    two = _scene_with_fur("long_uncombed")
+    two["meshes"].append({**two["meshes"][0], "name": "second"})
+    assert "2 meshes" in fur_need(scene_from_dict(two, source="test"))
+    dark = _scene_with_fur("long_uncombed")
+    dark["lights"] = []
+    assert "no lights" in fur_need(scene_from_dict(dark, source="test"))
+    assert "no mesh declares fur" in fur_need(load_scene("calibration"))
+
+
+# ---- the strand field ---------------------------------------------------------------------------------------
+
+def _strands(scene: str, seed: int | None = None):
+    from fxval.fur_strands import PRESETS, fur_mesh, fur_skin, grow, skin_texels
+
+    geometry = _geometry(scene)
+    skin = fur_skin(geometry)
+    spec = fur_mesh(geometry.scene)
+    seed = spec.fur.seed if seed is None else seed
+    return skin, grow(PRESETS[spec.fur.preset], skin, skin_texels(geometry, skin.material), seed=seed)
+
+
+@pytest.mark.parametrize("scene", ["torus", "fur_cube", "fur_tetra"])
+def test_strands_grow_from_the_skins_triangles(scene):
+    from fxval.fur_strands import PRESETS, skin_area
+
+    skin, strands = _strands(scene)
+    preset = PRESETS["long_uncombed"]
+    assert len(strands.length) == round(preset.coverage * skin_area(skin) / preset.spacing**2)
+    # Each root lies on its triangle: in its plane, with barycentric weights in [0, 1].
+    p = skin.positions[skin.indices[strands.triangle]].astype(np.float64)
+    e1, e2, d = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], strands.root - p[:, 0]
+    n = np.cross(e1, e2)
+    assert np.max(np.abs(np.einsum("ij,ij->i", d, n)) / np.linalg.norm(n, axis=1)) < 1e-5
+    gram = np.stack([np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e1, e2), np.einsum("ij,ij->i", e2, e2)], 1)
+    rhs = np.stack([np.einsum("ij,ij->i", d, e1), np.einsum("ij,ij->i", d, e2)], 1)
+    det = gram[:, 0] * gram[:, 2] - gram[:, 1] ** 2
+    b1 = (gram[:, 2] * rhs[:, 0] - gram[:, 1] * rhs[:, 1]) / det
+    b2 = (gram[:, 0] * rhs[:, 1] - gram[:, 1] * rhs[:, 0]) / det
+    assert b1.min() >= -1e-6 and b2.min() >= -1e-6 and (b1 + b2).max() <= 1 + 1e-6
+    # Each rises along its unit normal, with a unit tangent orthogonal to it; arc lengths are bounded by the
+    # bend's speed (at most 2 (comb + gravity) per unit of height).
+    assert np.allclose(np.linalg.norm(strands.normal, axis=1), 1) and np.allclose(np.linalg.norm(strands.tangent, axis=1), 1)
+    assert np.max(np.abs(np.einsum("ij,ij->i", strands.normal, strands.tangent))) < 1e-6
     length = np.linalg.norm(np.diff(strands.points, axis=1), axis=2).sum(axis=1)
     assert length.min() >= preset.length * 0.6 * max(0.0, 1 - 2 * (preset.comb + preset.gravity)) - 1e-9
     assert length.max() <= preset.length * (1 + 2 * (preset.comb + preset.gravity))
 
 
-@pytest.mark.parametrize("variant", ["shells", "shells_fins", "shells_lit"])
-def test_variant_meets_its_thresholds(fxval_case, variant):
+def test_roots_are_area_uniform():
+    """Counts per triangle follow the triangles' areas (the torus's inner triangles are about half as large
+    as its outer ones), and roots are uniform within a triangle; sampling triangles uniformly (ignoring their
+    areas) fails the same test."""
+    from scipy.stats import chisquare
+
+    from fxval.fur_strands import _roots
+
+    skin, strands = _strands("torus")
+    p = skin.positions[skin.indices].astype(np.float64)
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    bins = np.digitize(area, np.quantile(area, np.linspace(0, 1, 11)[1:-1]))
+
+    def p_value(triangles):
+        observed = np.bincount(bins[triangles], minlength=10)
+        expected = np.bincount(bins, weights=area, minlength=10) / area.sum() * len(triangles)
+        return chisquare(observed, expected).pvalue
+
+    assert p_value(strands.triangle) > 1e-3
+    assert p_value(np.random.default_rng(0).integers(0, len(area), len(strands.triangle))) < 1e-6
+    _, w = _roots(skin, 40000, np.random.default_rng(1))  # within a triangle: the corner quarter holds 1/4
+    assert abs(np.mean(w[:, 0] > 0.5) - 0.25) < 0.01
+
+
+def test_the_seed_of_the_fur_chooses_the_roots():
+    _, a = _strands("fur_cube", seed=0)
+    _, b = _strands("fur_cube", seed=0)
+    _, c = _strands("fur_cube", seed=1)
+    assert np.array_equal(a.root, b.root) and np.array_equal(a.colour, b.colour)
+    assert len(a.root) == len(c.root) and not np.allclose(a.root, c.root)
+
+
+def _strand_at(strands, points: np.ndarray, half_side: float) -> np.ndarray:
+    """The lowest-index strand whose square (at height 0) holds each point, -1 where none: fur_common.glsl's
+    in_strand, brute force over every strand within reach."""
+    from scipy.spatial import cKDTree
+
+    found = np.full(len(points), -1)
+    near = cKDTree(strands.root).query_ball_point(points, np.sqrt(3) * half_side)
+    for i, candidates in enumerate(near):
+        for k in sorted(candidates):
+            d = points[i] - strands.root[k]
+            n, t = strands.normal[k], strands.tangent[k]
+            if (abs(d @ n) <= half_side and abs(d @ t) <= half_side and abs(d @ np.cross(n, t)) <= half_side):
+                found[i] = k
+                break
+    return found
+
+
+@pytest.mark.parametrize("scene", ["torus", "fur_cube"])
+def test_the_shells_find_the_references_strands(scene):
+    """Both sides have one strand field: the shells' storage buffers hold the reference's very strands, and the
+    shells' lookup (fur_common.glsl's in_strand, through the spatial hash) finds at points of the skin the
+    strand that a brute-force search of those strands finds, bit for bit where the hash is concerned."""
+    from fxval.fur_strands import PRESETS, cell_bucket, strand_grid, strand_table
+    from fxval.gl import build_program, context, fullscreen_vertex, read_glsl, session, set_uniforms
+    from fxval.realtime.fur import FurRenderer
+    from fxval.reference.fur import fur_geometry
+
+    geometry = _geometry(scene)
+    _, reference = fur_geometry(geometry, "mesh")
+    gpu = session()
+    shells = FurRenderer(gpu, geometry, (32, 18), PRESETS["long_uncombed"], 0)
+    assert np.array_equal(strand_table(shells.strands), strand_table(reference))
+    grid = strand_grid(reference)
+    ctx = context()
+    rng = np.random.default_rng(3)
+    n = 4096
+    pick = rng.integers(0, len(reference.root), n)
+    half_side = 0.5 * reference.spacing  # the seed's squares, the widest the grid serves
+    offset = (rng.uniform(-1.2, 1.2, (n, 1)) * reference.tangent[pick]
+              + rng.uniform(-1.2, 1.2, (n, 1)) * np.cross(reference.normal[pick], reference.tangent[pick]))
+    points = (reference.root[pick] + half_side * offset).astype(np.float32)
+    probe = ("uniform sampler2D points; uniform float half_side; out vec4 o;\n"
+             "void main() { vec3 S = texelFetch(points, ivec2(gl_FragCoord.xy), 0).xyz; Strand s;\n"
+             "  bool hit = in_strand(S, 0.0, half_side, s);\n"
+             "  o = hit ? vec4(s.root, 1.0) : vec4(0.0);\n"
+             "  if (gl_FragCoord.y > 1.0) o = vec4(float(cell_bucket(ivec3(floor((S - grid_origin) / grid_cell)))));\n}\n")
+    prog = build_program(vertex=fullscreen_vertex(), fragment_parts=[
+        ("fur_common.glsl", read_glsl(FUR / "fur_common.glsl")), ("probe", probe)],
+        host_uniforms={"points", "half_side", "grid_origin", "grid_cell", "grid_mask"}, label="strand probe")
+    tex = ctx.texture((n, 2), 3, np.concatenate([points, points]).tobytes(), dtype="f4")
+    target = ctx.texture((n, 2), 4, dtype="f4")
+    fbo = ctx.framebuffer(color_attachments=[target])
+    for binding, buffer in enumerate(shells.buffers):
+        buffer.bind_to_storage_buffer(binding)
+    fbo.use()
+    ctx.viewport = (0, 0, n, 2)
+    tex.use(location=0)
+    set_uniforms(prog, {"points": 0, "half_side": half_side, "grid_origin": tuple(map(float, grid.origin)),
+                        "grid_cell": grid.cell, "grid_mask": grid.mask})
+    ctx.vertex_array(prog, []).render(vertices=3)
+    out = np.frombuffer(target.read(), dtype="f4").reshape(2, n, 4)
+    cells = np.floor((points.astype(np.float32) - grid.origin) / np.float32(grid.cell))
+    assert np.array_equal(out[1, :, 0], cell_bucket(cells, grid.mask).astype(np.float32))
+    expected = _strand_at(reference, points.astype(np.float64), half_side)
+    hit = out[0, :, 3] > 0
+    assert 0.3 < hit.mean() < 0.95, hit.mean()  # the probe's points fall both in and out of squares
+    # Where the two disagree, the point lies within float32 rounding of a square's side.
+    for i in np.nonzero(hit != (expected >= 0))[0]:
+        d = points[i].astype(np.float64) - reference.root
+        n_, t_ = reference.normal, reference.tangent
+        extent = np.max(np.abs(np.stack([np.einsum("ij,ij->i", d, n_), np.einsum("ij,ij->i", d, t_),
+                                         np.einsum("ij,ij->i", d, np.cross(n_, t_))], 1)), axis=1)
+        assert np.min(np.abs(extent - half_side)) < 1e-6, i
+    assert np.mean(hit != (expected >= 0)) < 0.002
+    agree = hit & (expected >= 0)
+    assert np.allclose(out[0, agree, :3], reference.root[expected[agree]], atol=1e-6)
+    shells.release()
+
+
+# ---- bounds on the torus and on the failure cases ---------------------------------------------------------------
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_variant_meets_its_thresholds_on_the_torus(fxval_case, variant):
     case = fxval_case("fur", variant, resolution=RES)
     assert_passes(case)
     assert case.images["plot_shell_count_sweep"].endswith("shell_count_sweep.png")
+
+
+@pytest.mark.parametrize("scene", ["fur_cube", "fur_tetra"])
+@pytest.mark.parametrize("variant", ["seed", "shells_fins"])
+def test_fur_on_sharp_objects_renders_and_is_judged(fxval_case, scene, variant):
+    """The paper's failure case: fur on a cube and a tetrahedron renders on both sides and meets the bounds
+    approved there (the other variants' bounds there are run by `fxval run --scene`)."""
+    case = fxval_case("fur", variant, scene, resolution=RES)
+    assert case.verdict.status != "unjudged"
+    assert_passes(case)
 
 
 def test_fins_reduce_the_coverage_error_at_the_silhouette(fxval_case):
@@ -85,9 +274,28 @@ def test_too_few_shells_fail(fxval_case):
 
 
 def test_strands_twice_as_thick_fail(fxval_case, broken_variant):
-    name = broken_variant.edited("fur", "shells", "fat", {"0.5 * thickness": "1.0 * thickness"})
+    name = broken_variant.edited("fur", "shells", "fat", {"0.5 * thickness * spacing": "1.0 * thickness * spacing"})
     case = fxval_case("fur", name, resolution=RES)
     assert "relmse" in broken_variant.failures(case, "fur", "shells")
+
+
+@pytest.mark.parametrize("scene", [None, "fur_cube"])
+def test_the_seed_with_strands_narrower_than_their_squares_fails(fxval_case, broken_variant, scene):
+    """The seed's square is the strand: squares of half the side (the former sub-square reading) fail the
+    seed's coverage bounds, on the torus (measured: coverage error and its silhouette's) and on the cube."""
+    name = broken_variant.edited("fur", "seed", "seed_sub_square", {"0.5 * spacing": "0.25 * spacing"})
+    case = fxval_case("fur", name, scene, resolution=RES)
+    failed = broken_variant.failures(case, "fur", "seed")
+    assert "figures.coverage_error" in failed, failed
+
+
+def test_the_seed_darkened_by_each_strands_length_fails(fxval_case, broken_variant):
+    """The seed darkens and fades by layer, the same for every strand: by each strand's own height over its
+    length instead (the former reading), its bounds fail."""
+    name = broken_variant.edited("fur", "seed", "seed_by_strand", {"float layer = z / fur_length;":
+                                                                   "float layer = z / s.len;"})
+    case = fxval_case("fur", name, resolution=RES)
+    assert broken_variant.failures(case, "fur", "seed"), case.metrics
 
 
 def test_strands_lit_as_strands_beat_the_seeds_lighting(fxval_case):
@@ -112,16 +320,14 @@ def test_short_combed_preset_renders_on_both_sides(tmp_path):
     from fxval.effects import RealtimeRequest
     from fxval.realtime.fur import coverage_figures
     from fxval.references import product, render_reference
-    from fxval.scene import load_scene
-    from fxval.scene.geometry import build_geometry
 
-    geometry = build_geometry(load_scene("torus"))
-    res = (320, 180)
+    geometry = _geometry("torus")
+    res = (160, 90)
     ref = render_reference(product("fur"), geometry, res, spp=16, seed=0, params={"preset": "short_combed"},
                            cache=RenderCache(tmp_path))
     variant = effect("fur").variant("shells")
-    out = effect("fur").render(RealtimeRequest(geometry, res, variant, variant.resolve_params(None, where="fur"), "end_to_end",
-                                 (0, 1), effect_params={"preset": "short_combed"}))
+    out = effect("fur").render(RealtimeRequest(geometry, res, variant, variant.resolve_params(None, where="fur"),
+                                               "end_to_end", (0, 1), effect_params={"preset": "short_combed"}))
     figures = coverage_figures(ref.images["coverage"], out.extras["coverage"])
     assert figures["coverage_iou"] > 0.7, figures
 
@@ -129,10 +335,8 @@ def test_short_combed_preset_renders_on_both_sides(tmp_path):
 def test_hair_bsdf_option_changes_shading_not_coverage(tmp_path):
     from fxval.cache import RenderCache
     from fxval.references import product, render_reference
-    from fxval.scene import load_scene
-    from fxval.scene.geometry import build_geometry
 
-    geometry = build_geometry(load_scene("torus"))
+    geometry = _geometry("torus")
     cache = RenderCache(tmp_path)
     renders = {bsdf: render_reference(product("fur"), geometry, (160, 90), spp=16, seed=0, cache=cache,
                                       params={"strand_bsdf": bsdf}).images for bsdf in ("diffuse", "hair")}
@@ -141,25 +345,27 @@ def test_hair_bsdf_option_changes_shading_not_coverage(tmp_path):
     assert np.all(np.isfinite(renders["hair"]["color"]))
 
 
-def test_fins_are_chosen_per_frame_on_the_gpu():
-    """The fin pass's vertex buffer holds a quad on every edge of the mesh, found once and the same from any
-    camera; which quads are silhouettes is fins.vert's per-frame test, inside the timed frame. That test, run
-    here in numpy on the buffer's own attributes, keeps the edges whose two faces (each judged from its first
-    corner) face the camera differently, as the fins' former CPU selection did; and the timed frame has the
-    fin pass."""
-    from fxval.effects import RealtimeRequest
-    from fxval.fur_strands import PRESETS
-    from fxval.gl import session
-    from fxval.realtime.fur import EFFECT, FurRenderer
-    from fxval.scene import load_scene
-    from fxval.scene.geometry import build_geometry
+# ---- fins on any mesh ---------------------------------------------------------------------------------------
 
-    geometry = build_geometry(load_scene("torus"))
-    gpu = session()
-    r = gpu.resource(("fur", geometry.digest, RES), lambda: FurRenderer(gpu, geometry, RES))  # render's own
+@pytest.mark.parametrize("scene", ["torus", "fur_cube", "fur_tetra"])
+def test_fins_are_chosen_per_frame_on_the_gpu(scene):
+    """The fin pass's vertex buffer holds a quad on every edge of the mesh (a closed mesh: 3/2 edges a face,
+    seams and a box's split corners closed by position), found once and the same from any camera; which quads
+    are silhouettes is fins.vert's per-frame test, inside the timed frame. That test, run here in numpy on the
+    buffer's own attributes, keeps the edges whose two faces face the camera differently, as a CPU search of
+    the mesh's silhouette edges does; and the timed frame has the fin pass."""
+    from fxval.effects import RealtimeRequest
+    from fxval.gl import session
+    from fxval.realtime.fur import EFFECT, renderer_of
+
+    geometry = _geometry(scene)
+    variant = EFFECT.variant("shells_fins")
+    request = RealtimeRequest(geometry, (64, 36), variant, variant.resolve_params(None, where="fur"), "end_to_end",
+                              (0, 1), session=session())
+    r = renderer_of(request)  # render's own
     m = r.mesh
-    quads = r.fin_vertices(next(iter(PRESETS.values())))
-    assert len(quads) == 6 * (3 * len(m.indices) // 2)  # a closed mesh: every edge once, two triangles each
+    quads = r.fin_vertices()
+    assert len(quads) == 6 * (3 * len(m.indices) // 2)
     eye = np.asarray(geometry.scene.camera.position, dtype=np.float32)
     corner, face_a, face_b = quads[::6, 0:3], quads[::6, 12:15], quads[::6, 15:18]
     towards = lambda n, at: np.einsum("ij,ij->i", n, eye - at) > 0  # noqa: E731
@@ -171,9 +377,8 @@ def test_fins_are_chosen_per_frame_on_the_gpu():
     faces_of_edge: dict = {}
     for (a, b), f in zip(ends, face_of):
         faces_of_edge.setdefault(frozenset((tuple(a), tuple(b))), []).append(f)
+    assert all(len(fs) == 2 for fs in faces_of_edge.values())
     cpu = sum(1 for fs in faces_of_edge.values() if facing[fs[0]] != facing[fs[1]])
-    assert abs(kept - cpu) <= 2, (kept, cpu)  # a grazing face may tie differently from another corner
-    variant = EFFECT.variant("shells_fins")
-    out = EFFECT.render(RealtimeRequest(geometry, RES, variant, variant.resolve_params(None, where="fur"),
-                                        "end_to_end", (0, 1)))
+    assert cpu > 0 and abs(kept - cpu) <= 2, (kept, cpu)  # a grazing face may tie differently from another corner
+    out = EFFECT.render(request)
     assert out.timings_ms["fins"] > 0

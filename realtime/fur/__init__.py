@@ -1,23 +1,31 @@
-"""Shell fur against explicit strands (``reference/fur``), on the embedded ``torus``.
+"""Shell fur against explicit strands (``reference/fur``), on any mesh a scene declares ``fur`` on (the
+embedded ``torus``, and the seed paper's failure cases ``fur_cube`` and ``fur_tetra``).
 
-The strand field is shared (:mod:`fxval.fur_strands`, used by the reference too): the shells' hash in GLSL
-and the reference's curves pick the same cells, lengths, bends and colours. A variant's GLSL defines the
-hooks of the shell pass (``strand_shell`` and ``fur_radiance``, see ``shells.frag``); its ``fins`` option
-adds the fin pass, whose program the same GLSL completes. Variants:
+The strand field is shared (:mod:`fxval.fur_strands`, used by the reference too): roots drawn area-uniformly
+over the mesh's triangles with the fur's seed, each strand's length, direction and colour; the shells read
+those very arrays from storage buffers and find a fragment's strand through their spatial hash, the
+reference makes its curves of them. A variant's GLSL defines the hooks of the shell pass (``strand_shell``
+and ``fur_radiance``, see ``shells.frag``); its ``fins`` option adds the fin pass, whose program the same
+GLSL completes, and its ``bend`` option bends the shells as the strands. Both sides draw the fur-bearing
+mesh alone under the scene's first spotlight and its ambient light. Variants:
 
-* ``shells``: the seed's method, the mesh drawn once per shell, pushed along the normal (and bent like
-  the strands); square strand cross-sections, alpha falling towards the tips, inner shells darker.
-* ``shells_fins``: adds fins (Lengyel et al. 2001) on the silhouette edges, textured with the same strands;
-  the silhouette test runs per frame in the fin pass's vertex shader, so the fins' cost is timed whole.
+* ``seed``: the seed paper's shells as it writes them: the mesh drawn once per shell, pushed along the
+  normal; each strand's square as wide as the strands' spacing, darkened and faded by layer; no bend.
+* ``seed_fins``: the seed with fins (the paper's proposed fix), nothing else changed.
+* ``shells``: fxval's shells: strands a fraction ``thickness`` of the spacing wide, darkened and faded
+  over their own length, bent as the strands (comb and gravity).
+* ``shells_fins``: ``shells`` + fins (Lengyel et al. 2001) on the silhouette edges, textured with the same
+  strands; the silhouette test runs per frame in the fin pass's vertex shader, so the fins' cost is timed.
 * ``shells_lit``: shells and fins, with each fragment shaded as the bit of strand it is (a Lambertian
   cylinder along the strand's direction) and lit through the fur above it (a layer of strands of the
   preset's density: the light's and the ambient's transmittance), instead of like the skin.
 
-Fur presets are effect parameters (``preset``: ``long_uncombed`` or ``short_combed``, after the seed's
-figures 7 and 8), shared by both sides. Figures: ``coverage_iou`` and ``coverage_error`` (the fraction of
-pixels where fur is seen in one image and not the other; fur = more than half of the footprint), the
-same at the torus's silhouette (``silhouette_coverage_error``), and SSIM/FLIP after downsampling past the
-strand spacing. The report adds a sweep over the shell count.
+Fur presets (``long_uncombed``, ``short_combed``, after the seed's figures 7 and 8) are the mesh's (its
+``fur``), shared by both sides; the effect parameter ``preset`` overrides it ("mesh": the mesh's own).
+Figures: ``coverage_iou`` and ``coverage_error`` (the fraction of pixels where fur is seen in one image
+and not the other; fur = more than half of the footprint), the same at the skin's silhouette
+(``silhouette_coverage_error``), and SSIM/FLIP after downsampling past the strand spacing. The report adds
+a sweep over the shell count.
 """
 
 from __future__ import annotations
@@ -28,12 +36,12 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Option, Param, RealtimeOutput, RealtimeRequest, SceneNeed, Variant
-from fxval.fur_strands import PRESETS
+from fxval.fur_strands import fur_skin, grid_entries, grow, preset_of, skin_texels, strand_grid, strand_table
 from fxval.gl import FrameShader, Hook, Owned, set_uniforms
-from fxval.realtime.deferred import camera_matrices, gl_matrix, renderer_for
+from fxval.realtime.deferred import camera_matrices, gl_matrix
 
 HERE = Path(__file__).parent
-DEFAULT_PRESET = "long_uncombed"
+DEFAULT_PRESET = "mesh"  # the fur-bearing mesh's own preset
 SUPERSAMPLE = 4
 
 
@@ -42,10 +50,58 @@ _PARAMS = (_SHELL_COUNT,
            Param("tip_fade", 0.5, "alpha lost at the tips", minimum=0.0, maximum=1.0),
            Param("inner_dark", 0.4, "darkening of the innermost shell", minimum=0.0, maximum=1.0))
 
+# The seed paper's sentences (section 2.4, discussion 4.4) and how its variants read them.
+_SEED_READINGS = (
+    ("The fragment shader first uses the texture coordinates to produce pseudo-random numbers that are constant "
+     "on small areas of the object",
+     "the small areas are the strands' squares about roots drawn area-uniformly over the mesh's triangles "
+     "(fxval.fur_strands, with the fur's seed), not cells of the texture coordinates: an arbitrary mesh's "
+     "texture coordinates (a cube's faces, a tetrahedron's planar projection) do not tile its skin evenly, "
+     "and the reference grows the very same strands; each strand's random numbers are drawn with its root"),
+    ("Each small square is then used to approximate a strand of hair",
+     "the square is the strand: its side is the strands' spacing (the preset's, sqrt of the skin's area per "
+     "strand at full coverage), not a fraction of it; the preset's thickness is not used"),
+    ("the thickness of the hair can be altered in real time by modifying the random number generator",
+     "thickness and spacing are one number, the preset's spacing, shared with the reference"),
+    ("For example they can have different length, or not be drawn at all if the number lies outside a given "
+     "interval to create more sparse fur",
+     "lengths uniform in [0.6, 1] x the preset's length; the preset's coverage is the fraction of the "
+     "squares that hold a strand (fewer roots), the others are see-through"),
+    ("The brightness of this color is modulated a little for each strand",
+     "one of four brightness steps, 0.85 to 1.15, times the skin's texel at the root (nearest)"),
+    ("ambient occlusion is approximated by making the innermost layers darker than the tip layers",
+     "colour x mix(1 - inner_dark, 1, k / n) on layer k of n, the same for every strand (inner_dark 0.4: no "
+     "value is given; a sweep parameter)"),
+    ("Instead this is modeled by decreasing the alpha value of the shells the farther away from the skin they "
+     "are rendered",
+     "alpha 1 - tip_fade x k / n, linear in the layer, not in each strand's own length (tip_fade 0.5: no value "
+     "is given)"),
+    ("The vertex shader then continues by moving the vertices in the normal direction so that the object is "
+     "enlarged",
+     "shell k at height k / n x the preset's length along the interpolated vertex normal, straight: no bend "
+     "(the text describes none; its figure 8's 'combed' is not explained)"),
+    ("Each strand gets its color from the skin, which is the geometric shape rendered with a texture as usual",
+     "the skin drawn first, opaque; skin and strands lit alike, Lambert on the skin's normal under the "
+     "spotlight plus the ambient light"),
+)
+_SHELLS_ONLY = (("only the shells were implemented here", "no fins"),)
+_FINS = (("The fur shader would look better if the fins from the original paper were actually implemented",
+          "fins (Lengyel et al. 2001) on the silhouette edges, from the skin to the preset's length, showing the "
+          "strands whose squares the edge crosses; the silhouette test per frame in the fins' vertex shader "
+          "('all of the work in this implementation of fur is being done in the vertex and fragment shaders')"),)
+
 VARIANTS = {
-    "shells": Variant("shells", HERE / "shells.glsl", _PARAMS, summary="the seed's shells"),
+    "seed": Variant("seed", HERE / "seed.glsl", _PARAMS, options={"bend": False},
+                    readings=_SEED_READINGS + _SHELLS_ONLY,
+                    summary="the seed's shells as the paper writes them: the square is the strand, darkened "
+                            "and faded by layer, no bend (paper's own)"),
+    "seed_fins": Variant("seed_fins", HERE / "seed.glsl", _PARAMS, options={"bend": False, "fins": True},
+                         readings=_SEED_READINGS + _FINS,
+                         summary="the seed + fins on silhouette edges (the paper's proposed fix)"),
+    "shells": Variant("shells", HERE / "shells.glsl", _PARAMS,
+                      summary="shells with thinner strands, faded over their own length, bent (fxval's)"),
     "shells_fins": Variant("shells_fins", HERE / "shells.glsl", _PARAMS, options={"fins": True},
-                           summary="shells + fins on silhouette edges (Lengyel et al. 2001)"),
+                           summary="fxval's shells + fins on silhouette edges (Lengyel et al. 2001)"),
     "shells_lit": Variant(
         "shells_lit", HERE / "shells_lit.glsl",
         (_SHELL_COUNT,
@@ -54,13 +110,15 @@ VARIANTS = {
         summary="shells + fins, each fragment lit as a strand (Lambertian cylinder) through the fur above it"),
 }
 FINS = Option("fins", False, "draw fins on silhouette edges")
+BEND = Option("bend", True, "bend the shells as the strands bend (the preset's comb and gravity); off: "
+              "straight along the normal")
 
-COMMON_UNIFORMS = {"cells_u", "cells_v", "coverage", "thickness", "fur_length", "skin_tex", "camera_position",
-                   "light", "ambient_radiance", "view_proj", "comb", "gravity", "is_skin", "coverage_only",
-                   "torus_major", "torus_minor",
+COMMON_UNIFORMS = {"coverage", "thickness", "spacing", "fur_length", "skin_tex", "camera_position",
+                   "light", "ambient_radiance", "view_proj", "comb", "gravity", "bend_scale", "is_skin",
+                   "coverage_only", "grid_origin", "grid_cell", "grid_mask",
                    "shell_height", "light.position", "light.direction", "light.intensity", "light.cutoff",
                    "light.beam_width", "light.cos_cutoff", "light.cos_beam_width"}
-_HOOKS = (Hook("vec4 strand_shell(vec2 uv, float z)"),
+_HOOKS = (Hook("vec4 strand_shell(vec3 skin_point, float z)"),
           Hook("vec3 fur_radiance(vec3 albedo, vec3 P, vec3 N, vec3 T, float z, bool skin)"))
 SHELL_PASS = FrameShader("fur", (HERE / "fur_common.glsl", HERE / "shells.frag"), hooks=_HOOKS,
                          host_uniforms=frozenset(COMMON_UNIFORMS), host_params=frozenset({"shell_count"}),
@@ -70,70 +128,54 @@ FIN_PASS = FrameShader("fur fins", (HERE / "fur_common.glsl", HERE / "shells.fra
                        vertex=HERE / "fins.vert")
 
 
-def fur_mesh_index(scene) -> int:
-    """The index of the scene's fur-bearing mesh: the first mesh entry declared with ``fur = PRESET``."""
-    return next(i for i, m in enumerate(scene.meshes) if m.fur is not None)
-
-
 def fur_need(scene) -> str | None:
     """None where the fur effect applies to ``scene``, else why not."""
-    from fxval.scene.model import TorusMesh
-
-    furred = [m for m in scene.meshes if m.fur is not None]
+    furred = [m.name for m in scene.meshes if m.fur is not None]
     if not furred:
         return "no mesh declares fur"
-    if not isinstance(furred[0], TorusMesh):
-        return (f"mesh '{furred[0].name}' is a {furred[0].shape}: the strand field is parametrised on a torus "
-                "(other shapes are not supported yet)")
+    if len(furred) > 1:
+        return f"fur is declared on {len(furred)} meshes ({', '.join(furred)}); the effect grows it on one"
     if not scene.lights:
         return "the scene has no lights"
     return None
 
 
 class FurRenderer(Owned):
-    def __init__(self, session, geometry, resolution):
+    """The skin, shells and fins of the scene's fur-bearing mesh, with the strands of ``preset`` and
+    ``seed`` in storage buffers (the reference's very strands)."""
+
+    def __init__(self, session, geometry, resolution, preset, seed: int):
         ctx = self.ctx = session.ctx
         self.session = session
-        self.geometry, self.resolution = geometry, resolution
+        self.geometry, self.resolution, self.preset = geometry, resolution, preset
         self.size = (resolution[0] * SUPERSAMPLE, resolution[1] * SUPERSAMPLE)
-        index = fur_mesh_index(geometry.scene)
-        self.spec, mesh = geometry.scene.meshes[index], geometry.meshes[index]
-        self.mesh = mesh
-        self.tangents = self._tangents(mesh.positions)
-        from fxval.scene.geometry import transform_matrix
-
-        self.scale = abs(np.linalg.det(transform_matrix(self.spec.transform)[:3, :3])) ** (1 / 3)  # as strands.py
+        self.mesh = mesh = fur_skin(geometry)
+        texels = skin_texels(geometry, mesh.material)
+        self.strands = grow(preset, mesh, texels, seed=seed)
+        self.grid = strand_grid(self.strands)
+        self.buffers = [self.own(ctx.buffer(a.tobytes())) for a in
+                        (strand_table(self.strands), self.grid.start, grid_entries(self.strands, self.grid))]
         self.color = self.own(ctx.texture(self.size, 4, dtype="f4"))
         self.depth = self.own(ctx.depth_texture(self.size))
         self.fbo = self.own(ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth))
-        tex = geometry.textures[mesh.material].texels
-        self.skin = self.own(ctx.texture((tex.shape[1], tex.shape[0]), 3, tex.astype("f4").tobytes(), dtype="f4"))
+        self.skin = self.own(ctx.texture((texels.shape[1], texels.shape[0]), 3, texels.tobytes(), dtype="f4"))
         self.skin.filter = (0x2601, 0x2601)
-        data = np.hstack([mesh.positions, mesh.normals, mesh.uvs, self.tangents]).astype("f4")
+        data = np.hstack([mesh.positions, mesh.normals, mesh.uvs, mesh.tangents]).astype("f4")
         self.vbo = self.own(ctx.buffer(data.tobytes()))
         self.ibo = self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))
         self.edges = self._edges(mesh.indices)
-        self._draws: dict = {}  # (program, fin vertices) -> vertex arrays, made once
-
-    def _tangents(self, positions):
-        from fxval.scene.geometry import transform_matrix
-
-        m = transform_matrix(self.spec.transform)
-        obj = (positions - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
-        phi = np.arctan2(obj[:, 1], obj[:, 0])
-        t = np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], axis=1) @ m[:3, :3].T
-        return (t / np.linalg.norm(t, axis=1, keepdims=True)).astype("f4")
+        self._draws: dict = {}  # (program, fin program) -> vertex arrays, made once
 
     @staticmethod
     def _edges(faces):
         """Every directed edge of every face, (vertex a, vertex b), and the face it belongs to; fin_vertices
-        matches each edge with its twin by position, so seams (split vertices) close the torus."""
+        matches each edge with its twin by position, so seams (split vertices) close the mesh."""
         corners = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
         face_of = np.repeat(np.arange(len(faces)), 3)
         return corners, face_of
 
-    def _uniforms(self, prog, preset, params, variant):
-        scene = self.geometry.scene
+    def _uniforms(self, prog, params, options):
+        scene, preset = self.geometry.scene, self.preset
         view, proj = camera_matrices(self.geometry, self.resolution)
         prog["view_proj"].write(gl_matrix(proj @ view))
         light = scene.lights[0]
@@ -141,19 +183,22 @@ class FurRenderer(Owned):
         axis = axis / np.linalg.norm(axis)
         cutoff, beam = math.radians(light.cutoff_angle), math.radians(light.beam_width)
         set_uniforms(prog, {
-            "cells_u": preset.cells_u, "cells_v": preset.cells_v, "coverage": preset.coverage,
-            "thickness": preset.thickness, "fur_length": preset.length, "comb": preset.comb,
-            "gravity": preset.gravity, "skin_tex": 0, "camera_position": tuple(scene.camera.position),
-            "ambient_radiance": tuple(scene.ambient.radiance),
-            "torus_major": self.spec.major_radius * self.scale, "torus_minor": self.spec.minor_radius * self.scale,
+            "coverage": preset.coverage, "thickness": preset.thickness, "spacing": preset.spacing,
+            "fur_length": preset.length, "comb": preset.comb, "gravity": preset.gravity,
+            "bend_scale": 1.0 if options["bend"] else 0.0, "skin_tex": 0,
+            "camera_position": tuple(scene.camera.position), "ambient_radiance": tuple(scene.ambient.radiance),
+            "grid_origin": tuple(float(x) for x in self.grid.origin), "grid_cell": self.grid.cell,
+            "grid_mask": self.grid.mask,
             "light.position": tuple(light.position), "light.direction": tuple(axis),
             "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
             "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
             **SHELL_PASS.uniforms(params)})
 
     def edge_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every edge of the mesh once: its vertices (n, 2) and the normals of its two faces (n, 3) each.
-        View-independent, found once; which of them are silhouettes is decided per frame on the GPU."""
+        """Every edge of the mesh once: its vertices (n, 2) and the normals of its two faces (n, 3) each (an
+        edge of one face only, on an open mesh's border, gets that face's normal reversed as its other: it is
+        a silhouette from everywhere). View-independent, found once; which edges are silhouettes is decided
+        per frame on the GPU."""
         if getattr(self, "_edge_pairs", None) is None:
             m = self.mesh
             corners, face_of = self.edges
@@ -165,14 +210,16 @@ class FurRenderer(Owned):
             mine, twin = [], []
             for i, (a, b) in enumerate(zip(map(tuple, pa), map(tuple, pb))):
                 j = key_fwd.get((*b, *a))
-                if j is not None and j > i:
+                if j is None or j > i:
                     mine.append(i)
                     twin.append(j)
-            mine, twin = np.array(mine, dtype=int), np.array(twin, dtype=int)
-            self._edge_pairs = (corners[mine], fn[face_of[mine]], fn[face_of[twin]])
+            mine = np.array(mine, dtype=int)
+            other = np.array([fn[face_of[j]] if j is not None else -fn[face_of[i]] for i, j in zip(mine, twin)],
+                             dtype="f4").reshape(-1, 3)
+            self._edge_pairs = (corners[mine], fn[face_of[mine]], other)
         return self._edge_pairs
 
-    def fin_vertices(self, preset) -> np.ndarray:
+    def fin_vertices(self) -> np.ndarray:
         """A quad (two triangles) on every edge, interleaved, with the normals of the edge's two faces: the fin
         pass's vertex shader (fins.vert) keeps the quads of the edges that are silhouettes from the camera in
         this frame and collapses the others, so the timed frame holds all of the fins' work."""
@@ -182,21 +229,21 @@ class FurRenderer(Owned):
         m = self.mesh
 
         def vert(idx, height):
-            return np.hstack([m.positions[idx], m.normals[idx], m.uvs[idx], self.tangents[idx],
+            return np.hstack([m.positions[idx], m.normals[idx], m.uvs[idx], m.tangents[idx],
                               np.full((len(idx), 1), height, "f4"), na, nb])
         a0, b0 = vert(q[:, 0], 0.0), vert(q[:, 1], 0.0)
-        a1, b1 = vert(q[:, 0], preset.length), vert(q[:, 1], preset.length)
+        a1, b1 = vert(q[:, 0], self.preset.length), vert(q[:, 1], self.preset.length)
         tris = np.stack([a0, b0, b1, a0, b1, a1], axis=1).reshape(-1, 18)
         return np.ascontiguousarray(tris, dtype="f4")
 
-    def _vertex_arrays(self, prog, fin_prog, preset):
+    def _vertex_arrays(self, prog, fin_prog):
         """The shells' vertex array of ``prog`` and the fins' of ``fin_prog`` (None: no fins), made once."""
         ctx = self.ctx
-        key = (id(prog), id(fin_prog), preset)
+        key = (id(prog), id(fin_prog))
         if key not in self._draws:
             vao = self.own(ctx.vertex_array(prog, [(self.vbo, "3f 3f 2f 3f", "in_position", "in_normal", "in_uv",
                                                     "in_tangent")], index_buffer=self.ibo, index_element_size=4))
-            fin_data = self.fin_vertices(preset) if fin_prog is not None else None
+            fin_data = self.fin_vertices() if fin_prog is not None else None
             fin_vao = None
             if fin_data is not None and len(fin_data):
                 fin_vbo = self.own(ctx.buffer(fin_data.tobytes()))
@@ -206,29 +253,30 @@ class FurRenderer(Owned):
             self._draws[key] = (vao, fin_vao)
         return self._draws[key]
 
-    def render(self, variant, params, preset, frames, *, fins: bool, coverage_only=False):
+    def render(self, variant, params, frames, *, options: dict, coverage_only=False, skin_only=False):
+        """(supersampled-down RGBA, pass ms) of the fur; ``coverage_only``: alpha = the fur's transmittance;
+        ``skin_only``: the skin pass alone (for its mask)."""
         ctx = self.ctx
         prog = self.session.program(SHELL_PASS, variant)
-        fin_prog = self.session.program(FIN_PASS, variant) if fins else None
-        vao, fin_vao = self._vertex_arrays(prog, fin_prog, preset)
-        n = int(params["shell_count"])
+        fin_prog = self.session.program(FIN_PASS, variant) if options["fins"] else None
+        vao, fin_vao = self._vertex_arrays(prog, fin_prog)
+        n, length = int(params["shell_count"]), self.preset.length
         ambient = tuple(self.geometry.scene.ambient.radiance)
 
         def target():
             self.fbo.use()
             ctx.viewport = (0, 0, *self.size)
+            for binding, buffer in enumerate(self.buffers):
+                buffer.bind_to_storage_buffer(binding)
 
         def skin():
-            if coverage_only:
-                self.fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
-            else:
-                self.fbo.clear(*ambient, 1.0, depth=1.0)  # the reference sees the ambient sky behind
+            self.fbo.clear(*((0.0, 0.0, 0.0) if coverage_only else ambient), 1.0, depth=1.0)  # the ambient sky
             ctx.enable(ctx.DEPTH_TEST)
             ctx.disable(ctx.CULL_FACE)
             ctx.disable(ctx.BLEND)
             self.skin.use(location=0)
             for p in (prog, fin_prog) if fin_prog else (prog,):
-                self._uniforms(p, preset, params, variant)
+                self._uniforms(p, params, options)
                 set_uniforms(p, {"coverage_only": coverage_only})
             set_uniforms(prog, {"is_skin": True, "shell_height": 0.0})
             if coverage_only:
@@ -243,7 +291,7 @@ class FurRenderer(Owned):
                               else (ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA))
             set_uniforms(prog, {"is_skin": False})
             for k in range(1, n + 1):
-                set_uniforms(prog, {"shell_height": preset.length * k / n})
+                set_uniforms(prog, {"shell_height": length * k / n})
                 vao.render()
 
         def fin_pass():
@@ -254,23 +302,39 @@ class FurRenderer(Owned):
             ctx.depth_mask = True
             ctx.disable(ctx.BLEND)
 
-        passes = [(None, target), ("skin", skin), ("shells", shells)]
-        if fin_vao is not None:
-            passes.append(("fins", fin_pass))
+        passes = [(None, target), ("skin", skin)]
+        if not skin_only:
+            passes.append(("shells", shells))
+            if fin_vao is not None:
+                passes.append(("fins", fin_pass))
         timings = self.session.run_frames(frames, [*passes, (None, done)])
+        return self._read(self.color, 4), timings
+
+    def _read(self, texture, components: int) -> np.ndarray:
+        """``texture`` read back (row 0 at the top) and box-filtered down to the resolution."""
         w, h = self.resolution
-        ss = np.frombuffer(self.color.read(), dtype="f4").reshape(self.size[1], self.size[0], 4)[::-1]
-        pixels = ss.reshape(h, SUPERSAMPLE, w, SUPERSAMPLE, 4).mean(axis=(1, 3))
-        return pixels, timings
+        dtype = "f4"
+        ss = np.frombuffer(texture.read(), dtype=dtype).reshape(self.size[1], self.size[0], components)[::-1]
+        return ss.reshape(h, SUPERSAMPLE, w, SUPERSAMPLE, components).mean(axis=(1, 3))
+
+    def skin_mask(self, variant, params, options) -> np.ndarray:
+        """Pixels where the bare skin (no fur) covers any of the footprint."""
+        self.render(variant, params, (0, 1), options=options, skin_only=True)
+        return self._read(self.depth, 1)[..., 0] < 1.0 - 1e-7
+
+
+def renderer_of(request: RealtimeRequest) -> FurRenderer:
+    """The case's FurRenderer (made once per scene, resolution, preset and seed in the case's session)."""
+    preset, seed = preset_of(request.geometry.scene, (request.effect_params or {}).get("preset"))
+    gpu, geometry, res = request.gpu, request.geometry, tuple(request.resolution)
+    return gpu.resource(("fur", geometry.digest, res, preset, seed),
+                        lambda: FurRenderer(gpu, geometry, res, preset, seed))
 
 
 def render(request: RealtimeRequest) -> RealtimeOutput:
-    preset = PRESETS[(request.effect_params or {}).get("preset", DEFAULT_PRESET)]
-    gpu, geometry, res = request.gpu, request.geometry, tuple(request.resolution)
-    r = gpu.resource(("fur", geometry.digest, res), lambda: FurRenderer(gpu, geometry, res))
-    fins = request.options["fins"]
-    image, timings = r.render(request.variant, request.params, preset, request.frames, fins=fins)
-    cov, _ = r.render(request.variant, request.params, preset, (0, 1), fins=fins, coverage_only=True)
+    r = renderer_of(request)
+    image, timings = r.render(request.variant, request.params, request.frames, options=request.options)
+    cov, _ = r.render(request.variant, request.params, (0, 1), options=request.options, coverage_only=True)
     return RealtimeOutput(image=np.ascontiguousarray(image[..., :3]), timings_ms=timings,
                           extras={"coverage": np.ascontiguousarray(1.0 - cov[..., 3])})
 
@@ -295,7 +359,7 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     from fxval import compare
 
     ref, rt = inputs.reference, inputs.realtime
-    skin = _skin_mask(inputs.request.gpu, inputs.geometry, inputs.resolution)
+    skin = _skin_mask(inputs.request)
     out = coverage_figures(ref["coverage"], rt.extras["coverage"], _silhouette_band(ref["coverage"], skin))
     # Downsampled past the strand spacing (about 4 pixels at 640 wide): the fur's look, not its strands.
     f = 4
@@ -306,14 +370,10 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     return out
 
 
-def _skin_mask(gpu, geometry, resolution) -> np.ndarray:
-    """Pixels where the bare torus (no fur) is seen, from the G-buffer of the deferred pipeline (in ``gpu``,
-    the case's GPU session)."""
-    r = renderer_for(gpu, geometry, resolution)
-    r.render_gbuffer(frames=(0, 1))
-    ids = r.object_ids()
-    s = r.supersample
-    return ids.reshape(resolution[1], s, resolution[0], s).max(axis=(1, 3)) > 0
+def _skin_mask(request: RealtimeRequest) -> np.ndarray:
+    """Pixels where the bare skin (no fur) is seen, drawn by the case's own FurRenderer."""
+    variant = request.variant
+    return renderer_of(request).skin_mask(variant, request.params, EFFECT.options_of(variant))
 
 
 SHELL_COUNTS = (4, 8, 16, 32)
@@ -348,6 +408,6 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
 
 
 EFFECT = Effect.declared(
-    HERE, VARIANTS, render, reference_params={"preset": DEFAULT_PRESET}, options=(FINS,), figures=figures,
+    HERE, VARIANTS, render, reference_params={"preset": DEFAULT_PRESET}, options=(FINS, BEND), figures=figures,
     frames=lambda options: (SHELL_PASS, FIN_PASS) if options["fins"] else (SHELL_PASS,), plots=plots,
-    needs=(SceneNeed("a fur-bearing surface (a torus mesh with fur = PRESET) and a spotlight", fur_need),))
+    needs=(SceneNeed("a fur-bearing surface (one mesh declared with fur = PRESET) and a spotlight", fur_need),))

@@ -13,6 +13,7 @@ in vec3 in_face_b;
 uniform mat4 view_proj;
 uniform float comb;
 uniform float gravity;
+uniform float bend_scale;  // 1: the strands' bend; 0: straight along the normal (the variant's bend option)
 uniform float fur_length;
 uniform vec3 camera_position;
 
@@ -21,6 +22,7 @@ out vec3 v_normal;
 out vec2 v_uv;
 out float v_height;
 out vec3 v_strand;  // the strand's direction at this height
+out vec3 v_skin;    // the skin point below
 
 void main() {
     vec3 to_eye = camera_position - in_position;  // the edge's endpoint lies on both faces' planes
@@ -29,9 +31,10 @@ void main() {
         return;
     }
     float z = in_height;
-    vec3 bend = comb * in_tangent + gravity * vec3(0.0, -1.0, 0.0);
+    vec3 bend = bend_scale * (comb * in_tangent + gravity * vec3(0.0, -1.0, 0.0));
     v_position = in_position + in_normal * z + bend * z * z / fur_length;
     v_normal = in_normal;
+    v_skin = in_position;
     v_uv = in_uv;
     v_height = z;
     v_strand = normalize(in_normal + 2.0 * bend * z / fur_length);

@@ -1,13 +1,14 @@
-// The strand field (realtime/fur/strands.py, bit for bit) and the light of the shells.
-uniform int cells_u;
-uniform int cells_v;
-uniform float coverage;
-uniform float thickness;
-uniform float fur_length;  // metres
+// The strand field (fxval.fur_strands): the strands themselves, read from storage buffers (the very arrays
+// the reference makes its curves of), found through a spatial hash of the skin; and the light of the shells.
+uniform float coverage;    // strands per spacing^2 of skin
+uniform float thickness;   // the side of a strand's square, in spacings (the preset's)
+uniform float spacing;     // metres
+uniform float fur_length;  // metres, the longest strand
 uniform sampler2D skin_tex;
 uniform vec3 camera_position;
-uniform float torus_major;  // world units: the tube's centre-line radius and the tube's radius
-uniform float torus_minor;
+uniform vec3 grid_origin;  // fxval.fur_strands.StrandGrid
+uniform float grid_cell;
+uniform uint grid_mask;
 
 struct SpotLight {
     vec3 position; vec3 direction; vec3 intensity; float cutoff; float beam_width; float cos_cutoff;
@@ -16,39 +17,42 @@ struct SpotLight {
 uniform SpotLight light;
 uniform vec3 ambient_radiance;
 
+layout(std430, binding = 0) readonly buffer StrandTable { vec4 strand_table[]; };  // 4 per strand
+layout(std430, binding = 1) readonly buffer GridStart { uint grid_start[]; };
+layout(std430, binding = 2) readonly buffer GridItems { vec4 grid_items[]; };  // (root, strand index)
+
+struct Strand { vec3 root; float len; vec3 normal; vec3 tangent; vec3 colour; };
+
 uint fx_hash(uint x) {
     x ^= x >> 16; x *= 0x7feb352dU; x ^= x >> 15; x *= 0x846ca68bU; x ^= x >> 16;
     return x;
 }
-float cell_random(ivec2 cell, int stream) {
-    uint key = (uint(cell.x) * 73856093U) ^ (uint(cell.y) * 19349663U) ^ (uint(stream) * 83492791U);
-    return float(fx_hash(key) >> 8) / 16777216.0;
+uint cell_bucket(ivec3 c) {
+    uint key = (uint(c.x) * 73856093U) ^ (uint(c.y) * 19349663U) ^ (uint(c.z) * 83492791U);
+    return fx_hash(key) & grid_mask;
 }
-ivec2 cell_of(vec2 uv) {
-    vec2 c = floor(fract(uv) * vec2(cells_u, cells_v));
-    return ivec2(c) % ivec2(cells_u, cells_v);
+Strand strand_at(uint k) {
+    vec4 a = strand_table[4u * k], n = strand_table[4u * k + 1u], t = strand_table[4u * k + 2u];
+    return Strand(a.xyz, a.w, n.xyz, t.xyz, strand_table[4u * k + 3u].rgb);
 }
-// The side of a strand cell in world units at texture coordinate v (the geometric mean of its extents).
-float cell_size(float v) {
-    float around = 6.28318530718 * (torus_major + torus_minor * cos(6.28318530718 * v)) / float(cells_u);
-    return sqrt(around * 6.28318530718 * torus_minor / float(cells_v));
-}
-bool strand_present(ivec2 cell) { return cell_random(cell, 0) < coverage; }
-float strand_length(ivec2 cell) { return fur_length * (0.6 + 0.4 * cell_random(cell, 1)); }
-// Whether height z above texture coordinate uv is inside a strand of square cross-section of half-side
-// half_width (in cells): its cell has a strand, long enough, and uv is within it. Sets the cell and length.
-bool in_strand(vec2 uv, float z, float half_width, out ivec2 cell, out float len) {
-    cell = cell_of(uv);
-    len = strand_length(cell);
-    if (!strand_present(cell) || z > len) return false;
-    vec2 local = fract(uv * vec2(cells_u, cells_v)) - 0.5;
-    return all(lessThanEqual(abs(local), vec2(half_width)));
-}
-vec3 strand_colour(ivec2 cell) {
-    vec2 root = (vec2(cell) + 0.5) / vec2(cells_u, cells_v);
-    ivec2 size = textureSize(skin_tex, 0);
-    vec3 texel = texelFetch(skin_tex, min(ivec2(root * vec2(size)), size - 1), 0).rgb;  // nearest, as the reference
-    return texel * (0.85 + 0.1 * floor(4.0 * cell_random(cell, 2)));
+// Whether height z above the skin point S is inside a strand: one at least z long whose square cross-section
+// (half-side half_side, metres, about its root in the root's tangent plane, sides along its comb tangent and
+// normal x tangent) holds S, S within half_side of that plane. Where squares overlap, the lowest strand
+// index wins (each bucket lists its strands in order). Sets the strand. Each bucket entry holds its strand's
+// root, so that the many candidates too far away are rejected without reading their strand.
+bool in_strand(vec3 S, float z, float half_side, out Strand s) {
+    uint b = cell_bucket(ivec3(floor((S - grid_origin) / grid_cell)));
+    float reach2 = 3.0 * half_side * half_side;  // the square's corners, half_side off its plane
+    for (uint i = grid_start[b]; i < grid_start[b + 1u]; ++i) {
+        vec4 item = grid_items[i];  // (root, strand index)
+        vec3 d = S - item.xyz;
+        if (dot(d, d) > reach2) continue;
+        s = strand_at(uint(item.w));
+        if (z > s.len || abs(dot(d, s.normal)) > half_side) continue;
+        if (abs(dot(d, s.tangent)) <= half_side && abs(dot(d, cross(s.normal, s.tangent))) <= half_side)
+            return true;
+    }
+    return false;
 }
 
 float spot_falloff(SpotLight L, vec3 to_surface_unit) {

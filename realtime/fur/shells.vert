@@ -7,6 +7,7 @@ uniform mat4 view_proj;
 uniform float shell_height;  // metres above the skin
 uniform float comb;
 uniform float gravity;
+uniform float bend_scale;  // 1: the strands' bend; 0: straight along the normal (the variant's bend option)
 uniform float fur_length;
 
 out vec3 v_position;
@@ -14,12 +15,14 @@ out vec3 v_normal;
 out vec2 v_uv;
 out float v_height;
 out vec3 v_strand;  // the strand's direction at this height
+out vec3 v_skin;    // the skin point below
 
 void main() {
     float z = shell_height;
-    vec3 bend = comb * in_tangent + gravity * vec3(0.0, -1.0, 0.0);
+    vec3 bend = bend_scale * (comb * in_tangent + gravity * vec3(0.0, -1.0, 0.0));
     v_position = in_position + in_normal * z + bend * z * z / fur_length;  // the strands' own bend
     v_normal = in_normal;
+    v_skin = in_position;
     v_uv = in_uv;
     v_height = z;
     v_strand = normalize(in_normal + 2.0 * bend * z / fur_length);

@@ -2,10 +2,10 @@
 // thin Lambertian cylinder along the strand (the reference's curves), lit through the fur above it.
 //  * direct: the cylinder's diffuse reflection, averaged over its visible width (below), times the
 //    transmittance of the fur between this height and the light;
-//  * ambient: the constant environment over the half-space above the skin (the torus hides the rest),
+//  * ambient: the constant environment over the half-space above the skin (the skin's body hides the rest),
 //    through the fur above.
 // The fur above height z is a layer of strands along the normal with density coverage / s^2 and width
-// thickness * s (s the cell size): a ray at angle theta to the normal meets them with optical depth
+// thickness * s (s the spacing): a ray at angle theta to the normal meets them with optical depth
 // coverage * thickness / s * H(z) * tan(theta), H(z) the strand length above z summed over strands.
 // Strands are opaque (no tip fade): their cross-section is the reference's all the way up.
 uniform float tip_fade;  // alpha lost at the tips; 0: opaque, as the reference's curves
@@ -13,11 +13,10 @@ uniform float tip_fade;  // alpha lost at the tips; 0: opaque, as the reference'
 const float PI = 3.14159265358979;
 const int AMBIENT_STEPS = 8;
 
-vec4 strand_shell(vec2 uv, float z) {
-    ivec2 cell;
-    float len;
-    if (!in_strand(uv, z, 0.5 * thickness, cell, len)) return vec4(0.0);
-    return vec4(strand_colour(cell), 1.0 - tip_fade * z / len);
+vec4 strand_shell(vec3 S, float z) {
+    Strand s;
+    if (!in_strand(S, z, 0.5 * thickness * spacing, s)) return vec4(0.0);
+    return vec4(s.colour, 1.0 - tip_fade * z / s.len);
 }
 
 // Strand length above height z, per strand: lengths are uniform in [0.6, 1] x fur_length.
@@ -30,7 +29,7 @@ float length_above(float z) {
 
 // Transmittance of the fur above height z along a direction at cos_theta to the normal.
 float through_fur(float depth, float cos_theta) {
-    if (cos_theta <= 0.0) return 0.0;  // below the skin's tangent plane: the torus itself
+    if (cos_theta <= 0.0) return 0.0;  // below the skin's tangent plane: the body itself
     float tan_theta = sqrt(max(1.0 - cos_theta * cos_theta, 0.0)) / cos_theta;
     return exp(-depth * tan_theta);
 }
@@ -53,7 +52,7 @@ vec3 fur_radiance(vec3 albedo, vec3 P, vec3 N, vec3 T, float z, bool skin) {
     vec3 l = to_light * inversesqrt(d2);
     vec3 v = normalize(camera_position - P);
     vec3 irradiance = light.intensity * spot_falloff(light, -l) / d2;
-    float depth = coverage * thickness / cell_size(v_uv.y) * length_above(z);
+    float depth = coverage * thickness / spacing * length_above(z);
     float shadow = through_fur(depth, dot(N, l));
     float direct = skin ? max(dot(N, l), 0.0) / PI : cylinder_diffuse(T, l, v);
     // Ambient: (1/pi) of the environment's irradiance kernel over the half-space above the skin, through

@@ -1,11 +1,13 @@
-"""Ground truth of fur: explicit strands grown from the strand field the realtime shells
-evaluate too (:mod:`fxval.fur_strands`), as Mitsuba ``linearcurve`` shapes with the strands' cross-section, on the
-same skin, under the same spotlight and ambient light (direct lighting, path tracer of depth 2).
+"""Ground truth of fur: explicit strands grown from the strand field the realtime shells draw too
+(:mod:`fxval.fur_strands`: the same roots, directions, lengths and colours), as Mitsuba ``linearcurve``
+shapes with the strands' cross-section, on the same skin, under the same spotlight and ambient light (direct
+lighting, path tracer of depth 2). As on the realtime side, the scene's fur-bearing mesh is drawn alone,
+under the scene's first spotlight.
 
 The strands are diffuse with their own colour by default (``strand_bsdf = "diffuse"``), so that differences
 of shading model do not swamp those of geometry; ``strand_bsdf = "hair"`` uses Mitsuba's ``hair`` BSDF
 (its default melanin concentrations) instead. Coverage does not depend on the choice. Outputs: ``color``, and ``coverage``, the fraction of each pixel's footprint
-whose first hit is a strand.
+whose first hit is a strand. ``preset``: the fur mesh's own ("mesh"), or a preset's name.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.cache import atomic_write_bytes
+from fxval.files import atomic_write_bytes
 from fxval.mitsuba_env import mitsuba
 from fxval.mitsuba_scene import _bsdf, _mesh, _register_bsdf, light_dicts, sensor_dict
 from fxval.references import ReferenceJob, ReferenceProduct
@@ -25,10 +27,8 @@ def _curve_files(strands, folder: Path) -> list[tuple[Path, np.ndarray]]:
     """One linearcurve file per strand colour: 'x y z radius' per control point, a blank line per curve."""
     files = []
     for g, colour in enumerate(strands.colours):
-        sel = strands.group == g
-        pts = strands.points[sel]
-        rad = np.repeat(strands.radius[sel][:, None], pts.shape[1], axis=1)
-        rows = np.concatenate([pts, rad[..., None]], axis=-1)
+        pts = strands.points[strands.group == g]
+        rows = np.concatenate([pts, np.full((*pts.shape[:2], 1), strands.radius)], axis=-1)
         text = "\n\n".join("\n".join(f"{x:.6f} {y:.6f} {z:.6f} {w:.6f}" for x, y, z, w in curve) for curve in rows)
         path = folder / f"strands_{hashlib.sha1(text.encode()).hexdigest()[:12]}.txt"
         if not path.exists():  # named by content and written atomically: an existing file is complete
@@ -37,13 +37,14 @@ def _curve_files(strands, folder: Path) -> list[tuple[Path, np.ndarray]]:
     return files
 
 
-def fur_geometry(geometry, preset_name: str):
-    """The scene's fur-bearing torus (the first mesh declared with ``fur``) and the strands grown on it."""
-    from fxval.fur_strands import PRESETS, grow
+def fur_geometry(geometry, preset_name: str | None):
+    """The scene's fur-bearing mesh (:class:`fxval.fur_strands.FurSkin`) and the strands grown on it with
+    ``preset_name`` ("mesh" or None: the mesh's own preset) and the mesh's seed."""
+    from fxval.fur_strands import fur_skin, grow, preset_of, skin_texels
 
-    spec = next(m for m in geometry.scene.meshes if m.fur is not None)
-    texture = geometry.textures[spec.material].texels
-    return spec, grow(PRESETS[preset_name], spec, texture)
+    preset, seed = preset_of(geometry.scene, preset_name)
+    skin = fur_skin(geometry)
+    return skin, grow(preset, skin, skin_texels(geometry, skin.material), seed=seed)
 
 
 def prepare(job: ReferenceJob):
@@ -54,8 +55,11 @@ def prepare(job: ReferenceJob):
 
         raise InputError(f"fur reference: strand_bsdf '{job.params['strand_bsdf']}' is not 'diffuse' or 'hair'")
     geometry = job.geometry
-    spec, strands = fur_geometry(geometry, job.params["preset"])
     from fxval.cache import default_cache_dir
+    from fxval.fur_strands import fur_parts
+
+    skin, strands = fur_geometry(geometry, job.params["preset"])
+    parts = fur_parts(geometry)
 
     folder = default_cache_dir() / "strands"  # Mitsuba reads curves from files
     folder.mkdir(parents=True, exist_ok=True)
@@ -67,12 +71,12 @@ def prepare(job: ReferenceJob):
             d["integrator"] = {"type": "aov", "aovs": "aa:albedo"}
         else:
             d["integrator"] = {"type": "path", "max_depth": 2}
-            d.update(light_dicts(geometry))
+            d["light_0"] = light_dicts(geometry)["light_0"]  # the first spotlight, as the shells' only light
             ambient = list(geometry.scene.ambient.radiance)
             if any(ambient):
                 d["ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": ambient}}
         black = mi.load_dict({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}})
-        for i, tri in enumerate(geometry.meshes):
+        for i, tri in enumerate(parts):
             d[f"mesh_{i}"] = _mesh(geometry, tri, black if coverage else _bsdf(geometry, tri.material))
         for k, (path, colour) in enumerate(files):
             albedo = [1.0, 1.0, 1.0] if coverage else [float(c) for c in colour]
@@ -97,7 +101,7 @@ REFERENCE = ReferenceProduct(
     summary="explicit strands (Mitsuba linearcurve) grown from the shells' strand field, direct light",
     prepare=prepare,
     outputs=("color", "coverage"),
-    defaults={"preset": "long_uncombed", "strand_bsdf": "diffuse"},
+    defaults={"preset": "mesh", "strand_bsdf": "diffuse"},
     spp={"draft": 64, "final": 256},
     pass_spp=64,  # multijitter wants a square sample count per pass
 )

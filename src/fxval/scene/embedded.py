@@ -224,3 +224,30 @@ def sunlit_window() -> dict:
 
 EMBEDDED["atrium_far_focus"] = atrium_far_focus
 EMBEDDED["sunlit_window"] = sunlit_window
+
+
+def _furred(name: str, description: str, mesh: dict) -> dict:
+    """``mesh`` with the torus's fur, pelt, spotlight and ambient light, seen from nearer (it is smaller)."""
+    scene = torus()
+    mesh = {**mesh, "name": name, "material": "pelt", "fur": "long_uncombed"}
+    scene.update(name=name, description=description, meshes=[mesh])
+    scene["camera"] = {**scene["camera"], "position": [0.0, 1.5, 2.7], "target": [0.0, -0.05, 0.0]}
+    return scene
+
+
+def fur_cube() -> dict:
+    """A furred cube turned to show three faces: the seed paper's failure case of shell fur ("This makes it
+    impossible to render good fur on simple geometric objects with sharp angles such as tetras or even
+    cubes"): the shells of two faces part at their edge, and the faces seen edge-on show no fur."""
+    return _furred("fur_cube", "A furred cube, three faces in view: shell fur's failure case (sharp edges).",
+                   {"shape": "box", "size": [1.0, 1.0, 1.0], "transform": {"rotate": [25.0, 40.0, 0.0]}})
+
+
+def fur_tetra() -> dict:
+    """A furred regular tetrahedron (edge 1.4 m), the paper's other sharp object ("tetras or even cubes")."""
+    return _furred("fur_tetra", "A furred tetrahedron: shell fur's failure case (sharp edges and corners).",
+                   {"shape": "tetrahedron", "size": 1.4, "transform": {"rotate": [-15.0, 20.0, 0.0]}})
+
+
+EMBEDDED["fur_cube"] = fur_cube
+EMBEDDED["fur_tetra"] = fur_tetra

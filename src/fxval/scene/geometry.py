@@ -31,6 +31,7 @@ from fxval.scene.model import (
     PlaneMesh,
     Scene,
     SphereMesh,
+    TetrahedronMesh,
     TorusMesh,
     Transform,
 )
@@ -78,6 +79,17 @@ def _plane(size: tuple[float, float]) -> trimesh.Trimesh:
     return trimesh.Trimesh(v, np.array([[0, 2, 1], [0, 3, 2]]), process=False)
 
 
+def _tetrahedron(edge: float) -> trimesh.Trimesh:
+    """A regular tetrahedron of edge ``edge``, centroid at the origin, one vertex on +Y, faces outwards."""
+    top = np.array([0.0, 1.0, 0.0])
+    base = [np.array([math.sqrt(8 / 9) * math.cos(a), -1 / 3, math.sqrt(8 / 9) * math.sin(a)])
+            for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)]
+    v = np.array([top, *base]) * (edge / math.sqrt(8 / 3))  # circumradius sqrt(3/8) x edge
+    m = trimesh.Trimesh(v, np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]]), process=False)
+    m.fix_normals()
+    return m
+
+
 def _procedural(spec) -> trimesh.Trimesh:
     if isinstance(spec, SphereMesh):
         return trimesh.creation.icosphere(subdivisions=spec.subdivisions, radius=spec.radius)
@@ -97,6 +109,8 @@ def _procedural(spec) -> trimesh.Trimesh:
             major_sections=spec.major_sections,
             minor_sections=spec.minor_sections,
         )
+    if isinstance(spec, TetrahedronMesh):
+        return _tetrahedron(spec.size)
     if isinstance(spec, ArchMesh):
         r0, r1, d = spec.inner_radius, spec.outer_radius, spec.depth
         profile = np.array([[r0, -d / 2], [r1, -d / 2], [r1, d / 2], [r0, d / 2], [r0, -d / 2]])

@@ -160,12 +160,26 @@ Segments = Annotated[Int, Field(ge=3, le=1024)]
 FUR_PRESETS = ("long_uncombed", "short_combed")  # fxval.fur_strands.PRESETS (checked there)
 
 
+def _fur_table(value):
+    """``fur = "PRESET"`` is short for ``fur = {preset = "PRESET"}``."""
+    return {"preset": value} if isinstance(value, str) else value
+
+
+class Fur(Strict):
+    """Fur grown on a mesh: its strands' roots are drawn area-uniformly over the mesh's triangles with the
+    random ``seed`` (:mod:`fxval.fur_strands`), the same strands on both sides."""
+
+    preset: Literal[FUR_PRESETS]  # type: ignore[valid-type]
+    seed: Annotated[Int, Field(ge=0, lt=2**32, description="seed of the strands' roots")] = 0
+
+
 class _MeshBase(Strict):
     name: str
     material: str
     transform: Transform = Transform()
-    fur: Literal[FUR_PRESETS] | None = Field(  # type: ignore[valid-type]
-        default=None, description="grow fur of this preset on the mesh (the fur effect's surface)")
+    fur: Annotated[Fur, BeforeValidator(_fur_table)] | None = Field(
+        default=None, description="grow fur on the mesh (the fur effect's surface): a preset name, or a table "
+                                  "{preset = NAME, seed = N}")
 
 
 class SphereMesh(_MeshBase):
@@ -199,6 +213,14 @@ class TorusMesh(_MeshBase):
     minor_sections: Segments = 48
 
 
+class TetrahedronMesh(_MeshBase):
+    """A regular tetrahedron of edge ``size`` centred on the origin, one vertex up (+Y): sharp edges for fur
+    (the seed paper's failure case, "tetras or even cubes")."""
+
+    shape: Literal["tetrahedron"]
+    size: Pos = 1.0
+
+
 class ArchMesh(_MeshBase):
     """A half ring (an arch) in the XY plane, springing from y = 0, extruded along Z by ``depth``."""
 
@@ -228,7 +250,7 @@ class FileMesh(_MeshBase):
 
 
 MeshSpec = Annotated[
-    Union[SphereMesh, BoxMesh, CylinderMesh, PlaneMesh, TorusMesh, ArchMesh, FileMesh],
+    Union[SphereMesh, BoxMesh, CylinderMesh, PlaneMesh, TorusMesh, TetrahedronMesh, ArchMesh, FileMesh],
     Field(discriminator="shape"),
 ]
 
