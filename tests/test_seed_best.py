@@ -119,3 +119,69 @@ def test_refined_grid_halves_around_the_best():
     assert refined_grid(grid, {"radius": 1.0, "samples": 8}, declared) == {
         "radius": [0.5, 1.0, 2.0], "samples": [8.0, 11.0]}  # geometric midpoints; an edge keeps its side
     assert refined_grid({"bias": [0.0, 0.02]}, {"bias": 0.0}, {"bias": Param("bias", 0.02)}) == {"bias": [0.0, 0.01]}
+
+
+# ---- the regression bounds of the seed paper's failure-case scenes (issue 19) ---------------------------
+
+FAILURE_SCENES = {"dof": "atrium_far_focus", "bloom": "sunlit_window"}
+FAILURE_RES = (320, 180)
+FAILURE_VARIANTS = [(e, v, m) for e, names in (("dof", ["seed", "seed_running_mix", "seed_linear", "physical"]),
+                                               ("bloom", ["seed", "seed_high_threshold", "seed_inner_weighted",
+                                                          "mipchain"]))
+                    for v in names for m in ("isolated", "end_to_end")]
+
+
+@pytest.mark.parametrize("effect_name, variant, mode", FAILURE_VARIANTS, ids=["-".join(c) for c in FAILURE_VARIANTS])
+def test_variant_meets_its_failure_scene_bounds(fxval_case, effect_name, variant, mode):
+    from fxval.testing import assert_passes
+
+    case = fxval_case(effect_name, variant, FAILURE_SCENES[effect_name], mode=mode, resolution=FAILURE_RES)
+    assert {"max_relmse", "min_ssim", "max_flip"} <= set(case.thresholds), case.thresholds  # its own, not none
+    assert_passes(case)
+
+
+# (effect, variant, the slip of tests/test_seed_bounds.py or one of these, what it must fail on the failure scene
+# under the variant's own bounds there). At a far focus plane the seed's depth-buffer distances are tiny, so
+# it hardly blurs (max_radius 2 changes nothing): its mix turned round then moves FLIP alone (its relMSE even
+# improves, 0.0090 -> 0.0073), and a blur too small shows as the CoC error only.
+MORE_SLIPS = {
+    # The blur extent a quarter of what it should be (as if counted in a quarter-resolution buffer's pixels).
+    "extent_quartered": {"* blur_scale), max_radius);": "* blur_scale * 0.25), max_radius);"},
+    # physical's circle of confusion taken as the radius where it is the diameter (tests/test_dof.py's).
+    "coc_as_radius": {"float radius_q = 0.5 * max(": "float radius_q = 1.0 * max("},
+}
+FAILURE_BREAKS = [
+    ("dof", "seed", "mix_turned_round", {"flip"}),
+    ("dof", "seed", "pixel_one_off", {"ssim", "relmse"}),
+    ("dof", "seed", "extent_quartered", {"figures.coc_error_px"}),
+    ("dof", "seed_linear", "mix_turned_round", {"figures.coc_error_px"}),
+    ("dof", "seed_linear", "pixel_one_off", {"ssim", "relmse", "flip"}),
+    ("dof", "seed_running_mix", "mix_turned_round", {"relmse", "ssim", "flip"}),
+    ("dof", "seed_running_mix", "extent_quartered", {"figures.coc_error_px"}),
+    ("dof", "physical", "coc_as_radius", {"relmse", "ssim", "flip", "figures.coc_error_px", "figures.focus_relmse"}),
+    ("bloom", "seed", "unnormalised", {"relmse", "ssim", "flip", "figures.energy_ratio"}),
+    ("bloom", "seed_high_threshold", "unnormalised", {"relmse", "figures.energy_ratio"}),
+    ("bloom", "seed_high_threshold", "pixel_left_out", {"ssim", "flip"}),
+    ("bloom", "seed_inner_weighted", "unnormalised", {"relmse", "figures.energy_ratio"}),
+    ("bloom", "seed_inner_weighted", "pixel_left_out", {"ssim", "flip", "relmse"}),
+]
+
+
+@pytest.mark.parametrize("effect_name, base, slip, expected", FAILURE_BREAKS, ids=["-".join(b[:3]) for b in FAILURE_BREAKS])
+def test_failure_scene_bounds_bite(fxval_case, broken_variant, effect_name, base, slip, expected):
+    from test_seed_bounds import SLIPS
+
+    edits = MORE_SLIPS.get(slip) or SLIPS[effect_name][slip]
+    failed = broken_variant.slip_failures(fxval_case, effect_name, base, slip, edits, scene=FAILURE_SCENES[effect_name],
+                                          mode="isolated", resolution=FAILURE_RES)
+    assert expected <= failed, failed
+
+
+def test_mipchain_too_short_fails_its_failure_scene_bounds(fxval_case):
+    """Two levels of the pyramid: no wide halo around the window's sun."""
+    from fxval.testing import failed_metrics
+
+    case = fxval_case("bloom", "mipchain", "sunlit_window", mode="isolated", resolution=FAILURE_RES,
+                      params={"levels": 2})
+    failed = failed_metrics(case)
+    assert {"relmse", "ssim", "flip", "figures.hdr_flip"} <= failed, failed

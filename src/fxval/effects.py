@@ -251,6 +251,9 @@ class Effect:
     supersample: int = 4
     # What the effect needs from a scene; `fxval run --scene X` plans only the effects whose needs X meets.
     needs: tuple[SceneNeed, ...] = ()
+    # Embedded scenes the default run also validates the effect on, next to its default scene: the cases
+    # where its technique is known to fail (the seed paper's own failure cases).
+    failure_scenes: tuple[str, ...] = ()
 
     @classmethod
     def declared(cls, folder: Path, variants: dict[str, Variant], compute, **code) -> "Effect":
@@ -391,7 +394,8 @@ def parse_threshold(name: str) -> tuple[str, str]:
 DECLARATION_FILE = "effect.toml"
 # The keys an effect's ``effect.toml`` may hold, with their types; lists become tuples.
 _DECLARATION_KEYS = {"name": str, "summary": str, "default_scene": str, "reference": str, "modes": list,
-                     "reads": list, "compared": str, "reference_params": dict, "supersample": int}
+                     "reads": list, "compared": str, "reference_params": dict, "supersample": int,
+                     "failure_scenes": list}
 _REQUIRED_KEYS = ("name", "summary", "default_scene", "reference")
 
 

@@ -49,8 +49,9 @@ def plan(
     quality: str = "draft",
     mode: str | None = None,
 ) -> list[Case]:
-    """The cases of a run: each effect's variants on its default scene (or ``scene``), each checked by
-    :func:`fxval.case.make_case`; a ``mode`` an effect lacks is an error naming both."""
+    """The cases of a run: each effect's variants on its default scene and its failure-case scenes
+    (``Effect.failure_scenes``), or on ``scene``, each checked by :func:`fxval.case.make_case`; a ``mode``
+    an effect lacks is an error naming both."""
     check_quality(quality)
     if mode is not None and mode not in MODES:
         raise InputError(f"mode '{mode}': expected one of {', '.join(MODES)}")
@@ -63,9 +64,9 @@ def plan(
         chosen = variants or list(eff.variants)
         for v in chosen:
             eff.variant(v)
-        for m in [mode] if mode else list(eff.modes):
-            for v in chosen:
-                specs.append(make_case(name, v, scene, mode=m, resolution=resolution, quality=quality))
+        for where in [scene] if scene is not None else [eff.default_scene, *eff.failure_scenes]:
+            for m in [mode] if mode else list(eff.modes):
+                specs += [make_case(name, v, where, mode=m, resolution=resolution, quality=quality) for v in chosen]
     return specs
 
 

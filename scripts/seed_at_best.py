@@ -1,0 +1,194 @@
+#!/usr/bin/env python3
+"""The seed paper's variants at their best, and the regression bounds of its failure-case scenes (issue 19).
+
+``scripts/seed_at_best.py best [--effects dof,bloom,ssao] [--res 640x360] [--refine 1] [--out DIR] [--doc FILE]``
+runs, per effect, ``fxval sweep EFFECT --variant seed --param ... --best`` over the grid of :data:`SEARCHES`
+(isolated mode: only the algorithm differs) and ``fxval run --effects EFFECT --mode isolated`` (every variant,
+on the default scene and the effect's failure-case scene), and writes ``--doc`` (default
+``docs/seed-at-best.md``): per effect, the paper's setting, the best setting and the improved variants, with
+SSIM, relMSE, FLIP, the effect's figures and realtime ms. The reports land in ``--out`` (default
+``reports/seed-at-best``): ``EFFECT/best/index.html`` shows the paper's setting, the best one and the ground
+truth side by side.
+
+``scripts/seed_at_best.py bounds APPROVED_JSON`` prints, as ``thresholds.toml`` tables, the regression bounds
+of every case of an ``approved-metrics.json`` (from ``fxval approve --metrics ... --baselines DIR``) with
+:func:`fxval.approved.tolerance`, rounded outwards to 3 significant digits: the tables of ``atrium_far_focus``
+and ``sunlit_window`` in ``realtime/dof`` and ``realtime/bloom`` were made so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+# Per effect: the seed variant, its free parameters' first grid (coarse, each spanning the declared value),
+# and the figures its table shows.
+SEARCHES = {
+    "dof": {"variant": "seed", "grid": {"blur_scale": [100, 200, 400, 800, 1600], "max_radius": [4, 8, 12, 16, 24]},
+            "figures": ["coc_error_px"]},
+    "bloom": {"variant": "seed", "grid": {"threshold": [0.02, 0.2, 1, 4], "radius": [4, 8, 16],
+                                          "strength": [0.25, 0.5, 1]},
+              "figures": ["energy_ratio", "hdr_flip"]},
+    "ssao": {"variant": "seed", "grid": {"radius": [0.25, 0.5, 1, 2], "samples": [8, 16, 32],
+                                         "bias": [0.005, 0.02, 0.05]},
+             "figures": ["mean_bias"]},
+}
+# The figures each variant's regression bounds hold, and on which side (as the `atrium` tables do).
+BOUND_FIGURES = {
+    "dof": {"physical": [("coc_error_px", "max"), ("focus_relmse", "max")], "*": [("coc_error_px", "max")]},
+    "bloom": {"mipchain": [("hdr_flip", "max"), ("energy_ratio", "min"), ("energy_ratio", "max")],
+              "*": [("energy_ratio", "max")]},
+}
+
+
+def run_best(effects: list[str], *, res: str, refine: int, out: Path, doc: Path) -> int:
+    """Search each effect's seed, run its variants, write ``doc``; returns 2 on bad input, else 0."""
+    from fxval.cli import main
+
+    sections = []
+    for name in effects:
+        search = SEARCHES[name]
+        params = [a for k, vs in search["grid"].items() for a in ("--param", f"{k}={','.join(map(str, vs))}")]
+        common = ["--mode", "isolated", "--res", res, "--quiet"]
+        if main(["sweep", name, "--variant", search["variant"], *params, "--best", "--refine", str(refine), *common,
+                 "--out", str(out / name / "best")]) == 2:
+            return 2
+        if main(["run", "--effects", name, *common, "--out", str(out / name / "variants")]) == 2:
+            return 2
+        best = json.loads((out / name / "best" / "results.json").read_text())
+        variants = json.loads((out / name / "variants" / "results.json").read_text())
+        sections.append(section(name, search, best, variants))
+    write_doc(doc, res, refine, sections, variants["environment"])
+    print(f"wrote {doc}")
+    return 0
+
+
+def section(name: str, search: dict, best: dict, variants: dict) -> str:
+    """One effect's markdown: the search, and per scene the table of its settings and variants."""
+    found = best["sweep"]["best"]
+    cols = found["columns"]
+    grid = "; ".join(f"`{k}` = {', '.join(f'{v:g}' for v in vs)}" for k, vs in search["grid"].items())
+    changed = ", ".join(f"`{k}` = {v:g}" for k, v in found["best_params"].items()
+                        if found["declared_params"].get(k) != v) or "none: the paper's setting is the best"
+    lines = [f"## {name}", "", f"Grid: {grid}; {len(found['points'])} settings evaluated "
+             f"({len(found['grids']) - 1} refinement round(s)). Best setting: {changed}.", ""]
+    figures = search["figures"]
+    head = ["variant", "setting", "SSIM", "relMSE", "FLIP", *figures, "ms"]
+    scenes = sorted({c["scene"] for c in variants["cases"]}, key=lambda s: (s != best["cases"][0]["scene"], s))
+    for scene in scenes:
+        lines += [f"**{scene}**", "", "| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+        if scene == best["cases"][0]["scene"]:
+            lines.append(_row(f"{search['variant']} (paper's setting)", cols["paper"], cols["paper"]["params"],
+                              figures))
+            lines.append(_row(f"{search['variant']} (best setting)", cols["best"], _changed(found), figures))
+        for case in variants["cases"]:
+            if case["scene"] == scene and not (scene == best["cases"][0]["scene"] and case["variant"] == search["variant"]):
+                lines.append(_row(case["variant"], _as_column(case), {}, figures))
+        lines.append(_row("ground truth (noise floor)", cols["reference"], {}, figures))
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _changed(found: dict) -> dict:
+    return {k: v for k, v in found["best_params"].items() if found["declared_params"].get(k) != v}
+
+
+def _as_column(case: dict) -> dict:
+    return {"metrics": case["metrics"], "figures": case["figures"],
+            "ms": (case["timings"].get("realtime_ms") or {}).get("total")}
+
+
+def _row(label: str, col: dict, setting: dict, figures: list[str]) -> str:
+    def cell(value, spec=".4g"):
+        return f"{value:{spec}}" if isinstance(value, (int, float)) and math.isfinite(value) else "\u2014"
+
+    shown = ", ".join(f"{k}={v:g}" for k, v in setting.items()) or "declared"
+    cells = [label, shown, cell(col["metrics"].get("ssim")), cell(col["metrics"].get("relmse")),
+             cell(col["metrics"].get("flip")), *[cell(col["figures"].get(f)) for f in figures], cell(col["ms"], ".0f")]
+    return "| " + " | ".join(cells) + " |"
+
+
+def write_doc(doc: Path, res: str, refine: int, sections: list[str], env: dict) -> None:
+    from fxval.best import CRITERION
+    from fxval.files import atomic_write_bytes
+
+    text = "\n".join([
+        "# The seed at its best", "",
+        "Made by `scripts/seed_at_best.py best` (do not edit by hand: run it again). Each seed variant's free "
+        "parameters are searched on its effect's default scene by `fxval sweep EFFECT --variant seed --param ... "
+        f"--best --refine {refine} --mode isolated --res {res}` (isolated mode: the realtime pass on the "
+        "reference's own inputs, so only the algorithm differs), and set beside the paper's setting (the "
+        "variant's declared one) and the improved variants, each at its declared setting. "
+        f"Criterion: {CRITERION}.", "",
+        f"Measured on {env.get('gl_renderer', '?')} with Mitsuba `{env.get('mitsuba_variant', '?')}`, draft "
+        "references. ms: the realtime passes' time per frame; "
+        f"{env.get('realtime_timing', '')} timing, on a shared machine (a rough cost, not a benchmark).", "",
+        *sections,
+    ]) + "\n"
+    atomic_write_bytes(doc, text.encode())
+
+
+def print_bounds(path: Path) -> None:
+    """The TOML tables of every approved case of ``path`` (see the module docstring)."""
+    from fxval.approved import JUDGED, tolerance
+
+    cases = json.loads(path.read_text())["cases"]
+    for entry in sorted(cases.values(), key=lambda e: (e["effect"], e["variant"], e["scene"], e["mode"],
+                                                      -e["resolution"][0])):
+        w, h = entry["resolution"]
+        print(f'[{entry["variant"]}.{entry["scene"]}.{entry["mode"]}."{w}x{h}"]  # {entry["effect"]}')
+        for metric, side in JUDGED.items():
+            if metric == "rmse":
+                continue  # the stock tables bound relMSE, SSIM and FLIP (RMSE has no scale of its own)
+            rec = entry["metrics"][metric]
+            _print_bound(f"{side}_{metric}", side, rec["value"], tolerance(metric, rec["value"], rec["noise_floor"]),
+                         f"measured {rec['value']:.4g}, noise floor {rec['noise_floor']:.4g}")
+        table = BOUND_FIGURES.get(entry["effect"], {})
+        for figure, side in table.get(entry["variant"], table.get("*", [])):
+            a = entry["figures"][figure]
+            _print_bound(f'"{side}_figures.{figure}"', side, a, tolerance(f"figures.{figure}", a, None),
+                         f"measured {a:.4g}")
+        print()
+
+
+def _print_bound(key: str, side: str, approved: float, tol: float, note: str) -> None:
+    value = approved + tol if side == "max" else approved - tol
+    print(f"{key} = {_outwards(value, up=side == 'max'):.3g}  # {note}")
+
+
+def _outwards(value: float, *, up: bool) -> float:
+    """``value`` rounded to 3 significant digits away from the approved value (up for a maximum)."""
+    if value == 0:
+        return 0.0
+    step = 10.0 ** (math.floor(math.log10(abs(value))) - 2)
+    return (math.ceil if up else math.floor)(value / step - (1e-9 if up else -1e-9)) * step
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("best", help="search each seed variant, write the document")
+    b.add_argument("--effects", default=",".join(SEARCHES))
+    b.add_argument("--res", default="640x360")
+    b.add_argument("--refine", type=int, default=1)
+    b.add_argument("--out", type=Path, default=Path("reports/seed-at-best"))
+    b.add_argument("--doc", type=Path, default=Path("docs/seed-at-best.md"))
+    t = sub.add_parser("bounds", help="thresholds.toml tables of an approved-metrics.json")
+    t.add_argument("approved", type=Path)
+    args = p.parse_args(argv)
+    if args.command == "bounds":
+        print_bounds(args.approved)
+        return 0
+    effects = [e.strip() for e in args.effects.split(",") if e.strip()]
+    unknown = [e for e in effects if e not in SEARCHES]
+    if unknown:
+        print(f"seed_at_best: unknown effect '{unknown[0]}' (searched: {', '.join(SEARCHES)})", file=sys.stderr)
+        return 2
+    return run_best(effects, res=args.res, refine=args.refine, out=args.out, doc=args.doc)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
