@@ -3,8 +3,8 @@
 
 ``scripts/seed_at_best.py best [--effects dof,bloom,ssao] [--res 640x360] [--refine 1] [--out DIR] [--doc FILE]``
 runs, per effect, ``fxval sweep EFFECT --variant seed --param ... --best`` over the grid of :data:`SEARCHES`
-(isolated mode: only the algorithm differs) and ``fxval run --effects EFFECT --mode isolated`` (every variant,
-on the default scene and the effect's failure-case scene), and writes ``--doc`` (default
+(isolated mode where the effect has it: only the algorithm differs) and ``fxval run --effects EFFECT --mode
+isolated`` (every variant, on the default scene and the effect's failure-case scenes), and writes ``--doc`` (default
 ``docs/seed-at-best.md``): per effect, the paper's setting, the best setting and the improved variants, with
 SSIM, relMSE, FLIP, the effect's figures and realtime ms. The reports land in ``--out`` (default
 ``reports/seed-at-best``): ``EFFECT/best/index.html`` shows the paper's setting, the best one and the ground
@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 # Per effect: the seed variant, its free parameters' first grid (coarse, each spanning the declared value),
-# and the figures its table shows.
+# the figures its table shows, and its mode (default isolated: only the algorithm differs).
 SEARCHES = {
     "dof": {"variant": "seed", "grid": {"blur_scale": [100, 200, 400, 800, 1600], "max_radius": [4, 8, 12, 16, 24]},
             "figures": ["coc_error_px"]},
@@ -35,6 +35,10 @@ SEARCHES = {
     "ssao": {"variant": "seed", "grid": {"radius": [0.25, 0.5, 1, 2], "samples": [8, 16, 32],
                                          "bias": [0.005, 0.02, 0.05]},
              "figures": ["mean_bias"]},
+    # fur has one mode (end to end: its shells are drawn on the realtime pipeline's own frame).
+    "fur": {"variant": "seed", "mode": "end_to_end", "grid": {"shell_count": [8, 16, 32], "tip_fade": [0.25, 0.5, 1],
+                                                              "inner_dark": [0.2, 0.4, 0.7]},
+            "figures": ["coverage_iou", "coverage_error"]},
 }
 # The figures each variant's regression bounds hold, and on which side (as the `atrium` tables do).
 BOUND_FIGURES = {
@@ -44,17 +48,19 @@ BOUND_FIGURES = {
 }
 
 
-def run_best(effects: list[str], *, res: str, refine: int, out: Path, doc: Path) -> int:
-    """Search each effect's seed, run its variants, write ``doc``; returns 2 on bad input, else 0."""
+def run_best(effects: list[str], *, res: str, refine: int, out: Path, doc: Path, reuse: bool = False) -> int:
+    """Search each effect's seed, run its variants, write ``doc``; returns 2 on bad input, else 0.
+    ``reuse``: an effect whose search report is already in ``out`` is not searched again."""
     from fxval.cli import main
 
     sections = []
     for name in effects:
         search = SEARCHES[name]
         params = [a for k, vs in search["grid"].items() for a in ("--param", f"{k}={','.join(map(str, vs))}")]
-        common = ["--mode", "isolated", "--res", res, "--quiet"]
-        if main(["sweep", name, "--variant", search["variant"], *params, "--best", "--refine", str(refine), *common,
-                 "--out", str(out / name / "best")]) == 2:
+        common = ["--mode", search.get("mode", "isolated"), "--res", res, "--quiet"]
+        searched = reuse and (out / name / "best" / "results.json").is_file()
+        if not searched and main(["sweep", name, "--variant", search["variant"], *params, "--best", "--refine",
+                                  str(refine), *common, "--out", str(out / name / "best")]) == 2:
             return 2
         if main(["run", "--effects", name, *common, "--out", str(out / name / "variants")]) == 2:
             return 2
@@ -73,8 +79,10 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
     grid = "; ".join(f"`{k}` = {', '.join(f'{v:g}' for v in vs)}" for k, vs in search["grid"].items())
     changed = ", ".join(f"`{k}` = {v:g}" for k, v in found["best_params"].items()
                         if found["declared_params"].get(k) != v) or "none: the paper's setting is the best"
+    measured = [p["metrics"]["relmse"] for p in found["points"] if p["status"] != "error"]
     lines = [f"## {name}", "", f"Grid: {grid}; {len(found['points'])} settings evaluated "
-             f"({len(found['grids']) - 1} refinement round(s)). Best setting: {changed}.", ""]
+             f"({len(found['grids']) - 1} refinement round(s)), relMSE from {min(measured):.4g} to "
+             f"{max(measured):.4g}. Best setting: {changed}.", ""]
     figures = search["figures"]
     head = ["variant", "setting", "SSIM", "relMSE", "FLIP", *figures, "ms"]
     scenes = sorted({c["scene"] for c in variants["cases"]}, key=lambda s: (s != best["cases"][0]["scene"], s))
@@ -120,7 +128,7 @@ def write_doc(doc: Path, res: str, refine: int, sections: list[str], env: dict) 
         "Made by `scripts/seed_at_best.py best` (do not edit by hand: run it again). Each seed variant's free "
         "parameters are searched on its effect's default scene by `fxval sweep EFFECT --variant seed --param ... "
         f"--best --refine {refine} --mode isolated --res {res}` (isolated mode: the realtime pass on the "
-        "reference's own inputs, so only the algorithm differs), and set beside the paper's setting (the "
+        "reference's own inputs, so only the algorithm differs; fur has only end_to_end), and set beside the paper's setting (the "
         "variant's declared one) and the improved variants, each at its declared setting. "
         f"Criterion: {CRITERION}.", "",
         f"Measured on {env.get('gl_renderer', '?')} with Mitsuba `{env.get('mitsuba_variant', '?')}`, draft "
@@ -176,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--refine", type=int, default=1)
     b.add_argument("--out", type=Path, default=Path("reports/seed-at-best"))
     b.add_argument("--doc", type=Path, default=Path("docs/seed-at-best.md"))
+    b.add_argument("--reuse-searches", action="store_true", help="keep the searches already in --out (their "
+                   "grids as they were run); run the variants and write the document again")
     t = sub.add_parser("bounds", help="thresholds.toml tables of an approved-metrics.json")
     t.add_argument("approved", type=Path)
     args = p.parse_args(argv)
@@ -187,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"seed_at_best: unknown effect '{unknown[0]}' (searched: {', '.join(SEARCHES)})", file=sys.stderr)
         return 2
-    return run_best(effects, res=args.res, refine=args.refine, out=args.out, doc=args.doc)
+    return run_best(effects, res=args.res, refine=args.refine, out=args.out, doc=args.doc,
+                    reuse=args.reuse_searches)
 
 
 if __name__ == "__main__":
