@@ -5,7 +5,7 @@
 OUT_DIR defaults to scenes/courtyard. The file is what a user brings: 100+ primitives under a node tree
 (translations, rotations), seven metallic-roughness materials, a tiled floor texture (REPEAT sampler),
 plaster and fabric textures, alpha-masked ivy (a leaf texture with alpha, alphaMode MASK), vertex normals
-on some primitives and none on others. ``--sections`` sets the columns' tessellation (the benchmark's
+on some primitives and none on others. The scene file adds a fur rug (a box declared with ``fur``). ``--sections`` sets the columns' tessellation (the benchmark's
 300k-triangle scene uses it). Deterministic: the same bytes on every run.
 """
 
@@ -247,12 +247,21 @@ focus_distance = 8.0
 radiance = [0.04, 0.04, 0.045]
 
 """ + "\n".join(_light_toml(*light) for light in LIGHTS) + """
-[materials]  # none of its own: every primitive brings its glTF material
+[materials.pelt]  # the rug's: every primitive of the glTF brings its own material
+albedo_texture = "builtin:fur"
 
 [[meshes]]
 name = "courtyard"
 shape = "file"
 file = "courtyard.gltf"
+
+[[meshes]]  # a fur rug on the court's floor, in the light of 'court': the fur effect's surface
+name = "rug"
+shape = "box"
+size = [1.6, 0.04, 1.0]
+material = "pelt"
+fur = "short_combed"
+transform = { translate = [0.0, 0.02, 4.0], rotate = [0.0, 20.0, 0.0] }
 """
 
 

@@ -345,8 +345,8 @@ def test_fxval_scene_describes_the_courtyard_and_writes_a_preview(tmp_path):
                           str(tmp_path / "p.png"), "--res", "320x180"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     text = out.stdout
-    assert "primitives" in text and "7 used" in text and "courtyard/ivy: 256x256, repeat, with alpha" in text
-    assert "sun_west: lights" in text and "skipped: fur" in text and "effects that apply:" in text
+    assert "107 primitives" in text and "8 used" in text and "courtyard/ivy: 256x256, repeat, with alpha" in text
+    assert "sun_west: lights" in text and "effects that apply: bloom, dof, fur, phong, shading, shadows, ssao" in text
     import imageio.v3 as iio
 
     assert iio.imread(tmp_path / "p.png").shape[:2] == (180, 320)
@@ -404,7 +404,7 @@ def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
 
     cases = _courtyard_cases((160, 90))
     assert {c.effect for c in cases} == set(applicable_effects(str(COURTYARD), None))
-    assert {"bloom", "dof", "phong", "shading", "shadows", "ssao"} <= {c.effect for c in cases}
+    assert {"bloom", "dof", "fur", "phong", "shading", "shadows", "ssao"} <= {c.effect for c in cases}
     result = run(cases, tmp_path / "out", cache=cache, quiet=True)
     judged = {c.effect: c for c in result.cases if c.bounds}
     for c in result.cases:
@@ -417,7 +417,7 @@ def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
         assert _bound(judged[effect_name], name).value == value, effect_name
     assert judged["shading"].mask_fraction > 0.2  # the interior mask is most of the view
     unjudged = {c.effect for c in result.unjudged}
-    assert {"bloom", "shadows", "ssao"} <= unjudged and not result.passed
+    assert {"bloom", "fur", "shadows", "ssao"} <= unjudged and not result.passed
     written = json.loads((tmp_path / "out" / "results.json").read_text())["cases"]
     assert [c["status"] for c in written] == [c.status for c in result.cases]
 
