@@ -105,12 +105,13 @@ def test_a_warm_run_computes_nothing_derived(three_runs):
 def test_cached_derived_values_are_the_recomputed_ones(three_runs):
     first, warm, recomputed = (three_runs[name] for name in ("first", "warm", "recomputed"))
     assert recomputed[1].served == Counter()  # really recomputed: every kind stored anew
-    assert set(recomputed[1].stored) == {"metrics", "figures", "plots", "view", "error picture", "obtained", "exr"}
+    assert set(recomputed[1].stored) == {"metrics", "figures", "plots", "view", "error picture", "obtained"}
     assert _derived_fields(warm[0]) == _derived_fields(recomputed[0]) == _derived_fields(first[0])
     warm_files, recomputed_files = _files(warm[2]), _files(recomputed[2])
     for name in ("radial_profile.png", "shell_count_sweep.png", "flip.view.js", "mask.view.js", "error.png",
-                 "realtime.exr", "reference.png"):
+                 "realtime.exr", "realtime.png"):
         assert any(n.endswith(name) for n in warm_files), name
+    assert {Path(n).suffix for n in warm_files if n.startswith("references/")} == {".js", ".exr", ".png"}
     assert warm_files.keys() == recomputed_files.keys() == _files(first[2]).keys()
     differ = [n for n in warm_files if warm_files[n] != recomputed_files[n]]
     assert {Path(n).name for n in differ} <= TIMED_PLOTS

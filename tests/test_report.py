@@ -7,13 +7,15 @@ import html
 import json
 import math
 import re
+import subprocess
+import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fxval.imageio import write_png
+from fxval.imageio import exr_precision, read_image, write_png
 from fxval.report import (
     NOISE_FLOOR_WARNING,
     format_metric,
@@ -22,7 +24,7 @@ from fxval.report import (
     write_report,
 )
 from fxval.results import CaseResult, RunResult
-from fxval.viewdata import read_view, write_view
+from fxval.viewdata import decode, read_view, write_view
 
 
 def _images(out_dir: Path, case_dir: str) -> dict[str, str]:
@@ -386,3 +388,49 @@ def test_compare_to_what_is_not_a_report_is_refused_before_rendering(tmp_path):
     assert out.returncode == 2, out.stderr
     assert out.stderr.strip().splitlines() == [f"fxval: error: {bad}: not a results.json of fxval (no schema_version and cases)"]
     assert not (tmp_path / "out").exists()
+
+
+def _shading_run(out: Path, *options: str) -> tuple[Path, dict]:
+    """A real run (Mitsuba reference, GL realtime) of the shading case at 64x36; its folder and results."""
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--res", "64x36",
+                           "--quiet", "--out", str(out), *options], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return out, json.loads((out / "results.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def shading_runs(tmp_path_factory):
+    """The same case written with half-float EXRs (the default) and with ``--exr`` (float32)."""
+    root = tmp_path_factory.mktemp("obtained")
+    return {"half": _shading_run(root / "half"), "exact": _shading_run(root / "exact", "--exr")}
+
+
+@pytest.mark.parametrize("kind", ["half", "exact"])
+def test_a_case_folder_holds_only_the_files_results_json_lists(shading_runs, kind):
+    folder, results = shading_runs[kind]
+    listed = {Path(p) for case in results["cases"] for p in case["images"].values()}
+    assert all((folder / p).is_file() for p in listed)
+    for sub in ("cases", "references"):  # the effects' charts are in effects/, listed by none
+        on_disk = {p.relative_to(folder) for p in (folder / sub).rglob("*") if p.is_file()}
+        assert on_disk == {p for p in listed if p.parts[0] == sub}
+    assert all(p.parts[0] in ("cases", "references") for p in listed)
+
+
+def test_the_obtained_exrs_are_the_realtime_output_to_half_precision(shading_runs):
+    (half_dir, half), (exact_dir, exact) = shading_runs["half"], shading_runs["exact"]
+    (half_case,), (exact_case,) = half["cases"], exact["cases"]
+    for side in ("realtime", "reference"):
+        rounded, full = half_dir / half_case["images"][side], exact_dir / exact_case["images"][side]
+        assert (exr_precision(rounded), exr_precision(full)) == ("half", "float")
+        # --exr's float32 file is the render itself (fxval.imageio's float32 round trip is exact): the
+        # default file is that to half precision, and the viewer shows the very same half floats.
+        assert np.array_equal(read_image(rounded), read_image(full).astype(np.float16).astype(np.float32))
+        view = half_dir / half_case["images"][f"{side}_view"]
+        assert np.array_equal(decode(read_view(view)[1]), read_image(rounded))
+    # The FLIP map as an EXR only with --exr (float32; the viewer has it to half precision).
+    assert "error_exr" not in half_case["images"] and not (half_dir / half_case["images"]["realtime"]).with_name(
+        "error.exr").exists()
+    flip = read_image(exact_dir / exact_case["images"]["error_exr"])[..., 0]
+    assert exr_precision(exact_dir / exact_case["images"]["error_exr"]) == "float"
+    shown = decode(read_view(exact_dir / exact_case["images"]["error_view"])[1])
+    assert np.array_equal(shown, flip.astype(np.float16).astype(np.float32))

@@ -94,10 +94,11 @@ def test_opens_from_disk_without_network(page, report):
     assert all(url.startswith(("file://", "data:")) for url in page.requests), page.requests
     for case in json.loads((report / "results.json").read_text())["cases"]:  # the obtained images as files
         images = case["images"]
-        for key, suffix in (("realtime", ".exr"), ("reference", ".exr"), ("error_exr", ".exr"),
+        for key, suffix in (("realtime", ".exr"), ("reference", ".exr"),
                             ("realtime_png", ".png"), ("reference_png", ".png"), ("error", ".png")):
             assert images[key].endswith(suffix) and (report / images[key]).is_file(), (key, images)
         assert images["realtime"].startswith("cases/") and images["reference"].startswith("references/")
+        assert images["reference_png"].startswith("references/") and "error_exr" not in images  # --exr only
     size = sum(f.stat().st_size for f in report.rglob("*") if f.is_file())
     assert size < 30e6 * (RES[0] * RES[1]) / (640 * 360)  # these 5 cases at 640x360: about 19 MB
 
@@ -392,9 +393,9 @@ def test_a_rectangle_gives_mean_min_max_and_histograms(page, report):
     stats = viewer.locator(".statistics")
     assert [int(stats.get_attribute(f"data-{k}")) for k in ("x0", "y0", "x1", "y1")] == [x0, y0, x1 + 1, y1 + 1]
     case = _case(report, case_id)
-    for name, key in (("reference", "reference"), ("realtime", "realtime"), ("FLIP", "error_exr")):
-        exr = read_image(report / case["images"][key])[y0:y1 + 1, x0:x1 + 1]
-        exr = exr[..., :1] if key == "error_exr" else exr
+    flip = decode(read_view(report / case["images"]["error_view"])[1])[..., None]  # an EXR with --exr only
+    for name, key in (("reference", "reference"), ("realtime", "realtime"), ("FLIP", "error_view")):
+        exr = (flip if key == "error_view" else read_image(report / case["images"][key]))[y0:y1 + 1, x0:x1 + 1]
         row = stats.locator(f'tr[data-image="{name}"]')
         mean = np.array(json.loads(row.get_attribute("data-mean")))
         assert np.allclose(mean, exr.reshape(-1, exr.shape[-1]).mean(axis=0), rtol=1e-3, atol=1e-6), name

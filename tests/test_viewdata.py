@@ -1,14 +1,18 @@
-"""The viewer's data (fxval.viewdata): half floats, deflated, in a script file (RGBE in a lossless WebP
-for reports written before); the obtained images of a case as files."""
+"""The viewer's data (fxval.viewdata): half floats, row-filtered and deflated, in a script file (unfiltered
+half floats and RGBE in a lossless WebP for reports written before); the obtained images of a case as
+files (half-float EXRs, float32 with --exr)."""
 
 from __future__ import annotations
+
+import base64
+import zlib
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from fxval.compare import tonemap
-from fxval.imageio import read_image
+from fxval.imageio import exr_precision, read_image
 from fxval.viewdata import (
     HALF_MAX,
     copy_view,
@@ -18,6 +22,7 @@ from fxval.viewdata import (
     encode_half,
     encode_rgbe,
     read_view,
+    write_case_obtained,
     write_obtained,
     write_view,
 )
@@ -100,16 +105,74 @@ def test_copy_view_registers_the_copy_under_its_own_name(tmp_path):
     assert source.read_bytes() == before
 
 
-def test_obtained_images_as_files(tmp_path):
-    realtime, reference = _hdr(), _hdr()[::-1].copy()
+def _within_half(back: np.ndarray, exact: np.ndarray) -> bool:
+    """Each value to a 2048th of itself (half's 11 significant bits), or 2**-25 where half is subnormal."""
+    normal = np.abs(exact) >= 2.0 ** -14
+    return bool(np.all(np.abs(back - exact)[normal] <= np.abs(exact)[normal] / 2048)
+                and np.all(np.abs(back - exact)[~normal] <= 2.0 ** -25))
+
+
+def test_obtained_images_are_half_float_exrs_and_display_pngs(tmp_path):
+    realtime = _hdr()
+    names = write_obtained(tmp_path, side="realtime", stem="realtime", image=realtime)
+    assert names == {"realtime": "realtime.exr", "realtime_png": "realtime.png"}
+    back = read_image(tmp_path / names["realtime"])
+    assert exr_precision(tmp_path / names["realtime"]) == "half"
+    assert np.array_equal(back, realtime.astype(np.float16).astype(np.float32)) and _within_half(back, realtime)
+    shown = np.asarray(Image.open(tmp_path / names["realtime_png"]).convert("RGB")) / 255.0  # display values
+    assert np.abs(shown - tonemap(realtime)).max() <= 0.5 / 255 + 1e-6
+
+
+def test_exact_obtained_images_are_float32(tmp_path):
+    reference = _hdr()[::-1].copy()
+    names = write_obtained(tmp_path, side="reference", stem="direct-calibration", image=reference, exact=True)
+    assert names == {"reference": "direct-calibration.exr", "reference_png": "direct-calibration.png"}
+    assert exr_precision(tmp_path / names["reference"]) == "float"
+    assert np.array_equal(read_image(tmp_path / names["reference"]), reference)
+
+
+def test_an_image_beyond_half_range_is_stored_as_float32_not_clipped(tmp_path):
+    realtime = _hdr()
+    realtime[7, 7] = [1e5, 0.5, 70000.0]  # a sun's pixel: beyond 65504, a half would be infinity
+    write_obtained(tmp_path, side="realtime", stem="realtime", image=realtime)
+    assert exr_precision(tmp_path / "realtime.exr") == "float"
+    assert np.array_equal(read_image(tmp_path / "realtime.exr"), realtime)
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_the_flip_map_is_an_exr_only_with_exact(tmp_path, exact):
     flip = np.linspace(0.0, 1.0, 37 * 53, dtype=np.float32).reshape(37, 53)
-    names = write_obtained(tmp_path, realtime=realtime, flip_map=flip, reference=reference)
-    assert sorted(names) == ["error_exr", "realtime", "realtime_png", "reference_png"]
-    assert np.array_equal(read_image(tmp_path / names["realtime"]), realtime)  # float32, exact
-    assert np.array_equal(read_image(tmp_path / names["error_exr"])[..., 0], flip)
-    for key, image in (("realtime_png", realtime), ("reference_png", reference)):
-        shown = np.asarray(Image.open(tmp_path / names[key]).convert("RGB")) / 255.0  # display values
-        assert np.abs(shown - tonemap(image)).max() <= 0.5 / 255 + 1e-6
+    names = write_case_obtained(tmp_path, realtime=_hdr(), flip_map=flip, exact=exact)
+    expected = {"realtime": "realtime.exr", "realtime_png": "realtime.png"}
+    assert names == ({**expected, "error_exr": "error.exr"} if exact else expected)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names.values())
+    if exact:
+        assert np.array_equal(read_image(tmp_path / "error.exr")[..., 0], flip)
+
+
+def _unfiltered_half(values: np.ndarray) -> str:
+    """The ``half`` data of reports before the row filter: byte planes of the half floats, deflated."""
+    planes = values.astype("<f2").reshape(-1).view(np.uint8).reshape(-1, 2).T
+    return base64.b64encode(zlib.compress(np.ascontiguousarray(planes).tobytes(), 6)).decode("ascii")
+
+
+def test_half_records_without_a_row_filter_still_decode():
+    img = _hdr()
+    record = {"width": 53, "height": 37, "encoding": "half", "channels": 3, "data": _unfiltered_half(img)}
+    assert np.array_equal(decode(record), img.astype(np.float16).astype(np.float32))
+    with pytest.raises(ValueError, match="unknown row filter 'paeth'"):
+        decode({**record, "filter": "paeth"})
+
+
+def test_the_row_filter_makes_a_rendering_smaller():
+    # A lit wall: smooth in both directions with a little noise, as a rendering's rows resemble each other.
+    rng = np.random.default_rng(3)
+    y, x = np.mgrid[0:180, 0:320].astype(np.float32)
+    img = (np.exp(-((x - 160) ** 2 + (y - 60) ** 2) / 8000.0)[..., None] * [2.0, 1.5, 1.0]
+           * (1 + 0.002 * rng.standard_normal((180, 320, 1)))).astype(np.float32)
+    filtered, unfiltered = len(encode_half(img)), len(_unfiltered_half(img))
+    assert filtered < 0.8 * unfiltered, (filtered, unfiltered)
+    assert np.array_equal(decode_half(encode_half(img), img.shape), img.astype(np.float16).astype(np.float32))
 
 
 def test_unorm8_for_maps_in_0_1(tmp_path):

@@ -20,6 +20,8 @@ from fxval.errors import InputError, one_line
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
+EXR_HELP = ("write the obtained images as exact float32 EXRs, and the FLIP map as error.exr (default: half "
+            "floats, a quarter of the size, and the FLIP map in error.png and the viewer)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,7 +48,7 @@ def _parser() -> argparse.ArgumentParser:
     _farm_options(r)
     r.add_argument("--refresh", action="store_true", help="render references again")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
-    r.add_argument("--exr", action="store_true", help="kept for old command lines (the EXRs are always written now)")
+    r.add_argument("--exr", action="store_true", help=EXR_HELP)
     r.add_argument("--compare-to", metavar="OLD", help="an earlier report folder or its results.json: the "
                    "report shows what changed since it (a 'since OLD' column, old and new realtime images)")
     _judging_options(r)
@@ -65,7 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--cache")
     sw.add_argument("--refresh", action="store_true")
     sw.add_argument("--quiet", action="store_true")
-    sw.add_argument("--exr", action="store_true", help="kept for old command lines (the EXRs are always written now)")
+    sw.add_argument("--exr", action="store_true", help=EXR_HELP)
     sw.add_argument("--best", action="store_true", help="find the setting closest to ground truth (lowest relMSE, "
                     "ties within the noise floor by SSIM); the report shows the declared setting, the best one "
                     "and the ground truth side by side (fxval.best)")
@@ -299,7 +301,7 @@ def cmd_sweep(args) -> int:
         except CaseError as err:  # nothing measurable: no best, and no report that would pretend one
             print(f"fxval: no best setting of {args.effect}/{args.variant}: {err}", file=sys.stderr)
             return EXIT_FAILED
-    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, exr=args.exr or args.best,
+    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, exr=args.exr,
                  sweep=sweep, **judging)
     console = Console() if Console().is_terminal else Console(width=160)
     _print_summary(console, result)

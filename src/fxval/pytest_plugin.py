@@ -13,7 +13,7 @@ Options, each on the command line and in ini (``[tool.pytest.ini_options]`` or p
 command line           ini                    meaning
 =====================  =====================  ====================================================
 --fxval-report DIR     fxval_report           write the session's index.html and results.json
---fxval-exr            fxval_exr              also write float32 EXRs of both sides into the report
+--fxval-exr            fxval_exr              exact float32 EXRs of both sides and the FLIP map (else half)
 --fxval-quality Q      fxval_quality          reference quality, draft (default) or final
 --fxval-refresh        fxval_refresh          render references again (ignore the cache)
 --fxval-cache DIR      fxval_cache            render cache folder, or a store URL (s3://bucket/prefix)
@@ -55,7 +55,7 @@ import pytest
 OPTIONS = {
     # dest: (flag, ini type, help)
     "fxval_report": ("--fxval-report", "string", "write the session's report (index.html, results.json) to DIR"),
-    "fxval_exr": ("--fxval-exr", "bool", "also write float32 EXRs of both sides of every case into the report"),
+    "fxval_exr": ("--fxval-exr", "bool", "write the obtained images as exact float32 EXRs, and the FLIP map's (default: half floats)"),
     "fxval_quality": ("--fxval-quality", "string", "reference quality: draft (default) or final"),
     "fxval_refresh": ("--fxval-refresh", "bool", "render references again instead of using the cache"),
     "fxval_cache": ("--fxval-cache", "string", "render cache folder, or a store URL (s3://bucket/prefix)"),

@@ -26,13 +26,12 @@ from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, 
                            effects)
 from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
-from fxval.imageio import write_exr
 from fxval.names import safe_filename
 from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
-from fxval.viewdata import write_obtained, write_view
+from fxval.viewdata import write_case_obtained, write_obtained, write_view
 
 FRAMES = {"draft": (1, 2), "final": (3, 10)}  # (warm-up, timed) realtime frames
 NOISE_SEEDS = (0, 1)  # the reference and its independent twin, for the noise floor
@@ -122,7 +121,7 @@ class Progress:
 @dataclass
 class Runner:
     cache: RenderCache
-    exr: bool = False  # kept for old callers: the EXRs of both sides are always written now
+    exr: bool = False  # the obtained images as exact float32 EXRs, and the FLIP map's too; else half floats
     stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
                                                               "metrics": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)  # reference key -> fxval.references.PendingReference
@@ -491,10 +490,11 @@ class Runner:
         if not (out_dir / f"{ref_rel}.view.js").exists():
             (out_dir / "references").mkdir(parents=True, exist_ok=True)
             self._view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", work.ref_img)
-            self._derived_file("exr", out_dir / f"{ref_rel}.exr", inputs={"image": work.ref_img},
-                               module="fxval.imageio", write=lambda to: write_exr(to, work.ref_img))  # once per run
+            side = {"side": "reference", "stem": Path(ref_rel).name, "image": work.ref_img, "exact": self.exr}
+            derived.cached_files(self.cache, "obtained", inputs=side, code=self._code("fxval.viewdata"),
+                                 folder=out_dir / "references", write=lambda scratch: write_obtained(scratch, **side))
         images["reference_view"] = f"{ref_rel}.view.js"
-        images["reference"] = f"{ref_rel}.exr"
+        images.update(reference=f"{ref_rel}.exr", reference_png=f"{ref_rel}.png")  # write_obtained's names
         self._view(out_dir / rel / "realtime.view.js", f"{rel}/realtime.view.js", work.out.image)
         images["realtime_view"] = f"{rel}/realtime.view.js"
         self.stages["report"] += time.perf_counter() - t
@@ -511,9 +511,10 @@ class Runner:
                            write=lambda to: compare.error_map_png(to, work.flip_map, vmax=1.0, label="FLIP"))
         images["error"] = f"{rel}/error.png"
         if work.ref_img is not None and work.out is not None:  # the obtained images, for CI artefacts
-            sides = {"realtime": work.out.image, "flip_map": work.flip_map, "reference": work.ref_img}
+            sides = {"realtime": work.out.image, "flip_map": work.flip_map, "exact": self.exr}
             obtained = derived.cached_files(self.cache, "obtained", inputs=sides, code=self._code("fxval.viewdata"),
-                                            folder=case_dir, write=lambda scratch: write_obtained(scratch, **sides))
+                                            folder=case_dir,
+                                            write=lambda scratch: write_case_obtained(scratch, **sides))
             images.update({key: f"{rel}/{name}" for key, name in obtained.value.items()})
         if work.mask is not None:
             images["mask_view"] = f"{rel}/mask.view.js"
@@ -623,11 +624,12 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
 
     The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
     (an :class:`fxval.approved.ApprovedFile`), ``project`` (a :class:`fxval.config.ProjectConfig`) and
-    ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr`` is kept for old callers (the
-    float32 EXRs of both sides are always written). ``compare_to`` (an earlier report folder or its
-    results.json, only read; refused before rendering when it is not one) adds what changed since it to
-    the report (:func:`fxval.report.write_report`). ``out_dir`` is replaced only when fxval made it (see
-    :mod:`fxval.outdir`); ``out_option`` names it in the error otherwise.
+    ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr``: the obtained images as exact
+    float32 EXRs, and the FLIP map's (``error.exr``), rather than half floats (:mod:`fxval.viewdata`).
+    ``compare_to`` (an earlier report folder or its results.json, only read; refused before rendering
+    when it is not one) adds what changed since it to the report (:func:`fxval.report.write_report`).
+    ``out_dir`` is replaced only when fxval made it (see :mod:`fxval.outdir`); ``out_option`` names it in
+    the error otherwise.
     """
     from fxval.config import resolve_bounds
     from fxval.outdir import OutputFolder

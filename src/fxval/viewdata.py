@@ -4,20 +4,26 @@ A page opened from disk may not read pixels of images loaded from files (the can
 ``fetch`` them, but it may run ``<script src>`` files and read pixels of ``data:`` images. So each image
 is a script ``*.view.js`` beside the others of its case (``cases/CASE/realtime.view.js``, ``flip.view.js``,
 ``mask.view.js``; ``references/NAME.view.js``, one per reference however many cases use it) that hands the
-viewer a lossless WebP as a ``data:`` URI, under the name it is loaded by (its path relative to the report)::
+viewer its data (deflated half floats; a mask's a lossless WebP as a ``data:`` URI), under the name it is
+loaded by (its path relative to the report)::
 
     fxvalView("cases/CASE/realtime.view.js", {"width": W, "height": H, "encoding": "half", "channels": 3,
-                                              "data": "base64..."})
+                                              "filter": "up", "data": "base64..."})
 
 Encodings:
 
 ``half`` (the default)
     Linear values as IEEE half floats (11 significant bits: 1/2048 of each value, the precision the
     viewer's pixel values, error modes and rectangle statistics are computed in), ``channels`` (1 or 3)
-    per pixel, row-major from the top: the low bytes of every value, then their high bytes (bytes of
-    one significance side by side compress better), deflated (zlib) and base64-encoded in ``data``.
-    The browser inflates it with ``DecompressionStream``, which a page opened from ``file://`` may use.
-    NaN is written as 0 and values beyond the half range as +-65504 (the largest half).
+    per pixel, row-major from the top. With ``"filter": "up"`` (absent in reports before it: none),
+    each row holds its 16-bit patterns minus those of the row above, modulo 2**16, as PNG's "Up" filter
+    does with bytes: a rendering's rows resemble each other, so the differences are mostly small (a
+    report's realtime images deflate to 59% and its FLIP maps to 67% of their unfiltered size, shading
+    and bloom at 640x360). Then the low bytes of every value, followed by their high bytes (bytes of one
+    significance side by side compress better), deflated (zlib) and base64-encoded in ``data``. The
+    browser inflates it with ``DecompressionStream``, which a page opened from ``file://`` may use, and
+    adds the rows back up. NaN is written as 0 and values beyond the half range as +-65504 (the largest
+    half).
 ``rgbe`` (reports before half floats; still read)
     Linear HDR values in Greg Ward's shared-exponent form, the one of Radiance ``.hdr`` files: the upper
     H rows hold the 8-bit mantissas (R, G, B), the lower H rows the exponent byte E (in all three
@@ -27,7 +33,8 @@ Encodings:
     Values in [0, 1] (a mask) as 8-bit grey in an image of H rows.
 
 The viewer decodes these in the page; :func:`decode` here does the same, for the tests. The obtained
-images of a case are also written as plain files for CI artefacts (:func:`write_obtained`).
+images of a case are also written as plain files for CI artefacts (:func:`write_case_obtained`, and
+:func:`write_obtained` for the reference's, once per run).
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ import numpy as np
 from fxval.files import atomic_write_bytes
 
 __all__ = ["encode_rgbe", "decode_rgbe", "encode_half", "decode_half", "write_view", "read_view", "decode",
-           "copy_view", "write_obtained"]
+           "copy_view", "write_obtained", "write_case_obtained"]
 
 FUNCTION = "fxvalView"
 ENCODINGS = ("half", "rgbe", "unorm8")
@@ -72,19 +79,32 @@ def decode_rgbe(packed: np.ndarray) -> np.ndarray:
     return values.astype(np.float32)
 
 
+ROW_FILTER = "up"  # what encode_half writes; decode_half also reads "none" (reports before it)
+# zlib's level 9 was 1% smaller than 6 on the filtered data of a report's 640x360 images, and 3 times slower.
+DEFLATE_LEVEL = 6
+
+
 def encode_half(values: np.ndarray) -> str:
-    """``(H, W)`` or ``(H, W, C)`` values as the base64 text of the ``half`` encoding (module docstring)."""
+    """``(H, W)`` or ``(H, W, C)`` values as the base64 text of the ``half`` encoding with the ``"up"`` row
+    filter (module docstring)."""
     arr = np.nan_to_num(np.asarray(values, dtype=np.float32), nan=0.0, posinf=HALF_MAX, neginf=-HALF_MAX)
-    half = np.clip(arr, -HALF_MAX, HALF_MAX).astype("<f2")
-    planes = half.reshape(-1).view(np.uint8).reshape(-1, 2).T  # row 0: low bytes, row 1: high bytes
-    return base64.b64encode(zlib.compress(np.ascontiguousarray(planes).tobytes(), 6)).decode("ascii")
+    bits = np.clip(arr, -HALF_MAX, HALF_MAX).astype("<f2").reshape(arr.shape[0], -1).view("<u2")
+    filtered = bits.copy()
+    filtered[1:] -= bits[:-1]  # uint16: modulo 2**16
+    planes = filtered.reshape(-1).view(np.uint8).reshape(-1, 2).T  # row 0: low bytes, row 1: high bytes
+    return base64.b64encode(zlib.compress(np.ascontiguousarray(planes).tobytes(), DEFLATE_LEVEL)).decode("ascii")
 
 
-def decode_half(text: str, shape: tuple[int, ...]) -> np.ndarray:
-    """The inverse of :func:`encode_half` (as the viewer decodes it), float32 of ``shape``."""
+def decode_half(text: str, shape: tuple[int, ...], *, row_filter: str = ROW_FILTER) -> np.ndarray:
+    """The inverse of :func:`encode_half` (as the viewer decodes it), float32 of ``shape``; ``row_filter``
+    ``"none"`` for the data of reports before the filter."""
+    if row_filter not in ("up", "none"):
+        raise ValueError(f"unknown row filter '{row_filter}' (up, none)")
     planes = np.frombuffer(zlib.decompress(base64.b64decode(text)), dtype=np.uint8).reshape(2, -1)
-    half = np.ascontiguousarray(planes.T).view("<f2").reshape(shape)
-    return half.astype(np.float32)
+    bits = np.ascontiguousarray(planes.T).view("<u2").reshape(shape[0], -1)
+    if row_filter == "up":
+        bits = np.cumsum(bits, axis=0, dtype=np.uint16)  # each row plus the ones above it, modulo 2**16
+    return bits.view("<f2").reshape(shape).astype(np.float32)
 
 
 def _webp(pixels: np.ndarray) -> bytes:
@@ -117,7 +137,8 @@ def write_view(path: Path, name: str, image: np.ndarray, *, encoding: str = "hal
         raise ValueError(f"unknown view encoding '{encoding}' ({', '.join(ENCODINGS)})")
     if encoding == "half":
         record = {"width": int(arr.shape[1]), "height": int(arr.shape[0]), "encoding": encoding,
-                  "channels": 1 if arr.ndim == 2 else int(arr.shape[2]), "data": encode_half(arr)}
+                  "channels": 1 if arr.ndim == 2 else int(arr.shape[2]), "filter": ROW_FILTER,
+                  "data": encode_half(arr)}
         _write_record(Path(path), name, record)
         return
     if encoding == "rgbe":
@@ -163,7 +184,7 @@ def decode(record: dict) -> np.ndarray:
 
     if record["encoding"] == "half":
         shape = (record["height"], record["width"], record["channels"])
-        values = decode_half(record["data"], shape)
+        values = decode_half(record["data"], shape, row_filter=record.get("filter", "none"))
         return values[..., 0] if record["channels"] == 1 else values
 
     data = base64.b64decode(record["image"].split(",", 1)[1])
@@ -173,35 +194,55 @@ def decode(record: dict) -> np.ndarray:
     return pixels[..., 0].astype(np.float32) / 255.0
 
 
-def write_obtained(folder: Path, *, realtime: np.ndarray, flip_map: np.ndarray,
-                   reference: np.ndarray) -> dict[str, str]:
-    """The obtained images of one case as files in its folder, for CI artefacts and other viewers.
+def write_obtained(folder: Path, *, side: str, stem: str, image: np.ndarray,
+                   exact: bool = False) -> dict[str, str]:
+    """One side's obtained image as files in ``folder``, for CI artefacts and other viewers.
 
     Parameters
     ----------
     folder : Path
-        The case's folder (it exists).
-    realtime, reference : numpy.ndarray
-        The linear ``(H, W, 3)`` images compared.
-    flip_map : numpy.ndarray
-        The ``(H, W)`` FLIP map.
+        Where they go (it exists): the case's folder for the realtime side, ``references/`` for the
+        reference (once per run, however many cases compare with it).
+    side : str
+        ``"realtime"`` or ``"reference"``: the ``results.json`` image keys, ``SIDE`` and ``SIDE_png``.
+    stem : str
+        The files' name without its extension.
+    image : numpy.ndarray
+        The linear ``(H, W, 3)`` image compared.
+    exact : bool
+        float32 EXR (``--exr``) rather than half floats (11 significant bits, the viewer's precision, a
+        quarter of the size; :func:`fxval.imageio.write_exr`).
 
     Returns
     -------
     dict
-        File names in ``folder`` by ``results.json`` image key: ``realtime`` and ``error_exr`` (float32,
-        exact), ``realtime_png`` and ``reference_png`` (display values: :func:`fxval.compare.tonemap`, as the metrics see them).
-        The reference's own float32 EXR is written once per run, beside its viewer data.
+        File names in ``folder`` by ``results.json`` image key: ``SIDE`` (``STEM.exr``, linear) and
+        ``SIDE_png`` (``STEM.png``, display values: :func:`fxval.compare.tonemap`, as the metrics see them).
     """
     from fxval.compare import tonemap
     from fxval.imageio import write_exr, write_png
 
-    folder = Path(folder)
-    names = {"realtime": "realtime.exr", "error_exr": "error.exr",
-             "realtime_png": "realtime.png", "reference_png": "reference.png"}
-    write_exr(folder / names["realtime"], realtime)
-    write_exr(folder / names["error_exr"], flip_map)
-    for key, image in (("realtime_png", realtime), ("reference_png", reference)):
-        finite = np.nan_to_num(np.asarray(image, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
-        write_png(folder / names[key], tonemap(finite))
+    names = {side: f"{stem}.exr", f"{side}_png": f"{stem}.png"}
+    write_exr(Path(folder) / names[side], image, precision="float" if exact else "half")
+    finite = np.nan_to_num(np.asarray(image, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    write_png(Path(folder) / names[f"{side}_png"], tonemap(finite))
+    return names
+
+
+def write_case_obtained(folder: Path, *, realtime: np.ndarray, flip_map: np.ndarray,
+                        exact: bool = False) -> dict[str, str]:
+    """A case's obtained images in its ``folder``: the realtime side's (:func:`write_obtained`), and with
+    ``exact`` (``--exr``) the FLIP map as a float32 ``error.exr`` (``results.json`` key ``error_exr``).
+
+    Without ``exact`` the FLIP map is not written as an EXR: it is derived from the two sides' images
+    (``fxval compare REFERENCE.exr realtime.exr`` recomputes it), the report shows it (``error.png`` in
+    false colour, and its values in the viewer, from ``flip.view.js``), and as a float32 EXR it was a
+    third of a report's size.
+    """
+    from fxval.imageio import write_exr
+
+    names = write_obtained(folder, side="realtime", stem="realtime", image=realtime, exact=exact)
+    if exact:
+        names["error_exr"] = "error.exr"
+        write_exr(Path(folder) / names["error_exr"], flip_map, precision="float")
     return names

@@ -64,8 +64,14 @@
   async function decode(rec) {
     const w = rec.width, h = rec.height, n = w * h;
     if (rec.encoding === "half") {
-      const bytes = await inflate(rec.data), count = n * rec.channels, out = new Float32Array(count);
-      for (let i = 0; i < count; i++) out[i] = HALF[bytes[i] | (bytes[count + i] << 8)];
+      const bytes = await inflate(rec.data), count = n * rec.channels, bits = new Uint16Array(count);
+      for (let i = 0; i < count; i++) bits[i] = bytes[i] | (bytes[count + i] << 8);
+      // The "up" row filter: each row was stored minus the row above, modulo 2^16 (Uint16Array wraps).
+      const row = w * rec.channels;
+      if (rec.filter !== undefined && rec.filter !== "up") throw new Error(`unknown row filter ${rec.filter}`);
+      if (rec.filter === "up") for (let i = row; i < count; i++) bits[i] += bits[i - row];
+      const out = new Float32Array(count);
+      for (let i = 0; i < count; i++) out[i] = HALF[bits[i]];
       return { w, h, channels: rec.channels, data: out };
     }
     const img = new Image();
