@@ -40,6 +40,9 @@ SEARCHES = {
                                                               "inner_dark": [0.2, 0.4, 0.7]},
             "figures": ["coverage_iou", "coverage_error"]},
 }
+# fxval's exit statuses that end the script: bad input, interrupted, terminated (1, a case that fails its bounds,
+# is a finding to tabulate).
+STOP = (2, 130, 143)
 # The figures each variant's regression bounds hold, and on which side (as the `atrium` tables do).
 BOUND_FIGURES = {
     "dof": {"physical": [("coc_error_px", "max"), ("focus_relmse", "max")], "*": [("coc_error_px", "max")]},
@@ -49,8 +52,9 @@ BOUND_FIGURES = {
 
 
 def run_best(effects: list[str], *, res: str, refine: int, out: Path, doc: Path, reuse: bool = False) -> int:
-    """Search each effect's seed, run its variants, write ``doc``; returns 2 on bad input, else 0.
-    ``reuse``: an effect whose search report is already in ``out`` is not searched again."""
+    """Search each effect's seed, run its variants, write ``doc``; returns fxval's status where it is one of
+    :data:`STOP`, else 0.
+    ``reuse``: a report already in ``out`` (an effect's search, its variants) is kept, not made again."""
     from fxval.cli import main
 
     sections = []
@@ -58,12 +62,14 @@ def run_best(effects: list[str], *, res: str, refine: int, out: Path, doc: Path,
         search = SEARCHES[name]
         params = [a for k, vs in search["grid"].items() for a in ("--param", f"{k}={','.join(map(str, vs))}")]
         common = ["--mode", search.get("mode", "isolated"), "--res", res, "--quiet"]
-        searched = reuse and (out / name / "best" / "results.json").is_file()
-        if not searched and main(["sweep", name, "--variant", search["variant"], *params, "--best", "--refine",
-                                  str(refine), *common, "--out", str(out / name / "best")]) == 2:
-            return 2
-        if main(["run", "--effects", name, *common, "--out", str(out / name / "variants")]) == 2:
-            return 2
+        commands = {"best": ["sweep", name, "--variant", search["variant"], *params, "--best", "--refine",
+                             str(refine), *common], "variants": ["run", "--effects", name, *common]}
+        for report, command in commands.items():
+            if reuse and (out / name / report / "results.json").is_file():
+                continue
+            status = main([*command, "--out", str(out / name / report)])
+            if status in STOP:
+                return status
         best = json.loads((out / name / "best" / "results.json").read_text())
         variants = json.loads((out / name / "variants" / "results.json").read_text())
         sections.append(section(name, search, best, variants))
@@ -127,7 +133,7 @@ def write_doc(doc: Path, res: str, refine: int, sections: list[str], env: dict) 
         "# The seed at its best", "",
         "Made by `scripts/seed_at_best.py best` (do not edit by hand: run it again). Each seed variant's free "
         "parameters are searched on its effect's default scene by `fxval sweep EFFECT --variant seed --param ... "
-        f"--best --refine {refine} --mode isolated --res {res}` (isolated mode: the realtime pass on the "
+        f"--best --refine N --mode isolated --res {res}` (isolated mode: the realtime pass on the "
         "reference's own inputs, so only the algorithm differs; fur has only end_to_end), and set beside the paper's setting (the "
         "variant's declared one) and the improved variants, each at its declared setting. "
         f"Criterion: {CRITERION}.", "",
@@ -184,8 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--refine", type=int, default=1)
     b.add_argument("--out", type=Path, default=Path("reports/seed-at-best"))
     b.add_argument("--doc", type=Path, default=Path("docs/seed-at-best.md"))
-    b.add_argument("--reuse-searches", action="store_true", help="keep the searches already in --out (their "
-                   "grids as they were run); run the variants and write the document again")
+    b.add_argument("--reuse", action="store_true", help="keep the reports already in --out (searches with their "
+                   "grids as they were run, variants); make the others and write the document again")
     t = sub.add_parser("bounds", help="thresholds.toml tables of an approved-metrics.json")
     t.add_argument("approved", type=Path)
     args = p.parse_args(argv)
@@ -198,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"seed_at_best: unknown effect '{unknown[0]}' (searched: {', '.join(SEARCHES)})", file=sys.stderr)
         return 2
     return run_best(effects, res=args.res, refine=args.refine, out=args.out, doc=args.doc,
-                    reuse=args.reuse_searches)
+                    reuse=args.reuse)
 
 
 if __name__ == "__main__":

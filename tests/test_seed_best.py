@@ -185,3 +185,15 @@ def test_mipchain_too_short_fails_its_failure_scene_bounds(fxval_case):
                       params={"levels": 2})
     failed = failed_metrics(case)
     assert {"relmse", "ssim", "flip", "figures.hdr_flip"} <= failed, failed
+
+
+def test_the_default_run_has_the_failure_scenes_next_to_the_default_one():
+    """Before: plan() put each effect on its default scene only, so no run met the paper's failure cases."""
+    from fxval.effects import effect
+    from fxval.run import plan
+
+    for effect_name, scene in FAILURE_SCENES.items():
+        eff = effect(effect_name)
+        planned = {(c.variant, c.scene, c.mode) for c in plan([effect_name])}
+        assert planned == {(v, s, m) for v in eff.variants for s in (eff.default_scene, scene) for m in eff.modes}
+        assert {c.scene for c in plan([effect_name], scene="atrium")} == {"atrium"}  # a given scene is the only one
