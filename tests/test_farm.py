@@ -126,6 +126,7 @@ def test_a_run_on_the_farm_judges_as_the_run_in_process(farm, tmp_path):
     there = run(specs, None, cache=RenderCache(tmp_path / "farm"), quiet=True, engine=_borrowed(farm))
     assert [c.metrics for c in there.cases] == [c.metrics for c in here.cases]
     assert all(not c.timings["reference_cached"] for c in there.cases)
+    assert there.environment["mitsuba_variant"] == farm.chosen  # what rendered the references
 
 
 def _borrowed(farm):
@@ -141,6 +142,19 @@ def _borrowed(farm):
             pass
 
     return Borrowed()
+
+
+def test_a_worker_with_other_code_refuses_its_pass(atrium):
+    """The cache key holds the client's code digest: a worker whose fxval renders differently must not
+    answer under it."""
+    import pickle
+
+    from fxval.farm import ChunkTask, render_chunk
+
+    task = ChunkTask(product="direct", code="0" * 64, scene=atrium.digest, resolution=RES, params="{}",
+                     variant="llvm_ad_rgb", index=0, seed=0, spp=1)
+    with pytest.raises(RuntimeError, match="its fxval code of reference 'direct' differs from the client's"):
+        render_chunk(task, pickle.dumps(atrium))
 
 
 def _free_port() -> int:

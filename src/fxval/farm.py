@@ -239,6 +239,12 @@ class DaskFarm:
     def variant(self) -> str:
         return self.chosen
 
+    def environment(self) -> dict:
+        """What the references of a run on this farm were rendered with, for its results.json (the
+        client's own Mitsuba is not what rendered them)."""
+        probe = next(p for p in self.probes.values() if p.variant == self.chosen)
+        return {"mitsuba_variant": self.chosen, "libllvm": probe.libllvm or ""}
+
     def _workers(self) -> list[str] | None:
         """The workers that render with the chosen variant (None: all of them do)."""
         able = [a for a, p in self.probes.items() if p.variant == self.chosen]
