@@ -150,10 +150,10 @@ def write_exr(path: PathLike, rgb, *, precision: str = "float") -> str:
 
     Pixels are stored with lossless ZIP compression, as 32-bit floats (``precision="float"``:
     :func:`read_image` returns exactly the ``float32`` values written) or as half floats
-    (``precision="half"``: each value rounded to 11 significant bits, a quarter of the bytes; an image
-    with a finite value beyond half range, 65504, is stored as 32-bit floats instead, never clipped).
-    ZIP rather than PIZ: on fxval's renders it was 8 to 35% smaller in half floats, and every EXR reader
-    has it.
+    (``precision="half"``: each value rounded to 11 significant bits; a fifth of the file on fxval's
+    renders, whose float32 low mantissa bits ZIP cannot compress; an image with a finite value beyond
+    half range, 65504, is stored as 32-bit floats instead, never clipped). ZIP rather than PIZ: on
+    fxval's renders it was 8 to 35% smaller in half floats, and every EXR reader has it.
 
     Parameters
     ----------

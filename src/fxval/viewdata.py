@@ -211,7 +211,7 @@ def write_obtained(folder: Path, *, side: str, stem: str, image: np.ndarray,
         The linear ``(H, W, 3)`` image compared.
     exact : bool
         float32 EXR (``--exr``) rather than half floats (11 significant bits, the viewer's precision, a
-        quarter of the size; :func:`fxval.imageio.write_exr`).
+        fifth of the size; :func:`fxval.imageio.write_exr`).
 
     Returns
     -------
