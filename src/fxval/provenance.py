@@ -31,7 +31,14 @@ def _own(name: str) -> bool:
 
 def _imported_names(path: Path, package: str) -> set[str]:
     """Every fxval module name an import statement anywhere in ``path`` may name."""
-    tree = ast.parse(path.read_bytes(), filename=str(path))
+    return set(_parsed_imports(path.read_bytes(), str(path), package))
+
+
+@lru_cache(maxsize=4096)
+def _parsed_imports(source: bytes, filename: str, package: str) -> frozenset[str]:
+    """:func:`_imported_names` of ``source``, parsed once per content: a run digests the closures of
+    every effect and reference, which share most of their modules, and parsing is what that costs."""
+    tree = ast.parse(source, filename=filename)
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -44,7 +51,7 @@ def _imported_names(path: Path, package: str) -> set[str]:
                 base = node.module or ""
             names.add(base)
             names.update(f"{base}.{alias.name}" for alias in node.names)  # `from pkg import submodule`
-    return {n for n in names if _own(n)}
+    return frozenset(n for n in names if _own(n))
 
 
 def _spec_of(name: str):

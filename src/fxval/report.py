@@ -681,7 +681,7 @@ def _summary(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> li
     return out
 
 
-def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = None) -> Path:
+def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = None, cache=None) -> Path:
     """Write ``out_dir/index.html`` (and its quality-against-cost charts) and return its path.
 
     Parameters
@@ -693,9 +693,9 @@ def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = Non
     compare_to : Path, optional
         An earlier report folder or its results.json (only read): the page gets a "since OLD" column
         and, per case, OLD's realtime image beside this run's and the reference (:func:`since_run`).
+    cache : fxval.cache.RenderCache, optional
+        Where the charts are cached by content (:mod:`fxval.derived`); None draws them.
     """
-    from fxval.costchart import write_cost_chart
-
     out_dir = Path(out_dir)
     since = since_run(out_dir, run, compare_to) if compare_to is not None else None
     by_effect: dict[str, list[CaseResult]] = {}
@@ -705,10 +705,29 @@ def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = Non
         members = [c for c in members if _status(c) != "ERROR"]
         path = out_dir / cost_chart_path(name)
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_cost_chart(path, name, members)
+        _write_cost_chart(path, name, members, cache)
     path = out_dir / "index.html"
     atomic_write_bytes(path, render_report(run, charts=True, since=since).encode("utf-8"))
     return path
+
+
+def _write_cost_chart(path: Path, effect: str, cases: list[CaseResult], cache) -> None:
+    """:func:`fxval.costchart.write_cost_chart`; with a render ``cache``, cached by what it draws of each case
+    and the chart's code (:mod:`fxval.derived`: a matplotlib figure per effect is most of a warm run's
+    report)."""
+    from fxval import costchart
+
+    if cache is None:
+        costchart.write_cost_chart(path, effect, cases)
+        return
+    from fxval import derived
+
+    # Everything cost_chart reads of a case, through its own accessors (not whether it was cached).
+    drawn = [(costchart.case_label(c), c.scene, c.mode, list(c.resolution), costchart._cost(c),
+              costchart._quality(c)) for c in cases]
+    derived.cached_files(cache, "cost chart", inputs={"effect": effect, "cases": drawn},
+                         code=derived.code_digest("fxval.costchart"), folder=path.parent,
+                         write=lambda scratch: costchart.write_cost_chart(scratch / path.name, effect, cases))
 
 
 # --------------------------------------------------------------------------
