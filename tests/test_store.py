@@ -260,6 +260,12 @@ def test_a_missing_bucket_is_one_line(s3, tmp_path):
         RenderCache("s3://no-such-bucket-fxval/x", read_through=tmp_path / "local", storage_options=s3.options())
 
 
+def test_credentials_the_store_does_not_know_are_one_line(s3, tmp_path):
+    with pytest.raises(InputError) as err:
+        _remote_cache(s3, tmp_path, "x", identity=("nobody", "wrong"))
+    assert str(err.value).startswith(f"render cache s3://{BUCKET}/x: cannot be read (") and "\n" not in str(err.value)
+
+
 def test_other_fsspec_stores_write_under_a_temporary_key_then_move(tmp_path):
     """A ``file://`` URL goes through the generic path: a temporary object, then a move onto its name."""
     url = f"file://{tmp_path / 'store'}"

@@ -180,6 +180,8 @@ class RemoteStore:
         probe = f"{self.root}/.fxval-probe-{secrets.token_hex(8)}"
         try:
             self.fs.exists(probe)
+        except PermissionError as err:  # reached, but these credentials may not read it
+            raise InputError(f"render cache {self.location}: cannot be read ({_reason(err)})") from None
         except Exception as err:  # noqa: BLE001 - every client library has its own connection errors
             raise InputError(f"render cache {self.location}: cannot be reached ({_reason(err)})") from None
         try:
