@@ -27,7 +27,7 @@ from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, 
 from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
 from fxval.names import safe_filename
-from fxval.references import ReferenceResult, product, render_reference, submit_reference, submit_reference
+from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
@@ -619,7 +619,7 @@ class CaseWork:
 def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
         command: str = "", project=None, sweep: dict | None = None, exr: bool = False,
         out_option: str = "--out", threshold_options: list[str] | tuple = (), approved=None,
-        compare_to: Path | None = None, engine=None, engine=None) -> RunResult:
+        compare_to: Path | None = None, engine=None) -> RunResult:
     """Render and judge ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
     The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
@@ -654,7 +654,6 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
         else:
             target = scratch = Path(tempfile.mkdtemp(prefix="fxval-"))
         with Progress(quiet) as progress:
-            runner.prefetch(specs, progress)  # a farm's workers start on every reference at once
             runner.prefetch(specs, progress)  # a farm's workers start on every reference at once
             cases = [runner.run_case(spec, target, progress, bounds=b) for spec, b in zip(specs, bounds)]
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
