@@ -151,7 +151,7 @@ def cmd_run(args) -> int:
     _junit_target(args)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     out = Path(args.out)
-    engine = engine_for(cluster=args.cluster, workers=args.workers, project=project, quiet=args.quiet)  # closed by run() when it ends (a LocalCluster also at exit)
+    engine = engine_for(cluster=args.cluster, workers=args.workers, project=project, quiet=args.quiet)
     result = run(specs, out, cache=cache, engine=engine, quiet=args.quiet, exr=args.exr,
                  command=command_line() or _reproduce(args),
                  project=project, threshold_options=_threshold_options(args), approved=_approved(args, project),
