@@ -22,9 +22,9 @@ from fxval import derived
 from fxval.cache import RenderCache
 
 RESOLUTION = (64, 36)  # the claim is about caching, not about size
-# The effects with each kind of derived value: a mask (ssao), figures that render more ground truth (dof's
-# discs), plots (bloom's PSF profile, fur's shell-count sweep, which renders frames of its own).
-EFFECTS = ("shading", "ssao", "dof", "bloom", "fur")
+# An effect and mode for each kind of derived value: a mask (ssao), figures that render more ground truth
+# (dof's discs), plots (bloom's PSF profile, fur's shell-count sweep, which renders frames of its own).
+EFFECTS = {"ssao": "isolated", "dof": "isolated", "bloom": "isolated", "fur": "end_to_end"}
 TIMED_PLOTS = {"shell_count_sweep.png"}  # plots that show measured ms: equal only when cached
 
 
@@ -57,8 +57,8 @@ def _specs():
     from fxval.effects import effect
     from fxval.run import plan
 
-    return [spec for name in EFFECTS
-            for spec in plan([name], variants=[next(iter(effect(name).variants))], resolution=RESOLUTION)]
+    return [spec for name, mode in EFFECTS.items()
+            for spec in plan([name], variants=[next(iter(effect(name).variants))], mode=mode, resolution=RESOLUTION)]
 
 
 @pytest.fixture(scope="module")
@@ -99,19 +99,19 @@ def test_a_warm_run_computes_nothing_derived(three_runs):
     views = sum(1 for c in cases for k in c.images if k.endswith("_view"))
     assert cache.served["view"] == views - (len(cases) - len({c.images["reference_view"] for c in cases}))
     assert cache.served["error picture"] == len(cases)
+    assert cache.served["cost chart"] == len(EFFECTS)  # the report's FLIP against ms, one per effect
     assert all(c.timings["plots_cached"] for c in with_plots)
 
 
 def test_cached_derived_values_are_the_recomputed_ones(three_runs):
     first, warm, recomputed = (three_runs[name] for name in ("first", "warm", "recomputed"))
     assert recomputed[1].served == Counter()  # really recomputed: every kind stored anew
-    assert set(recomputed[1].stored) == {"metrics", "figures", "plots", "view", "error picture", "obtained"}
+    assert set(recomputed[1].stored) == {"metrics", "figures", "plots", "view", "error picture", "obtained",
+                                         "cost chart"}
     assert _derived_fields(warm[0]) == _derived_fields(recomputed[0]) == _derived_fields(first[0])
     warm_files, recomputed_files = _files(warm[2]), _files(recomputed[2])
-    for name in ("radial_profile.png", "shell_count_sweep.png", "flip.view.js", "mask.view.js", "error.png",
-                 "realtime.exr", "realtime.png"):
+    for name in ("radial_profile.png", "shell_count_sweep.png", "flip.view.js", "mask.view.js", "error.png", ".exr"):
         assert any(n.endswith(name) for n in warm_files), name
-    assert {Path(n).suffix for n in warm_files if n.startswith("references/")} == {".js", ".exr", ".png"}
     assert warm_files.keys() == recomputed_files.keys() == _files(first[2]).keys()
     differ = [n for n in warm_files if warm_files[n] != recomputed_files[n]]
     assert {Path(n).name for n in differ} <= TIMED_PLOTS

@@ -128,7 +128,6 @@ class Runner:
     engine: object = None  # where references render (fxval.farm.open_engine); None: in this process
     _geometry: dict = field(default_factory=dict)
     _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
-    _codes: dict = field(default_factory=dict)  # what _code computed: the code does not change within a run
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
 
     @property
@@ -413,11 +412,9 @@ class Runner:
     # ---- derived values, cached by the content of their inputs and code (fxval.derived) -------------
 
     def _code(self, *modules: str, **parts) -> str:
-        """:func:`fxval.derived.code_digest` of ``modules`` and ``parts``, once per runner."""
-        key = (modules, tuple(sorted(parts.items())))
-        if key not in self._codes:
-            self._codes[key] = derived.code_digest(*modules, parts=parts)
-        return self._codes[key]
+        """:func:`fxval.derived.code_digest` of ``modules`` and ``parts``, read now (a runner may outlive an
+        edit: the pytest plugin's lasts the session)."""
+        return derived.code_digest(*modules, parts=parts)
 
     def _metrics(self, ref: np.ndarray, test: np.ndarray, mask) -> tuple[dict, np.ndarray]:
         """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref``: the metrics and the FLIP map."""
@@ -680,7 +677,7 @@ def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | No
         result.sweep = write_sweep(target, result.cases, sweep)
     t = time.perf_counter()
     write_results(target / "results.json", result)
-    write_report(target, result, compare_to=compare_to)
+    write_report(target, result, compare_to=compare_to, cache=runner.cache)
     runner.stages["report"] += time.perf_counter() - t
     write_results(target / "results.json", result)  # again: with the report stage's time
 
