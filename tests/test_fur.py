@@ -179,39 +179,24 @@ def _strand_at(strands, points: np.ndarray, half_side: float) -> np.ndarray:
     return found
 
 
-@pytest.mark.parametrize("scene", ["torus", "fur_cube"])
-def test_the_shells_find_the_references_strands(scene):
-    """Both sides have one strand field: the shells' storage buffers hold the reference's very strands, and the
-    shells' lookup (fur_common.glsl's in_strand, through the spatial hash) finds at points of the skin the
-    strand that a brute-force search of those strands finds, bit for bit where the hash is concerned."""
-    from fxval.fur_strands import PRESETS, cell_bucket, strand_grid, strand_table
-    from fxval.gl import build_program, context, fullscreen_vertex, read_glsl, session, set_uniforms
-    from fxval.realtime.fur import FurRenderer
-    from fxval.reference.fur import fur_geometry
+_PROBE = ("uniform sampler2D points; uniform float half_side; out vec4 o;\n"
+          "void main() { vec3 S = texelFetch(points, ivec2(gl_FragCoord.xy), 0).xyz; Strand s;\n"
+          "  bool hit = in_strand(S, 0.0, half_side, s);\n"
+          "  o = hit ? vec4(s.root, 1.0) : vec4(0.0);\n"
+          "  if (gl_FragCoord.y > 1.0) o = vec4(float(strand_bucket(S, half_side)));\n}\n")
 
-    geometry = _geometry(scene)
-    _, reference = fur_geometry(geometry, "mesh")
-    gpu = session()
-    shells = FurRenderer(gpu, geometry, (32, 18), PRESETS["long_uncombed"], 0)
-    assert np.array_equal(strand_table(shells.strands), strand_table(reference))
-    grid = strand_grid(reference)
-    ctx = context()
-    rng = np.random.default_rng(3)
-    n = 4096
-    pick = rng.integers(0, len(reference.root), n)
-    half_side = 0.5 * reference.spacing  # the seed's squares, the widest the grid serves
-    offset = (rng.uniform(-1.2, 1.2, (n, 1)) * reference.tangent[pick]
-              + rng.uniform(-1.2, 1.2, (n, 1)) * np.cross(reference.normal[pick], reference.tangent[pick]))
-    points = (reference.root[pick] + half_side * offset).astype(np.float32)
-    probe = ("uniform sampler2D points; uniform float half_side; out vec4 o;\n"
-             "void main() { vec3 S = texelFetch(points, ivec2(gl_FragCoord.xy), 0).xyz; Strand s;\n"
-             "  bool hit = in_strand(S, 0.0, half_side, s);\n"
-             "  o = hit ? vec4(s.root, 1.0) : vec4(0.0);\n"
-             "  if (gl_FragCoord.y > 1.0) o = vec4(float(cell_bucket(ivec3(floor((S - grid_origin) / grid_cell)))));\n}\n")
+
+def _probe_lookup(shells, points: np.ndarray, half_side: float) -> np.ndarray:
+    """fur_common.glsl's in_strand and strand_bucket at ``points`` (n, 3), run by the GPU on ``shells``'s own
+    buffers and grid uniforms: (2, n, 4), row 0 the strand found (root, 1) or 0, row 1 the bucket."""
+    from fxval.gl import build_program, context, fullscreen_vertex, read_glsl, set_uniforms
+
+    ctx, n = context(), len(points)
     prog = build_program(vertex=fullscreen_vertex(), fragment_parts=[
-        ("fur_common.glsl", read_glsl(FUR / "fur_common.glsl")), ("probe", probe)],
-        host_uniforms={"points", "half_side", "grid_origin", "grid_cell", "grid_mask"}, label="strand probe")
-    tex = ctx.texture((n, 2), 3, np.concatenate([points, points]).tobytes(), dtype="f4")
+        ("fur_common.glsl", read_glsl(FUR / "fur_common.glsl")), ("probe", _PROBE)],
+        host_uniforms={"points", "half_side", "grid_origin", "grid_cell", "grid_mask", "grid_base",
+                       "grid_half_side"}, label="strand probe")
+    tex = ctx.texture((n, 2), 3, np.concatenate([points, points]).astype("f4").tobytes(), dtype="f4")
     target = ctx.texture((n, 2), 4, dtype="f4")
     fbo = ctx.framebuffer(color_attachments=[target])
     for binding, buffer in enumerate(shells.buffers):
@@ -219,15 +204,66 @@ def test_the_shells_find_the_references_strands(scene):
     fbo.use()
     ctx.viewport = (0, 0, n, 2)
     tex.use(location=0)
-    set_uniforms(prog, {"points": 0, "half_side": half_side, "grid_origin": tuple(map(float, grid.origin)),
-                        "grid_cell": grid.cell, "grid_mask": grid.mask})
+    set_uniforms(prog, {"points": 0, "half_side": half_side})
+    shells.set_grid_uniforms(prog)
     ctx.vertex_array(prog, []).render(vertices=3)
     out = np.frombuffer(target.read(), dtype="f4").reshape(2, n, 4)
-    cells = np.floor((points.astype(np.float32) - grid.origin) / np.float32(grid.cell))
-    assert np.array_equal(out[1, :, 0], cell_bucket(cells, grid.mask).astype(np.float32))
-    expected = _strand_at(reference, points.astype(np.float64), half_side)
+    for thing in (fbo, target, tex, prog):
+        thing.release()
+    return out
+
+
+def _points_near_roots(strands, half_side: float, seed: int) -> np.ndarray:
+    """4096 points in the tangent planes of random strands' roots, up to 1.2 half-sides away along each side."""
+    rng = np.random.default_rng(seed)
+    n = 4096
+    pick = rng.integers(0, len(strands.root), n)
+    offset = (rng.uniform(-1.2, 1.2, (n, 1)) * strands.tangent[pick]
+              + rng.uniform(-1.2, 1.2, (n, 1)) * np.cross(strands.normal[pick], strands.tangent[pick]))
+    return (strands.root[pick] + half_side * offset).astype(np.float32)
+
+
+def _lookup_misses(strands, points: np.ndarray, found: np.ndarray, half_side: float) -> tuple[float, float]:
+    """Where the shells' lookup (``found``, row 0 of :func:`_probe_lookup`) and a brute-force search disagree:
+    the fraction of ``points`` where one finds a square holding the point and the other none, and where both
+    find one but not the same strand."""
+    expected = _strand_at(strands, points.astype(np.float64), half_side)
+    hit = found[:, 3] > 0
+    both = hit & (expected >= 0)
+    wrong = np.zeros(len(points), bool)
+    wrong[both] = np.any(np.abs(found[both, :3] - strands.root[expected[both]]) > 1e-6, axis=1)
+    return float(np.mean(hit != (expected >= 0))), float(np.mean(wrong))
+
+
+@pytest.mark.parametrize("scene", ["torus", "fur_cube"])
+@pytest.mark.parametrize("square", ["strand", "seed"])
+def test_the_shells_find_the_references_strands(scene, square):
+    """Both sides have one strand field: the shells' storage buffers hold the reference's very strands, and the
+    shells' lookup (fur_common.glsl's in_strand, through the spatial hash) finds at points of the skin the
+    strand that a brute-force search of those strands finds, bit for bit where the hash is concerned: for the
+    preset's strands' squares (the narrow grid) and the seed's squares a spacing wide (the wide one)."""
+    from fxval.fur_strands import PRESETS, strand_table
+    from fxval.gl import session
+    from fxval.realtime.fur import FurRenderer
+    from fxval.realtime.fur.grid import cell_bucket
+    from fxval.reference.fur import fur_geometry
+
+    geometry = _geometry(scene)
+    _, reference = fur_geometry(geometry, "mesh")
+    preset = PRESETS["long_uncombed"]
+    shells = FurRenderer(session(), geometry, (32, 18), preset, 0)
+    assert np.array_equal(strand_table(shells.strands), strand_table(reference))
+    g = 0 if square == "strand" else 1
+    grid = shells.grids[g]
+    half_side = 0.5 * (preset.thickness if square == "strand" else 1.0) * reference.spacing
+    assert shells.grids[0].half_side < shells.grids[1].half_side and half_side == pytest.approx(grid.half_side)
+    points = _points_near_roots(reference, half_side, 3)
+    out = _probe_lookup(shells, points, half_side)
+    cells = np.floor((points - grid.origin) / np.float32(grid.cell))
+    assert np.array_equal(out[1, :, 0], (shells.grid_base[g] + cell_bucket(cells, grid.mask)).astype(np.float32))
     hit = out[0, :, 3] > 0
     assert 0.3 < hit.mean() < 0.95, hit.mean()  # the probe's points fall both in and out of squares
+    expected = _strand_at(reference, points.astype(np.float64), half_side)
     # Where the two disagree, the point lies within float32 rounding of a square's side.
     for i in np.nonzero(hit != (expected >= 0))[0]:
         d = points[i].astype(np.float64) - reference.root
@@ -235,9 +271,32 @@ def test_the_shells_find_the_references_strands(scene):
         extent = np.max(np.abs(np.stack([np.einsum("ij,ij->i", d, n_), np.einsum("ij,ij->i", d, t_),
                                          np.einsum("ij,ij->i", d, np.cross(n_, t_))], 1)), axis=1)
         assert np.min(np.abs(extent - half_side)) < 1e-6, i
-    assert np.mean(hit != (expected >= 0)) < 0.002
-    agree = hit & (expected >= 0)
-    assert np.allclose(out[0, agree, :3], reference.root[expected[agree]], atol=1e-6)
+    missed, wrong = _lookup_misses(reference, points, out[0], half_side)
+    assert missed < 0.002 and wrong == 0.0, (missed, wrong)
+    shells.release()
+
+
+def test_a_grid_narrower_than_its_squares_misses_strands():
+    """What the brute-force comparison above catches: the seed's squares looked up in the narrow grid (its
+    half-side declared the seed's) miss the strands beyond the narrow grid's reach, and fail that test's
+    criterion (measured on fur_tetra: 2.4% of the points see no strand or one where none is, 2.1% another
+    strand than the lowest-index one)."""
+    import dataclasses
+
+    from fxval.fur_strands import PRESETS
+    from fxval.gl import session
+    from fxval.realtime.fur import FurRenderer
+
+    shells = FurRenderer(session(), _geometry("fur_tetra"), (32, 18), PRESETS["long_uncombed"], 0)
+    narrow, wide = shells.grids
+    points = _points_near_roots(shells.strands, wide.half_side, 5)
+    missed, wrong = _lookup_misses(shells.strands, points, _probe_lookup(shells, points, wide.half_side)[0],
+                                   wide.half_side)
+    assert missed < 0.002 and wrong == 0.0, (missed, wrong)
+    shells.grids = (dataclasses.replace(narrow, half_side=wide.half_side), wide)
+    missed, wrong = _lookup_misses(shells.strands, points, _probe_lookup(shells, points, wide.half_side)[0],
+                                   wide.half_side)
+    assert missed >= 0.002 and wrong > 0.0, (missed, wrong)
     shells.release()
 
 

@@ -36,9 +36,10 @@ from pathlib import Path
 import numpy as np
 
 from fxval.effects import Effect, FigureInputs, Option, Param, RealtimeOutput, RealtimeRequest, SceneNeed, Variant
-from fxval.fur_strands import fur_skin, grid_entries, grow, preset_of, skin_texels, strand_grid, strand_table
+from fxval.fur_strands import fur_skin, grow, preset_of, skin_texels, strand_table
 from fxval.gl import FrameShader, Hook, Owned, set_uniforms
 from fxval.realtime.deferred import camera_matrices, gl_matrix
+from fxval.realtime.fur.grid import grid_buffers, strand_grids
 
 HERE = Path(__file__).parent
 DEFAULT_PRESET = "mesh"  # the fur-bearing mesh's own preset
@@ -115,7 +116,7 @@ BEND = Option("bend", True, "bend the shells as the strands bend (the preset's c
 
 COMMON_UNIFORMS = {"coverage", "thickness", "spacing", "fur_length", "skin_tex", "camera_position",
                    "light", "ambient_radiance", "view_proj", "comb", "gravity", "bend_scale", "is_skin",
-                   "coverage_only", "grid_origin", "grid_cell", "grid_mask",
+                   "coverage_only", "grid_origin", "grid_cell", "grid_mask", "grid_base", "grid_half_side",
                    "shell_height", "light.position", "light.direction", "light.intensity", "light.cutoff",
                    "light.beam_width", "light.cos_cutoff", "light.cos_beam_width"}
 _HOOKS = (Hook("vec4 strand_shell(vec3 skin_point, float z)"),
@@ -152,9 +153,9 @@ class FurRenderer(Owned):
         self.mesh = mesh = fur_skin(geometry)
         texels = skin_texels(geometry, mesh.material)
         self.strands = grow(preset, mesh, texels, seed=seed)
-        self.grid = strand_grid(self.strands)
-        self.buffers = [self.own(ctx.buffer(a.tobytes())) for a in
-                        (strand_table(self.strands), self.grid.start, grid_entries(self.strands, self.grid))]
+        self.grids = strand_grids(self.strands, preset)
+        starts, entries, self.grid_base = grid_buffers(self.strands, self.grids)
+        self.buffers = [self.own(ctx.buffer(a.tobytes())) for a in (strand_table(self.strands), starts, entries)]
         self.color = self.own(ctx.texture(self.size, 4, dtype="f4"))
         self.depth = self.own(ctx.depth_texture(self.size))
         self.fbo = self.own(ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth))
@@ -187,12 +188,21 @@ class FurRenderer(Owned):
             "fur_length": preset.length, "comb": preset.comb, "gravity": preset.gravity,
             "bend_scale": 1.0 if options["bend"] else 0.0, "skin_tex": 0,
             "camera_position": tuple(scene.camera.position), "ambient_radiance": tuple(scene.ambient.radiance),
-            "grid_origin": tuple(float(x) for x in self.grid.origin), "grid_cell": self.grid.cell,
-            "grid_mask": self.grid.mask,
             "light.position": tuple(light.position), "light.direction": tuple(axis),
             "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
             "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
             **SHELL_PASS.uniforms(params)})
+        self.set_grid_uniforms(prog)
+
+    def set_grid_uniforms(self, prog) -> None:
+        """fur_common.glsl's uniform arrays of the strand grids (one element per grid) in ``prog``."""
+        arrays = {"grid_origin": [tuple(float(x) for x in g.origin) for g in self.grids],
+                  "grid_cell": [g.cell for g in self.grids], "grid_mask": [g.mask for g in self.grids],
+                  "grid_base": list(self.grid_base), "grid_half_side": [g.half_side for g in self.grids]}
+        for name, values in arrays.items():
+            if name in prog:  # the compiler keeps only the elements the program reads (the first ones)
+                used = prog[name].array_length
+                prog[name].value = values[0] if used == 1 else values[:used]
 
     def edge_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every edge of the mesh once: its vertices (n, 2) and the normals of its two faces (n, 3) each (an

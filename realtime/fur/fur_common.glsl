@@ -6,9 +6,14 @@ uniform float spacing;     // metres
 uniform float fur_length;  // metres, the longest strand
 uniform sampler2D skin_tex;
 uniform vec3 camera_position;
-uniform vec3 grid_origin;  // fxval.fur_strands.StrandGrid
-uniform float grid_cell;
-uniform uint grid_mask;
+// realtime/fur/grid.py strand_grids: one spatial hash per size of square, narrowest first, each in its own
+// buckets of grid_start (from grid_base); a lookup searches the first grid that serves its square.
+const int GRIDS = 2;
+uniform vec3 grid_origin[GRIDS];
+uniform float grid_cell[GRIDS];
+uniform uint grid_mask[GRIDS];
+uniform uint grid_base[GRIDS];
+uniform float grid_half_side[GRIDS];  // the widest square each grid finds every strand of
 
 struct SpotLight {
     vec3 position; vec3 direction; vec3 intensity; float cutoff; float beam_width; float cos_cutoff;
@@ -27,9 +32,17 @@ uint fx_hash(uint x) {
     x ^= x >> 16; x *= 0x7feb352dU; x ^= x >> 15; x *= 0x846ca68bU; x ^= x >> 16;
     return x;
 }
-uint cell_bucket(ivec3 c) {
+uint cell_bucket(ivec3 c, uint mask) {
     uint key = (uint(c.x) * 73856093U) ^ (uint(c.y) * 19349663U) ^ (uint(c.z) * 83492791U);
-    return fx_hash(key) & grid_mask;
+    return fx_hash(key) & mask;
+}
+// The bucket of skin point S in the first grid that serves squares of half-side half_side (the last, widest
+// grid where none does: the seed's squares are the widest any variant draws). The 0.1% forgives float32
+// rounding of half_side; a grid's reach has 4% to spare (realtime/fur/grid.py REACH).
+uint strand_bucket(vec3 S, float half_side) {
+    int g = 0;
+    while (g < GRIDS - 1 && half_side > 1.001 * grid_half_side[g]) ++g;
+    return grid_base[g] + cell_bucket(ivec3(floor((S - grid_origin[g]) / grid_cell[g])), grid_mask[g]);
 }
 Strand strand_at(uint k) {
     vec4 a = strand_table[4u * k], n = strand_table[4u * k + 1u], t = strand_table[4u * k + 2u];
@@ -41,7 +54,7 @@ Strand strand_at(uint k) {
 // index wins (each bucket lists its strands in order). Sets the strand. Each bucket entry holds its strand's
 // root, so that the many candidates too far away are rejected without reading their strand.
 bool in_strand(vec3 S, float z, float half_side, out Strand s) {
-    uint b = cell_bucket(ivec3(floor((S - grid_origin) / grid_cell)));
+    uint b = strand_bucket(S, half_side);
     float reach2 = 3.0 * half_side * half_side;  // the square's corners, half_side off its plane
     for (uint i = grid_start[b]; i < grid_start[b + 1u]; ++i) {
         vec4 item = grid_items[i];  // (root, strand index)

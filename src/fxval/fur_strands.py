@@ -12,8 +12,8 @@ about the root in the tangent plane (t, n x t); its colour is the skin's texel a
 times one of four brightness steps, 0.85 + 0.1 x floor(4 h2). h1, h2 and the roots come from one
 ``numpy.random.Generator`` seeded with ``seed``.
 
-:class:`StrandGrid` is the spatial hash both sides need to find a strand from a point of the skin: which
-strands' squares may hold the points of each cell of side ``spacing`` (a bucket per hashed cell).
+The shells find a strand from a point of the skin through a spatial hash of these strands
+(``realtime/fur/grid.py``); the reference does not need one.
 """
 
 from __future__ import annotations
@@ -41,34 +41,6 @@ PRESETS = {
     "long_uncombed": FurPreset(length=0.22, spacing=0.0198, thickness=0.45, coverage=0.8, comb=0.0, gravity=0.35),
     "short_combed": FurPreset(length=0.09, spacing=0.0153, thickness=0.55, coverage=0.9, comb=0.7, gravity=0.0),
 }
-# How far from its root a strand's square may reach, in spacings: a square as wide as the spacing (the seed's
-# strands) with a point up to half a spacing off its tangent plane, sqrt(3)/2, and a margin for float32.
-REACH = 0.9
-
-_M1, _M2 = np.uint32(0x7FEB352D), np.uint32(0x846CA68B)
-_CELL_PRIMES = (np.uint32(73856093), np.uint32(19349663), np.uint32(83492791))
-
-
-def fx_hash(x: np.ndarray) -> np.ndarray:
-    """The 32-bit integer hash of fur_common.glsl, bit for bit (uint32 arithmetic wraps in both)."""
-    x = np.asarray(x, dtype=np.uint32)
-    with np.errstate(over="ignore"):
-        x = x ^ (x >> np.uint32(16))
-        x = x * _M1
-        x = x ^ (x >> np.uint32(15))
-        x = x * _M2
-        x = x ^ (x >> np.uint32(16))
-    return x
-
-
-def cell_bucket(cells: np.ndarray, mask: int) -> np.ndarray:
-    """The hash bucket of integer grid cells (..., 3), as fur_common.glsl's ``cell_bucket``."""
-    c = np.asarray(cells).astype(np.int64).astype(np.uint32)  # negative cells wrap, as GLSL's uint()
-    with np.errstate(over="ignore"):
-        key = (c[..., 0] * _CELL_PRIMES[0]) ^ (c[..., 1] * _CELL_PRIMES[1]) ^ (c[..., 2] * _CELL_PRIMES[2])
-    return fx_hash(key) & np.uint32(mask)
-
-
 @dataclass(frozen=True)
 class FurSkin:
     """The fur-bearing mesh entry's triangles (all its baked primitives), world space, with comb tangents."""
@@ -211,49 +183,6 @@ def grow(preset: FurPreset, skin: FurSkin, texels: np.ndarray, *, seed: int, seg
     return Strands(root=root, normal=normal, tangent=tangent, length=length, colour=texel * brightness[:, None],
                    triangle=triangle, points=points, radius=0.5 * preset.thickness * preset.spacing,
                    spacing=preset.spacing)
-
-
-@dataclass(frozen=True)
-class StrandGrid:
-    """A spatial hash of the strands: cells of side ``cell`` from ``origin``, hashed into ``mask + 1``
-    buckets (:func:`cell_bucket`); ``items[start[b]:start[b + 1]]`` are the strands whose squares may hold a
-    point of a cell of bucket b (any strand within ``REACH`` spacings of the cell). A shared bucket only adds
-    strands that the exact square test then rejects."""
-
-    origin: np.ndarray  # (3,) float32
-    cell: float
-    mask: int
-    start: np.ndarray  # (mask + 2,) uint32
-    items: np.ndarray  # uint32 strand indices
-
-
-def strand_grid(strands: Strands) -> StrandGrid:
-    reach = REACH * strands.spacing
-    cell = strands.spacing
-    origin = (strands.root.min(axis=0) - reach - cell).astype(np.float32)
-    lo = np.floor((strands.root - reach - origin) / cell).astype(np.int64)
-    hi = np.floor((strands.root + reach - origin) / cell).astype(np.int64)
-    size = 1 << int(np.ceil(np.log2(max(16 * len(strands.root), 16))))
-    buckets, owners = [], []
-    span = int(np.max(hi - lo)) + 1 if len(lo) else 0
-    for offset in np.ndindex(span, span, span):
-        c = lo + np.asarray(offset)
-        inside = np.all(c <= hi, axis=1)
-        buckets.append(cell_bucket(c[inside], size - 1))
-        owners.append(np.nonzero(inside)[0])
-    pairs = np.unique(np.stack([np.concatenate(buckets).astype(np.int64), np.concatenate(owners)], axis=1), axis=0)
-    start = np.zeros(size + 1, dtype=np.uint32)
-    start[1:] = np.cumsum(np.bincount(pairs[:, 0], minlength=size))
-    return StrandGrid(origin=origin, cell=float(cell), mask=size - 1, start=start,
-                      items=pairs[:, 1].astype(np.uint32))
-
-
-def grid_entries(strands: Strands, grid: StrandGrid) -> np.ndarray:
-    """The grid's items as the shells read them: (root, strand index) float32 per item (an index is exact
-    in float32 below 2^24 strands)."""
-    if len(strands.length) >= 1 << 24:
-        raise InputError(f"fur: {len(strands.length)} strands, more than the shells can index (2^24)")
-    return np.hstack([strands.root[grid.items], grid.items[:, None]]).astype(np.float32)
 
 
 def strand_table(strands: Strands) -> np.ndarray:
