@@ -23,6 +23,9 @@ ROOT_PACKAGE = "fxval"
 DATA_PACKAGES = ("fxval.realtime.", "fxval.reference.")
 DATA_SUFFIXES = {".glsl", ".frag", ".vert", ".comp", ".geom", ".toml", ".json", ".txt"}
 NOT_PRODUCERS = {"thresholds.toml"}  # bounds judge a render; they never change one
+# Modules that keep or carry renders and never compute one: the closure stops there, so a change to how
+# renders are stored or sent to a farm does not make every cached render stale.
+STORAGE_MODULES = {"fxval.cache", "fxval.store", "fxval.farm", "fxval.derived"}
 
 
 def _own(name: str) -> bool:
@@ -68,7 +71,7 @@ def module_closure(root: str) -> dict[str, Path]:
     stack = [root]
     while stack:
         name = stack.pop()
-        if name in found:
+        if name in found or (name in STORAGE_MODULES and name != root):
             continue
         spec = _spec_of(name)
         if spec is None or not spec.origin or not spec.origin.endswith(".py"):
