@@ -44,7 +44,11 @@ images, a figure that could not be measured) is written as null::
         "not_measurable": {name: reason}: figures the effect could not measure on this case (their
             bounds are not applied; a check of such a bound has outcome "not_measurable"),
         "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "realtime_cached": bool,
-                    "reference_s": s, "reference_spp": n, "reference_cached": bool},
+                    "realtime_measured_at": ISO 8601 UTC time the ms were measured (a cached frame's are
+                        its render's, not this run's; null for a cache entry older than this field),
+                    "reference_s": s, "reference_spp": n, "reference_cached": bool,
+                    "plots_cached": bool, "plots_measured_at": time (an effect with plots only: a plot
+                        may show ms, as fur's shell-count sweep does; cached, they are from that time)},
         "exposure": display exposure in stops, of the metrics and the viewer,
         "command": the command line that reproduces this case alone,
         "images": {"reference_view", "realtime_view", "error_view", "mask_view": the viewer's data (half
