@@ -36,8 +36,7 @@ SEARCHES = {
                                          "bias": [0.005, 0.02, 0.05]},
              "figures": ["mean_bias"]},
     # fur has one mode (end to end: its shells are drawn on the realtime pipeline's own frame).
-    "fur": {"variant": "seed", "mode": "end_to_end", "grid": {"shell_count": [8, 16, 32], "tip_fade": [0.25, 0.5, 1],
-                                                              "inner_dark": [0.2, 0.4, 0.7]},
+    "fur": {"variant": "seed", "mode": "end_to_end", "grid": {"shell_count": [8, 16, 32], "tip_fade": [0.25, 0.5, 1]},
             "figures": ["coverage_iou", "coverage_error"]},
 }
 # fxval's exit statuses that end the script: bad input, interrupted, terminated (1, a case that fails its bounds,
@@ -82,7 +81,7 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
     """One effect's markdown: the search, and per scene the table of its settings and variants."""
     found = best["sweep"]["best"]
     cols = found["columns"]
-    grid = "; ".join(f"`{k}` = {', '.join(f'{v:g}' for v in vs)}" for k, vs in search["grid"].items())
+    grid = "; ".join(f"`{k}` = {', '.join(f'{v:g}' for v in vs)}" for k, vs in found["grids"][0].items())
     changed = ", ".join(f"`{k}` = {v:g}" for k, v in found["best_params"].items()
                         if found["declared_params"].get(k) != v) or "none: the paper's setting is the best"
     measured = [p["metrics"]["relmse"] for p in found["points"] if p["status"] != "error"]
@@ -101,7 +100,7 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
         for case in variants["cases"]:
             if case["scene"] == scene and not (scene == best["cases"][0]["scene"] and case["variant"] == search["variant"]):
                 lines.append(_row(case["variant"], _as_column(case), {}, figures))
-        lines.append(_row("ground truth (noise floor)", cols["reference"], {}, figures))
+        lines.append(_row("ground truth (noise floor)", cols["reference"], None, figures))
         lines.append("")
     return "\n".join(lines)
 
@@ -115,11 +114,11 @@ def _as_column(case: dict) -> dict:
             "ms": (case["timings"].get("realtime_ms") or {}).get("total")}
 
 
-def _row(label: str, col: dict, setting: dict, figures: list[str]) -> str:
+def _row(label: str, col: dict, setting: dict | None, figures: list[str]) -> str:
     def cell(value, spec=".4g"):
         return f"{value:{spec}}" if isinstance(value, (int, float)) and math.isfinite(value) else "\u2014"
 
-    shown = ", ".join(f"{k}={v:g}" for k, v in setting.items()) or "declared"
+    shown = "\u2014" if setting is None else ", ".join(f"{k}={v:g}" for k, v in setting.items()) or "declared"
     cells = [label, shown, cell(col["metrics"].get("ssim")), cell(col["metrics"].get("relmse")),
              cell(col["metrics"].get("flip")), *[cell(col["figures"].get(f)) for f in figures], cell(col["ms"], ".0f")]
     return "| " + " | ".join(cells) + " |"
