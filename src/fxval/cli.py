@@ -21,7 +21,7 @@ from fxval.errors import InputError, one_line
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
 EXR_HELP = ("write the obtained images as exact float32 EXRs, and the FLIP map as error.exr (default: half "
-            "floats, a quarter of the size, and the FLIP map in error.png and the viewer)")
+            "floats, a fifth of the size, and the FLIP map in error.png and the viewer)")
 
 
 class _Parser(argparse.ArgumentParser):
