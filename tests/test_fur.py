@@ -332,10 +332,16 @@ def test_too_few_shells_fail(fxval_case):
     assert {"figures.coverage_error", "figures.coverage_iou"} <= failed, failed
 
 
-def test_strands_twice_as_thick_fail(fxval_case, broken_variant):
-    name = broken_variant.edited("fur", "shells", "fat", {"0.5 * thickness * spacing": "1.0 * thickness * spacing"})
+def test_strands_half_as_thick_fail(fxval_case, broken_variant):
+    """Squares of the wrong side fail the shells' bounds: half as thick, relMSE (measured 0.436 against the
+    shells' 0.339, bound 0.361) and the coverage figures (coverage error 0.456, IoU 0.144). Twice as thick,
+    the former test, no longer fails at 320x180 since the strands' roots are area-uniform: relMSE 0.359 is
+    within its bound 0.361 and its coverage is nearer the reference's (coverage error 0.085 against the
+    shells' 0.102: the shells' squares cover less than the reference's round strands seen from the side)."""
+    name = broken_variant.edited("fur", "shells", "thin", {"0.5 * thickness * spacing": "0.25 * thickness * spacing"})
     case = fxval_case("fur", name, resolution=RES)
-    assert "relmse" in broken_variant.failures(case, "fur", "shells")
+    failed = broken_variant.failures(case, "fur", "shells")
+    assert {"relmse", "figures.coverage_error", "figures.coverage_iou"} <= failed, failed
 
 
 @pytest.mark.parametrize("scene", [None, "fur_cube"])
