@@ -58,9 +58,14 @@ def _ambient_occlusion(mi, dr):
     return AmbientOcclusion
 
 
+def register() -> None:
+    """Register this product's integrator (tests load it into scenes of their own)."""
+    register_integrator(INTEGRATOR, _ambient_occlusion)
+
+
 def prepare(job: ReferenceJob):
     mi = mitsuba()
-    register_integrator(INTEGRATOR, _ambient_occlusion)
+    register()
     ambient = [float(v) for v in job.geometry.scene.ambient.radiance]
     integrator = {"type": INTEGRATOR, "radius": float(job.params["radius"]), "ambient": ambient}
     scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, lights=False))
