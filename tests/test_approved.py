@@ -181,7 +181,8 @@ def test_the_stock_320x180_ssim_bounds_are_the_formula_of_their_measurement():
                 exact = a - tolerance("ssim", a, s)
                 digit = 10 ** (math.floor(math.log10(exact)) - 2)
                 # the comment's values are rounded: half a unit of their last digits, through the formula
-                half = [0.5 * 10 ** -len(v.split(".")[1]) for v in m.groups()[1:]]
+                # (a value with no decimal point, e.g. a noise floor of 1, is scripts/seed_at_best.py's %.4g)
+                half = [0.5 * 10 ** (-len(v.partition(".")[2]) if "." in v else len(v) - 4) for v in m.groups()[1:]]
                 slop = half[0] * (1 + 0.05) + 2 * half[1] + 1e-12
                 assert exact - digit - slop < bound <= exact + slop, (path.parent.name, table, bound, exact)
                 found += 1

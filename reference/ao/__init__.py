@@ -19,6 +19,8 @@ Outputs per pixel, each the mean over the pixel's footprint (box filter):
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
@@ -58,9 +60,8 @@ def _ambient_occlusion(mi, dr):
     return AmbientOcclusion
 
 
-def register() -> None:
-    """Register this product's integrator (tests load it into scenes of their own)."""
-    register_integrator(INTEGRATOR, _ambient_occlusion)
+# Registers the integrator once per process (tests load it into scenes of their own).
+register = partial(register_integrator, INTEGRATOR, _ambient_occlusion)
 
 
 def prepare(job: ReferenceJob):

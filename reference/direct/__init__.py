@@ -11,6 +11,8 @@ Ambient is off: the realtime ambient term is unoccluded and is validated by the 
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
@@ -51,9 +53,8 @@ def _direct_all_lights(mi, dr):
     return DirectAllLights
 
 
-def register() -> None:
-    """Register this product's integrator (bloom and thinlens render their images with it too)."""
-    register_integrator(INTEGRATOR, _direct_all_lights)
+# Registers the integrator once per process (bloom and thinlens render their images with it too).
+register = partial(register_integrator, INTEGRATOR, _direct_all_lights)
 
 
 def prepare(job: ReferenceJob):
