@@ -341,9 +341,18 @@ def test_fxval_run_lists_the_skipped_effects(tmp_path, capsys):
 
 
 def test_fxval_scene_describes_the_courtyard_and_writes_a_preview(tmp_path):
+    import os
+
+    env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")}
     out = subprocess.run([sys.executable, "-m", "fxval.cli", "scene", str(COURTYARD), "--preview",
-                          str(tmp_path / "p.png"), "--res", "320x180"], capture_output=True, text=True)
+                          str(tmp_path / "p.png"), "--res", "320x180"], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
+    # The bake is kept, so the user's next `fxval run` (or `fxval scene`) of it loads instead of baking.
+    from fxval.cache import RenderCache
+    from fxval.scene import load_scene
+    from fxval.scene.baked import load_baked
+
+    assert load_baked(RenderCache(tmp_path / "cache"), load_scene(str(COURTYARD))) is not None
     text = out.stdout
     assert "107 primitives" in text and "8 used" in text and "courtyard/ivy: 256x256, repeat, with alpha" in text
     assert "sun_west: lights" in text and "effects that apply: bloom, dof, fur, phong, shading, shadows, ssao" in text

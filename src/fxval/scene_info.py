@@ -83,11 +83,15 @@ def cmd_scene(args) -> int:
     from fxval.case import parse_resolution
     from fxval.effects import effects
     from fxval.scene import load_scene
+    from fxval.cache import RenderCache
+    from fxval.scene.baked import keep_baked
     from fxval.scene.geometry import build_geometry
 
     scene = load_scene(args.scene)
     resolution = parse_resolution(args.res)
-    geometry = build_geometry(scene)
+    cache = RenderCache()
+    geometry = build_geometry(scene, cache=cache)  # baked once: `fxval run` of the scene loads it, and back
+    keep_baked(cache, [geometry])
     for line in describe(geometry):
         print(line)
     path = Path(args.preview)
