@@ -63,7 +63,7 @@ def test_a_nan_variant_is_that_cases_error_and_the_good_case_is_judged(tmp_path)
     assert "Traceback" not in r.stdout + r.stderr
     out = project / "out"
     results = _load(out / "results.json")
-    assert results["schema_version"] == SCHEMA_VERSION == 4
+    assert results["schema_version"] == SCHEMA_VERSION == 5
     good, bad = results["cases"]
     assert (good["variant"], good["status"], good["passed"], good["error"]) == ("blinn_phong", "pass", True, None)
     assert (bad["variant"], bad["status"], bad["passed"]) == ("nan_phong", "error", False)
