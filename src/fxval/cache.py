@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import hashlib
 import io
+import contextlib
+import fcntl
 import json
 import os
 from pathlib import Path
@@ -44,6 +46,9 @@ def default_cache_dir() -> Path:
 def content_key(parts: dict) -> str:
     blob = json.dumps(parts, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
+
+
+_HELD: set[str] = set()  # the keys this process holds a claim on (RenderCache.claim)
 
 
 class RenderCache:
@@ -84,3 +89,24 @@ class RenderCache:
         np.savez(buf, **arrays)
         self.backend.write(key, buf.getvalue(), info, replace=self.refresh)
         self.misses += 1
+
+    @contextlib.contextmanager
+    def claim(self, key: str):
+        """Hold ``key`` for rendering: another process (an xdist worker, a second run) claiming the same key
+        waits here until this one's block ends, then finds the entry stored. A ``flock`` of a lock file in
+        the local folder (``claims/``), as :mod:`fxval.outdir` locks a folder; the kernel releases it when
+        the process dies, so a killed renderer never blocks the others. A key this process already holds
+        is not waited for (flock would wait on itself)."""
+        if key in _HELD:
+            yield
+            return
+        folder = Path(self.root) / "claims" / key[:2]
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder / f"{key}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            _HELD.add(key)
+            yield
+        finally:
+            _HELD.discard(key)
+            os.close(fd)  # closing the descriptor releases the lock

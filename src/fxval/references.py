@@ -249,18 +249,26 @@ def submit_reference(
                                params=merged)
     variant = engine.variant()
     key = _cache_key(prod, geometry, resolution, spp, seed, merged, variant)
-    hit = cache.load(key)
-    if hit is not None:
+    def cached(hit) -> ReferenceResult:
         images, info = hit
         if progress:
             progress(spp, spp)
-        done = ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
+        return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
+
+    hit = cache.load(key)
+    if hit is not None:
+        done = cached(hit)
         return PendingReference(lambda: done)
     rendering = engine.start(request, progress)
 
     def finish() -> ReferenceResult:
-        result, seconds = rendering.wait()
-        cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
+        # One process renders a key at a time (two xdist workers, two runs); one that waited here reads it.
+        with cache.claim(key):
+            hit = cache.load(key)
+            if hit is not None:
+                return cached(hit)
+            result, seconds = rendering.wait()
+            cache.store(key, result, {"seconds": seconds, "variant": variant, "spp": spp, "seed": seed})
         return ReferenceResult(result, seconds, spp, seed, False, variant)
 
     return PendingReference(finish)
