@@ -177,7 +177,10 @@ def _open(browser, index: Path):
 
 
 def _wait_ready(page, section_id: str):
-    viewer = page.locator(f'section.case[id="{section_id}"] .viewer')
+    section = page.locator(f'section.case[id="{section_id}"]')
+    if not section.locator("details").evaluate("d => d.open"):  # a case that passed or is unjudged: collapsed
+        section.locator("summary").click()
+    viewer = section.locator(".viewer")
     viewer.scroll_into_view_if_needed()
     page.wait_for_selector(f'section.case[id="{section_id}"] .viewer[data-state=ready]', timeout=30000)
     assert not viewer.locator(".status").is_visible()  # no "Loading the images..." left
