@@ -19,7 +19,7 @@ def main(report: Path, out: Path) -> None:
 
     from playwright.sync_api import sync_playwright
 
-    from fxval.browser import launch
+    from fxval.browser import launch, open_viewer
 
     out.mkdir(parents=True, exist_ok=True)
     cases = json.loads((report / "results.json").read_text())["cases"]
@@ -35,12 +35,7 @@ def main(report: Path, out: Path) -> None:
         page.goto((report / "index.html").as_uri())
         page.locator("table.matrix thead th", has_text=re.compile(r"^flip$")).click()
         page.screenshot(path=str(out / "summary.png"))
-        section = page.locator(f'section.case[id="{case_id}"]')
-        if not section.locator("details").evaluate("d => d.open"):  # passed and unjudged cases are collapsed
-            section.locator("summary").click()
-        viewer = section.locator(".viewer")
-        viewer.scroll_into_view_if_needed()
-        page.wait_for_selector(f'section.case[id="{case_id}"] .viewer[data-state=ready]', timeout=60000)
+        viewer = open_viewer(page, case_id, timeout_ms=60000)
         main_canvas = viewer.locator('canvas[data-role="main"]')
         box = main_canvas.bounding_box()
         page.mouse.move(box["x"] + box["width"] * 0.45, box["y"] + box["height"] * 0.55)

@@ -177,12 +177,9 @@ def _open(browser, index: Path):
 
 
 def _wait_ready(page, section_id: str):
-    section = page.locator(f'section.case[id="{section_id}"]')
-    if not section.locator("details").evaluate("d => d.open"):  # a case that passed or is unjudged: collapsed
-        section.locator("summary").click()
-    viewer = section.locator(".viewer")
-    viewer.scroll_into_view_if_needed()
-    page.wait_for_selector(f'section.case[id="{section_id}"] .viewer[data-state=ready]', timeout=30000)
+    from fxval.browser import open_viewer
+
+    viewer = open_viewer(page, section_id)
     assert not viewer.locator(".status").is_visible()  # no "Loading the images..." left
     return viewer
 

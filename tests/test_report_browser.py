@@ -71,12 +71,9 @@ def page(browser, report):
 
 
 def _viewer(page, case_id: str):
-    section = page.locator(f'section.case[id="{case_id}"]')
-    if not section.locator("details").evaluate("d => d.open"):  # a case that passed or is unjudged: collapsed
-        section.locator("summary").click()
-    viewer = section.locator(".viewer")
-    viewer.scroll_into_view_if_needed()
-    page.wait_for_selector(f'section.case[id="{case_id}"] .viewer[data-state=ready]', timeout=30000)
+    from fxval.browser import open_viewer
+
+    viewer = open_viewer(page, case_id)
     viewer.locator(".toolbar").hover()  # the viewer is the active one (F keys), no pixel is marked
     return viewer
 

@@ -22,3 +22,15 @@ def chromium_path() -> str:
 def launch(playwright):
     """A headless Chromium browser from a ``sync_playwright()`` context."""
     return playwright.chromium.launch(executable_path=chromium_path(), args=ARGS)
+
+
+def open_viewer(page, case_id: str, *, timeout_ms: int = 30000):
+    """The viewer of case ``case_id`` in a report open in ``page``, once its images are loaded: the case's
+    section is opened first where it is collapsed (the report opens failed and error cases only)."""
+    section = page.locator(f'section.case[id="{case_id}"]')
+    if not section.locator("details").evaluate("d => d.open"):
+        section.locator("summary").click()
+    viewer = section.locator(".viewer")
+    viewer.scroll_into_view_if_needed()
+    page.wait_for_selector(f'section.case[id="{case_id}"] .viewer[data-state=ready]', timeout=timeout_ms)
+    return viewer
