@@ -12,8 +12,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("xdist")
+import xdist  # noqa: F401  (in the test extras: a missing one is a broken set-up, never a skip)
 
 TESTS = """
 def test_shading(fxval_case):
