@@ -124,6 +124,7 @@ def test_refined_grid_halves_around_the_best():
 # ---- the regression bounds of the seed paper's failure-case scenes (issue 19) ---------------------------
 
 FAILURE_SCENES = {"dof": "atrium_far_focus", "bloom": "sunlit_window"}
+DEFAULT_RUN_FAILURE_SCENES = {**{e: (s,) for e, s in FAILURE_SCENES.items()}, "fur": ("fur_cube", "fur_tetra")}
 FAILURE_RES = (320, 180)
 FAILURE_VARIANTS = [(e, v, m) for e, names in (("dof", ["seed", "seed_running_mix", "seed_linear", "physical"]),
                                                ("bloom", ["seed", "seed_high_threshold", "seed_inner_weighted",
@@ -192,8 +193,9 @@ def test_the_default_run_has_the_failure_scenes_next_to_the_default_one():
     from fxval.effects import effect
     from fxval.run import plan
 
-    for effect_name, scene in FAILURE_SCENES.items():
+    for effect_name, scenes in DEFAULT_RUN_FAILURE_SCENES.items():
         eff = effect(effect_name)
         planned = {(c.variant, c.scene, c.mode) for c in plan([effect_name])}
-        assert planned == {(v, s, m) for v in eff.variants for s in (eff.default_scene, scene) for m in eff.modes}
-        assert {c.scene for c in plan([effect_name], scene="atrium")} == {"atrium"}  # a given scene is the only one
+        assert planned == {(v, s, m) for v in eff.variants for s in (eff.default_scene, *scenes) for m in eff.modes}
+        given = eff.default_scene  # a given scene is the only one
+        assert {c.scene for c in plan([effect_name], scene=given)} == {given}
