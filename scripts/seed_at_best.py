@@ -27,16 +27,18 @@ from pathlib import Path
 # Per effect: the seed variant, its free parameters' first grid (coarse, each spanning the declared value),
 # the figures its table shows, and its mode (default isolated: only the algorithm differs).
 SEARCHES = {
-    "dof": {"variant": "seed", "grid": {"blur_scale": [100, 200, 400, 800, 1600], "max_radius": [4, 8, 12, 16, 24]},
+    "dof": {"variant": "seed", "grid": {"blur_scale": [100, 200, 400, 800, 1600, 3200],
+                                        "max_radius": [4, 8, 12, 16, 24]},
             "figures": ["coc_error_px"]},
-    "bloom": {"variant": "seed", "grid": {"threshold": [0.02, 0.2, 1, 4], "radius": [4, 8, 16],
-                                          "strength": [0.25, 0.5, 1]},
+    "bloom": {"variant": "seed", "grid": {"threshold": [0.02, 0.2, 1, 4], "radius": [4, 8, 16, 32],
+                                          "strength": [0.125, 0.25, 0.5, 1]},
               "figures": ["energy_ratio", "hdr_flip"]},
-    "ssao": {"variant": "seed", "grid": {"radius": [0.25, 0.5, 1, 2], "samples": [8, 16, 32],
-                                         "bias": [0.005, 0.02, 0.05]},
+    "ssao": {"variant": "seed", "grid": {"radius": [0.125, 0.25, 0.5, 1, 2], "samples": [8, 16, 32, 64],
+                                         "bias": [0.005, 0.02, 0.05, 0.1]},
              "figures": ["mean_bias"]},
     # fur has one mode (end to end: its shells are drawn on the realtime pipeline's own frame).
-    "fur": {"variant": "seed", "mode": "end_to_end", "grid": {"shell_count": [8, 16, 32], "tip_fade": [0.25, 0.5, 1]},
+    "fur": {"variant": "seed", "mode": "end_to_end",
+            "grid": {"shell_count": [4, 8, 16, 32, 64], "tip_fade": [0, 0.5, 1], "inner_dark": [0, 0.4, 0.8]},
             "figures": ["coverage_iou", "coverage_error"]},
 }
 # fxval's exit statuses that end the script: bad input, interrupted, terminated (1, a case that fails its bounds,
@@ -87,7 +89,7 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
     measured = [p["metrics"]["relmse"] for p in found["points"] if p["status"] != "error"]
     lines = [f"## {name}", "", f"Grid: {grid}; {len(found['points'])} settings evaluated "
              f"({len(found['grids']) - 1} refinement round(s)), relMSE from {min(measured):.4g} to "
-             f"{max(measured):.4g}. Best setting: {changed}.", ""]
+             f"{max(measured):.4g}. Best setting: {changed}.{_edges(found)}", ""]
     figures = search["figures"]
     head = ["variant", "setting", "SSIM", "relMSE", "FLIP", *figures, "ms"]
     scenes = sorted({c["scene"] for c in variants["cases"]}, key=lambda s: (s != best["cases"][0]["scene"], s))
@@ -100,9 +102,34 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
         for case in variants["cases"]:
             if case["scene"] == scene and not (scene == best["cases"][0]["scene"] and case["variant"] == search["variant"]):
                 lines.append(_row(case["variant"], _as_column(case), {}, figures))
-        lines.append(_row("ground truth (noise floor)", cols["reference"], None, figures))
+        # The noise floor of this scene's reference (each scene has its own), from any case run on it.
+        floor = next(c["noise_floor"] for c in variants["cases"] if c["scene"] == scene and c.get("noise_floor"))
+        lines.append(_row("ground truth (noise floor)", {"metrics": floor, "figures": {}, "ms": None}, None, figures))
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + readings(name))
+
+
+def readings(name: str) -> list[str]:
+    """The effect's interpretation choices: per variant, each sentence of the paper it reads (quoted) and how."""
+    from fxval.effects import effect
+
+    taken: dict[tuple[str, str], list[str]] = {}  # a reading shared by variants is listed once, with all of them
+    for vname, variant in effect(name).variants.items():
+        for quoted, reading in variant.readings:
+            taken.setdefault((quoted, reading), []).append(vname)
+    lines = [f"- {', '.join(f'`{v}`' for v in names)}: \"{quoted}\": {reading}"
+             for (quoted, reading), names in taken.items()]
+    return ([f"Readings of the paper (the variants' declarations, shown by `fxval effects`):", "", *lines, ""]
+            if lines else [])
+
+
+def _edges(found: dict) -> str:
+    """A note naming each best value that sits on an edge of every grid searched (the optimum may lie beyond)."""
+    seen = {k: [v for g in found["grids"] for v in g.get(k, [])] for k in found["best_params"]}
+    edge = [f"`{k}` = {v:g} ({'highest' if v >= max(seen[k]) else 'lowest'} searched)"
+            for k, v in found["best_params"].items() if seen[k] and v in (min(seen[k]), max(seen[k]))
+            and len(set(seen[k])) > 1]
+    return f" On the grid's edge: {', '.join(edge)}." if edge else " Every best value is inside the grid."
 
 
 def _changed(found: dict) -> dict:

@@ -123,25 +123,37 @@ def test_a_run_on_the_farm_judges_as_the_run_in_process(farm, tmp_path):
 
     specs = plan(["shading"], resolution=RES)
     here = run(specs, None, cache=RenderCache(tmp_path / "here"), quiet=True)
-    there = run(specs, None, cache=RenderCache(tmp_path / "farm"), quiet=True, engine=_borrowed(farm))
+    # keep_engine: the module's farm stays open for the next tests
+    there = run(specs, None, cache=RenderCache(tmp_path / "farm"), quiet=True, engine=farm, keep_engine=True)
     assert [c.metrics for c in there.cases] == [c.metrics for c in here.cases]
     assert all(not c.timings["reference_cached"] for c in there.cases)
     assert there.environment["mitsuba_variant"] == farm.chosen  # what rendered the references
 
 
-def _borrowed(farm):
-    """The module's farm, for a run that closes its engine when it ends (the next test still needs it)."""
+def test_a_best_search_on_the_farm_finds_what_the_search_in_process_finds(farm, tmp_path, monkeypatch):
+    """``fxval sweep --best --cluster``: every round and the report's run on one engine, the same points."""
+    import json
 
-    class Borrowed:
-        remote = True
+    from fxval.cli import main
 
-        def __getattr__(self, name):
-            return getattr(farm, name)
+    def sweep(where: str, *farm_options: str) -> dict:
+        monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path / f"cache-{where}"))
+        status = main(["sweep", "ssao", "--variant", "seed", "--param", "samples=4,8", "--best", "--refine", "0",
+                       "--mode", "isolated", "--res", "64x36", "--quiet", *farm_options,
+                       "--out", str(tmp_path / where)])
+        assert status in (0, 1)  # judged (64x36 has no bounds of its own: unjudged is 1)
+        return json.loads((tmp_path / where / "results.json").read_text())
 
-        def close(self):
-            pass
+    from distributed import get_task_stream
 
-    return Borrowed()
+    here = sweep("here")
+    with get_task_stream(client=farm.client) as stream:
+        there = sweep("farm", "--cluster", farm.client.scheduler.address)
+    passes = [t for t in stream.data if str(t["key"]).startswith("fxval-pass-")]
+    assert passes, "the farm's workers rendered none of the references' passes"
+    assert [(p["params"], p["metrics"]) for p in there["sweep"]["best"]["points"]] == \
+        [(p["params"], p["metrics"]) for p in here["sweep"]["best"]["points"]]
+    assert farm.client.scheduler_info()["workers"]  # the module's farm is still up (the sweep did not close it)
 
 
 def test_a_worker_with_other_code_refuses_its_pass(atrium):
@@ -163,9 +175,12 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_an_unreachable_scheduler_is_one_line_and_exit_2_before_rendering(tmp_path):
+@pytest.mark.parametrize("command", [["run", "--effects", "shading"],
+                                     ["sweep", "ssao", "--variant", "seed", "--param", "samples=4,8", "--best"]],
+                         ids=["run", "sweep"])
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_before_rendering(tmp_path, command):
     address = f"tcp://127.0.0.1:{_free_port()}"
-    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--res", "64x36",
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", *command, "--res", "64x36",
                            "--quiet", "--cluster", address, "--out", str(tmp_path / "out")],
                           env={**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")},
                           capture_output=True, text=True, timeout=120)

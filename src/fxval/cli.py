@@ -75,6 +75,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="with --best: N rounds of refinement around the best point (0-4, default 1)")
     _judging_options(sw)
     _junit_option(sw)
+    _farm_options(sw)
 
     from fxval import baselines, compare_cli, diff
 
@@ -291,18 +292,26 @@ def cmd_sweep(args) -> int:
         ["fxval", "sweep", args.effect, "--variant", args.variant, *[a for p in args.param for a in ("--param", p)],
          *(["--mode", args.mode] if args.mode else []), *(["--best"] if args.best else [])])
     out = Path(args.out)
-    judging = {"project": project, "threshold_options": _threshold_options(args), "approved": _approved(args, project)}
-    sweep = {"effect": args.effect, "variant": args.variant, "params": grid}
-    if args.best:
-        from fxval.errors import CaseError
+    from fxval.farm import engine_for
 
-        try:
-            specs, sweep["best"] = _best_search(args, grid, cache, judging)
-        except CaseError as err:  # nothing measurable: no best, and no report that would pretend one
-            print(f"fxval: no best setting of {args.effect}/{args.variant}: {err}", file=sys.stderr)
-            return EXIT_FAILED
-    result = run(specs, out, cache=cache, quiet=args.quiet, command=command, exr=args.exr,
-                 sweep=sweep, **judging)
+    engine = engine_for(cluster=args.cluster, workers=args.workers, project=project, quiet=args.quiet)
+    # One engine for every round of a --best search and the report's run: a farm's workers keep their scenes.
+    judging = {"project": project, "threshold_options": _threshold_options(args), "approved": _approved(args, project),
+               "engine": engine, "keep_engine": True}
+    sweep = {"effect": args.effect, "variant": args.variant, "params": grid}
+    try:
+        if args.best:
+            from fxval.errors import CaseError
+
+            try:
+                specs, sweep["best"] = _best_search(args, grid, cache, judging)
+            except CaseError as err:  # nothing measurable: no best, and no report that would pretend one
+                print(f"fxval: no best setting of {args.effect}/{args.variant}: {err}", file=sys.stderr)
+                return EXIT_FAILED
+        result = run(specs, out, cache=cache, quiet=args.quiet, command=command, exr=args.exr,
+                     sweep=sweep, **judging)
+    finally:
+        engine.close()
     console = Console() if Console().is_terminal else Console(width=160)
     _print_summary(console, result)
     print(f"report: {(out / 'index.html').resolve()}")

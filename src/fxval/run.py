@@ -616,7 +616,7 @@ class CaseWork:
 def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: bool = False,
         command: str = "", project=None, sweep: dict | None = None, exr: bool = False,
         out_option: str = "--out", threshold_options: list[str] | tuple = (), approved=None,
-        compare_to: Path | None = None, engine=None) -> RunResult:
+        compare_to: Path | None = None, engine=None, keep_engine: bool = False) -> RunResult:
     """Render and judge ``specs``; write results.json and index.html into ``out_dir`` (if given).
 
     The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
@@ -626,7 +626,8 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     ``compare_to`` (an earlier report folder or its results.json, only read; refused before rendering
     when it is not one) adds what changed since it to the report (:func:`fxval.report.write_report`).
     ``out_dir`` is replaced only when fxval made it (see :mod:`fxval.outdir`); ``out_option`` names it in
-    the error otherwise.
+    the error otherwise. ``engine`` (:func:`fxval.farm.open_engine`) is closed when the run ends, unless
+    ``keep_engine`` (a caller that runs again on it, as ``fxval sweep --best``, closes it itself).
     """
     from fxval.config import resolve_bounds
     from fxval.outdir import OutputFolder
@@ -659,6 +660,8 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             output.land()
         return result
     finally:
+        if keep_engine:
+            runner.engine = None  # the caller's to close
         runner.release()
         if output is not None:
             output.discard()
