@@ -255,3 +255,20 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
         assert exact.dtype == np.float32 and exact.shape == (90, 160, 3)
         shown = decode(read_view(out / case["images"][f"{side}_view"])[1])
         assert np.all(np.abs(shown - exact) <= np.abs(exact) / 2048 + 2.0 ** -25)
+
+
+def test_progress_in_a_log_is_one_line_per_finished_render(tmp_path):
+    """Not a terminal (CI, ``make report > log``): rich would draw its bars once, at the end; a line is
+    written as each reference and realtime render completes instead, and no bar is drawn."""
+    import os
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--res", "64x36",
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")})
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert any(line.startswith("done: reference direct / calibration") for line in lines), proc.stderr
+    assert any(line.startswith("done: realtime shading/blinn_phong / calibration") for line in lines), proc.stderr
+    assert "\u2501" not in proc.stderr  # no bar

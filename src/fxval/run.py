@@ -88,23 +88,28 @@ def environment() -> dict:
 
 
 class Progress:
-    """Progress on stderr (rich), silent when quiet."""
+    """Progress on stderr, silent when quiet: rich's bars on a terminal; elsewhere (a CI log, ``make report >
+    log``), where bars would only be drawn once at the end, one plain line as each task completes."""
 
     def __init__(self, quiet: bool = False):
         self.quiet = quiet
         self._progress = None
+        self._console = None
 
     def __enter__(self):
         if not self.quiet:
             from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress as RichProgress, TextColumn
-            from rich.progress import TimeElapsedColumn
 
-            self._progress = RichProgress(
-                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                console=Console(stderr=True), transient=False,
-            )
-            self._progress.__enter__()
+            self._console = Console(stderr=True)
+            if self._console.is_terminal:
+                from rich.progress import BarColumn, MofNCompleteColumn, Progress as RichProgress, TextColumn
+                from rich.progress import TimeElapsedColumn
+
+                self._progress = RichProgress(
+                    TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=self._console, transient=False,
+                )
+                self._progress.__enter__()
         return self
 
     def __exit__(self, *exc):
@@ -112,10 +117,29 @@ class Progress:
             self._progress.__exit__(*exc)
 
     def task(self, description: str, total: int):
-        if self._progress is None:
+        if self._progress is not None:
+            task_id = self._progress.add_task(description, total=total)
+            return lambda done, total_: self._progress.update(task_id, completed=done, total=total_)
+        if self._console is None:
             return lambda done, total_: None
-        task_id = self._progress.add_task(description, total=total)
-        return lambda done, total_: self._progress.update(task_id, completed=done, total=total_)
+        return _LoggedTask(self._console, description, time.perf_counter())
+
+
+@dataclass
+class _LoggedTask:
+    """A task's one line in a log, written when it completes (or the first time it reports all done)."""
+
+    console: object
+    description: str
+    started: float
+    finished: bool = False
+
+    def __call__(self, done, total) -> None:
+        if not self.finished and total and done >= total:
+            self.finished = True
+            self.console.print(f"done: {self.description} ({done}/{total}, "
+                               f"{time.perf_counter() - self.started:.1f} s)", markup=False, highlight=False,
+                               soft_wrap=True)
 
 
 @dataclass
