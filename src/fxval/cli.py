@@ -54,6 +54,24 @@ def _parser() -> argparse.ArgumentParser:
     _judging_options(r)
     _junit_option(r)
 
+    _sweep_parser(sub)
+
+    from fxval import baselines, compare_cli, diff
+
+    compare_cli.add_parser(sub)
+    diff.add_parser(sub)
+    baselines.add_approve_parser(sub)
+
+    sub.add_parser("info", help="GL renderer, Mitsuba variant and why it was chosen")
+    sub.add_parser("scenes", help="list the embedded scenes")
+    from fxval import scene_info
+
+    scene_info.add_parser(sub)
+    sub.add_parser("effects", help="list effects and their variants")
+    return p
+
+
+def _sweep_parser(sub) -> None:
     sw = sub.add_parser("sweep", help="run one variant over a grid of parameter values, with charts")
     sw.add_argument("effect")
     sw.add_argument("--variant", required=True)
@@ -76,20 +94,6 @@ def _parser() -> argparse.ArgumentParser:
     _judging_options(sw)
     _junit_option(sw)
     _farm_options(sw)
-
-    from fxval import baselines, compare_cli, diff
-
-    compare_cli.add_parser(sub)
-    diff.add_parser(sub)
-    baselines.add_approve_parser(sub)
-
-    sub.add_parser("info", help="GL renderer, Mitsuba variant and why it was chosen")
-    sub.add_parser("scenes", help="list the embedded scenes")
-    from fxval import scene_info
-
-    scene_info.add_parser(sub)
-    sub.add_parser("effects", help="list effects and their variants")
-    return p
 
 
 def _judging_options(p) -> None:
