@@ -30,7 +30,7 @@ SEARCHES = {
     "dof": {"variant": "seed", "grid": {"blur_scale": [100, 200, 400, 800, 1600, 3200],
                                         "max_radius": [4, 8, 12, 16, 24]},
             "figures": ["coc_error_px"]},
-    "bloom": {"variant": "seed", "grid": {"threshold": [0.02, 0.2, 1, 4], "radius": [4, 8, 16, 32],
+    "bloom": {"variant": "seed", "grid": {"threshold": [0.02, 0.2, 1, 4], "radius": [4, 8, 16, 32, 64],
                                           "strength": [0.125, 0.25, 0.5, 1]},
               "figures": ["energy_ratio", "hdr_flip"]},
     "ssao": {"variant": "seed", "grid": {"radius": [0.125, 0.25, 0.5, 1, 2], "samples": [8, 16, 32, 64],
@@ -89,7 +89,7 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
     measured = [p["metrics"]["relmse"] for p in found["points"] if p["status"] != "error"]
     lines = [f"## {name}", "", f"Grid: {grid}; {len(found['points'])} settings evaluated "
              f"({len(found['grids']) - 1} refinement round(s)), relMSE from {min(measured):.4g} to "
-             f"{max(measured):.4g}. Best setting: {changed}.{_edges(found)}", ""]
+             f"{max(measured):.4g}. Best setting: {changed}.{_edges(name, search['variant'], found)}", ""]
     figures = search["figures"]
     head = ["variant", "setting", "SSIM", "relMSE", "FLIP", *figures, "ms"]
     scenes = sorted({c["scene"] for c in variants["cases"]}, key=lambda s: (s != best["cases"][0]["scene"], s))
@@ -123,12 +123,21 @@ def readings(name: str) -> list[str]:
             if lines else [])
 
 
-def _edges(found: dict) -> str:
-    """A note naming each best value that sits on an edge of every grid searched (the optimum may lie beyond)."""
+def _edges(name: str, variant: str, found: dict) -> str:
+    """A note naming each best value that sits on an edge of every grid searched (the optimum may lie beyond),
+    and whether that edge is the parameter's own limit (declared minimum or maximum: nothing lies beyond)."""
+    from fxval.effects import effect
+
+    params = {p.name: p for p in effect(name).variant(variant).params}
     seen = {k: [v for g in found["grids"] for v in g.get(k, [])] for k in found["best_params"]}
-    edge = [f"`{k}` = {v:g} ({'highest' if v >= max(seen[k]) else 'lowest'} searched)"
-            for k, v in found["best_params"].items() if seen[k] and v in (min(seen[k]), max(seen[k]))
-            and len(set(seen[k])) > 1]
+    edge = []
+    for k, v in found["best_params"].items():
+        if not seen[k] or len(set(seen[k])) < 2 or v not in (min(seen[k]), max(seen[k])):
+            continue
+        high = v >= max(seen[k])
+        limit = params[k].maximum if high else params[k].minimum
+        edge.append(f"`{k}` = {v:g} ({'highest' if high else 'lowest'} searched"
+                    + (", the parameter's declared limit" if limit is not None and v == limit else "") + ")")
     return f" On the grid's edge: {', '.join(edge)}." if edge else " Every best value is inside the grid."
 
 
