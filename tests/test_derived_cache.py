@@ -199,3 +199,26 @@ def test_the_code_digest_follows_the_closure_and_the_libraries():
     assert base != derived.code_digest("fxval.viewdata")
     assert base != derived.code_digest("fxval.compare", parts={"gl": "another renderer"})
     assert "flip-evaluator" in derived.LIBRARIES and "scikit-image" in derived.LIBRARIES
+
+
+def test_a_warm_run_loads_neither_trimesh_nor_mitsuba(tmp_path):
+    """Everything cached (renders, the baked scene, derived values): the run needs the choice of Mitsuba
+    variant for its keys but not Mitsuba itself, and the baked geometry but not trimesh (1.4 s and 1.8 s of
+    a warm run's start before: the closure's spec lookups imported fxval.mitsuba_bsdf, and geometry imported
+    trimesh at its top). The first run loads both (it renders and bakes)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys; from fxval.cli import main; "
+            f"status = main(['run', '--effects', 'shading', '--res', '64x36', '--quiet', '--out', {str(tmp_path / 'out')!r}]); "
+            "print(status, sorted(m for m in ('trimesh', 'mitsuba', 'drjit') if m in sys.modules))")
+    env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")}
+
+    def run() -> str:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout.strip().splitlines()[-1]
+
+    assert run() == "0 ['drjit', 'mitsuba', 'trimesh']"
+    assert run() == "0 []"

@@ -166,14 +166,25 @@ def choose(*, use_cache: bool = True) -> Choice:
     return chosen
 
 
-_ACTIVE: Choice | None = None
+_ACTIVE: Choice | None = None  # the variant set in this process's Mitsuba
+_CHOSEN: Choice | None = None  # the variant this process renders with, once chosen
+
+
+def chosen() -> Choice:
+    """The variant this process renders with: :func:`choose`'s answer, once per process, without importing
+    Mitsuba (cache keys and results.json need only its name: a run whose renders are all cached never loads
+    Mitsuba and Dr.Jit, about 1.4 s). :func:`mitsuba` sets the same one."""
+    global _CHOSEN
+    if _CHOSEN is None:
+        _CHOSEN = _ACTIVE or choose()
+    return _CHOSEN
 
 
 def mitsuba():
     """Import Mitsuba with the chosen variant set (once per process) and return the module."""
     global _ACTIVE
     if _ACTIVE is None:
-        choice = choose()
+        choice = chosen()
         if choice.libllvm:
             os.environ["DRJIT_LIBLLVM_PATH"] = choice.libllvm
         import mitsuba as mi
@@ -186,6 +197,7 @@ def mitsuba():
 
 
 def active_choice() -> Choice:
+    """The variant set in this process's Mitsuba (imported and set here if it was not)."""
     mitsuba()
     assert _ACTIVE is not None
     return _ACTIVE

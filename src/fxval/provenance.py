@@ -58,10 +58,30 @@ def _parsed_imports(source: bytes, filename: str, package: str) -> frozenset[str
 
 
 def _spec_of(name: str):
-    try:
-        return importlib.util.find_spec(name)
-    except (ImportError, ValueError, AttributeError):  # `from fxval.x import function`: not a module
-        return None
+    """The module spec of ``name``, found as the import system would find it, without importing anything:
+    importlib.util.find_spec imports a dotted name's parents, so that `from fxval.mitsuba_bsdf import X`
+    (X a class) would load Mitsuba just to learn that X is not a module."""
+    module = sys.modules.get(name)
+    if module is not None and getattr(module, "__spec__", None) is not None:
+        return module.__spec__
+    parent, _, _ = name.rpartition(".")
+    path = None
+    if parent:
+        parent_spec = _spec_of(parent)
+        if parent_spec is None or parent_spec.submodule_search_locations is None:
+            return None  # the parent is a module: `name` is something defined in it, not a module
+        path = list(parent_spec.submodule_search_locations)
+    for finder in sys.meta_path:
+        find = getattr(finder, "find_spec", None)
+        if find is None:
+            continue
+        try:
+            spec = find(name, path)
+        except (ImportError, ValueError, AttributeError):
+            continue
+        if spec is not None:
+            return spec
+    return None
 
 
 @lru_cache(maxsize=None)

@@ -189,9 +189,9 @@ class InProcess:
     remote = False
 
     def variant(self) -> str:
-        from fxval.mitsuba_env import active_choice
+        from fxval.mitsuba_env import chosen
 
-        return active_choice().variant
+        return chosen().variant
 
     def start(self, request: ReferenceRequest, progress) -> "_RenderHere":
         return _RenderHere(request, progress)

@@ -71,9 +71,9 @@ def plan(
 
 def environment() -> dict:
     from fxval.gl import renderer_info, timing_source
-    from fxval.mitsuba_env import active_choice
+    from fxval.mitsuba_env import chosen
 
-    choice = active_choice()
+    choice = chosen()
     return {
         **renderer_info(),
         "realtime_timing": timing_source(),
@@ -187,7 +187,7 @@ class Runner:
         case, so that a compile error names the variant's own file and line before any reference renders.
         """
         from fxval.gl import context
-        from fxval.mitsuba_env import active_choice
+        from fxval.mitsuba_env import chosen
 
         for spec in specs:
             eff = effect(spec.effect)
@@ -210,7 +210,7 @@ class Runner:
             if (spec.effect, spec.variant) not in compiled:
                 compiled.add((spec.effect, spec.variant))
                 self._compile_user_variant(spec)
-        active_choice()
+        chosen()  # a Mitsuba that no variant works with is an error now (choose() probes), before rendering
         from fxval.scene.baked import keep_baked
 
         keep_baked(self.cache, self._geometry.values())  # the input is good: new bakes are kept for later runs
@@ -456,7 +456,7 @@ class Runner:
         more of either, as DoF's discs or fur's shell counts do), with the GL renderer and Mitsuba variant.
         With ``write`` (plots), the files it writes land in the case's folder."""
         from fxval.gl import renderer_info
-        from fxval.mitsuba_env import active_choice
+        from fxval.mitsuba_env import chosen
         from fxval.references import _source_digest
 
         spec, eff = work.spec, work.eff
@@ -467,7 +467,7 @@ class Runner:
                       "effect_params": eff.reference_params}}
         code = self._code(realtime=_realtime_sources_digest(eff, work.variant),
                           reference=_source_digest(product(eff.reference)), gl=str(renderer_info()),
-                          mitsuba=active_choice().variant)
+                          mitsuba=chosen().variant)
         if write is None:
             return derived.cached(self.cache, kind, inputs=inputs, code=code, compute=compute)
         folder = work.out_dir / self._paths(work)[0]

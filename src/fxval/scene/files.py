@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from fxval.errors import InputError
 from fxval.inputfiles import file_problem
@@ -78,17 +77,22 @@ def recording_reads() -> Iterator[list[Path]]:
         _READS.reset(token)
 
 
-class _RecordingResolver(trimesh.resolvers.FilePathResolver):
-    """trimesh's resolver of the files a mesh file names (an OBJ's MTL, its textures), noting each one read."""
+def _recording_resolver(path: str):
+    """trimesh's resolver of the files a mesh file names (an OBJ's MTL, its textures), noting each one read
+    (trimesh is imported here, not at the top: a run whose scenes are baked never loads it)."""
+    import trimesh
 
-    def get(self, name: str):
-        data = super().get(name)
-        for candidate in (name.strip(), name.strip().lstrip("/"), os.path.split(name)[-1]):  # as super().get
-            with contextlib.suppress(ValueError):
-                if self.absolute(candidate).exists():
-                    note_read(self.absolute(candidate))
-                    break
-        return data
+    class RecordingResolver(trimesh.resolvers.FilePathResolver):
+        def get(self, name: str):
+            data = super().get(name)
+            for candidate in (name.strip(), name.strip().lstrip("/"), os.path.split(name)[-1]):  # as super().get
+                with contextlib.suppress(ValueError):
+                    if self.absolute(candidate).exists():
+                        note_read(self.absolute(candidate))
+                        break
+            return data
+
+    return RecordingResolver(path)
 
 
 def where_of(spec) -> str:
@@ -109,9 +113,11 @@ def read_file_mesh(scene, spec) -> tuple[list[Primitive], dict[str, FileMaterial
 
 
 def _trimesh_load(path: Path, spec):
+    import trimesh
+
     note_read(path)
     try:
-        return trimesh.load(str(path), force="scene", process=False, resolver=_RecordingResolver(str(path)))
+        return trimesh.load(str(path), force="scene", process=False, resolver=_recording_resolver(str(path)))
     except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
         reason = f"{type(err).__name__}: {' '.join(str(err).split())}"  # one line, whatever trimesh says
         if isinstance(err, ImportError) and not _is_utf8(path):
@@ -129,6 +135,8 @@ def _is_utf8(path: Path) -> bool:
 
 
 def _read_trimesh(path: Path, spec) -> tuple[list[Primitive], dict[str, FileMaterial]]:
+    import trimesh
+
     loaded = _trimesh_load(path, spec)
     prims, materials = [], {}
     for node in loaded.graph.nodes_geometry:

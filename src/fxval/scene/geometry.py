@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
+# trimesh (1-2 s to import) is imported by the functions that make shapes: a run whose scenes are all baked
+# (fxval.scene.baked) never loads it.
 from fxval.errors import InputError
 from fxval.scene.files import FileMaterial, Primitive, read_file_mesh, recording_reads, where_of
 from fxval.scene.model import (
@@ -61,6 +62,8 @@ class TriangleMesh:
 
 
 def transform_matrix(t: Transform) -> np.ndarray:
+    import trimesh
+
     scale = np.asarray(t.scale if isinstance(t.scale, tuple) else (t.scale,) * 3, dtype=np.float64)
     rx, ry, rz = (math.radians(a) for a in t.rotate)
     rot = (
@@ -74,6 +77,8 @@ def transform_matrix(t: Transform) -> np.ndarray:
 
 
 def _plane(size: tuple[float, float]) -> trimesh.Trimesh:
+    import trimesh
+
     w, d = size[0] / 2, size[1] / 2
     v = np.array([[-w, 0, -d], [w, 0, -d], [w, 0, d], [-w, 0, d]], dtype=np.float64)
     return trimesh.Trimesh(v, np.array([[0, 2, 1], [0, 3, 2]]), process=False)
@@ -81,6 +86,8 @@ def _plane(size: tuple[float, float]) -> trimesh.Trimesh:
 
 def _tetrahedron(edge: float) -> trimesh.Trimesh:
     """A regular tetrahedron of edge ``edge``, centroid at the origin, one vertex on +Y, faces outwards."""
+    import trimesh
+
     top = np.array([0.0, 1.0, 0.0])
     base = [np.array([math.sqrt(8 / 9) * math.cos(a), -1 / 3, math.sqrt(8 / 9) * math.sin(a)])
             for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)]
@@ -91,6 +98,8 @@ def _tetrahedron(edge: float) -> trimesh.Trimesh:
 
 
 def _procedural(spec) -> trimesh.Trimesh:
+    import trimesh
+
     if isinstance(spec, SphereMesh):
         return trimesh.creation.icosphere(subdivisions=spec.subdivisions, radius=spec.radius)
     if isinstance(spec, BoxMesh):
