@@ -248,3 +248,36 @@ def test_approve_never_replaces_a_users_file(tmp_path):
                 "--baselines", folder, cwd=proj)
     _assert_refused(proc, "--baselines", f"{stem}.exr")
     assert _snapshot(tmp_path) == before
+
+
+def test_ctrl_c_during_the_import_of_mitsuba_waits_for_it(tmp_path):
+    """SIGINT arriving while Dr.Jit is half imported (here: as drjit.ast is looked up) is held until Mitsuba
+    is whole, then raised. Before, the import was cut short, and the next one failed ("partially initialized
+    module 'drjit'") or nanobind aborted the process: an interrupted run exited -6, not 130 (seen in
+    test_signals_remove_the_staging_folder once warm runs stopped importing Mitsuba before the staging
+    folder appeared)."""
+    code = """
+import os, signal, sys
+from fxval import mitsuba_env
+
+class Trip:
+    def find_spec(self, name, path=None, target=None):
+        if name == "drjit.ast":  # imported by drjit/__init__ after its extension registered its types
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, Trip())
+try:
+    mitsuba_env.mitsuba()
+    print("not interrupted")
+except KeyboardInterrupt:
+    print("interrupted")
+print("variant", mitsuba_env.mitsuba().variant())
+"""
+    from fxval.mitsuba_env import chosen
+
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env=_env(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[:2] == ["interrupted", f"variant {chosen().variant}"], proc.stdout

@@ -12,12 +12,15 @@ then ``scalar_rgb`` (always works, about 3x slower on this project's scenes).
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
+import threading
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -187,13 +190,36 @@ def mitsuba():
         choice = chosen()
         if choice.libllvm:
             os.environ["DRJIT_LIBLLVM_PATH"] = choice.libllvm
-        import mitsuba as mi
+        with _signals_held():
+            import mitsuba as mi
 
-        mi.set_variant(choice.variant)
+            mi.set_variant(choice.variant)
         _ACTIVE = choice
     import mitsuba as mi
 
     return mi
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM wait until the block ends, then arrive as they would have (main thread only).
+
+    An import of Dr.Jit cut short by Ctrl-C leaves its extension's types registered and the module half
+    made; the next import (a clean-up's, a retry's) then fails or aborts the process in nanobind
+    ("refusing to add duplicate key"), so an interrupted run would not exit 130 with its staging removed."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: held.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(held):
+            signal.raise_signal(s)  # to the handler that was there (SIG_IGN under nohup: nothing)
 
 
 def active_choice() -> Choice:
