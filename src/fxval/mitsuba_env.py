@@ -211,8 +211,9 @@ def _signals_held():
         yield
         return
     held: list[int] = []
+    # A handler installed outside Python (getsignal gives None) could not be put back: that signal is left be.
     previous = {s: signal.signal(s, lambda signum, frame: held.append(signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
+                for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) is not None}
     try:
         yield
     finally:
