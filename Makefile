@@ -4,7 +4,8 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.fxval-installed
 ARGS ?=
-PYTEST_ARGS ?=
+# The suite on every core (pytest-xdist), at most 4 workers: each may hold a few GB of renders.
+PYTEST_ARGS ?= -n auto --maxprocesses=4
 
 .PHONY: setup report test bench clean distclean
 

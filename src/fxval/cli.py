@@ -129,6 +129,8 @@ def _farm_options(p) -> None:
                    "(e.g. tcp://host:8786; fxval.farm)")
     p.add_argument("--workers", type=int, metavar="N", help="render references on N local worker processes "
                    "(a Dask LocalCluster)")
+    p.add_argument("--jobs", type=int, metavar="N", help="render references and compute metrics on N worker "
+                   "processes besides this one, without Dask (fxval.pool; default 1: all in this process)")
 
 
 def _exit_status(result) -> int:
@@ -156,7 +158,8 @@ def cmd_run(args) -> int:
     _junit_target(args)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     out = Path(args.out)
-    engine = engine_for(cluster=args.cluster, workers=args.workers, project=project, quiet=args.quiet)
+    engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, project=project,
+                        quiet=args.quiet)
     result = run(specs, out, cache=cache, engine=engine, quiet=args.quiet, exr=args.exr,
                  command=command_line() or _reproduce(args),
                  project=project, threshold_options=_threshold_options(args), approved=_approved(args, project),
@@ -298,7 +301,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     from fxval.farm import engine_for
 
-    engine = engine_for(cluster=args.cluster, workers=args.workers, project=project, quiet=args.quiet)
+    engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, project=project,
+                        quiet=args.quiet)
     # One engine for every round of a --best search and the report's run: a farm's workers keep their scenes.
     judging = {"project": project, "threshold_options": _threshold_options(args), "approved": _approved(args, project),
                "engine": engine, "keep_engine": True}

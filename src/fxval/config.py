@@ -9,6 +9,7 @@
     cache = ".fxval-cache"                 # render cache, a folder or a store URL (s3://bucket/prefix)
     cluster = "tcp://scheduler:8786"       # render references on this Dask scheduler (fxval.farm)
     workers = 4                            # or on a LocalCluster of this many worker processes
+    jobs = 2                               # or without Dask, on this many worker processes (fxval.pool)
 
 Thresholds, in the file or inline, per effect and variant, optionally per scene::
 
@@ -70,7 +71,7 @@ from fxval.inputfiles import file_problem, folder_problem, read_text
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
 
-KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers"}
+KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers", "jobs"}
 VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params", "options"}
 PARAM_KEYS = {"default", "minimum", "maximum", "doc"}
 
@@ -86,6 +87,7 @@ class ProjectConfig:
     cache: Path | str | None = None  # a folder, or a store URL (fxval.store)
     cluster: str | None = None  # a Dask scheduler's address (fxval.farm)
     workers: int | None = None  # worker processes of a local Dask cluster
+    jobs: int | None = None  # worker processes of fxval.pool (no Dask)
 
 
 def _read_toml(path: Path, what: str = "file") -> dict:
@@ -243,15 +245,18 @@ def load_project(start: Path | None = None, *, pyproject: Path | None = None) ->
 
 
 def _read_farm(table: dict, source: str, cfg: ProjectConfig) -> None:
-    """``cluster`` (a scheduler address, a string) and ``workers`` (a positive integer), not both."""
-    cluster, workers = table.get("cluster"), table.get("workers")
+    """``cluster`` (a scheduler address, a string), ``workers`` or ``jobs`` (positive integers): one."""
+    cluster, workers, jobs = table.get("cluster"), table.get("workers"), table.get("jobs")
     if cluster is not None and (not isinstance(cluster, str) or not cluster):
         raise InputError(f"{source}: 'cluster' must be a Dask scheduler address (a string), got {_got(cluster)}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"{source}: 'workers' must be a positive integer, got {_got(workers)}")
-    if cluster is not None and workers is not None:
-        raise InputError(f"{source}: 'cluster' and 'workers' both given; give one of them")
-    cfg.cluster, cfg.workers = cluster, workers
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise InputError(f"{source}: 'jobs' must be a positive integer, got {_got(jobs)}")
+    given = [k for k, v in (("cluster", cluster), ("workers", workers), ("jobs", jobs)) if v is not None]
+    if len(given) > 1:
+        raise InputError(f"{source}: {' and '.join(repr(k) for k in given)} both given; give one of them")
+    cfg.cluster, cfg.workers, cfg.jobs = cluster, workers, jobs
 
 
 def project_bounds(cfg: ProjectConfig, effect_name: str, variant: str, scene: str) -> dict[str, float]:

@@ -35,7 +35,7 @@ import numpy as np
 from fxval.cache import RenderCache, content_key
 from fxval.files import atomic_write_bytes
 
-__all__ = ["Derived", "cached", "cached_files", "code_digest", "input_digest"]
+__all__ = ["Derived", "cached", "cached_files", "cached_later", "code_digest", "input_digest"]
 
 # The libraries whose arithmetic derived values use: their versions are part of every code digest.
 LIBRARIES = ("numpy", "scipy", "scikit-image", "flip-evaluator", "matplotlib", "pillow", "moderngl",
@@ -164,16 +164,42 @@ def cached(cache: RenderCache, kind: str, *, inputs: Mapping, code: str,
     Derived
         With ``cached`` True when it came from the cache.
     """
+    return cached_later(cache, kind, inputs=inputs, code=code, start=lambda: compute)()
+
+
+def cached_later(cache: RenderCache, kind: str, *, inputs: Mapping, code: str,
+                 start: Callable[[], Callable[[], Derived]], pending: dict | None = None) -> Callable[[], Derived]:
+    """:func:`cached` in two steps, for a value computed elsewhere (a worker process of ``fxval run --jobs``)
+    while the caller goes on: looks it up now and, on a miss, calls ``start()``, which begins the
+    computation and returns what waits for its :class:`Derived`; the function returned gives the value
+    (waiting, and storing it, once).
+
+    ``pending`` (a dict the caller keeps, by key) makes two requests for one value share one computation.
+    """
     key, identity = _key_and_record(kind, inputs, code)
+    if pending is not None and key in pending:
+        return pending[key]
     found = _hit(cache, key, identity)
     if found is not None:
-        return found
-    made = compute()
-    made.computed_at = time.time()
-    record = {**identity, "value": _frozen(made.value), "computed_at": made.computed_at}
-    cache.store(key, dict(made.arrays), {"derived": record})
-    made.cached = False
-    return made
+        return lambda: found
+    wait = start()
+    made: list[Derived] = []
+
+    def finish() -> Derived:
+        if not made:
+            value = wait()
+            value.computed_at = time.time()
+            record = {**identity, "value": _frozen(value.value), "computed_at": value.computed_at}
+            cache.store(key, dict(value.arrays), {"derived": record})
+            value.cached = False
+            made.append(value)
+            if pending is not None:
+                pending.pop(key, None)  # stored: a later request reads the cache
+        return made[0]
+
+    if pending is not None:
+        pending[key] = finish
+    return finish
 
 
 def cached_files(cache: RenderCache, kind: str, *, inputs: Mapping, code: str, folder: Path,

@@ -38,6 +38,7 @@ import logging
 import os
 import pickle
 import socket
+import sys
 import threading
 import time
 from collections import Counter, OrderedDict
@@ -185,6 +186,8 @@ def render_chunk(task: ChunkTask, scene: bytes) -> ChunkResult:
 
 
 def _current_worker():
+    if "distributed" not in sys.modules:  # not in a Dask worker: a --jobs worker, or a test calling render_chunk
+        return None
     try:
         from distributed import get_worker
 
@@ -311,17 +314,22 @@ class FarmRendering:
     def wait(self) -> tuple[dict, float]:
         """The mean of the passes, added up in pass order (:class:`fxval.references.PassSum`), and the
         seconds the workers spent on them."""
-        from fxval.references import PassSum
+        self.chunks = sorted((f.result() for f in self.futures), key=lambda c: c.index)
+        return summed_passes(self.chunks, self.request.spp, self.variant)
 
-        chunks = sorted((f.result() for f in self.futures), key=lambda c: c.index)
-        wrong = {c.variant for c in chunks} - {self.variant}
-        if wrong:
-            raise RuntimeError(f"passes rendered with {', '.join(sorted(wrong))}, the run keys {self.variant}")
-        total = PassSum(self.request.spp)
-        for chunk in chunks:
-            total.add(chunk.spp, chunk.images)
-        self.chunks = chunks
-        return total.mean(), sum(c.seconds for c in chunks)
+
+def summed_passes(chunks: list[ChunkResult], spp: int, variant: str) -> tuple[dict, float]:
+    """The mean of rendered passes (in pass order), and the seconds spent on them; each must have been
+    rendered with ``variant``, the one the run keys its cache with."""
+    from fxval.references import PassSum
+
+    wrong = {c.variant for c in chunks} - {variant}
+    if wrong:
+        raise RuntimeError(f"passes rendered with {', '.join(sorted(wrong))}, the run keys {variant}")
+    total = PassSum(spp)
+    for chunk in sorted(chunks, key=lambda c: c.index):
+        total.add(chunk.spp, chunk.images)
+    return total.mean(), sum(c.seconds for c in chunks)
 
 
 def _majority_variant(probes: dict) -> str:
@@ -340,19 +348,24 @@ def _check_versions(probes: dict) -> None:
                              f"this client has mitsuba {here[0]}, drjit {here[1]} (install the same on every worker)")
 
 
-def open_engine(*, cluster: str | None = None, workers: int | None = None, quiet: bool = True):
-    """:class:`InProcess` (neither given), a farm on the scheduler at ``cluster``, or on a new
-    :class:`~dask.distributed.LocalCluster` of ``workers`` processes. Bad input (both given, a worker count
-    that is not a positive integer, a scheduler that does not answer) is an :class:`InputError`, before
-    anything renders."""
-    if cluster is not None and workers is not None:
-        raise InputError(f"--cluster {cluster} and --workers {workers}: give one of them")
+def open_engine(*, cluster: str | None = None, workers: int | None = None, jobs: int | None = None,
+                quiet: bool = True):
+    """:class:`InProcess` (none given, or one job), a farm on the scheduler at ``cluster``, or on a new
+    :class:`~dask.distributed.LocalCluster` of ``workers`` processes, or ``jobs`` worker processes without
+    Dask (:class:`fxval.pool.JobPool`). Bad input (two given, a count that is not a positive integer, a
+    scheduler that does not answer) is an :class:`InputError`, before anything renders."""
+    given = [f"{option} {value}" for option, value in (("--cluster", cluster), ("--workers", workers),
+                                                       ("--jobs", jobs)) if value is not None]
+    if len(given) > 1:
+        raise InputError(f"{' and '.join(given)}: give one of them")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"--workers {workers!r}: expected a positive number of worker processes")
     if cluster is None and workers is None:
+        from fxval.pool import JobPool, check_jobs
         from fxval.references import InProcess
 
-        return InProcess()
+        jobs = 1 if jobs is None else check_jobs(jobs)
+        return JobPool(jobs) if jobs > 1 else InProcess()
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -364,17 +377,21 @@ def open_engine(*, cluster: str | None = None, workers: int | None = None, quiet
     return _connect(cluster)
 
 
-def engine_for(*, cluster: str | None, workers, project=None, quiet: bool = True):
-    """:func:`open_engine` of the command line's ``cluster`` / ``workers`` (a count, or its text from an
-    ini file) when either is given, else of the project's (``[tool.fxval]``, :mod:`fxval.config`)."""
+def engine_for(*, cluster: str | None, workers, jobs=None, project=None, quiet: bool = True):
+    """:func:`open_engine` of the command line's ``cluster`` / ``workers`` / ``jobs`` (a count, or its text
+    from an ini file) when one is given, else of the project's (``[tool.fxval]``, :mod:`fxval.config`)."""
     if isinstance(workers, str):
         try:
             workers = int(workers)
         except ValueError:
             raise InputError(f"--workers {workers!r}: expected a positive number of worker processes") from None
-    if cluster is None and workers is None and project is not None:
-        cluster, workers = project.cluster, project.workers
-    return open_engine(cluster=cluster, workers=workers, quiet=quiet)
+    if jobs is not None:
+        from fxval.pool import check_jobs
+
+        jobs = check_jobs(jobs)
+    if cluster is None and workers is None and jobs is None and project is not None:
+        cluster, workers, jobs = project.cluster, project.workers, project.jobs
+    return open_engine(cluster=cluster, workers=workers, jobs=jobs, quiet=quiet)
 
 
 def _connect(address: str) -> DaskFarm:

@@ -19,6 +19,8 @@ command line           ini                    meaning
 --fxval-cache DIR      fxval_cache            render cache folder, or a store URL (s3://bucket/prefix)
 --fxval-cluster ADDR   fxval_cluster          render references on the Dask scheduler at ADDR (fxval.farm)
 --fxval-workers N      fxval_workers          render references on N local Dask worker processes
+--fxval-jobs N         fxval_jobs             references and metrics on N worker processes (fxval.pool;
+                                              default 1: all in the test's process)
 --fxval-threshold T    fxval_thresholds       EFFECT/VARIANT[/SCENE]:NAME=BOUND (repeatable / lines)
 --fxval-baselines DIR  fxval_baselines        folder of approved realtime baselines
 --fxval-approve        fxval_approve          approve realtime outputs (fxval_baseline) and the metrics of
@@ -61,6 +63,8 @@ OPTIONS = {
     "fxval_cache": ("--fxval-cache", "string", "render cache folder, or a store URL (s3://bucket/prefix)"),
     "fxval_cluster": ("--fxval-cluster", "string", "render references on the Dask scheduler at ADDRESS"),
     "fxval_workers": ("--fxval-workers", "string", "render references on N local Dask worker processes"),
+    "fxval_jobs": ("--fxval-jobs", "string", "render references and compute metrics on N worker processes "
+                   "(default 1: all in the test's process)"),
     "fxval_thresholds": ("--fxval-threshold", "linelist", "EFFECT/VARIANT[/SCENE]:NAME=BOUND, repeatable"),
     "fxval_baselines": ("--fxval-baselines", "string", "folder of approved realtime baselines"),
     "fxval_approve": ("--fxval-approve", "bool", "approve realtime outputs as baselines instead of checking"),
@@ -141,7 +145,8 @@ class FxvalSession:
             self._runner = kind(cache=RenderCache(cache_dir, refresh=bool(option(self.config, "fxval_refresh"))),
                                 exr=bool(option(self.config, "fxval_exr")))
             self._runner.engine = engine_for(cluster=option(self.config, "fxval_cluster"),
-                                             workers=option(self.config, "fxval_workers"), project=self.project)
+                                             workers=option(self.config, "fxval_workers"),
+                                             jobs=option(self.config, "fxval_jobs"), project=self.project)
         return self._runner
 
     def approved(self):

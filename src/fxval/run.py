@@ -153,6 +153,7 @@ class Runner:
     _geometry: dict = field(default_factory=dict)
     _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
+    _pending: dict = field(default_factory=dict)  # derived key -> a value being computed (derived.cached_later)
 
     @property
     def gpu(self):
@@ -306,28 +307,56 @@ class Runner:
         input found while rendering (:class:`~fxval.errors.InputError`, e.g. a shader that does not
         compile) and interrupts still propagate.
         """
+        return self.finish_case(self.begin_case(spec, out_dir, progress, bounds=bounds))
+
+    def begin_case(self, spec: Case, out_dir: Path, progress: Progress, *,
+                   bounds: list[Bound] | None = None) -> "CaseWork":
+        """The first stages of :meth:`run_case`: the references, the realtime frame, and its metrics
+        started (on a :class:`fxval.pool.JobPool`'s worker, which computes them while this process goes on
+        to the next case; in this process they are computed when :meth:`finish_case` asks)."""
         work = CaseWork(spec, out_dir, gpu=self.gpu)
-        try:
+
+        def stages() -> None:
             work.bounds = bounds if bounds is not None else self.default_bounds(spec)
             self._references(work, progress)
             self._realtime(work, progress)
+            self._start_metrics(work)
+
+        _guarded(work, stages)
+        return work
+
+    def finish_case(self, work: "CaseWork") -> CaseResult:
+        """The last stages of :meth:`run_case`: the metrics waited for, figures, the verdict, the files."""
+        def stages() -> None:
             self._measure(work)
             work.verdict = judge(work.metrics, work.figures, work.floor, work.bounds,
                                  not_measurable=work.not_measurable)
             self._write(work)
+
+        if work.error is None:
+            _guarded(work, stages)
+        if work.error is None:
             return self._result(work)
-        except CaseError as err:
-            reason = " ".join(str(err).split())
-        except InputError:
-            raise
-        except Exception as err:  # noqa: BLE001 - one case never sinks the run; KeyboardInterrupt passes
-            message = " ".join(str(err).split())
-            reason = f"{type(err).__name__}: {message}" if message else type(err).__name__
         try:
             self._write_sides(work)  # an error case still shows what was rendered
-        except Exception:  # noqa: BLE001 - best effort: the reason above is what the case reports
+        except Exception:  # noqa: BLE001 - best effort: the reason is what the case reports
             pass
-        return self._error_case(work, reason)
+        return self._error_case(work, work.error)
+
+    def run_cases(self, specs: list[Case], bounds: list[list[Bound]], out_dir: Path,
+                  progress: Progress) -> list[CaseResult]:
+        """:meth:`run_case` of each of ``specs``, in order. When the engine computes metrics on workers (a
+        :class:`fxval.pool.JobPool`), up to two cases per worker are begun before the oldest is finished:
+        the workers measure those while this process renders the next realtime frames."""
+        ahead = 2 * getattr(self.engine, "jobs", 0) if hasattr(self.engine, "submit_metrics") else 0
+        begun: list[CaseWork] = []
+        results = []
+        for spec, case_bounds in zip(specs, bounds):
+            begun.append(self.begin_case(spec, out_dir, progress, bounds=case_bounds))
+            while len(begun) > ahead:
+                results.append(self.finish_case(begun.pop(0)))
+        results += [self.finish_case(work) for work in begun]
+        return results
 
     def default_bounds(self, spec: Case) -> list[Bound]:
         from fxval.config import resolve_bounds
@@ -380,7 +409,7 @@ class Runner:
 
     # ---- stage 3: measure ------------------------------------------------------------------------
 
-    def _measure(self, work: "CaseWork") -> None:
+    def _start_metrics(self, work: "CaseWork") -> None:
         t = time.perf_counter()
         eff, ref_img = work.eff, work.ref_img
         _require_finite(work.out.image, f"realtime image of {work.where}")
@@ -392,12 +421,19 @@ class Runner:
             work.mask_fraction = float(np.mean(mask))
             if not np.any(mask):
                 raise CaseError(f"mask '{eff.mask.name}' selects no pixels: nothing of the scene is measured")
+        work.pending_metrics = (self._metrics_later(ref_img, work.out.image, mask),
+                                self._metrics_later(ref_img, twin_img, mask))
+        self.stages["metrics"] += time.perf_counter() - t
+
+    def _measure(self, work: "CaseWork") -> None:
+        t = time.perf_counter()
+        case_metrics, floor_metrics = work.pending_metrics
         try:  # the images are checked: what compare still refuses makes this case, not the input, wrong
-            work.metrics, work.flip_map = self._metrics(ref_img, work.out.image, mask)
-            work.floor, _ = self._metrics(ref_img, twin_img, mask)
+            work.metrics, work.flip_map = case_metrics()
+            work.floor, _ = floor_metrics()
         except InputError as err:
             raise CaseError(str(err)) from err
-        if eff.figures is not None:
+        if work.eff.figures is not None:
             self._figures(work)
         self.stages["metrics"] += time.perf_counter() - t
 
@@ -440,15 +476,29 @@ class Runner:
         edit: the pytest plugin's lasts the session)."""
         return derived.code_digest(*modules, parts=parts)
 
-    def _metrics(self, ref: np.ndarray, test: np.ndarray, mask) -> tuple[dict, np.ndarray]:
-        """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref``: the metrics and the FLIP map."""
-        def compute() -> derived.Derived:
-            metrics, flip_map = compare.compute_metrics(ref, test, mask=mask)
-            return derived.Derived(metrics.as_dict(), {"flip_map": flip_map})
+    def _metrics_later(self, ref: np.ndarray, test: np.ndarray, mask):
+        """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref``, looked up now and, when not
+        cached, started on the engine's workers (a :class:`fxval.pool.JobPool`) or else computed here when
+        waited for: returns what gives the metrics and the FLIP map. Two cases asking for one value (a
+        noise floor that cases share) wait for one computation."""
+        submit = getattr(self.engine, "submit_metrics", None)
 
-        made = derived.cached(self.cache, "metrics", inputs={"reference": ref, "test": test, "mask": mask},
-                              code=self._code("fxval.compare"), compute=compute)
-        return made.value, made.arrays["flip_map"]
+        def start():
+            if submit is None:
+                def here() -> derived.Derived:
+                    metrics, flip_map = compare.compute_metrics(ref, test, mask=mask)
+                    return derived.Derived(metrics.as_dict(), {"flip_map": flip_map})
+                return here
+            future = submit(ref, test, mask)
+            return lambda: derived.Derived(*_value_and_flip_map(future.result()))
+
+        made = derived.cached_later(self.cache, "metrics", inputs={"reference": ref, "test": test, "mask": mask},
+                                    code=self._code("fxval.compare"), start=start, pending=self._pending)
+
+        def result() -> tuple[dict, np.ndarray]:
+            value = made()
+            return value.value, value.arrays["flip_map"]
+        return result
 
     def _case_derived(self, work: "CaseWork", kind: str, compute=None, *, write=None) -> derived.Derived:
         """An effect's figures or plots of this case, cached by what they read: both sides' images, the
@@ -611,6 +661,8 @@ class CaseWork:
     verdict: Verdict | None = None
     timings: dict = field(default_factory=dict)
     images: dict = field(default_factory=dict)
+    pending_metrics: tuple = ()  # what gives the case's metrics and its noise floor (Runner._start_metrics)
+    error: str | None = None  # why the case cannot be computed (it is then an error case)
 
     @property
     def where(self) -> str:
@@ -671,13 +723,14 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
         env = environment()
         if getattr(engine, "remote", False):  # the farm's workers rendered the references, with their Mitsuba
             env.update(engine.environment())
+        env.setdefault("jobs", 1)  # a --jobs run times its realtime frames beside its workers (fxval.pool)
         if output is not None:
             target = output.stage()
         else:
             target = scratch = Path(tempfile.mkdtemp(prefix="fxval-"))
         with Progress(quiet) as progress:
             runner.prefetch(specs, progress)  # a farm's workers start on every reference at once
-            cases = [runner.run_case(spec, target, progress, bounds=b) for spec, b in zip(specs, bounds)]
+            cases = runner.run_cases(specs, bounds, target, progress)
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if output is not None:
             _write_run(target, result, runner, sweep, compare_to)
@@ -747,6 +800,27 @@ def _realtime_sources_digest(eff: Effect, variant) -> str:
 
     others = tuple(Path(v.glsl) for v in eff.variants.values() if Path(v.glsl) != Path(variant.glsl))
     return source_digest(declaring_module(eff, "EFFECT"), extra=(Path(variant.glsl),), exclude=others)
+
+
+def _guarded(work: CaseWork, stages) -> None:
+    """``stages()``; a case that cannot be computed (a :class:`CaseError`, or any other exception inside
+    this one case) keeps its reason in ``work.error`` and does not end the run. Bad input found while
+    rendering (:class:`~fxval.errors.InputError`) and interrupts propagate."""
+    try:
+        stages()
+    except CaseError as err:
+        work.error = " ".join(str(err).split())
+    except InputError:
+        raise
+    except Exception as err:  # noqa: BLE001 - one case never sinks the run; KeyboardInterrupt passes
+        message = " ".join(str(err).split())
+        work.error = f"{type(err).__name__}: {message}" if message else type(err).__name__
+
+
+def _value_and_flip_map(computed: tuple[dict, np.ndarray]) -> tuple[dict, dict]:
+    """A worker's (metrics, FLIP map) as :class:`fxval.derived.Derived`'s value and arrays."""
+    metrics, flip_map = computed
+    return metrics, {"flip_map": flip_map}
 
 
 NOT_MEASURABLE = "not_measurable"  # a figure's cached form when the effect could not measure it: its reason

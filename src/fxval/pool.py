@@ -1,0 +1,137 @@
+"""A run on every core: ``fxval run --jobs N`` (``jobs`` in ``[tool.fxval]``, ``--fxval-jobs`` under pytest).
+
+N worker processes, spawned (none inherits this process's GL context or Dr.Jit state), render references
+and compute metrics, while this process renders the realtime frames (GL stays here, Dr.Jit there: the two
+do not share a process well) and writes the report. A reference is one task: its passes
+(:func:`fxval.references.pass_plan`), rendered one after another on one worker by
+:func:`fxval.farm.render_chunk` as a farm's workers render them (the worker prepares the product's Mitsuba
+scene once, as this process would; splitting one reference's passes across workers prepares it on each),
+and added up here in pass order (:func:`fxval.farm.summed_passes`), so a pooled render is the in-process
+render of the same seeds; a metric is :func:`fxval.compare.compute_metrics`, the same function on the same
+arrays. Every reference of a run is started at once (:meth:`fxval.run.Runner.prefetch`), and cases are
+begun ahead of the one being finished (:meth:`fxval.run.Runner.run_cases`).
+
+The workers write nothing: renders and metrics come back to this process, which caches them as it always
+does. They ignore Ctrl-C (the terminal sends it to the whole process group): this process is interrupted,
+stops them and leaves no half-written output, as a run without workers does.
+
+``--jobs 1`` (the default, and pytest's unless set) starts no worker: everything renders in this process,
+one thing after another, as before. With more, realtime frames are timed while the workers keep the other
+cores busy: ``environment.jobs`` in results.json says so; time costs with ``--jobs 1``.
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass
+
+from fxval.errors import InputError
+
+
+def check_jobs(jobs, *, option: str = "--jobs") -> int:
+    """``jobs`` as a positive number of processes (text from an ini file or TOML too), else an InputError."""
+    if isinstance(jobs, str):
+        try:
+            jobs = int(jobs)
+        except ValueError:
+            raise InputError(f"{option} {jobs!r}: expected a positive number of processes") from None
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InputError(f"{option} {jobs!r}: expected a positive number of processes")
+    return jobs
+
+
+class JobPool:
+    """The engine of a run with ``jobs`` worker processes (see the module docstring): references and
+    metrics go to the workers; :meth:`fxval.run.Runner.prefetch` starts every reference at once."""
+
+    remote = True  # the references of a run are all started before its cases are judged
+
+    def __init__(self, jobs: int):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.jobs = jobs
+        self._executor = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_worker_start)
+        self._scenes: dict[str, bytes] = {}  # geometry digest -> the pickled geometry, made once per run
+        self._variant: str | None = None
+
+    def variant(self) -> str:
+        if self._variant is None:
+            from fxval.mitsuba_env import chosen
+
+            self._variant = chosen().variant  # the workers run on this machine: they choose the same
+        return self._variant
+
+    def environment(self) -> dict:
+        return {"jobs": self.jobs}
+
+    def start(self, request, progress) -> "PooledRendering":
+        """Every pass of ``request`` on one worker, one after another (the worker prepares the product's
+        Mitsuba scene once, as it would in this process), reported to ``progress`` when done."""
+        import json
+
+        from fxval.farm import ChunkTask
+        from fxval.references import pass_plan
+
+        geometry = request.geometry
+        if geometry.digest not in self._scenes:
+            self._scenes[geometry.digest] = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
+        base = dict(product=request.product.name, code=request.code_digest(), scene=geometry.digest,
+                    resolution=tuple(request.resolution), variant=self.variant(),
+                    params=json.dumps(request.params, sort_keys=True, default=str))
+        tasks = [ChunkTask(**base, index=p.index, seed=p.seed, spp=p.spp)
+                 for p in pass_plan(request.product, request.spp, request.seed)]
+        future = self._executor.submit(_render_passes, tasks, self._scenes[geometry.digest])
+        if progress is not None:
+            future.add_done_callback(lambda f: f.cancelled() or f.exception() or progress(request.spp, request.spp))
+        return PooledRendering(future, request.spp, self.variant())
+
+    def submit_metrics(self, ref, test, mask):
+        """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref`` on a worker: a future of
+        (metrics as a dict, FLIP map)."""
+        return self._executor.submit(_metrics, ref, test, mask)
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=True, cancel_futures=True)
+        self._scenes.clear()
+
+
+@dataclass
+class PooledRendering:
+    future: object  # of the reference's rendered passes (fxval.farm.ChunkResult)
+    spp: int
+    variant: str
+
+    def wait(self) -> tuple[dict, float]:
+        """The mean of the passes, added up in pass order as in this process, and the worker's seconds."""
+        from fxval.farm import summed_passes
+
+        return summed_passes(self.future.result(), self.spp, self.variant)
+
+
+# ---- in a worker ----------------------------------------------------------------------------------------
+
+def _worker_start() -> None:
+    """A worker process: Ctrl-C is this process's parent's to handle, and the farm's per-worker set-up
+    (its own Dr.Jit kernel folder, for machines that share one over the network) is not wanted here: the
+    workers of one machine share the user's, as runs without workers do."""
+    import signal
+
+    from fxval import farm
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    farm._SET_UP.append(True)
+
+
+def _render_passes(tasks: list, scene: bytes) -> list:
+    from fxval.farm import render_chunk
+
+    return [render_chunk(task, scene) for task in tasks]
+
+
+def _metrics(ref, test, mask):
+    from fxval.compare import compute_metrics
+
+    metrics, flip_map = compute_metrics(ref, test, mask=mask)
+    return metrics.as_dict(), flip_map
