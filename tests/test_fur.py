@@ -306,7 +306,8 @@ def test_a_grid_narrower_than_its_squares_misses_strands():
 def test_variant_meets_its_thresholds_on_the_torus(fxval_case, variant):
     case = fxval_case("fur", variant, resolution=RES)
     assert_passes(case)
-    assert case.images["plot_shell_count_sweep"].endswith("shell_count_sweep.png")
+    # The shell-count sweep is a picture for a report: a session without --fxval-report does not render it.
+    assert "plot_shell_count_sweep" not in case.images
 
 
 @pytest.mark.parametrize("scene", ["fur_cube", "fur_tetra"])

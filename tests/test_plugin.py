@@ -141,6 +141,26 @@ def test_quality_option_is_checked(pytester):
     assert "'best' is not draft or final" in (r.stdout.str() + r.stderr.str())
 
 
+PLOTS_TEST = """
+def test_plots(fxval_session, pytestconfig):
+    jobs = pytestconfig.getoption("fxval_jobs")
+    print("runner:", fxval_session.runner.plots, type(fxval_session.runner.engine).__name__, jobs)
+"""
+
+
+@pytest.mark.parametrize("options, expected", [
+    ((), "runner: False InProcess None"),  # no report: no plots; one job, in the test's process
+    (("--fxval-report", "REPORT"), "runner: True InProcess None"),
+    (("--fxval-jobs", "2"), "runner: False JobPool 2"),
+])
+def test_plots_only_for_a_report_and_jobs_only_when_asked(pytester, options, expected):
+    pytester.makepyfile(test_plots=PLOTS_TEST)
+    options = [str(pytester.path / "report") if o == "REPORT" else o for o in options]
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-s", *options)
+    r.assert_outcomes(passed=1)
+    r.stdout.fnmatch_lines([f"*{expected}*"])
+
+
 def _copy_example(pytester) -> Path:
     for item in EXAMPLE.iterdir():
         if item.name in ("__pycache__", ".pytest_cache"):

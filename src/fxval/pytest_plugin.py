@@ -12,7 +12,8 @@ Options, each on the command line and in ini (``[tool.pytest.ini_options]`` or p
 =====================  =====================  ====================================================
 command line           ini                    meaning
 =====================  =====================  ====================================================
---fxval-report DIR     fxval_report           write the session's index.html and results.json
+--fxval-report DIR     fxval_report           write the session's index.html and results.json (the effects'
+                                              plots, fur's shell-count sweep, are made only for a report)
 --fxval-exr            fxval_exr              exact float32 EXRs of both sides and the FLIP map (else half)
 --fxval-quality Q      fxval_quality          reference quality, draft (default) or final
 --fxval-refresh        fxval_refresh          render references again (ignore the cache)
@@ -143,7 +144,8 @@ class FxvalSession:
             cache_dir = cache_dir or self.project.cache  # a folder or a store URL (fxval.store)
             kind = _worker_runner(self.worker) if self.worker else Runner
             self._runner = kind(cache=RenderCache(cache_dir, refresh=bool(option(self.config, "fxval_refresh"))),
-                                exr=bool(option(self.config, "fxval_exr")))
+                                exr=bool(option(self.config, "fxval_exr")),
+                                plots=bool(option(self.config, "fxval_report")))  # plots are for a report
             self._runner.engine = engine_for(cluster=option(self.config, "fxval_cluster"),
                                              workers=option(self.config, "fxval_workers"),
                                              jobs=option(self.config, "fxval_jobs"), project=self.project)

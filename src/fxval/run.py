@@ -150,6 +150,7 @@ class Runner:
                                                               "metrics": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)  # reference key -> fxval.references.PendingReference
     engine: object = None  # where references render (fxval.farm.open_engine); None: in this process
+    plots: bool = True  # the effects' plots, pictures only a report shows (a pytest session without one skips them)
     _geometry: dict = field(default_factory=dict)
     _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
@@ -593,7 +594,7 @@ class Runner:
                        encoding="unorm8")
         self.stages["report"] += time.perf_counter() - t
         eff = work.eff
-        if eff.plots is not None:
+        if eff.plots is not None and self.plots:
             fig_inputs = FigureInputs(work.geometry, work.spec.resolution, work.ref.images, work.out, work.mask,
                                       None, work.request())
             made = self._case_derived(work, "plots", write=lambda scratch: eff.plots(fig_inputs, scratch))
