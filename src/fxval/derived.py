@@ -25,6 +25,7 @@ import json
 import math
 import tempfile
 import time
+import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -35,7 +36,7 @@ import numpy as np
 from fxval.cache import RenderCache, content_key
 from fxval.files import atomic_write_bytes
 
-__all__ = ["Derived", "cached", "cached_files", "cached_later", "code_digest", "input_digest"]
+__all__ = ["Derived", "cached", "cached_files", "cached_later", "code_digest", "frozen", "input_digest", "remembered"]
 
 # The libraries whose arithmetic derived values use: their versions are part of every code digest.
 LIBRARIES = ("numpy", "scipy", "scikit-image", "flip-evaluator", "matplotlib", "pillow", "moderngl",
@@ -66,11 +67,45 @@ class Derived:
     computed_at: float = 0.0
 
 
+# What was worked out about arrays nobody can change, by id while they live (see remembered).
+_FACTS: dict[int, tuple[weakref.ref, dict]] = {}
+
+
+def remembered(array: np.ndarray, what, compute: Callable[[np.ndarray], object]):
+    """``compute(array)``, worked out once per ``what`` for an array that cannot change (read-only and
+    owning its data: every array read from the render cache is, see :meth:`fxval.cache.RenderCache.load`)
+    and remembered while the array lives; computed every time for any other. A warm run reads each
+    reference once and compares many cases with it: its digest and checks are worked out once."""
+    if not isinstance(array, np.ndarray) or array.flags.writeable or not array.flags.owndata:
+        return compute(array)
+    key = id(array)
+    entry = _FACTS.get(key)
+    if entry is None or entry[0]() is not array:
+        def forget(ref, key=key) -> None:
+            if _FACTS.get(key, (None,))[0] is ref:
+                del _FACTS[key]
+
+        entry = _FACTS[key] = (weakref.ref(array, forget), {})
+    facts = entry[1]
+    if what not in facts:
+        facts[what] = compute(array)
+    return facts[what]
+
+
+def frozen(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only (an array this process made and will not change again)."""
+    array.flags.writeable = False
+    return array
+
+
 def _digest_array(array: np.ndarray) -> str:
-    arr = np.ascontiguousarray(array)
-    h = hashlib.sha256(f"{arr.dtype.str}{arr.shape}".encode())
-    h.update(arr.view(np.uint8).reshape(-1) if arr.size else b"")
-    return h.hexdigest()
+    def digest(value: np.ndarray) -> str:
+        arr = np.ascontiguousarray(value)
+        h = hashlib.sha256(f"{arr.dtype.str}{arr.shape}".encode())
+        h.update(arr.view(np.uint8).reshape(-1) if arr.size else b"")
+        return h.hexdigest()
+
+    return remembered(array, "sha256", digest)
 
 
 def input_digest(value) -> str:

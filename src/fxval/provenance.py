@@ -23,9 +23,9 @@ ROOT_PACKAGE = "fxval"
 DATA_PACKAGES = ("fxval.realtime.", "fxval.reference.")
 DATA_SUFFIXES = {".glsl", ".frag", ".vert", ".comp", ".geom", ".toml", ".json", ".txt"}
 NOT_PRODUCERS = {"thresholds.toml"}  # bounds judge a render; they never change one
-# Modules that keep or carry renders and never compute one: the closure stops there, so a change to how
-# renders are stored or sent to a farm does not make every cached render stale.
-STORAGE_MODULES = {"fxval.cache", "fxval.store", "fxval.farm", "fxval.derived"}
+# Modules that keep, carry or name renders and never compute one: the closure stops there, so a change to
+# how renders are stored, sent to a farm or digested (this module) does not make every cached render stale.
+STORAGE_MODULES = {"fxval.cache", "fxval.store", "fxval.farm", "fxval.derived", "fxval.provenance"}
 
 
 def _own(name: str) -> bool:
@@ -34,7 +34,20 @@ def _own(name: str) -> bool:
 
 def _imported_names(path: Path, package: str) -> set[str]:
     """Every fxval module name an import statement anywhere in ``path`` may name."""
-    return set(_parsed_imports(path.read_bytes(), str(path), package))
+    return set(_parsed_imports(_content(path), str(path), package))
+
+
+def _content(path: Path) -> bytes:
+    """The bytes of ``path``, read again only when its status changed (a run digests the closures of every
+    effect and reference many times, and they share most of their files; an edit, or a file put in its
+    place, changes its modification time, size or inode)."""
+    st = path.stat()
+    return _read(str(path), (st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns))
+
+
+@lru_cache(maxsize=4096)
+def _read(path: str, status: tuple) -> bytes:
+    return Path(path).read_bytes()
 
 
 @lru_cache(maxsize=4096)
@@ -147,5 +160,5 @@ def source_digest(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, 
     h = hashlib.sha256()
     for label, path in source_files(root, extra, exclude).items():
         h.update(label.encode("utf-8", "surrogateescape") + b"\0")
-        h.update(path.read_bytes() + b"\0")
+        h.update(_content(path) + b"\0")
     return h.hexdigest()

@@ -783,13 +783,16 @@ def case_command(spec: CaseSpec) -> str:
 
 
 def as_rgb(image: np.ndarray) -> np.ndarray:
-    """A single-channel buffer (AO, coverage) as a grey RGB image, for the metrics and pictures."""
-    return np.repeat(image[..., None], 3, axis=-1) if image.ndim == 2 else image
+    """A single-channel buffer (AO, coverage) as a grey RGB image, for the metrics and pictures (made once
+    for a cached buffer, which many cases compare with)."""
+    if image.ndim != 2:
+        return image
+    return derived.remembered(image, "rgb", lambda one: derived.frozen(np.repeat(one[..., None], 3, axis=-1)))
 
 
 def _require_finite(image: np.ndarray, what: str) -> None:
     """A :class:`CaseError` naming ``what``, the count and the first pixel when ``image`` has NaN or Inf."""
-    problem = compare.non_finite(image, what, locate=True)
+    problem = derived.remembered(image, ("non_finite", what), lambda one: compare.non_finite(one, what, locate=True))
     if problem:
         raise CaseError(problem)
 
