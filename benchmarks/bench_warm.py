@@ -91,8 +91,13 @@ def _append_comment(path: Path) -> None:
 
 
 def _print(step: Step, budget: float | None, note: str) -> bool:
+    """One line of the table; False when the step missed its budget or a case could not be computed (an
+    error case is fast and renders nothing: it would pass for a cached one)."""
     stages = step.results["stages_s"]
-    met = budget is None or step.wall <= budget
+    errors = [c for c in step.results["cases"] if c["status"] == "error"]
+    if errors:
+        note = f"{len(errors)} CASES COULD NOT BE COMPUTED (the first: {errors[0]['error']}); {note}"
+    met = (budget is None or step.wall <= budget) and not errors
     target = "" if budget is None else f"<= {budget:.1f} s {'ok' if met else 'MISSED'}"
     print(f"{step.name:<16}{step.wall:>8.1f}{step.cpu:>8.1f}{stages['reference']:>10.1f}{stages['realtime']:>10.1f}"
           f"{stages['metrics']:>9.1f}{stages['report']:>8.1f}   {target}  {note}")
@@ -119,9 +124,9 @@ def main() -> int:
         print(f"fxval run, all effects, default scenes, {args.res} draft; cache {env['FXVAL_CACHE_DIR']}")
         print(f"{'step':<16}{'wall s':>8}{'cpu s':>8}{'reference':>10}{'realtime':>10}{'metrics':>9}{'report':>8}")
         prime = one_run("prime", root, env, args.res)
-        _print(prime, None, "renders what the cache lacked")
+        ok = _print(prime, None, "renders what the cache lacked")
         warm = one_run("warm", root, env, args.res)
-        ok = _print(warm, TARGETS["warm"], f"{len(warm.rerendered('realtime') | warm.rerendered('reference'))} "
+        ok &= _print(warm, TARGETS["warm"], f"{len(warm.rerendered('realtime') | warm.rerendered('reference'))} "
                                             "cases rendered")
         same = _metrics(warm) == _metrics(prime)
         ok &= same and not warm.rerendered("realtime") and not warm.rerendered("reference")

@@ -79,8 +79,6 @@ class RenderCache:
         try:
             with np.load(io.BytesIO(entry.data), allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
-            for array in arrays.values():  # an entry is what was stored: read-only, so that what is worked
-                array.flags.writeable = False  # out about it once holds (fxval.derived.remembered)
         except Exception:  # the digest matched, but the arrays are not an npz fxval wrote: a miss
             return None
         self.hits += 1

@@ -73,9 +73,9 @@ _FACTS: dict[int, tuple[weakref.ref, dict]] = {}
 
 def remembered(array: np.ndarray, what, compute: Callable[[np.ndarray], object]):
     """``compute(array)``, worked out once per ``what`` for an array that cannot change (read-only and
-    owning its data: every array read from the render cache is, see :meth:`fxval.cache.RenderCache.load`)
-    and remembered while the array lives; computed every time for any other. A warm run reads each
-    reference once and compares many cases with it: its digest and checks are worked out once."""
+    owning its data: a derived value's arrays, and a run's references and realtime outputs, see
+    :func:`frozen`) and remembered while the array lives; computed every time for any other. A run compares
+    many cases with one reference: its digest and checks are worked out once."""
     if not isinstance(array, np.ndarray) or array.flags.writeable or not array.flags.owndata:
         return compute(array)
     key = id(array)
@@ -172,7 +172,7 @@ def _hit(cache: RenderCache, key: str, identity: dict) -> Derived | None:
     record = info.get("derived")
     if not isinstance(record, dict) or {k: record.get(k) for k in identity} != identity or "value" not in record:
         return None  # not what these inputs and this code make: compute it again
-    return Derived(value=_thawed(record["value"]), arrays=arrays, cached=True,
+    return Derived(value=_thawed(record["value"]), arrays={k: frozen(v) for k, v in arrays.items()}, cached=True,
                    computed_at=float(record.get("computed_at", 0.0)))
 
 
