@@ -58,7 +58,7 @@ def test_mipchain_beats_seed_and_conserves_energy(fxval_case):
     assert mip.figures["hdr_flip"] < seed.figures["hdr_flip"]
     assert mip.metrics["relmse"] < seed.metrics["relmse"] and mip.metrics["flip"] < seed.metrics["flip"]
     assert abs(mip.figures["energy_ratio"] - 1.0) < 0.01
-    assert mip.images["plot_radial_profile"].endswith("radial_profile.png")
+    assert "plot_radial_profile" not in mip.images  # a picture for a report: this session writes none
 
 
 def test_a_pyramid_too_short_for_the_halo_fails(fxval_case):

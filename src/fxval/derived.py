@@ -73,17 +73,17 @@ _FACTS: dict[int, tuple[weakref.ref, dict]] = {}
 
 def remembered(array: np.ndarray, what, compute: Callable[[np.ndarray], object]):
     """``compute(array)``, worked out once per ``what`` for an array that cannot change (read-only and
-    owning its data: a derived value's arrays, and a run's references and realtime outputs, see
-    :func:`frozen`) and remembered while the array lives; computed every time for any other. A run compares
-    many cases with one reference: its digest and checks are worked out once."""
+    owning its data: a derived value's arrays, a grey reference made RGB; see :func:`frozen`) and
+    remembered while the array lives; computed every time for any other. Renders stay writable: Mitsuba's
+    Bitmap and flip-evaluator's HDR mode refuse read-only arrays."""
     if not isinstance(array, np.ndarray) or array.flags.writeable or not array.flags.owndata:
         return compute(array)
     key = id(array)
     entry = _FACTS.get(key)
     if entry is None or entry[0]() is not array:
-        def forget(ref, key=key) -> None:
-            if _FACTS.get(key, (None,))[0] is ref:
-                del _FACTS[key]
+        def forget(ref, key=key, facts=_FACTS) -> None:  # the dict itself: module globals go at exit
+            if facts.get(key, (None,))[0] is ref:
+                del facts[key]
 
         entry = _FACTS[key] = (weakref.ref(array, forget), {})
     facts = entry[1]

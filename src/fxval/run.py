@@ -244,7 +244,6 @@ class Runner:
         t = time.perf_counter()
         result = self._submit(eff, spec, seed, progress).result()
         self.stages["reference"] += time.perf_counter() - t
-        _freeze(result.images)  # compared with, never changed (fxval.derived.remembered)
         return result
 
     def _submit(self, eff: Effect, spec: CaseSpec, seed: int, progress: Progress):
@@ -286,7 +285,7 @@ class Runner:
         })
         hit = self.cache.load(key)
         if hit is not None:
-            arrays, info = _freeze(hit[0]), hit[1]
+            arrays, info = hit
             image = arrays.pop("image")
             return RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True, info.get("measured_at")
         out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
@@ -295,7 +294,6 @@ class Runner:
         measured_at = time.time()
         self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms,
                                                                     "measured_at": measured_at})
-        _freeze({"image": out.image, **out.extras})
         return out, False, measured_at
 
     def run_case(self, spec: Case, out_dir: Path, progress: Progress, *,
@@ -806,15 +804,6 @@ def _realtime_sources_digest(eff: Effect, variant) -> str:
 
     others = tuple(Path(v.glsl) for v in eff.variants.values() if Path(v.glsl) != Path(variant.glsl))
     return source_digest(declaring_module(eff, "EFFECT"), extra=(Path(variant.glsl),), exclude=others)
-
-
-def _freeze(images: dict) -> dict:
-    """``images``, each made read-only: a run's references and realtime outputs are compared with and
-    pictured, never changed; being read-only, what is worked out about them is worked out once."""
-    for image in images.values():
-        if isinstance(image, np.ndarray):
-            derived.frozen(image)
-    return images
 
 
 def _guarded(work: CaseWork, stages) -> None:
