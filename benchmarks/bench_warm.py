@@ -86,7 +86,11 @@ def _metrics(step: Step) -> list:
 
 
 def _append_comment(path: Path) -> None:
-    comment = "// edited\n" if path.suffix in {".glsl", ".frag", ".vert"} else "# edited\n"
+    """A comment of its own each time: an edit an earlier run of this benchmark made is in the cache."""
+    import uuid
+
+    mark = f"edited {uuid.uuid4().hex}"
+    comment = f"// {mark}\n" if path.suffix in {".glsl", ".frag", ".vert"} else f"# {mark}\n"
     path.write_text(path.read_text() + comment)
 
 
