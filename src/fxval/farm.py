@@ -254,19 +254,13 @@ class DaskFarm:
         return None if len(able) == len(self.probes) else able
 
     def start(self, request, progress) -> "FarmRendering":
-        from fxval.references import pass_plan
-
         geometry = request.geometry
         if geometry.digest not in self._scenes:
             # A task rather than scattered data: a worker that dies holding the scene loses nothing, the
             # scheduler makes it again from the task; the other workers fetch it from one another, once each.
             blob = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
             self._scenes[geometry.digest] = self.client.submit(_scene, blob, key=f"fxval-scene-{geometry.digest}")
-        base = dict(product=request.product.name, code=request.code_digest(), scene=geometry.digest,
-                    resolution=tuple(request.resolution), variant=self.chosen,
-                    params=json.dumps(request.params, sort_keys=True, default=str))
-        tasks = [ChunkTask(**base, index=p.index, seed=p.seed, spp=p.spp)
-                 for p in pass_plan(request.product, request.spp, request.seed)]
+        tasks = chunk_tasks(request, self.chosen)
         options = {"resources": {"GPU": 1}} if self.chosen.startswith("cuda") else {}
         workers = self._workers()
         if workers is not None:
@@ -283,6 +277,18 @@ class DaskFarm:
         if self.cluster is not None:
             with contextlib.suppress(Exception):
                 self.cluster.close()
+
+
+def chunk_tasks(request, variant: str) -> list[ChunkTask]:
+    """The passes of ``request`` (a :class:`fxval.references.ReferenceRequest`) as tasks rendered with
+    ``variant``, in pass order (:func:`fxval.references.pass_plan`)."""
+    from fxval.references import pass_plan
+
+    base = dict(product=request.product.name, code=request.code_digest(), scene=request.geometry.digest,
+                resolution=tuple(request.resolution), variant=variant,
+                params=json.dumps(request.params, sort_keys=True, default=str))
+    return [ChunkTask(**base, index=p.index, seed=p.seed, spp=p.spp)
+            for p in pass_plan(request.product, request.spp, request.seed)]
 
 
 def _progress_of(futures, spp: int, progress):

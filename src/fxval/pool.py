@@ -69,20 +69,13 @@ class JobPool:
     def start(self, request, progress) -> "PooledRendering":
         """Every pass of ``request`` on one worker, one after another (the worker prepares the product's
         Mitsuba scene once, as it would in this process), reported to ``progress`` when done."""
-        import json
-
-        from fxval.farm import ChunkTask
-        from fxval.references import pass_plan
+        from fxval.farm import chunk_tasks
 
         geometry = request.geometry
         if geometry.digest not in self._scenes:
             self._scenes[geometry.digest] = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
-        base = dict(product=request.product.name, code=request.code_digest(), scene=geometry.digest,
-                    resolution=tuple(request.resolution), variant=self.variant(),
-                    params=json.dumps(request.params, sort_keys=True, default=str))
-        tasks = [ChunkTask(**base, index=p.index, seed=p.seed, spp=p.spp)
-                 for p in pass_plan(request.product, request.spp, request.seed)]
-        future = self._executor.submit(_render_passes, tasks, self._scenes[geometry.digest])
+        future = self._executor.submit(_render_passes, chunk_tasks(request, self.variant()),
+                                       self._scenes[geometry.digest])
         if progress is not None:
             future.add_done_callback(lambda f: f.cancelled() or f.exception() or progress(request.spp, request.spp))
         return PooledRendering(future, request.spp, self.variant())
@@ -90,7 +83,7 @@ class JobPool:
     def submit_metrics(self, ref, test, mask):
         """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref`` on a worker: a future of
         (metrics as a dict, FLIP map)."""
-        return self._executor.submit(_metrics, ref, test, mask)
+        return self._executor.submit(measured, ref, test, mask)
 
     def close(self) -> None:
         self._executor.shutdown(wait=True, cancel_futures=True)
@@ -130,7 +123,9 @@ def _render_passes(tasks: list, scene: bytes) -> list:
     return [render_chunk(task, scene) for task in tasks]
 
 
-def _metrics(ref, test, mask):
+def measured(ref, test, mask) -> tuple[dict, object]:
+    """:func:`fxval.compare.compute_metrics` as (the metrics as a dict, the FLIP map): what a worker sends
+    back, and what a run without workers computes in its own process."""
     from fxval.compare import compute_metrics
 
     metrics, flip_map = compute_metrics(ref, test, mask=mask)

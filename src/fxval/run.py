@@ -482,14 +482,13 @@ class Runner:
         cached, started on the engine's workers (a :class:`fxval.pool.JobPool`) or else computed here when
         waited for: returns what gives the metrics and the FLIP map. Two cases asking for one value (a
         noise floor that cases share) wait for one computation."""
+        from fxval.pool import measured
+
         submit = getattr(self.engine, "submit_metrics", None)
 
         def start():
             if submit is None:
-                def here() -> derived.Derived:
-                    metrics, flip_map = compare.compute_metrics(ref, test, mask=mask)
-                    return derived.Derived(metrics.as_dict(), {"flip_map": flip_map})
-                return here
+                return lambda: derived.Derived(*_value_and_flip_map(measured(ref, test, mask)))
             future = submit(ref, test, mask)
             return lambda: derived.Derived(*_value_and_flip_map(future.result()))
 
@@ -822,7 +821,7 @@ def _guarded(work: CaseWork, stages) -> None:
 
 
 def _value_and_flip_map(computed: tuple[dict, np.ndarray]) -> tuple[dict, dict]:
-    """A worker's (metrics, FLIP map) as :class:`fxval.derived.Derived`'s value and arrays."""
+    """:func:`fxval.pool.measured`'s (metrics, FLIP map) as :class:`fxval.derived.Derived`'s value and arrays."""
     metrics, flip_map = computed
     return metrics, {"flip_map": flip_map}
 
