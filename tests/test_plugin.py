@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -106,6 +107,19 @@ def test_passes(fxval_case):
 def test_impossible_bound(fxval_case):
     assert_passes(fxval_case("shading", "blinn_phong", resolution=(640, 360)))
 """
+
+
+def test_error_maps_without_a_report_stay_in_pytests_temporary_folder(pytester):
+    """Without --fxval-report the error maps go under pytest's --basetemp (pruned by pytest), not into a
+    folder of the system's temp directory that nothing ever removes."""
+    pytester.makepyfile(test_case=CASE_TEST)
+    before = set(Path(tempfile.gettempdir()).glob("fxval-pytest-*"))
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-quality", "draft", "-k", "impossible")
+    r.assert_outcomes(failed=1)
+    error_map = Path(next(l for l in r.outlines if "error map:" in l).split("error map:")[1].strip())
+    assert error_map.is_file()
+    assert error_map.resolve().is_relative_to(pytester.path.resolve())
+    assert set(Path(tempfile.gettempdir()).glob("fxval-pytest-*")) == before
 
 
 @pytest.mark.parametrize("where", ["command_line", "ini"])

@@ -204,8 +204,16 @@ class FxvalSession:
             if shared:  # an xdist worker writes into the controller's staging folder
                 self.staging = Path(shared)
             else:
-                self.staging = output.stage() if output is not None else Path(tempfile.mkdtemp(prefix="fxval-pytest-"))
+                self.staging = output.stage() if output is not None else self._scratch()
         return self.staging
+
+    def _scratch(self) -> Path:
+        """Where a session without ``--fxval-report`` writes the error maps its failure messages point at:
+        pytest's own temporary folder (``--basetemp``), which pytest prunes to its last few sessions."""
+        factory = getattr(self.config, "_tmp_path_factory", None)  # pytest's tmpdir plugin sets it at configure
+        if factory is not None:
+            return factory.mktemp("fxval", numbered=True)
+        return Path(tempfile.mkdtemp(prefix="fxval-pytest-"))
 
     def worker_part(self) -> str:
         """What an xdist worker sends the controller: its cases (as results.json holds them), their tests,
