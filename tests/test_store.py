@@ -84,7 +84,10 @@ def s3(tmp_path_factory):
     (folder / "identities.json").write_text(json.dumps(IDENTITIES))
     ports = {name: _free_port() for name in PORTS}
     weed = Path(sysconfig.get_path("scripts")) / "weed"
-    command = [str(weed), "server", f"-dir={folder / 'data'}", "-ip=127.0.0.1", "-ip.bind=127.0.0.1", "-s3",
+    # Its logs and sockets in the fixture's folder: by default they go to the system's /tmp and stay there.
+    command = [str(weed), f"-logdir={folder}", "server", f"-dir={folder / 'data'}",
+               f"-s3.localSocket={folder / 's3.sock'}", f"-filer.localSocket={folder / 'filer.sock'}",
+               "-ip=127.0.0.1", "-ip.bind=127.0.0.1", "-s3",
                f"-s3.config={folder / 'identities.json'}", "-s3.autoCreateBucket=false", "-master.volumeSizeLimitMB=64", "-volume.max=0",
                *[f"-{name}={port}" for name, port in ports.items()]]
     (folder / "data").mkdir()
