@@ -19,6 +19,7 @@ from fxval.compare import (
     error_map_image,
     error_map_png,
     flip,
+    non_finite,
     psnr,
     relmse,
     rmse,
@@ -260,6 +261,18 @@ def test_non_finite_pixels_are_named_and_counted():
     assert str(info.value) == "test image has 2 non-finite pixels (NaN or Inf)"
     with pytest.raises(InputError, match=r"^reference image has 1 non-finite pixel \(NaN or Inf\)$"):
         rmse(np.full((1, 1, 3), np.nan), np.zeros((1, 1, 3)))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_non_finite_finds_every_nan_and_inf_also_where_a_sum_would_overflow(dtype):
+    """non_finite first tests the sum of the values: huge finite values whose sum overflows, and +Inf and
+    -Inf that cancel into a NaN, must still give the exact count."""
+    big = np.full((6, 7, 3), np.finfo(dtype).max / 2, dtype=dtype)
+    assert non_finite(big, "big") is None
+    big[2, 3, 1], big[4, 5, 0], big[4, 5, 2] = np.inf, -np.inf, np.nan
+    assert non_finite(big, "big", locate=True) == ("big has 2 non-finite pixels (NaN or Inf) of 42, "
+                                                   "the first at x=3, y=2")
+    assert non_finite(np.zeros((2, 2, 3), np.uint8), "png") is None
 
 
 def test_non_rgb_input():

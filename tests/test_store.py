@@ -7,6 +7,7 @@ only: its writes are denied by the server itself). It is stopped by its own proc
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -114,8 +115,6 @@ def _arrays(value: float = 1.0) -> dict[str, np.ndarray]:
 
 
 def _key(tag: str) -> str:
-    import hashlib
-
     return hashlib.sha256(tag.encode()).hexdigest()
 
 
@@ -137,6 +136,23 @@ def test_a_local_folder_keeps_todays_layout(tmp_path):
     assert record["key"] == key and record["info"] == {"seconds": 1.0}
     arrays, info = RenderCache(tmp_path / "cache").load(key)
     np.testing.assert_array_equal(arrays["depth"], _arrays()["depth"])
+
+
+def test_an_entry_of_an_earlier_fxval_with_a_sha256_record_is_still_verified(tmp_path):
+    """Records once held the arrays' SHA-256; such an entry is used, and one whose SHA-256 does not match
+    its arrays is a miss."""
+    cache = RenderCache(tmp_path / "cache")
+    key = _key("legacy")
+    cache.store(key, _arrays(), {"seconds": 1.0})
+    record_path = tmp_path / "cache" / "renders" / key[:2] / f"{key}.json"
+    data = record_path.with_suffix(".npz").read_bytes()
+    record = json.loads(record_path.read_text())
+    del record["xxh3_128"]
+    record_path.write_text(json.dumps({**record, "sha256": hashlib.sha256(data).hexdigest()}))
+    arrays, _ = RenderCache(tmp_path / "cache").load(key)
+    np.testing.assert_array_equal(arrays["color"], _arrays()["color"])
+    record_path.write_text(json.dumps({**record, "sha256": hashlib.sha256(data + b"x").hexdigest()}))
+    assert RenderCache(tmp_path / "cache").load(key) is None
 
 
 def test_two_local_writers_of_one_key_leave_one_whole_entry(tmp_path):
@@ -165,7 +181,7 @@ def test_an_s3_store_round_trip_is_one_verified_object(s3, tmp_path):
     objects = s3.fs().find(f"{BUCKET}/round-trip")
     assert objects == [f"{BUCKET}/round-trip/renders/{key[:2]}/{key}.entry"]  # no probe, no temporary key left
     record = json.loads(s3.fs().cat_file(objects[0]).split(b"\n", 1)[0])
-    assert record["key"] == key and len(record["sha256"]) == 64
+    assert record["key"] == key and len(record["xxh3_128"]) == 32
     # Another machine: an empty local folder, the entry comes from the store.
     arrays, info = _remote_cache(s3, tmp_path, "round-trip", local="elsewhere").load(key)
     np.testing.assert_array_equal(arrays["color"], _arrays(2.0)["color"])

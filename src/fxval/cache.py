@@ -4,7 +4,7 @@ A key is the SHA-256 of everything that determines a render (scene content, effe
 spp, seed, renderer versions and the source of the code that renders it). An entry is kept in a content store
 (:mod:`fxval.store`: a local folder, or an fsspec URL such as ``s3://bucket/prefix``); in a folder, two
 files written atomically (temporary file, then ``os.replace``): the arrays (``.npz``) and, last, a small
-JSON record that holds the arrays' SHA-256 and the entry's own key. An entry is trusted only when the record is a JSON
+JSON record that holds the arrays' digest (:data:`fxval.store.DIGEST`) and the entry's own key. An entry is trusted only when the record is a JSON
 object, names this key (a record copied or filed under another key is a miss) and the digest matches, so
 a run killed halfway, or a damaged cache, never leaves something a later run would believe.
 

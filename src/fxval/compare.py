@@ -82,6 +82,13 @@ def non_finite(image, what: str, *, locate: bool = False) -> str | None:
     """One line naming ``what`` and how many of its pixels hold a NaN or Inf (with ``locate``, the first
     one's x and y), or None when every value of ``image`` (``(H, W)`` or ``(H, W, C)``) is finite."""
     arr = np.asarray(image)
+    if not np.issubdtype(arr.dtype, np.floating):
+        return None  # integers (an 8-bit PNG) are always finite
+    # Every value is finite exactly when their sum is (a NaN or an Inf makes the sum NaN or Inf), and
+    # the sum is ten times cheaper than the elementwise test; a sum that overflows gets the full test.
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(np.add.reduce(arr, axis=None, dtype=np.float64)):
+            return None
     bad = ~np.isfinite(arr)
     if arr.ndim == 3:
         bad = bad.any(axis=2)

@@ -3,8 +3,8 @@
 A derived value depends on its input images and on the code that computes it, nothing else; so it is
 cached under the digest of exactly those, like a render (:mod:`fxval.cache`), in the same store. An entry's
 record holds its kind, the digest of every input by name and the digest of the code, and is trusted only
-when all three are what the caller has now (besides the store's own checks of the key and of the arrays'
-SHA-256): a record filed under another key, or one whose inputs differ, is a miss and is computed again.
+when all three are what the caller has now (besides the store's own checks of the key and of the entry's
+digest): a record filed under another key, or one whose inputs differ, is a miss and is computed again.
 
 The code's digest is the provenance closure (:mod:`fxval.provenance`) of the modules that compute it,
 plus the versions of the libraries that do the arithmetic (:data:`LIBRARIES`): upgrading scikit-image or
@@ -32,6 +32,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+import xxhash
 
 from fxval.cache import RenderCache, content_key
 from fxval.files import atomic_write_bytes
@@ -99,17 +100,19 @@ def frozen(array: np.ndarray) -> np.ndarray:
 
 
 def _digest_array(array: np.ndarray) -> str:
+    # XXH3-128, not SHA-256: a warm run digests every image it compares, and SHA-256 of them took seconds
+    # (about 0.6 GB/s here, XXH3 about 15 GB/s). The digests guard against stale entries, not adversaries.
     def digest(value: np.ndarray) -> str:
         arr = np.ascontiguousarray(value)
-        h = hashlib.sha256(f"{arr.dtype.str}{arr.shape}".encode())
+        h = xxhash.xxh3_128(f"{arr.dtype.str}{arr.shape}".encode())
         h.update(arr.view(np.uint8).reshape(-1) if arr.size else b"")
         return h.hexdigest()
 
-    return remembered(array, "sha256", digest)
+    return remembered(array, "xxh3_128", digest)
 
 
 def input_digest(value) -> str:
-    """SHA-256 of one input: an array by dtype, shape and bytes; a mapping by its keys and their values'
+    """The digest of one input: an array by dtype, shape and bytes (XXH3-128); a mapping by its keys and their values'
     digests (an effect's dict of images, say); anything else by its JSON (``str`` of what JSON lacks)."""
     if value is None or isinstance(value, (bool, int, float, str)):
         return hashlib.sha256(json.dumps(value, default=str).encode()).hexdigest()

@@ -281,7 +281,7 @@ class Runner:
             "kind": "realtime", "effect": eff.name, "variant": variant.name, "params": params,
             "mode": spec.mode, "scene": geometry.digest, "resolution": list(spec.resolution),
             "frames": list(FRAMES[spec.quality]), "gl": renderer_info(), "code": _realtime_sources_digest(eff, variant),
-            "reference": _digest_images(ref.images) if spec.mode == "isolated" else None,
+            "reference": derived.input_digest(ref.images) if spec.mode == "isolated" else None,
         })
         hit = self.cache.load(key)
         if hit is not None:
@@ -840,16 +840,6 @@ def _utc(seconds: float | None) -> str | None:
     from datetime import datetime, timezone
 
     return None if seconds is None else datetime.fromtimestamp(seconds, tz=timezone.utc).isoformat(timespec="seconds")
-
-
-def _digest_images(images: dict) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    for k in sorted(images):
-        h.update(k.encode())
-        h.update(np.ascontiguousarray(images[k]).tobytes())
-    return h.hexdigest()
 
 
 def command_line() -> str:

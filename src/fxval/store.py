@@ -4,7 +4,7 @@ A location is a folder path (``~/.cache/fxval``, today's layout: ``renders/KK/KE
 ``renders/KK/KEY.json``) or a URL that fsspec opens (``s3://bucket/prefix``, ``gs://...``, ``file://...``;
 credentials and endpoints come from fsspec's own configuration: ``FSSPEC_S3_ENDPOINT_URL``,
 ``AWS_ACCESS_KEY_ID``, ``~/.config/fsspec``). A remote entry is one object, ``renders/KK/KEY.entry``: a JSON
-record line (the entry's key, the SHA-256 of the arrays and the render's info) followed by the arrays
+record line (the entry's key, the digest of the arrays and the render's info) followed by the arrays
 (``.npz``), so one read gets a whole entry and one write makes it.
 
 Every entry is verified on read (:func:`verified`): a record that is not a JSON object, names another key,
@@ -36,6 +36,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import xxhash
+
 from fxval.errors import InputError
 from fxval.files import atomic_write_bytes
 from fxval.outdir import _locked as folder_lock  # an flock of a folder: the one output folders land under
@@ -59,12 +61,20 @@ def is_url(location) -> bool:
     return isinstance(location, str) and "://" in location
 
 
+# The digest an entry's record holds of its arrays. XXH3-128: every entry a run reads is verified, and a
+# warm run reads hundreds of megabytes (SHA-256 took about a second of it). It catches a damaged or
+# half-written entry; the key, which names what the entry claims to be, stays SHA-256 (fxval.cache).
+DIGEST = "xxh3_128"
+_DIGESTS = {DIGEST: lambda data: xxhash.xxh3_128_hexdigest(data),
+            "sha256": lambda data: hashlib.sha256(data).hexdigest()}  # the records of earlier fxval versions
+
+
 def digest(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
+    return _DIGESTS[DIGEST](data)
 
 
 def record_of(key: str, data: bytes, info: dict) -> dict:
-    return {"key": key, "sha256": digest(data), "info": info}
+    return {"key": key, DIGEST: digest(data), "info": info}
 
 
 def verified(key: str, record, data: bytes) -> Entry | None:
@@ -72,7 +82,8 @@ def verified(key: str, record, data: bytes) -> Entry | None:
     # A record that is not ours (null, a list, another entry's record copied here) is a miss.
     if not isinstance(record, dict) or record.get("key") != key or not isinstance(record.get("info", {}), dict):
         return None
-    if digest(data) != record.get("sha256"):
+    kind = next((name for name in _DIGESTS if name in record), None)
+    if kind is None or _DIGESTS[kind](data) != record[kind]:
         return None
     return Entry(key, data, record.get("info", {}))
 
