@@ -130,6 +130,38 @@ def test_a_run_on_the_farm_judges_as_the_run_in_process(farm, tmp_path):
     assert there.environment["mitsuba_variant"] == farm.chosen  # what rendered the references
 
 
+def test_with_farm_metrics_the_workers_measure_and_the_run_judges_as_in_process(farm, tmp_path):
+    """--farm-metrics: every metric (the case's and its noise floor's) is a task on the workers, and the
+    cases' metrics, noise floors and figures are those of the in-process run."""
+    from distributed import get_task_stream
+
+    from fxval.run import plan, run
+
+    specs = plan(["ssao", "bloom"], resolution=RES, mode="isolated")
+    here = run(specs, None, cache=RenderCache(tmp_path / "here"), quiet=True)
+    farm.measures = True
+    try:
+        with get_task_stream(client=farm.client) as stream:
+            there = run(specs, None, cache=RenderCache(tmp_path / "farm"), quiet=True, engine=farm,
+                        keep_engine=True)
+    finally:
+        farm.measures = False
+    measured = [t for t in stream.data if str(t["key"]).startswith("fxval-metrics-")]
+    # One per case, and one per noise floor (cases that compare with one reference share theirs).
+    assert len(there.cases) < len(measured) <= 2 * len(there.cases), len(measured)
+    assert there.environment["farm_metrics"] is True
+    for key in ("metrics", "noise_floor", "figures", "status"):
+        assert [getattr(c, key) for c in there.cases] == [getattr(c, key) for c in here.cases], key
+
+
+def test_a_worker_with_other_metric_code_refuses_to_measure():
+    from fxval.pool import measured_by
+
+    image = np.ones((8, 8, 3), np.float32)
+    with pytest.raises(RuntimeError, match="its metric code .* differs from the client's"):
+        measured_by("0" * 64, image, image, None)
+
+
 def test_a_best_search_on_the_farm_finds_what_the_search_in_process_finds(farm, tmp_path, monkeypatch):
     """``fxval sweep --best --cluster``: every round and the report's run on one engine, the same points."""
     import json
@@ -195,6 +227,8 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_before_rendering(tmp_pa
     ({"cluster": "tcp://127.0.0.1:1", "workers": 2}, "give one of them"),
     ({"workers": 0}, "--workers 0: expected a positive number"),
     ({"workers": True}, "--workers True: expected a positive number"),
+    ({"metrics": True}, "--farm-metrics: there is no farm to compute them on"),
+    ({"jobs": 2, "metrics": True}, "--farm-metrics: there is no farm to compute them on"),
 ])
 def test_bad_farm_options_are_bad_input(options, message):
     with pytest.raises(InputError, match=message):
@@ -217,6 +251,7 @@ def test_a_laptop_run_imports_nothing_of_dask_or_s3fs(tmp_path):
     ("workers = 0", "'workers' must be a positive integer, got 0"),
     ("workers = true", "'workers' must be a positive integer, got True"),
     ('cluster = "tcp://a:1"\nworkers = 2', "'cluster' and 'workers' both given"),
+    ('workers = 2\nfarm_metrics = "yes"', "'farm_metrics' must be true or false, got 'yes'"),
 ])
 def test_the_farm_in_tool_fxval(tmp_path, table, expected):
     from fxval.config import load_project

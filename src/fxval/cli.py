@@ -131,6 +131,8 @@ def _farm_options(p) -> None:
                    "(a Dask LocalCluster)")
     p.add_argument("--jobs", type=int, metavar="N", help="render references and compute metrics on N worker "
                    "processes besides this one, without Dask (fxval.pool; default 1: all in this process)")
+    p.add_argument("--farm-metrics", action="store_true", help="with --cluster or --workers: the farm's "
+                   "workers compute the cases' metrics too")
 
 
 def _exit_status(result) -> int:
@@ -158,8 +160,8 @@ def cmd_run(args) -> int:
     _junit_target(args)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     out = Path(args.out)
-    engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, project=project,
-                        quiet=args.quiet)
+    engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, metrics=args.farm_metrics,
+                        project=project, quiet=args.quiet)
     result = run(specs, out, cache=cache, engine=engine, quiet=args.quiet, exr=args.exr,
                  command=command_line() or _reproduce(args),
                  project=project, threshold_options=_threshold_options(args), approved=_approved(args, project),
@@ -301,8 +303,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     from fxval.farm import engine_for
 
-    engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, project=project,
-                        quiet=args.quiet)
+    engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, metrics=args.farm_metrics,
+                        project=project, quiet=args.quiet)
     # One engine for every round of a --best search and the report's run: a farm's workers keep their scenes.
     judging = {"project": project, "threshold_options": _threshold_options(args), "approved": _approved(args, project),
                "engine": engine, "keep_engine": True}

@@ -5,6 +5,9 @@
 with neither, nothing of Dask is imported and :class:`fxval.references.InProcess` renders as fxval always
 did (the same as
 ``cluster`` / ``workers`` in ``[tool.fxval]`` and ``--fxval-cluster`` / ``--fxval-workers`` under pytest).
+With ``--farm-metrics`` (``farm_metrics = true``, ``--fxval-farm-metrics``) the workers compute the cases'
+metrics too (:func:`fxval.pool.measured_by`: a worker whose metric code differs from the client's refuses),
+while this process renders the next cases' realtime frames.
 
 The task unit is one pass of a reference (:func:`fxval.references.pass_plan`): product, scene digest,
 resolution, parameters, pass seed and sample count (:class:`ChunkTask`). The client adds the passes up in
@@ -185,6 +188,13 @@ def render_chunk(task: ChunkTask, scene: bytes) -> ChunkResult:
                        choice.variant, choice.libllvm)
 
 
+def _measured_on_worker(code: str, ref, test, mask):
+    _set_up_once()
+    from fxval.pool import measured_by
+
+    return measured_by(code, ref, test, mask)
+
+
 def _current_worker():
     if "distributed" not in sys.modules:  # not in a Dask worker: a --jobs worker, or a test calling render_chunk
         return None
@@ -227,6 +237,7 @@ class DaskFarm:
 
     client: object
     cluster: object = None  # the LocalCluster this farm started (closed with it), or None
+    measures: bool = False  # metrics computed on the workers too (--farm-metrics)
     remote = True
     probes: dict = field(default_factory=dict)  # worker address -> WorkerProbe
     chosen: str = ""
@@ -246,7 +257,7 @@ class DaskFarm:
         """What the references of a run on this farm were rendered with, for its results.json (the
         client's own Mitsuba is not what rendered them)."""
         probe = next(p for p in self.probes.values() if p.variant == self.chosen)
-        return {"mitsuba_variant": self.chosen, "libllvm": probe.libllvm or ""}
+        return {"mitsuba_variant": self.chosen, "libllvm": probe.libllvm or "", "farm_metrics": self.measures}
 
     def _workers(self) -> list[str] | None:
         """The workers that render with the chosen variant (None: all of them do)."""
@@ -268,6 +279,19 @@ class DaskFarm:
         futures = [self.client.submit(render_chunk, t, self._scenes[geometry.digest], key=t.key(), **options)
                    for t in tasks]
         return FarmRendering(request, futures, self.chosen, _progress_of(futures, request.spp, progress))
+
+    @property
+    def jobs(self) -> int:
+        """The workers (of the chosen variant's probe): cases begun ahead of the one being finished are
+        two per worker when the farm measures (:meth:`fxval.run.Runner.run_cases`)."""
+        return len(self.probes)
+
+    def submit_metrics(self, ref, test, mask, *, code: str):
+        """A case's metrics on any worker (:func:`fxval.pool.measured_by`: one whose metric code is the
+        client's ``code``), as a future of (metrics as a dict, FLIP map). The images travel with the task."""
+        import uuid
+
+        return self.client.submit(_measured_on_worker, code, ref, test, mask, key=f"fxval-metrics-{uuid.uuid4().hex}")
 
     def close(self) -> None:
         with contextlib.suppress(Exception):
@@ -355,15 +379,19 @@ def _check_versions(probes: dict) -> None:
 
 
 def open_engine(*, cluster: str | None = None, workers: int | None = None, jobs: int | None = None,
-                quiet: bool = True):
+                metrics: bool = False, quiet: bool = True):
     """:class:`InProcess` (none given, or one job), a farm on the scheduler at ``cluster``, or on a new
     :class:`~dask.distributed.LocalCluster` of ``workers`` processes, or ``jobs`` worker processes without
-    Dask (:class:`fxval.pool.JobPool`). Bad input (two given, a count that is not a positive integer, a
-    scheduler that does not answer) is an :class:`InputError`, before anything renders."""
+    Dask (:class:`fxval.pool.JobPool`). ``metrics``: the farm computes the cases' metrics too. Bad input
+    (two given, a count that is not a positive integer, metrics without a farm, a scheduler that does not
+    answer) is an :class:`InputError`, before anything renders."""
     given = [f"{option} {value}" for option, value in (("--cluster", cluster), ("--workers", workers),
                                                        ("--jobs", jobs)) if value is not None]
     if len(given) > 1:
         raise InputError(f"{' and '.join(given)}: give one of them")
+    if metrics and cluster is None and workers is None:
+        raise InputError("--farm-metrics: there is no farm to compute them on; give --cluster ADDRESS or "
+                         "--workers N (--jobs N computes metrics on its workers without it)")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"--workers {workers!r}: expected a positive number of worker processes")
     if cluster is None and workers is None:
@@ -378,14 +406,15 @@ def open_engine(*, cluster: str | None = None, workers: int | None = None, jobs:
         raise InputError(f"{'--workers' if workers else '--cluster'}: a reference farm needs Dask: "
                          "pip install 'fxval[farm]'") from None
     _quiet_dask_logs(quiet)
-    if workers is not None:
-        return _local_farm(workers)
-    return _connect(cluster)
+    farm = _local_farm(workers) if workers is not None else _connect(cluster)
+    farm.measures = bool(metrics)
+    return farm
 
 
-def engine_for(*, cluster: str | None, workers, jobs=None, project=None, quiet: bool = True):
+def engine_for(*, cluster: str | None, workers, jobs=None, metrics: bool = False, project=None, quiet: bool = True):
     """:func:`open_engine` of the command line's ``cluster`` / ``workers`` / ``jobs`` (a count, or its text
-    from an ini file) when one is given, else of the project's (``[tool.fxval]``, :mod:`fxval.config`)."""
+    from an ini file) when one is given, else of the project's (``[tool.fxval]``, :mod:`fxval.config`);
+    ``metrics`` (``--farm-metrics``) or the project's ``farm_metrics``."""
     if isinstance(workers, str):
         try:
             workers = int(workers)
@@ -397,7 +426,9 @@ def engine_for(*, cluster: str | None, workers, jobs=None, project=None, quiet: 
         jobs = check_jobs(jobs)
     if cluster is None and workers is None and jobs is None and project is not None:
         cluster, workers, jobs = project.cluster, project.workers, project.jobs
-    return open_engine(cluster=cluster, workers=workers, jobs=jobs, quiet=quiet)
+    if project is not None and project.farm_metrics and (cluster is not None or workers is not None):
+        metrics = True  # the project's preference wherever its runs are on a farm
+    return open_engine(cluster=cluster, workers=workers, jobs=jobs, metrics=metrics, quiet=quiet)
 
 
 def _connect(address: str) -> DaskFarm:

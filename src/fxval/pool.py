@@ -22,7 +22,9 @@ cores busy: ``environment.jobs`` in results.json says so; time costs with ``--jo
 
 from __future__ import annotations
 
+import os
 import pickle
+import socket
 from dataclasses import dataclass
 
 from fxval.errors import InputError
@@ -80,10 +82,12 @@ class JobPool:
             future.add_done_callback(lambda f: f.cancelled() or f.exception() or progress(request.spp, request.spp))
         return PooledRendering(future, request.spp, self.variant())
 
-    def submit_metrics(self, ref, test, mask):
-        """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref`` on a worker: a future of
-        (metrics as a dict, FLIP map)."""
-        return self._executor.submit(measured, ref, test, mask)
+    measures = True  # metrics are computed on the workers (fxval.run.Runner._metrics_later)
+
+    def submit_metrics(self, ref, test, mask, *, code: str):
+        """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref`` on a worker whose metric code
+        digest is ``code`` (:func:`measured_by`): a future of (metrics as a dict, FLIP map)."""
+        return self._executor.submit(measured_by, code, ref, test, mask)
 
     def close(self) -> None:
         self._executor.shutdown(wait=True, cancel_futures=True)
@@ -121,6 +125,18 @@ def _render_passes(tasks: list, scene: bytes) -> list:
     from fxval.farm import render_chunk
 
     return [render_chunk(task, scene) for task in tasks]
+
+
+def measured_by(code: str, ref, test, mask) -> tuple[dict, object]:
+    """:func:`measured` in a worker process, when the digest of its metric code (``fxval.compare`` and the
+    libraries it computes with, :func:`fxval.derived.code_digest`) is ``code``, the one the run caches the
+    value under; a worker that would compute otherwise (another fxval or scikit-image) refuses."""
+    from fxval.derived import code_digest
+
+    if code_digest("fxval.compare") != code:
+        raise RuntimeError(f"worker {socket.gethostname()}:{os.getpid()}: its metric code (fxval.compare, or the "
+                           "libraries it computes with) differs from the client's; install the same fxval there")
+    return measured(ref, test, mask)
 
 
 def measured(ref, test, mask) -> tuple[dict, object]:

@@ -22,6 +22,7 @@ command line           ini                    meaning
 --fxval-workers N      fxval_workers          render references on N local Dask worker processes
 --fxval-jobs N         fxval_jobs             references and metrics on N worker processes (fxval.pool;
                                               default 1: all in the test's process)
+--fxval-farm-metrics   fxval_farm_metrics     with a cluster or workers, metrics on the farm too
 --fxval-threshold T    fxval_thresholds       EFFECT/VARIANT[/SCENE]:NAME=BOUND (repeatable / lines)
 --fxval-baselines DIR  fxval_baselines        folder of approved realtime baselines
 --fxval-approve        fxval_approve          approve realtime outputs (fxval_baseline) and the metrics of
@@ -66,6 +67,8 @@ OPTIONS = {
     "fxval_workers": ("--fxval-workers", "string", "render references on N local Dask worker processes"),
     "fxval_jobs": ("--fxval-jobs", "string", "render references and compute metrics on N worker processes "
                    "(default 1: all in the test's process)"),
+    "fxval_farm_metrics": ("--fxval-farm-metrics", "bool", "with --fxval-cluster or --fxval-workers: the "
+                           "farm's workers compute the metrics too"),
     "fxval_thresholds": ("--fxval-threshold", "linelist", "EFFECT/VARIANT[/SCENE]:NAME=BOUND, repeatable"),
     "fxval_baselines": ("--fxval-baselines", "string", "folder of approved realtime baselines"),
     "fxval_approve": ("--fxval-approve", "bool", "approve realtime outputs as baselines instead of checking"),
@@ -148,7 +151,9 @@ class FxvalSession:
                                 plots=bool(option(self.config, "fxval_report")))  # plots are for a report
             self._runner.engine = engine_for(cluster=option(self.config, "fxval_cluster"),
                                              workers=option(self.config, "fxval_workers"),
-                                             jobs=option(self.config, "fxval_jobs"), project=self.project)
+                                             jobs=option(self.config, "fxval_jobs"),
+                                             metrics=bool(option(self.config, "fxval_farm_metrics")),
+                                             project=self.project)
         return self._runner
 
     def approved(self):

@@ -349,7 +349,7 @@ class Runner:
         """:meth:`run_case` of each of ``specs``, in order. When the engine computes metrics on workers (a
         :class:`fxval.pool.JobPool`), up to two cases per worker are begun before the oldest is finished:
         the workers measure those while this process renders the next realtime frames."""
-        ahead = 2 * getattr(self.engine, "jobs", 0) if hasattr(self.engine, "submit_metrics") else 0
+        ahead = 2 * getattr(self.engine, "jobs", 0) if getattr(self.engine, "measures", False) else 0
         begun: list[CaseWork] = []
         results = []
         for spec, case_bounds in zip(specs, bounds):
@@ -479,21 +479,21 @@ class Runner:
 
     def _metrics_later(self, ref: np.ndarray, test: np.ndarray, mask):
         """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref``, looked up now and, when not
-        cached, started on the engine's workers (a :class:`fxval.pool.JobPool`) or else computed here when
-        waited for: returns what gives the metrics and the FLIP map. Two cases asking for one value (a
+        cached, started on the engine's workers (a :class:`fxval.pool.JobPool`, or a Dask farm asked to
+        measure: ``--farm-metrics``) or else computed here when waited for: returns what gives the metrics and the FLIP map. Two cases asking for one value (a
         noise floor that cases share) wait for one computation."""
         from fxval.pool import measured
 
-        submit = getattr(self.engine, "submit_metrics", None)
+        code = self._code("fxval.compare")
 
         def start():
-            if submit is None:
+            if not getattr(self.engine, "measures", False):
                 return lambda: derived.Derived(*_value_and_flip_map(measured(ref, test, mask)))
-            future = submit(ref, test, mask)
+            future = self.engine.submit_metrics(ref, test, mask, code=code)
             return lambda: derived.Derived(*_value_and_flip_map(future.result()))
 
         made = derived.cached_later(self.cache, "metrics", inputs={"reference": ref, "test": test, "mask": mask},
-                                    code=self._code("fxval.compare"), start=start, pending=self._pending)
+                                    code=code, start=start, pending=self._pending)
 
         def result() -> tuple[dict, np.ndarray]:
             value = made()
