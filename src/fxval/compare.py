@@ -43,6 +43,7 @@ import numpy as np
 
 from fxval.errors import CaseError, InputError
 from fxval.imageio import srgb_encode, write_png
+from fxval.memo import frozen, remembered
 
 __all__ = [
     "Metrics",
@@ -204,13 +205,19 @@ def ssim(ref, test, *, data_range: float, mask=None, exposure: float = 0.0) -> f
 
 
 def _ssim(ref, test, mask, data_range: float, exposure: float) -> float:
+    return _ssim_of_display(tonemap(ref, exposure=exposure), tonemap(test, exposure=exposure), mask, data_range)
+
+
+def _ssim_of_display(ref_display, test_display, mask, data_range: float) -> float:
+    """:func:`ssim` of images already tonemapped (:func:`tonemap`)."""
     from skimage.metrics import structural_similarity
 
-    if min(ref.shape[:2]) < _SSIM_WINDOW:
-        raise InputError(f"SSIM needs images of at least {_SSIM_WINDOW}x{_SSIM_WINDOW} pixels, got {_size(ref.shape)}")
+    if min(ref_display.shape[:2]) < _SSIM_WINDOW:
+        raise InputError(f"SSIM needs images of at least {_SSIM_WINDOW}x{_SSIM_WINDOW} pixels, "
+                         f"got {_size(ref_display.shape)}")
     _, ssim_map = structural_similarity(
-        tonemap(ref, exposure=exposure).astype(np.float64),
-        tonemap(test, exposure=exposure).astype(np.float64),
+        ref_display.astype(np.float64),
+        test_display.astype(np.float64),
         data_range=data_range,
         channel_axis=-1,
         full=True,
@@ -279,17 +286,22 @@ def flip(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[float, np.ndar
 
 
 def _flip(ref, test, mask, exposure: float) -> tuple[float, np.ndarray]:
+    return _flip_of_display(tonemap(ref, exposure=exposure), tonemap(test, exposure=exposure), mask)
+
+
+def _flip_of_display(ref_display, test_display, mask) -> tuple[float, np.ndarray]:
+    """:func:`flip` of images already tonemapped (:func:`tonemap`)."""
     import flip_evaluator
 
-    error_map, _, _ = flip_evaluator.evaluate(
-        np.ascontiguousarray(tonemap(ref, exposure=exposure)),
-        np.ascontiguousarray(tonemap(test, exposure=exposure)),
+    error_map, _, _ = flip_evaluator.evaluate(  # it takes writable C-ordered arrays only
+        np.require(ref_display, requirements=["C", "W"]),
+        np.require(test_display, requirements=["C", "W"]),
         "LDR",
         applyMagma=False,
         computeMeanError=False,
         parameters={},
     )
-    error_map = np.ascontiguousarray(np.asarray(error_map, dtype=np.float32).reshape(ref.shape[:2]))
+    error_map = np.ascontiguousarray(np.asarray(error_map, dtype=np.float32).reshape(ref_display.shape[:2]))
     return _masked_mean(error_map, mask), error_map
 
 
@@ -361,9 +373,13 @@ def compute_metrics(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[Met
     if not peak > 0:
         where = "image" if mask is None else "masked pixels"
         raise CaseError(f"reference image has no positive value over the {where} (max {peak:g}); PSNR needs a positive peak")
-    flip_mean, flip_map = _flip(ref, test, mask, exposure)
+    # Each image tonemapped once for SSIM and FLIP both; a reference that many cases compare with (a
+    # read-only array: fxval.memo.remembered) once per run.
+    ref_display = remembered(ref, ("tonemap", float(exposure)), lambda a: frozen(tonemap(a, exposure=exposure)))
+    test_display = tonemap(test, exposure=exposure)
+    flip_mean, flip_map = _flip_of_display(ref_display, test_display, mask)
     metrics = Metrics(
-        ssim=_ssim(ref, test, mask, 1.0, exposure),
+        ssim=_ssim_of_display(ref_display, test_display, mask, 1.0),
         psnr=_psnr(ref, test, mask, peak),
         rmse=math.sqrt(_mse(ref, test, mask)),
         relmse=_relmse(ref, test, mask, 0.01),

@@ -25,7 +25,6 @@ import json
 import math
 import tempfile
 import time
-import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -36,6 +35,7 @@ import xxhash
 
 from fxval.cache import RenderCache, content_key
 from fxval.files import atomic_write_bytes
+from fxval.memo import frozen, remembered  # noqa: F401 - part of this module's interface
 
 __all__ = ["Derived", "cached", "cached_files", "cached_later", "code_digest", "frozen", "input_digest", "remembered"]
 
@@ -66,37 +66,6 @@ class Derived:
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     cached: bool = False
     computed_at: float = 0.0
-
-
-# What was worked out about arrays nobody can change, by id while they live (see remembered).
-_FACTS: dict[int, tuple[weakref.ref, dict]] = {}
-
-
-def remembered(array: np.ndarray, what, compute: Callable[[np.ndarray], object]):
-    """``compute(array)``, worked out once per ``what`` for an array that cannot change (read-only and
-    owning its data: a derived value's arrays, a grey reference made RGB; see :func:`frozen`) and
-    remembered while the array lives; computed every time for any other. Renders stay writable: Mitsuba's
-    Bitmap and flip-evaluator's HDR mode refuse read-only arrays."""
-    if not isinstance(array, np.ndarray) or array.flags.writeable or not array.flags.owndata:
-        return compute(array)
-    key = id(array)
-    entry = _FACTS.get(key)
-    if entry is None or entry[0]() is not array:
-        def forget(ref, key=key, facts=_FACTS) -> None:  # the dict itself: module globals go at exit
-            if facts.get(key, (None,))[0] is ref:
-                del facts[key]
-
-        entry = _FACTS[key] = (weakref.ref(array, forget), {})
-    facts = entry[1]
-    if what not in facts:
-        facts[what] = compute(array)
-    return facts[what]
-
-
-def frozen(array: np.ndarray) -> np.ndarray:
-    """``array``, made read-only (an array this process made and will not change again)."""
-    array.flags.writeable = False
-    return array
 
 
 def _digest_array(array: np.ndarray) -> str:
