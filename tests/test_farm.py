@@ -154,6 +154,58 @@ def test_with_farm_metrics_the_workers_measure_and_the_run_judges_as_in_process(
         assert [getattr(c, key) for c in there.cases] == [getattr(c, key) for c in here.cases], key
 
 
+def test_with_farm_realtime_the_workers_render_every_frame_as_this_process_would(farm, tmp_path, broken_variant):
+    """--farm-realtime: each case's realtime frame is a task on a worker, in the worker's own GL context and
+    keyed with the workers' GL renderer, also a user's variant the workers do not have (its GLSL travels
+    with the task); the metrics, noise floors, figures and verdicts are those of the in-process run."""
+    from distributed import get_task_stream
+
+    from fxval.run import plan, run
+
+    mine = broken_variant.linear_distance_falloff()
+    specs = (plan(["shading"], variants=["blinn_phong", mine], resolution=RES, mode="end_to_end")
+             + plan(["ssao"], variants=["gtao"], resolution=RES, mode="isolated"))
+    here = run(specs, None, cache=RenderCache(tmp_path / "here"), quiet=True)
+    farm.render_realtime_on_workers()
+    try:
+        with get_task_stream(client=farm.client) as stream:
+            there = run(specs, None, cache=RenderCache(tmp_path / "farm"), quiet=True, engine=farm,
+                        keep_engine=True)
+    finally:
+        farm.gl, farm.gl_probes = {}, {}
+    rendered = [t for t in stream.data if str(t["key"]).startswith("fxval-realtime-")]
+    assert len(rendered) == len(specs) == 3
+    assert all(not c.timings["realtime_cached"] for c in there.cases)
+    assert there.environment["farm_realtime"] is True
+    assert there.environment["gl_renderer"] == here.environment["gl_renderer"]  # one machine: one llvmpipe
+    for key in ("metrics", "noise_floor", "figures", "status"):
+        assert [getattr(c, key) for c in there.cases] == [getattr(c, key) for c in here.cases], key
+    assert there.cases[1].metrics != there.cases[0].metrics  # the worker rendered the user's GLSL, not its own
+
+
+@pytest.mark.parametrize("wrong", ["code", "gl"])
+def test_a_worker_with_other_realtime_code_or_gl_refuses_its_frame(atrium, wrong):
+    """The realtime key holds the client's code digest and GL renderer: a worker with either other must not
+    answer under it."""
+    import pickle
+
+    from fxval.effects import effect
+    from fxval.farm import RealtimeTask, render_realtime
+    from fxval.gl import read_glsl, renderer_info
+    from fxval.run import _realtime_sources_digest
+
+    eff = effect("shading")
+    variant = eff.variant("blinn_phong")
+    task = RealtimeTask(effect="shading", variant=variant, glsl=read_glsl(variant.glsl),
+                        code="0" * 64 if wrong == "code" else _realtime_sources_digest(eff, variant),
+                        gl={**renderer_info(), "gl_renderer": "another GPU"} if wrong == "gl" else renderer_info(),
+                        scene=atrium.digest, resolution=RES, params=variant.resolve_params({}, where="test"),
+                        mode="end_to_end", frames=(0, 1), reference=None, effect_params={})
+    message = "its fxval code of shading/blinn_phong differs" if wrong == "code" else "the run keys another GPU"
+    with pytest.raises(RuntimeError, match=message):
+        render_realtime(task, pickle.dumps(atrium))
+
+
 def test_a_worker_with_other_metric_code_refuses_to_measure():
     from fxval.pool import measured_by
 
@@ -229,6 +281,7 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_before_rendering(tmp_pa
     ({"workers": True}, "--workers True: expected a positive number"),
     ({"metrics": True}, "--farm-metrics: there is no farm to compute them on"),
     ({"jobs": 2, "metrics": True}, "--farm-metrics: there is no farm to compute them on"),
+    ({"realtime": True}, "--farm-realtime: there is no farm to render them on"),
 ])
 def test_bad_farm_options_are_bad_input(options, message):
     with pytest.raises(InputError, match=message):
@@ -252,6 +305,7 @@ def test_a_laptop_run_imports_nothing_of_dask_or_s3fs(tmp_path):
     ("workers = true", "'workers' must be a positive integer, got True"),
     ('cluster = "tcp://a:1"\nworkers = 2', "'cluster' and 'workers' both given"),
     ('workers = 2\nfarm_metrics = "yes"', "'farm_metrics' must be true or false, got 'yes'"),
+    ('workers = 2\nfarm_realtime = 1', "'farm_realtime' must be true or false, got 1"),
 ])
 def test_the_farm_in_tool_fxval(tmp_path, table, expected):
     from fxval.config import load_project

@@ -133,6 +133,8 @@ def _farm_options(p) -> None:
                    "processes besides this one, without Dask (fxval.pool; default 1: all in this process)")
     p.add_argument("--farm-metrics", action="store_true", help="with --cluster or --workers: the farm's "
                    "workers compute the cases' metrics too")
+    p.add_argument("--farm-realtime", action="store_true", help="with --cluster or --workers: the farm's "
+                   "workers render the cases' realtime frames too, with their GL renderer")
 
 
 def _exit_status(result) -> int:
@@ -161,7 +163,7 @@ def cmd_run(args) -> int:
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     out = Path(args.out)
     engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, metrics=args.farm_metrics,
-                        project=project, quiet=args.quiet)
+                        realtime=args.farm_realtime, project=project, quiet=args.quiet)
     result = run(specs, out, cache=cache, engine=engine, quiet=args.quiet, exr=args.exr,
                  command=command_line() or _reproduce(args),
                  project=project, threshold_options=_threshold_options(args), approved=_approved(args, project),
@@ -304,7 +306,7 @@ def cmd_sweep(args) -> int:
     from fxval.farm import engine_for
 
     engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, metrics=args.farm_metrics,
-                        project=project, quiet=args.quiet)
+                        realtime=args.farm_realtime, project=project, quiet=args.quiet)
     # One engine for every round of a --best search and the report's run: a farm's workers keep their scenes.
     judging = {"project": project, "threshold_options": _threshold_options(args), "approved": _approved(args, project),
                "engine": engine, "keep_engine": True}

@@ -11,6 +11,7 @@
     workers = 4                            # or on a LocalCluster of this many worker processes
     jobs = 2                               # or without Dask, on this many worker processes (fxval.pool)
     farm_metrics = true                    # on a farm (cluster, workers), its workers compute metrics too
+    farm_realtime = true                   # and render the realtime frames, with their GL
 
 Thresholds, in the file or inline, per effect and variant, optionally per scene::
 
@@ -72,7 +73,7 @@ from fxval.inputfiles import file_problem, folder_problem, read_text
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
 
-KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers", "jobs", "farm_metrics"}
+KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers", "jobs", "farm_metrics", "farm_realtime"}
 VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params", "options"}
 PARAM_KEYS = {"default", "minimum", "maximum", "doc"}
 
@@ -90,6 +91,7 @@ class ProjectConfig:
     workers: int | None = None  # worker processes of a local Dask cluster
     jobs: int | None = None  # worker processes of fxval.pool (no Dask)
     farm_metrics: bool = False  # a farm's workers compute the metrics too
+    farm_realtime: bool = False  # a farm's workers render the realtime frames too
 
 
 def _read_toml(path: Path, what: str = "file") -> dict:
@@ -259,10 +261,11 @@ def _read_farm(table: dict, source: str, cfg: ProjectConfig) -> None:
     if len(given) > 1:
         raise InputError(f"{source}: {' and '.join(repr(k) for k in given)} both given; give one of them")
     cfg.cluster, cfg.workers, cfg.jobs = cluster, workers, jobs
-    farm_metrics = table.get("farm_metrics", False)
-    if not isinstance(farm_metrics, bool):
-        raise InputError(f"{source}: 'farm_metrics' must be true or false, got {_got(farm_metrics)}")
-    cfg.farm_metrics = farm_metrics
+    for key in ("farm_metrics", "farm_realtime"):
+        value = table.get(key, False)
+        if not isinstance(value, bool):
+            raise InputError(f"{source}: '{key}' must be true or false, got {_got(value)}")
+        setattr(cfg, key, value)
 
 
 def project_bounds(cfg: ProjectConfig, effect_name: str, variant: str, scene: str) -> dict[str, float]:

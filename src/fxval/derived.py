@@ -193,8 +193,9 @@ def cached_later(cache: RenderCache, kind: str, *, inputs: Mapping, code: str,
     made: list[Derived] = []
 
     def finish() -> Derived:
+        nonlocal wait
         if not made:
-            value = wait()
+            value, wait = wait(), None  # let go of what computed it (a farm's future: its worker frees the value)
             value.computed_at = time.time()
             record = {**identity, "value": _frozen(value.value), "computed_at": value.computed_at}
             cache.store(key, dict(value.arrays), {"derived": record})

@@ -7,7 +7,9 @@ did (the same as
 ``cluster`` / ``workers`` in ``[tool.fxval]`` and ``--fxval-cluster`` / ``--fxval-workers`` under pytest).
 With ``--farm-metrics`` (``farm_metrics = true``, ``--fxval-farm-metrics``) the workers compute the cases'
 metrics too (:func:`fxval.pool.measured_by`: a worker whose metric code differs from the client's refuses),
-while this process renders the next cases' realtime frames.
+while this process renders the next cases' realtime frames. With ``--farm-realtime`` they render those
+too (:func:`render_realtime`, in each worker process's own GL context), keyed with the GL renderer most
+workers report (:func:`gl_probe`) and sent only to workers that have it.
 
 The task unit is one pass of a reference (:func:`fxval.references.pass_plan`): product, scene digest,
 resolution, parameters, pass seed and sample count (:class:`ChunkTask`). The client adds the passes up in
@@ -46,6 +48,7 @@ import threading
 import time
 from collections import Counter, OrderedDict
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 from fxval.errors import InputError
 
@@ -88,6 +91,24 @@ class ChunkResult:
     libllvm: str | None
 
 
+@dataclass(frozen=True, kw_only=True)
+class RealtimeTask:
+    """One case's realtime output, as a worker renders it (``--farm-realtime``)."""
+
+    effect: str
+    variant: object  # the client's fxval.effects.Variant
+    glsl: str  # the text of the variant's GLSL: a user's variant lives in a file the worker does not have
+    code: str  # the client's digest of what renders it (fxval.run._realtime_sources_digest)
+    gl: dict  # the GL renderer the run keys realtime outputs with (fxval.gl.renderer_info)
+    scene: str  # the scene geometry's digest
+    resolution: tuple[int, int]
+    params: dict
+    mode: str
+    frames: tuple[int, int]
+    reference: dict | None  # the reference's images (what 'isolated' mode reads)
+    effect_params: dict
+
+
 @dataclass(frozen=True)
 class WorkerProbe:
     """What a worker runs: its Mitsuba variant and libLLVM (probed on its machine), versions, devices."""
@@ -107,6 +128,7 @@ _GEOMETRY: OrderedDict = OrderedDict()  # scene digest -> SceneGeometry, on a wo
 _PREPARED_LOCK = threading.Lock()
 _GPU_CLAIM: list = []  # the open lock file of the device this worker process took (held for its life)
 _SET_UP: list = []  # [True] once dask_setup ran in this process
+_GL_LOCK = threading.Lock()  # the worker process's one GL context, used by one task at a time
 
 
 def dask_setup(worker=None) -> None:
@@ -188,6 +210,71 @@ def render_chunk(task: ChunkTask, scene: bytes) -> ChunkResult:
                        choice.variant, choice.libllvm)
 
 
+def gl_probe(dask_worker=None) -> dict:
+    """Run by ``Client.run`` on every worker when the farm renders realtime frames: its GL renderer."""
+    _set_up_once(dask_worker)
+    from fxval.gl import renderer_info, session
+
+    with _GL_LOCK:
+        ctx = session().ctx  # made, and current, on the worker's event loop thread (Client.run runs there)
+        with ctx:  # ... and current nowhere after it: EGL lets one thread at a time have it, the tasks' own
+            return renderer_info()
+
+
+def render_realtime(task: RealtimeTask, scene: bytes):
+    """One case's realtime output on a worker (:class:`fxval.effects.RealtimeOutput`), in the worker's own
+    GL context, when the worker's code for it and its GL renderer are the client's."""
+    _set_up_once()
+    from fxval.effects import RealtimeRequest, effect
+    from fxval.gl import renderer_info, session
+    from fxval.run import _realtime_sources_digest
+
+    eff = effect(task.effect)
+    variant = _worker_variant(eff, task)
+    if _realtime_sources_digest(eff, variant) != task.code:
+        raise RuntimeError(f"worker {_worker_address()}: its fxval code of {task.effect}/{variant.name} differs "
+                           "from the client's; install the same fxval on every worker")
+    geometry = _geometry(task.scene, scene)
+    with _GL_LOCK:  # one GL context per process: tasks of a worker with several threads take turns
+        gpu = session()
+        with _current_here(gpu.ctx):
+            if renderer_info() != task.gl:
+                raise RuntimeError(f"worker {_worker_address()} renders with {renderer_info()['gl_renderer']}, "
+                                   f"the run keys {task.gl['gl_renderer']}")
+            return eff.render(RealtimeRequest(geometry, tuple(task.resolution), variant, dict(task.params),
+                                              task.mode, tuple(task.frames), reference=task.reference,
+                                              effect_params=dict(task.effect_params), session=gpu))
+
+
+def _current_here(ctx):
+    """``ctx`` made current on this thread for the block: a Dask worker runs its tasks on threads of its
+    own, and the context is current only where it was made. Outside a Dask worker (a test calling
+    :func:`render_realtime`), nothing: there the process's context stays current, as it is."""
+    return ctx if _current_worker() is not None else contextlib.nullcontext()
+
+
+def _worker_variant(eff, task: RealtimeTask):
+    """The client's variant with a GLSL file on this worker: the worker's own file of that variant when its
+    text is the client's (fxval's own variants), else the client's text written under the worker's cache
+    folder (a user's variant), named as the client's file is (the code digest labels it by name)."""
+    import dataclasses
+
+    from fxval.gl import read_glsl
+
+    own = eff.variants.get(task.variant.name)
+    if own is not None and read_glsl(own.glsl) == task.glsl:
+        return dataclasses.replace(task.variant, glsl=own.glsl)
+    from fxval.cache import content_key, default_cache_dir
+    from fxval.files import atomic_write_bytes
+
+    path = (default_cache_dir() / "worker-variants" / content_key({"glsl": task.glsl})[:16] /
+            Path(task.variant.glsl).name)
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, task.glsl.encode())
+    return dataclasses.replace(task.variant, glsl=path)
+
+
 def _measured_on_worker(code: str, ref, test, mask):
     _set_up_once()
     from fxval.pool import measured_by
@@ -241,6 +328,8 @@ class DaskFarm:
     remote = True
     probes: dict = field(default_factory=dict)  # worker address -> WorkerProbe
     chosen: str = ""
+    gl: dict = field(default_factory=dict)  # the workers' GL renderer, once they render realtime frames
+    gl_probes: dict = field(default_factory=dict)  # worker address -> its GL renderer (--farm-realtime)
     _scenes: dict = field(default_factory=dict)  # geometry digest -> the future of its task
 
     def __post_init__(self):
@@ -257,28 +346,66 @@ class DaskFarm:
         """What the references of a run on this farm were rendered with, for its results.json (the
         client's own Mitsuba is not what rendered them)."""
         probe = next(p for p in self.probes.values() if p.variant == self.chosen)
-        return {"mitsuba_variant": self.chosen, "libllvm": probe.libllvm or "", "farm_metrics": self.measures}
+        env = {"mitsuba_variant": self.chosen, "libllvm": probe.libllvm or "", "farm_metrics": self.measures,
+               "farm_realtime": self.renders_realtime}
+        if self.renders_realtime:  # the workers' GL rendered and timed the realtime frames
+            from fxval.gl import timing_source
+
+            env.update(self.gl, realtime_timing=timing_source(self.gl["gl_renderer"]))
+        return env
 
     def _workers(self) -> list[str] | None:
         """The workers that render with the chosen variant (None: all of them do)."""
         able = [a for a, p in self.probes.items() if p.variant == self.chosen]
         return None if len(able) == len(self.probes) else able
 
-    def start(self, request, progress) -> "FarmRendering":
-        geometry = request.geometry
+    def _scene_of(self, geometry):
+        """The future of ``geometry``'s task. A task rather than scattered data: a worker that dies holding
+        the scene loses nothing, the scheduler makes it again; the other workers fetch it from one another,
+        once each."""
         if geometry.digest not in self._scenes:
-            # A task rather than scattered data: a worker that dies holding the scene loses nothing, the
-            # scheduler makes it again from the task; the other workers fetch it from one another, once each.
             blob = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
             self._scenes[geometry.digest] = self.client.submit(_scene, blob, key=f"fxval-scene-{geometry.digest}")
+        return self._scenes[geometry.digest]
+
+    def start(self, request, progress) -> "FarmRendering":
+        scene = self._scene_of(request.geometry)
         tasks = chunk_tasks(request, self.chosen)
         options = {"resources": {"GPU": 1}} if self.chosen.startswith("cuda") else {}
         workers = self._workers()
         if workers is not None:
             options.update(workers=workers, allow_other_workers=False)
-        futures = [self.client.submit(render_chunk, t, self._scenes[geometry.digest], key=t.key(), **options)
-                   for t in tasks]
+        futures = [self.client.submit(render_chunk, t, scene, key=t.key(), **options) for t in tasks]
         return FarmRendering(request, futures, self.chosen, _progress_of(futures, request.spp, progress))
+
+    @property
+    def renders_realtime(self) -> bool:
+        """Whether the workers render the cases' realtime frames (``--farm-realtime``)."""
+        return bool(self.gl)
+
+    def render_realtime_on_workers(self) -> None:
+        """Realtime frames from now on rendered by the workers with the GL renderer most of them have
+        (each probes its own GL context once); the run keys its realtime outputs with that renderer."""
+        self.gl_probes = self.client.run(gl_probe)
+        counts = Counter(json.dumps(gl, sort_keys=True) for gl in self.gl_probes.values())
+        self.gl = json.loads(min(counts, key=lambda g: (-counts[g], g)))
+
+    def submit_realtime(self, effect_name: str, request, *, code: str):
+        """``request`` (a :class:`fxval.effects.RealtimeRequest` of effect ``effect_name``) rendered by a worker with the run's GL
+        renderer whose code for it is ``code``: a future of its :class:`fxval.effects.RealtimeOutput`."""
+        import uuid
+
+        from fxval.gl import read_glsl
+
+        task = RealtimeTask(effect=effect_name, variant=request.variant, glsl=read_glsl(request.variant.glsl),
+                            code=code, gl=self.gl, scene=request.geometry.digest,
+                            resolution=tuple(request.resolution), params=dict(request.params), mode=request.mode,
+                            frames=tuple(request.frames), reference=request.reference,
+                            effect_params=dict(request.effect_params))
+        able = [a for a, gl in self.gl_probes.items() if gl == self.gl]
+        options = {} if len(able) == len(self.gl_probes) else {"workers": able, "allow_other_workers": False}
+        return self.client.submit(render_realtime, task, self._scene_of(request.geometry),
+                                  key=f"fxval-realtime-{uuid.uuid4().hex}", **options)
 
     @property
     def jobs(self) -> int:
@@ -344,7 +471,9 @@ class FarmRendering:
     def wait(self) -> tuple[dict, float]:
         """The mean of the passes, added up in pass order (:class:`fxval.references.PassSum`), and the
         seconds the workers spent on them."""
-        self.chunks = sorted((f.result() for f in self.futures), key=lambda c: c.index)
+        if self.futures:
+            self.chunks = sorted((f.result() for f in self.futures), key=lambda c: c.index)
+            self.futures = []  # in hand: the scheduler may forget the passes (a later run renders them again)
         return summed_passes(self.chunks, self.request.spp, self.variant)
 
 
@@ -379,19 +508,21 @@ def _check_versions(probes: dict) -> None:
 
 
 def open_engine(*, cluster: str | None = None, workers: int | None = None, jobs: int | None = None,
-                metrics: bool = False, quiet: bool = True):
+                metrics: bool = False, realtime: bool = False, quiet: bool = True):
     """:class:`InProcess` (none given, or one job), a farm on the scheduler at ``cluster``, or on a new
     :class:`~dask.distributed.LocalCluster` of ``workers`` processes, or ``jobs`` worker processes without
-    Dask (:class:`fxval.pool.JobPool`). ``metrics``: the farm computes the cases' metrics too. Bad input
-    (two given, a count that is not a positive integer, metrics without a farm, a scheduler that does not
-    answer) is an :class:`InputError`, before anything renders."""
+    Dask (:class:`fxval.pool.JobPool`). ``metrics``, ``realtime``: the farm computes the cases' metrics,
+    renders their realtime frames too. Bad input (two given, a count that is not a positive integer,
+    metrics or realtime frames without a farm, a scheduler that does not answer) is an
+    :class:`InputError`, before anything renders."""
     given = [f"{option} {value}" for option, value in (("--cluster", cluster), ("--workers", workers),
                                                        ("--jobs", jobs)) if value is not None]
     if len(given) > 1:
         raise InputError(f"{' and '.join(given)}: give one of them")
-    if metrics and cluster is None and workers is None:
-        raise InputError("--farm-metrics: there is no farm to compute them on; give --cluster ADDRESS or "
-                         "--workers N (--jobs N computes metrics on its workers without it)")
+    for asked, flag, what in ((metrics, "--farm-metrics", "compute them"), (realtime, "--farm-realtime", "render them")):
+        if asked and cluster is None and workers is None:
+            raise InputError(f"{flag}: there is no farm to {what} on; give --cluster ADDRESS or --workers N"
+                             + (" (--jobs N computes metrics on its workers without it)" if metrics else ""))
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"--workers {workers!r}: expected a positive number of worker processes")
     if cluster is None and workers is None:
@@ -408,13 +539,21 @@ def open_engine(*, cluster: str | None = None, workers: int | None = None, jobs:
     _quiet_dask_logs(quiet)
     farm = _local_farm(workers) if workers is not None else _connect(cluster)
     farm.measures = bool(metrics)
+    if realtime:
+        try:
+            farm.render_realtime_on_workers()
+        except BaseException:
+            farm.close()
+            raise
     return farm
 
 
-def engine_for(*, cluster: str | None, workers, jobs=None, metrics: bool = False, project=None, quiet: bool = True):
+def engine_for(*, cluster: str | None, workers, jobs=None, metrics: bool = False, realtime: bool = False,
+               project=None, quiet: bool = True):
     """:func:`open_engine` of the command line's ``cluster`` / ``workers`` / ``jobs`` (a count, or its text
     from an ini file) when one is given, else of the project's (``[tool.fxval]``, :mod:`fxval.config`);
-    ``metrics`` (``--farm-metrics``) or the project's ``farm_metrics``."""
+    ``metrics`` (``--farm-metrics``), ``realtime`` (``--farm-realtime``) or the project's ``farm_metrics``,
+    ``farm_realtime``."""
     if isinstance(workers, str):
         try:
             workers = int(workers)
@@ -426,9 +565,9 @@ def engine_for(*, cluster: str | None, workers, jobs=None, metrics: bool = False
         jobs = check_jobs(jobs)
     if cluster is None and workers is None and jobs is None and project is not None:
         cluster, workers, jobs = project.cluster, project.workers, project.jobs
-    if project is not None and project.farm_metrics and (cluster is not None or workers is not None):
-        metrics = True  # the project's preference wherever its runs are on a farm
-    return open_engine(cluster=cluster, workers=workers, jobs=jobs, metrics=metrics, quiet=quiet)
+    if project is not None and (cluster is not None or workers is not None):  # its preference on any farm
+        metrics, realtime = metrics or project.farm_metrics, realtime or project.farm_realtime
+    return open_engine(cluster=cluster, workers=workers, jobs=jobs, metrics=metrics, realtime=realtime, quiet=quiet)
 
 
 def _connect(address: str) -> DaskFarm:

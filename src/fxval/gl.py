@@ -457,10 +457,11 @@ def fullscreen_vertex() -> str:
 SOFTWARE_RASTERIZERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 
 
-def timing_source() -> str:
+def timing_source(gl_renderer: str | None = None) -> str:
     """``timer_query`` on a GPU; ``wall_clock`` on a software rasterizer, whose timer queries miss the
-    rasterization it runs on worker threads (measured on llvmpipe: 30x too small)."""
-    renderer = renderer_info()["gl_renderer"].lower()
+    rasterization it runs on worker threads (measured on llvmpipe: 30x too small). Of this process's
+    renderer, or of ``gl_renderer`` (a farm worker's)."""
+    renderer = (gl_renderer if gl_renderer is not None else renderer_info()["gl_renderer"]).lower()
     return "wall_clock" if any(name in renderer for name in SOFTWARE_RASTERIZERS) else "timer_query"
 
 

@@ -23,6 +23,7 @@ command line           ini                    meaning
 --fxval-jobs N         fxval_jobs             references and metrics on N worker processes (fxval.pool;
                                               default 1: all in the test's process)
 --fxval-farm-metrics   fxval_farm_metrics     with a cluster or workers, metrics on the farm too
+--fxval-farm-realtime  fxval_farm_realtime    with a cluster or workers, realtime frames on the farm too
 --fxval-threshold T    fxval_thresholds       EFFECT/VARIANT[/SCENE]:NAME=BOUND (repeatable / lines)
 --fxval-baselines DIR  fxval_baselines        folder of approved realtime baselines
 --fxval-approve        fxval_approve          approve realtime outputs (fxval_baseline) and the metrics of
@@ -69,6 +70,8 @@ OPTIONS = {
                    "(default 1: all in the test's process)"),
     "fxval_farm_metrics": ("--fxval-farm-metrics", "bool", "with --fxval-cluster or --fxval-workers: the "
                            "farm's workers compute the metrics too"),
+    "fxval_farm_realtime": ("--fxval-farm-realtime", "bool", "with --fxval-cluster or --fxval-workers: the "
+                            "farm's workers render the realtime frames too"),
     "fxval_thresholds": ("--fxval-threshold", "linelist", "EFFECT/VARIANT[/SCENE]:NAME=BOUND, repeatable"),
     "fxval_baselines": ("--fxval-baselines", "string", "folder of approved realtime baselines"),
     "fxval_approve": ("--fxval-approve", "bool", "approve realtime outputs as baselines instead of checking"),
@@ -153,6 +156,7 @@ class FxvalSession:
                                              workers=option(self.config, "fxval_workers"),
                                              jobs=option(self.config, "fxval_jobs"),
                                              metrics=bool(option(self.config, "fxval_farm_metrics")),
+                                             realtime=bool(option(self.config, "fxval_farm_realtime")),
                                              project=self.project)
         return self._runner
 

@@ -275,22 +275,44 @@ class Runner:
         GLSL, which may live outside it), the parameters, scene, resolution, frames and the GL renderer,
         so any edit of a shader renders again, and an unchanged one is not rendered twice.
         """
+        return self.realtime_later(eff, variant, params, spec, geometry, ref)()
+
+    def realtime_later(self, eff: Effect, variant, params: dict, spec: CaseSpec, geometry, ref):
+        """:meth:`realtime`, started: what gives its result. A cache hit, or a frame this process renders, is
+        ready at once; a farm's worker (``--farm-realtime``) renders it while this process goes on, keyed
+        with the workers' GL renderer, and it is cached when waited for."""
         from fxval.gl import renderer_info
 
+        on_farm = getattr(self.engine, "renders_realtime", False)
+        code = _realtime_sources_digest(eff, variant)
         key = content_key({
             "kind": "realtime", "effect": eff.name, "variant": variant.name, "params": params,
             "mode": spec.mode, "scene": geometry.digest, "resolution": list(spec.resolution),
-            "frames": list(FRAMES[spec.quality]), "gl": renderer_info(), "code": _realtime_sources_digest(eff, variant),
-            "reference": derived.input_digest(ref.images) if spec.mode == "isolated" else None,
+            "frames": list(FRAMES[spec.quality]), "gl": self.engine.gl if on_farm else renderer_info(),
+            "code": code, "reference": derived.input_digest(ref.images) if spec.mode == "isolated" else None,
         })
         hit = self.cache.load(key)
         if hit is not None:
             arrays, info = hit
             image = arrays.pop("image")
-            return RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True, info.get("measured_at")
-        out = eff.render(RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode,
-                                         FRAMES[spec.quality], reference=ref.images,
-                                         effect_params=dict(eff.reference_params), session=self.gpu))
+            found = RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True, info.get("measured_at")
+            return lambda: found
+        request = RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode, FRAMES[spec.quality],
+                                  reference=ref.images, effect_params=dict(eff.reference_params), session=self.gpu)
+        if on_farm:
+            futures = [self.engine.submit_realtime(eff.name, request, code=code)]
+            kept = []
+
+            def waited() -> tuple:
+                if not kept:
+                    kept.append(self._keep_realtime(key, futures.pop().result()))
+                return kept[0]
+
+            return waited
+        rendered = self._keep_realtime(key, eff.render(request))
+        return lambda: rendered
+
+    def _keep_realtime(self, key: str, out: RealtimeOutput) -> tuple:
         measured_at = time.time()
         self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms,
                                                                     "measured_at": measured_at})
@@ -321,7 +343,8 @@ class Runner:
             work.bounds = bounds if bounds is not None else self.default_bounds(spec)
             self._references(work, progress)
             self._realtime(work, progress)
-            self._start_metrics(work)
+            if work.pending_realtime is None:  # else a farm's worker renders it (finish_case waits)
+                self._start_metrics(work)
 
         _guarded(work, stages)
         return work
@@ -329,6 +352,9 @@ class Runner:
     def finish_case(self, work: "CaseWork") -> CaseResult:
         """The last stages of :meth:`run_case`: the metrics waited for, figures, the verdict, the files."""
         def stages() -> None:
+            if work.pending_realtime is not None:
+                self._realtime_done(work)
+                self._start_metrics(work)
             self._measure(work)
             work.verdict = judge(work.metrics, work.figures, work.floor, work.bounds,
                                  not_measurable=work.not_measurable)
@@ -349,7 +375,8 @@ class Runner:
         """:meth:`run_case` of each of ``specs``, in order. When the engine computes metrics on workers (a
         :class:`fxval.pool.JobPool`), up to two cases per worker are begun before the oldest is finished:
         the workers measure those while this process renders the next realtime frames."""
-        ahead = 2 * getattr(self.engine, "jobs", 0) if getattr(self.engine, "measures", False) else 0
+        on_workers = getattr(self.engine, "measures", False) or getattr(self.engine, "renders_realtime", False)
+        ahead = 2 * getattr(self.engine, "jobs", 0) if on_workers else 0
         begun: list[CaseWork] = []
         results = []
         for spec, case_bounds in zip(specs, bounds):
@@ -398,12 +425,21 @@ class Runner:
 
     def _realtime(self, work: "CaseWork", progress: Progress) -> None:
         spec = work.spec
-        report = progress.task(f"realtime {work.where} / {spec.scene}", 1)
+        work.report_realtime = progress.task(f"realtime {work.where} / {spec.scene}", 1)
         t = time.perf_counter()
-        work.out, cached, measured_at = self.realtime(work.eff, work.variant, work.params, spec, work.geometry,
-                                                      work.ref)
+        later = self.realtime_later(work.eff, work.variant, work.params, spec, work.geometry, work.ref)
         self.stages["realtime"] += time.perf_counter() - t
-        report(1, 1)
+        work.pending_realtime = later
+        if not getattr(self.engine, "renders_realtime", False):
+            self._realtime_done(work)
+
+    def _realtime_done(self, work: "CaseWork") -> None:
+        """The realtime frame of ``work`` waited for (rendered on a farm's worker) or taken as it is."""
+        t = time.perf_counter()
+        work.out, cached, measured_at = work.pending_realtime()
+        work.pending_realtime = None
+        self.stages["realtime"] += time.perf_counter() - t
+        work.report_realtime(1, 1)
         # A cached frame's ms were measured when it was rendered: say so, and when (None: not recorded).
         work.timings.update(realtime_ms=work.out.timings_ms, realtime_cached=cached,
                             realtime_measured_at=_utc(measured_at))
@@ -661,6 +697,8 @@ class CaseWork:
     verdict: Verdict | None = None
     timings: dict = field(default_factory=dict)
     images: dict = field(default_factory=dict)
+    pending_realtime: object = None  # what gives the realtime frame a farm's worker renders (Runner._realtime)
+    report_realtime: object = None  # the progress task of the realtime frame
     pending_metrics: tuple = ()  # what gives the case's metrics and its noise floor (Runner._start_metrics)
     error: str | None = None  # why the case cannot be computed (it is then an error case)
 
