@@ -37,6 +37,7 @@ Error maps
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -444,8 +445,11 @@ _BAR_HEIGHT = 50  # pixels of the scale bar strip under the picture
 _BAR_DPI = 100
 
 
+@functools.lru_cache(maxsize=16)
 def _scale_bar(width: int, *, vmax: float, cmap: str, label: str) -> np.ndarray:
-    """Render a horizontal colour scale bar, ``uint8`` ``(_BAR_HEIGHT, width, 3)``."""
+    """Render a horizontal colour scale bar, ``uint8`` ``(_BAR_HEIGHT, width, 3)``, read-only: one per
+    width, range, colour map and label (drawing it takes matplotlib tens of milliseconds; a run's error
+    maps mostly share one)."""
     import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.cm import ScalarMappable
@@ -482,7 +486,7 @@ def _scale_bar(width: int, *, vmax: float, cmap: str, label: str) -> np.ndarray:
     out = np.full((_BAR_HEIGHT, width, 3), 255, dtype=np.uint8)
     h, w = min(_BAR_HEIGHT, pixels.shape[0]), min(width, pixels.shape[1])
     out[:h, :w] = pixels[:h, :w]
-    return out
+    return frozen(out)
 
 
 def error_map_png(path, error, *, vmax: float = 1.0, label: str = "FLIP", cmap: str = "magma") -> None:
