@@ -36,6 +36,49 @@ def test_closures_hold_what_each_product_imports():
     assert "fxval.run" not in module_closure("fxval.realtime.ssao")  # the harness does not produce renders
 
 
+def test_no_render_calls_what_its_digest_leaves_out(tmp_path):
+    """The render digests leave out the modules that only measure (MEASURING_MODULES: fxval.compare), so
+    that editing a metric re-renders nothing: no function of theirs may run while any effect renders its
+    realtime frame or any reference renders, in every mode (a profiler notes each call)."""
+    import fxval.compare
+    from fxval.cache import RenderCache
+    from fxval.effects import Effect
+    from fxval.provenance import MEASURING_MODULES
+    from fxval.references import _RenderHere
+    from fxval.run import plan, run
+
+    watched = {sys.modules[name].__file__ for name in MEASURING_MODULES}
+    assert fxval.compare.__file__ in watched
+    calls: list[str] = []
+
+    def profiler(frame, event, arg):
+        if event == "call" and frame.f_code.co_filename in watched:
+            calls.append(frame.f_code.co_name)
+
+    def watching(method):
+        def watched_method(self, *args, **kwargs):
+            previous = sys.getprofile()
+            sys.setprofile(profiler)
+            try:
+                return method(self, *args, **kwargs)
+            finally:
+                sys.setprofile(previous)
+        return watched_method
+
+    specs, seen = [], set()
+    for spec in plan(resolution=(96, 54)):
+        if (spec.effect, spec.mode) not in seen:  # one case of each effect in each of its modes
+            seen.add((spec.effect, spec.mode))
+            specs.append(spec)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(Effect, "render", watching(Effect.render))
+        patch.setattr(_RenderHere, "wait", watching(_RenderHere.wait))  # prepares and renders a reference
+        result = run(specs, None, cache=RenderCache(tmp_path), quiet=True)
+    assert {c.effect for c in result.cases} >= {"shading", "shadows", "ssao", "dof", "bloom", "fur"}
+    assert not [c.error for c in result.cases if c.status == "error"]
+    assert calls == [], f"rendering called {sorted(set(calls))} of {sorted(MEASURING_MODULES)}"
+
+
 NEUTRAL = {"fxval.optics", "fxval.fur_strands"}  # what both sides share
 
 
@@ -119,6 +162,8 @@ def _edit(path: Path) -> None:
     # One variant's GLSL re-renders the variants that use it, no other case.
     ("realtime/ssao/gtao.glsl", "ssao,dof", set(), {"ssao/gtao", "ssao/gtao_blur"}),
     ("realtime/deferred/gbuffer.frag", "shading,ssao", set(), {"shading", "ssao"}),
+    # The metrics (and the figures' metrics) are measured again; no frame and no reference renders again.
+    ("compare.py", "ssao", set(), set()),
 ])
 def test_an_edit_renders_again_exactly_what_depends_on_it(fxval_copy, edited, effects, rerendered_references,
                                                          rerendered_realtime):

@@ -6,7 +6,9 @@ statement in it, at module level or inside functions, followed transitively), pl
 other data files that lie in the folders of the effect and reference packages in that closure (GLSL is
 read from a module's own folder), plus any extra files a caller names (a user variant's own GLSL, which
 may live outside fxval). Modules found only at run time (the effect registry's walk over ``realtime/``)
-are not followed, so editing one effect never invalidates another effect's renders.
+are not followed, so editing one effect never invalidates another effect's renders. The closure of what
+renders stops at the modules that only measure (:data:`MEASURING_MODULES`), which effects import for their
+figures: editing a metric measures every case again and renders none.
 """
 
 from __future__ import annotations
@@ -26,6 +28,11 @@ NOT_PRODUCERS = {"thresholds.toml"}  # bounds judge a render; they never change 
 # Modules that keep, carry or name renders and never compute one: the closure stops there, so a change to
 # how renders are stored, sent to a farm or digested (this module) does not make every cached render stale.
 STORAGE_MODULES = {"fxval.cache", "fxval.store", "fxval.farm", "fxval.derived", "fxval.provenance"}
+# Modules that measure renders and never make one: the closure of what renders (a realtime frame's or a
+# reference's key, :func:`render_digest`) stops there, so editing a metric re-measures every case and
+# re-renders none. Effects import them for their figures, which are measured (their code digest names
+# them). tests/test_provenance.py renders every effect with them made to raise.
+MEASURING_MODULES = frozenset({"fxval.compare"})
 
 
 def _own(name: str) -> bool:
@@ -98,13 +105,14 @@ def _spec_of(name: str):
 
 
 @lru_cache(maxsize=None)
-def module_closure(root: str) -> dict[str, Path]:
-    """fxval's modules that ``root`` imports, transitively (``root`` and parent packages included)."""
+def module_closure(root: str, stop: frozenset = frozenset()) -> dict[str, Path]:
+    """fxval's modules that ``root`` imports, transitively (``root`` and parent packages included), not
+    following :data:`STORAGE_MODULES` nor ``stop``."""
     found: dict[str, Path] = {}
     stack = [root]
     while stack:
         name = stack.pop()
-        if name in found or (name in STORAGE_MODULES and name != root):
+        if name in found or ((name in STORAGE_MODULES or name in stop) and name != root):
             continue
         spec = _spec_of(name)
         if spec is None or not spec.origin or not spec.origin.endswith(".py"):
@@ -132,7 +140,8 @@ def declaring_module(value, attribute: str) -> str:
     raise LookupError(f"no loaded fxval module declares this {attribute} ({getattr(value, 'name', value)!r})")
 
 
-def source_files(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, ...] = ()) -> dict[str, Path]:
+def source_files(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, ...] = (),
+                 stop: frozenset = frozenset()) -> dict[str, Path]:
     """The files whose content produced what module ``root`` renders (see the module docstring).
 
     ``exclude`` names data files that are known not to take part (the GLSL of an effect's other variants,
@@ -141,7 +150,7 @@ def source_files(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, .
     Keyed by a label that is the same wherever fxval is installed: a module's dotted name, ``MODULE:FILE``
     for a data file in that module's folder, and ``extra:FILE`` for the files named in ``extra``.
     """
-    modules = module_closure(root)
+    modules = module_closure(root, stop)
     files = dict(modules)
     skip = {Path(p).resolve() for p in exclude} - {Path(p).resolve() for p in extra}
     for name, path in modules.items():
@@ -155,10 +164,17 @@ def source_files(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, .
     return dict(sorted(files.items()))
 
 
-def source_digest(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, ...] = ()) -> str:
+def source_digest(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, ...] = (),
+                  stop: frozenset = frozenset()) -> str:
     """SHA-256 of the labels and contents of :func:`source_files`."""
     h = hashlib.sha256()
-    for label, path in source_files(root, extra, exclude).items():
+    for label, path in source_files(root, extra, exclude, stop).items():
         h.update(label.encode("utf-8", "surrogateescape") + b"\0")
         h.update(_content(path) + b"\0")
     return h.hexdigest()
+
+
+def render_digest(root: str, extra: tuple[Path, ...] = (), exclude: tuple[Path, ...] = ()) -> str:
+    """:func:`source_digest` of what renders: without the modules that only measure
+    (:data:`MEASURING_MODULES`)."""
+    return source_digest(root, extra, exclude, stop=MEASURING_MODULES)

@@ -75,9 +75,9 @@ def product(name: str) -> ReferenceProduct:
 def _source_digest(prod: ReferenceProduct) -> str:
     """Digest of the code that renders the product (:mod:`fxval.provenance`: the modules its declaring
     module imports, transitively, and their data files), so editing any of it invalidates cached renders."""
-    from fxval.provenance import declaring_module, source_digest
+    from fxval.provenance import declaring_module, render_digest
 
-    return source_digest(declaring_module(prod, "REFERENCE"))
+    return render_digest(declaring_module(prod, "REFERENCE"))
 
 
 def _cache_key(prod: ReferenceProduct, geometry: SceneGeometry, resolution, spp: int, seed: int, params: dict,

@@ -539,7 +539,8 @@ class Runner:
     def _case_derived(self, work: "CaseWork", kind: str, compute=None, *, write=None) -> derived.Derived:
         """An effect's figures or plots of this case, cached by what they read: both sides' images, the
         case (variant, parameters, mode, scene, size, quality) and the code of both sides (they may render
-        more of either, as DoF's discs or fur's shell counts do), with the GL renderer and Mitsuba variant.
+        more of either, as DoF's discs or fur's shell counts do) and of the metrics they take
+        (``fxval.compare``, which the sides' render digests leave out), with the GL renderer and Mitsuba variant.
         With ``write`` (plots), the files it writes land in the case's folder."""
         from fxval.gl import renderer_info
         from fxval.mitsuba_env import chosen
@@ -551,7 +552,7 @@ class Runner:
                       "effect": spec.effect, "variant": spec.variant, "params": work.params, "mode": spec.mode,
                       "scene": work.geometry.digest, "resolution": list(spec.resolution), "quality": spec.quality,
                       "effect_params": eff.reference_params}}
-        code = self._code(realtime=_realtime_sources_digest(eff, work.variant),
+        code = self._code("fxval.compare", realtime=_realtime_sources_digest(eff, work.variant),
                           reference=_source_digest(product(eff.reference)), gl=str(renderer_info()),
                           mitsuba=chosen().variant)
         if write is None:
@@ -837,10 +838,10 @@ def _require_finite(image: np.ndarray, what: str) -> None:
 def _realtime_sources_digest(eff: Effect, variant) -> str:
     """Digest of what renders the effect's realtime output (:mod:`fxval.provenance`): the modules its
     declaring module imports, their shaders, and the variant's own GLSL (which may lie outside fxval)."""
-    from fxval.provenance import declaring_module, source_digest
+    from fxval.provenance import declaring_module, render_digest
 
     others = tuple(Path(v.glsl) for v in eff.variants.values() if Path(v.glsl) != Path(variant.glsl))
-    return source_digest(declaring_module(eff, "EFFECT"), extra=(Path(variant.glsl),), exclude=others)
+    return render_digest(declaring_module(eff, "EFFECT"), extra=(Path(variant.glsl),), exclude=others)
 
 
 def _guarded(work: CaseWork, stages) -> None:
