@@ -240,6 +240,25 @@ def test_a_best_search_on_the_farm_finds_what_the_search_in_process_finds(farm, 
     assert farm.client.scheduler_info()["workers"]  # the module's farm is still up (the sweep did not close it)
 
 
+def test_each_worker_process_takes_a_device_and_a_kernel_cache_of_its_own(tmp_path, monkeypatch):
+    """FXVAL_WORKER_GPUS: the worker processes of one machine claim different devices (set as
+    CUDA_VISIBLE_DEVICES before Mitsuba is imported) and keep their Dr.Jit kernels apart. On this machine
+    without a GPU the workers then render with LLVM, which the probe reports."""
+    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("FXVAL_WORKER_GPUS", "0,1")
+    monkeypatch.delenv("CUDA_VISIBLE_DEVICES", raising=False)
+    monkeypatch.delenv("DRJIT_CACHE_DIR", raising=False)
+    engine = open_engine(workers=2)
+    try:
+        probes = list(engine.probes.values())
+        assert sorted(p.cuda_visible_devices for p in probes) == ["0", "1"]
+        kernels = {p.drjit_cache_dir for p in probes}
+        assert len(kernels) == 2 and all(Path(k).is_relative_to(tmp_path / "cache" / "drjit") for k in kernels)
+        assert {p.variant for p in probes} == {engine.chosen}
+    finally:
+        engine.close()
+
+
 def test_a_worker_with_other_code_refuses_its_pass(atrium):
     """The cache key holds the client's code digest: a worker whose fxval renders differently must not
     answer under it."""
