@@ -373,8 +373,9 @@ class Runner:
     def run_cases(self, specs: list[Case], bounds: list[list[Bound]], out_dir: Path,
                   progress: Progress) -> list[CaseResult]:
         """:meth:`run_case` of each of ``specs``, in order. When the engine computes metrics on workers (a
-        :class:`fxval.pool.JobPool`), up to two cases per worker are begun before the oldest is finished:
-        the workers measure those while this process renders the next realtime frames."""
+        :class:`fxval.pool.JobPool`, a Dask farm with ``--farm-metrics``) or renders the realtime frames
+        there (``--farm-realtime``), up to two cases per worker are begun before the oldest is finished: the
+        workers work on those while this process goes on with the next."""
         on_workers = getattr(self.engine, "measures", False) or getattr(self.engine, "renders_realtime", False)
         ahead = 2 * getattr(self.engine, "jobs", 0) if on_workers else 0
         begun: list[CaseWork] = []
@@ -516,8 +517,9 @@ class Runner:
     def _metrics_later(self, ref: np.ndarray, test: np.ndarray, mask):
         """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref``, looked up now and, when not
         cached, started on the engine's workers (a :class:`fxval.pool.JobPool`, or a Dask farm asked to
-        measure: ``--farm-metrics``) or else computed here when waited for: returns what gives the metrics and the FLIP map. Two cases asking for one value (a
-        noise floor that cases share) wait for one computation."""
+        measure: ``--farm-metrics``) or else computed here when waited for: returns what gives the metrics
+        and the FLIP map. Two cases asking for one value (a noise floor that cases share) wait for one
+        computation."""
         from fxval.pool import measured
 
         code = self._code("fxval.compare")
