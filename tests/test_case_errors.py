@@ -115,9 +115,11 @@ def two_variants(broken_variant):
 
 
 def _raising_realtime(exc):
+    """A stand-in for Runner.realtime_later (where a case's realtime stage starts) raising ``exc`` for the
+    variant named boom."""
     from fxval.run import Runner
 
-    original = Runner.realtime
+    original = Runner.realtime_later
 
     def realtime(self, eff, variant, *args, **kwargs):
         if variant.name == "boom":
@@ -131,7 +133,7 @@ def test_an_unexpected_exception_in_one_case_is_recorded(tmp_path, monkeypatch, 
     from fxval.cache import RenderCache
     from fxval.run import Runner, plan, run
 
-    monkeypatch.setattr(Runner, "realtime", _raising_realtime(RuntimeError("GPU on fire\nsecond line")))
+    monkeypatch.setattr(Runner, "realtime_later", _raising_realtime(RuntimeError("GPU on fire\nsecond line")))
     specs = plan(["shading"], variants=two_variants, resolution=(64, 36))
     result = run(specs, tmp_path / "out", cache=RenderCache(tmp_path / "cache"), quiet=True)
     ok, boom = result.cases
@@ -148,7 +150,7 @@ def test_interrupts_and_bad_input_still_propagate(tmp_path, monkeypatch, two_var
     from fxval.cache import RenderCache
     from fxval.run import Progress, Runner, plan
 
-    monkeypatch.setattr(Runner, "realtime", _raising_realtime(exc))
+    monkeypatch.setattr(Runner, "realtime_later", _raising_realtime(exc))
     [_, spec] = plan(["shading"], variants=two_variants, resolution=(64, 36))
     runner = Runner(cache=RenderCache(tmp_path / "cache"))
     with pytest.raises(type(exc)), Progress(quiet=True) as progress:
