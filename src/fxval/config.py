@@ -73,7 +73,8 @@ from fxval.inputfiles import file_problem, folder_problem, read_text
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
 
-KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers", "jobs", "farm_metrics", "farm_realtime"}
+KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers", "jobs", "farm_metrics",
+              "farm_realtime"}
 VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params", "options"}
 PARAM_KEYS = {"default", "minimum", "maximum", "doc"}
 

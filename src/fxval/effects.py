@@ -289,6 +289,11 @@ class Effect:
         table = _load_thresholds(self.thresholds_file).get(variant, {})
         return {k: v for k, v in table.items() if not isinstance(v, dict)}
 
+    def reference_read(self, mode: str) -> tuple[str, ...]:
+        """The reference's outputs that :meth:`render` reads in ``mode`` (its declared inputs)."""
+        return tuple(source.output for source in self.inputs.get(mode, {}).values()
+                     if isinstance(source, FromReference))
+
     def options_of(self, variant: Variant) -> dict:
         """The variant's options checked against the effect's, the effect's defaults for those it leaves."""
         where = f"{self.name}/{variant.name}"

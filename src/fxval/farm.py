@@ -354,10 +354,9 @@ class DaskFarm:
             env.update(self.gl, realtime_timing=timing_source(self.gl["gl_renderer"]))
         return env
 
-    def _workers(self) -> list[str] | None:
-        """The workers that render with the chosen variant (None: all of them do)."""
-        able = [a for a, p in self.probes.items() if p.variant == self.chosen]
-        return None if len(able) == len(self.probes) else able
+    def _only(self, able: list[str]) -> dict:
+        """``Client.submit`` options that keep a task to the workers ``able`` (none when that is all)."""
+        return {} if len(able) == len(self.probes) else {"workers": able, "allow_other_workers": False}
 
     def _scene_of(self, geometry):
         """The future of ``geometry``'s task. A task rather than scattered data: a worker that dies holding
@@ -372,9 +371,7 @@ class DaskFarm:
         scene = self._scene_of(request.geometry)
         tasks = chunk_tasks(request, self.chosen)
         options = {"resources": {"GPU": 1}} if self.chosen.startswith("cuda") else {}
-        workers = self._workers()
-        if workers is not None:
-            options.update(workers=workers, allow_other_workers=False)
+        options.update(self._only([a for a, p in self.probes.items() if p.variant == self.chosen]))
         futures = [self.client.submit(render_chunk, t, scene, key=t.key(), **options) for t in tasks]
         return FarmRendering(request, futures, self.chosen, _progress_of(futures, request.spp, progress))
 
@@ -391,21 +388,24 @@ class DaskFarm:
         self.gl = json.loads(min(counts, key=lambda g: (-counts[g], g)))
 
     def submit_realtime(self, effect_name: str, request, *, code: str):
-        """``request`` (a :class:`fxval.effects.RealtimeRequest` of effect ``effect_name``) rendered by a worker with the run's GL
-        renderer whose code for it is ``code``: a future of its :class:`fxval.effects.RealtimeOutput`."""
+        """``request`` (a :class:`fxval.effects.RealtimeRequest` of effect ``effect_name``) rendered by a
+        worker with the run's GL renderer whose code for it is ``code``: a future of its
+        :class:`fxval.effects.RealtimeOutput`. The task carries only the reference outputs its mode reads."""
         import uuid
 
+        from fxval.effects import effect
         from fxval.gl import read_glsl
 
+        read = effect(effect_name).reference_read(request.mode)
         task = RealtimeTask(effect=effect_name, variant=request.variant, glsl=read_glsl(request.variant.glsl),
                             code=code, gl=self.gl, scene=request.geometry.digest,
                             resolution=tuple(request.resolution), params=dict(request.params), mode=request.mode,
-                            frames=tuple(request.frames), reference=request.reference,
+                            frames=tuple(request.frames),
+                            reference={k: request.reference[k] for k in read} if read else None,
                             effect_params=dict(request.effect_params))
-        able = [a for a, gl in self.gl_probes.items() if gl == self.gl]
-        options = {} if len(able) == len(self.gl_probes) else {"workers": able, "allow_other_workers": False}
         return self.client.submit(render_realtime, task, self._scene_of(request.geometry),
-                                  key=f"fxval-realtime-{uuid.uuid4().hex}", **options)
+                                  key=f"fxval-realtime-{uuid.uuid4().hex}",
+                                  **self._only([a for a, gl in self.gl_probes.items() if gl == self.gl]))
 
     @property
     def jobs(self) -> int:

@@ -65,7 +65,7 @@ def is_url(location) -> bool:
 # warm run reads hundreds of megabytes (SHA-256 took about a second of it). It catches a damaged or
 # half-written entry; the key, which names what the entry claims to be, stays SHA-256 (fxval.cache).
 DIGEST = "xxh3_128"
-_DIGESTS = {DIGEST: lambda data: xxhash.xxh3_128_hexdigest(data),
+_DIGESTS = {DIGEST: xxhash.xxh3_128_hexdigest,
             "sha256": lambda data: hashlib.sha256(data).hexdigest()}  # the records of earlier fxval versions
 
 
