@@ -16,7 +16,7 @@ import tomli_w
 
 from fxval.cache import RenderCache
 from fxval.run import CaseSpec, plan, run
-from fxval.scenegen import random_scene, scaled_scene, scan_scene
+from fxval.scenegen import SHAPES, random_scene, scaled_scene, scan_scene
 
 # (seed, scale in metres, resolution): every seed at one scale/resolution pairing, the extremes crossed.
 GENERATED = [(seed, scale, res) for seed, (scale, res) in enumerate(
@@ -120,6 +120,49 @@ def test_interior_mask_leaves_out_creases_and_silhouettes_inside_one_mesh():
     assert crease.sum() > 20  # the box is in view and shows its edges
     assert not np.any(mask & crease)
     assert mask[covered].mean() > 0.5
+
+
+def _whole_image_breaks_and_edges(g: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The masks' definition as first written (whole-image numpy over (H, W, 3) arrays), which
+    fxval.realtime.deferred computes in bands of planes: kept here as the specification it must equal."""
+    from fxval.realtime.deferred import MAX_ALBEDO_STEP, MAX_STEP_OUT, MAX_TURN_DEG
+
+    normal, position, albedo, covered = g["normal"], g["position"], g["albedo"], g["ids"] > 0
+    broken, edges = ~covered, np.zeros(covered.shape, dtype=bool)
+    for axis in (0, 1):
+        a, b = [slice(None)] * 2, [slice(None)] * 2
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        a, b = tuple(a), tuple(b)
+        na, nb = normal[a], normal[b]
+        step = position[b] - position[a]
+        length = np.linalg.norm(step, axis=-1) + 1e-30
+        out_a = np.abs(np.sum(na * step, axis=-1)) / length
+        out_b = np.abs(np.sum(nb * step, axis=-1)) / length
+        cos = np.sum(na * nb, axis=-1) / (np.linalg.norm(na, axis=-1) * np.linalg.norm(nb, axis=-1) + 1e-30)
+        pair = ((cos < np.cos(np.radians(MAX_TURN_DEG))) | (out_a > MAX_STEP_OUT) | (out_b > MAX_STEP_OUT)
+                | ~covered[a] | ~covered[b])
+        broken[a] |= pair
+        broken[b] |= pair
+        aa, ab = albedo[a], albedo[b]
+        brighter = np.maximum(aa.max(axis=-1), ab.max(axis=-1))
+        pair = np.abs(aa - ab).max(axis=-1) > MAX_ALBEDO_STEP * np.maximum(brighter, 1e-3)
+        edges[a] |= pair
+        edges[b] |= pair
+    return broken, edges
+
+
+@pytest.mark.parametrize("seed, scale, res", [(0, 0.01, (160, 90)), (1, 1.0, (331, 187)), (2, 100.0, (320, 180))])
+def test_banded_masks_equal_their_whole_image_definition(seed, scale, res):
+    """The interior mask's breaks and texture edges, computed fast, are bit for bit the definition's, on
+    generated scenes (textured, at three scales, a height that is not a multiple of the band)."""
+    from fxval.realtime.deferred import BAND_ROWS, surface_breaks, texture_edges
+
+    assert (187 * 4) % BAND_ROWS != 0
+    g = _gbuffer(random_scene(seed, scale=scale, shapes=tuple(s for s in SHAPES if s != "scan")), res)
+    broken, edges = _whole_image_breaks_and_edges(g)
+    assert 0.01 < broken.mean() < 0.9 and edges.any()  # the scene shows both, so equality says something
+    assert np.array_equal(surface_breaks(g["normal"], g["position"], g["ids"] > 0), broken)
+    assert np.array_equal(texture_edges(g["albedo"]), edges)
 
 
 @pytest.mark.parametrize("variant", ["hard", "pcf"])

@@ -14,11 +14,6 @@ RUN = ["run", "--effects", "shading", "--variants", "studio_phong", "--scene", "
        "--quiet"]
 
 
-@pytest.fixture(autouse=True)
-def shared_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "approved-cache"))
-
-
 @pytest.fixture
 def project(tmp_path, monkeypatch):
     """The example project without its thresholds: its variant on its scene has no bound until approved."""

@@ -18,12 +18,6 @@ import pytest
 EXAMPLE = Path(__file__).parent / "example_project"
 
 
-@pytest.fixture(autouse=True)
-def shared_cache(tmp_path_factory, monkeypatch):
-    # One render cache for every inner session of this module: references render once.
-    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "plugin-cache"))
-
-
 PRECEDENCE_TEST = """
 import pytest
 

@@ -21,11 +21,6 @@ from fxval.errors import InputError
 EXAMPLE = Path(__file__).parent / "example_project"
 
 
-@pytest.fixture(autouse=True)
-def shared_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("FXVAL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "verdicts-cache"))
-
-
 # ---- one case, checked in one place ---------------------------------------------------------------
 
 
