@@ -235,6 +235,7 @@ def test_mipchain_bloom_conserves_energy_on_generated_scenes(tmp_path, cache, se
                   cache=cache, quiet=True).cases
     checks = _checks(case, "figures.energy_ratio")
     assert len(checks) == 2 and all(c.outcome == "pass" for c in checks), [c.line() for c in checks]
+    assert not [key for key in case.images if key.startswith("plot_")]  # no report folder: no plot drawn
 
 
 def test_the_energy_claim_bites(tmp_path, cache, broken_variant):

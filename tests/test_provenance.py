@@ -73,8 +73,10 @@ def test_no_render_calls_what_its_digest_leaves_out(tmp_path):
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(Effect, "render", watching(Effect.render))
         patch.setattr(_RenderHere, "wait", watching(_RenderHere.wait))  # prepares and renders a reference
-        result = run(specs, None, cache=RenderCache(tmp_path), quiet=True)
+        # Into a report folder, so that the plots are made too (fur's shell-count sweep renders frames).
+        result = run(specs, tmp_path / "report", cache=RenderCache(tmp_path / "cache"), quiet=True)
     assert {c.effect for c in result.cases} >= {"shading", "shadows", "ssao", "dof", "bloom", "fur"}
+    assert "plot_shell_count_sweep" in next(c for c in result.cases if c.effect == "fur").images
     assert not [c.error for c in result.cases if c.status == "error"]
     assert calls == [], f"rendering called {sorted(set(calls))} of {sorted(MEASURING_MODULES)}"
 
