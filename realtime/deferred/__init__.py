@@ -366,7 +366,7 @@ def _adjacent_pairs(shape: tuple[int, int]):
 # vertical pairs across a band's edge are tested too), on each channel as its own contiguous plane: numpy
 # is slow on an innermost axis of 3 and on temporaries that leave the CPU cache. At 2560x1440 sub-samples
 # (640x360 at 4x4) this is 25 times faster than the whole-image form, and gives the same bits: each
-# sub-sample's arithmetic is the same float32 operations in the same order (tests/test_validation.py
+# sub-sample's arithmetic is the same float32 operations in the same order (tests/test_accuracy.py
 # checks the masks against that form).
 BAND_ROWS = 32
 

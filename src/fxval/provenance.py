@@ -31,7 +31,7 @@ STORAGE_MODULES = {"fxval.cache", "fxval.store", "fxval.farm", "fxval.derived", 
 # Modules that measure renders and never make one: the closure of what renders (a realtime frame's or a
 # reference's key, :func:`render_digest`) stops there, so editing a metric re-measures every case and
 # re-renders none. Effects import them for their figures, which are measured (their code digest names
-# them). tests/test_provenance.py renders every effect with them made to raise.
+# them). tests/test_provenance.py profiles every effect's renders and checks none calls them.
 MEASURING_MODULES = frozenset({"fxval.compare"})
 
 

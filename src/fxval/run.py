@@ -754,10 +754,9 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
         from fxval.diff import load_run
 
         load_run(compare_to)  # an InputError naming the file, before anything renders
-    runner = Runner(cache=cache, exr=exr, engine=engine)  # releasing it closes the engine
-    # Plots are pictures only a report shows: without a report folder they would be drawn (fur's sweep
-    # renders frames of its own) into a scratch folder and deleted unseen.
-    runner.plots = out_dir is not None
+    # Releasing the runner closes the engine. Plots are pictures only a report shows: without a report
+    # folder they would be drawn (fur's sweep renders frames of its own) into a scratch folder, unseen.
+    runner = Runner(cache=cache, exr=exr, engine=engine, plots=out_dir is not None)
     scratch = None
     try:
         runner.check(specs)
