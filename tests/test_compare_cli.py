@@ -14,6 +14,8 @@ from fxval import compare_cli
 from fxval.compare import compute_metrics, tonemap
 from fxval.errors import InputError
 from fxval.imageio import read_image, write_exr, write_png
+from fxval.compare_cli import OUTPUT_FILES
+from fxval.outdir import MARKER
 
 METRICS = ("ssim", "psnr", "rmse", "relmse", "flip")
 
@@ -141,7 +143,8 @@ def test_out_writes_four_files(pair, tmp_path, capsys):
     out = tmp_path / "new" / "report"
     rc, printed = compare([ref_path, test_path, "--out", out, "--exposure", "0.5"], capsys)
     assert rc == 0
-    assert sorted(p.name for p in out.iterdir()) == ["error.png", "metrics.json", "reference.png", "test.png"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "error.png", "metrics.json", "reference.png", "test.png"]
+    assert json.loads((out / MARKER).read_text())["files"] == sorted(OUTPUT_FILES.values())
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no staging folder left
     doc = json.loads((out / "metrics.json").read_text())
     expected, _ = compute_metrics(ref, test, exposure=0.5)
@@ -157,15 +160,20 @@ def test_out_writes_four_files(pair, tmp_path, capsys):
     assert str(out.resolve()) in printed
 
 
-def test_out_into_existing_folder_keeps_other_files(pair, tmp_path, capsys):
+def test_out_into_a_folder_of_the_users_is_refused_and_its_own_is_replaced(pair, tmp_path, capsys):
     ref_path, test_path, _, _ = pair
     out = tmp_path / "out"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
     (out / "metrics.json").write_text("old")
-    compare_json([ref_path, test_path, "--out", out], capsys)
-    assert (out / "notes.txt").read_text() == "keep me"
-    assert json.loads((out / "metrics.json").read_text())["metrics"]["ssim"] < 1
+    with pytest.raises(InputError, match="no valid"):
+        compare([ref_path, test_path, "--out", out], capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt"]
+    assert (out / "notes.txt").read_text() == "keep me" and (out / "metrics.json").read_text() == "old"
+    mine = tmp_path / "mine"
+    for _ in range(2):  # the second replaces the folder the first wrote
+        compare_json([ref_path, test_path, "--out", mine], capsys)
+    assert json.loads((mine / "metrics.json").read_text())["metrics"]["ssim"] < 1
 
 
 def test_mismatched_sizes_name_both_files(pair, tmp_path, capsys):
@@ -246,7 +254,7 @@ def test_bad_input_writes_nothing(case, pair, tmp_path, capsys):
 def test_out_must_not_overwrite_an_input(tmp_path, capsys):
     write_png(tmp_path / "reference.png", tonemap(gradient()))
     write_png(tmp_path / "other.png", tonemap(gradient() * 0.5))
-    with pytest.raises(InputError, match="would overwrite the input"):
+    with pytest.raises(InputError, match="holds the input"):
         compare([tmp_path / "reference.png", tmp_path / "other.png", "--out", tmp_path], capsys)
 
 

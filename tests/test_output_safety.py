@@ -119,13 +119,17 @@ def test_replaces_its_own_report_and_an_empty_folder(tmp_path):
     assert sorted(p.name for p in (tmp_path / "reports").iterdir()) == ["keep-me.txt", "latest"]
 
 
-def test_replaces_a_report_written_before_the_marker(tmp_path):
+def test_a_folder_without_the_marker_is_refused_however_it_looks(tmp_path):
+    """Fail closed: a report without the marker (as fxval 0.1 wrote it) cannot be told from a user's folder
+    that looks like one at its top level, so it is refused, and the message says what to do."""
     (tmp_path / "home").mkdir()
     out = tmp_path / "old-report"
     assert _run(tmp_path, "run", *TINY, "--out", out).returncode in (0, 1)
-    (out / MARKER).unlink()  # as fxval 0.1 wrote it: results.json of its schema and the report's files only
-    assert _run(tmp_path, "run", *TINY, "--out", out).returncode in (0, 1)
-    assert (out / MARKER).is_file()
+    (out / MARKER).unlink()
+    before = _snapshot(tmp_path)
+    proc = _run(tmp_path, "run", *TINY, "--out", out)
+    _assert_refused(proc, "--out", str(out), "no valid", "delete it yourself")
+    assert _snapshot(tmp_path) == before
 
 
 def test_two_runs_into_one_folder_at_once_both_finish_whole(tmp_path):

@@ -143,10 +143,23 @@ class ApprovedFile:
         }
         return key
 
-    def save(self) -> Path:
+    def check_writable(self, option: str = "--baselines") -> None:
+        """Raise :class:`InputError` unless :meth:`save` can write: the file is fxval's (checked when read)
+        or new, and the folder is writable or can be made (:func:`fxval.outdir.check_writable_folder`);
+        called before anything renders, so that no approval is lost to an unwritable place."""
+        from fxval.outdir import check_writable_folder
+
+        if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
+            raise InputError(f"{option} {self.folder}: {self.path.name} is not a file of approved metrics")
+        check_writable_folder(self.folder, option=option)
+
+    def save(self, option: str = "--baselines") -> Path:
         from fxval.files import atomic_write_bytes
         from fxval.results import strict_json_dumps
 
+        self.check_writable(option)
+        if self.path.exists():
+            self._read()  # still a file of fxval's: nothing of the user's is replaced
         self.folder.mkdir(parents=True, exist_ok=True)
         doc = {"format": FORMAT, "about": "approved metrics of fxval cases (fxval approve --metrics); "
                "see fxval.approved for the tolerance", "cases": self.cases}

@@ -170,9 +170,12 @@ def _written_by_fxval(exr_path: Path) -> bool:
 
 def check_approvable(folder: Path, exr_path: Path, json_path: Path) -> None:
     """Raise InputError unless fxval may write this baseline: it replaces only a baseline it wrote itself."""
+    from fxval.outdir import check_writable_folder
+
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"--baselines {folder}: is a file, not a folder")
+    check_writable_folder(folder, option="--baselines")
     for path in (exr_path, json_path):
         if path.is_symlink() or (path.exists() and not path.is_file()):
             raise InputError(f"--baselines {folder}: {path.name} exists and is not a baseline file fxval wrote")
@@ -204,6 +207,7 @@ def approve(folder: Path, effect_name: str, variant_name: str, scene, resolution
     exr_path, json_path = _paths(folder, name)
     check_approvable(folder, exr_path, json_path)  # before rendering: nothing of the user's is replaced
     r = _render(effect_name, variant_name, scene, resolution, params, "draft")
+    check_approvable(folder, exr_path, json_path)  # again: the folder may have changed while it rendered
     gl = renderer_info()
     exr_path.parent.mkdir(parents=True, exist_ok=True)
     record = {

@@ -71,6 +71,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The ``fxval`` argument parser (every command and option; :data:`fxval.outdir.WRITERS` must name each
+    option that writes)."""
+    return _parser()
+
+
 def _sweep_parser(sub) -> None:
     sw = sub.add_parser("sweep", help="run one variant over a grid of parameter values, with charts")
     sw.add_argument("effect")
@@ -438,6 +444,7 @@ def _approve_metrics(args, project) -> int:
     from fxval.scene.geometry import build_geometry
 
     approved = ApprovedFile(folder_for(args.baselines, project))
+    approved.check_writable()  # before rendering: the approvals must have somewhere to go
     resolution, params = parse_resolution(args.res), parse_params(args.param)
     specs = []
     for name in [args.effect] if args.effect else sorted(effects()):

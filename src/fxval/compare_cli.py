@@ -12,7 +12,9 @@ Wiring (in ``fxval.cli``)::
     compare_cli.add_parser(sub)          # sets func=compare_cli.run
     COMMANDS["compare"] = compare_cli.run
 
-``--out DIR`` holds:
+``--out DIR`` is a folder that fxval replaces whole, by the rule of :mod:`fxval.outdir`: a new or empty
+folder, or one ``fxval compare`` wrote before (its marker lists its files); the current folder, a folder
+with anything else in it, or one that holds an input is refused before anything is computed. It holds:
 
 ``metrics.json``
     ``{"schema_version": 1, "reference": ..., "test": ..., "mask": ... or null, "exposure": ...,
@@ -30,9 +32,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +44,7 @@ __all__ = ["add_parser", "run"]
 SCHEMA_VERSION = 1
 HELP = "metrics and error maps of any two EXR or PNG images of the same size"
 MASK_THRESHOLD = 0.5
+OUTPUT_KIND = "compare"  # the kind of fxval's marker in a --out folder (fxval.outdir)
 OUTPUT_FILES = {"metrics": "metrics.json", "error_map": "error.png", "reference": "reference.png", "test": "test.png"}
 
 # Which values each metric is computed on (see fxval.compare).
@@ -107,18 +107,14 @@ def _load(ref_path: str, test_path: str, mask_path: str | None):
     return check_inputs(ref, test, mask, files=(ref_path, test_path, mask_path))
 
 
-def _output_dir(out: str | None, inputs: list[str]) -> Path | None:
-    """Check ``--out`` before anything is computed: not a file, and not about to replace an input."""
+def _output_dir(out: str | None, inputs: list[str]):
+    """``--out DIR`` checked before anything is computed (:class:`fxval.outdir.OutputFolder`: a new or
+    empty folder, or one ``fxval compare`` wrote, that holds none of the inputs); None without ``--out``."""
+    from fxval.outdir import OutputFolder
+
     if out is None:
         return None
-    folder = Path(out)
-    if folder.exists() and not folder.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
-    targets = {(folder / name).resolve() for name in OUTPUT_FILES.values()}
-    for path in inputs:
-        if Path(path).resolve() in targets:
-            raise InputError(f"--out {out}: would overwrite the input {path}; choose another folder")
-    return folder
+    return OutputFolder(Path(out), option="--out", kind=OUTPUT_KIND, inputs=inputs)
 
 
 # --------------------------------------------------------------------------
@@ -159,35 +155,23 @@ def _table(args, metrics: dict[str, float], pixels: int, total: int) -> str:
     return "\n".join(lines)
 
 
-def _write(folder: Path, doc: dict, flip_map: np.ndarray, ref_display, test_display) -> None:
-    """Write the four files into a staging folder beside *folder*, then move them in.
-
-    A new *folder* appears complete or not at all; into an existing one each file is moved with
-    ``os.replace`` (other files there are left alone).
-    """
-    from fxval.files import atomic_write_bytes
+def _write(output, doc: dict, flip_map: np.ndarray, ref_display, test_display) -> None:
+    """Write the four files into the output folder's staging folder, then land it whole
+    (:class:`fxval.outdir.OutputFolder`: it replaces only a folder ``fxval compare`` wrote)."""
     from fxval.compare import error_map_png
+    from fxval.files import atomic_write_bytes
     from fxval.imageio import write_png
 
-    try:
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
-    except OSError as exc:
-        raise InputError(f"--out {folder}: cannot create the folder ({exc.strerror or exc})") from exc
-    try:
-        error_map_png(staging / OUTPUT_FILES["error_map"], flip_map, vmax=1.0, label="FLIP")
-        write_png(staging / OUTPUT_FILES["reference"], ref_display)
-        write_png(staging / OUTPUT_FILES["test"], test_display)
-        atomic_write_bytes(staging / OUTPUT_FILES["metrics"], (strict_json_dumps(doc, indent=2) + "\n").encode())
-        if not folder.exists():
-            os.replace(staging, folder)
-        else:
-            for key in ("error_map", "reference", "test", "metrics"):  # metrics.json last: it marks a complete set
-                os.replace(staging / OUTPUT_FILES[key], folder / OUTPUT_FILES[key])
-    except OSError as exc:
-        raise InputError(f"--out {folder}: cannot write the output ({exc.strerror or exc})") from exc
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+    with output:
+        staging = output.stage()
+        try:
+            error_map_png(staging / OUTPUT_FILES["error_map"], flip_map, vmax=1.0, label="FLIP")
+            write_png(staging / OUTPUT_FILES["reference"], ref_display)
+            write_png(staging / OUTPUT_FILES["test"], test_display)
+            atomic_write_bytes(staging / OUTPUT_FILES["metrics"], (strict_json_dumps(doc, indent=2) + "\n").encode())
+        except OSError as exc:
+            raise InputError(f"--out {output.target}: cannot write the output ({exc.strerror or exc})") from exc
+        output.land()
 
 
 # --------------------------------------------------------------------------
@@ -209,7 +193,7 @@ def run(args) -> int:
     metrics = result.as_dict()
     total = ref.shape[0] * ref.shape[1]
     pixels = total if mask is None else int(np.count_nonzero(mask))
-    doc = _document(args, metrics, pixels, out)
+    doc = _document(args, metrics, pixels, out.target if out is not None else None)
     if out is not None:
         _write(out, doc, flip_map, tonemap(ref, exposure=args.exposure), tonemap(test, exposure=args.exposure))
 
@@ -218,5 +202,5 @@ def run(args) -> int:
     else:
         print(_table(args, metrics, pixels, total))
         if out is not None:
-            print(f"wrote: {out.resolve()}/ ({', '.join(OUTPUT_FILES.values())})")
+            print(f"wrote: {out.target}/ ({', '.join(OUTPUT_FILES.values())})")
     return 0

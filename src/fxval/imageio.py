@@ -195,7 +195,7 @@ def write_exr(path: PathLike, rgb, *, precision: str = "float") -> str:
     return stored
 
 
-def write_png(path: PathLike, display_rgb_0_1) -> None:
+def write_png(path: PathLike, display_rgb_0_1, *, pnginfo=None) -> None:
     """Write display values to an 8-bit PNG file, atomically.
 
     No transfer function is applied: the values are taken to be display
@@ -209,6 +209,8 @@ def write_png(path: PathLike, display_rgb_0_1) -> None:
         ``(H, W, 3)`` RGB, ``(H, W, 4)`` RGBA or ``(H, W)`` grey.  Floating
         point values are clipped to ``[0, 1]`` and rounded to ``0..255``;
         ``uint8`` arrays are written unchanged.
+    pnginfo : PIL.PngImagePlugin.PngInfo, optional
+        Text chunks to write before the image data (fxval's mark: :func:`fxval.outdir.png_mark`).
 
     Raises
     ------
@@ -230,7 +232,8 @@ def write_png(path: PathLike, display_rgb_0_1) -> None:
             raise ValueError(f"write_png got {bad} non-finite values")
         arr = np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8)
     with _atomic_target(path) as tmp:
-        iio.imwrite(tmp, np.ascontiguousarray(arr), extension=".png")
+        extra = {} if pnginfo is None else {"pnginfo": pnginfo}
+        iio.imwrite(tmp, np.ascontiguousarray(arr), extension=".png", **extra)
 
 
 # --------------------------------------------------------------------------

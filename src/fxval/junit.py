@@ -5,7 +5,7 @@ The file follows the JUnit schema that Jenkins' xUnit plugin defines and pytest'
 
     <testsuites name="fxval" tests= failures= errors= skipped= time=>
       <testsuite name="fxval" tests= failures= errors= skipped= time= timestamp= hostname=>
-        <properties>  fxval.report (the report's index.html), fxval.results (its results.json),
+        <properties>  fxval.writer (fxval's mark), fxval.report (the report's index.html), fxval.results (its results.json),
                       fxval.command, gl_renderer, mitsuba_variant, libllvm  </properties>
         <testcase classname="EFFECT.VARIANT" name="SCENE-MODE-WxH[overrides]">
           <failure type="fxval.bounds" message="the failing checks">one line per failing check: its
@@ -19,12 +19,13 @@ The file follows the JUnit schema that Jenkins' xUnit plugin defines and pytest'
 An unjudged case is "skipped" there because CI tools have no other word for it; fxval's exit status
 still counts it as no pass (1), so a pipeline does not go green on nothing judged.
 
-Which FILE fxval writes: a new path, or a file that already is JUnit XML (a root element
-``testsuites`` or ``testsuite``, whoever wrote it: CI tools overwrite their JUnit files on each run, and so
-does fxval). Anything else (a user's file that is not JUnit XML, a folder, a symbolic link, a path inside
-the ``--out`` folder, which fxval replaces whole) is refused before anything renders: one line, exit 2.
-The file is written atomically (:func:`fxval.files.atomic_write_bytes`: a temporary file beside it, then
-renamed), so a reader never sees half of it; nothing else is written.
+Which FILE fxval writes (the rule of :mod:`fxval.outdir`, :func:`fxval.outdir.check_output_file`): a new
+path, or a JUnit file fxval wrote itself (root ``testsuites name="fxval"`` with the property
+``fxval.writer``, :func:`written_by_fxval`). Anything else (a user's file, another tool's JUnit file, a
+folder, a symbolic link, a path inside the ``--out`` folder, which fxval replaces whole, compared by real
+path; a folder that cannot be written) is refused before anything renders: one line, exit 2. The file is
+written atomically (:func:`fxval.files.atomic_write_bytes`: a temporary file beside it, then renamed), so
+a reader never sees half of it; nothing else is written.
 """
 
 from __future__ import annotations
@@ -38,9 +39,10 @@ from pathlib import Path
 
 from fxval.errors import InputError
 
-__all__ = ["check_target", "junit_xml", "write_junit"]
+__all__ = ["check_target", "junit_xml", "write_junit", "written_by_fxval"]
 
-JUNIT_ROOTS = ("testsuites", "testsuite")
+WRITER_PROPERTY = "fxval.writer"  # the property that marks a JUnit file as fxval's own
+MARK_READ_LIMIT = 64 * 1024  # the mark is in the first lines: no more of a file is read to find it
 # Characters XML 1.0 cannot hold at all (most C0 controls, surrogates, U+FFFE/U+FFFF): a scene or variant
 # may be named anything, so such characters are written escaped, as Python shows them.
 _NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
@@ -50,36 +52,37 @@ def _text(value) -> str:
     return _NOT_XML.sub(lambda m: repr(m.group())[1:-1], str(value))
 
 
-def _is_junit(path: Path) -> bool:
+def written_by_fxval(path: Path) -> bool:
+    """Whether ``path`` is a JUnit file fxval wrote: its root is ``testsuites name="fxval"`` and a
+    ``fxval.writer`` property follows within the first :data:`MARK_READ_LIMIT` bytes."""
+    parser = ET.XMLPullParser(events=("start",))
     try:
-        for _, element in ET.iterparse(path, events=("start",)):
-            return element.tag in JUNIT_ROOTS
-    except (ET.ParseError, OSError, UnicodeDecodeError):
+        with open(path, "rb") as f:
+            parser.feed(f.read(MARK_READ_LIMIT))
+        root = None
+        for _, element in parser.read_events():
+            if root is None:
+                root = element
+                if element.tag != "testsuites" or element.get("name") != "fxval":
+                    return False
+            elif element.tag == "property" and element.get("name") == WRITER_PROPERTY:
+                return True
+    except (ET.ParseError, OSError):
         return False
     return False
 
 
+def _rule(option: str, out: Path | None) -> dict:
+    return {"option": option, "what": "JUnit file", "written_by_fxval": written_by_fxval,
+            "folders": [("--out", out)] if out is not None else []}
+
+
 def check_target(path: Path, *, option: str = "--junit-xml", out: Path | None = None) -> Path:
-    """The absolute path fxval may write the JUnit file to (see the module docstring); InputError else."""
-    target = Path(os.path.abspath(path))
-    if out is not None and target.is_relative_to(Path(os.path.abspath(out))):
-        raise InputError(f"{option} {path}: is inside the report folder {out}, which fxval replaces whole; "
-                         "give a path outside it")
-    if target.is_symlink():
-        raise InputError(f"{option} {path}: is a symbolic link; give the path of a file")
-    if target.exists():
-        if not target.is_file():
-            raise InputError(f"{option} {path}: is not a file")
-        if not _is_junit(target):
-            raise InputError(f"{option} {path}: exists and is not JUnit XML; fxval replaces only a JUnit "
-                             "file (give a new path or move the file away)")
-        return target
-    for parent in target.parents:  # the part of the path that exists must be a folder
-        if parent.exists():
-            if not parent.is_dir():
-                raise InputError(f"{option} {path}: {parent} is not a folder")
-            break
-    return target
+    """The absolute path fxval may write the JUnit file to (see the module docstring); InputError else.
+    ``out`` is the report folder, which fxval replaces whole: the file must not be inside it."""
+    from fxval.outdir import check_output_file
+
+    return check_output_file(path, **_rule(option, out))
 
 
 def _name(case) -> str:
@@ -135,7 +138,9 @@ def _testcase(case, report: Path | None) -> ET.Element:
 def _properties(result, report: Path | None) -> ET.Element:
     properties = ET.Element("properties")
     env = result.environment or {}
-    values = {"fxval.report": report and report / "index.html", "fxval.results": report and report / "results.json",
+    from fxval import __version__
+
+    values = {WRITER_PROPERTY: f"fxval {__version__}", "fxval.report": report and report / "index.html", "fxval.results": report and report / "results.json",
               "fxval.command": result.command, **{k: env.get(k) for k in ("gl_renderer", "mitsuba_variant", "libllvm")}}
     for name, value in values.items():
         if value:
@@ -164,8 +169,6 @@ def junit_xml(result, *, report: Path | None = None) -> bytes:
 def write_junit(path: Path, result, *, report: Path | None = None, option: str = "--junit-xml") -> Path:
     """Write ``result``'s JUnit XML to ``path`` atomically, after :func:`check_target` (again: the file may
     have changed while the run rendered); returns the path written."""
-    from fxval.files import atomic_write_bytes
+    from fxval.outdir import write_output_file
 
-    target = check_target(path, option=option, out=report)
-    atomic_write_bytes(target, junit_xml(result, report=report))
-    return target
+    return write_output_file(path, junit_xml(result, report=report), **_rule(option, report))

@@ -1,15 +1,25 @@
-"""Output folders: fxval replaces only a folder it made itself, and lands it atomically.
+"""Everything fxval writes for a user follows one rule, owned by this module.
 
-A folder fxval writes (a report of ``fxval run`` / ``fxval sweep`` / ``pytest --fxval-report``) holds a
-marker, ``.fxval-output.json``, that lists every file fxval wrote there. Such a folder, an empty folder
-or a path that does not exist yet may be given as ``--out``; anything else is refused before anything is
-rendered or written, with one line and exit status 2:
+**The rule.** fxval creates new paths, and replaces only a file or a folder it wrote itself; it never
+writes through a symbolic link, never writes over one of the command's inputs, writes atomically, and
+checks all of that (and that the place is writable) before anything renders, with one line and exit
+status 2 when it refuses. :data:`WRITERS` lists every command and option that writes, with the rule each
+follows; ``tests/test_writers.py`` walks that table and the command line, so that no option escapes it.
 
-* a folder holding any file the marker does not list (a user's notes beside a report, a project, another
-  tool's output), or a non-empty folder without the marker (a report of fxval before the marker counts
-  as its own when it holds a ``results.json`` of fxval's schema and only the files a report has);
+**Folders** (``fxval run|sweep --out``, ``fxval compare --out``, ``pytest --fxval-report``;
+:class:`OutputFolder`) are replaced whole. Such a folder holds a marker, ``.fxval-output.json``, that lists
+every file fxval wrote there. A folder holding a valid marker of the same kind and nothing else, an empty
+folder, or a path that does not exist yet may be given; anything else is refused:
+
+* a folder holding any file the marker does not list (a user's notes beside a report, at any depth), a
+  symbolic link or anything that is not a plain file or folder at any depth (fxval writes neither), or a
+  non-empty folder without a valid marker (fail closed: a report of a version of fxval that wrote no
+  marker is refused too; delete it yourself, or give another folder);
+* a marker whose listed names are not plain relative paths (``..``, absolute paths, empty parts);
 * the current folder, one of its parents, the home folder or ``/``, even when empty;
-* a file, a symbolic link (to anything), or something that is not a folder.
+* a file, a symbolic link (to anything), or something that is not a folder;
+* a folder that holds one of the command's inputs (compared by real path), or whose parent cannot be
+  written.
 
 The new folder is assembled in a staging folder beside the target (``.fxval-stage-*``, holding the
 marker from its first moment) and moved into place at the end, under an exclusive lock (``flock``) of the
@@ -17,6 +27,18 @@ parent folder: the previous report is renamed aside, the new one renamed in, the
 runs given the same ``--out`` at once therefore both finish, each with a whole report, and the later one
 wins. A staging folder is removed when its run fails or is interrupted (SIGINT, SIGTERM); one left by a
 run that was killed (SIGKILL) is removed by the next run into the same place, once its process is gone.
+
+**Single files** (``fxval scene --preview``, ``--junit-xml``; :func:`check_output_file`) are written
+to a new path, or over a file that carries fxval's own mark; any other existing file, a folder, a link,
+a path inside an output folder fxval replaces whole, or one of the command's inputs is refused. How
+fxval knows it wrote a file: a PNG carries a ``tEXt`` chunk ``fxval-output`` naming what it is
+(:func:`png_mark`, :func:`png_written_by_fxval`; read from the chunks before the image data, so nothing
+is decoded); a JUnit file a property ``fxval.writer`` (:func:`fxval.junit.written_by_fxval`). Baselines
+(``fxval approve``) are recognised by the header attribute of their EXR and by their JSON record
+(:mod:`fxval.baselines`), approved metrics by their format (:mod:`fxval.approved`).
+
+All "is inside" and "is the same as" checks compare real paths (:func:`real_path`), so a link to a parent
+folder cannot smuggle a file into a folder that fxval replaces.
 """
 
 from __future__ import annotations
@@ -27,7 +49,11 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import tempfile
+import warnings
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 from fxval.errors import InputError
@@ -35,12 +61,17 @@ from fxval.files import apply_umask_to_dir, atomic_write_bytes
 
 MARKER = ".fxval-output.json"
 MARKER_FORMAT = 1
-# What a report folder of fxval before the marker held (results.json schema 1 and 2).
-_LEGACY_REPORT_ENTRIES = {"index.html", "results.json", "cases", "references", "effects", "sweep"}
+PNG_MARK_KEY = "fxval-output"  # the tEXt chunk of every PNG fxval writes as a file of its own
 
 
 def _refuse(option: str, path: Path, why: str) -> InputError:
     return InputError(f"{option} {path}: {why}")
+
+
+def real_path(path) -> Path:
+    """``path`` absolute with every symbolic link resolved (as far as it exists): what "the same file" and
+    "inside a folder" are decided on."""
+    return Path(os.path.realpath(os.path.abspath(path)))
 
 
 def _protected(resolved: Path) -> str | None:
@@ -58,14 +89,43 @@ def _protected(resolved: Path) -> str | None:
     return None
 
 
+def check_writable_folder(folder: Path, *, option: str, shown: Path | None = None) -> None:
+    """Raise :class:`InputError` unless fxval can write in ``folder``: it is a writable folder, or the
+    nearest part of it that exists is one (so that the rest can be made). ``shown`` is the path the
+    message names (the option's value)."""
+    folder = Path(os.path.abspath(folder))
+    shown = folder if shown is None else shown
+    for part in [folder, *folder.parents]:
+        if part.is_symlink() and not part.exists():
+            raise _refuse(option, shown, f"{part} is a broken symbolic link")
+        if not part.exists():
+            continue
+        if not part.is_dir():
+            raise _refuse(option, shown, f"{part} is a file, not a folder, so nothing can be written "
+                                         "there; give another path")
+        if not os.access(part, os.W_OK | os.X_OK):
+            raise _refuse(option, shown, f"{part} is not writable; give a path in a folder you can write")
+        return
+
+
+def _valid_name(name) -> bool:
+    """A marker's entry: a plain relative POSIX path inside the folder (no '..', absolute or empty part)."""
+    if not isinstance(name, str) or not name or "\\" in name or "\x00" in name or name.startswith("/"):
+        return False
+    return all(part not in ("", ".", "..") for part in name.split("/"))
+
+
 def _read_marker(folder: Path, kind: str) -> set[str] | None:
     """The files that the folder's marker says fxval wrote, or None without a valid marker of ``kind``."""
+    marker = folder / MARKER
     try:
-        doc = json.loads((folder / MARKER).read_text(encoding="utf-8"))
+        if not stat.S_ISREG(marker.lstat().st_mode):  # a link or a folder is no marker of fxval's
+            return None
+        doc = json.loads(marker.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
     if not (isinstance(doc, dict) and doc.get("fxval_output") == MARKER_FORMAT and doc.get("kind") == kind
-            and isinstance(doc.get("files"), list) and all(isinstance(f, str) for f in doc["files"])):
+            and isinstance(doc.get("files"), list) and all(_valid_name(f) for f in doc["files"])):
         return None
     return set(doc["files"])
 
@@ -83,30 +143,40 @@ def _files_under(folder: Path) -> set[str]:
     return found
 
 
-def _is_legacy_report(folder: Path) -> bool:
-    try:
-        doc = json.loads((folder / "results.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return False
-    entries = set(os.listdir(folder))
-    return (isinstance(doc, dict) and isinstance(doc.get("schema_version"), int) and isinstance(doc.get("cases"), list)
-            and entries <= _LEGACY_REPORT_ENTRIES and not any((folder / e).is_symlink() for e in entries))
+def _not_plain(folder: Path, names: Iterable[str]) -> list[str]:
+    """The entries of ``names`` (below ``folder``) that are not plain files: links, pipes, devices."""
+    odd = []
+    for name in names:
+        try:
+            mode = (folder / name).lstat().st_mode
+        except OSError:
+            continue
+        if not stat.S_ISREG(mode):
+            odd.append(name)
+    return sorted(odd)
 
 
-def check_replaceable(path: Path, *, option: str = "--out", kind: str = "report") -> None:
-    """Raise :class:`InputError` unless fxval may create or replace the folder ``path`` (rules above)."""
+def _listing(names: list[str]) -> str:
+    return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+
+
+def check_replaceable(path: Path, *, option: str = "--out", kind: str = "report",
+                      inputs: Iterable = ()) -> None:
+    """Raise :class:`InputError` unless fxval may create or replace the folder ``path`` (rules above);
+    ``inputs`` are the command's input files, which must not lie inside it."""
     path = Path(os.path.abspath(path))
     if path.is_symlink():
         raise _refuse(option, path, "is a symbolic link; give a folder path that is not a link")
-    why = _protected(path.resolve())
+    real = real_path(path)
+    why = _protected(real)
     if why:
         raise _refuse(option, path, f"{why}; fxval replaces its output folder whole: give a folder of its own")
+    for given in inputs:
+        if given is not None and real_path(given).is_relative_to(real):
+            raise _refuse(option, path, f"holds the input {given}, and fxval replaces this folder whole; give "
+                                        "another folder")
+    check_writable_folder(path.parent, option=option, shown=path)
     if not path.exists():
-        for parent in path.parents:  # the part of the path that exists must be a folder
-            if parent.exists():
-                if not parent.is_dir():
-                    raise _refuse(option, path, f"{parent} is not a folder")
-                break
         return
     if not path.is_dir():
         raise _refuse(option, path, "is a file, not a folder; fxval writes a folder there")
@@ -117,17 +187,91 @@ def check_replaceable(path: Path, *, option: str = "--out", kind: str = "report"
     if not entries:
         return
     listed = _read_marker(path, kind)
-    if listed is not None:
-        foreign = sorted(_files_under(path) - listed - {MARKER})
-        if not foreign:
-            return
-        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-        raise _refuse(option, path, f"holds files fxval did not write ({shown}); move them away or give "
-                                    "another folder")
-    if kind == "report" and _is_legacy_report(path):
-        return
-    raise _refuse(option, path, "is a folder that fxval did not make and is not empty; fxval replaces its output "
-                                "folder whole: give a new or empty folder")
+    if listed is None:
+        raise _refuse(option, path, f"is not empty and holds no valid {MARKER} of fxval, so fxval cannot tell "
+                                    "its own files from yours; give a new or empty folder (an old report of "
+                                    "fxval: delete it yourself)")
+    found = _files_under(path)
+    odd = _not_plain(path, found)
+    if odd:
+        raise _refuse(option, path, f"holds links or special files ({_listing(odd)}), which fxval never "
+                                    "writes; move them away or give another folder")
+    foreign = sorted(found - listed - {MARKER})
+    if foreign:
+        raise _refuse(option, path, f"holds files fxval did not write ({_listing(foreign)}); move them away or "
+                                    "give another folder")
+
+
+def png_mark(kind: str):
+    """The PNG ``tEXt`` chunk (a Pillow ``PngInfo``) that marks a PNG as fxval's own ``kind`` of file."""
+    from PIL.PngImagePlugin import PngInfo
+
+    info = PngInfo()
+    info.add_text(PNG_MARK_KEY, kind)
+    return info
+
+
+def png_written_by_fxval(path: Path, kind: str) -> bool:
+    """Whether ``path`` is a PNG that fxval wrote as ``kind`` (its ``tEXt`` chunk, read without decoding
+    the image: a hostile file costs nothing here)."""
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with Image.open(path, formats=["PNG"]) as image:
+                return image.info.get(PNG_MARK_KEY) == kind
+    except Exception:  # noqa: BLE001 - not a PNG, a broken one, a bomb: not one fxval wrote
+        return False
+
+
+def check_output_file(path: Path, *, option: str, written_by_fxval: Callable[[Path], bool], what: str,
+                      inputs: Iterable = (), folders: Iterable[tuple[str, Path]] = ()) -> Path:
+    """The absolute path fxval may write the single file ``path`` to, or :class:`InputError`.
+
+    Parameters
+    ----------
+    path : Path
+        The file the option names.
+    option : str
+        The option, for the message ("--preview").
+    written_by_fxval : callable
+        Whether an existing file carries fxval's mark of this kind of file (only such a file is replaced).
+    what : str
+        What the file is, for the message ("preview PNG").
+    inputs : iterable of path
+        The command's inputs: never written over (real paths compared).
+    folders : iterable of (option, path)
+        Output folders fxval replaces whole: the file must not lie inside one (real paths compared).
+    """
+    target = Path(os.path.abspath(path))
+    if target.is_symlink():
+        raise _refuse(option, target, "is a symbolic link; fxval never writes through a link: give the path "
+                                      "of a file")
+    real = real_path(target)
+    for given in inputs:
+        if given is not None and real_path(given) == real:
+            raise _refuse(option, target, f"is an input of this command ({given}); give another path")
+    for folder_option, folder in folders:
+        if folder is not None and real.is_relative_to(real_path(folder)):
+            raise _refuse(option, target, f"is inside the folder of {folder_option} {folder}, which fxval "
+                                          "replaces whole; give a path outside it")
+    if target.exists():
+        if not target.is_file():
+            raise _refuse(option, target, "exists and is not a file")
+        if not written_by_fxval(target):
+            raise _refuse(option, target, f"exists and is not a {what} fxval wrote; fxval replaces only its "
+                                          "own: give a new path or move the file away")
+    check_writable_folder(target.parent, option=option, shown=target)
+    return target
+
+
+def write_output_file(path: Path, data: bytes, **rule) -> Path:
+    """:func:`check_output_file` again (the place may have changed while fxval rendered), then write
+    ``data`` atomically; returns the path written."""
+    target = check_output_file(path, **rule)
+    atomic_write_bytes(target, data)
+    return target
 
 
 def _stage_prefix(target: Path) -> str:
@@ -189,11 +333,12 @@ class OutputFolder:
             out.land()                              # the staging folder becomes ``path``
     """
 
-    def __init__(self, path: Path, *, option: str = "--out", kind: str = "report"):
+    def __init__(self, path: Path, *, option: str = "--out", kind: str = "report", inputs: Iterable = ()):
         self.target = Path(os.path.abspath(path))
         self.option = option
         self.kind = kind
-        check_replaceable(self.target, option=option, kind=kind)
+        self.inputs = tuple(inputs)
+        check_replaceable(self.target, option=option, kind=kind, inputs=self.inputs)
         self.staging: Path | None = None
 
     def __enter__(self) -> "OutputFolder":
@@ -226,7 +371,7 @@ class OutputFolder:
             raise RuntimeError("nothing staged")
         self._write_marker(_files_under(self.staging) - {MARKER})
         with _locked(self.target.parent):
-            check_replaceable(self.target, option=self.option, kind=self.kind)  # still ours, under the lock
+            check_replaceable(self.target, option=self.option, kind=self.kind, inputs=self.inputs)  # still ours
             old = None
             if self.target.exists():
                 old = Path(tempfile.mkdtemp(prefix=f"{_stage_prefix(self.target)}{os.getpid()}-old-",
@@ -245,3 +390,94 @@ class OutputFolder:
         if self.staging is not None:
             shutil.rmtree(self.staging, ignore_errors=True)
             self.staging = None
+
+
+# --------------------------------------------------------------------------
+# The table of writers
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Writer:
+    """One command and option that writes, how to invoke it, and the rule it follows.
+
+    ``argv`` is a cheap invocation (after ``fxval``, or after ``python -m pytest`` when ``command`` is
+    "pytest"), with ``{tmp}`` for a scratch folder; ``target`` is the path it creates or replaces;
+    ``needs`` are the input files the invocation reads (made by whoever runs it: ``.png`` images, ``.py``
+    test files); ``shape`` is "folder" (replaced whole, :class:`OutputFolder`), "file" (one file,
+    :func:`check_output_file`), "baseline" (named files in a folder, :mod:`fxval.baselines` and
+    :mod:`fxval.approved`) or "store" (the render cache, :mod:`fxval.store`).
+    """
+
+    command: str
+    option: str
+    shape: str
+    argv: tuple[str, ...]
+    target: str
+    rule: str
+    needs: tuple[str, ...] = ()
+
+
+_TINY_RUN = ("--effects", "shading", "--res", "64x36", "--quiet")
+_TINY_SWEEP = ("shadows", "--variant", "hard", "--param", "depth_bias=1", "--res", "64x36", "--quiet")
+_FOLDER_RULE = ("a new or empty folder, or one fxval wrote (its marker lists every file in it and nothing "
+                "else is there); replaced whole and atomically, never the current, a parent, the home or the "
+                "root folder, never a link, never a folder holding an input")
+_BASELINE = "shading-blinn_phong-calibration-64x36"
+
+WRITERS: tuple[Writer, ...] = (
+    Writer("run", "--out", "folder", ("run", *_TINY_RUN, "--out", "{tmp}/out"), "{tmp}/out", _FOLDER_RULE),
+    Writer("run", "--junit-xml", "file", ("run", *_TINY_RUN, "--out", "{tmp}/out", "--junit-xml", "{tmp}/j.xml"),
+           "{tmp}/j.xml", "a new file, or a JUnit file fxval wrote (property fxval.writer); never inside --out "
+           "(real paths), never a link"),
+    Writer("run", "--cache", "store", ("run", *_TINY_RUN, "--out", "{tmp}/out", "--cache", "{tmp}/cache"),
+           "{tmp}/cache", "a folder (made when missing) that must be writable; fxval writes only its own "
+           "entries under renders/ and derived/ in it, never a file given as the folder"),
+    Writer("sweep", "--out", "folder", ("sweep", *_TINY_SWEEP, "--out", "{tmp}/out"), "{tmp}/out", _FOLDER_RULE),
+    Writer("sweep", "--junit-xml", "file",
+           ("sweep", *_TINY_SWEEP, "--out", "{tmp}/out", "--junit-xml", "{tmp}/j.xml"), "{tmp}/j.xml",
+           "as run --junit-xml"),
+    Writer("sweep", "--cache", "store", ("sweep", *_TINY_SWEEP, "--out", "{tmp}/out", "--cache", "{tmp}/cache"),
+           "{tmp}/cache", "as run --cache"),
+    Writer("compare", "--out", "folder", ("compare", "{tmp}/a.png", "{tmp}/b.png", "--out", "{tmp}/cmp"),
+           "{tmp}/cmp", _FOLDER_RULE, needs=("a.png", "b.png")),
+    Writer("scene", "--preview", "file", ("scene", "calibration", "--res", "64x36", "--preview", "{tmp}/p.png"),
+           "{tmp}/p.png", "a new file, or a preview PNG fxval wrote (its tEXt chunk fxval-output); never the "
+           "scene file, never a link"),
+    Writer("scene", "--preview", "file", ("scene", "calibration", "--res", "64x36"), "{tmp}/scene-preview.png",
+           "without --preview: scene-preview.png in the current folder, by the same rule"),
+    Writer("approve", "--baselines", "baseline",
+           ("approve", "shading", "blinn_phong", "--scene", "calibration", "--res", "64x36", "--baselines", "{tmp}/b"),
+           f"{{tmp}}/b/{_BASELINE}.exr", "writes NAME.exr and NAME.json into the folder (made when missing): a new "
+           "baseline, or one fxval wrote (the EXR's fxval_baseline attribute, the JSON's record); never a link"),
+    Writer("approve", "--baselines", "baseline",
+           ("approve", "--metrics", "shading", "blinn_phong", "--res", "64x36", "--quiet", "--baselines", "{tmp}/b"),
+           "{tmp}/b/approved-metrics.json", "with --metrics: approved-metrics.json in the folder: a new file or "
+           "one of fxval's format; the folder is checked writable before anything renders"),
+    Writer("approve", "--cache", "store",
+           ("approve", "--metrics", "shading", "blinn_phong", "--res", "64x36", "--quiet", "--baselines", "{tmp}/b",
+            "--cache", "{tmp}/cache"), "{tmp}/cache", "as run --cache"),
+    Writer("pytest", "--fxval-report", "folder", ("--fxval-report", "{tmp}/out", "{tmp}/test_nothing.py"),
+           "{tmp}/out", _FOLDER_RULE, needs=("test_nothing.py",)),
+    Writer("pytest", "--fxval-baselines", "baseline",
+           ("--fxval-approve", "--fxval-baselines", "{tmp}/b", "{tmp}/test_nothing.py"),
+           "{tmp}/b/approved-metrics.json", "with --fxval-approve: as fxval approve (metrics and images)",
+           needs=("test_nothing.py",)),
+)
+
+# The options that take a value and write nothing, and why: with WRITERS, every option of the command line
+# that takes a text value is in one of the two (tests/test_writers.py), so a new one cannot skip the rule.
+READS_ONLY: dict[tuple[str, str], str] = {
+    **{(cmd, opt): "a name or a list of names" for cmd in ("run", "sweep", "approve")
+       for opt in ("--effects", "--variants", "--variant", "effect", "variant")},
+    **{(cmd, "--scene"): "a scene read" for cmd in ("run", "sweep", "approve")},
+    ("scene", "scene"): "the scene read",
+    **{(cmd, "--res"): "a resolution" for cmd in ("run", "sweep", "approve", "scene")},
+    **{(cmd, "--threshold"): "bounds" for cmd in ("run", "sweep")},
+    **{(cmd, "--param"): "parameter values" for cmd in ("sweep", "approve")},
+    **{(cmd, "--cluster"): "a scheduler's address" for cmd in ("run", "sweep")},
+    **{(cmd, "--baselines"): "approved baselines, only read by a run" for cmd in ("run", "sweep")},
+    ("run", "--compare-to"): "an earlier report, only read (a broken one is a warning)",
+    ("compare", "ref"): "an image read", ("compare", "test"): "an image read", ("compare", "--mask"): "an image read",
+    ("diff", "old"): "a report read", ("diff", "new"): "a report read",
+}

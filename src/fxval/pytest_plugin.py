@@ -386,6 +386,8 @@ def pytest_sessionstart(session):
             from fxval.config import parse_threshold_option
 
             parse_threshold_option(text)
+        if option(session.config, "fxval_approve"):  # the approvals must have somewhere to go
+            fx.approved().check_writable("--fxval-baselines")
     except InputError as err:
         raise pytest.UsageError(f"fxval: {err}") from None
 
@@ -407,7 +409,7 @@ def pytest_unconfigure(config):
             for effect_name, name in session.registered:
                 unregister_variant(effect_name, name)
         if session.approvals and not session.interrupted and not session.worker:  # workers: the controller saves
-            path = session.approved().save()
+            path = session.approved().save("--fxval-baselines")
             print(f"\nfxval: approved the metrics of {session.approvals} case(s) in {path}")
         target = session.finish()
         if session._runner is not None:

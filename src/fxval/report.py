@@ -22,12 +22,15 @@ import html
 import json
 import math
 import re
+import shutil
+import sys
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import quote
 
+from fxval.errors import one_line
 from fxval.files import atomic_write_bytes
 from fxval.results import CaseResult, RunResult
 
@@ -586,9 +589,11 @@ def _sweep_section(run: RunResult) -> str:
             f"<p>{grid}</p><div class=\"images\">{figures}</div>{best_html(sweep)}</section>")
 
 
-def render_report(run: RunResult, *, charts: bool = False, since: "Since | None" = None) -> str:
+def render_report(run: RunResult, *, charts: bool = False, since: "Since | None" = None,
+                  notes: list[str] | tuple = ()) -> str:
     """The report page as a string; ``charts``: the quality-against-cost charts were written; ``since``:
-    what changed since an earlier run (:func:`since_run`)."""
+    what changed since an earlier run (:func:`since_run`); ``notes``: warnings shown at the top (an
+    earlier run given to compare with that could not be read)."""
     cases = list(run.cases)
     ids = _case_ids(cases)
     anchors = {id(c): a for c, a in zip(cases, ids)}
@@ -617,6 +622,7 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
         out.append(
             f'<div class="warning">&#9888; {n_warn} of {n} cases: {_esc(NOISE_FLOOR_WARNING)}</div>'
         )
+    out += [f'<div class="warning">&#9888; {_esc(note)}</div>' for note in notes]
     out.append("<h2>Command</h2>")
     out.append(f'<pre class="command"><code>{_esc(run.command) if run.command else DASH}</code></pre>')
 
@@ -681,7 +687,8 @@ def _summary(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> li
     return out
 
 
-def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = None, cache=None) -> Path:
+def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = None, cache=None,
+                 notes: list[str] | tuple = ()) -> Path:
     """Write ``out_dir/index.html`` (and its quality-against-cost charts) and return its path.
 
     Parameters
@@ -695,9 +702,19 @@ def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = Non
         and, per case, OLD's realtime image beside this run's and the reference (:func:`since_run`).
     cache : fxval.cache.RenderCache, optional
         Where the charts are cached by content (:mod:`fxval.derived`); None draws them.
+    notes : list of str, optional
+        Warnings for the top of the page. An OLD that cannot be compared with adds one (and says so on
+        stderr): a broken earlier run never costs this run its report.
     """
     out_dir = Path(out_dir)
-    since = since_run(out_dir, run, compare_to) if compare_to is not None else None
+    notes = list(notes)
+    since = None
+    if compare_to is not None:
+        try:
+            since = since_run(out_dir, run, compare_to)
+        except Exception as err:  # noqa: BLE001 - OLD is untrusted input; this run's work must not be lost
+            shutil.rmtree(out_dir / "since", ignore_errors=True)
+            notes.append(compare_to_warning(compare_to, err))
     by_effect: dict[str, list[CaseResult]] = {}
     for case in run.cases:
         by_effect.setdefault(case.effect, []).append(case)
@@ -707,8 +724,17 @@ def write_report(out_dir: Path, run: RunResult, *, compare_to: Path | None = Non
         path.parent.mkdir(parents=True, exist_ok=True)
         _write_cost_chart(path, name, members, cache)
     path = out_dir / "index.html"
-    atomic_write_bytes(path, render_report(run, charts=True, since=since).encode("utf-8"))
+    atomic_write_bytes(path, render_report(run, charts=True, since=since, notes=notes).encode("utf-8"))
     return path
+
+
+def compare_to_warning(compare_to: Path, err: BaseException) -> str:
+    """The one warning (printed on stderr, returned for the report) that ``--compare-to OLD`` could not be
+    read and the report shows no changes since it."""
+    reason = one_line(str(err)) or type(err).__name__
+    text = f"--compare-to {compare_to}: not compared, it cannot be read ({reason})"
+    print(f"fxval: warning: {text}", file=sys.stderr)
+    return text
 
 
 def _write_cost_chart(path: Path, effect: str, cases: list[CaseResult], cache) -> None:

@@ -740,8 +740,9 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     (an :class:`fxval.approved.ApprovedFile`), ``project`` (a :class:`fxval.config.ProjectConfig`) and
     ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr``: the obtained images as exact
     float32 EXRs, and the FLIP map's (``error.exr``), rather than half floats (:mod:`fxval.viewdata`).
-    ``compare_to`` (an earlier report folder or its results.json, only read; refused before rendering
-    when it is not one) adds what changed since it to the report (:func:`fxval.report.write_report`).
+    ``compare_to`` (an earlier report folder or its results.json, only read) adds what changed since it
+    to the report (:func:`fxval.report.write_report`); one that cannot be read is one warning, on stderr
+    and in the report, and the run goes on without it.
     ``out_dir`` is replaced only when fxval made it (see :mod:`fxval.outdir`); ``out_option`` names it in
     the error otherwise. ``engine`` (:func:`fxval.farm.open_engine`) is closed when the run ends, unless
     ``keep_engine`` (a caller that runs again on it, as ``fxval sweep --best``, closes it itself).
@@ -749,11 +750,18 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     from fxval.config import resolve_bounds
     from fxval.outdir import OutputFolder
 
-    output = OutputFolder(out_dir, option=out_option) if out_dir is not None else None  # refused before rendering
+    output = OutputFolder(out_dir, option=out_option, inputs=_input_files(specs, cache)) \
+        if out_dir is not None else None  # refused before rendering
+    notes = []
     if compare_to is not None:
         from fxval.diff import load_run
+        from fxval.report import compare_to_warning
 
-        load_run(compare_to)  # an InputError naming the file, before anything renders
+        try:
+            load_run(compare_to)
+        except Exception as err:  # noqa: BLE001 - a broken OLD is one warning, never a lost run
+            notes.append(compare_to_warning(compare_to, err))
+            compare_to = None
     # Releasing the runner closes the engine. Plots are pictures only a report shows: without a report
     # folder they would be drawn (fur's sweep renders frames of its own) into a scratch folder, unseen.
     runner = Runner(cache=cache, exr=exr, engine=engine, plots=out_dir is not None)
@@ -776,7 +784,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             cases = runner.run_cases(specs, bounds, target, progress)
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if output is not None:
-            _write_run(target, result, runner, sweep, compare_to)
+            _write_run(target, result, runner, sweep, compare_to, notes)
             output.land()
         return result
     finally:
@@ -789,8 +797,15 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             shutil.rmtree(scratch, ignore_errors=True)
 
 
+def _input_files(specs: list[Case], cache: RenderCache) -> list[Path]:
+    """What a run reads that must never lie inside the folder it replaces: its scene files and its cache."""
+    found = [Path(s.scene) for s in specs if isinstance(s.scene, (str, Path)) and Path(s.scene).is_file()]
+    root = getattr(cache, "root", None)
+    return found + ([Path(root)] if root is not None else [])
+
+
 def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | None,
-               compare_to: Path | None = None) -> None:
+               compare_to: Path | None = None, notes: list[str] | tuple = ()) -> None:
     """results.json, the sweep's charts (``fxval sweep``) and index.html, into the staging folder."""
     from fxval.report import write_report
 
@@ -800,7 +815,7 @@ def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | No
         result.sweep = write_sweep(target, result.cases, sweep)
     t = time.perf_counter()
     write_results(target / "results.json", result)
-    write_report(target, result, compare_to=compare_to, cache=runner.cache)
+    write_report(target, result, compare_to=compare_to, cache=runner.cache, notes=notes)
     runner.stages["report"] += time.perf_counter() - t
     write_results(target / "results.json", result)  # again: with the report stage's time
 

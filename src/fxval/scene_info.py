@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("scene", help="describe a scene (bounds, meshes, materials, textures, lights, effects) "
                        "and write a realtime preview")
     p.add_argument("scene", help="embedded scene name or a scene .toml")
-    p.add_argument("--preview", default="scene-preview.png", help="preview PNG path (default scene-preview.png)")
+    p.add_argument("--preview", default="scene-preview.png", help="preview PNG path (default scene-preview.png): a new file, or a preview fxval wrote (fxval.outdir)")
     p.add_argument("--res", default="640x360", help="preview resolution WxH (default 640x360)")
     p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
 
@@ -62,19 +62,38 @@ def _vec(v) -> str:
     return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
 
 
-def preview(geometry, resolution: tuple[int, int], path: Path, exposure: float) -> tuple[dict, float]:
-    """The realtime lit frame (Blinn-Phong, PCF shadows, ambient) at one sample per pixel, as a PNG;
-    returns the G-buffer of the view and the seconds it took."""
+PREVIEW_KIND = "scene-preview"  # the PNG mark of a preview (fxval.outdir.png_mark)
+
+
+def preview_rule(scene_arg: str) -> dict:
+    """How ``--preview`` is checked (:func:`fxval.outdir.check_output_file`): a new path, or a preview PNG
+    fxval wrote; never the scene file itself."""
+    from fxval.outdir import png_written_by_fxval
+
+    scene_file = Path(scene_arg)
+    return {"option": "--preview", "what": "preview PNG",
+            "written_by_fxval": lambda path: png_written_by_fxval(path, PREVIEW_KIND),
+            "inputs": [scene_file] if scene_file.exists() else []}
+
+
+def preview(geometry, resolution: tuple[int, int], path: Path, exposure: float,
+            rule: dict | None = None) -> tuple[dict, float]:
+    """The realtime lit frame (Blinn-Phong, PCF shadows, ambient) at one sample per pixel, as a PNG
+    marked as fxval's preview; ``rule`` (:func:`preview_rule`) is checked again just before writing.
+    Returns the G-buffer of the view and the seconds it took."""
     from fxval.compare import tonemap
     from fxval.gl import session
     from fxval.imageio import write_png
+    from fxval.outdir import check_output_file, png_mark
     from fxval.realtime.deferred import LIT_LIGHTING, renderer_for
 
     start = time.perf_counter()
     gpu = session()
     r = renderer_for(gpu, geometry, resolution, supersample=1, shadow_map_size=1024)
     image, _ = r.render(gpu.program(LIT_LIGHTING), LIT_LIGHTING.bound_params, frames=(0, 1), ambient=True)
-    write_png(path, tonemap(image, exposure=exposure))
+    if rule is not None:
+        path = check_output_file(path, **rule)
+    write_png(path, tonemap(image, exposure=exposure), pnginfo=png_mark(PREVIEW_KIND))
     return r.gbuffer(), time.perf_counter() - start
 
 
@@ -87,6 +106,10 @@ def cmd_scene(args) -> int:
     from fxval.scene.baked import keep_baked
     from fxval.scene.geometry import build_geometry
 
+    from fxval.outdir import check_output_file
+
+    rule = preview_rule(args.scene)
+    path = check_output_file(Path(args.preview), **rule)  # before the scene is loaded or anything renders
     scene = load_scene(args.scene)
     resolution = parse_resolution(args.res)
     cache = RenderCache()
@@ -94,8 +117,7 @@ def cmd_scene(args) -> int:
     keep_baked(cache, [geometry])
     for line in describe(geometry):
         print(line)
-    path = Path(args.preview)
-    g, seconds = preview(geometry, resolution, path, args.exposure)
+    g, seconds = preview(geometry, resolution, path, args.exposure, rule)
     print(f"lights: {len(scene.lights)}")
     for light in scene.lights:
         print(f"  {light.name}: lights {100 * light_coverage(g, light):.1f}% of the view "
