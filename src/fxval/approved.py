@@ -69,13 +69,15 @@ def tolerance(metric: str, approved: float, noise: float | None) -> float:
 class ApprovedFile:
     """``approved-metrics.json`` of one baselines folder (it need not exist yet)."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, option: str = "--baselines"):
         self.folder = Path(folder)
+        self.option = option  # what names the folder in a message
         self.path = self.folder / FILE_NAME
         self.cases: dict[str, dict] = {}
         self._gl_class: str | None = None
         if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
-            raise InputError(f"{self.path}: not a file of approved metrics")
+            raise InputError(f"{self.option} {self.folder}: {FILE_NAME} is a link or not a file, so not a file of "
+                             "approved metrics fxval wrote; move it away or give another folder")
         if self.path.exists():
             self.cases = self._read()
 
@@ -83,9 +85,11 @@ class ApprovedFile:
         try:
             doc = json.loads(self.path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as err:
-            raise InputError(f"{self.path}: cannot read approved metrics ({' '.join(str(err).split())})") from None
+            raise InputError(f"{self.option} {self.folder}: cannot read approved metrics from {FILE_NAME} "
+                             f"({' '.join(str(err).split())}); move it away or give another folder") from None
         if not (isinstance(doc, dict) and doc.get("format") == FORMAT and isinstance(doc.get("cases"), dict)):
-            raise InputError(f"{self.path}: not a file of approved metrics fxval wrote (format {FORMAT}); "
+            raise InputError(f"{self.option} {self.folder}: {FILE_NAME} is not a file of approved metrics fxval "
+                             f"wrote (format {FORMAT}); "
                              "move it away or give another --baselines folder")
         return doc["cases"]
 
@@ -143,21 +147,21 @@ class ApprovedFile:
         }
         return key
 
-    def check_writable(self, option: str = "--baselines") -> None:
+    def check_writable(self) -> None:
         """Raise :class:`InputError` unless :meth:`save` can write: the file is fxval's (checked when read)
         or new, and the folder is writable or can be made (:func:`fxval.outdir.check_writable_folder`);
         called before anything renders, so that no approval is lost to an unwritable place."""
         from fxval.outdir import check_writable_folder
 
         if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
-            raise InputError(f"{option} {self.folder}: {self.path.name} is not a file of approved metrics")
-        check_writable_folder(self.folder, option=option)
+            raise InputError(f"{self.option} {self.folder}: {FILE_NAME} is not a file of approved metrics")
+        check_writable_folder(self.folder, option=self.option)
 
-    def save(self, option: str = "--baselines") -> Path:
+    def save(self) -> Path:
         from fxval.files import atomic_write_bytes
         from fxval.results import strict_json_dumps
 
-        self.check_writable(option)
+        self.check_writable()
         if self.path.exists():
             self._read()  # still a file of fxval's: nothing of the user's is replaced
         self.folder.mkdir(parents=True, exist_ok=True)

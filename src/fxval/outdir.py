@@ -459,6 +459,8 @@ WRITERS: tuple[Writer, ...] = (
             "--cache", "{tmp}/cache"), "{tmp}/cache", "as run --cache"),
     Writer("pytest", "--fxval-report", "folder", ("--fxval-report", "{tmp}/out", "{tmp}/test_nothing.py"),
            "{tmp}/out", _FOLDER_RULE, needs=("test_nothing.py",)),
+    Writer("pytest", "--fxval-cache", "store", ("--fxval-cache", "{tmp}/cache", "{tmp}/test_nothing.py"),
+           "{tmp}/cache", "as run --cache; checked before any test runs", needs=("test_nothing.py",)),
     Writer("pytest", "--fxval-baselines", "baseline",
            ("--fxval-approve", "--fxval-baselines", "{tmp}/b", "{tmp}/test_nothing.py"),
            "{tmp}/b/approved-metrics.json", "with --fxval-approve: as fxval approve (metrics and images)",
@@ -468,16 +470,18 @@ WRITERS: tuple[Writer, ...] = (
 # The options that take a value and write nothing, and why: with WRITERS, every option of the command line
 # that takes a text value is in one of the two (tests/test_writers.py), so a new one cannot skip the rule.
 READS_ONLY: dict[tuple[str, str], str] = {
-    **{(cmd, opt): "a name or a list of names" for cmd in ("run", "sweep", "approve")
-       for opt in ("--effects", "--variants", "--variant", "effect", "variant")},
-    **{(cmd, "--scene"): "a scene read" for cmd in ("run", "sweep", "approve")},
-    ("scene", "scene"): "the scene read",
+    **{(cmd, opt): "names" for cmd, opt in [("run", "--effects"), ("run", "--variants"), ("sweep", "effect"),
+                                            ("sweep", "--variant"), ("approve", "effect"), ("approve", "variant")]},
+    **{(cmd, "--scene"): "a scene, read" for cmd in ("run", "sweep", "approve")},
+    ("scene", "scene"): "the scene, read",
     **{(cmd, "--res"): "a resolution" for cmd in ("run", "sweep", "approve", "scene")},
     **{(cmd, "--threshold"): "bounds" for cmd in ("run", "sweep")},
     **{(cmd, "--param"): "parameter values" for cmd in ("sweep", "approve")},
     **{(cmd, "--cluster"): "a scheduler's address" for cmd in ("run", "sweep")},
     **{(cmd, "--baselines"): "approved baselines, only read by a run" for cmd in ("run", "sweep")},
-    ("run", "--compare-to"): "an earlier report, only read (a broken one is a warning)",
-    ("compare", "ref"): "an image read", ("compare", "test"): "an image read", ("compare", "--mask"): "an image read",
-    ("diff", "old"): "a report read", ("diff", "new"): "a report read",
+    ("run", "--compare-to"): "an earlier report, only read (one that cannot be read is a warning)",
+    ("compare", "ref"): "an image, read", ("compare", "test"): "an image, read", ("compare", "--mask"): "an image, read",
+    ("diff", "old"): "a report, read", ("diff", "new"): "a report, read",
+    **{("pytest", flag): "not a path" for flag in ("--fxval-quality", "--fxval-cluster", "--fxval-workers",
+                                                   "--fxval-jobs", "--fxval-threshold")},
 }

@@ -169,7 +169,7 @@ class FxvalSession:
             folder = folder_for(option(self.config, "fxval_baselines"), self.project)
             if not option(self.config, "fxval_baselines") and self.project.baselines is None:
                 folder = Path(str(self.config.rootpath)) / folder
-            self._approved = ApprovedFile(folder)
+            self._approved = ApprovedFile(folder, option="--fxval-baselines")
         return self._approved
 
     def approve(self, spec, geometry, result):
@@ -386,8 +386,15 @@ def pytest_sessionstart(session):
             from fxval.config import parse_threshold_option
 
             parse_threshold_option(text)
+        cache = option(session.config, "fxval_cache")
+        if cache:  # a cache that cannot be written is found before any test, not at its first render
+            from fxval.outdir import check_writable_folder
+            from fxval.store import is_url
+
+            if not is_url(cache):
+                check_writable_folder(Path(cache), option="--fxval-cache")
         if option(session.config, "fxval_approve"):  # the approvals must have somewhere to go
-            fx.approved().check_writable("--fxval-baselines")
+            fx.approved().check_writable()
     except InputError as err:
         raise pytest.UsageError(f"fxval: {err}") from None
 
@@ -409,7 +416,7 @@ def pytest_unconfigure(config):
             for effect_name, name in session.registered:
                 unregister_variant(effect_name, name)
         if session.approvals and not session.interrupted and not session.worker:  # workers: the controller saves
-            path = session.approved().save("--fxval-baselines")
+            path = session.approved().save()
             print(f"\nfxval: approved the metrics of {session.approvals} case(s) in {path}")
         target = session.finish()
         if session._runner is not None:
