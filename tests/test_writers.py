@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from fxval.cli import build_parser, main
+from fxval.errors import InputError
 from fxval.imageio import write_png
 from fxval.outdir import READS_ONLY, WRITERS, Writer
 from fxval.pytest_plugin import OPTIONS as PYTEST_OPTIONS
@@ -200,3 +201,168 @@ def test_a_marked_report_with_a_link_below_it_is_refused(tmp_path, invoke):
     _assert_refused(writer, proc)
     assert "links or special files" in proc.stderr
     assert _snapshot(tmp_path) == before
+
+
+# --------------------------------------------------------------------------
+# The examples of each writer, as a user meets them (the CLI in a subprocess)
+# --------------------------------------------------------------------------
+
+TINY = ["--effects", "shading", "--res", "64x36", "--quiet"]
+
+
+def _fxval(tmp_path: Path, *args, cwd: Path | None = None, cache: Path | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "FXVAL_CACHE_DIR": str(cache or tmp_path / "env-cache"), "HOME": str(tmp_path / "home")}
+    return subprocess.run([*FXVAL, *map(str, args)], capture_output=True, text=True, env=env, cwd=cwd or tmp_path,
+                          timeout=300)
+
+
+def _one_error(proc: subprocess.CompletedProcess, *names: str) -> str:
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert len(lines) == 1 and lines[0].startswith("fxval: error: ") and "Traceback" not in proc.stderr, proc.stderr
+    for name in names:
+        assert name in lines[0], (name, lines[0])
+    return lines[0]
+
+
+def test_the_preview_is_never_the_scene_file_and_replaces_only_its_own(tmp_path):
+    (tmp_path / "home").mkdir()
+    scene = tmp_path / "s.toml"
+    scene.write_text('name = "mine"\n')
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, "scene", scene, "--preview", scene), "--preview", "is an input")
+    assert _snapshot(tmp_path) == before
+    # A PNG of the user's own (a real image, without fxval's mark) is not replaced either.
+    write_png(tmp_path / "scene-preview.png", np.zeros((8, 8, 3)))
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, "scene", "calibration", "--res", "64x36"), "--preview", "scene-preview.png")
+    assert _snapshot(tmp_path) == before
+    (tmp_path / "scene-preview.png").unlink()
+    for _ in range(2):  # the second replaces the preview the first wrote
+        proc = _fxval(tmp_path, "scene", "calibration", "--res", "64x36")
+        assert proc.returncode == 0, proc.stderr
+    from fxval.outdir import png_written_by_fxval
+
+    assert png_written_by_fxval(tmp_path / "scene-preview.png", "scene-preview")
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "env-cache") == ["home", "s.toml", "scene-preview.png"]
+
+
+def test_compare_never_writes_into_the_current_folder(tmp_path):
+    (tmp_path / "home").mkdir()
+    for name in ("reference.png", "test.png"):
+        write_png(tmp_path / name, np.linspace(0, 1, 16 * 16 * 3).reshape(16, 16, 3))
+    (tmp_path / "metrics.json").write_text("{}\n")
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, "compare", "reference.png", "test.png", "--out", "."), "--out", "current folder")
+    assert _snapshot(tmp_path) == before
+
+
+def test_junit_through_a_link_to_the_reports_parent_is_inside_the_report(tmp_path):
+    (tmp_path / "home").mkdir()
+    (tmp_path / "lnk").symlink_to(tmp_path)
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, "run", *TINY, "--out", "o", "--junit-xml", "lnk/o/j.xml"), "--junit-xml", "inside")
+    assert _snapshot(tmp_path) == before and not (tmp_path / "o").exists()
+
+
+def test_junit_replaces_only_a_file_fxval_wrote(tmp_path):
+    from fxval.junit import check_target, junit_xml
+    from fxval.results import RunResult
+
+    ours, theirs = tmp_path / "ours.xml", tmp_path / "theirs.xml"
+    ours.write_bytes(junit_xml(RunResult(environment={}, cases=[])))
+    theirs.write_text('<?xml version="1.0"?>\n<testsuites name="pytest tests"><testsuite name="pytest" '
+                      'tests="0"/></testsuites>\n')
+    assert check_target(ours) == ours
+    with pytest.raises(InputError, match="not a JUnit file fxval wrote"):
+        check_target(theirs)
+
+
+def _file_under_a_file(tmp_path: Path) -> Path:
+    blocker = tmp_path / "afile"
+    blocker.write_text("a file where a folder would be\n")
+    return blocker
+
+
+UNWRITABLE = {
+    "approve --metrics --baselines FILE": lambda d: ["approve", "--metrics", "shading", "blinn_phong", "--res", "64x36",
+                                                   "--quiet", "--baselines", d / "afile"],
+    "approve --metrics --baselines FILE/sub": lambda d: ["approve", "--metrics", "shading", "blinn_phong", "--res",
+                                                       "64x36", "--quiet", "--baselines", d / "afile" / "sub"],
+    "approve --baselines FILE/sub": lambda d: ["approve", "shading", "blinn_phong", "--res", "64x36",
+                                             "--baselines", d / "afile" / "sub"],
+    "run --junit-xml FILE/j.xml": lambda d: ["run", *TINY, "--out", d / "o", "--junit-xml", d / "afile" / "j.xml"],
+    "run --out FILE/o": lambda d: ["run", *TINY, "--out", d / "afile" / "o"],
+    "scene --preview FILE/p.png": lambda d: ["scene", "calibration", "--res", "64x36", "--preview",
+                                             d / "afile" / "p.png"],
+    "compare --out FILE/o": lambda d: ["compare", d / "x.png", d / "x.png", "--out", d / "afile" / "o"],
+}
+
+
+@pytest.mark.parametrize("what", list(UNWRITABLE))
+def test_an_unwritable_place_is_refused_before_anything_renders(what, tmp_path):
+    """A path under a file can never be written (for root too): refused before rendering, not after."""
+    (tmp_path / "home").mkdir()
+    _file_under_a_file(tmp_path)
+    write_png(tmp_path / "x.png", np.linspace(0, 1, 16 * 16 * 3).reshape(16, 16, 3))
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, *UNWRITABLE[what](tmp_path)), "afile")
+    assert _snapshot(tmp_path) == before
+    assert not list((tmp_path / "env-cache").rglob("*.npz")), "rendered before refusing"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write in a folder without write permission, so a "
+                    "read-only folder cannot be made here (a path under a file is tested instead)")
+@pytest.mark.parametrize("what", ["--junit-xml", "--preview", "--baselines"])
+def test_a_read_only_folder_is_refused_before_anything_renders(what, tmp_path):
+    (tmp_path / "home").mkdir()
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    argv = {"--junit-xml": ["run", *TINY, "--out", tmp_path / "o", "--junit-xml", locked / "j.xml"],
+            "--preview": ["scene", "calibration", "--res", "64x36", "--preview", locked / "p.png"],
+            "--baselines": ["approve", "--metrics", "shading", "blinn_phong", "--res", "64x36", "--quiet",
+                            "--baselines", locked]}[what]
+    locked.chmod(0o555)
+    try:
+        _one_error(_fxval(tmp_path, *argv), what, "not writable")
+    finally:
+        locked.chmod(0o755)
+    assert not list((tmp_path / "env-cache").rglob("*.npz"))
+
+
+@pytest.fixture(scope="module")
+def shared_cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("writers-cache")
+
+
+@pytest.mark.parametrize("old", ["not json", "status [1]", "cases {}", "a folder", "environment [1]", "bounds 5"])
+def test_a_broken_compare_to_is_one_warning_and_the_report_is_written(old, tmp_path, shared_cache):
+    (tmp_path / "home").mkdir()
+    path = tmp_path / "old.json"
+    if old == "not json":
+        path.write_text("{")
+    elif old == "status [1]":
+        path.write_text(json.dumps({"schema_version": 2, "cases": [{"status": [1]}]}))
+    elif old == "cases {}":
+        path.write_text(json.dumps({"schema_version": 2, "cases": {}}))
+    elif old == "a folder":
+        path = tmp_path / "old-report"
+        path.mkdir()
+    else:  # a whole results.json of this very run, with one part of the wrong type
+        first = _fxval(tmp_path, "run", *TINY, "--out", tmp_path / "first", cache=shared_cache)
+        assert first.returncode == 0, first.stderr
+        doc = json.loads((tmp_path / "first" / "results.json").read_text())
+        if old == "environment [1]":
+            doc["environment"] = [1]
+        else:
+            for case in doc["cases"]:
+                case["bounds"] = 5
+        path.write_text(json.dumps(doc))
+    proc = _fxval(tmp_path, "run", *TINY, "--out", tmp_path / "new", "--compare-to", path, cache=shared_cache)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fxval: warning: --compare-to") and str(path) in lines[0], \
+        proc.stderr
+    page = (tmp_path / "new" / "index.html").read_text()
+    assert page.count("not compared, it cannot be read") == 1
+    assert (tmp_path / "new" / "results.json").is_file()
