@@ -311,23 +311,42 @@ def test_an_unwritable_place_is_refused_before_anything_renders(what, tmp_path):
     assert not list((tmp_path / "env-cache").rglob("*.npz")), "rendered before refusing"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write in a folder without write permission, so a "
-                    "read-only folder cannot be made here (a path under a file is tested instead)")
-@pytest.mark.parametrize("what", ["--junit-xml", "--preview", "--baselines"])
-def test_a_read_only_folder_is_refused_before_anything_renders(what, tmp_path):
+@pytest.fixture
+def read_only_folder(tmp_path):
+    """A folder nobody can write in, root included: the immutable attribute (``chattr +i``) where this
+    process may set it, else (not root) no write permission; skipped where neither makes one."""
+    folder = tmp_path / "locked"
+    folder.mkdir()
+    immutable = False
+    if os.geteuid() == 0:
+        made = subprocess.run(["chattr", "+i", str(folder)], capture_output=True)
+        immutable = made.returncode == 0
+    else:
+        folder.chmod(0o555)
+    try:
+        if os.access(folder, os.W_OK):
+            pytest.skip("no read-only folder can be made here (root without chattr): a path under a file is "
+                        "tested instead")
+        yield folder
+    finally:
+        if immutable:
+            subprocess.run(["chattr", "-i", str(folder)], check=True)
+        folder.chmod(0o755)
+
+
+@pytest.mark.parametrize("what", ["--junit-xml", "--preview", "approve --metrics", "approve"])
+def test_a_read_only_folder_is_refused_before_anything_renders(what, tmp_path, read_only_folder):
     (tmp_path / "home").mkdir()
-    locked = tmp_path / "locked"
-    locked.mkdir()
+    locked = read_only_folder
     argv = {"--junit-xml": ["run", *TINY, "--out", tmp_path / "o", "--junit-xml", locked / "j.xml"],
             "--preview": ["scene", "calibration", "--res", "64x36", "--preview", locked / "p.png"],
-            "--baselines": ["approve", "--metrics", "shading", "blinn_phong", "--res", "64x36", "--quiet",
-                            "--baselines", locked]}[what]
-    locked.chmod(0o555)
-    try:
-        _one_error(_fxval(tmp_path, *argv), what, "not writable")
-    finally:
-        locked.chmod(0o755)
-    assert not list((tmp_path / "env-cache").rglob("*.npz"))
+            "approve --metrics": ["approve", "--metrics", "shading", "blinn_phong", "--res", "64x36", "--quiet",
+                                  "--baselines", locked],
+            "approve": ["approve", "shading", "blinn_phong", "--res", "64x36", "--baselines", locked]}[what]
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, *argv), "locked", "not writable")
+    assert _snapshot(tmp_path) == before
+    assert not list((tmp_path / "env-cache").rglob("*.npz")), "rendered before refusing"
 
 
 @pytest.fixture(scope="module")
