@@ -57,14 +57,14 @@ def project(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def junit_run(project) -> tuple[subprocess.CompletedProcess, Path, Path]:
-    """(the run, its JUnit file, its report folder); the file is first a JUnit file pytest wrote, which
-    fxval replaces, as CI tools replace theirs."""
+    """(the run, its JUnit file, its report folder); the file is first a JUnit file of an earlier run of
+    fxval, which it replaces (only its own: another tool's is refused, see below)."""
+    from fxval.junit import junit_xml
+    from fxval.results import RunResult
+
     junit = project / "ci" / "junit.xml"
-    (project / "test_trivial.py").write_text("def test_nothing():\n    pass\n")
-    pytest_run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:fxval", "-p", "no:cacheprovider",
-                                 f"--junitxml={junit}", "test_trivial.py"], cwd=project, capture_output=True,
-                                text=True, timeout=300)
-    assert pytest_run.returncode == 0 and junit.is_file(), pytest_run.stdout + pytest_run.stderr
+    junit.parent.mkdir()
+    junit.write_bytes(junit_xml(RunResult(environment={}, cases=[])))
     out = project / "report"
     proc = _fxval(*RUN, "--out", out, "--junit-xml", junit, cwd=project)
     return proc, junit, out
@@ -147,12 +147,17 @@ def test_any_name_gives_valid_xml(junit_run, schema):
     assert names and all(n.startswith("a\\x00b\\x1b<&>\"\\ud800\nc-") for n in names)
 
 
-@pytest.mark.parametrize("what", ["user file", "xml of another kind", "folder", "symlink", "inside --out"])
+@pytest.mark.parametrize("what", ["user file", "xml of another kind", "another tool's junit", "folder", "symlink",
+                                  "inside --out"])
 def test_a_file_that_is_not_junit_is_refused_before_rendering(project, tmp_path, what):
     target = tmp_path / "junit.xml"
     out = tmp_path / "report"
     if what == "user file":
         target.write_text("my notes\n")
+    elif what == "another tool's junit":  # as pytest --junitxml writes it: CI's own file, not fxval's to replace
+        target.write_text('<?xml version="1.0" encoding="utf-8"?><testsuites name="pytest tests"><testsuite '
+                          'name="pytest" errors="0" failures="0" skipped="0" tests="1"><testcase classname="t" '
+                          'name="test_nothing"/></testsuite></testsuites>\n')
     elif what == "xml of another kind":
         target.write_text('<?xml version="1.0"?>\n<project name="mine"/>\n')
     elif what == "folder":

@@ -752,16 +752,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
 
     output = OutputFolder(out_dir, option=out_option, inputs=_input_files(specs, cache)) \
         if out_dir is not None else None  # refused before rendering
-    notes = []
-    if compare_to is not None:
-        from fxval.diff import load_run
-        from fxval.report import compare_to_warning
-
-        try:
-            load_run(compare_to)
-        except Exception as err:  # noqa: BLE001 - a broken OLD is one warning, never a lost run
-            notes.append(compare_to_warning(compare_to, err))
-            compare_to = None
+    compare_to, notes = _readable_compare_to(compare_to)
     # Releasing the runner closes the engine. Plots are pictures only a report shows: without a report
     # folder they would be drawn (fur's sweep renders frames of its own) into a scratch folder, unseen.
     runner = Runner(cache=cache, exr=exr, engine=engine, plots=out_dir is not None)
@@ -795,6 +786,21 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             output.discard()
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _readable_compare_to(compare_to: Path | None) -> tuple[Path | None, list[str]]:
+    """``compare_to`` and no notes when it can be read; None and its one warning (on stderr, and for the
+    report) when not: a broken earlier run never costs this run its report."""
+    if compare_to is None:
+        return None, []
+    from fxval.diff import load_run
+    from fxval.report import compare_to_warning
+
+    try:
+        load_run(compare_to)
+    except Exception as err:  # noqa: BLE001 - OLD is untrusted input, whatever its reader raises
+        return None, [compare_to_warning(compare_to, err)]
+    return compare_to, []
 
 
 def _input_files(specs: list[Case], cache: RenderCache) -> list[Path]:
