@@ -18,6 +18,7 @@ import pytest
 from fxval.imageio import exr_precision, read_image, write_png
 from fxval.report import (
     NOISE_FLOOR_WARNING,
+    SINCE_COLUMN,
     format_metric,
     format_threshold,
     noise_floor_too_high,
@@ -377,17 +378,23 @@ def test_since_old_column_and_two_run_view(report, tmp_path):
     assert 'data-mode="runs"' in _section(text, ssao.case_id)
 
 
-def test_compare_to_what_is_not_a_report_is_refused_before_rendering(tmp_path):
+def test_compare_to_what_is_not_a_report_is_one_warning_and_the_run_goes_on(tmp_path):
+    """OLD is only read; one that is not a report must not cost this run its report: one warning on
+    stderr (said before anything renders) and the same at the top of the report."""
     import subprocess
     import sys
 
     bad = tmp_path / "notes.json"
     bad.write_text("{}")
-    out = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--compare-to", str(bad),
-                          "--out", str(tmp_path / "out"), "--quiet"], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2, out.stderr
-    assert out.stderr.strip().splitlines() == [f"fxval: error: {bad}: not a results.json of fxval (no schema_version and cases)"]
-    assert not (tmp_path / "out").exists()
+    out = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--effects", "shading", "--res", "64x36",
+                          "--compare-to", str(bad), "--out", str(tmp_path / "out"), "--quiet"], capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    warning = (f"--compare-to {bad}: not compared, it cannot be read ({bad}: not a results.json of fxval (no "
+               "schema_version and cases))")
+    assert out.stderr.strip().splitlines() == [f"fxval: warning: {warning}"]
+    page = (tmp_path / "out" / "index.html").read_text()
+    assert page.count(html.escape(warning)) == 1 and SINCE_COLUMN not in page
 
 
 def _shading_run(out: Path, *options: str) -> tuple[Path, dict]:
