@@ -385,3 +385,18 @@ def test_a_broken_compare_to_is_one_warning_and_the_report_is_written(old, tmp_p
     page = (tmp_path / "new" / "index.html").read_text()
     assert page.count("not compared, it cannot be read") == 1
     assert (tmp_path / "new" / "results.json").is_file()
+
+
+def test_a_report_file_the_user_edited_is_not_replaced(tmp_path, shared_cache):
+    """The marker records each file's SHA-256: a listed file the user changed (notes added to index.html)
+    is no longer fxval's to replace; an untouched report is."""
+    (tmp_path / "home").mkdir()
+    out = tmp_path / "report"
+    for _ in range(2):
+        proc = _fxval(tmp_path, "run", *TINY, "--out", out, cache=shared_cache)
+        assert proc.returncode == 0, proc.stderr
+    with open(out / "index.html", "a") as f:
+        f.write("<!-- my notes on this run -->\n")
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, "run", *TINY, "--out", out, cache=shared_cache), "--out", "index.html", "changed")
+    assert _snapshot(tmp_path) == before

@@ -8,10 +8,12 @@ follows; ``tests/test_writers.py`` walks that table and the command line, so tha
 
 **Folders** (``fxval run|sweep --out``, ``fxval compare --out``, ``pytest --fxval-report``;
 :class:`OutputFolder`) are replaced whole. Such a folder holds a marker, ``.fxval-output.json``, that lists
-every file fxval wrote there. A folder holding a valid marker of the same kind and nothing else, an empty
-folder, or a path that does not exist yet may be given; anything else is refused:
+every file fxval wrote there with its SHA-256. A folder holding a valid marker of the same kind and
+nothing else, each file as fxval wrote it, an empty folder, or a path that does not exist yet may be
+given; anything else is refused:
 
 * a folder holding any file the marker does not list (a user's notes beside a report, at any depth), a
+  listed file whose content is no longer what fxval wrote (a user's edit of its ``index.html``), a
   symbolic link or anything that is not a plain file or folder at any depth (fxval writes neither), or a
   non-empty folder without a valid marker (fail closed: a report of a version of fxval that wrote no
   marker is refused too; delete it yourself, or give another folder);
@@ -115,8 +117,9 @@ def _valid_name(name) -> bool:
     return all(part not in ("", ".", "..") for part in name.split("/"))
 
 
-def _read_marker(folder: Path, kind: str) -> set[str] | None:
-    """The files that the folder's marker says fxval wrote, or None without a valid marker of ``kind``."""
+def _read_marker(folder: Path, kind: str) -> dict[str, str | None] | None:
+    """The files that the folder's marker says fxval wrote, each with its SHA-256 as written (None in a
+    marker that records none), or None without a valid marker of ``kind``."""
     marker = folder / MARKER
     try:
         if not stat.S_ISREG(marker.lstat().st_mode):  # a link or a folder is no marker of fxval's
@@ -127,7 +130,29 @@ def _read_marker(folder: Path, kind: str) -> set[str] | None:
     if not (isinstance(doc, dict) and doc.get("fxval_output") == MARKER_FORMAT and doc.get("kind") == kind
             and isinstance(doc.get("files"), list) and all(_valid_name(f) for f in doc["files"])):
         return None
-    return set(doc["files"])
+    digests = doc.get("sha256", {})
+    if not (isinstance(digests, dict) and all(isinstance(v, str) for v in digests.values())
+            and set(digests) <= set(doc["files"])):
+        return None
+    return {name: digests.get(name) for name in doc["files"]}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _changed(folder: Path, listed: dict[str, str | None]) -> list[str]:
+    """The listed files whose content is not what fxval wrote (a user's edit of a report's file)."""
+    changed = []
+    for name, digest in sorted(listed.items()):
+        path = folder / name
+        if digest is not None and path.is_file() and _sha256(path) != digest:
+            changed.append(name)
+    return changed
 
 
 def _files_under(folder: Path) -> set[str]:
@@ -196,10 +221,14 @@ def check_replaceable(path: Path, *, option: str = "--out", kind: str = "report"
     if odd:
         raise _refuse(option, path, f"holds links or special files ({_listing(odd)}), which fxval never "
                                     "writes; move them away or give another folder")
-    foreign = sorted(found - listed - {MARKER})
+    foreign = sorted(found - set(listed) - {MARKER})
     if foreign:
         raise _refuse(option, path, f"holds files fxval did not write ({_listing(foreign)}); move them away or "
                                     "give another folder")
+    changed = _changed(path, listed)
+    if changed:
+        raise _refuse(option, path, f"holds files changed since fxval wrote them ({_listing(changed)}); move "
+                                    "them away or give another folder")
 
 
 def png_mark(kind: str):
@@ -361,15 +390,17 @@ class OutputFolder:
                 raise _refuse(self.option, self.target, f"cannot create the folder ({err.strerror or err})") from None
         return self.staging
 
-    def _write_marker(self, files: set[str]) -> None:
-        doc = {"fxval_output": MARKER_FORMAT, "kind": self.kind, "files": sorted(files)}
+    def _write_marker(self, files: set[str], digests: dict[str, str] | None = None) -> None:
+        doc = {"fxval_output": MARKER_FORMAT, "kind": self.kind, "files": sorted(files),
+               "sha256": dict(sorted((digests or {}).items()))}
         atomic_write_bytes(self.staging / MARKER, (json.dumps(doc, indent=0) + "\n").encode())
 
     def land(self) -> Path:
         """Move the staged folder onto the target (replacing fxval's previous one) and return the target."""
         if self.staging is None:
             raise RuntimeError("nothing staged")
-        self._write_marker(_files_under(self.staging) - {MARKER})
+        files = _files_under(self.staging) - {MARKER}
+        self._write_marker(files, {name: _sha256(self.staging / name) for name in files})
         with _locked(self.target.parent):
             check_replaceable(self.target, option=self.option, kind=self.kind, inputs=self.inputs)  # still ours
             old = None
