@@ -103,8 +103,8 @@ def check_writable_folder(folder: Path, *, option: str, shown: Path | None = Non
         if not part.exists():
             continue
         if not part.is_dir():
-            raise _refuse(option, shown, f"{part} is a file, not a folder, so nothing can be written "
-                                         "there; give another path")
+            what = "a file, not a folder" if part.is_file() else "not a folder"
+            raise _refuse(option, shown, f"{part} is {what}, so nothing can be written there; give another path")
         if not os.access(part, os.W_OK | os.X_OK):
             raise _refuse(option, shown, f"{part} is not writable; give a path in a folder you can write")
         return
