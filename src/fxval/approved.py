@@ -89,8 +89,7 @@ class ApprovedFile:
                              f"({' '.join(str(err).split())}); move it away or give another folder") from None
         if not (isinstance(doc, dict) and doc.get("format") == FORMAT and isinstance(doc.get("cases"), dict)):
             raise InputError(f"{self.option} {self.folder}: {FILE_NAME} is not a file of approved metrics fxval "
-                             f"wrote (format {FORMAT}); "
-                             "move it away or give another --baselines folder")
+                             f"wrote (format {FORMAT}); move it away or give another folder")
         return doc["cases"]
 
     def gl_class(self) -> str:

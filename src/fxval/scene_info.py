@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("scene", help="describe a scene (bounds, meshes, materials, textures, lights, effects) "
                        "and write a realtime preview")
     p.add_argument("scene", help="embedded scene name or a scene .toml")
-    p.add_argument("--preview", default="scene-preview.png", help="preview PNG path (default scene-preview.png): a new file, or a preview fxval wrote (fxval.outdir)")
+    p.add_argument("--preview", default="scene-preview.png", help="preview PNG path (default scene-preview.png): "
+                   "a new file, or a preview fxval wrote (fxval.outdir)")
     p.add_argument("--res", default="640x360", help="preview resolution WxH (default 640x360)")
     p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
 
@@ -103,10 +104,9 @@ def cmd_scene(args) -> int:
     from fxval.effects import effects
     from fxval.scene import load_scene
     from fxval.cache import RenderCache
+    from fxval.outdir import check_output_file
     from fxval.scene.baked import keep_baked
     from fxval.scene.geometry import build_geometry
-
-    from fxval.outdir import check_output_file
 
     rule = preview_rule(args.scene)
     path = check_output_file(Path(args.preview), **rule)  # before the scene is loaded or anything renders
