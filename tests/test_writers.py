@@ -400,3 +400,41 @@ def test_a_report_file_the_user_edited_is_not_replaced(tmp_path, shared_cache):
     before = _snapshot(tmp_path)
     _one_error(_fxval(tmp_path, "run", *TINY, "--out", out, cache=shared_cache), "--out", "index.html", "changed")
     assert _snapshot(tmp_path) == before
+
+
+def test_the_preview_is_never_a_file_the_scene_reads(tmp_path):
+    """Even a preview fxval wrote is not replaced while the scene uses it (here as its texture)."""
+    (tmp_path / "home").mkdir()
+    first = _fxval(tmp_path, "scene", "calibration", "--res", "64x36", "--preview", "tex.png")
+    assert first.returncode == 0, first.stderr
+    (tmp_path / "s.toml").write_text(SCENE_WITH_TEXTURE)
+    before = _snapshot(tmp_path)
+    _one_error(_fxval(tmp_path, "scene", "s.toml", "--res", "64x36", "--preview", "tex.png"), "--preview",
+               "is an input")
+    assert _snapshot(tmp_path) == before
+
+
+SCENE_WITH_TEXTURE = """\
+name = "textured"
+
+[camera]
+position = [0.0, 0.0, 4.0]
+target = [0.0, 0.0, 0.0]
+fov = 40.0
+
+[[lights]]
+name = "key"
+position = [0.0, 1.0, 4.0]
+target = [0.0, 0.0, 0.0]
+intensity = [20.0, 20.0, 20.0]
+
+[materials.red]
+albedo_texture = "tex.png"
+
+[[meshes]]
+name = "ball"
+shape = "sphere"
+radius = 1.0
+subdivisions = 2
+material = "red"
+"""

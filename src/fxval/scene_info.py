@@ -117,6 +117,8 @@ def cmd_scene(args) -> int:
     keep_baked(cache, [geometry])
     for line in describe(geometry):
         print(line)
+    rule["inputs"] = [*rule["inputs"], *(geometry.read_files or ())]  # its meshes and textures: inputs too
+    check_output_file(path, **rule)  # now that they are known, and still before the preview renders
     g, seconds = preview(geometry, resolution, path, args.exposure, rule)
     print(f"lights: {len(scene.lights)}")
     for light in scene.lights:
