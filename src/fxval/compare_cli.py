@@ -40,7 +40,7 @@ import numpy as np
 from fxval.errors import InputError
 from fxval.results import json_safe, strict_json_dumps
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "exposure_stops", "MAX_EXPOSURE"]
 
 SCHEMA_VERSION = 1
 HELP = "metrics and error maps of any two EXR or PNG images of the same size"
@@ -57,7 +57,9 @@ DOMAINS = {"ssim": DISPLAY, "psnr": LINEAR, "rmse": LINEAR, "relmse": LINEAR, "f
 MAX_EXPOSURE = 128.0
 
 
-def _exposure(text: str) -> float:
+def exposure_stops(text: str) -> float:
+    """``--exposure STOPS`` of every command that tonemaps (an argparse ``type``): a finite number of stops
+    within :data:`MAX_EXPOSURE` either way, else an ``ArgumentTypeError`` (one line, exit status 2)."""
     try:
         value = float(text)
     except ValueError:
@@ -79,7 +81,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="PNG or EXR of the same size; pixels with any channel > 0.5 (after reading) count")
     p.add_argument("--out", metavar="DIR",
                    help="write metrics.json, error.png (FLIP map), reference.png and test.png (tonemapped) here")
-    p.add_argument("--exposure", metavar="STOPS", type=_exposure, default=0.0,
+    p.add_argument("--exposure", metavar="STOPS", type=exposure_stops, default=0.0,
                    help="exposure in stops for the tonemap of SSIM, FLIP and the PNGs (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=run)

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fxval.compare_cli import exposure_stops
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("scene", help="describe a scene (bounds, meshes, materials, textures, lights, effects) "
@@ -16,7 +18,8 @@ def add_parser(sub) -> None:
     p.add_argument("scene", help="embedded scene name or a scene .toml")
     p.add_argument("--preview", default="scene-preview.png", help="preview PNG path (default scene-preview.png)")
     p.add_argument("--res", default="640x360", help="preview resolution WxH (default 640x360)")
-    p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
+    p.add_argument("--exposure", metavar="STOPS", type=exposure_stops, default=0.0,
+                   help="preview exposure in stops (default 0)")
 
 
 def light_coverage(gbuffer: dict, light) -> float:
