@@ -87,3 +87,204 @@ def test_exposure_is_validated_before_anything_runs(command, value, tmp_path):
     message = _one_line_error(proc, "--exposure", value)
     assert "stops" in message
     assert not (tmp_path / "scene-preview.png").exists()
+
+
+# ---- decompression bombs --------------------------------------------------------------------------------
+
+# Address space for a CLI process that reads a bomb: a few hundred MB above what it takes to start and to
+# load a tiny scene (an unbounded decode of any bomb below needs 1.5 to 2.3 GB).
+BOMB_MEMORY_LIMIT = 1200 * 2**20
+
+
+def _chunk(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+
+def _zeros_deflated(size: int) -> bytes:
+    """A zlib stream of ``size`` zero bytes, made in milliseconds whatever ``size`` is: one block of
+    zeros, compressed once after a full flush (so it refers to nothing before it), repeated."""
+    chunk = 1 << 20
+    deflate = zlib.compressobj(9)
+    first = deflate.compress(bytes(min(size, chunk))) + deflate.flush(zlib.Z_FULL_FLUSH)
+    block = deflate.compress(bytes(chunk)) + deflate.flush(zlib.Z_FULL_FLUSH)
+    full, rest = divmod(max(size - chunk, 0), chunk)
+    tail = deflate.compress(bytes(rest)) + deflate.flush(zlib.Z_FULL_FLUSH)
+    adler32 = ((size % 65521) << 16) | 1  # of zeros: A stays 1, B adds A once a byte
+    return first + block * full + tail + b"\x03\x00" + struct.pack(">I", adler32)  # 03 00: the final, empty block
+
+
+def _png(width: int, height: int, *, depth: int = 8, colour_type: int = 2, data_bytes: int | None = None) -> bytes:
+    """A PNG of zero pixels that declares ``width`` x ``height``; its image data inflates to ``data_bytes``
+    (default: what the declared size needs; more makes a stream that inflates far beyond the image)."""
+    samples = {0: 1, 2: 3, 4: 2, 6: 4}[colour_type]
+    needed = height * (1 + width * samples * depth // 8)
+    ihdr = struct.pack(">IIBBBBB", width, height, depth, colour_type, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", _zeros_deflated(data_bytes or needed))
+            + _chunk(b"IEND", b""))
+
+
+def test_the_bombs_are_what_they_say():
+    """The stream builder's output inflates to exactly the zeros it stands for."""
+    for size in (1, 1000, (1 << 20) + 7, 5 * (1 << 20)):
+        assert zlib.decompress(_zeros_deflated(size)) == bytes(size)
+
+
+@pytest.fixture(scope="module")
+def bombs(tmp_path_factory) -> dict[str, Path]:
+    """The bombs of each kind, made once: a few hundred KB each on disk."""
+    folder = tmp_path_factory.mktemp("bombs")
+    made = {
+        "huge8": _png(12000, 12000),  # 430 KB, 1.5 GB as Pillow holds it
+        "huge16": _png(9000, 9000, depth=16),  # 2.3 GB decoded
+        "deep4096": _png(4096, 4096, depth=16),  # within the budget: decoded, within a memory bound
+        "stream8": _png(16, 16, data_bytes=1536 * 2**20),  # 16x16 of 1.5 MB whose data inflates to 1.5 GB
+        "stream16": _png(16, 16, depth=16, data_bytes=1536 * 2**20),
+        "small16": _png(16, 16, depth=16),
+        "small8": _png(16, 16),
+    }
+    paths = {}
+    for name, data in made.items():
+        paths[name] = folder / f"{name}.png"
+        paths[name].write_bytes(data)
+    return paths
+
+
+def _quad_gltf(folder: Path, image_uri: str) -> str:
+    """A one-quad glTF whose material's base colour texture is ``image_uri``."""
+    import json
+
+    pos = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], "<f4")
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], "<f4")
+    idx = np.array([0, 1, 2, 0, 2, 3], "<u4")
+    blob = pos.tobytes() + uv.tobytes() + idx.tobytes()
+    (folder / "quad.bin").write_bytes(blob)
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2,
+                                       "material": 0}]}],
+           "materials": [{"name": "quad", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0},
+                                                                   "metallicFactor": 0.0}}],
+           "textures": [{"source": 0}], "images": [{"uri": image_uri}],
+           "buffers": [{"uri": "quad.bin", "byteLength": len(blob)}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+                           {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+                           {"buffer": 0, "byteOffset": 80, "byteLength": 24}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+                          "min": [-1, -1, 0], "max": [1, 1, 0]},
+                         {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+                         {"bufferView": 2, "componentType": 5125, "count": 6, "type": "SCALAR"}]}
+    (folder / "quad.gltf").write_text(json.dumps(doc))
+    return "quad.gltf"
+
+
+def _textured_scene(folder: Path, image: Path, entry: str) -> Path:
+    """A scene whose one texture is ``image``: as a material's ``albedo_texture`` (``entry`` "toml") or as
+    the image of a glTF mesh ("gltf")."""
+    (folder / "texture.png").write_bytes(image.read_bytes())
+    if entry == "toml":
+        text = SCENE.replace("albedo = [0.7, 0.2, 0.2]", 'albedo_texture = "texture.png"')
+    else:
+        gltf = _quad_gltf(folder, "texture.png")
+        text = SCENE.replace('shape = "sphere"\nradius = 1.0\nsubdivisions = 2\nmaterial = "red"\n',
+                             f'shape = "file"\nfile = "{gltf}"\n')
+    path = folder / "scene.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("entry", ["toml", "gltf"])
+@pytest.mark.parametrize("bomb, size", [("huge8", "12000x12000"), ("huge16", "9000x9000")])
+def test_a_texture_beyond_the_pixel_budget_is_refused_before_it_is_decoded(bombs, tmp_path, bomb, size, entry):
+    _textured_scene(tmp_path, bombs[bomb], entry)
+    proc = _fxval(tmp_path, "scene", "scene.toml", "--res", "64x36", memory_limit=BOMB_MEMORY_LIMIT, timeout=60)
+    _one_line_error(proc, "texture.png", size, "budget", "FXVAL_MAX_PIXELS")
+    assert not (tmp_path / "scene-preview.png").exists()
+
+
+def test_fxval_run_refuses_a_texture_bomb_before_rendering(bombs, tmp_path):
+    _textured_scene(tmp_path, bombs["huge8"], "toml")
+    proc = _fxval(tmp_path, "run", "--scene", "scene.toml", "--effects", "shading", "--res", "64x36",
+                  "--out", "out", "--quiet", memory_limit=BOMB_MEMORY_LIMIT, timeout=60)
+    _one_line_error(proc, "albedo_texture 'texture.png'", "12000x12000", "FXVAL_MAX_PIXELS")
+    assert not (tmp_path / "out").exists()
+
+
+def test_compare_refuses_an_image_beyond_the_pixel_budget(bombs, tmp_path):
+    proc = _fxval(tmp_path, "compare", str(bombs["huge16"]), str(bombs["small16"]), memory_limit=BOMB_MEMORY_LIMIT)
+    _one_line_error(proc, "huge16.png", "9000x9000", "budget", "FXVAL_MAX_PIXELS")
+
+
+def test_compare_refuses_images_of_different_sizes_before_decoding_either(bombs, tmp_path):
+    """A 98 KB 16-bit 4096x4096 PNG against a small one: the headers say they cannot be compared."""
+    proc = _fxval(tmp_path, "compare", str(bombs["deep4096"]), str(bombs["small16"]), memory_limit=600 * 2**20)
+    _one_line_error(proc, "differ in size", "4096x4096", "16x16")
+
+
+def _read_in_subprocess(path: Path, memory_limit: int) -> subprocess.CompletedProcess:
+    """``fxval.imageio.read_image(path)`` in a fresh interpreter under ``memory_limit`` bytes of address
+    space; prints the shape and the largest value."""
+
+    def limit_memory():
+        resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
+
+    code = ("import sys; from fxval.imageio import read_image; image = read_image(sys.argv[1]); "
+            "print(image.shape, image.dtype, float(image.max()))")
+    return subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=60,
+                          preexec_fn=limit_memory)
+
+
+def test_a_16bit_image_within_the_budget_decodes_within_a_memory_bound(bombs):
+    """A 16-bit RGB 4096x4096 PNG (100 MB of samples) decodes within 500 MB of address space, the
+    interpreter and numpy included: its float32 RGB is 200 MB."""
+    proc = _read_in_subprocess(bombs["deep4096"], 500 * 2**20)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["(4096,", "4096,", "3)", "float32", "0.0"]
+
+
+@pytest.mark.parametrize("bomb, small", [("stream8", "small8"), ("stream16", "small16")])
+def test_image_data_beyond_the_declared_size_is_never_inflated(bombs, bomb, small):
+    """A 1.5 MB PNG that declares 16x16 but whose data inflates to 1.5 GB reads as its 16x16 pixels, in
+    the memory a 16x16 image takes."""
+    proc = _read_in_subprocess(bombs[bomb], 400 * 2**20)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["(16,", "16,", "3)", "float32", "0.0"]
+    assert bombs[bomb].stat().st_size > 1_000_000 and bombs[small].stat().st_size < 200
+
+
+def _exr_declaring(path: Path, width: int, height: int) -> None:
+    """A small OpenEXR file whose header's data window is then made to declare ``width`` x ``height``."""
+    from fxval.imageio import write_exr
+
+    write_exr(path, np.full((4, 4, 3), 0.5, np.float32))
+    data = bytearray(path.read_bytes())
+    at = data.index(b"dataWindow\x00box2i\x00") + len(b"dataWindow\x00box2i\x00") + 4  # past the size field
+    data[at:at + 16] = struct.pack("<4i", 0, 0, width - 1, height - 1)
+    path.write_bytes(bytes(data))
+
+
+def test_an_exr_is_checked_against_the_budget_from_its_header(tmp_path):
+    _exr_declaring(tmp_path / "big.exr", 100_000, 100_000)
+    _exr_declaring(tmp_path / "small.exr", 4, 4)
+    proc = _fxval(tmp_path, "compare", "big.exr", "small.exr", memory_limit=BOMB_MEMORY_LIMIT)
+    _one_line_error(proc, "big.exr", "100000x100000", "budget", "FXVAL_MAX_PIXELS")
+
+
+def _grey_png(path: Path, width: int, height: int, value: int) -> None:
+    from PIL import Image
+
+    Image.fromarray(np.full((height, width), value, np.uint8)).save(path)
+
+
+def test_the_pixel_budget_is_set_by_fxval_max_pixels(tmp_path):
+    _grey_png(tmp_path / "a.png", 16, 16, 100)
+    _grey_png(tmp_path / "b.png", 16, 16, 110)
+    proc = _fxval(tmp_path, "compare", "a.png", "b.png", env={"FXVAL_MAX_PIXELS": "255"})
+    _one_line_error(proc, "a.png", "16x16 = 256 pixels", "budget of 255 pixels", "FXVAL_MAX_PIXELS")
+    proc = _fxval(tmp_path, "compare", "a.png", "b.png", "--json", env={"FXVAL_MAX_PIXELS": "256"})
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("value", ["lots", "0", "-5", "1e9"])
+def test_a_bad_fxval_max_pixels_is_one_line(tmp_path, value):
+    _grey_png(tmp_path / "a.png", 16, 16, 100)
+    proc = _fxval(tmp_path, "compare", "a.png", "a.png", env={"FXVAL_MAX_PIXELS": value})
+    _one_line_error(proc, "FXVAL_MAX_PIXELS", value, "positive whole number")

@@ -28,6 +28,7 @@ import numpy as np
 
 from fxval.errors import InputError
 from fxval.files import atomic_target, atomic_write_bytes
+from fxval.imageio import read_exr_channels
 
 DEFAULT_RESOLUTION = (320, 180)
 DEFAULT_MAX_RELMSE = 1e-4
@@ -129,15 +130,8 @@ def write_baseline_image(path: Path, image) -> str:
 
 def read_baseline_image(path: Path) -> tuple[np.ndarray, type]:
     """A baseline's image as ``float32`` HxWx3, and the precision it was stored in (float16 or float32)."""
-    import OpenEXR
-
     path = Path(path)
-    try:
-        with OpenEXR.File(str(path), separate_channels=True) as exr:
-            channels = {k: np.asarray(c.pixels) for k, c in exr.channels().items()}
-    except Exception as err:
-        text = " ".join(str(err).split()) or type(err).__name__
-        raise InputError(f"{path}: cannot read the baseline image, corrupt or truncated ({text})") from None
+    channels = read_exr_channels(path, f"{path} (the baseline image)")
     if not all(k in channels for k in "RGB"):
         raise InputError(f"{path}: the baseline image has no R, G, B channels (found: "
                          f"{', '.join(sorted(channels)) or 'none'})")

@@ -96,8 +96,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def _load(ref_path: str, test_path: str, mask_path: str | None):
     """The two images and the mask, checked by :func:`fxval.compare.check_inputs` (messages name the files)."""
     from fxval.compare import check_inputs, non_finite
-    from fxval.imageio import read_image
+    from fxval.imageio import image_size, read_image
 
+    # Every header first: images that cannot be compared are refused before a pixel of either is decoded.
+    sizes = [image_size(path) for path in (ref_path, test_path, mask_path) if path is not None]
+    if sizes[0] != sizes[1]:
+        raise InputError(f"images differ in size: {ref_path} {sizes[0][0]}x{sizes[0][1]}, "
+                         f"{test_path} {sizes[1][0]}x{sizes[1][1]}")
     ref, test = read_image(ref_path), read_image(test_path)
     mask = None
     if mask_path is not None:

@@ -19,32 +19,48 @@ Conventions
 * Problems with the files themselves (missing, unreadable, not an image, no
   RGB channels) raise :class:`fxval.errors.InputError` with a one-line
   message that names the file.
+* Every image fxval decodes (compared images, textures of scene files and
+  glTFs, baselines, report data) goes through :func:`read_pixels` or
+  :func:`read_exr_channels`, which read the declared size from the header
+  first and refuse an image of more than :func:`max_image_pixels` pixels
+  (``FXVAL_MAX_PIXELS``) before any pixel is decoded; decoding then takes
+  memory in proportion to the declared size, whatever the file's
+  compressed data would inflate to.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import struct
+import warnings
 import zlib
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from fxval.errors import InputError
 from fxval.files import atomic_target
+from fxval.inputfiles import file_problem
 
-__all__ = ["read_image", "write_exr", "stored_precision", "exr_precision", "write_png", "srgb_encode", "srgb_decode"]
+__all__ = ["read_image", "read_pixels", "pillow_pixels", "read_exr_channels", "image_header", "max_image_pixels", "ImageHeader",
+           "write_exr", "stored_precision", "exr_precision", "write_png", "srgb_encode", "srgb_decode"]
 
 _EXR_MAGIC = b"\x76\x2f\x31\x01"
 
-# The largest PNG read: 8K x 8K pixels. The largest image fxval renders is 8K (7680x4320), so every image
-# worth comparing fits; its float32 RGB is 0.8 GB, and decoding a 16-bit RGBA PNG of it takes a few GB
-# more. The header (IHDR, always the first chunk) is checked before any pixel is decoded: a 5 MB file may
-# declare 30000x30000 pixels, whose decoding would take 23 GB.
-MAX_PNG_PIXELS = 8192 * 8192
+# The pixel budget of every image read: 64 Mpixel (8192x8192) unless FXVAL_MAX_PIXELS says otherwise. The
+# largest image fxval renders is 8K (7680x4320), so every image worth comparing fits; its float32 RGB is
+# 0.8 GB. The header is checked before any pixel is decoded: a 430 KB PNG may declare 12000x12000 pixels.
+MAX_PIXELS_VARIABLE = "FXVAL_MAX_PIXELS"
+DEFAULT_MAX_PIXELS = 8192 * 8192
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+# The raster formats read through Pillow: those a texture or a glTF image is stored in. Pillow would try
+# every format it knows otherwise, some of which run an external program (EPS: Ghostscript).
+PILLOW_FORMATS = ("PNG", "JPEG", "WEBP", "BMP", "TGA", "TIFF", "GIF")
 
 PathLike = str | os.PathLike
 
@@ -238,6 +254,247 @@ def write_png(path: PathLike, display_rgb_0_1) -> None:
 # --------------------------------------------------------------------------
 
 
+def max_image_pixels() -> int:
+    """The pixel budget of one image read: ``FXVAL_MAX_PIXELS`` if set, else :data:`DEFAULT_MAX_PIXELS`.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        If ``FXVAL_MAX_PIXELS`` is not a positive integer.
+    """
+    text = os.environ.get(MAX_PIXELS_VARIABLE)
+    if text is None or not text.strip():
+        return DEFAULT_MAX_PIXELS
+    try:
+        value = int(text.strip().replace("_", ""))
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise InputError(f"{MAX_PIXELS_VARIABLE}={text!r}: expected a positive whole number of pixels")
+    return value
+
+
+@dataclass(frozen=True)
+class ImageHeader:
+    """What an image file declares before any pixel is decoded: its size, channels and bytes per sample."""
+
+    width: int
+    height: int
+    channels: int
+    sample_bytes: int
+    format: str
+
+    @property
+    def pixels(self) -> int:
+        return self.width * self.height
+
+    @property
+    def decoded_bytes(self) -> int:
+        """The size of the decoded samples, as stored."""
+        return self.pixels * self.channels * self.sample_bytes
+
+
+def check_pixel_budget(header: ImageHeader, name: str) -> None:
+    """An :class:`InputError` naming ``name`` if ``header`` declares an empty image or more pixels than
+    :func:`max_image_pixels`, with how to raise the budget."""
+    if header.width <= 0 or header.height <= 0:
+        raise InputError(f"{name}: the image declares an empty size ({header.width}x{header.height})")
+    budget = max_image_pixels()
+    if header.pixels > budget:
+        raise InputError(f"{name}: the image declares {header.width}x{header.height} = {header.pixels} pixels, "
+                         f"more than the budget of {budget} pixels (set {MAX_PIXELS_VARIABLE} to raise it)")
+
+
+def _source_bytes(source) -> tuple[io.BufferedIOBase, bool]:
+    """A binary stream of ``source`` (a path or bytes) and whether the caller must close it."""
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        return io.BytesIO(bytes(source)), True
+    problem = file_problem(Path(source))
+    if problem is not None:
+        raise InputError(f"{os.fspath(source)}: {problem}")
+    try:
+        return open(source, "rb"), True
+    except OSError as exc:
+        raise InputError(f"{os.fspath(source)}: cannot read file ({exc.strerror or exc})") from None
+
+
+def _png_ihdr(head: bytes) -> tuple[int, int, int, int, int] | None:
+    """(width, height, bit depth, colour type, interlace) of a PNG's first chunk, or None if not a PNG."""
+    if len(head) < 33 or head[:8] != _PNG_MAGIC or head[12:16] != b"IHDR":
+        return None
+    width, height, depth, colour_type, _, _, interlace = struct.unpack(">IIBBBBB", head[16:29])
+    return width, height, depth, colour_type, interlace
+
+
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+
+
+def image_header(source, name: str) -> ImageHeader:
+    """The declared size of an image (a path, or the bytes of one) without decoding a pixel: OpenEXR's
+    header, a PNG's IHDR, or what Pillow reads of the other formats' headers (:data:`PILLOW_FORMATS`).
+
+    Raises
+    ------
+    fxval.errors.InputError
+        If the source cannot be read or is not an image of those formats.
+    """
+    stream, _ = _source_bytes(source)
+    with stream:
+        head = stream.read(64)
+        if head[:4] == _EXR_MAGIC:
+            if not isinstance(source, (str, os.PathLike)):
+                raise InputError(f"{name}: an OpenEXR image is read from a file only")
+            return _exr_header(os.fspath(source), name)
+        ihdr = _png_ihdr(head)
+        if ihdr is not None:
+            width, height, depth, colour_type, _ = ihdr
+            if colour_type not in _PNG_CHANNELS:
+                raise InputError(f"{name}: PNG header declares an unknown colour type {colour_type}")
+            return ImageHeader(width, height, _PNG_CHANNELS[colour_type], 2 if depth == 16 else 1, "PNG")
+        stream.seek(0)
+        image = _pillow_open(stream, name)
+        with image:
+            return ImageHeader(image.width, image.height, len(image.getbands()), 2 if "16" in image.mode else 1,
+                               image.format or "?")
+
+
+def _pillow_open(stream, name: str, known_format: str | None = None):
+    """Pillow's lazy image of ``stream`` (its header read, no pixel decoded); ``known_format`` when the
+    magic bytes already say which format it is."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            # The pixel budget is checked on the header; Pillow's own, lower one would warn on its way.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            return Image.open(stream, formats=(known_format,) if known_format else PILLOW_FORMATS)
+    except UnidentifiedImageError as exc:
+        if known_format:
+            raise InputError(f"{name}: cannot read {known_format} file, corrupt or truncated ({_one_line(exc)})"
+                             ) from None
+        raise InputError(f"{name}: cannot be read as an image, not of a known format ({', '.join(('OpenEXR',) + PILLOW_FORMATS)})"
+                         ) from None
+    except Image.DecompressionBombError as exc:
+        raise InputError(f"{name}: {_one_line(exc)}") from None
+    except Exception as exc:
+        raise InputError(f"{name}: cannot read the image header, corrupt or truncated ({_one_line(exc)})") from None
+
+
+def read_pixels(source, name: str) -> np.ndarray:
+    """The samples of a raster image (a path, or the bytes of one) as stored, decoded within the pixel
+    budget: ``uint8`` or ``uint16`` (16-bit PNG), ``(H, W)`` grey or ``(H, W, C)`` with C = 2 (grey and
+    alpha), 3 (RGB) or 4 (RGBA). A palette image is expanded to RGB (RGBA if it has transparency), other
+    colour spaces (CMYK, YCbCr) converted to RGB, a bilevel image to 0 and 255.
+
+    The declared size is checked (:func:`check_pixel_budget`) before any pixel is decoded, and decoding
+    stops once the declared pixels are filled: compressed data beyond them is never inflated.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or bytes
+        The image file, or its bytes (a glTF's embedded image).
+    name : str
+        How messages name the image.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        If the source cannot be read, is not an image of :data:`PILLOW_FORMATS`, is corrupt or truncated,
+        or declares more pixels than the budget.
+    """
+    stream, _ = _source_bytes(source)
+    with stream:
+        head = stream.read(64)
+        stream.seek(0)
+        ihdr = _png_ihdr(head)
+        if ihdr is not None:
+            width, height, depth, colour_type, interlace = ihdr
+            header = ImageHeader(width, height, _PNG_CHANNELS.get(colour_type, 1), 2 if depth == 16 else 1, "PNG")
+            check_pixel_budget(header, name)
+            if depth == 16 and colour_type in (2, 4, 6):
+                # Pillow reduces 16-bit colour PNGs to 8 bits, so those are decoded here instead.
+                if interlace:
+                    raise InputError(f"{name}: interlaced 16-bit PNG is not supported; save it without interlacing")
+                try:
+                    return decode_png16(stream, width, height, _PNG_CHANNELS[colour_type])
+                except (ValueError, zlib.error, struct.error) as exc:
+                    raise InputError(f"{name}: cannot read PNG file, corrupt or truncated ({_one_line(exc)})"
+                                     ) from None
+        with _pillow_open(stream, name, "PNG" if ihdr is not None else None) as image:
+            return pillow_pixels(image, name)
+
+
+def pillow_pixels(image, name: str) -> np.ndarray:
+    """The samples of a Pillow image opened (lazily) elsewhere, as :func:`read_pixels` returns them, its
+    declared size checked against the pixel budget before it is decoded: for the textures of an OBJ's MTL,
+    which trimesh opens."""
+    check_pixel_budget(ImageHeader(image.width, image.height, len(image.getbands()), 1, image.format or "?"), name)
+    try:
+        image.load()
+        return _pillow_samples(image, name)
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"{name}: cannot read {image.format or 'the'} image, corrupt or truncated "
+                         f"({_one_line(exc)})") from None
+
+
+def _pillow_samples(image, name: str) -> np.ndarray:
+    """A loaded Pillow image's samples as :func:`read_pixels` returns them."""
+    mode = image.mode
+    if mode == "P":
+        image = image.convert("RGBA" if "transparency" in image.info else "RGB")
+    elif mode == "PA":
+        image = image.convert("RGBA")
+    elif mode == "1":
+        image = image.convert("L")
+    elif mode in ("I;16", "I;16L", "I;16B", "I;16N"):
+        return np.asarray(image, dtype=np.uint16)
+    elif mode not in ("L", "LA", "RGB", "RGBA"):
+        if mode in ("I", "F", "I;16S"):
+            raise InputError(f"{name}: {mode!r} (32-bit or signed) images are not supported; expected 8- or "
+                             "16-bit grey, RGB or RGBA")
+        image = image.convert("RGB")
+    return np.asarray(image)
+
+
+def _exr_header(name: str, label: str) -> ImageHeader:
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(name, header_only=True) as exr:  # its header is emptied when the file closes
+            header = exr.header()
+            (xmin, ymin), (xmax, ymax) = header["dataWindow"]
+            channels = len(header["channels"])
+    except Exception as exc:
+        raise InputError(f"{label}: cannot read OpenEXR file, corrupt or truncated ({_one_line(exc)})") from None
+    return ImageHeader(int(xmax) - int(xmin) + 1, int(ymax) - int(ymin) + 1, max(channels, 1), 4, "OpenEXR")
+
+
+def read_exr_channels(path: PathLike, name: str | None = None) -> dict[str, np.ndarray]:
+    """The channels of an OpenEXR file's first part, by name, after its header's data window has been
+    checked against the pixel budget (:func:`check_pixel_budget`).
+
+    Raises
+    ------
+    fxval.errors.InputError
+        If the file cannot be read as OpenEXR, or declares more pixels than the budget.
+    """
+    import OpenEXR
+
+    path = os.fspath(path)
+    name = name or path
+    problem = file_problem(Path(path))
+    if problem is not None:
+        raise InputError(f"{name}: {problem}")
+    check_pixel_budget(_exr_header(path, name), name)
+    try:
+        with OpenEXR.File(path, separate_channels=True) as exr:
+            return {key: np.asarray(ch.pixels) for key, ch in exr.channels().items()}
+    except Exception as exc:
+        raise InputError(f"{name}: cannot read OpenEXR file, corrupt or truncated ({_one_line(exc)})") from None
+
+
 def read_image(path: PathLike) -> np.ndarray:
     """Read an ``.exr`` or ``.png`` file as linear RGB.
 
@@ -247,6 +504,9 @@ def read_image(path: PathLike) -> np.ndarray:
     * ``.png``: 8- or 16-bit, grey, grey+alpha, palette, RGB or RGBA; the
       values are taken as sRGB-encoded and decoded to linear with
       :func:`srgb_decode`.  Alpha is dropped.
+
+    Both are read within the pixel budget (:func:`read_pixels`,
+    :func:`read_exr_channels`).
 
     Parameters
     ----------
@@ -262,9 +522,18 @@ def read_image(path: PathLike) -> np.ndarray:
     ------
     fxval.errors.InputError
         If the file is missing, unreadable, not an image of the format its
-        extension says, or has no RGB channels.
+        extension says, has no RGB channels, or declares more pixels than
+        the budget.
     """
     name = os.fspath(path)
+    if _checked_image_file(name) == ".exr":
+        return _read_exr(name)
+    return linear_rgb(read_pixels(name, name), name)
+
+
+def _checked_image_file(name: str) -> str:
+    """The extension of an image file that :func:`read_image` reads, ``.exr`` or ``.png``, after checking
+    that it exists, is a regular file and starts as its format does; else an InputError naming it."""
     if not os.path.exists(name):
         raise InputError(f"{name}: file does not exist")
     if os.path.isdir(name):
@@ -272,18 +541,35 @@ def read_image(path: PathLike) -> np.ndarray:
     ext = Path(name).suffix.lower()
     if ext not in (".exr", ".png"):
         raise InputError(f"{name}: unsupported image format {ext or '(no extension)'!r}, expected .exr or .png")
+    problem = file_problem(Path(name))
+    if problem is not None:
+        raise InputError(f"{name}: {problem}")
     try:
         with open(name, "rb") as fh:
             magic = fh.read(8)
     except OSError as exc:
         raise InputError(f"{name}: cannot read file ({exc.strerror or exc})") from exc
-    if ext == ".exr":
-        if magic[:4] != _EXR_MAGIC:
-            raise InputError(f"{name}: not an OpenEXR image")
-        return _read_exr(name)
-    if magic != _PNG_MAGIC:
+    if ext == ".exr" and magic[:4] != _EXR_MAGIC:
+        raise InputError(f"{name}: not an OpenEXR image")
+    if ext == ".png" and magic != _PNG_MAGIC:
         raise InputError(f"{name}: not a PNG image")
-    return _read_png(name)
+    return ext
+
+
+def image_size(path: PathLike) -> tuple[int, int]:
+    """``(width, height)`` that an ``.exr`` or ``.png`` file of :func:`read_image` declares, within the
+    pixel budget, with nothing decoded: to refuse images that cannot be compared before decoding any.
+
+    Raises
+    ------
+    fxval.errors.InputError
+        As :func:`read_image` for the file itself, or if it declares more pixels than the budget.
+    """
+    name = os.fspath(path)
+    _checked_image_file(name)
+    header = image_header(name, name)
+    check_pixel_budget(header, name)
+    return header.width, header.height
 
 
 def _one_line(exc: BaseException) -> str:
@@ -292,13 +578,7 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _read_exr(name: str) -> np.ndarray:
-    import OpenEXR
-
-    try:
-        with OpenEXR.File(name, separate_channels=True) as exr:
-            channels = {key: np.asarray(ch.pixels) for key, ch in exr.channels().items()}
-    except Exception as exc:
-        raise InputError(f"{name}: cannot read OpenEXR file, corrupt or truncated ({_one_line(exc)})") from exc
+    channels = read_exr_channels(name)
     if all(k in channels for k in "RGB"):
         planes = [channels[k] for k in "RGB"]
     elif "Y" in channels:
@@ -319,133 +599,128 @@ def exr_precision(path: PathLike) -> str:
     fxval.errors.InputError
         If the file cannot be read as OpenEXR, or its channels are of mixed or other types.
     """
-    import OpenEXR
-
     name = os.fspath(path)
-    try:
-        with OpenEXR.File(name, separate_channels=True) as exr:  # a header alone does not know the types
-            types = {channel.type() for channel in exr.channels().values()}
-    except Exception as exc:
-        raise InputError(f"{name}: cannot read OpenEXR file, corrupt or truncated ({_one_line(exc)})") from exc
-    known = {OpenEXR.HALF: "half", OpenEXR.FLOAT: "float"}
+    types = {np.asarray(pixels).dtype for pixels in read_exr_channels(name).values()}
+    known = {np.dtype(np.float16): "half", np.dtype(np.float32): "float"}
     if len(types) != 1 or next(iter(types)) not in known:
         raise InputError(f"{name}: OpenEXR channels are not all half or all float")
     return known[types.pop()]
 
 
-def _read_png(name: str) -> np.ndarray:
-    try:
-        with open(name, "rb") as fh:
-            head = fh.read(33)
-        # IHDR is always the first chunk: length, "IHDR", width, height,
-        # bit depth, colour type, compression, filter, interlace.
-        if len(head) < 33 or head[12:16] != b"IHDR":
-            raise ValueError("missing IHDR header")
-        width, height = struct.unpack(">II", head[16:24])
-        if width == 0 or height == 0:
-            raise InputError(f"{name}: PNG header declares an empty image ({width}x{height})")
-        if width * height > MAX_PNG_PIXELS:
-            raise InputError(f"{name}: PNG header declares {width}x{height} pixels, more than fxval reads "
-                             f"({MAX_PNG_PIXELS // 1_000_000} million, 8192x8192)")
-        depth, colour_type = head[24], head[25]
-        if depth == 16 and colour_type in (2, 4, 6):
-            # Pillow (imageio's PNG backend) silently reduces 16-bit colour
-            # PNGs to 8 bits, so those are decoded here instead.
-            values = _decode_png16(name)
-        else:
-            import imageio.v3 as iio
+def _srgb_table(levels: int) -> np.ndarray:
+    """Linear float32 of every sample value ``0 .. levels - 1``, as :func:`srgb_decode` of ``value / top``
+    in float32 gives it: decoding by table takes 4 bytes a sample, where the formula takes several float64
+    copies of the image."""
+    codes = np.arange(levels, dtype=np.float32) / np.float32(levels - 1)
+    return np.ascontiguousarray(srgb_decode(codes), dtype=np.float32)
 
-            values = iio.imread(name, extension=".png")
-    except InputError:
-        raise
-    except Exception as exc:
-        raise InputError(f"{name}: cannot read PNG file, corrupt or truncated ({_one_line(exc)})") from exc
 
+def linear_rgb(values: np.ndarray, name: str) -> np.ndarray:
+    """Stored sRGB samples of :func:`read_pixels` as linear ``float32`` RGB ``(H, W, 3)``: grey repeated
+    on the three channels, alpha dropped."""
     if values.dtype == np.bool_:
-        scaled = values.astype(np.float32)
-    elif values.dtype == np.uint8:
-        scaled = values.astype(np.float32) / np.float32(255.0)
+        values = values.astype(np.uint8) * np.uint8(255)
+    if values.dtype == np.uint8:
+        table = _srgb_table(256)
     elif values.dtype == np.uint16:
-        scaled = values.astype(np.float32) / np.float32(65535.0)
+        table = _srgb_table(65536)
     else:
-        raise InputError(f"{name}: unsupported PNG sample type {values.dtype}")
-    if scaled.ndim == 2:
-        scaled = np.repeat(scaled[:, :, None], 3, axis=2)
-    elif scaled.shape[2] == 2:  # grey + alpha
-        scaled = np.repeat(scaled[:, :, :1], 3, axis=2)
-    else:  # RGB or RGBA
-        scaled = scaled[:, :, :3]
-    return np.ascontiguousarray(srgb_decode(scaled), dtype=np.float32)
+        raise InputError(f"{name}: unsupported sample type {values.dtype}")
+    if values.ndim == 2:
+        values = values[:, :, None]
+    colour = values[:, :, :3] if values.shape[2] >= 3 else values[:, :, :1]
+    linear = table[colour]
+    if linear.shape[2] == 1:
+        linear = np.repeat(linear, 3, axis=2)
+    return np.ascontiguousarray(linear, dtype=np.float32)
 
 
-def _decode_png16(name: str) -> np.ndarray:
-    """Decode a non-interlaced 16-bit grey+alpha, RGB or RGBA PNG to uint16."""
-    with open(name, "rb") as fh:
-        data = fh.read()
-    pos = len(_PNG_MAGIC)
-    idat = []
-    width = height = colour_type = None
-    while pos + 8 <= len(data):
-        (length,) = struct.unpack(">I", data[pos : pos + 4])
-        kind = data[pos + 4 : pos + 8]
-        body = data[pos + 8 : pos + 8 + length]
-        if len(body) != length:
-            raise ValueError("image file is truncated")
-        pos += 12 + length
-        if kind == b"IHDR":
-            width, height, _, colour_type, _, _, interlace = struct.unpack(">IIBBBBB", body)
-            if interlace:
-                raise InputError(f"{name}: interlaced 16-bit PNG is not supported; save it without interlacing")
-        elif kind == b"IDAT":
-            idat.append(body)
-        elif kind == b"IEND":
-            break
-    if width is None or not idat:
-        raise ValueError("no image data")
-    samples = {2: 3, 4: 2, 6: 4}[colour_type]
+def decode_png16(stream, width: int, height: int, samples: int) -> np.ndarray:
+    """Decode a non-interlaced 16-bit PNG (``stream`` at its start; ``samples`` channels) to uint16
+    ``(H, W, samples)``.
+
+    The chunks are read one at a time and the image data inflated only as far as the declared size needs:
+    a file whose compressed stream would inflate to far more is read no further than that.
+    """
     bpp = 2 * samples  # bytes per pixel
-    raw = zlib.decompress(b"".join(idat))
     stride = 1 + width * bpp
-    if len(raw) < stride * height:
+    needed = stride * height
+    raw = bytearray(needed)
+    filled = 0
+    inflate = zlib.decompressobj()
+    stream.seek(len(_PNG_MAGIC))
+    while filled < needed:
+        head = stream.read(8)
+        if len(head) < 8:
+            raise ValueError("image file is truncated")
+        length, kind = struct.unpack(">I4s", head)
+        if kind == b"IEND":
+            break
+        if kind != b"IDAT":
+            stream.seek(length + 4, os.SEEK_CUR)  # the chunk and its CRC
+            continue
+        remaining = length
+        while remaining and filled < needed:
+            block = stream.read(min(remaining, 1 << 20))
+            if not block:
+                raise ValueError("image file is truncated")
+            remaining -= len(block)
+            pending = block
+            while pending and filled < needed:
+                out = inflate.decompress(pending, min(needed - filled, 1 << 24))  # 16 MB at a time
+                raw[filled:filled + len(out)] = out
+                filled += len(out)
+                pending = inflate.unconsumed_tail
+                if inflate.eof:
+                    break
+            if inflate.eof:
+                break
+        if inflate.eof:
+            break
+        stream.seek(remaining + 4, os.SEEK_CUR)
+    if filled < needed:
         raise ValueError("image file is truncated")
-    rows = np.frombuffer(raw, dtype=np.uint8, count=stride * height).reshape(height, stride)
-    filters = rows[:, 0].astype(np.int32)
-    if filters.max(initial=0) > 4:
-        raise ValueError(f"invalid PNG row filter {filters.max()}")
-    filt = rows[:, 1:].reshape(height, width, bpp).astype(np.int32)
-    out = _unfilter(filt, filters).reshape(height, width, samples, 2)
+    rows = np.frombuffer(raw, dtype=np.uint8).reshape(height, stride)
+    filters = rows[:, 0]
+    if int(filters.max(initial=0)) > 4:
+        raise ValueError(f"invalid PNG row filter {int(filters.max())}")
+    # The filtered bytes of every row, viewed (not copied) as (H, W, bytes per pixel).
+    filtered = np.lib.stride_tricks.as_strided(rows[:, 1:], shape=(height, width, bpp), strides=(stride, bpp, 1),
+                                               writeable=False)
+    out = np.ascontiguousarray(_unfilter(filtered, filters))
     # Samples are big-endian: high byte first.
-    return ((out[..., 0] << 8) | out[..., 1]).astype(np.uint16)
+    return out.view(">u2").reshape(height, width, samples).astype(np.uint16)
 
 
 def _unfilter(filt: np.ndarray, filters: np.ndarray) -> np.ndarray:
-    """Undo PNG row filters; *filt* is ``(H, W, bytes_per_pixel)``.
+    """Undo PNG row filters; *filt* is ``(H, W, bytes_per_pixel)`` uint8, the result too.
 
     Pixel ``(y, x)`` depends on its left, upper and upper-left neighbours
     only, so all pixels on one anti-diagonal ``x + y = k`` are independent
-    and are reconstructed together.
+    and are reconstructed together. Whole images are held as bytes; only one
+    diagonal at a time is widened to compute on.
     """
     height, width, bpp = filt.shape
     # Zero border on top and left: a, b and c read as 0 outside the image.
-    out = np.zeros((height + 1, width + 1, bpp), dtype=np.int32)
+    out = np.zeros((height + 1, width + 1, bpp), dtype=np.uint8)
     if np.all(filters <= 2):
-        # None, Sub and Up only: whole rows at once.
+        # None, Sub and Up only: whole rows at once (uint8 arithmetic wraps modulo 256, as PNG's does).
         for y in range(height):
             row = filt[y]
             if filters[y] == 1:
-                row = np.cumsum(row, axis=0)
+                row = np.cumsum(row, axis=0, dtype=np.uint8)
             elif filters[y] == 2:
                 row = row + out[y, 1:]
-            out[y + 1, 1:] = row & 0xFF
+            out[y + 1, 1:] = row
         return out[1:, 1:]
     kinds = filters[:, None]
     for k in range(height + width - 1):
         ys = np.arange(max(0, k - width + 1), min(height, k + 1))
         xs = k - ys
-        r = filt[ys, xs]
-        a = out[ys + 1, xs]
-        b = out[ys, xs + 1]
-        c = out[ys, xs]
+        r = filt[ys, xs].astype(np.int16)
+        a = out[ys + 1, xs].astype(np.int16)
+        b = out[ys, xs + 1].astype(np.int16)
+        c = out[ys, xs].astype(np.int16)
         f = kinds[ys]
         p = a + b - c
         pa, pb, pc = np.abs(p - a), np.abs(p - b), np.abs(p - c)

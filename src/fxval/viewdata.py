@@ -100,7 +100,12 @@ def decode_half(text: str, shape: tuple[int, ...], *, row_filter: str = ROW_FILT
     ``"none"`` for the data of reports before the filter."""
     if row_filter not in ("up", "none"):
         raise ValueError(f"unknown row filter '{row_filter}' (up, none)")
-    planes = np.frombuffer(zlib.decompress(base64.b64decode(text)), dtype=np.uint8).reshape(2, -1)
+    # Inflated no further than the shape needs: a record's data may come from a report fxval did not write.
+    needed = 2 * int(np.prod(shape, dtype=np.int64))
+    raw = zlib.decompressobj().decompress(base64.b64decode(text), needed)
+    if len(raw) != needed:
+        raise ValueError(f"view data holds {len(raw)} bytes, not the {needed} of a {shape} half-float image")
+    planes = np.frombuffer(raw, dtype=np.uint8).reshape(2, -1)
     bits = np.ascontiguousarray(planes.T).view("<u2").reshape(shape[0], -1)
     if row_filter == "up":
         bits = np.cumsum(bits, axis=0, dtype=np.uint16)  # each row plus the ones above it, modulo 2**16
@@ -180,7 +185,7 @@ def read_view(path: Path) -> tuple[str, dict]:
 def decode(record: dict) -> np.ndarray:
     """The values a view record carries, float32: ``(H, W, C)`` (``(H, W)`` for one channel) for half,
     ``(H, W, 3)`` for rgbe, ``(H, W)`` in [0, 1] for unorm8."""
-    from PIL import Image
+    from fxval.imageio import read_pixels
 
     if record["encoding"] == "half":
         shape = (record["height"], record["width"], record["channels"])
@@ -188,7 +193,10 @@ def decode(record: dict) -> np.ndarray:
         return values[..., 0] if record["channels"] == 1 else values
 
     data = base64.b64decode(record["image"].split(",", 1)[1])
-    pixels = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+    pixels = read_pixels(data, "a view record's image")
+    if pixels.ndim == 2:
+        pixels = np.repeat(pixels[..., None], 3, axis=-1)
+    pixels = pixels[..., :3]
     if record["encoding"] == "rgbe":
         return decode_rgbe(pixels)
     return pixels[..., 0].astype(np.float32) / 255.0

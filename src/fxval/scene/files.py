@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.imageio import pillow_pixels
 from fxval.inputfiles import file_problem
 
 GLTF_SUFFIXES = (".gltf", ".glb")
@@ -171,7 +172,9 @@ def _mtl_material(mat, path: Path, spec, materials: dict) -> str:
         return name
     kw = mat.kwargs
     kd = [float(c) for c in np.ravel(kw["kd"])[:3]]
-    image = np.asarray(mat.image) if getattr(mat, "image", None) is not None else None
+    image = None
+    if getattr(mat, "image", None) is not None:
+        image = pillow_pixels(mat.image, f"{where_of(spec)} material '{name}' texture")
     alpha_image = None
     if "map_d" in kw:
         from fxval.scene.textures import read_image

@@ -23,7 +23,6 @@ sparse accessors, points and lines.
 
 from __future__ import annotations
 
-import io
 import sys
 from pathlib import Path
 from urllib.parse import unquote
@@ -31,6 +30,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.imageio import read_pixels
 from fxval.inputfiles import file_problem
 from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, note_read, where_of
 
@@ -134,8 +134,8 @@ class _Reader:
         return out.astype(np.float64) if dtype.kind == "f" else out
 
     def image(self, index: int) -> np.ndarray:
-        import imageio.v3 as iio
-
+        """The samples of image ``index``, as stored, read within the pixel budget
+        (:func:`fxval.imageio.read_pixels`)."""
         img = self.gltf.images[index]
         what = f"images[{index}]"
         if img.uri is not None:
@@ -145,10 +145,8 @@ class _Reader:
             data = buf[offset:offset + self.gltf.bufferViews[img.bufferView].byteLength]
         else:
             raise self.fail(f"{what} has neither a uri nor a bufferView")
-        try:
-            return np.asarray(iio.imread(io.BytesIO(data)))
-        except Exception as err:
-            raise self.fail(f"{what} cannot be read as an image ({type(err).__name__})") from None
+        named = what if img.uri is None else f"{what} ({'a data uri' if img.uri.startswith('data:') else img.uri})"
+        return read_pixels(data, f"{self.where}: {named}")
 
 
 def _node_matrix(node) -> np.ndarray:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.imageio import read_pixels
 from fxval.inputfiles import file_problem
 
 
@@ -75,21 +76,15 @@ def decode_image(data: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray |
 
 
 def read_image(path, where: str) -> np.ndarray:
-    """The pixels of an image file (any format imageio reads), as stored."""
-    import imageio.v3 as iio
-
+    """The pixels of an image file (:data:`fxval.imageio.PILLOW_FORMATS`), as stored, read within the
+    pixel budget (:func:`fxval.imageio.read_pixels`)."""
     from fxval.scene.files import note_read
-    from fxval.scene.geometry import quiet
 
     problem = file_problem(path)
     if problem is not None:
         raise InputError(f"{where}: {problem} ({path})")
     note_read(path)
-    try:
-        with quiet():
-            return np.asarray(iio.imread(path))
-    except Exception as err:
-        raise InputError(f"{where}: cannot be read as an image ({type(err).__name__})") from None
+    return read_pixels(path, f"{where} ({path})")
 
 
 def make_texture(name: str, colour: np.ndarray, alpha: np.ndarray | None, material) -> Texture:
