@@ -288,3 +288,122 @@ def test_a_bad_fxval_max_pixels_is_one_line(tmp_path, value):
     _grey_png(tmp_path / "a.png", 16, 16, 100)
     proc = _fxval(tmp_path, "compare", "a.png", "a.png", env={"FXVAL_MAX_PIXELS": value})
     _one_line_error(proc, "FXVAL_MAX_PIXELS", value, "positive whole number")
+
+
+# ---- scene size limits ----------------------------------------------------------------------------------
+
+
+def _lights(count: int) -> str:
+    """``count`` dim spotlights in a row above the camera, as TOML."""
+    return "".join(f'[[lights]]\nname = "l{k}"\nposition = [{(k % 10) / 5 - 1:.2f}, 1.0, 4.0]\n'
+                   f"target = [0.0, 0.0, 0.0]\nintensity = [0.2, 0.2, 0.2]\n\n" for k in range(count))
+
+
+def _scene_with(lights: int = 1, meshes: str | None = None) -> str:
+    start, end = SCENE.index("[[lights]]"), SCENE.index("[materials.red]")
+    text = SCENE[:start] + _lights(lights) + SCENE[end:]
+    if meshes is not None:
+        text = text[:text.index("[[meshes]]")] + meshes
+    return text
+
+
+@pytest.mark.parametrize("command", ["scene", "run"])
+def test_a_scene_with_thousands_of_lights_is_refused_before_rendering(tmp_path, command):
+    (tmp_path / "s.toml").write_text(_scene_with(lights=10_000))
+    args = ["scene", "s.toml", "--res", "64x36"] if command == "scene" else \
+        ["run", "--scene", "s.toml", "--effects", "shading", "--res", "64x36", "--out", "out", "--quiet"]
+    proc = _fxval(tmp_path, *args, timeout=60)
+    _one_line_error(proc, "s.toml", "'lights'", "10000 lights", "limit of 64", "FXVAL_MAX_LIGHTS")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "scene-preview.png").exists()
+
+
+def test_the_light_limit_is_set_by_fxval_max_lights(tmp_path):
+    (tmp_path / "s.toml").write_text(_scene_with(lights=3))
+    proc = _fxval(tmp_path, "scene", "s.toml", "--res", "64x36", env={"FXVAL_MAX_LIGHTS": "2"})
+    _one_line_error(proc, "3 lights", "limit of 2", "FXVAL_MAX_LIGHTS")
+    proc = _fxval(tmp_path, "scene", "s.toml", "--res", "64x36", env={"FXVAL_MAX_LIGHTS": "3"})
+    assert proc.returncode == 0, proc.stderr
+    assert "lights: 3" in proc.stdout
+
+
+def test_built_in_shapes_are_counted_before_any_mesh_is_made(tmp_path):
+    """Spheres and tori of millions of triangles together: refused from their keys, before one is made."""
+    shapes = "".join(f'[[meshes]]\nname = "s{k}"\nshape = "sphere"\nsubdivisions = 7\nmaterial = "red"\n\n'
+                     for k in range(10))
+    shapes += "".join(f'[[meshes]]\nname = "t{k}"\nshape = "torus"\nmajor_sections = 1024\n'
+                      f'minor_sections = 1024\nmaterial = "red"\n\n' for k in range(3))
+    (tmp_path / "big.toml").write_text(_scene_with(meshes=shapes))
+    proc = _fxval(tmp_path, "scene", "big.toml", "--res", "64x36", memory_limit=BOMB_MEMORY_LIMIT, timeout=60)
+    total = 10 * 20 * 4**7 + 3 * 2 * 1024 * 1024
+    _one_line_error(proc, "big.toml", "'meshes'", f"{total} triangles", "limit of 4000000", "FXVAL_MAX_TRIANGLES")
+
+
+def test_the_procedural_triangle_counts_are_those_of_the_meshes_made():
+    from fxval.scene.geometry import build_mesh
+    from fxval.scene.limits import procedural_triangles
+    from fxval.scene.load import scene_from_dict
+
+    shapes = [{"shape": "sphere", "subdivisions": 3}, {"shape": "box"}, {"shape": "cylinder", "sections": 7},
+              {"shape": "plane"}, {"shape": "torus", "major_sections": 9, "minor_sections": 5},
+              {"shape": "tetrahedron"}, {"shape": "arch", "sections": 11}]
+    for shape in shapes:
+        scene = scene_from_dict({"name": "s", "camera": {"position": [0, 0, 4], "target": [0, 0, 0]},
+                                 "materials": {"m": {"albedo": [0.5, 0.5, 0.5]}},
+                                 "meshes": [{"name": "x", "material": "m", **shape}]}, source="test")
+        assert len(build_mesh(scene, scene.meshes[0]).indices) == procedural_triangles(scene.meshes[0]), shape
+
+
+def test_mesh_files_are_counted_as_they_are_read(tmp_path):
+    """A glTF's triangles count against the limit too: the scene is refused at the mesh that passes it."""
+    _quad_gltf(tmp_path, "texture.png")
+    _grey_png(tmp_path / "texture.png", 4, 4, 128)
+    quads = "".join(f'[[meshes]]\nname = "q{k}"\nshape = "file"\nfile = "quad.gltf"\n\n' for k in range(3))
+    (tmp_path / "s.toml").write_text(_scene_with(meshes=quads))
+    proc = _fxval(tmp_path, "scene", "s.toml", "--res", "64x36", env={"FXVAL_MAX_TRIANGLES": "5"})
+    _one_line_error(proc, "scene 'tiny'", "mesh 'q2'", "6 triangles", "limit of 5", "FXVAL_MAX_TRIANGLES")
+
+
+def test_texture_pixels_are_counted_together_before_each_is_decoded(tmp_path):
+    """Every material may use the same large image: the pixels of all of them count, each image's before
+    it is decoded (a thousand materials of one 1024x1024 image would be a billion texels)."""
+    (tmp_path / "big.png").write_bytes(_png(1024, 1024))
+    materials = "".join(f'[materials.m{k}]\nalbedo_texture = "big.png"\n\n' for k in range(1000))
+    (tmp_path / "s.toml").write_text(_scene_with().replace("[materials.red]", materials + "[materials.red]"))
+    proc = _fxval(tmp_path, "scene", "s.toml", "--res", "64x36", env={"FXVAL_MAX_TEXTURE_PIXELS": str(4 * 2**20)},
+                  memory_limit=BOMB_MEMORY_LIMIT, timeout=60)
+    _one_line_error(proc, "albedo_texture 'big.png'", f"{5 * 2**20} texture pixels", f"limit of {4 * 2**20}",
+                    "FXVAL_MAX_TEXTURE_PIXELS")
+
+
+def test_the_documented_defaults():
+    from fxval.imageio import DEFAULT_MAX_PIXELS, MAX_PIXELS_VARIABLE
+    from fxval.scene.limits import LIGHTS, TEXTURE_PIXELS, TRIANGLES
+
+    assert (LIGHTS.variable, LIGHTS.default) == ("FXVAL_MAX_LIGHTS", 64)
+    assert (TRIANGLES.variable, TRIANGLES.default) == ("FXVAL_MAX_TRIANGLES", 4_000_000)
+    assert (TEXTURE_PIXELS.variable, TEXTURE_PIXELS.default) == ("FXVAL_MAX_TEXTURE_PIXELS", 8192 * 8192)
+    assert (MAX_PIXELS_VARIABLE, DEFAULT_MAX_PIXELS) == ("FXVAL_MAX_PIXELS", 8192 * 8192)
+
+
+def test_built_in_textures_count_too(tmp_path):
+    materials = "".join(f'[materials.m{k}]\nalbedo_texture = "builtin:tiles"\n\n' for k in range(3))
+    (tmp_path / "s.toml").write_text(_scene_with().replace("[materials.red]", materials + "[materials.red]"))
+    proc = _fxval(tmp_path, "scene", "s.toml", "--res", "64x36", env={"FXVAL_MAX_TEXTURE_PIXELS": "150000"})
+    _one_line_error(proc, "builtin:tiles", f"{3 * 256 * 256} texture pixels", "limit of 150000")
+
+
+@pytest.mark.parametrize("variable", ["FXVAL_MAX_LIGHTS", "FXVAL_MAX_TRIANGLES", "FXVAL_MAX_TEXTURE_PIXELS"])
+def test_a_bad_limit_variable_is_one_line(tmp_path, variable):
+    (tmp_path / "s.toml").write_text(SCENE)
+    proc = _fxval(tmp_path, "scene", "s.toml", "--res", "64x36", env={variable: "many"})
+    _one_line_error(proc, variable, "'many'", "positive whole number")
+
+
+@pytest.mark.parametrize("res", ["100000x100000", "1000000x10", "7681x4321"])
+@pytest.mark.parametrize("command", ["scene", "run"])
+def test_an_absurd_resolution_is_refused_before_anything_allocates(tmp_path, command, res):
+    (tmp_path / "s.toml").write_text(SCENE)
+    args = ["scene", "s.toml", "--res", res] if command == "scene" else \
+        ["run", "--scene", "s.toml", "--effects", "shading", "--res", res, "--out", "out", "--quiet"]
+    proc = _fxval(tmp_path, *args, memory_limit=BOMB_MEMORY_LIMIT, timeout=60)
+    _one_line_error(proc, f"resolution {res}")

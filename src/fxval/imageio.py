@@ -31,6 +31,7 @@ Conventions
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import io
 import os
 import struct
@@ -46,7 +47,8 @@ from fxval.errors import InputError
 from fxval.files import atomic_target
 from fxval.inputfiles import file_problem
 
-__all__ = ["read_image", "read_pixels", "pillow_pixels", "read_exr_channels", "image_header", "max_image_pixels", "ImageHeader",
+__all__ = ["read_image", "read_pixels", "pillow_pixels", "pixel_allowance", "charge_pixels", "read_exr_channels",
+           "image_header", "image_size", "max_image_pixels", "check_pixel_budget", "ImageHeader", "linear_rgb",
            "write_exr", "stored_precision", "exr_precision", "write_png", "srgb_encode", "srgb_decode"]
 
 _EXR_MAGIC = b"\x76\x2f\x31\x01"
@@ -305,6 +307,43 @@ def check_pixel_budget(header: ImageHeader, name: str) -> None:
                          f"more than the budget of {budget} pixels (set {MAX_PIXELS_VARIABLE} to raise it)")
 
 
+@dataclass
+class PixelAllowance:
+    """Pixels that the images read within :func:`pixel_allowance` may hold together."""
+
+    limit: int
+    what: str
+    variable: str
+    used: int = 0
+
+
+_ALLOWANCE: contextvars.ContextVar[PixelAllowance | None] = contextvars.ContextVar("pixel_allowance", default=None)
+
+
+@contextlib.contextmanager
+def pixel_allowance(limit: int, what: str, variable: str) -> Iterator[PixelAllowance]:
+    """Within the block, every image :func:`read_pixels` decodes is charged (:func:`charge_pixels`) its
+    declared pixels before it is decoded, and refused once they come to more than ``limit`` together:
+    the textures of one scene. ``what`` and ``variable`` name the limit and how to raise it in the message."""
+    token = _ALLOWANCE.set(PixelAllowance(limit, what, variable))
+    try:
+        yield _ALLOWANCE.get()
+    finally:
+        _ALLOWANCE.reset(token)
+
+
+def charge_pixels(pixels: int, name: str) -> None:
+    """Charge ``pixels`` (of the image ``name``) to the :func:`pixel_allowance` in force, if any; an
+    InputError naming ``name`` if that takes it past its limit."""
+    allowance = _ALLOWANCE.get()
+    if allowance is None:
+        return
+    allowance.used += pixels
+    if allowance.used > allowance.limit:
+        raise InputError(f"{name}: with this image, {allowance.used} {allowance.what}, more than the limit of "
+                         f"{allowance.limit} (set {allowance.variable} to raise it)")
+
+
 def _source_bytes(source) -> tuple[io.BufferedIOBase, bool]:
     """A binary stream of ``source`` (a path or bytes) and whether the caller must close it."""
     if isinstance(source, (bytes, bytearray, memoryview)):
@@ -411,6 +450,7 @@ def read_pixels(source, name: str) -> np.ndarray:
             width, height, depth, colour_type, interlace = ihdr
             header = ImageHeader(width, height, _PNG_CHANNELS.get(colour_type, 1), 2 if depth == 16 else 1, "PNG")
             check_pixel_budget(header, name)
+            charge_pixels(header.pixels, name)
             if depth == 16 and colour_type in (2, 4, 6):
                 # Pillow reduces 16-bit colour PNGs to 8 bits, so those are decoded here instead.
                 if interlace:
@@ -421,14 +461,16 @@ def read_pixels(source, name: str) -> np.ndarray:
                     raise InputError(f"{name}: cannot read PNG file, corrupt or truncated ({_one_line(exc)})"
                                      ) from None
         with _pillow_open(stream, name, "PNG" if ihdr is not None else None) as image:
-            return pillow_pixels(image, name)
+            return pillow_pixels(image, name, charged=ihdr is not None)
 
 
-def pillow_pixels(image, name: str) -> np.ndarray:
+def pillow_pixels(image, name: str, *, charged: bool = False) -> np.ndarray:
     """The samples of a Pillow image opened (lazily) elsewhere, as :func:`read_pixels` returns them, its
-    declared size checked against the pixel budget before it is decoded: for the textures of an OBJ's MTL,
-    which trimesh opens."""
+    declared size checked against the pixel budget (and charged to the :func:`pixel_allowance` in force
+    unless ``charged`` already) before it is decoded: for the textures of an OBJ's MTL, which trimesh opens."""
     check_pixel_budget(ImageHeader(image.width, image.height, len(image.getbands()), 1, image.format or "?"), name)
+    if not charged:
+        charge_pixels(image.width * image.height, name)
     try:
         image.load()
         return _pillow_samples(image, name)

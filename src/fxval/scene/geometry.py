@@ -21,6 +21,7 @@ import numpy as np
 # trimesh (1-2 s to import) is imported by the functions that make shapes: a run whose scenes are all baked
 # (fxval.scene.baked) never loads it.
 from fxval.errors import InputError
+from fxval.imageio import pixel_allowance
 from fxval.scene.files import FileMaterial, Primitive, read_file_mesh, recording_reads, where_of
 from fxval.scene.model import (
     FLOAT32_MAX,
@@ -36,6 +37,7 @@ from fxval.scene.model import (
     TorusMesh,
     Transform,
 )
+from fxval.scene.limits import TEXTURE_PIXELS, TRIANGLES, TriangleCount
 from fxval.scene.textures import (  # noqa: F401  (Texture and the texture helpers were defined here)
     BUILTIN_TEXTURES,
     Texture,
@@ -485,15 +487,31 @@ def build_geometry(scene: Scene, *, cache=None) -> SceneGeometry:
             from fxval.scene.baked import load_baked
 
             loaded = load_baked(cache, scene)
+        if loaded is not None:
+            check_geometry(loaded)
         _GEOMETRY_CACHE[key] = loaded if loaded is not None else _build(scene)
     return _GEOMETRY_CACHE[key]
 
 
+def check_geometry(geometry: SceneGeometry) -> None:
+    """Refuse a baked scene (one loaded from the cache, whose bake counted them under other limits) whose
+    triangles or texture pixels exceed the limits in force (:mod:`fxval.scene.limits`)."""
+    source = f"scene '{geometry.scene.name}'"
+    TRIANGLES.check(sum(len(m.indices) for m in geometry.meshes), f"{source}: its meshes hold")
+    TEXTURE_PIXELS.check(sum(t.texels.shape[0] * t.texels.shape[1] for t in geometry.textures.values()),
+                         f"{source}: its textures hold")
+
+
 def _build(scene: Scene) -> SceneGeometry:
     meshes, materials, textures = [], dict(scene.materials), {}
-    with recording_reads() as files:
+    source = f"scene '{scene.name}'"
+    triangles = TriangleCount(source)
+    allowance = pixel_allowance(TEXTURE_PIXELS.value(), f"{TEXTURE_PIXELS.what} in the scene's textures",
+                                TEXTURE_PIXELS.variable)
+    with recording_reads() as files, allowance:
         for spec in scene.meshes:
             baked, imported, imported_textures = build_meshes(scene, spec)
+            triangles.add(sum(len(m.indices) for m in baked), f"mesh '{spec.name}'")
             meshes += baked
             materials.update(imported)
             textures.update(imported_textures)

@@ -9,6 +9,7 @@ from pydantic import ValidationError
 
 from fxval.errors import InputError
 from fxval.inputfiles import file_problem
+from fxval.scene.limits import check_scene_entries
 from fxval.scene.model import Scene
 
 
@@ -54,10 +55,14 @@ def validated(model, data: dict, source: str):
 
 
 def scene_from_dict(data: dict, *, source: str, base_dir: Path | None = None) -> Scene:
+    """The validated scene of ``data``, within the scene size limits its entries alone can show
+    (:func:`fxval.scene.limits.check_scene_entries`); an InputError naming ``source`` otherwise."""
     try:
-        return Scene.model_validate({**data, "base_dir": base_dir})
+        scene = Scene.model_validate({**data, "base_dir": base_dir})
     except ValidationError as err:
         raise _first_error(source, err) from None
+    check_scene_entries(scene, source)
+    return scene
 
 
 def scene_names() -> list[str]:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fxval.errors import InputError
-from fxval.imageio import read_pixels
+from fxval.imageio import charge_pixels, read_pixels
 from fxval.inputfiles import file_problem
 
 
@@ -105,6 +105,7 @@ def load_texture(scene, material_name: str, ref: str) -> Texture:
         if name not in BUILTIN_TEXTURES:
             raise InputError(f"{where}: unknown builtin texture (known: {', '.join(BUILTIN_TEXTURES)})")
         data = _builtin_texture(name)
+        charge_pixels(data.shape[0] * data.shape[1], where)  # each material holds its own copy
     else:
         data = read_image(scene.resolve(ref), where)
     colour, alpha = decode_image(data, where)
