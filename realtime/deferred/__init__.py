@@ -191,13 +191,13 @@ class DeferredRenderer(Owned):
         self.hdr = self.own(ctx.texture(self.resolution, 4, dtype="f4"))
         self.resolve_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr]))
         n = self.shadow_map_size
-        self.shadow_maps = []
-        for _ in self.geometry.scene.lights:
-            depth = self.own(ctx.depth_texture((n, n)))
-            depth.compare_func = "<="
-            depth.filter = (0x2601, 0x2601)  # hardware 2x2 PCF on a sampler2DShadow
-            depth.repeat_x = depth.repeat_y = False
-            self.shadow_maps.append((depth, self.own(ctx.framebuffer(depth_attachment=depth))))
+        # One shadow map, drawn for each light just before that light's lighting pass: the memory held does
+        # not grow with the lights (a map per light held at once took 16 MB a light at 2048x2048).
+        self.shadow_map = self.own(ctx.depth_texture((n, n)))
+        self.shadow_map.compare_func = "<="
+        self.shadow_map.filter = (0x2601, 0x2601)  # hardware 2x2 PCF on a sampler2DShadow
+        self.shadow_map.repeat_x = self.shadow_map.repeat_y = False
+        self.shadow_fbo = self.own(ctx.framebuffer(depth_attachment=self.shadow_map))
 
     # ---- light frusta ----------------------------------------------------------------------------
     def light_view_proj(self, light) -> np.ndarray:
@@ -244,53 +244,65 @@ class DeferredRenderer(Owned):
             })
             vao.render()
 
-    def _draw_shadow_maps(self, light_matrices) -> None:
+    def _draw_shadow_map(self, light_matrix) -> None:
+        """The depth of the scene seen from one light, into the shared shadow map."""
         ctx = self.ctx
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.BLEND)
-        for (depth, fbo), m in zip(self.shadow_maps, light_matrices):
-            fbo.use()
-            fbo.clear(depth=1.0)
-            for prog in (self.shadow_prog, self.shadow_alpha_prog):
-                prog["light_view_proj"].write(gl_matrix(m))
-            for _, mesh, mat, _, shadow_vao in self.draws:
-                if shadow_vao.program is self.shadow_alpha_prog:
-                    self.textures[mesh.material].use(location=0)
-                    set_uniforms(self.shadow_alpha_prog, {"albedo_map": 0, "alpha_cutoff": float(mat.alpha_cutoff)})
-                shadow_vao.render()
+        self.shadow_fbo.use()
+        self.shadow_fbo.clear(depth=1.0)
+        for prog in (self.shadow_prog, self.shadow_alpha_prog):
+            prog["light_view_proj"].write(gl_matrix(light_matrix))
+        for _, mesh, mat, _, shadow_vao in self.draws:
+            if shadow_vao.program is self.shadow_alpha_prog:
+                self.textures[mesh.material].use(location=0)
+                set_uniforms(self.shadow_alpha_prog, {"albedo_map": 0, "alpha_cutoff": float(mat.alpha_cutoff)})
+            shadow_vao.render()
 
-    def _draw_lighting(self, prog, params: dict, light_matrices, ambient: bool) -> None:
-        ctx = self.ctx
+    def _clear_lighting(self) -> None:
         self.hdr_fbo.use()
         self.hdr_fbo.clear(0.0, 0.0, 0.0, 0.0)
+
+    def _draw_light(self, prog, params: dict, light, light_matrix) -> None:
+        """One light's contribution, added to the HDR target (the state is set anew: a shadow map pass may
+        have been drawn since the last light)."""
+        ctx = self.ctx
+        self.hdr_fbo.use()
         ctx.disable(ctx.DEPTH_TEST)
         ctx.enable(ctx.BLEND)
         ctx.blend_func = (ctx.ONE, ctx.ONE)
         for i, t in enumerate(self.g_textures):
             t.use(location=i)
+        self.shadow_map.use(location=4)
+        axis = np.subtract(light.target, light.position)
+        axis = axis / np.linalg.norm(axis)
+        cutoff, beam = math.radians(light.cutoff_angle), math.radians(light.beam_width)
         set_uniforms(prog, {"g_albedo_tex": 0, "g_normal_tex": 1, "g_position_tex": 2, "g_specular_tex": 3,
                             "camera_position": tuple(self.camera_position), "shadow_map": 4,
                             "shadow_texel": (1.0 / self.shadow_map_size,) * 2, **params})
-        vao = self.session.fullscreen(prog)
-        for light, (depth, _), m in zip(self.geometry.scene.lights, self.shadow_maps, light_matrices):
-            depth.use(location=4)
-            axis = np.subtract(light.target, light.position)
-            axis = axis / np.linalg.norm(axis)
-            cutoff, beam = math.radians(light.cutoff_angle), math.radians(light.beam_width)
-            set_uniforms(prog, {
-                "light.position": tuple(light.position), "light.direction": tuple(axis),
-                "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
-                "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
-                "shadow_texel_size": self.shadow_texel_size(light),
-            })
-            if "light_view_proj" in prog:
-                prog["light_view_proj"].write(gl_matrix(m))
-            vao.render(vertices=3)
-        if ambient and any(self.geometry.scene.ambient.radiance):
-            self.g_textures[0].use(location=0)
-            set_uniforms(self.ambient_prog, {"g_albedo_tex": 0,
-                                             "ambient_radiance": tuple(self.geometry.scene.ambient.radiance)})
-            self.session.draw_fullscreen(self.ambient_prog)
+        set_uniforms(prog, {
+            "light.position": tuple(light.position), "light.direction": tuple(axis),
+            "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
+            "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
+            "shadow_texel_size": self.shadow_texel_size(light),
+        })
+        if "light_view_proj" in prog:
+            prog["light_view_proj"].write(gl_matrix(light_matrix))
+        self.session.fullscreen(prog).render(vertices=3)
+        ctx.disable(ctx.BLEND)
+
+    def _draw_ambient(self, ambient: bool) -> None:
+        if not (ambient and any(self.geometry.scene.ambient.radiance)):
+            return
+        ctx = self.ctx
+        self.hdr_fbo.use()
+        ctx.disable(ctx.DEPTH_TEST)
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = (ctx.ONE, ctx.ONE)
+        self.g_textures[0].use(location=0)
+        set_uniforms(self.ambient_prog, {"g_albedo_tex": 0,
+                                         "ambient_radiance": tuple(self.geometry.scene.ambient.radiance)})
+        self.session.draw_fullscreen(self.ambient_prog)
         ctx.disable(ctx.BLEND)
 
     def _resolve(self) -> None:
@@ -303,12 +315,15 @@ class DeferredRenderer(Owned):
                shadows: bool = True):
         """Warm-up + timed frames of the lighting program ``prog`` (a :data:`LIGHTING` frame completed, its
         uniform values ``params``); returns (HDR image (H, W, 3), GPU ms per pass)."""
-        light_matrices = [self.light_view_proj(l) for l in self.geometry.scene.lights]
-        passes = [("gbuffer", self._draw_gbuffer)]
-        if shadows and self.shadow_maps:
-            passes.append(("shadow_maps", lambda: self._draw_shadow_maps(light_matrices)))
-        passes += [("lighting", lambda: self._draw_lighting(prog, params, light_matrices, ambient)),
-                   ("resolve", self._resolve)]
+        # Each light's shadow map is drawn just before its lighting pass, into the one shared map; the passes
+        # of a name are timed together (one "shadow_maps", one "lighting" time a frame).
+        passes = [("gbuffer", self._draw_gbuffer), ("lighting", self._clear_lighting)]
+        for light in self.geometry.scene.lights:
+            matrix = self.light_view_proj(light)
+            if shadows:
+                passes.append(("shadow_maps", lambda m=matrix: self._draw_shadow_map(m)))
+            passes.append(("lighting", lambda l=light, m=matrix: self._draw_light(prog, params, l, m)))
+        passes += [("lighting", lambda: self._draw_ambient(ambient)), ("resolve", self._resolve)]
         timings = self.session.run_frames(frames, passes)
         image = np.frombuffer(self.hdr.read(), dtype="f4").reshape(self.resolution[1], self.resolution[0], 4)
         return flip_rows(image[..., :3]), timings

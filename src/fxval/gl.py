@@ -377,7 +377,8 @@ class GpuSession:
     def run_frames(self, frames: tuple[int, int], passes) -> dict[str, float]:
         """Warm-up then timed frames of ``passes`` ``[(name, draw), ...]``; ``name`` None: untimed.
 
-        Returns the median ms of each named pass over the timed frames (see :class:`GpuTimer`).
+        Returns the median ms of each named pass over the timed frames (see :class:`GpuTimer`); passes of
+        one name in a frame (one per light) are timed as their sum.
         """
         timer = GpuTimer()
         warmup, timed = frames
@@ -389,6 +390,7 @@ class GpuSession:
                     continue
                 with timer.measure(name):
                     draw()
+            timer.end_frame()
         self.ctx.finish()
         return {k: v for k, v in timer.medians().items() if k != "total"}
 
@@ -478,6 +480,7 @@ class GpuTimer:
 
     samples: dict[str, list[float]] = field(default_factory=dict)
     recording: bool = False
+    frame: dict[str, float] = field(default_factory=dict)  # this frame's ms of each name, summed
 
     @contextmanager
     def measure(self, name: str):
@@ -492,7 +495,13 @@ class GpuTimer:
         wall_ms = (time.perf_counter() - start) * 1e3
         if self.recording:
             ms = wall_ms if timing_source() == "wall_clock" else query.elapsed / 1e6
+            self.frame[name] = self.frame.get(name, 0.0) + ms
+
+    def end_frame(self) -> None:
+        """Close the frame: each name's summed time becomes one sample of it."""
+        for name, ms in self.frame.items():
             self.samples.setdefault(name, []).append(ms)
+        self.frame.clear()
 
     def medians(self) -> dict[str, float]:
         out = {name: statistics.median(v) for name, v in self.samples.items() if v}
