@@ -290,11 +290,6 @@ class ImageHeader:
     def pixels(self) -> int:
         return self.width * self.height
 
-    @property
-    def decoded_bytes(self) -> int:
-        """The size of the decoded samples, as stored."""
-        return self.pixels * self.channels * self.sample_bytes
-
 
 def check_pixel_budget(header: ImageHeader, name: str) -> None:
     """An :class:`InputError` naming ``name`` if ``header`` declares an empty image or more pixels than
@@ -344,15 +339,15 @@ def charge_pixels(pixels: int, name: str) -> None:
                          f"{allowance.limit} (set {allowance.variable} to raise it)")
 
 
-def _source_bytes(source) -> tuple[io.BufferedIOBase, bool]:
-    """A binary stream of ``source`` (a path or bytes) and whether the caller must close it."""
+def _source_bytes(source) -> io.BufferedIOBase:
+    """A binary stream of ``source`` (a path or bytes), for the caller to close."""
     if isinstance(source, (bytes, bytearray, memoryview)):
-        return io.BytesIO(bytes(source)), True
+        return io.BytesIO(bytes(source))
     problem = file_problem(Path(source))
     if problem is not None:
         raise InputError(f"{os.fspath(source)}: {problem}")
     try:
-        return open(source, "rb"), True
+        return open(source, "rb")
     except OSError as exc:
         raise InputError(f"{os.fspath(source)}: cannot read file ({exc.strerror or exc})") from None
 
@@ -377,7 +372,7 @@ def image_header(source, name: str) -> ImageHeader:
     fxval.errors.InputError
         If the source cannot be read or is not an image of those formats.
     """
-    stream, _ = _source_bytes(source)
+    stream = _source_bytes(source)
     with stream:
         head = stream.read(64)
         if head[:4] == _EXR_MAGIC:
@@ -441,7 +436,7 @@ def read_pixels(source, name: str) -> np.ndarray:
         If the source cannot be read, is not an image of :data:`PILLOW_FORMATS`, is corrupt or truncated,
         or declares more pixels than the budget.
     """
-    stream, _ = _source_bytes(source)
+    stream = _source_bytes(source)
     with stream:
         head = stream.read(64)
         stream.seek(0)
