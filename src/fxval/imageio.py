@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import io
+import math
 import os
 import struct
 import warnings
@@ -298,8 +299,10 @@ def check_pixel_budget(header: ImageHeader, name: str) -> None:
         raise InputError(f"{name}: the image declares an empty size ({header.width}x{header.height})")
     budget = max_image_pixels()
     if header.pixels > budget:
+        side = math.isqrt(budget)
+        square = f"{side}x{side}, " if side * side == budget else ""
         raise InputError(f"{name}: the image declares {header.width}x{header.height} = {header.pixels} pixels, "
-                         f"more than the budget of {budget} pixels (set {MAX_PIXELS_VARIABLE} to raise it)")
+                         f"more than the budget of {budget} pixels ({square}set {MAX_PIXELS_VARIABLE} to raise it)")
 
 
 @dataclass
