@@ -39,7 +39,7 @@ import numpy as np
 from fxval.errors import InputError
 from fxval.results import json_safe, strict_json_dumps
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "exposure_stops", "MAX_EXPOSURE"]
 
 SCHEMA_VERSION = 1
 HELP = "metrics and error maps of any two EXR or PNG images of the same size"
@@ -57,7 +57,9 @@ DOMAINS = {"ssim": DISPLAY, "psnr": LINEAR, "rmse": LINEAR, "relmse": LINEAR, "f
 MAX_EXPOSURE = 128.0
 
 
-def _exposure(text: str) -> float:
+def exposure_stops(text: str) -> float:
+    """``--exposure STOPS`` of every command that tonemaps (an argparse ``type``): a finite number of stops
+    within :data:`MAX_EXPOSURE` either way, else an ``ArgumentTypeError`` (one line, exit status 2)."""
     try:
         value = float(text)
     except ValueError:
@@ -79,7 +81,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="PNG or EXR of the same size; pixels with any channel > 0.5 (after reading) count")
     p.add_argument("--out", metavar="DIR",
                    help="write metrics.json, error.png (FLIP map), reference.png and test.png (tonemapped) here")
-    p.add_argument("--exposure", metavar="STOPS", type=_exposure, default=0.0,
+    p.add_argument("--exposure", metavar="STOPS", type=exposure_stops, default=0.0,
                    help="exposure in stops for the tonemap of SSIM, FLIP and the PNGs (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=run)
@@ -94,8 +96,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def _load(ref_path: str, test_path: str, mask_path: str | None):
     """The two images and the mask, checked by :func:`fxval.compare.check_inputs` (messages name the files)."""
     from fxval.compare import check_inputs, non_finite
-    from fxval.imageio import read_image
+    from fxval.imageio import image_size, read_image
 
+    # Every header first: images that cannot be compared are refused before a pixel of either is decoded.
+    sizes = [image_size(path) for path in (ref_path, test_path, mask_path) if path is not None]
+    if sizes[0] != sizes[1]:
+        raise InputError(f"images differ in size: {ref_path} {sizes[0][0]}x{sizes[0][1]}, "
+                         f"{test_path} {sizes[1][0]}x{sizes[1][1]}")
     ref, test = read_image(ref_path), read_image(test_path)
     mask = None
     if mask_path is not None:
