@@ -23,7 +23,7 @@ from fxval.cache import RenderCache, content_key
 from fxval.provenance import source_digest
 from fxval.scene.model import Material, Scene
 
-LIBRARIES = ("numpy", "trimesh", "pygltflib", "imageio")  # what reads the files and makes the shapes
+LIBRARIES = ("numpy", "trimesh", "pydantic", "imageio")  # what reads the files and makes the shapes
 MESH_ARRAYS = ("positions", "normals", "uvs", "indices")
 
 

@@ -1,4 +1,5 @@
-"""glTF 2.0 (.gltf with .bin, .glb) as primitives with their materials, read with pygltflib.
+"""glTF 2.0 (.gltf with .bin, .glb) as primitives with their materials, read and checked as untrusted input
+by :mod:`fxval.scene.gltf_input`.
 
 Every primitive of every mesh of the default scene's node tree (node transforms applied) is one
 :class:`~fxval.scene.files.Primitive`. Materials map onto fxval's Lambert + normalised Blinn-Phong model by
@@ -26,13 +27,12 @@ from __future__ import annotations
 import io
 import sys
 from pathlib import Path
-from urllib.parse import unquote
 
 import numpy as np
 
 from fxval.errors import InputError
-from fxval.inputfiles import file_problem
 from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, note_read, where_of
+from fxval.scene.gltf_input import MAX_SCENE_ELEMENTS, GltfFile
 
 COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
@@ -52,17 +52,10 @@ def warn(message: str) -> None:
 
 class _Reader:
     def __init__(self, path: Path, spec):
-        import pygltflib
-
         self.path, self.spec, self.where = path, spec, where_of(spec)
         note_read(path)
-        try:
-            self.gltf = pygltflib.GLTF2.load(str(path))
-        except Exception as err:
-            raise InputError(f"{self.where}: cannot be read as glTF ({type(err).__name__}: "
-                             f"{' '.join(str(err).split())[:200]})") from None
-        if self.gltf is None:
-            raise InputError(f"{self.where}: cannot be read as glTF")
+        self.file = GltfFile(path, self.where)  # every index, accessor and bufferView checked here
+        self.gltf = self.file.doc
         self._buffers: dict[int, bytes] = {}
         self._check_extensions()
 
@@ -70,64 +63,52 @@ class _Reader:
         return InputError(f"{self.where}: {what}")
 
     def _check_extensions(self) -> None:
-        used = set(self.gltf.extensionsUsed or []) | set(self.gltf.extensionsRequired or [])
+        used = set(self.gltf.extensionsUsed) | set(self.gltf.extensionsRequired)
         refused = sorted(e for e in used if e not in IGNORED_EXTENSIONS)
         if refused:
             raise self.fail(f"uses the extension {refused[0]}, which fxval does not support (it changes shading, "
                             "geometry or images; supported: core glTF 2.0, KHR_lights_punctual is ignored)")
 
-    def _uri_bytes(self, uri: str, what: str) -> bytes:
-        if uri.startswith("data:"):
-            try:
-                import base64
-
-                return base64.b64decode(uri.split(",", 1)[1])
-            except Exception:
-                raise self.fail(f"{what}: a malformed data URI") from None
-        file = self.path.parent / unquote(uri)
-        problem = file_problem(file)
-        if problem is not None:
-            raise self.fail(f"{what} '{uri}': {problem} ({file})")
-        note_read(file)
-        return file.read_bytes()
-
     def buffer(self, index: int) -> bytes:
+        """Buffer ``index``'s declared bytes (a file or data URI shorter than its byteLength is refused)."""
         if index not in self._buffers:
             buf = self.gltf.buffers[index]
             if buf.uri is None:
-                blob = self.gltf.binary_blob()
-                if blob is None:
-                    raise self.fail(f"buffers[{index}] has no uri and the file has no binary chunk")
-                self._buffers[index] = blob
+                data = self.file.binary_chunk  # checked against byteLength with the document
             else:
-                self._buffers[index] = self._uri_bytes(buf.uri, f"buffers[{index}]")
+                data = self.file.uri_bytes(buf.uri, f"buffers[{index}].uri")
+                if len(data) < buf.byteLength:
+                    raise self.fail(f"buffers[{index}].byteLength: {buf.byteLength} bytes, but '{buf.uri}' has "
+                                    f"{len(data)}")
+            self._buffers[index] = data[: buf.byteLength]
         return self._buffers[index]
 
     def view_bytes(self, index: int) -> tuple[bytes, int, int | None]:
         view = self.gltf.bufferViews[index]
-        return self.buffer(view.buffer), view.byteOffset or 0, view.byteStride
+        return self.buffer(view.buffer), view.byteOffset, view.byteStride
 
     def accessor(self, index: int) -> np.ndarray:
-        """An accessor's elements as a (count, width) array (float64 where normalized or float)."""
+        """An accessor's elements as a (count, width) array (float64 where normalized or float); its offsets,
+        stride and bounds were checked with the document."""
         acc = self.gltf.accessors[index]
         where = f"accessors[{index}]"
         if acc.sparse is not None:
             raise self.fail(f"{where} is sparse, which fxval does not read")
-        if acc.componentType not in COMPONENTS or acc.type not in WIDTHS:
+        if acc.type not in WIDTHS:
             raise self.fail(f"{where} has component type {acc.componentType} / type {acc.type}")
         dtype, width = np.dtype(COMPONENTS[acc.componentType]).newbyteorder("<"), WIDTHS[acc.type]
         if acc.bufferView is None:
             return np.zeros((acc.count, width), dtype=np.float64)
         data, offset, stride = self.view_bytes(acc.bufferView)
-        offset += acc.byteOffset or 0
+        offset += acc.byteOffset
         element = dtype.itemsize * width
         stride = stride or element
-        end = offset + stride * (acc.count - 1) + element if acc.count else offset
-        if end > len(data):
-            raise self.fail(f"{where} reads past the end of its buffer ({end} > {len(data)} bytes)")
+        end = offset + stride * (acc.count - 1) + element
         raw = np.lib.stride_tricks.as_strided(np.frombuffer(data, dtype=np.uint8, count=end - offset, offset=offset),
                                               shape=(acc.count, element), strides=(stride, 1))
         out = np.ascontiguousarray(raw).view(dtype).reshape(acc.count, width)
+        if dtype.kind == "f" and not np.all(np.isfinite(out)):
+            raise self.fail(f"{where}: holds a NaN or infinite value")
         if acc.normalized and dtype.kind in "iu":
             top = float(np.iinfo(dtype).max)
             return np.maximum(out / top, -1.0)
@@ -139,7 +120,7 @@ class _Reader:
         img = self.gltf.images[index]
         what = f"images[{index}]"
         if img.uri is not None:
-            data = self._uri_bytes(img.uri, what)
+            data = self.file.uri_bytes(img.uri, f"{what}.uri")
         elif img.bufferView is not None:
             buf, offset, _ = self.view_bytes(img.bufferView)
             data = buf[offset:offset + self.gltf.bufferViews[img.bufferView].byteLength]
@@ -165,8 +146,10 @@ def _node_matrix(node) -> np.ndarray:
     return m
 
 
-def _mesh_instances(gltf) -> list[tuple[int, np.ndarray]]:
-    """(mesh index, world matrix) of every node of the default scene (all root nodes if there is none)."""
+def _mesh_instances(reader: _Reader) -> list[tuple[int, np.ndarray]]:
+    """(mesh index, world matrix) of every node of the default scene (all root nodes if there is none); the
+    node hierarchy was checked to be trees."""
+    gltf = reader.gltf
     if gltf.scenes:
         roots = list(gltf.scenes[gltf.scene or 0].nodes or [])
     else:
@@ -179,7 +162,10 @@ def _mesh_instances(gltf) -> list[tuple[int, np.ndarray]]:
             continue  # a cycle: glTF forbids it, and it would never end
         seen.add(index)
         node = gltf.nodes[index]
-        m = parent @ _node_matrix(node)
+        with np.errstate(over="ignore", invalid="ignore"):
+            m = parent @ _node_matrix(node)
+        if not np.all(np.isfinite(m)):
+            raise reader.fail(f"nodes[{index}]: its transform, with its parents', is not finite (it overflows)")
         if node.mesh is not None:
             out.append((node.mesh, m))
         stack.extend((c, m) for c in (node.children or []))
@@ -205,21 +191,32 @@ def _faces(mode: int, idx: np.ndarray, where: str, reader) -> np.ndarray:
 def _primitive(reader: _Reader, mesh_index: int, p_index: int, prim, matrix: np.ndarray) -> Primitive:
     where = f"meshes[{mesh_index}].primitives[{p_index}]"
     attrs = prim.attributes
-    if attrs.POSITION is None:
-        raise reader.fail(f"{where} has no POSITION")
-    positions = reader.accessor(attrs.POSITION)[:, :3]
+    if "POSITION" not in attrs:
+        raise reader.fail(f"{where}.attributes: has no POSITION")
+    positions = reader.accessor(attrs["POSITION"])[:, :3]
     count = len(positions)
     idx = reader.accessor(prim.indices)[:, 0].astype(np.int64) if prim.indices is not None else np.arange(count)
     if len(idx) and (idx.min() < 0 or idx.max() >= count):
         raise reader.fail(f"{where}: an index is out of range (vertices: {count})")
     faces = _faces(TRIANGLES if prim.mode is None else prim.mode, idx, where, reader)
-    positions = positions @ matrix[:3, :3].T + matrix[:3, 3]
+    with np.errstate(over="ignore", invalid="ignore"):
+        positions = positions @ matrix[:3, :3].T + matrix[:3, 3]
+    if not np.all(np.isfinite(positions)):
+        raise reader.fail(f"{where}: its positions overflow under its nodes' transforms")
     normals = None
-    if attrs.NORMAL is not None:
-        normals = reader.accessor(attrs.NORMAL)[:, :3] @ np.linalg.inv(matrix[:3, :3])
-        if np.linalg.det(matrix[:3, :3]) < 0:
+    if "NORMAL" in attrs:
+        normals = reader.accessor(attrs["NORMAL"])[:, :3]
+        det = np.linalg.det(matrix[:3, :3])
+        if det == 0.0:  # a zero scale: no direction survives, so the renderers make creased normals
+            normals = None
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                normals = normals @ np.linalg.inv(matrix[:3, :3])
+            if not np.all(np.isfinite(normals)):
+                normals = None
+        if det < 0:
             faces = faces[:, ::-1]
-    uvs = reader.accessor(attrs.TEXCOORD_0)[:, :2] if attrs.TEXCOORD_0 is not None else None  # v = 0 at the top
+    uvs = reader.accessor(attrs["TEXCOORD_0"])[:, :2] if "TEXCOORD_0" in attrs else None  # v = 0 at the top
     name = reader.gltf.meshes[mesh_index].name or f"mesh{mesh_index}"
     return Primitive(f"{name}.{p_index}", positions, faces, uvs, normals,
                      None if prim.material is None else material_name(reader.gltf, prim.material))
@@ -279,8 +276,16 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
 def read_gltf(path: Path, spec) -> tuple[list[Primitive], dict[str, FileMaterial]]:
     reader = _Reader(path, spec)
     gltf = reader.gltf
+    instances = _mesh_instances(reader)
+    elements = sum(gltf.accessors[prim.attributes["POSITION"]].count
+                   + (0 if prim.indices is None else gltf.accessors[prim.indices].count)
+                   for mesh_index, _ in instances for prim in gltf.meshes[mesh_index].primitives
+                   if "POSITION" in prim.attributes)
+    if elements > MAX_SCENE_ELEMENTS:
+        raise reader.fail(f"its scene's mesh instances hold {elements} vertices and indices, more than fxval's "
+                          f"limit of {MAX_SCENE_ELEMENTS}")
     prims, used = [], set()
-    for mesh_index, matrix in _mesh_instances(gltf):
+    for mesh_index, matrix in instances:
         for p_index, prim in enumerate(gltf.meshes[mesh_index].primitives):
             prims.append(_primitive(reader, mesh_index, p_index, prim, matrix))
             if prim.material is not None:

@@ -1,0 +1,531 @@
+"""A glTF file as untrusted input: its container, JSON and URIs checked before any buffer is read.
+
+A glTF downloaded from the internet is the normal case, so nothing in it is trusted. :func:`read_document`
+reads a .gltf or .glb file within documented limits, parses its JSON and checks it against the glTF 2.0
+rules fxval relies on, in one pass, before any buffer is touched: the types and ranges of every value fxval
+reads (pydantic models of that subset), every index into another array, the node hierarchy (disjoint trees,
+no cycles), and every accessor and bufferView (component types, strides, alignment, bounds inside its
+buffer). A problem is one :class:`~fxval.errors.InputError` that names the file and the JSON path of the bad
+value, e.g. ``meshes[3].primitives[0].attributes.POSITION: accessor 912 does not exist``.
+
+URIs (:func:`resolve_uri`) resolve inside the glTF's own folder only: relative references, percent-decoded,
+whose real path (symbolic links followed) stays inside the real path of that folder. ``data:`` URIs are
+decoded base64 within the buffer limit; any other scheme (``file:``, ``http:``, ...) and absolute paths are
+refused.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import os
+import re
+import struct
+from pathlib import Path
+from typing import Annotated, Literal
+from urllib.parse import unquote
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from fxval.errors import InputError
+from fxval.inputfiles import file_problem
+
+MAX_JSON_BYTES = 64 * 2**20  # a .gltf file, or the JSON chunk of a .glb
+MAX_JSON_CONTAINERS = 500_000  # objects and arrays in the JSON ('{' and '[' counted before parsing)
+MAX_JSON_SEPARATORS = 5_000_000  # commas in the JSON: a bound on the number of values it holds
+MAX_BUFFER_BYTES = 2**30  # one buffer: a .bin file, a data URI or the binary chunk of a .glb
+MAX_ACCESSOR_COUNT = 2**24  # elements of one accessor
+MAX_SCENE_ELEMENTS = 2**25  # vertices and indices of all mesh instances of the scene together
+
+COMPONENT_SIZES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+FLOAT, UNSIGNED_INT = 5126, 5125
+UNSIGNED_INDICES = (5121, 5123, 5125)
+QUANTIZED = (5120, 5121, 5122, 5123)  # the integer components KHR_mesh_quantization allows for attributes
+TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+GLB_MAGIC, GLB_JSON, GLB_BIN = b"glTF", 0x4E4F534A, 0x004E4942
+URI_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*:")
+
+
+class Strict(BaseModel):
+    """A glTF object: the values fxval reads are typed and ranged strictly (no string for a number, no
+    NaN); the keys fxval does not read (``extras``, ``extensions``, animation data) are kept unchecked."""
+
+    model_config = ConfigDict(strict=True, extra="allow", allow_inf_nan=False)
+
+
+Index = Annotated[int, Field(ge=0)]
+Unit = Annotated[float, Field(ge=0.0, le=1.0)]
+
+
+def fixed(item, n: int):
+    return Annotated[list[item], Field(min_length=n, max_length=n)]
+
+
+class Asset(Strict):
+    version: str
+
+
+class Scene(Strict):
+    nodes: list[Index] = []
+    name: str | None = None
+
+
+class Node(Strict):
+    mesh: Index | None = None
+    children: list[Index] = []
+    matrix: fixed(float, 16) | None = None
+    translation: fixed(float, 3) | None = None
+    rotation: fixed(float, 4) | None = None
+    scale: fixed(float, 3) | None = None
+    name: str | None = None
+
+
+class MeshPrimitive(Strict):
+    attributes: dict[str, Index]
+    indices: Index | None = None
+    material: Index | None = None
+    mode: Annotated[int, Field(ge=0, le=6)] | None = None
+
+
+class Mesh(Strict):
+    primitives: Annotated[list[MeshPrimitive], Field(min_length=1)]
+    name: str | None = None
+
+
+class Accessor(Strict):
+    bufferView: Index | None = None
+    byteOffset: Index = 0
+    componentType: Literal[5120, 5121, 5122, 5123, 5125, 5126]
+    normalized: bool = False
+    count: Annotated[int, Field(ge=1)]
+    type: Literal["SCALAR", "VEC2", "VEC3", "VEC4", "MAT2", "MAT3", "MAT4"]
+    sparse: dict | None = None
+    name: str | None = None
+
+
+class BufferView(Strict):
+    buffer: Index
+    byteOffset: Index = 0
+    byteLength: Annotated[int, Field(ge=1)]
+    byteStride: Annotated[int, Field(ge=4, le=252, multiple_of=4)] | None = None
+    name: str | None = None
+
+
+class Buffer(Strict):
+    uri: str | None = None
+    byteLength: Annotated[int, Field(ge=1)]
+    name: str | None = None
+
+
+class TextureInfo(Strict):
+    index: Index
+    texCoord: Index = 0
+
+
+class PbrMetallicRoughness(Strict):
+    baseColorFactor: fixed(Unit, 4) = [1.0, 1.0, 1.0, 1.0]
+    metallicFactor: Unit = 1.0
+    roughnessFactor: Unit = 1.0
+    baseColorTexture: TextureInfo | None = None
+    metallicRoughnessTexture: TextureInfo | None = None
+
+
+class Material(Strict):
+    name: str | None = None
+    pbrMetallicRoughness: PbrMetallicRoughness | None = None
+    normalTexture: TextureInfo | None = None
+    occlusionTexture: TextureInfo | None = None
+    emissiveTexture: TextureInfo | None = None
+    emissiveFactor: fixed(Unit, 3) = [0.0, 0.0, 0.0]
+    alphaMode: Literal["OPAQUE", "MASK", "BLEND"] = "OPAQUE"
+    alphaCutoff: Annotated[float, Field(ge=0.0)] | None = None
+    doubleSided: bool = False
+
+
+class Texture(Strict):
+    sampler: Index | None = None
+    source: Index | None = None
+    name: str | None = None
+
+
+class Sampler(Strict):
+    magFilter: int | None = None
+    minFilter: int | None = None
+    wrapS: int = 10497
+    wrapT: int = 10497
+    name: str | None = None
+
+
+class Image(Strict):
+    uri: str | None = None
+    mimeType: str | None = None
+    bufferView: Index | None = None
+    name: str | None = None
+
+
+class Document(Strict):
+    """The glTF subset fxval reads, checked (see the module)."""
+
+    asset: Asset | None = None
+    extensionsUsed: list[str] = []
+    extensionsRequired: list[str] = []
+    scene: Index | None = None
+    scenes: list[Scene] = []
+    nodes: list[Node] = []
+    meshes: list[Mesh] = []
+    accessors: list[Accessor] = []
+    bufferViews: list[BufferView] = []
+    buffers: list[Buffer] = []
+    materials: list[Material] = []
+    textures: list[Texture] = []
+    samplers: list[Sampler] = []
+    images: list[Image] = []
+
+
+def json_path(loc) -> str:
+    """A pydantic error location as a JSON path: ``meshes[3].primitives[0].attributes.POSITION``."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else ("." if out else "") + str(part)
+    return out
+
+
+def shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def first_problem(err: ValidationError) -> str:
+    """The first problem pydantic found, as ``path: what (got value)``."""
+    e = err.errors()[0]
+    msg = "required key is missing" if e["type"] == "missing" else e["msg"]
+    if e["type"] != "missing" and "input" in e:
+        msg += f" (got {shown(e['input'])})"
+    return f"{json_path(e['loc']) or 'the document'}: {msg}"
+
+
+class GltfFile:
+    """A checked glTF document and the binary chunk of a .glb (None for a .gltf or a .glb without one)."""
+
+    def __init__(self, path: Path, where: str):
+        self.path, self.where = Path(path), where
+        self.folder = Path(os.path.realpath(self.path.parent))
+        raw_json, self.binary_chunk = self._read_container()
+        self.doc = self._parse(raw_json)
+        check_references(self.doc, self.binary_chunk, self.fail)
+
+    def fail(self, what: str) -> InputError:
+        return InputError(f"{self.where}: {what}")
+
+    def _read_container(self) -> tuple[bytes, bytes | None]:
+        try:
+            size = self.path.stat().st_size
+            with open(self.path, "rb") as f:
+                head = f.read(12)
+                if head[:4] != GLB_MAGIC:
+                    if size > MAX_JSON_BYTES:
+                        raise self.fail(f"is {size} bytes, more than the {MAX_JSON_BYTES} bytes fxval reads as "
+                                        "glTF JSON (keep large data in .bin buffers or a .glb)")
+                    return head + f.read(MAX_JSON_BYTES), None
+                return self._read_glb(f, head, size)
+        except OSError as err:
+            raise self.fail(f"cannot be read ({err.strerror})") from None
+
+    def _read_glb(self, f, head: bytes, size: int) -> tuple[bytes, bytes | None]:
+        """The JSON and binary chunks of a .glb, each length checked against the file before it is read."""
+        if len(head) < 12:
+            raise self.fail(f"is a truncated .glb ({size} bytes, the header alone is 12)")
+        version, length = struct.unpack("<II", head[4:12])
+        if version != 2:
+            raise self.fail(f"is a .glb of container version {version}; fxval reads glTF 2.0")
+        if length != size:
+            raise self.fail(f"is a .glb whose header says {length} bytes, but the file has {size}")
+        chunks, offset = [], 12
+        while offset < length:
+            if offset + 8 > length:
+                raise self.fail(f"is a .glb with a truncated chunk header at byte {offset}")
+            f.seek(offset)
+            chunk_length, chunk_type = struct.unpack("<II", f.read(8))
+            if chunk_length % 4 or offset + 8 + chunk_length > length:
+                raise self.fail(f"is a .glb whose chunk {len(chunks)} (at byte {offset}) declares {chunk_length} "
+                                f"bytes: {'not a multiple of 4' if chunk_length % 4 else 'past the end of the file'}")
+            chunks.append((chunk_type, offset + 8, chunk_length))
+            offset += 8 + chunk_length
+        if not chunks or chunks[0][0] != GLB_JSON:
+            raise self.fail("is a .glb whose first chunk is not JSON")
+        if any(kind == GLB_BIN for kind, _, _ in chunks[2:]) or any(kind == GLB_JSON for kind, _, _ in chunks[1:]):
+            raise self.fail("is a .glb with its chunks out of order (JSON first, then at most one binary chunk)")
+        _, start, json_length = chunks[0]
+        if json_length > MAX_JSON_BYTES:
+            raise self.fail(f"is a .glb whose JSON chunk has {json_length} bytes, more than {MAX_JSON_BYTES}")
+        f.seek(start)
+        raw_json = f.read(json_length).rstrip(b"\x00")  # some writers pad the JSON with NULs, not spaces
+        binary = None
+        if len(chunks) > 1 and chunks[1][0] == GLB_BIN:
+            _, start, bin_length = chunks[1]
+            if bin_length > MAX_BUFFER_BYTES + 3:
+                raise self.fail(f"is a .glb whose binary chunk has {bin_length} bytes, more than {MAX_BUFFER_BYTES}")
+            f.seek(start)
+            binary = f.read(bin_length)
+        return raw_json, binary
+
+    def _parse(self, raw: bytes) -> Document:
+        containers, separators = raw.count(b"{") + raw.count(b"["), raw.count(b",")
+        if containers > MAX_JSON_CONTAINERS or separators > MAX_JSON_SEPARATORS:
+            raise self.fail(f"holds more JSON values than fxval reads ({containers} objects and arrays, at most "
+                            f"{MAX_JSON_CONTAINERS}; {separators} commas, at most {MAX_JSON_SEPARATORS})")
+        try:
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError as err:
+            raise self.fail(f"its JSON is not UTF-8 text (byte {err.start})") from None
+        try:
+            data = json.loads(text, parse_constant=self._refuse_constant)
+        except json.JSONDecodeError as err:
+            raise self.fail(f"is not valid JSON ({err.msg}, line {err.lineno} column {err.colno})") from None
+        except RecursionError:
+            raise self.fail("is not valid glTF JSON (nested too deeply)") from None
+        except ValueError as err:  # an integer of more digits than Python converts, a NaN literal
+            raise self.fail(f"is not valid glTF JSON ({' '.join(str(err).split())[:120]})") from None
+        if not isinstance(data, dict):
+            raise self.fail(f"is not a glTF document (its JSON is {type(data).__name__}, not an object)")
+        try:
+            doc = Document.model_validate(data)
+        except ValidationError as err:
+            raise self.fail(first_problem(err)) from None
+        except RecursionError:
+            raise self.fail("is not valid glTF JSON (nested too deeply)") from None
+        if doc.asset is not None and not doc.asset.version.startswith("2."):
+            raise self.fail(f"asset.version: glTF {shown(doc.asset.version)}; fxval reads glTF 2.0")
+        return doc
+
+    @staticmethod
+    def _refuse_constant(name: str):
+        raise ValueError(f"{name} is not a JSON number")
+
+    def uri_bytes(self, uri: str, what: str, limit: int = MAX_BUFFER_BYTES) -> bytes:
+        """The bytes a buffer or image ``uri`` names (``what`` is its JSON path), at most ``limit`` of them."""
+        if uri.startswith("data:"):
+            return self._data_uri(uri, what, limit)
+        file = resolve_uri(self.folder, uri, f"{self.where}: {what} '{uri}'")
+        problem = file_problem(file)
+        if problem is not None:
+            raise self.fail(f"{what} '{uri}': {problem}")
+        try:
+            with open(file, "rb") as f:
+                data = f.read(limit + 1)
+        except OSError as err:
+            raise self.fail(f"{what} '{uri}': cannot be read ({err.strerror})") from None
+        if len(data) > limit:
+            raise self.fail(f"{what} '{uri}': more than {limit} bytes")
+        from fxval.scene.files import note_read
+
+        note_read(file)
+        return data
+
+    def _data_uri(self, uri: str, what: str, limit: int) -> bytes:
+        head, comma, payload = uri.partition(",")
+        shown_uri = shown(uri[:40])
+        if not comma or not head.endswith(";base64"):
+            raise self.fail(f"{what} {shown_uri}: a data URI must be base64 (data:...;base64,...)")
+        if len(payload) // 4 * 3 > limit:
+            raise self.fail(f"{what} {shown_uri}: a data URI of more than {limit} bytes")
+        try:
+            return base64.b64decode(payload, validate=True)
+        except (binascii.Error, ValueError):
+            raise self.fail(f"{what} {shown_uri}: a malformed base64 data URI") from None
+
+
+def resolve_uri(folder: Path, uri: str, where: str) -> Path:
+    """The file a relative ``uri`` names inside ``folder`` (a real path), or an :class:`InputError` starting
+    with ``where``: a scheme, an absolute path, or a path whose real path leaves ``folder``."""
+    if URI_SCHEME.match(uri):
+        raise InputError(f"{where}: URIs of scheme '{uri.split(':', 1)[0]}' are not read (only files inside the "
+                         "glTF's folder, by relative path, and base64 data: URIs)")
+    try:
+        decoded = unquote(uri, errors="strict")
+        decoded.encode("utf-8")
+    except UnicodeError:
+        raise InputError(f"{where}: its percent-encoding is not UTF-8") from None
+    if not decoded or "\x00" in decoded:
+        raise InputError(f"{where}: not a file name")
+    if decoded.startswith(("/", "\\")) or os.path.isabs(decoded):
+        raise InputError(f"{where}: an absolute path; a glTF names files by paths relative to its own folder")
+    real = Path(os.path.realpath(folder / decoded))
+    if not real.is_relative_to(folder):
+        raise InputError(f"{where}: leaves the glTF's folder ({folder}); fxval reads only files inside it")
+    return real
+
+
+def element_size(acc: Accessor) -> int:
+    return COMPONENT_SIZES[acc.componentType] * TYPE_WIDTHS[acc.type]
+
+
+def attribute_problem(name: str, acc: Accessor, quantized: bool) -> str | None:
+    """Why accessor ``acc`` cannot be the primitive attribute ``name`` (None when it can), by the glTF 2.0
+    table of attribute types (widened by KHR_mesh_quantization when the file uses it)."""
+    kind, normalized = acc.componentType, acc.normalized
+    if name == "POSITION":
+        ok = acc.type == "VEC3" and (kind == FLOAT or (quantized and kind in QUANTIZED))
+        return None if ok else "must be a VEC3 of floats"
+    if name == "NORMAL":
+        ok = acc.type == "VEC3" and (kind == FLOAT or (quantized and kind in (5120, 5122) and normalized))
+        return None if ok else "must be a VEC3 of floats"
+    if name.startswith("TEXCOORD_"):
+        ok = acc.type == "VEC2" and (kind == FLOAT or (kind in (5121, 5123) and normalized)
+                                     or (quantized and kind in QUANTIZED))
+        return None if ok else "must be a VEC2 of floats or normalized unsigned bytes or shorts"
+    return None
+
+
+def check_references(doc: Document, binary_chunk: bytes | None, fail) -> None:
+    """Every index, the node trees, and every bufferView and accessor of ``doc`` against the glTF 2.0 rules;
+    ``fail(what)`` makes the error to raise."""
+    def index(value: int | None, array: str, path: str) -> None:
+        if value is not None and value >= len(getattr(doc, array)):
+            raise fail(f"{path}: {ARRAY_NOUNS[array]} {value} does not exist "
+                       f"(the file has {len(getattr(doc, array))})")
+
+    if doc.scene is not None:
+        index(doc.scene, "scenes", "scene")
+    for i, scene in enumerate(doc.scenes):
+        for j, node in enumerate(scene.nodes):
+            index(node, "nodes", f"scenes[{i}].nodes[{j}]")
+    parents: dict[int, int] = {}
+    for i, node in enumerate(doc.nodes):
+        index(node.mesh, "meshes", f"nodes[{i}].mesh")
+        for j, child in enumerate(node.children):
+            index(child, "nodes", f"nodes[{i}].children[{j}]")
+            if child in parents:
+                raise fail(f"nodes[{i}].children[{j}]: node {child} is already a child of node {parents[child]} "
+                           "(glTF nodes form trees: one parent each)")
+            parents[child] = i
+    check_acyclic(parents, fail)
+    for i, scene in enumerate(doc.scenes):
+        for j, node in enumerate(scene.nodes):
+            if node in parents:
+                raise fail(f"scenes[{i}].nodes[{j}]: node {node} is not a root node (it is a child of node "
+                           f"{parents[node]})")
+    for i, view in enumerate(doc.bufferViews):
+        index(view.buffer, "buffers", f"bufferViews[{i}].buffer")
+        length = doc.buffers[view.buffer].byteLength
+        if view.byteOffset + view.byteLength > length:
+            raise fail(f"bufferViews[{i}]: bytes {view.byteOffset} to {view.byteOffset + view.byteLength} are past "
+                       f"the end of buffer {view.buffer} ({length} bytes)")
+    for i, buffer in enumerate(doc.buffers):
+        if buffer.byteLength > MAX_BUFFER_BYTES:
+            raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, more than fxval's limit of "
+                       f"{MAX_BUFFER_BYTES} per buffer")
+        if buffer.uri is None:
+            if i != 0 or binary_chunk is None:
+                raise fail(f"buffers[{i}]: has no uri, and only buffer 0 of a .glb with a binary chunk may have none")
+            if not buffer.byteLength <= len(binary_chunk) <= buffer.byteLength + 3:
+                raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, but the .glb's binary chunk has "
+                           f"{len(binary_chunk)}")
+    for i, acc in enumerate(doc.accessors):
+        check_accessor(doc, i, acc, fail)
+    quantized = "KHR_mesh_quantization" in doc.extensionsUsed
+    for m, mesh in enumerate(doc.meshes):
+        for p, prim in enumerate(mesh.primitives):
+            where = f"meshes[{m}].primitives[{p}]"
+            counts = {}
+            for name, value in prim.attributes.items():
+                index(value, "accessors", f"{where}.attributes.{name}")
+                problem = attribute_problem(name, doc.accessors[value], quantized)
+                if problem is not None:
+                    acc = doc.accessors[value]
+                    raise fail(f"{where}.attributes.{name}: accessor {value} is a {acc.type} of component type "
+                               f"{acc.componentType}{' normalized' if acc.normalized else ''}; {name} {problem}")
+                check_vertex_alignment(doc, value, f"{where}.attributes.{name}", fail)
+                counts[name] = doc.accessors[value].count
+            if len(set(counts.values())) > 1:
+                raise fail(f"{where}.attributes: the attributes' accessors differ in count ({counts})")
+            index(prim.indices, "accessors", f"{where}.indices")
+            if prim.indices is not None:
+                acc = doc.accessors[prim.indices]
+                if acc.type != "SCALAR" or acc.componentType not in UNSIGNED_INDICES or acc.normalized:
+                    raise fail(f"{where}.indices: accessor {prim.indices} is a {acc.type} of component type "
+                               f"{acc.componentType}; indices must be unsigned byte, short or int scalars")
+            index(prim.material, "materials", f"{where}.material")
+    for i, material in enumerate(doc.materials):
+        pbr = material.pbrMetallicRoughness
+        refs = {"normalTexture": material.normalTexture, "occlusionTexture": material.occlusionTexture,
+                "emissiveTexture": material.emissiveTexture,
+                "pbrMetallicRoughness.baseColorTexture": pbr and pbr.baseColorTexture,
+                "pbrMetallicRoughness.metallicRoughnessTexture": pbr and pbr.metallicRoughnessTexture}
+        for key, ref in refs.items():
+            if ref is not None:
+                index(ref.index, "textures", f"materials[{i}].{key}.index")
+    for i, texture in enumerate(doc.textures):
+        index(texture.source, "images", f"textures[{i}].source")
+        index(texture.sampler, "samplers", f"textures[{i}].sampler")
+    for i, image in enumerate(doc.images):
+        if (image.uri is None) == (image.bufferView is None):
+            raise fail(f"images[{i}]: needs exactly one of uri and bufferView")
+        index(image.bufferView, "bufferViews", f"images[{i}].bufferView")
+        if image.bufferView is not None and doc.bufferViews[image.bufferView].byteStride is not None:
+            raise fail(f"images[{i}].bufferView: bufferView {image.bufferView} has a byteStride (an image's has none)")
+
+
+ARRAY_NOUNS = {"scenes": "scene", "nodes": "node", "meshes": "mesh", "accessors": "accessor",
+               "bufferViews": "bufferView", "buffers": "buffer", "materials": "material", "textures": "texture",
+               "images": "image", "samplers": "sampler"}
+
+
+def check_acyclic(parents: dict[int, int], fail) -> None:
+    """Refuse a cycle in the node graph (each node has one parent at most, so following parents from any node
+    must reach a root)."""
+    done: set[int] = set()
+    for start in parents:
+        chain, node = [], start
+        while node in parents and node not in done:
+            if node in chain:
+                loop = chain[chain.index(node):]
+                raise fail(f"nodes[{parents[node]}].children: a cycle in the node hierarchy (nodes "
+                           f"{' -> '.join(str(n) for n in reversed(loop))} -> {parents[node]})")
+            chain.append(node)
+            node = parents[node]
+        done.update(chain)
+
+
+def check_accessor(doc: Document, i: int, acc: Accessor, fail) -> None:
+    """An accessor's offsets, alignment, stride and bounds inside its bufferView (glTF 2.0, 3.6.2)."""
+    where = f"accessors[{i}]"
+    if acc.count > MAX_ACCESSOR_COUNT:
+        raise fail(f"{where}.count: {acc.count} elements, more than fxval's limit of {MAX_ACCESSOR_COUNT} per "
+                   "accessor")
+    if acc.normalized and acc.componentType in (FLOAT, UNSIGNED_INT):
+        raise fail(f"{where}.normalized: true for component type {acc.componentType} (only byte and short "
+                   "components are normalized)")
+    if acc.bufferView is None:
+        if acc.byteOffset:
+            raise fail(f"{where}.byteOffset: {acc.byteOffset} without a bufferView")
+        return
+    if acc.bufferView >= len(doc.bufferViews):
+        raise fail(f"{where}.bufferView: bufferView {acc.bufferView} does not exist "
+                   f"(the file has {len(doc.bufferViews)})")
+    view = doc.bufferViews[acc.bufferView]
+    component, size = COMPONENT_SIZES[acc.componentType], element_size(acc)
+    if acc.byteOffset % component or (view.byteOffset + acc.byteOffset) % component:
+        raise fail(f"{where}.byteOffset: {acc.byteOffset} (bufferView {acc.bufferView} at byte {view.byteOffset}) "
+                   f"is not aligned to its {component}-byte components")
+    stride = view.byteStride or size
+    if stride < size:
+        raise fail(f"bufferViews[{acc.bufferView}].byteStride: {stride} is less than the {size}-byte elements of "
+                   f"accessor {i}")
+    end = acc.byteOffset + stride * (acc.count - 1) + size
+    if end > view.byteLength:
+        raise fail(f"{where}: its {acc.count} elements end at byte {end} of bufferView {acc.bufferView}, past its "
+                   f"{view.byteLength} bytes")
+
+
+def check_vertex_alignment(doc: Document, i: int, where: str, fail) -> None:
+    """A vertex attribute's elements start on 4-byte boundaries inside its bufferView (glTF 2.0, 3.6.2.4)."""
+    acc = doc.accessors[i]
+    if acc.bufferView is None:
+        return
+    view = doc.bufferViews[acc.bufferView]
+    if acc.byteOffset % 4 or (view.byteOffset + acc.byteOffset) % 4 or (view.byteStride or element_size(acc)) % 4:
+        raise fail(f"{where}: accessor {i}'s elements are not aligned to 4 bytes (byteOffset {acc.byteOffset}, "
+                   f"bufferView {acc.bufferView} at byte {view.byteOffset}, stride "
+                   f"{view.byteStride or element_size(acc)}), as a vertex attribute's must be")
