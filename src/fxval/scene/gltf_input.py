@@ -183,6 +183,21 @@ class Document(Strict):
     images: list[Image] = []
 
 
+def null_path(data) -> str | None:
+    """The JSON path of the first null in ``data`` outside ``extras`` and ``extensions`` (whose content is
+    free), or None. glTF's schema allows null nowhere; the models would read it as an absent key."""
+    stack = [((), data)]
+    while stack:
+        loc, value = stack.pop()
+        if value is None:
+            return json_path(loc)
+        if isinstance(value, dict):
+            stack.extend(((*loc, k), v) for k, v in reversed(value.items()) if k not in ("extras", "extensions"))
+        elif isinstance(value, list):
+            stack.extend(((*loc, i), v) for i, v in reversed(list(enumerate(value))))
+    return None
+
+
 def json_path(loc) -> str:
     """A pydantic error location as a JSON path: ``meshes[3].primitives[0].attributes.POSITION``."""
     out = ""
@@ -289,6 +304,9 @@ class GltfFile:
             raise self.fail(f"is not valid glTF JSON ({' '.join(str(err).split())[:120]})") from None
         if not isinstance(data, dict):
             raise self.fail(f"is not a glTF document (its JSON is {type(data).__name__}, not an object)")
+        null = null_path(data)
+        if null is not None:
+            raise self.fail(f"{null}: null is not a glTF value (leave the key out)")
         try:
             doc = Document.model_validate(data)
         except ValidationError as err:
