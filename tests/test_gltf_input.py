@@ -324,6 +324,20 @@ def test_uris_inside_the_folder_are_read(tmp_path):
     assert np.array_equal(prims[0].positions, POSITIONS)
 
 
+def test_files_are_read_only_as_far_as_declared(tmp_path):
+    """A buffer's file is read up to its byteLength; an image file over the buffer limit is not read at all
+    (both are sparse files of 4 GiB here: reading them whole would take that much memory)."""
+    scene = write(tmp_path, BASE)
+    with open(tmp_path / "m.bin", "r+b") as f:
+        f.truncate(4 * 2**30)
+    prims, _ = load(scene)
+    assert np.array_equal(prims[0].positions, POSITIONS)
+    (tmp_path / "m.bin").write_bytes(BLOB)
+    with open(tmp_path / "t.png", "r+b") as f:
+        f.truncate(4 * 2**30)
+    refused(scene, "images[0].uri 't.png'", "more than fxval's limit")
+
+
 # ---- .glb containers --------------------------------------------------------------------------------------
 
 
@@ -385,6 +399,7 @@ def fxval_scene(tmp_path: Path, scene: Path) -> subprocess.CompletedProcess:
     ("nodes.1.rotation", [0.0, 1.0], "nodes[1].rotation"),
 ], ids=["stride", "count", "image-uri", "buffer-uri", "accessor-index", "rotation"])
 def test_the_issue_examples_through_fxval_scene(tmp_path, path, value, needle):
+    """``fxval scene`` exits 2 with one line before anything renders (no preview is written)."""
     (tmp_path / "secret").mkdir()
     (tmp_path / "secret" / "private.png").write_bytes(PNG)
     scene = write(tmp_path / "a" / "b", set_path(BASE, path, value))
@@ -394,3 +409,17 @@ def test_the_issue_examples_through_fxval_scene(tmp_path, path, value, needle):
     assert len(lines) == 1 and lines[0].startswith("fxval: error: "), proc.stderr
     assert "mesh 'tri' file 'm.gltf'" in lines[0] and needle in lines[0], lines[0]
     assert not (tmp_path / "preview.png").exists()
+
+
+def test_an_image_outside_the_folder_is_not_rendered_by_fxval_run(tmp_path):
+    """The image read through ``../../secret`` was rendered into the report: now the run stops before it."""
+    (tmp_path / "secret").mkdir()
+    (tmp_path / "secret" / "private.png").write_bytes(PNG)
+    scene = write(tmp_path / "a" / "b", set_path(BASE, "images.0.uri", "../../secret/private.png"))
+    env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--scene", str(scene), "--effects", "shading",
+                           "--res", "64x36", "--out", str(tmp_path / "out"), "--quiet"], capture_output=True,
+                          text=True, env=env, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert "images[0].uri '../../secret/private.png'" in proc.stderr and "leaves the glTF's folder" in proc.stderr
+    assert not (tmp_path / "out").exists()

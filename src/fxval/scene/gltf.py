@@ -76,7 +76,7 @@ class _Reader:
             if buf.uri is None:
                 data = self.file.binary_chunk  # checked against byteLength with the document
             else:
-                data = self.file.uri_bytes(buf.uri, f"buffers[{index}].uri")
+                data = self.file.uri_bytes(buf.uri, f"buffers[{index}].uri", length=buf.byteLength)
                 if len(data) < buf.byteLength:
                     raise self.fail(f"buffers[{index}].byteLength: {buf.byteLength} bytes, but '{buf.uri}' has "
                                     f"{len(data)}")

@@ -30,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from fxval.errors import InputError
 from fxval.inputfiles import file_problem
+from fxval.scene.files import note_read
 
 MAX_JSON_BYTES = 64 * 2**20  # a .gltf file, or the JSON chunk of a .glb
 MAX_JSON_CONTAINERS = 500_000  # objects and arrays in the JSON ('{' and '[' counted before parsing)
@@ -321,23 +322,23 @@ class GltfFile:
     def _refuse_constant(name: str):
         raise ValueError(f"{name} is not a JSON number")
 
-    def uri_bytes(self, uri: str, what: str, limit: int = MAX_BUFFER_BYTES) -> bytes:
-        """The bytes a buffer or image ``uri`` names (``what`` is its JSON path), at most ``limit`` of them."""
+    def uri_bytes(self, uri: str, what: str, length: int | None = None) -> bytes:
+        """The bytes a buffer or image ``uri`` names (``what`` is its JSON path): the first ``length`` of them
+        (a buffer's byteLength; the rest of the file is not read), or all, at most :data:`MAX_BUFFER_BYTES`."""
         if uri.startswith("data:"):
-            return self._data_uri(uri, what, limit)
+            return self._data_uri(uri, what, MAX_BUFFER_BYTES)
         file = resolve_uri(self.folder, uri, f"{self.where}: {what} '{uri}'")
         problem = file_problem(file)
         if problem is not None:
             raise self.fail(f"{what} '{uri}': {problem}")
         try:
+            size = file.stat().st_size
+            if length is None and size > MAX_BUFFER_BYTES:
+                raise self.fail(f"{what} '{uri}': {size} bytes, more than fxval's limit of {MAX_BUFFER_BYTES}")
             with open(file, "rb") as f:
-                data = f.read(limit + 1)
+                data = f.read(size if length is None else length)
         except OSError as err:
             raise self.fail(f"{what} '{uri}': cannot be read ({err.strerror})") from None
-        if len(data) > limit:
-            raise self.fail(f"{what} '{uri}': more than {limit} bytes")
-        from fxval.scene.files import note_read
-
         note_read(file)
         return data
 
