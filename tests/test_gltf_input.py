@@ -31,7 +31,8 @@ INDICES = np.array([0, 1, 2], "<u4")
 BLOB = POSITIONS.tobytes() + UVS.tobytes() + INDICES.tobytes()  # 36 + 24 + 12 bytes
 
 # A 2x2 RGB PNG, so that a texture can be read without the image library writing one in every test.
-PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAIAAAACCAIAAAD91JpzAAAAFklEQVR4nGP4z8DA8J+BkYHh////DAAe9gT9Ce00PgAAAABJRU5ErkJggg==")
+PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAIAAAACCAIAAAD91JpzAAAAFklEQVR4nGP4z8DA8J+BkYHh////"
+                       "DAAe9gT9Ce00PgAAAABJRU5ErkJggg==")
 
 BASE = {
     "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],

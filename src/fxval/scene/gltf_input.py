@@ -400,90 +400,124 @@ def attribute_problem(name: str, acc: Accessor, quantized: bool) -> str | None:
 def check_references(doc: Document, binary_chunk: bytes | None, fail) -> None:
     """Every index, the node trees, and every bufferView and accessor of ``doc`` against the glTF 2.0 rules;
     ``fail(what)`` makes the error to raise."""
-    def index(value: int | None, array: str, path: str) -> None:
-        if value is not None and value >= len(getattr(doc, array)):
-            raise fail(f"{path}: {ARRAY_NOUNS[array]} {value} does not exist "
-                       f"(the file has {len(getattr(doc, array))})")
-
-    if doc.scene is not None:
-        index(doc.scene, "scenes", "scene")
-    for i, scene in enumerate(doc.scenes):
-        for j, node in enumerate(scene.nodes):
-            index(node, "nodes", f"scenes[{i}].nodes[{j}]")
-    parents: dict[int, int] = {}
-    for i, node in enumerate(doc.nodes):
-        index(node.mesh, "meshes", f"nodes[{i}].mesh")
-        for j, child in enumerate(node.children):
-            index(child, "nodes", f"nodes[{i}].children[{j}]")
-            if child in parents:
-                raise fail(f"nodes[{i}].children[{j}]: node {child} is already a child of node {parents[child]} "
-                           "(glTF nodes form trees: one parent each)")
-            parents[child] = i
-    check_acyclic(parents, fail)
-    for i, scene in enumerate(doc.scenes):
-        for j, node in enumerate(scene.nodes):
-            if node in parents:
-                raise fail(f"scenes[{i}].nodes[{j}]: node {node} is not a root node (it is a child of node "
-                           f"{parents[node]})")
-    for i, view in enumerate(doc.bufferViews):
-        index(view.buffer, "buffers", f"bufferViews[{i}].buffer")
-        length = doc.buffers[view.buffer].byteLength
-        if view.byteOffset + view.byteLength > length:
-            raise fail(f"bufferViews[{i}]: bytes {view.byteOffset} to {view.byteOffset + view.byteLength} are past "
-                       f"the end of buffer {view.buffer} ({length} bytes)")
-    for i, buffer in enumerate(doc.buffers):
-        if buffer.byteLength > MAX_BUFFER_BYTES:
-            raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, more than fxval's limit of "
-                       f"{MAX_BUFFER_BYTES} per buffer")
-        if buffer.uri is None:
-            if i != 0 or binary_chunk is None:
-                raise fail(f"buffers[{i}]: has no uri, and only buffer 0 of a .glb with a binary chunk may have none")
-            if not buffer.byteLength <= len(binary_chunk) <= buffer.byteLength + 3:
-                raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, but the .glb's binary chunk has "
-                           f"{len(binary_chunk)}")
+    check = References(doc, fail)
+    check.nodes()
+    check.buffers(binary_chunk)
     for i, acc in enumerate(doc.accessors):
         check_accessor(doc, i, acc, fail)
-    quantized = "KHR_mesh_quantization" in doc.extensionsUsed
-    for m, mesh in enumerate(doc.meshes):
-        for p, prim in enumerate(mesh.primitives):
-            where = f"meshes[{m}].primitives[{p}]"
-            counts = {}
-            for name, value in prim.attributes.items():
-                index(value, "accessors", f"{where}.attributes.{name}")
-                problem = attribute_problem(name, doc.accessors[value], quantized)
-                if problem is not None:
+    check.meshes()
+    check.materials()
+
+
+class References:
+    """The cross-references of a document whose values are typed (see :func:`check_references`)."""
+
+    def __init__(self, doc: Document, fail):
+        self.doc, self.fail = doc, fail
+
+    def index(self, value: int | None, array: str, path: str) -> None:
+        items = getattr(self.doc, array)
+        if value is not None and value >= len(items):
+            raise self.fail(f"{path}: {ARRAY_NOUNS[array]} {value} does not exist (the file has {len(items)})")
+
+    def nodes(self) -> None:
+        """Scenes name nodes that exist; the nodes form disjoint trees (one parent each, no cycle) whose roots
+        are the scenes' nodes."""
+        doc, fail = self.doc, self.fail
+        self.index(doc.scene, "scenes", "scene")
+        for i, scene in enumerate(doc.scenes):
+            for j, node in enumerate(scene.nodes):
+                self.index(node, "nodes", f"scenes[{i}].nodes[{j}]")
+        parents: dict[int, int] = {}
+        for i, node in enumerate(doc.nodes):
+            self.index(node.mesh, "meshes", f"nodes[{i}].mesh")
+            for j, child in enumerate(node.children):
+                self.index(child, "nodes", f"nodes[{i}].children[{j}]")
+                if child in parents:
+                    raise fail(f"nodes[{i}].children[{j}]: node {child} is already a child of node "
+                               f"{parents[child]} (glTF nodes form trees: one parent each)")
+                parents[child] = i
+        check_acyclic(parents, fail)
+        for i, scene in enumerate(doc.scenes):
+            for j, node in enumerate(scene.nodes):
+                if node in parents:
+                    raise fail(f"scenes[{i}].nodes[{j}]: node {node} is not a root node (it is a child of node "
+                               f"{parents[node]})")
+
+    def buffers(self, binary_chunk: bytes | None) -> None:
+        """BufferViews lie inside their buffers; buffers are within the limit; only buffer 0 of a .glb with a
+        binary chunk has no uri, and the chunk holds its byteLength (padded by 3 bytes at most)."""
+        doc, fail = self.doc, self.fail
+        for i, view in enumerate(doc.bufferViews):
+            self.index(view.buffer, "buffers", f"bufferViews[{i}].buffer")
+            length = doc.buffers[view.buffer].byteLength
+            if view.byteOffset + view.byteLength > length:
+                raise fail(f"bufferViews[{i}]: bytes {view.byteOffset} to {view.byteOffset + view.byteLength} are "
+                           f"past the end of buffer {view.buffer} ({length} bytes)")
+        for i, buffer in enumerate(doc.buffers):
+            if buffer.byteLength > MAX_BUFFER_BYTES:
+                raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, more than fxval's limit of "
+                           f"{MAX_BUFFER_BYTES} per buffer")
+            if buffer.uri is None:
+                if i != 0 or binary_chunk is None:
+                    raise fail(f"buffers[{i}]: has no uri, and only buffer 0 of a .glb with a binary chunk may "
+                               "have none")
+                if not buffer.byteLength <= len(binary_chunk) <= buffer.byteLength + 3:
+                    raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, but the .glb's binary chunk "
+                               f"has {len(binary_chunk)}")
+
+    def meshes(self) -> None:
+        """Each primitive's attributes and indices name accessors of the types glTF allows for them, all
+        attributes of one count; its material exists."""
+        doc, fail = self.doc, self.fail
+        quantized = "KHR_mesh_quantization" in doc.extensionsUsed
+        for m, mesh in enumerate(doc.meshes):
+            for p, prim in enumerate(mesh.primitives):
+                where = f"meshes[{m}].primitives[{p}]"
+                counts = {}
+                for name, value in prim.attributes.items():
+                    self.index(value, "accessors", f"{where}.attributes.{name}")
                     acc = doc.accessors[value]
-                    raise fail(f"{where}.attributes.{name}: accessor {value} is a {acc.type} of component type "
-                               f"{acc.componentType}{' normalized' if acc.normalized else ''}; {name} {problem}")
-                check_vertex_alignment(doc, value, f"{where}.attributes.{name}", fail)
-                counts[name] = doc.accessors[value].count
-            if len(set(counts.values())) > 1:
-                raise fail(f"{where}.attributes: the attributes' accessors differ in count ({counts})")
-            index(prim.indices, "accessors", f"{where}.indices")
-            if prim.indices is not None:
-                acc = doc.accessors[prim.indices]
-                if acc.type != "SCALAR" or acc.componentType not in UNSIGNED_INDICES or acc.normalized:
-                    raise fail(f"{where}.indices: accessor {prim.indices} is a {acc.type} of component type "
-                               f"{acc.componentType}; indices must be unsigned byte, short or int scalars")
-            index(prim.material, "materials", f"{where}.material")
-    for i, material in enumerate(doc.materials):
-        pbr = material.pbrMetallicRoughness
-        refs = {"normalTexture": material.normalTexture, "occlusionTexture": material.occlusionTexture,
-                "emissiveTexture": material.emissiveTexture,
-                "pbrMetallicRoughness.baseColorTexture": pbr and pbr.baseColorTexture,
-                "pbrMetallicRoughness.metallicRoughnessTexture": pbr and pbr.metallicRoughnessTexture}
-        for key, ref in refs.items():
-            if ref is not None:
-                index(ref.index, "textures", f"materials[{i}].{key}.index")
-    for i, texture in enumerate(doc.textures):
-        index(texture.source, "images", f"textures[{i}].source")
-        index(texture.sampler, "samplers", f"textures[{i}].sampler")
-    for i, image in enumerate(doc.images):
-        if (image.uri is None) == (image.bufferView is None):
-            raise fail(f"images[{i}]: needs exactly one of uri and bufferView")
-        index(image.bufferView, "bufferViews", f"images[{i}].bufferView")
-        if image.bufferView is not None and doc.bufferViews[image.bufferView].byteStride is not None:
-            raise fail(f"images[{i}].bufferView: bufferView {image.bufferView} has a byteStride (an image's has none)")
+                    problem = attribute_problem(name, acc, quantized)
+                    if problem is not None:
+                        raise fail(f"{where}.attributes.{name}: accessor {value} is a {acc.type} of component "
+                                   f"type {acc.componentType}{' normalized' if acc.normalized else ''}; {name} "
+                                   f"{problem}")
+                    check_vertex_alignment(doc, value, f"{where}.attributes.{name}", fail)
+                    counts[name] = acc.count
+                if len(set(counts.values())) > 1:
+                    raise fail(f"{where}.attributes: the attributes' accessors differ in count ({counts})")
+                self.index(prim.indices, "accessors", f"{where}.indices")
+                if prim.indices is not None:
+                    acc = doc.accessors[prim.indices]
+                    if acc.type != "SCALAR" or acc.componentType not in UNSIGNED_INDICES or acc.normalized:
+                        raise fail(f"{where}.indices: accessor {prim.indices} is a {acc.type} of component type "
+                                   f"{acc.componentType}; indices must be unsigned byte, short or int scalars")
+                self.index(prim.material, "materials", f"{where}.material")
+
+    def materials(self) -> None:
+        """Materials name textures that exist, textures images and samplers that exist, and each image has
+        one source (a uri, or a bufferView without a stride)."""
+        doc, fail = self.doc, self.fail
+        for i, material in enumerate(doc.materials):
+            pbr = material.pbrMetallicRoughness
+            refs = {"normalTexture": material.normalTexture, "occlusionTexture": material.occlusionTexture,
+                    "emissiveTexture": material.emissiveTexture,
+                    "pbrMetallicRoughness.baseColorTexture": pbr and pbr.baseColorTexture,
+                    "pbrMetallicRoughness.metallicRoughnessTexture": pbr and pbr.metallicRoughnessTexture}
+            for key, ref in refs.items():
+                if ref is not None:
+                    self.index(ref.index, "textures", f"materials[{i}].{key}.index")
+        for i, texture in enumerate(doc.textures):
+            self.index(texture.source, "images", f"textures[{i}].source")
+            self.index(texture.sampler, "samplers", f"textures[{i}].sampler")
+        for i, image in enumerate(doc.images):
+            if (image.uri is None) == (image.bufferView is None):
+                raise fail(f"images[{i}]: needs exactly one of uri and bufferView")
+            self.index(image.bufferView, "bufferViews", f"images[{i}].bufferView")
+            if image.bufferView is not None and doc.bufferViews[image.bufferView].byteStride is not None:
+                raise fail(f"images[{i}].bufferView: bufferView {image.bufferView} has a byteStride (an image's "
+                           "has none)")
 
 
 ARRAY_NOUNS = {"scenes": "scene", "nodes": "node", "meshes": "mesh", "accessors": "accessor",
