@@ -12,6 +12,13 @@ URIs (:func:`resolve_uri`) resolve inside the glTF's own folder only: relative r
 whose real path (symbolic links followed) stays inside the real path of that folder. ``data:`` URIs are
 decoded base64 within the buffer limit; any other scheme (``file:``, ``http:``, ...) and absolute paths are
 refused.
+
+Limits, each checked before what it bounds is read: the JSON at most :data:`MAX_JSON_BYTES` (a .gltf file
+or a .glb's JSON chunk) with at most :data:`MAX_JSON_CONTAINERS` objects and arrays and
+:data:`MAX_JSON_SEPARATORS` commas; all buffers together at most :data:`MAX_BUFFER_BYTES` (each read only
+up to its ``byteLength``), and an image file as large at most; an accessor at most
+:data:`MAX_ACCESSOR_COUNT` elements; the mesh instances of the scene at most :data:`MAX_SCENE_ELEMENTS`
+vertices and indices together.
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ from fxval.scene.files import note_read
 MAX_JSON_BYTES = 64 * 2**20  # a .gltf file, or the JSON chunk of a .glb
 MAX_JSON_CONTAINERS = 500_000  # objects and arrays in the JSON ('{' and '[' counted before parsing)
 MAX_JSON_SEPARATORS = 5_000_000  # commas in the JSON: a bound on the number of values it holds
-MAX_BUFFER_BYTES = 2**30  # one buffer: a .bin file, a data URI or the binary chunk of a .glb
+MAX_BUFFER_BYTES = 2**30  # all buffers together (.bin files, data URIs, a .glb's binary chunk), or one image
 MAX_ACCESSOR_COUNT = 2**24  # elements of one accessor
 MAX_SCENE_ELEMENTS = 2**25  # vertices and indices of all mesh instances of the scene together
 
@@ -151,10 +158,10 @@ class Texture(Strict):
 
 
 class Sampler(Strict):
-    magFilter: int | None = None
-    minFilter: int | None = None
-    wrapS: int = 10497
-    wrapT: int = 10497
+    magFilter: Literal[9728, 9729] | None = None
+    minFilter: Literal[9728, 9729, 9984, 9985, 9986, 9987] | None = None
+    wrapS: Literal[33071, 33648, 10497] = 10497
+    wrapT: Literal[33071, 33648, 10497] = 10497
     name: str | None = None
 
 
@@ -445,7 +452,7 @@ class References:
                                f"{parents[node]})")
 
     def buffers(self, binary_chunk: bytes | None) -> None:
-        """BufferViews lie inside their buffers; buffers are within the limit; only buffer 0 of a .glb with a
+        """BufferViews lie inside their buffers; the buffers together are within the limit; only buffer 0 of a .glb with a
         binary chunk has no uri, and the chunk holds its byteLength (padded by 3 bytes at most)."""
         doc, fail = self.doc, self.fail
         for i, view in enumerate(doc.bufferViews):
@@ -454,10 +461,12 @@ class References:
             if view.byteOffset + view.byteLength > length:
                 raise fail(f"bufferViews[{i}]: bytes {view.byteOffset} to {view.byteOffset + view.byteLength} are "
                            f"past the end of buffer {view.buffer} ({length} bytes)")
+        total = 0
         for i, buffer in enumerate(doc.buffers):
-            if buffer.byteLength > MAX_BUFFER_BYTES:
-                raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, more than fxval's limit of "
-                           f"{MAX_BUFFER_BYTES} per buffer")
+            total += buffer.byteLength
+            if total > MAX_BUFFER_BYTES:
+                raise fail(f"buffers[{i}].byteLength: {buffer.byteLength} bytes, which brings the buffers to "
+                           f"{total}, more than fxval's limit of {MAX_BUFFER_BYTES} for all buffers together")
             if buffer.uri is None:
                 if i != 0 or binary_chunk is None:
                     raise fail(f"buffers[{i}]: has no uri, and only buffer 0 of a .glb with a binary chunk may "
