@@ -28,6 +28,7 @@ import binascii
 import json
 import os
 import re
+import reprlib
 import struct
 from pathlib import Path
 from typing import Annotated, Literal
@@ -214,9 +215,13 @@ def json_path(loc) -> str:
     return out
 
 
+SHOWN = reprlib.Repr()
+SHOWN.maxlevel, SHOWN.maxlist, SHOWN.maxdict, SHOWN.maxstring, SHOWN.maxother, SHOWN.maxlong = 2, 4, 3, 40, 40, 40
+
+
 def shown(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+    """``value`` as a short repr for a message (a long list or string is cut, never rendered whole)."""
+    return SHOWN.repr(value)
 
 
 def first_problem(err: ValidationError) -> str:
@@ -351,7 +356,7 @@ class GltfFile:
 
     def _data_uri(self, uri: str, what: str, limit: int) -> bytes:
         head, comma, payload = uri.partition(",")
-        shown_uri = shown(uri[:40])
+        shown_uri = f"'{uri[:40]}{'...' if len(uri) > 40 else ''}'"
         if not comma or not head.endswith(";base64"):
             raise self.fail(f"{what} {shown_uri}: a data URI must be base64 (data:...;base64,...)")
         if len(payload) // 4 * 3 > limit:
