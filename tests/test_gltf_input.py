@@ -263,6 +263,29 @@ def test_json_that_is_not_utf8(tmp_path):
     refused(scene, "UTF-8")
 
 
+def test_an_index_value_out_of_range_names_its_accessor(tmp_path):
+    scene = write(tmp_path, BASE)
+    (tmp_path / "m.bin").write_bytes(BLOB[:60] + np.array([0, 1, 7], "<u4").tobytes())
+    refused(scene, "meshes[0].primitives[0].indices: accessor 2 holds the index 7")
+
+
+def test_a_zero_scale_with_normals_loads(tmp_path):
+    """A node scaled to zero (glTF's way to hide one) has no inverse for its normals: it loads without them."""
+    doc = set_path(BASE, "meshes.0.primitives.0.attributes.NORMAL", 0)
+    prims, _ = load(write(tmp_path, set_path(doc, "nodes.1.scale", [0.0, 0.0, 0.0])))
+    assert prims[0].normals is None and not np.any(prims[0].positions)
+
+
+def test_a_glb_of_many_empty_chunks_is_refused_without_walking_them(tmp_path):
+    good = glb(glb_doc(), BLOB)
+    data = good + struct.pack("<II", 0, 0x12345678) * 10**5
+    data = data[:8] + struct.pack("<I", len(data)) + data[12:]
+    write(tmp_path, BASE)
+    (tmp_path / "m.glb").write_bytes(data)
+    (tmp_path / "scene.toml").write_text(SCENE.format(file="m.glb"))
+    refused(tmp_path / "scene.toml", "more than 64 chunks")
+
+
 # ---- URIs -------------------------------------------------------------------------------------------------
 
 

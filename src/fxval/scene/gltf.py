@@ -159,7 +159,7 @@ def _mesh_instances(reader: _Reader) -> list[tuple[int, np.ndarray]]:
     while stack:
         index, parent = stack.pop()
         if index in seen:
-            continue  # a cycle: glTF forbids it, and it would never end
+            continue  # a node a scene lists twice among its roots
         seen.add(index)
         node = gltf.nodes[index]
         with np.errstate(over="ignore", invalid="ignore"):
@@ -196,8 +196,9 @@ def _primitive(reader: _Reader, mesh_index: int, p_index: int, prim, matrix: np.
     positions = reader.accessor(attrs["POSITION"])[:, :3]
     count = len(positions)
     idx = reader.accessor(prim.indices)[:, 0].astype(np.int64) if prim.indices is not None else np.arange(count)
-    if len(idx) and (idx.min() < 0 or idx.max() >= count):
-        raise reader.fail(f"{where}: an index is out of range (vertices: {count})")
+    if len(idx) and idx.max() >= count:
+        raise reader.fail(f"{where}.indices: accessor {prim.indices} holds the index {idx.max()}, out of range "
+                          f"(vertices: {count})")
     faces = _faces(TRIANGLES if prim.mode is None else prim.mode, idx, where, reader)
     with np.errstate(over="ignore", invalid="ignore"):
         positions = positions @ matrix[:3, :3].T + matrix[:3, 3]

@@ -53,6 +53,7 @@ UNSIGNED_INDICES = (5121, 5123, 5125)
 QUANTIZED = (5120, 5121, 5122, 5123)  # the integer components KHR_mesh_quantization allows for attributes
 TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 GLB_MAGIC, GLB_JSON, GLB_BIN = b"glTF", 0x4E4F534A, 0x004E4942
+MAX_GLB_CHUNKS = 64  # JSON, binary, and chunks of extensions (ignored): a bound on the headers walked
 URI_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*:")
 
 
@@ -271,6 +272,8 @@ class GltfFile:
             raise self.fail(f"is a .glb whose header says {length} bytes, but the file has {size}")
         chunks, offset = [], 12
         while offset < length:
+            if len(chunks) == MAX_GLB_CHUNKS:
+                raise self.fail(f"is a .glb of more than {MAX_GLB_CHUNKS} chunks")
             if offset + 8 > length:
                 raise self.fail(f"is a .glb with a truncated chunk header at byte {offset}")
             f.seek(offset)
