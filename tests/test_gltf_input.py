@@ -232,10 +232,10 @@ def test_a_hostile_value_is_one_line_with_its_json_path(tmp_path, path, value, n
     refused(write(tmp_path, set_path(BASE, path, value)), *needles)
 
 
-@pytest.mark.parametrize("literal, needle", [("NaN", "NaN"), ("Infinity", "Infinity"), ("1e999", "finite")])
-def test_a_non_finite_number_is_refused(tmp_path, literal, needle):
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity", "1e999"])
+def test_a_non_finite_number_is_refused_at_its_path(tmp_path, literal):
     text = json.dumps(BASE).replace('"translation": [0.0, 0.0, 0.0]', f'"translation": [0.0, {literal}, 0.0]')
-    refused(write(tmp_path, BASE, text=text), needle)
+    refused(write(tmp_path, BASE, text=text), "nodes[1].translation[1]", "finite")
 
 
 def test_nan_in_a_float_buffer_is_refused(tmp_path):

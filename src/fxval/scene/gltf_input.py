@@ -311,12 +311,12 @@ class GltfFile:
         except UnicodeDecodeError as err:
             raise self.fail(f"its JSON is not UTF-8 text (byte {err.start})") from None
         try:
-            data = json.loads(text, parse_constant=self._refuse_constant)
+            data = json.loads(text)  # NaN and Infinity are parsed: the models refuse them where fxval reads them
         except json.JSONDecodeError as err:
             raise self.fail(f"is not valid JSON ({err.msg}, line {err.lineno} column {err.colno})") from None
         except RecursionError:
             raise self.fail("is not valid glTF JSON (nested too deeply)") from None
-        except ValueError as err:  # an integer of more digits than Python converts, a NaN literal
+        except ValueError as err:  # an integer of more digits than Python converts
             raise self.fail(f"is not valid glTF JSON ({' '.join(str(err).split())[:120]})") from None
         if not isinstance(data, dict):
             raise self.fail(f"is not a glTF document (its JSON is {type(data).__name__}, not an object)")
@@ -332,10 +332,6 @@ class GltfFile:
         if doc.asset is not None and not doc.asset.version.startswith("2."):
             raise self.fail(f"asset.version: glTF {shown(doc.asset.version)}; fxval reads glTF 2.0")
         return doc
-
-    @staticmethod
-    def _refuse_constant(name: str):
-        raise ValueError(f"{name} is not a JSON number")
 
     def uri_bytes(self, uri: str, what: str, length: int | None = None) -> bytes:
         """The bytes a buffer or image ``uri`` names (``what`` is its JSON path): the first ``length`` of them
