@@ -130,7 +130,8 @@ def refused(scene_path: Path, *needles: str) -> str:
 
 
 def test_the_valid_gltf_and_glb_load(tmp_path):
-    prims, materials = load(write(tmp_path / "gltf", BASE))
+    """The positive control; ``extras`` and ``extensions`` hold any JSON, null included."""
+    prims, materials = load(write(tmp_path / "gltf", {**BASE, "extras": {"free": None, "list": [None]}}))
     assert np.array_equal(prims[0].positions, POSITIONS) and prims[0].faces.tolist() == [[0, 1, 2]]
     assert np.array_equal(prims[0].uvs, UVS) and materials["paint"].image.shape == (2, 2, 3)
     folder = tmp_path / "glb"
@@ -203,6 +204,9 @@ STRUCTURE = [  # (JSON path, hostile value, what the message must name)
     ("scene", "0", ["scene"]),
     ("scenes.0.nodes", [9], ["scenes[0].nodes[0]: node 9 does not exist"]),
     ("scenes.0.nodes", [1], ["scenes[0].nodes[0]", "not a root"]),
+    ("scenes.0.nodes", [0, 0], ["scenes[0].nodes[1]", "listed twice"]),
+    ("nodes", [{"children": [1]}, {"mesh": 0}] + [{"children": [2 + (i + 1) % 8]} for i in range(8)],
+     ["a cycle in the node hierarchy of 8 nodes", "..."]),
     ("materials.0.pbrMetallicRoughness.baseColorTexture.index", 5,
      ["materials[0].pbrMetallicRoughness.baseColorTexture.index: texture 5 does not exist"]),
     ("materials.0.pbrMetallicRoughness.baseColorTexture.texCoord", -1, ["texCoord"]),

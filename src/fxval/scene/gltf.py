@@ -148,24 +148,24 @@ def _node_matrix(node) -> np.ndarray:
 
 def _mesh_instances(reader: _Reader) -> list[tuple[int, np.ndarray]]:
     """(mesh index, world matrix) of every node of the default scene (all root nodes if there is none); the
-    node hierarchy was checked to be trees."""
+    node hierarchy was checked to be trees, and each scene to list a root once, so each node is visited once."""
     gltf = reader.gltf
     if gltf.scenes:
         roots = list(gltf.scenes[gltf.scene or 0].nodes or [])
     else:
         children = {c for n in gltf.nodes for c in (n.children or [])}
         roots = [i for i in range(len(gltf.nodes)) if i not in children]
-    out, stack, seen = [], [(i, np.identity(4)) for i in roots], set()
+    out, stack = [], [(i, np.identity(4)) for i in roots]
     while stack:
         index, parent = stack.pop()
-        if index in seen:
-            continue  # a node a scene lists twice among its roots
-        seen.add(index)
         node = gltf.nodes[index]
-        with np.errstate(over="ignore", invalid="ignore"):
-            m = parent @ _node_matrix(node)
-        if not np.all(np.isfinite(m)):
-            raise reader.fail(f"nodes[{index}]: its transform, with its parents', is not finite (it overflows)")
+        if node.matrix is None and node.translation is None and node.rotation is None and node.scale is None:
+            m = parent  # no transform of its own: most nodes of a large hierarchy
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                m = parent @ _node_matrix(node)
+            if not np.all(np.isfinite(m)):
+                raise reader.fail(f"nodes[{index}]: its transform, with its parents', is not finite (it overflows)")
         if node.mesh is not None:
             out.append((node.mesh, m))
         stack.extend((c, m) for c in (node.children or []))

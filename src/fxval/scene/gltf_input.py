@@ -193,18 +193,26 @@ class Document(Strict):
     images: list[Image] = []
 
 
+FREE_KEYS = ("extras", "extensions")  # application data and extensions' own objects: any JSON
+
+
 def null_path(data) -> str | None:
     """The JSON path of the first null in ``data`` outside ``extras`` and ``extensions`` (whose content is
     free), or None. glTF's schema allows null nowhere; the models would read it as an absent key."""
     stack = [((), data)]
     while stack:
         loc, value = stack.pop()
-        if value is None:
-            return json_path(loc)
         if isinstance(value, dict):
-            stack.extend(((*loc, k), v) for k, v in reversed(value.items()) if k not in ("extras", "extensions"))
-        elif isinstance(value, list):
-            stack.extend(((*loc, i), v) for i, v in reversed(list(enumerate(value))))
+            value = {k: v for k, v in value.items() if k not in FREE_KEYS}
+            for key, item in value.items():
+                if item is None:
+                    return json_path((*loc, key))
+            children = [(k, v) for k, v in value.items() if isinstance(v, (dict, list))]
+        else:
+            if None in value:  # a list: searched at C speed, as most lists are long lists of numbers
+                return json_path((*loc, value.index(None)))
+            children = [(i, v) for i, v in enumerate(value) if isinstance(v, (dict, list))]
+        stack.extend(((*loc, k), v) for k, v in reversed(children))
     return None
 
 
@@ -320,7 +328,7 @@ class GltfFile:
             raise self.fail(f"is not valid glTF JSON ({' '.join(str(err).split())[:120]})") from None
         if not isinstance(data, dict):
             raise self.fail(f"is not a glTF document (its JSON is {type(data).__name__}, not an object)")
-        null = null_path(data)
+        null = null_path(data) if b"null" in raw else None
         if null is not None:
             raise self.fail(f"{null}: null is not a glTF value (leave the key out)")
         try:
@@ -437,8 +445,12 @@ class References:
         doc, fail = self.doc, self.fail
         self.index(doc.scene, "scenes", "scene")
         for i, scene in enumerate(doc.scenes):
+            listed: set[int] = set()
             for j, node in enumerate(scene.nodes):
                 self.index(node, "nodes", f"scenes[{i}].nodes[{j}]")
+                if node in listed:
+                    raise fail(f"scenes[{i}].nodes[{j}]: node {node} is listed twice")
+                listed.add(node)
         parents: dict[int, int] = {}
         for i, node in enumerate(doc.nodes):
             self.index(node.mesh, "meshes", f"nodes[{i}].mesh")
@@ -543,13 +555,15 @@ def check_acyclic(parents: dict[int, int], fail) -> None:
     must reach a root)."""
     done: set[int] = set()
     for start in parents:
-        chain, node = [], start
+        chain, on_chain, node = [], set(), start
         while node in parents and node not in done:
-            if node in chain:
-                loop = chain[chain.index(node):]
-                raise fail(f"nodes[{parents[node]}].children: a cycle in the node hierarchy (nodes "
-                           f"{' -> '.join(str(n) for n in reversed(loop))} -> {parents[node]})")
+            if node in on_chain:
+                loop = [str(n) for n in reversed(chain[chain.index(node):])]
+                shown_loop = loop if len(loop) <= 6 else [*loop[:3], "...", *loop[-2:]]
+                raise fail(f"nodes[{parents[node]}].children: a cycle in the node hierarchy of {len(loop)} nodes "
+                           f"(nodes {' -> '.join(shown_loop)} -> {parents[node]})")
             chain.append(node)
+            on_chain.add(node)
             node = parents[node]
         done.update(chain)
 
