@@ -236,7 +236,7 @@ def shown(value) -> str:
 def first_problem(err: ValidationError) -> str:
     """The first problem pydantic found, as ``path: what (got value)``."""
     e = err.errors()[0]
-    msg = "required key is missing" if e["type"] == "missing" else e["msg"]
+    msg = "required key is missing" if e["type"] == "missing" else re.sub(r" or instance of \w+", "", e["msg"])
     if e["type"] != "missing" and "input" in e:
         msg += f" (got {shown(e['input'])})"
     return f"{json_path(e['loc']) or 'the document'}: {msg}"
