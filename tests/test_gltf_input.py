@@ -337,6 +337,12 @@ def test_a_symlink_that_leaves_the_gltf_folder_is_refused(tmp_path, secret, key,
     refused(write(tmp_path / "model", set_path(BASE, key, "file")), "leaves the glTF's folder")
 
 
+@pytest.mark.parametrize("uri", ["../" * 10_000 + "x.bin", "data:application/octet-stream;base64," + "A" * 10**6 + "@"])
+def test_a_long_uri_is_cut_in_its_message(tmp_path, uri):
+    message = refused(write(tmp_path, set_path(BASE, "buffers.0.uri", uri)), "buffers[0].uri", uri[:40])
+    assert len(message) < 500, len(message)
+
+
 def test_uris_inside_the_folder_are_read(tmp_path):
     """Percent-encoded names, sub-folders, ``..`` that stays inside, a symlink inside and data URIs."""
     folder = tmp_path / "model"

@@ -32,7 +32,7 @@ import numpy as np
 
 from fxval.errors import InputError
 from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, note_read, where_of
-from fxval.scene.gltf_input import MAX_SCENE_ELEMENTS, GltfFile
+from fxval.scene.gltf_input import MAX_SCENE_ELEMENTS, GltfFile, quoted
 
 COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
@@ -78,7 +78,7 @@ class _Reader:
             else:
                 data = self.file.uri_bytes(buf.uri, f"buffers[{index}].uri", length=buf.byteLength)
                 if len(data) < buf.byteLength:
-                    raise self.fail(f"buffers[{index}].byteLength: {buf.byteLength} bytes, but '{buf.uri}' has "
+                    raise self.fail(f"buffers[{index}].byteLength: {buf.byteLength} bytes, but {quoted(buf.uri, 40)} has "
                                     f"{len(data)}")
             self._buffers[index] = data[: buf.byteLength]
         return self._buffers[index]

@@ -1,6 +1,6 @@
 """A glTF file as untrusted input: its container, JSON and URIs checked before any buffer is read.
 
-A glTF downloaded from the internet is the normal case, so nothing in it is trusted. :func:`read_document`
+A glTF downloaded from the internet is the normal case, so nothing in it is trusted. :class:`GltfFile`
 reads a .gltf or .glb file within documented limits, parses its JSON and checks it against the glTF 2.0
 rules fxval relies on, in one pass, before any buffer is touched: the types and ranges of every value fxval
 reads (pydantic models of that subset), every index into another array, the node hierarchy (disjoint trees,
@@ -346,24 +346,25 @@ class GltfFile:
         (a buffer's byteLength; the rest of the file is not read), or all, at most :data:`MAX_BUFFER_BYTES`."""
         if uri.startswith("data:"):
             return self._data_uri(uri, what, MAX_BUFFER_BYTES)
-        file = resolve_uri(self.folder, uri, f"{self.where}: {what} '{uri}'")
+        what = f"{what} {quoted(uri)}"
+        file = resolve_uri(self.folder, uri, f"{self.where}: {what}")
         problem = file_problem(file)
         if problem is not None:
-            raise self.fail(f"{what} '{uri}': {problem}")
+            raise self.fail(f"{what}: {problem}")
         try:
             size = file.stat().st_size
             if length is None and size > MAX_BUFFER_BYTES:
-                raise self.fail(f"{what} '{uri}': {size} bytes, more than fxval's limit of {MAX_BUFFER_BYTES}")
+                raise self.fail(f"{what}: {size} bytes, more than fxval's limit of {MAX_BUFFER_BYTES}")
             with open(file, "rb") as f:
                 data = f.read(size if length is None else length)
         except OSError as err:
-            raise self.fail(f"{what} '{uri}': cannot be read ({err.strerror})") from None
+            raise self.fail(f"{what}: cannot be read ({err.strerror})") from None
         note_read(file)
         return data
 
     def _data_uri(self, uri: str, what: str, limit: int) -> bytes:
         head, comma, payload = uri.partition(",")
-        shown_uri = f"'{uri[:40]}{'...' if len(uri) > 40 else ''}'"
+        shown_uri = quoted(uri, 40)
         if not comma or not head.endswith(";base64"):
             raise self.fail(f"{what} {shown_uri}: a data URI must be base64 (data:...;base64,...)")
         if len(payload) // 4 * 3 > limit:
@@ -372,6 +373,11 @@ class GltfFile:
             return base64.b64decode(payload, validate=True)
         except (binascii.Error, ValueError):
             raise self.fail(f"{what} {shown_uri}: a malformed base64 data URI") from None
+
+
+def quoted(uri: str, most: int = 200) -> str:
+    """``uri`` in quotes for a message, cut after ``most`` characters (a data URI can be megabytes long)."""
+    return f"'{uri[:most]}{'...' if len(uri) > most else ''}'"
 
 
 def resolve_uri(folder: Path, uri: str, where: str) -> Path:
