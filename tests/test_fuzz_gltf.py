@@ -19,6 +19,7 @@ import copy
 import json
 import math
 import os
+import resource
 import struct
 import subprocess
 import sys
@@ -27,6 +28,9 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_gltf_input import BASE, BLOB, SCENE, glb, glb_doc, load, write
+
+from fxval.errors import InputError
 
 MEMORY_LIMIT = 4 * 2**30  # the worker's address space: fxval's documented limits fit in it, 22 GB does not
 
@@ -91,9 +95,6 @@ def damaged_glbs(draw, good: bytes) -> bytes:
 
 def outcome(scene: Path) -> str:
     """'loaded' or 'refused'; anything but an InputError of one line propagates (the example fails)."""
-    from fxval.errors import InputError
-    from test_gltf_input import load
-
     try:
         load(scene)
     except InputError as err:
@@ -104,10 +105,6 @@ def outcome(scene: Path) -> str:
 
 def run_batch(kind: str, examples: int, folder: Path) -> None:
     """The worker: ``examples`` of ``kind`` ('gltf' or 'glb'), each read in this (memory-limited) process."""
-    import resource
-
-    from test_gltf_input import BASE, BLOB, SCENE, glb, glb_doc, write
-
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
     counts = {"loaded": 0, "refused": 0}
     good_glb = glb(glb_doc(), BLOB)
