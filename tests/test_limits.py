@@ -381,7 +381,7 @@ def test_the_documented_defaults():
 
     assert (LIGHTS.variable, LIGHTS.default) == ("FXVAL_MAX_LIGHTS", 64)
     assert (TRIANGLES.variable, TRIANGLES.default) == ("FXVAL_MAX_TRIANGLES", 4_000_000)
-    assert (TEXTURE_PIXELS.variable, TEXTURE_PIXELS.default) == ("FXVAL_MAX_TEXTURE_PIXELS", 8192 * 8192)
+    assert (TEXTURE_PIXELS.variable, TEXTURE_PIXELS.default) == ("FXVAL_MAX_TEXTURE_PIXELS", 16384 * 16384)
     assert (MAX_PIXELS_VARIABLE, DEFAULT_MAX_PIXELS) == ("FXVAL_MAX_PIXELS", 8192 * 8192)
 
 

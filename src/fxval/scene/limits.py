@@ -10,10 +10,12 @@ for and an environment variable that raises (or lowers) it:
 ``FXVAL_MAX_TRIANGLES`` (default 4,000,000)
     Triangles of all meshes together. The triangles of the built-in shapes are counted from their keys
     when the scene is loaded, before a mesh is made; those of mesh files as each file is read.
-``FXVAL_MAX_TEXTURE_PIXELS`` (default 67,108,864: one 8192x8192 texture)
-    Pixels of all textures together (scene materials', glTF and OBJ files' own), each image's declared
-    size counted before it is decoded (:func:`fxval.imageio.pixel_allowance`). Each texture pixel takes
-    16 bytes of memory as linear float32 RGB and alpha.
+``FXVAL_MAX_TEXTURE_PIXELS`` (default 268,435,456: 256 textures of 1024x1024)
+    Pixels of all textures together (scene materials', glTF and OBJ files' own; a material's copy of an
+    image counts again), each image's declared size counted before it is decoded
+    (:func:`fxval.imageio.pixel_allowance`). Each texture pixel takes 16 bytes of memory as linear float32
+    RGB and alpha, so the default is about 4 GB: a Sponza-class scene (about a hundred materials over a few
+    dozen 1024x1024 images) fits.
 
 The resolution is limited on its own (:func:`fxval.case.check_resolution`), and each image read by the
 pixel budget ``FXVAL_MAX_PIXELS`` (:func:`fxval.imageio.max_image_pixels`).
@@ -67,7 +69,7 @@ class Limit:
 
 LIGHTS = Limit("lights", 64, "FXVAL_MAX_LIGHTS")
 TRIANGLES = Limit("triangles", 4_000_000, "FXVAL_MAX_TRIANGLES")
-TEXTURE_PIXELS = Limit("texture pixels", 8192 * 8192, "FXVAL_MAX_TEXTURE_PIXELS")
+TEXTURE_PIXELS = Limit("texture pixels", 16384 * 16384, "FXVAL_MAX_TEXTURE_PIXELS")
 LIMITS = (LIGHTS, TRIANGLES, TEXTURE_PIXELS)
 
 
