@@ -164,11 +164,12 @@ def test_a_run_in_memory_and_a_case_result_look_up(runs):
     ("{not json", "not a results.json of fxval"),
     ("[1, 2]", "no schema_version and cases"),
     ('{"schema_version": 99, "cases": []}', "schema_version 99 is newer"),
-    ('{"schema_version": 4, "cases": [{"variant": "v"}]}', "cases[0]: 'effect' is missing"),
+    ('{"schema_version": 4, "cases": [{"variant": "v"}]}', "cases[0].effect: missing"),
     ('{"schema_version": 4, "cases": [{"effect": "e", "variant": "v", "scene": "s", "mode": "m", '
-     '"resolution": [1]}]}', "cases[0]: 'resolution' is not [width, height]"),
+     '"resolution": [1]}]}', "cases[0].resolution[1]: missing"),
     ('{"schema_version": 4, "cases": [{"effect": "e", "variant": "v", "scene": "s", "mode": "m", '
-     '"resolution": [1, 1], "status": "great"}]}', "status 'great'"),
+     '"resolution": [1, 1], "status": "great"}]}',
+     "cases[0].status: Input should be 'pass', 'fail', 'unjudged' or 'error' (got \"great\")"),
 ])
 def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, content, needle):
     bad = tmp_path / "bad.json"

@@ -21,13 +21,12 @@ longer run is no pass); a case added in NEW that does not pass. ``fxval diff`` e
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fxval.approved import JUDGED, tolerance
-from fxval.errors import InputError
+from fxval.resultsfile import check_results, read_results, results_file
 
 __all__ = ["MetricMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser", "cmd_diff"]
 
@@ -151,54 +150,10 @@ def _number(value) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
-def _results_file(path: Path) -> Path:
-    if path.is_dir():
-        path = path / "results.json"
-        if not path.is_file():
-            raise InputError(f"{path.parent}: no results.json in this folder (give a report folder of fxval "
-                             "or a results.json)")
-    elif not path.exists():
-        raise InputError(f"{path}: no such file or folder")
-    return path
-
-
-def _checked_case(case, path: Path, index: int) -> dict:
-    where = f"{path}: cases[{index}]"
-    if not isinstance(case, dict):
-        raise InputError(f"{where}: not an object")
-    for name in ("effect", "variant", "scene", "mode"):
-        if not isinstance(case.get(name), str):
-            raise InputError(f"{where}: '{name}' is missing or not a string")
-    res = case.get("resolution")
-    if not (isinstance(res, list) and len(res) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
-                                                              for v in res)):
-        raise InputError(f"{where}: 'resolution' is not [width, height]")
-    for name in ("metrics", "noise_floor", "figures"):
-        if not isinstance(case.get(name, {}) or {}, dict):
-            raise InputError(f"{where}: '{name}' is not an object")
-    status = case.get("status") or ("pass" if case.get("passed") is True else "fail")
-    if status not in STATUS_RANK:
-        raise InputError(f"{where}: status '{status}' is not one of {', '.join(STATUS_RANK)}")
-    return {**case, "status": status}
-
-
 def load_run(path) -> dict:
     """The results.json of ``path`` (the file, or a report folder holding it), checked; bad input is one
-    :class:`InputError` naming the file and what is wrong."""
-    from fxval.results import SCHEMA_VERSION
-
-    path = _results_file(Path(path))
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as err:
-        raise InputError(f"{path}: not a results.json of fxval ({' '.join(str(err).split())})") from None
-    version = doc.get("schema_version") if isinstance(doc, dict) else None
-    if not isinstance(version, int) or isinstance(version, bool) or not isinstance(doc.get("cases"), list):
-        raise InputError(f"{path}: not a results.json of fxval (no schema_version and cases)")
-    if version > SCHEMA_VERSION:
-        raise InputError(f"{path}: results.json schema_version {version} is newer than this fxval reads "
-                         f"({SCHEMA_VERSION}); upgrade fxval")
-    return {**doc, "cases": [_checked_case(c, path, i) for i, c in enumerate(doc["cases"])]}
+    :class:`InputError` naming the file and what is wrong (:func:`fxval.resultsfile.read_results`)."""
+    return read_results(path)
 
 
 def _as_run(run) -> tuple[dict, str, Path | None]:
@@ -208,9 +163,9 @@ def _as_run(run) -> tuple[dict, str, Path | None]:
     if isinstance(run, RunResult):
         return run.to_json(), "(this run)", None
     if isinstance(run, dict):
-        return run, "(given)", None
-    path = _results_file(Path(run))
-    return load_run(path), str(run), path.resolve().parent
+        return check_results(run, "(given)"), "(given)", None
+    path = results_file(Path(run))
+    return read_results(path), str(run), path.resolve().parent
 
 
 def _direction(metric: str, old: float | None, new: float | None, bounds: dict[str, float]) -> str:
