@@ -142,8 +142,18 @@ def _exit_status(result) -> int:
     return 0 if result.passed and result.cases else EXIT_FAILED
 
 
-def _split(text: str | None) -> list[str] | None:
-    return [t.strip() for t in text.split(",") if t.strip()] if text else None
+def _split(text: str | None, option: str) -> list[str] | None:
+    """The names of a comma-separated ``option`` (None when it is not given). An empty name (``""``,
+    ``","``, ``"shading,,bloom"``) is refused: read as "no names", it would run every case instead."""
+    if text is None:
+        return None
+    names = [t.strip() for t in text.split(",")]
+    if not all(names):
+        raise InputError(f"{option} {text!r}: an empty name (give comma-separated names, e.g. shading,bloom)")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InputError(f"{option} {text!r}: '{twice[0]}' is given twice")
+    return names
 
 
 def cmd_run(args) -> int:
@@ -156,8 +166,10 @@ def cmd_run(args) -> int:
 
     project = load_project(Path.cwd())  # [tool.fxval] of the nearest pyproject.toml: variants, thresholds
     register_project_variants(project)
-    specs = plan(_split(args.effects), scene=args.scene, variants=_split(args.variants),
-                 resolution=parse_resolution(args.res), quality=args.quality, mode=args.mode)
+    specs = plan(_split(args.effects, "--effects"), scene=args.scene,
+                 variants=_split(args.variants, "--variants"), resolution=parse_resolution(args.res),
+                 quality=args.quality, mode=args.mode)
+    thresholds = _threshold_options(args)
     _print_skipped(args)
     _junit_target(args)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
@@ -166,7 +178,7 @@ def cmd_run(args) -> int:
                         realtime=args.farm_realtime, project=project, quiet=args.quiet)
     result = run(specs, out, cache=cache, engine=engine, quiet=args.quiet, exr=args.exr,
                  command=command_line() or _reproduce(args),
-                 project=project, threshold_options=_threshold_options(args), approved=_approved(args, project),
+                 project=project, threshold_options=thresholds, approved=_approved(args, project),
                  compare_to=Path(args.compare_to) if args.compare_to else None)
     console = Console()
     if not console.is_terminal:
@@ -189,10 +201,11 @@ def _print_skipped(args) -> None:
 
 
 def _threshold_options(args) -> list[str]:
-    from fxval.config import parse_threshold_option
+    """``--threshold`` options checked before anything renders: their syntax, bound name, effect and variant
+    (a scene they name is checked against each case's scene when its bounds are resolved, also before)."""
+    from fxval.config import check_threshold_options
 
-    for text in args.threshold:
-        parse_threshold_option(text)  # bad input before anything renders
+    check_threshold_options(args.threshold)
     return list(args.threshold)
 
 
@@ -289,14 +302,15 @@ def cmd_sweep(args) -> int:
     import shlex
 
     from fxval.run import command_line, parse_resolution, run
-    from fxval.sweep import grid_specs, parse_param
+    from fxval.sweep import grid_specs, parse_grid
 
     project = load_project(Path.cwd())
     register_project_variants(project)
-    grid = dict(parse_param(text) for text in args.param)
+    grid = parse_grid(args.param)
     specs = grid_specs(args.effect, args.variant, grid, scene=args.scene, resolution=parse_resolution(args.res),
                        quality=args.quality, mode=args.mode)
     _check_best_options(args)
+    thresholds = _threshold_options(args)
     _junit_target(args)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     command = command_line() or shlex.join(
@@ -308,7 +322,7 @@ def cmd_sweep(args) -> int:
     engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, metrics=args.farm_metrics,
                         realtime=args.farm_realtime, project=project, quiet=args.quiet)
     # One engine for every round of a --best search and the report's run: a farm's workers keep their scenes.
-    judging = {"project": project, "threshold_options": _threshold_options(args), "approved": _approved(args, project),
+    judging = {"project": project, "threshold_options": thresholds, "approved": _approved(args, project),
                "engine": engine, "keep_engine": True}
     sweep = {"effect": args.effect, "variant": args.variant, "params": grid}
     try:

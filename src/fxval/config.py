@@ -153,39 +153,73 @@ def _check_bound(name: str, bound, where: str) -> None:
         raise InputError(f"{where}: bound must be a finite number, got {bound!r}")
 
 
-def check_threshold_names(cfg: "ProjectConfig") -> None:
-    """Every thresholds table names a known effect and one of its variants (after registration)."""
-    if not cfg.thresholds:
-        return
+def threshold_target_problem(effect_name: str, variant: str | None = None) -> str | None:
+    """Why thresholds of ``effect_name`` (and ``variant``) name nothing that runs (None when they name a
+    known effect and one of its variants): shared by the project file and ``--threshold``, so that a
+    misspelling is refused wherever it is written rather than silently judging nothing."""
     from fxval.effects import effects
 
     known = effects()
+    if effect_name not in known:
+        return f"names no effect '{effect_name}' (known: {', '.join(sorted(known))})"
+    names = known[effect_name].variants
+    if variant is not None and variant not in names:
+        return f"effect '{effect_name}' has no variant '{variant}' (known: {', '.join(sorted(names))})"
+    return None
+
+
+def threshold_scene_problem(key: str, scene: str) -> str | None:
+    """Why a scene-level threshold key ``key`` names no scene a case on ``scene`` (its name) can be on."""
+    from fxval.scene import scene_names
+
+    if key in scene_names() or key == scene:
+        return None
+    return f"names no scene '{key}' (this case's scene: {scene}; embedded: {', '.join(scene_names())})"
+
+
+def check_threshold_names(cfg: "ProjectConfig") -> None:
+    """Every thresholds table names a known effect and one of its variants (after registration)."""
     source = cfg.thresholds_source or cfg.source
     for effect_name, variants in cfg.thresholds.items():
-        if effect_name not in known:
-            raise InputError(f"{source}: thresholds table [{effect_name}] names no effect "
-                             f"(known: {', '.join(sorted(known))})")
-        names = known[effect_name].variants
+        problem = threshold_target_problem(effect_name)
+        if problem is not None:
+            raise InputError(f"{source}: thresholds table [{effect_name}] {problem}")
         for variant in variants:
-            if variant not in names:
-                raise InputError(f"{source}: thresholds table [{effect_name}.{variant}]: effect '{effect_name}' "
-                                 f"has no variant '{variant}' (known: {', '.join(sorted(names))})")
+            problem = threshold_target_problem(effect_name, variant)
+            if problem is not None:
+                raise InputError(f"{source}: thresholds table [{effect_name}.{variant}]: {problem}")
 
 
 def check_threshold_scenes(cfg: "ProjectConfig", effect_name: str, variant: str, scene: str) -> None:
     """The scene-level tables of ``effect_name.variant`` name an embedded scene or ``scene``."""
     table = cfg.thresholds.get(effect_name, {}).get(variant, {})
-    scenes = sorted(k for k, v in table.items() if isinstance(v, dict))
-    if not scenes:
-        return
-    from fxval.scene import scene_names
+    for key in sorted(k for k, v in table.items() if isinstance(v, dict)):
+        problem = threshold_scene_problem(key, scene)
+        if problem is not None:
+            raise InputError(f"{cfg.thresholds_source or cfg.source}: thresholds table "
+                             f"[{effect_name}.{variant}.{key}] {problem}")
 
-    known = set(scene_names()) | {scene}
-    for key in scenes:
-        if key not in known:
-            raise InputError(
-                f"{cfg.thresholds_source or cfg.source}: thresholds table [{effect_name}.{variant}.{key}] names "
-                f"no scene (this case's scene: {scene}; embedded: {', '.join(scene_names())})")
+
+def check_threshold_options(texts, scene: str | None = None) -> list:
+    """Every ``--threshold`` of ``texts`` parsed (:func:`parse_threshold_option`), naming a known effect and
+    variant, and (given ``scene``, the name of the scene a case runs on) an embedded scene or ``scene``;
+    one target and bound name given twice is refused, since one of the two would be ignored. Returns
+    ``(text, parsed)`` pairs."""
+    parsed, seen = [], {}
+    for text in texts:
+        (effect_name, variant, scene_key), name, bound = parse_threshold_option(text)
+        problem = threshold_target_problem(effect_name, variant)
+        if problem is None and scene_key is not None and scene is not None:
+            problem = threshold_scene_problem(scene_key, scene)
+        if problem is not None:
+            raise InputError(f"threshold '{text}': {problem}")
+        key = (effect_name, variant, scene_key, name)
+        if key in seen:
+            target = "/".join(k for k in key[:3] if k)
+            raise InputError(f"threshold '{text}': '{name}' of {target} is given twice (also by '{seen[key]}')")
+        seen[key] = text
+        parsed.append((text, ((effect_name, variant, scene_key), name, bound)))
+    return parsed
 
 
 def find_pyproject(start: Path) -> Path | None:
@@ -293,7 +327,10 @@ def parse_threshold_option(text: str) -> tuple[tuple[str, str, str | None], str,
         ) from None
     from fxval.effects import parse_threshold
 
-    parse_threshold(name.strip())
+    try:
+        parse_threshold(name.strip())
+    except InputError as err:
+        raise InputError(f"threshold '{text}': {err}") from None
     scene = parts[2] if len(parts) == 3 else None
     return (parts[0], parts[1], scene), name.strip(), bound
 
@@ -377,7 +414,7 @@ def register_project_variants(cfg: ProjectConfig) -> list[tuple[str, str]]:
     """
     if not cfg.variant_files and not cfg.thresholds:
         return []  # keep pytest sessions of projects without fxval variants free of fxval's heavy imports
-    from fxval.effects import effects, register_variant
+    from fxval.effects import effects, register_variant, registered_variant
 
     added = []
     for path in cfg.variant_files:
@@ -385,6 +422,13 @@ def register_project_variants(cfg: ProjectConfig) -> list[tuple[str, str]]:
             known = effects()
             if effect_name not in known:  # named here, with the file that declares it
                 raise InputError(f"{where}: unknown effect '{effect_name}' (known: {', '.join(sorted(known))})")
+            if (effect_name, variant.name) in added:
+                raise InputError(f"{where}: variant '{variant.name}' of effect '{effect_name}' is declared twice")
+            # A project's variant of a built-in's (or an entry point's) name would silently replace it; one
+            # registered before is this project's own, read again.
+            if variant.name in known[effect_name].variants and registered_variant(effect_name, variant.name) is None:
+                raise InputError(f"{where}: effect '{effect_name}' already has a variant '{variant.name}' (not "
+                                 "the project's); give the project's variant another name")
             register_variant(effect_name, variant)
             added.append((effect_name, variant.name))
     check_threshold_names(cfg)
@@ -475,13 +519,14 @@ def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
     merged: dict = {}
     for b in stock_bounds(case, scene) + (approved.bounds(case, scene_digest, scene) if approved else []):
         _merge_keeping_accuracy(merged, b)
+    strict = strict_scenes if strict_scenes is not None else marker is None
     if project is not None:
-        if strict_scenes if strict_scenes is not None else marker is None:
+        if strict:
             check_threshold_scenes(project, case.effect, case.variant, scene)
         table = bounds_from(project_bounds(project, case.effect, case.variant, scene), source="project",
                             where=project.thresholds_source or project.source)
         merged.update({b.name: b for b in table})
-    parsed = [(text, parse_threshold_option(text)) for text in command_line]
+    parsed = check_threshold_options(command_line, scene if strict else None)
     for scene_level in (False, True):  # a scene's own bound beats the variant-wide one
         for text, ((e, v, s), name, bound) in parsed:
             if e == case.effect and v == case.variant and (s == scene if scene_level else s is None):

@@ -460,6 +460,12 @@ def register_variant(effect: str, variant: Variant) -> None:
     effects.cache_clear()
 
 
+def registered_variant(effect: str, name: str) -> Variant | None:
+    """The variant ``name`` of ``effect`` that :func:`register_variant` added (None for a built-in one, an
+    entry point's, or none at all)."""
+    return _EXTRA_VARIANTS.get(effect, {}).get(name)
+
+
 def unregister_variant(effect: str, name: str) -> None:
     _EXTRA_VARIANTS.get(effect, {}).pop(name, None)
     effects.cache_clear()
@@ -501,7 +507,12 @@ def effects() -> dict[str, Effect]:
 
     found: dict[str, Effect] = {}
     for effect in declarations(pkg, "EFFECT", Effect):
-        extra = {**_entry_point_variants().get(effect.name, {}), **_EXTRA_VARIANTS.get(effect.name, {})}
+        entry_points = _entry_point_variants().get(effect.name, {})
+        shadowed = sorted(set(entry_points) & set(effect.variants))
+        if shadowed:  # it would silently replace the built-in variant that bounds and baselines were made for
+            raise InputError(f"entry points ({ENTRY_POINT_GROUP}) add variant '{shadowed[0]}' to effect "
+                             f"'{effect.name}', which has a built-in variant of that name; give it another name")
+        extra = {**entry_points, **_EXTRA_VARIANTS.get(effect.name, {})}
         if extra:
             effect = dataclasses.replace(effect, variants={**effect.variants, **extra})
         found[effect.name] = effect

@@ -382,10 +382,9 @@ def pytest_sessionstart(session):
     fx.output_folder()  # a --fxval-report folder that fxval may not replace is refused before any test runs
     try:
         fx.project
-        for text in option(session.config, "fxval_thresholds") or []:
-            from fxval.config import parse_threshold_option
+        from fxval.config import check_threshold_options
 
-            parse_threshold_option(text)
+        check_threshold_options(option(session.config, "fxval_thresholds") or [])
     except InputError as err:
         raise pytest.UsageError(f"fxval: {err}") from None
 

@@ -20,20 +20,32 @@ CHARTED = (("ssim", "SSIM"), ("relmse", "relMSE"), ("flip", "FLIP"), ("ms", "rea
 
 
 def parse_param(text: str) -> tuple[str, list[float]]:
-    """'radius=0.5,1,2' -> ('radius', [0.5, 1.0, 2.0])."""
+    """'radius=0.5,1,2' -> ('radius', [0.5, 1.0, 2.0]). An empty value ('1,,2', '1,') is refused rather than
+    skipped: it is a typo, and the grid would silently lack a point."""
     name, sep, values = text.partition("=")
+    items = [v.strip() for v in values.split(",")]
     try:
-        if not sep or not name.strip():
+        if not sep or not name.strip() or not all(items):
             raise ValueError
-        parsed = [float(v) for v in values.split(",") if v.strip()]
-        if not parsed:
-            raise ValueError
+        parsed = [float(v) for v in items]
     except ValueError:
         raise InputError(f"--param '{text}': expected NAME=VALUE[,VALUE...], e.g. radius=0.5,1,2") from None
-    bad = [v for v in values.split(",") if v.strip() and not math.isfinite(float(v))]
+    bad = [v for v in items if not math.isfinite(float(v))]
     if bad:
-        raise InputError(f"--param '{text}': value '{bad[0].strip()}' of '{name.strip()}' is not a finite number")
+        raise InputError(f"--param '{text}': value '{bad[0]}' of '{name.strip()}' is not a finite number")
     return name.strip(), parsed
+
+
+def parse_grid(texts: list[str]) -> dict[str, list[float]]:
+    """The grid of ``--param`` options, by parameter name; a name given twice is refused (the later one
+    would silently replace the earlier)."""
+    grid: dict[str, list[float]] = {}
+    for text in texts:
+        name, values = parse_param(text)
+        if name in grid:
+            raise InputError(f"--param '{text}': parameter '{name}' given twice")
+        grid[name] = values
+    return grid
 
 
 def grid_specs(effect_name: str, variant: str, grid: dict[str, list[float]], *, scene: str | None,
