@@ -25,6 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fxval.errors import InputError
+from fxval.store import check_cache_folder
+
 
 def default_cache_location() -> Path | str:
     """``FXVAL_CACHE_DIR`` (a folder or a store URL, see :mod:`fxval.store`), else the user cache folder."""
@@ -101,8 +104,9 @@ class RenderCache:
             yield
             return
         folder = Path(self.root) / "claims" / key[:2]
+        check_cache_folder(folder, Path(self.root))
         folder.mkdir(parents=True, exist_ok=True)
-        fd = os.open(folder / f"{key}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        fd = _open_lock(folder / f"{key}.lock")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
             _HELD.add(key)
@@ -110,3 +114,24 @@ class RenderCache:
         finally:
             _HELD.discard(key)
             os.close(fd)  # closing the descriptor releases the lock
+
+
+def _open_lock(path: Path) -> int:
+    """A descriptor to ``flock`` for a claim: the lock file, made when missing. It is never followed where
+    it is a link (a link could make it create a file elsewhere): the link is replaced by the lock file. A
+    folder there (damage) is locked as it is, since flock locks any open file."""
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        try:
+            return os.open(path, flags, 0o666)
+        except IsADirectoryError:
+            return os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        except OSError:
+            if not path.is_symlink():
+                raise
+            path.unlink()  # the link's name is fxval's lock file; what it points to is left alone
+            return os.open(path, flags, 0o666)
+    except OSError as err:
+        raise InputError(f"render cache folder {path.parent.parent.parent}: {path} cannot be used as a claim's "
+                         f"lock file ({err.strerror}); not a cache of fxval (set --cache or FXVAL_CACHE_DIR to "
+                         "another folder)") from None

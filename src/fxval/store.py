@@ -31,6 +31,7 @@ import hashlib
 import json
 import os
 import secrets
+import stat
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -43,6 +44,13 @@ from fxval.files import atomic_write_bytes
 from fxval.outdir import _locked as folder_lock  # an flock of a folder: the one output folders land under
 
 ENTRY_SUFFIX = ".entry"
+# The folders fxval keeps in a local cache folder: entries (renders/KK/) and render claims (claims/KK/).
+CACHE_FOLDERS = ("renders", "claims")
+# An entry file is read only when it is a regular file of at most this many bytes (a render of 4K with
+# its extra outputs is a few hundred MB).
+ENTRY_SIZE_LIMIT = 8 * 2**30
+
+
 # Short timeouts and few retries: an unreachable store is reported in seconds, not after minutes of backoff.
 S3_DEFAULTS = {"config_kwargs": {"connect_timeout": 5, "read_timeout": 60, "retries": {"max_attempts": 3}}}
 
@@ -104,7 +112,8 @@ class LocalStore:
 
     def _probe(self) -> None:
         """Make the folder and write (and remove) a file in it, so that a cache that cannot be written is
-        found now, with its name, rather than after the first render."""
+        found now, with its name, rather than after the first render; and check that the folders fxval keeps
+        in it are folders (a cache whose structure is not fxval's is refused, never written into)."""
         where = f"render cache folder {self.root}"
         for p in [self.root, *self.root.parents]:
             if p.exists() or p.is_symlink():
@@ -120,28 +129,94 @@ class LocalStore:
             os.unlink(probe)
         except OSError as err:
             reason = "is read-only" if err.errno in (13, 30) else f"cannot be written ({err.strerror or err})"
+            if err.errno == 13 and not os.access(self.root, os.R_OK):
+                reason = "cannot be read or written (permission denied)"
             raise InputError(f"{where}: {reason} (set --cache or FXVAL_CACHE_DIR to a writable folder)") from None
+        if not os.access(self.root, os.R_OK | os.X_OK):
+            raise InputError(f"{where}: cannot be read (set --cache or FXVAL_CACHE_DIR to a readable folder)")
+        for name in CACHE_FOLDERS:
+            check_cache_folder(self.root / name, self.root)
 
     def paths(self, key: str) -> tuple[Path, Path]:
         folder = self.root / "renders" / key[:2]
         return folder / f"{key}.npz", folder / f"{key}.json"
 
     def read(self, key: str) -> Entry | None:
+        """The entry of ``key``, or None: missing, damaged (truncated, garbage, not a regular file, a folder
+        where its file should be) or not this key's. A folder of the cache's own layout that is not a folder
+        is an :class:`InputError` naming it."""
         data_path, meta_path = self.paths(key)
+        check_cache_folder(data_path.parent, self.root)
+        meta, data = entry_file(meta_path), entry_file(data_path)
+        if meta is None or data is None:
+            return None
         try:
-            record = json.loads(meta_path.read_bytes())
-            data = data_path.read_bytes()
-        except (OSError, ValueError):
+            record = json.loads(meta)
+        except (ValueError, RecursionError):
             return None
         return verified(key, record, data)
 
     def write(self, key: str, data: bytes, info: dict, *, replace: bool = True) -> None:
         data_path, meta_path = self.paths(key)
+        check_cache_folder(data_path.parent, self.root)
         data_path.parent.mkdir(parents=True, exist_ok=True)
         # Without the lock, two writers could leave one's arrays beside the other's record (a permanent miss).
         with folder_lock(data_path.parent):
+            blocked = [p for p in (data_path, meta_path) if not clear_entry_path(p)]
+            if blocked:  # a folder of files fxval did not write: left as it is, and this render not kept
+                _notice(f"render cache: {blocked[0]} is a folder that holds files, where an entry's file should "
+                        "be; the render is not stored (remove the folder to cache it)")
+                return
             atomic_write_bytes(data_path, data)
             atomic_write_bytes(meta_path, json.dumps(record_of(key, data, info), indent=1).encode())
+
+
+def check_cache_folder(folder: Path, root: Path) -> None:
+    """``folder`` (one of the cache's own, under ``root``) is a folder or absent; anything else is a cache
+    whose structure is not fxval's: an :class:`InputError` naming it (fxval writes nothing over it)."""
+    try:
+        mode = folder.stat().st_mode
+    except FileNotFoundError:
+        return
+    except OSError as err:
+        raise InputError(f"render cache folder {root}: {folder} cannot be used ({err.strerror}); not a cache of "
+                         "fxval (set --cache or FXVAL_CACHE_DIR to another folder)") from None
+    if not stat.S_ISDIR(mode):
+        raise InputError(f"render cache folder {root}: {folder} is not a folder, as fxval keeps it: not a cache "
+                         "of fxval (set --cache or FXVAL_CACHE_DIR to another folder)")
+
+
+def entry_file(path: Path) -> bytes | None:
+    """The bytes of an entry's file, or None when it is missing or not a regular file of at most
+    :data:`ENTRY_SIZE_LIMIT` bytes (opened without blocking: a FIFO or a device there is damage, a miss)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_size > ENTRY_SIZE_LIMIT:
+            return None
+        with os.fdopen(os.dup(fd), "rb") as f:
+            data = f.read(ENTRY_SIZE_LIMIT + 1)
+        return data if len(data) <= ENTRY_SIZE_LIMIT else None
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def clear_entry_path(path: Path) -> bool:
+    """Make ``path`` ready to be replaced by an entry's file: a file, a link or any other non-folder there is
+    replaced by the rename itself (a link is replaced, never written through), and an empty folder is
+    removed. False for a folder that holds anything, which is not fxval's to delete."""
+    if path.is_symlink() or not path.is_dir():
+        return True
+    try:
+        path.rmdir()
+    except OSError:
+        return False
+    return True
 
 
 def pack(key: str, data: bytes, info: dict) -> bytes:
@@ -155,7 +230,7 @@ def unpack(key: str, blob: bytes) -> Entry | None:
         return None
     try:
         record = json.loads(line)
-    except ValueError:
+    except (ValueError, RecursionError):
         return None
     return verified(key, record, data)
 
