@@ -570,12 +570,49 @@ def engine_for(*, cluster: str | None, workers, jobs=None, metrics: bool = False
     return open_engine(cluster=cluster, workers=workers, jobs=jobs, metrics=metrics, realtime=realtime, quiet=quiet)
 
 
+def check_cluster_address(address: str) -> None:
+    """``address`` has a scheme Dask has a transport for (its registry: tcp, tls, ws, wss, inproc, ucx, and
+    any a plugin adds; none given means tcp), else one :class:`InputError`, at once."""
+    from distributed.comm.addressing import parse_address
+    from distributed.comm.registry import backends
+
+    if not isinstance(address, str) or not address.strip():
+        raise InputError(f"--cluster {address!r}: expected a Dask scheduler address such as tcp://host:8786")
+    scheme, _ = parse_address(address)
+    if scheme not in backends:
+        raise InputError(f"--cluster {address}: unknown address scheme '{scheme}' (Dask's: "
+                         f"{', '.join(sorted(backends))}; e.g. tcp://host:8786)")
+
+
+def probe_scheduler(address: str) -> None:
+    """Connect to ``address`` once, with Dask's own comm and security settings, and close again; a
+    scheduler that does not answer, or an address Dask cannot use, is one :class:`InputError`. Probed
+    before a Client is made, because a Client that fails while it starts is left half made, and its
+    finaliser waits 10 s at exit and prints a traceback ('Exception ignored ... TimeoutError')."""
+    import asyncio
+
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    async def knock() -> None:
+        comm = await connect(address, timeout=CONNECT_TIMEOUT_S, **Security().get_connection_args("client"))
+        await comm.close()
+
+    try:
+        asyncio.run(knock())
+    except (OSError, ValueError, TypeError) as err:  # refused, timed out, or not an address Dask can use
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise InputError(f"--cluster {address}: no Dask scheduler answers there ({reason})") from None
+
+
 def _connect(address: str) -> DaskFarm:
     from distributed import Client
 
+    check_cluster_address(address)
+    probe_scheduler(address)
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-    except (OSError, ValueError, TypeError) as err:  # refused, timed out, or not an address
+    except (OSError, ValueError, TypeError) as err:  # it went away since the probe
         reason = " ".join(str(err).split()) or type(err).__name__
         raise InputError(f"--cluster {address}: no Dask scheduler answers there ({reason})") from None
     try:
