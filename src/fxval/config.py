@@ -50,7 +50,10 @@ What is checked, and when (every problem is one line naming the file, key or val
   the pytest plugin call before looking anything up): each declaration's types, its GLSL file (UTF-8), and
   that every thresholds table names a known effect and one of its variants (built-in, from an entry
   point, or the project's own): a misspelt ``[shading.negatve]`` is an error, not a variant that silently
-  passes unjudged.
+  passes unjudged. A project's variant may not take the name of a built-in variant (or an entry point's)
+  of its effect, nor be declared twice: it would silently replace the other. A command line's
+  ``--threshold`` (and pytest's ``--fxval-threshold``) is checked by the same functions
+  (:func:`check_threshold_options`), before anything renders, and one bound given twice is refused.
 * Per case (:func:`resolve_thresholds`), a scene-level table (a table inside a variant's table) must name
   an embedded scene or the scene the case runs on (the ``name`` of the ``--scene`` file). A scene file's
   name is only known once it is loaded, so this is where a misspelt scene key is found; ``fxval run`` and
@@ -510,9 +513,9 @@ def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
     """The bounds of one :class:`fxval.case.Case` on the scene named ``scene``, by name, later wins:
     effect default < approved file (``approved``) < project file < command line < marker.
 
-    ``strict_scenes``: whether the project's scene-level tables of this variant must name an embedded
-    scene or ``scene`` (default: yes, unless ``marker`` is given, as the pytest plugin does; see the module
-    docstring).
+    ``strict_scenes``: whether the project's scene-level tables of this variant, and the scenes that
+    ``command_line`` options name, must name an embedded scene or ``scene`` (default: yes, unless
+    ``marker`` is given, as the pytest plugin does; see the module docstring).
     """
     from fxval.judge import Bound, bounds_from
 

@@ -62,6 +62,9 @@ images, a figure that could not be measured) is written as null::
                    }  (paths relative to results.json; an error case has those it got to)
       }]
     }
+
+Every schema_version is read back (``fxval diff``, ``fxval run --compare-to``) through one validating
+reader, :mod:`fxval.resultsfile`.
 """
 
 from __future__ import annotations
