@@ -56,12 +56,22 @@ def _damage(kind: str, path: Path, outside: Path) -> None:
     elif kind == "link":  # to a file of the user's: the entry is replaced, the file is not written through
         path.unlink()
         path.symlink_to(outside)
+    elif kind == "wrong info":  # the record's info (not covered by the arrays' digest) edited
+        record_path = path.with_suffix(".json")
+        record = json.loads(record_path.read_text())
+        # Every value a string, and what a reader walks (timings, a bake's files and meshes) of another shape.
+        record["info"] = {k: "abc" for k in record["info"]} | {"timings_ms": [1], "meshes": 1,
+                                                               "files": {"/dev/zero": "x"}}
+        record_path.write_text(json.dumps(record))
 
 
-KINDS = ["truncated", "garbage", "wrong shape", "empty folder", "fifo", "deep", "link"]
+# Damage the store finds itself; "wrong info" (a record whose info is not what its reader reads) is found
+# by the reader (RenderCache.load's ``valid``), and is part of the run below.
+STORE_KINDS = ["truncated", "garbage", "wrong shape", "empty folder", "fifo", "deep", "link"]
+KINDS = [*STORE_KINDS, "wrong info"]
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", STORE_KINDS)
 @pytest.mark.parametrize("which", [0, 1])  # the arrays or the record
 def test_a_damaged_entry_is_a_miss_and_is_replaced_whole(tmp_path, kind, which):
     outside = tmp_path / "mine.txt"
@@ -76,6 +86,25 @@ def test_a_damaged_entry_is_a_miss_and_is_replaced_whole(tmp_path, kind, which):
     assert _stored(RenderCache(tmp_path / "cache"))
     assert path.is_file() and not path.is_symlink()
     assert outside.read_text() == "the user's"
+
+
+def test_a_derived_value_of_a_record_of_the_wrong_shape_is_computed_again(tmp_path):
+    from fxval import derived
+
+    cache = RenderCache(tmp_path / "cache")
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return derived.Derived(value={"relmse": 0.5})
+
+    derived.cached(cache, "metrics", inputs={"a": ARRAYS["color"]}, code="c", compute=compute)
+    [record_path] = (tmp_path / "cache" / "renders").rglob("*.json")
+    record = json.loads(record_path.read_text())
+    record["info"]["derived"]["computed_at"] = "abc"
+    record_path.write_text(json.dumps(record))
+    again = derived.cached(cache, "metrics", inputs={"a": ARRAYS["color"]}, code="c", compute=compute)
+    assert again.value == {"relmse": 0.5} and not again.cached and len(calls) == 2
 
 
 def test_a_folder_of_files_where_an_entry_should_be_is_left_alone(tmp_path, capfd):
@@ -154,6 +183,8 @@ def test_a_run_on_a_damaged_cache_renders_again_and_gives_the_same_metrics(tmp_p
     assert entries
     for i, npz in enumerate(entries):
         _damage(KINDS[i % len(KINDS)], npz if i % 2 else npz.with_suffix(".json"), outside)
+    for npz in entries[1::2]:  # the entries whose arrays were damaged: their records' info too
+        _damage("wrong info", npz, outside)
     second = _fxval(*RUN, "--out", "b", "--cache", "cache", cwd=tmp_path)
     assert second.returncode == 0, second.stderr
     a, b = (json.loads((tmp_path / d / "results.json").read_text())["cases"] for d in "ab")

@@ -46,6 +46,11 @@ def default_cache_dir() -> Path:
     return Path(platformdirs.user_cache_dir("fxval"))
 
 
+def is_number(value) -> bool:
+    """A real number (not a bool), as a cache entry's info holds timings."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def content_key(parts: dict) -> str:
     blob = json.dumps(parts, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
@@ -73,7 +78,10 @@ class RenderCache:
         # The folder that holds entries on this machine: the store itself, or the one it is read through.
         self.root = getattr(self.backend, "local", self.backend).root
 
-    def load(self, key: str) -> tuple[dict[str, np.ndarray], dict] | None:
+    def load(self, key: str, *, valid=None) -> tuple[dict[str, np.ndarray], dict] | None:
+        """The arrays and info of the entry of ``key``, or None (a miss). ``valid(arrays, info)``: whether
+        they have the shape the caller reads (the record's info is not covered by the arrays' digest, so a
+        damaged one is a miss, not a KeyError later)."""
         if self.refresh:
             return None
         entry = self.backend.read(key)
@@ -83,6 +91,8 @@ class RenderCache:
             with np.load(io.BytesIO(entry.data), allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
         except Exception:  # the digest matched, but the arrays are not an npz fxval wrote: a miss
+            return None
+        if valid is not None and not valid(arrays, entry.info):
             return None
         self.hits += 1
         return arrays, entry.info

@@ -144,6 +144,9 @@ def _hit(cache: RenderCache, key: str, identity: dict) -> Derived | None:
     record = info.get("derived")
     if not isinstance(record, dict) or {k: record.get(k) for k in identity} != identity or "value" not in record:
         return None  # not what these inputs and this code make: compute it again
+    when = record.get("computed_at", 0.0)
+    if isinstance(when, bool) or not isinstance(when, (int, float)):
+        return None  # a record of the wrong shape is damage: compute it again
     return Derived(value=_thawed(record["value"]), arrays={k: frozen(v) for k, v in arrays.items()}, cached=True,
                    computed_at=float(record.get("computed_at", 0.0)))
 

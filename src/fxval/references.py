@@ -226,6 +226,14 @@ class PendingReference:
         return self._result
 
 
+def reference_entry_valid(arrays: dict, info: dict) -> bool:
+    """Whether a cache entry has a reference's shape: its images and the info :func:`submit_reference`
+    reads."""
+    from fxval.cache import is_number
+
+    return bool(arrays) and is_number(info.get("seconds")) and isinstance(info.get("variant"), str)
+
+
 def submit_reference(
     prod: ReferenceProduct,
     geometry: SceneGeometry,
@@ -255,7 +263,7 @@ def submit_reference(
             progress(spp, spp)
         return ReferenceResult(images, info["seconds"], spp, seed, True, info["variant"])
 
-    hit = cache.load(key)
+    hit = cache.load(key, valid=reference_entry_valid)
     if hit is not None:
         done = cached(hit)
         return PendingReference(lambda: done)
@@ -264,7 +272,7 @@ def submit_reference(
     def finish() -> ReferenceResult:
         # One process renders a key at a time (two xdist workers, two runs); one that waited here reads it.
         with cache.claim(key):
-            hit = cache.load(key)
+            hit = cache.load(key, valid=reference_entry_valid)
             if hit is not None:
                 return cached(hit)
             result, seconds = rendering.wait()

@@ -69,6 +69,15 @@ def plan(
     return specs
 
 
+def realtime_entry_valid(arrays: dict, info: dict) -> bool:
+    """Whether a cache entry has a realtime frame's shape: its image and its timings in ms by pass."""
+    from fxval.cache import is_number
+
+    timings, when = info.get("timings_ms"), info.get("measured_at")
+    return ("image" in arrays and isinstance(timings, dict) and all(is_number(v) for v in timings.values())
+            and (when is None or is_number(when)))
+
+
 def environment() -> dict:
     from fxval.gl import renderer_info, timing_source
     from fxval.mitsuba_env import chosen
@@ -291,7 +300,7 @@ class Runner:
             "frames": list(FRAMES[spec.quality]), "gl": self.engine.gl if on_farm else renderer_info(),
             "code": code, "reference": derived.input_digest(ref.images) if spec.mode == "isolated" else None,
         })
-        hit = self.cache.load(key)
+        hit = self.cache.load(key, valid=realtime_entry_valid)
         if hit is not None:
             arrays, info = hit
             image = arrays.pop("image")

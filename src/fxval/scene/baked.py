@@ -40,6 +40,10 @@ def file_digests(paths: list[Path]) -> dict[str, str]:
 
 
 def _files_unchanged(recorded: dict) -> bool:
+    # The record is not covered by the entry's digest: only regular files are read (a FIFO or a device
+    # named there would block or never end).
+    if not all(isinstance(p, str) and Path(p).is_file() for p in recorded):
+        return False
     try:
         return file_digests([Path(p) for p in recorded]) == recorded
     except OSError:  # a file the bake read is gone
@@ -77,13 +81,23 @@ def store_baked(cache: RenderCache, geometry) -> None:
 
 def load_baked(cache: RenderCache, scene: Scene):
     """The SceneGeometry of ``scene`` from ``cache``, or None (no entry, or a file its bake read changed)."""
+    entry = cache.load(bake_key(scene))
+    if entry is None:
+        return None
+    files = entry[1].get("files", {})
+    if not isinstance(files, dict) or not _files_unchanged(files):
+        return None
+    try:
+        return _geometry_of(scene, *entry)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError):  # a record of the wrong shape: a miss
+        return None
+
+
+def _geometry_of(scene: Scene, arrays: dict, info: dict):
+    """The SceneGeometry a baked entry's ``arrays`` and ``info`` hold."""
     from fxval.scene.geometry import SceneGeometry, TriangleMesh
     from fxval.scene.textures import Texture
 
-    entry = cache.load(bake_key(scene))
-    if entry is None or not _files_unchanged(entry[1].get("files", {})):
-        return None
-    arrays, info = entry
     meshes = tuple(TriangleMesh(name=m["name"], material=m["material"],
                                 **{k: np.ascontiguousarray(arrays[f"mesh{i}.{k}"]) for k in MESH_ARRAYS})
                    for i, m in enumerate(info["meshes"]))
