@@ -152,3 +152,29 @@ def test_a_misspelt_threshold_option_is_a_usage_error_under_pytest(pytester):
     r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-threshold", "shadnig/blinn_phong:max_relmse=1")
     assert r.ret == pytest.ExitCode.USAGE_ERROR
     assert "names no effect 'shadnig'" in r.stderr.str()
+
+
+def test_an_entry_points_variant_of_a_built_in_name_is_refused(tmp_path):
+    """A package's variant (the ``fxval.variants`` entry-point group) named like a built-in one."""
+    import os
+    import textwrap
+
+    pkg = tmp_path / "site" / "warm_shading"
+    pkg.mkdir(parents=True)
+    shutil.copy(EXAMPLE / "glsl" / "studio_phong.glsl", pkg / "warm.glsl")
+    (pkg / "__init__.py").write_text(textwrap.dedent("""
+        from pathlib import Path
+        from fxval.effects import Param, Variant
+
+        def variants():
+            return [("shading", Variant("blinn_phong", Path(__file__).parent / "warm.glsl",
+                                        (Param("light_gain", 1.0),)))]
+    """))
+    dist = tmp_path / "site" / "warm_shading-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: warm-shading\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[fxval.variants]\nwarm = warm_shading:variants\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")} | {"PYTHONPATH": str(tmp_path / "site")}
+    proc = subprocess.run([*FXVAL, *RUN, "--effects", "shading"], capture_output=True, text=True, cwd=tmp_path,
+                          env=env, timeout=120)
+    _refused(proc, tmp_path, "entry points", "variant 'blinn_phong'", "built-in")
