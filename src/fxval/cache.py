@@ -25,6 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fxval.errors import InputError
+from fxval.store import check_cache_folder
+
 
 def default_cache_location() -> Path | str:
     """``FXVAL_CACHE_DIR`` (a folder or a store URL, see :mod:`fxval.store`), else the user cache folder."""
@@ -41,6 +44,11 @@ def default_cache_dir() -> Path:
     import platformdirs
 
     return Path(platformdirs.user_cache_dir("fxval"))
+
+
+def is_number(value) -> bool:
+    """A real number (not a bool), as a cache entry's info holds timings."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def content_key(parts: dict) -> str:
@@ -70,7 +78,10 @@ class RenderCache:
         # The folder that holds entries on this machine: the store itself, or the one it is read through.
         self.root = getattr(self.backend, "local", self.backend).root
 
-    def load(self, key: str) -> tuple[dict[str, np.ndarray], dict] | None:
+    def load(self, key: str, *, valid=None) -> tuple[dict[str, np.ndarray], dict] | None:
+        """The arrays and info of the entry of ``key``, or None (a miss). ``valid(arrays, info)``: whether
+        they have the shape the caller reads (the record's info is not covered by the arrays' digest, so a
+        damaged one is a miss, not a KeyError later)."""
         if self.refresh:
             return None
         entry = self.backend.read(key)
@@ -80,6 +91,8 @@ class RenderCache:
             with np.load(io.BytesIO(entry.data), allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
         except Exception:  # the digest matched, but the arrays are not an npz fxval wrote: a miss
+            return None
+        if valid is not None and not valid(arrays, entry.info):
             return None
         self.hits += 1
         return arrays, entry.info
@@ -101,8 +114,9 @@ class RenderCache:
             yield
             return
         folder = Path(self.root) / "claims" / key[:2]
+        check_cache_folder(folder, Path(self.root))
         folder.mkdir(parents=True, exist_ok=True)
-        fd = os.open(folder / f"{key}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        fd = _open_lock(folder / f"{key}.lock")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
             _HELD.add(key)
@@ -110,3 +124,24 @@ class RenderCache:
         finally:
             _HELD.discard(key)
             os.close(fd)  # closing the descriptor releases the lock
+
+
+def _open_lock(path: Path) -> int:
+    """A descriptor to ``flock`` for a claim: the lock file, made when missing. It is never followed where
+    it is a link (a link could make it create a file elsewhere): the link is replaced by the lock file. A
+    folder there (damage) is locked as it is, since flock locks any open file."""
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        try:
+            return os.open(path, flags, 0o666)
+        except IsADirectoryError:
+            return os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        except OSError:
+            if not path.is_symlink():
+                raise
+            path.unlink()  # the link's name is fxval's lock file; what it points to is left alone
+            return os.open(path, flags, 0o666)
+    except OSError as err:
+        raise InputError(f"render cache folder {path.parent.parent.parent}: {path} cannot be used as a claim's "
+                         f"lock file ({err.strerror}); not a cache of fxval (set --cache or FXVAL_CACHE_DIR to "
+                         "another folder)") from None
