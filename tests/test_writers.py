@@ -161,7 +161,13 @@ def test_each_writer_refuses_what_it_did_not_write(writer, variant, tmp_path, in
         assert (mine / "deep" / "case1.txt").read_text() == "more\n"
         return
     if writer.shape == "store" and variant == "user_folder":
-        pytest.skip("a cache of a structure that is not fxval's is the render cache's rule (fxval.store)")
+        # A cache folder is given to fxval to add its own entries (renders/, claims/) to: what was there
+        # before stays, byte for byte (fxval.store refuses only a folder whose own entries are not folders).
+        assert proc.returncode in (0, 1, 2), proc.stderr
+        after = _snapshot(tmp_path)
+        files = {k: v for k, v in before.items() if not stat.S_ISDIR(v[0])}  # folders gain fxval's entries
+        assert {k: after.get(k) for k in files} == files, "the cache changed a user's file"
+        return
     _assert_refused(writer, proc)
     assert _snapshot(tmp_path) == before, "a refused writer changed files"
     assert not list((tmp_path / "env-cache").rglob("*.npz")), "rendered before refusing"
