@@ -30,6 +30,8 @@ from fxval.files import atomic_write_bytes
 
 _PROBE = r"""
 import sys
+from fxval.processes import die_with_parent
+die_with_parent(int(sys.argv[2]))
 variant = sys.argv[1]
 import mitsuba as mi
 mi.set_variant(variant)
@@ -93,7 +95,7 @@ def _probe(variant: str, libllvm: str | None, timeout: float = 120.0) -> tuple[b
         env["DRJIT_LIBLLVM_PATH"] = libllvm
     try:
         proc = subprocess.run(
-            [sys.executable, "-c", _PROBE, variant],
+            [sys.executable, "-c", _PROBE, variant, str(os.getpid())],
             env=env,
             capture_output=True,
             text=True,

@@ -13,7 +13,8 @@ begun ahead of the one being finished (:meth:`fxval.run.Runner.run_cases`).
 
 The workers write nothing: renders and metrics come back to this process, which caches them as it always
 does. They ignore Ctrl-C (the terminal sends it to the whole process group): this process is interrupted,
-stops them and leaves no half-written output, as a run without workers does.
+stops them and leaves no half-written output, as a run without workers does. They die with this process,
+SIGKILL included (:func:`fxval.processes.die_with_parent`).
 
 ``--jobs 1`` (the default, and pytest's unless set) starts no worker: everything renders in this process,
 one thing after another, as before. With more, realtime frames are timed while the workers keep the other
@@ -54,7 +55,7 @@ class JobPool:
 
         self.jobs = jobs
         self._executor = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_worker_start)
+                                             initializer=_worker_start, initargs=(os.getpid(),))
         self._scenes: dict[str, bytes] = {}  # geometry digest -> the pickled geometry, made once per run
         self._variant: str | None = None
 
@@ -109,14 +110,17 @@ class PooledRendering:
 
 # ---- in a worker ----------------------------------------------------------------------------------------
 
-def _worker_start() -> None:
-    """A worker process: Ctrl-C is this process's parent's to handle, and the farm's per-worker set-up
-    (its own Dr.Jit kernel folder, for machines that share one over the network) is not wanted here: the
-    workers of one machine share the user's, as runs without workers do."""
+def _worker_start(parent_pid: int) -> None:
+    """A worker process: it dies with the run that started it (``parent_pid``: a SIGKILL of the run would
+    leave it blocked on its pipe forever otherwise), Ctrl-C is its parent's to handle, and the farm's
+    per-worker set-up (its own Dr.Jit kernel folder, for machines that share one over the network) is not
+    wanted here: the workers of one machine share the user's, as runs without workers do."""
     import signal
 
     from fxval import farm
+    from fxval.processes import die_with_parent
 
+    die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     farm._SET_UP.append(True)
 

@@ -1,0 +1,123 @@
+"""Nothing of a run is left running after it is killed, and a signal ends a run within seconds.
+
+Each test runs the real CLI in a subprocess, in a session of its own (as a CI job or a terminal would), and
+finds the run's processes through /proc by their session id.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+FXVAL = [sys.executable, "-m", "fxval.cli"]
+
+
+def _session(sid: int) -> dict[int, str]:
+    """pid -> command line of every live (not zombie) process in session ``sid``."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[3]) == sid and fields[0] != "Z":
+                found[int(entry.name)] = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError, ValueError):
+            pass
+    return found
+
+
+def _wait_until(condition, timeout: float, proc: subprocess.Popen | None = None) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        if proc is not None and proc.poll() is not None:
+            return False
+        time.sleep(0.05)
+    return condition()
+
+
+def _kill_session(sid: int) -> None:
+    """What a test started and left behind (a failing test's processes), so that the next test has the cores."""
+    for pid in _session(sid):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def test_a_sigkilled_jobs_run_leaves_no_process_behind(tmp_path):
+    """SIGKILL of the run only (as a CI timeout or the OOM killer does it): its pool workers and
+    multiprocessing's resource tracker go with it, within 5 s."""
+    env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")}  # cold: the workers have references to render
+    proc = subprocess.Popen([*FXVAL, "run", "--effects", "shading", "--res", "64x36", "--quiet", "--jobs", "2",
+                             "--out", str(tmp_path / "out")], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env=env, cwd=tmp_path, start_new_session=True)
+    try:
+        def workers() -> list[int]:
+            return [pid for pid, cmd in _session(proc.pid).items() if "spawn_main" in cmd]
+
+        assert _wait_until(lambda: len(workers()) >= 2, 120, proc), proc.communicate()[1][-2000:]
+        before = _session(proc.pid)
+        assert any("resource_tracker" in cmd for cmd in before.values()), before
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        _wait_until(lambda: not _session(proc.pid), 5)
+        assert _session(proc.pid) == {}, f"left running 5 s after the run was killed: {_session(proc.pid)}"
+    finally:
+        proc.kill()
+        _kill_session(proc.pid)
+
+
+def _heavy_scene(folder: Path) -> Path:
+    """A 327,680-triangle scanned-looking mesh (binary PLY) under two spotlights: one reference pass at
+    1280x720 is one Dr.Jit kernel of many seconds on this kind of machine."""
+    from fxval.scenegen import scan_mesh, scan_scene
+
+    scene = scan_scene(folder)
+    scan_mesh(7, subdivisions=7, radius=0.5).export(folder / "scan.ply")
+    scene["meshes"][1]["file"] = "scan.ply"
+    path = folder / "heavy.toml"
+    path.write_text(tomli_w.dumps(scene))
+    return path
+
+
+@pytest.mark.parametrize("signum, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_ends_a_run_within_seconds_even_inside_a_long_render(tmp_path, signum, status):
+    """The signal arrives while the main thread is inside a long call into C (the Dr.Jit kernel of the first
+    reference, which starts once the staging folder exists): the run ends within a few seconds, with the
+    signal's status, "fxval: interrupted" and no staging folder, instead of when the kernel returns."""
+    scene = _heavy_scene(tmp_path)
+    out = tmp_path / "out"
+    env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.Popen([*FXVAL, "run", "--effects", "shading", "--res", "1280x720", "--quiet", "--scene",
+                             str(scene), "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=env, cwd=tmp_path, start_new_session=True)
+    try:
+        def staged() -> bool:
+            return any(p.name.startswith(".fxval-stage-") for p in tmp_path.iterdir())
+
+        assert _wait_until(staged, 180, proc), proc.communicate()[1][-2000:]
+        time.sleep(5.0)  # the scene is in Mitsuba and its first kernel runs
+        assert proc.poll() is None, "the run ended before the signal: the render was not long enough"
+        sent = time.monotonic()
+        os.kill(proc.pid, signum)
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - sent
+        assert proc.returncode == status, err[-2000:]
+        assert took < 5.0, f"the run took {took:.1f} s to end after the signal"
+        assert err.strip().splitlines()[-1] == "fxval: interrupted"
+        assert "Traceback" not in err
+        assert not out.exists()
+        assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    finally:
+        proc.kill()
+        _kill_session(proc.pid)
