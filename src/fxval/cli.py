@@ -11,12 +11,11 @@ first).
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from fxval.errors import InputError, one_line
+from fxval.processes import SignalWatch, Terminated
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
@@ -466,20 +465,11 @@ COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": c
             "scene": lambda args: __import__("fxval.scene_info", fromlist=["cmd_scene"]).cmd_scene(args)}
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised in the main thread so that staging folders are removed as on Ctrl-C."""
-
-
-def _raise_terminated(signum, frame):
-    raise Terminated()
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    in_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers live there only
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
-        return COMMANDS[args.command](args)
+        with SignalWatch():  # a signal takes effect within seconds, even inside a long call into C
+            return COMMANDS[args.command](args)
     except InputError as err:
         if args.debug:
             raise
@@ -491,9 +481,6 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("fxval: interrupted", file=sys.stderr)
         return EXIT_TERMINATED
-    finally:
-        if in_main_thread:
-            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from fxval.errors import InputError
 from fxval.files import apply_umask_to_dir, atomic_write_bytes
+from fxval.processes import keep_on_forced_exit, remove_on_forced_exit
 
 MARKER = ".fxval-output.json"
 MARKER_FORMAT = 1
@@ -210,6 +211,7 @@ class OutputFolder:
                 remove_stale_stages(self.target, self.kind)
                 prefix = f"{_stage_prefix(self.target)}{os.getpid()}-"
                 self.staging = Path(tempfile.mkdtemp(prefix=prefix, dir=self.target.parent))
+                remove_on_forced_exit(self.staging)
                 apply_umask_to_dir(self.staging)
                 self._write_marker(set())
             except OSError as err:
@@ -236,6 +238,7 @@ class OutputFolder:
                                                       "files": []}))
                 os.replace(self.target, old / "previous")
             os.replace(self.staging, self.target)
+            keep_on_forced_exit(self.staging)
             self.staging = None
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
@@ -244,4 +247,5 @@ class OutputFolder:
     def discard(self) -> None:
         if self.staging is not None:
             shutil.rmtree(self.staging, ignore_errors=True)
+            keep_on_forced_exit(self.staging)
             self.staging = None

@@ -27,6 +27,7 @@ from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, 
 from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
 from fxval.names import safe_filename
+from fxval.processes import keep_on_forced_exit, remove_on_forced_exit
 from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
@@ -771,6 +772,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             target = output.stage()
         else:
             target = scratch = Path(tempfile.mkdtemp(prefix="fxval-"))
+            remove_on_forced_exit(scratch)
         with Progress(quiet) as progress:
             runner.prefetch(specs, progress)  # a farm's workers start on every reference at once
             cases = runner.run_cases(specs, bounds, target, progress)
@@ -787,6 +789,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
             output.discard()
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
+            keep_on_forced_exit(scratch)
 
 
 def _write_run(target: Path, result: RunResult, runner: Runner, sweep: dict | None,
