@@ -57,6 +57,7 @@ class JobPool:
         self._executor = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_worker_start, initargs=(os.getpid(),))
         self._scenes: dict[str, bytes] = {}  # geometry digest -> the pickled geometry, made once per run
+        self._unfinished: set = set()  # the futures of work the workers have not finished
         self._variant: str | None = None
 
     def variant(self) -> str:
@@ -77,8 +78,7 @@ class JobPool:
         geometry = request.geometry
         if geometry.digest not in self._scenes:
             self._scenes[geometry.digest] = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
-        future = self._executor.submit(_render_passes, chunk_tasks(request, self.variant()),
-                                       self._scenes[geometry.digest])
+        future = self._submit(_render_passes, chunk_tasks(request, self.variant()), self._scenes[geometry.digest])
         if progress is not None:
             future.add_done_callback(lambda f: f.cancelled() or f.exception() or progress(request.spp, request.spp))
         return PooledRendering(future, request.spp, self.variant())
@@ -88,9 +88,24 @@ class JobPool:
     def submit_metrics(self, ref, test, mask, *, code: str):
         """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref`` on a worker whose metric code
         digest is ``code`` (:func:`measured_by`): a future of (metrics as a dict, FLIP map)."""
-        return self._executor.submit(measured_by, code, ref, test, mask)
+        return self._submit(measured_by, code, ref, test, mask)
+
+    def _submit(self, function, *args):
+        future = self._executor.submit(function, *args)
+        self._unfinished.add(future)
+        future.add_done_callback(self._unfinished.discard)
+        return future
 
     def close(self) -> None:
+        """Stop the workers: at once where some of their work is unfinished (an interrupted or failed run,
+        which nothing waits for: a signal must end the run within seconds), else once they are idle."""
+        if self._unfinished:
+            terminate = getattr(self._executor, "terminate_workers", None)  # Python 3.14 and later
+            if terminate is not None:
+                terminate()
+            else:  # the executor's own table of its processes: no public way to reach them before 3.14
+                for process in list((self._executor._processes or {}).values()):
+                    process.terminate()
         self._executor.shutdown(wait=True, cancel_futures=True)
         self._scenes.clear()
 
