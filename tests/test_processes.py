@@ -121,3 +121,51 @@ def test_a_signal_ends_a_run_within_seconds_even_inside_a_long_render(tmp_path, 
     finally:
         proc.kill()
         _kill_session(proc.pid)
+
+
+def test_waiting_for_gl_work_leaves_the_other_threads_running():
+    """Waiting for a long draw (a software rasterizer does a frame's drawing there) lets the signal watch's
+    thread run: moderngl's own ``finish()`` keeps Python's global lock for the whole wait."""
+    import threading
+
+    import numpy as np
+
+    from fxval.gl import context, finish
+
+    ctx = context()
+    program = ctx.program(vertex_shader="#version 430\nin vec3 p;\nvoid main() { gl_Position = vec4(p, 1.0); }",
+                          fragment_shader="#version 430\nout vec4 colour;\nvoid main() {\n  float s = 0.0;\n"
+                                          "  for (int i = 0; i < 64; i++) s += sin(s + float(i));\n"
+                                          "  colour = vec4(s);\n}")
+    triangles = np.random.default_rng(0).uniform(-1.0, 1.0, size=(1500 * 3, 3)).astype("f4")
+    vertices = ctx.buffer(triangles.tobytes())
+    array = ctx.vertex_array(program, [(vertices, "3f", "p")])
+    target = ctx.simple_framebuffer((320, 180))
+    gaps: list[float] = []
+    done = threading.Event()
+
+    def tick() -> None:
+        last = time.monotonic()
+        while not done.is_set():
+            time.sleep(0.01)
+            now = time.monotonic()
+            gaps.append(now - last)
+            last = now
+
+    try:
+        target.use()
+        array.render()  # queued: the rasterizer's threads draw it while finish waits
+        ticker = threading.Thread(target=tick)
+        ticker.start()
+        started = time.monotonic()
+        finish(ctx)
+        took = time.monotonic() - started
+        done.set()
+        ticker.join()
+        if took < 0.5:  # a GPU, not a software rasterizer
+            pytest.skip(f"the draw took {took:.2f} s: too short to tell")
+        assert max(gaps) < 0.25, f"another thread waited {max(gaps):.2f} s of the {took:.2f} s wait"
+    finally:
+        done.set()
+        for resource in (array, vertices, program, target):
+            resource.release()

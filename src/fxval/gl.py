@@ -7,6 +7,9 @@ Nothing here knows an effect. Effects declare their passes as :class:`FrameShade
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import functools
 import re
 import statistics
 from contextlib import contextmanager
@@ -40,6 +43,34 @@ def _create_context():
 def context():
     """The process's one headless GL 4.3+ context (EGL), owned by the :func:`session`."""
     return session().ctx
+
+
+def finish(ctx) -> None:
+    """``ctx.finish()`` (wait until the GL work queued so far is done) with Python's global lock released.
+
+    moderngl keeps the lock through the wait, which on a software rasterizer is where a whole frame's drawing
+    happens: seconds on a large scene, during which no other thread of the process could run, the signal
+    watch (:class:`fxval.processes.SignalWatch`) included. ``glFinish`` called through ctypes waits without
+    it, in the same (current) context.
+    """
+    gl_finish = _gl_finish()
+    if gl_finish is None:
+        ctx.finish()
+    else:
+        gl_finish()
+
+
+@functools.lru_cache(maxsize=1)
+def _gl_finish():
+    """``glFinish`` of the current EGL context as a ctypes function (which releases the lock), or None."""
+    try:
+        egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+        egl.eglGetProcAddress.restype = ctypes.c_void_p
+        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+        address = egl.eglGetProcAddress(b"glFinish")
+    except (OSError, AttributeError):
+        return None
+    return ctypes.CFUNCTYPE(None)(address) if address else None
 
 
 def renderer_info() -> dict[str, str]:
@@ -389,7 +420,7 @@ class GpuSession:
                     continue
                 with timer.measure(name):
                     draw()
-        self.ctx.finish()
+        finish(self.ctx)
         return {k: v for k, v in timer.medians().items() if k != "total"}
 
     def release(self) -> None:
@@ -488,7 +519,7 @@ class GpuTimer:
         start = time.perf_counter()
         with query:
             yield
-            ctx.finish()
+            finish(ctx)
         wall_ms = (time.perf_counter() - start) * 1e3
         if self.recording:
             ms = wall_ms if timing_source() == "wall_clock" else query.elapsed / 1e6
