@@ -169,3 +169,42 @@ def test_waiting_for_gl_work_leaves_the_other_threads_running():
         done.set()
         for resource in (array, vertices, program, target):
             resource.release()
+
+
+def test_a_forced_exit_removes_the_staging_folder_and_any_temporary_file(tmp_path):
+    """The signal watch's own clean-up, where the main thread never returns from C: a blocking ``read``
+    that the kernel restarts after the signal (SA_RESTART), made through ctypes (no global lock held)."""
+    code = """
+import ctypes, os, signal, sys
+from pathlib import Path
+from fxval.files import atomic_target
+from fxval.processes import SignalWatch, remove_on_forced_exit
+
+staging = Path(sys.argv[1]) / ".fxval-stage-x"
+staging.mkdir()
+(staging / "results.json").write_text("{}")
+remove_on_forced_exit(staging)
+with SignalWatch(), atomic_target(Path(sys.argv[1]) / "entry.npz") as tmp:
+    signal.siginterrupt(signal.SIGTERM, False)
+    read_end, write_end = os.pipe()
+    print("waiting", flush=True)
+    ctypes.CDLL(None).read(read_end, ctypes.create_string_buffer(1), 1)  # never returns by itself
+"""
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline() == "waiting\n", proc.communicate()[1][-2000:]
+        assert len(list(tmp_path.iterdir())) == 2, list(tmp_path.iterdir())  # the staging folder, the temporary file
+        wchan = Path(f"/proc/{proc.pid}/wchan")  # what the main thread waits on in the kernel
+        if not _wait_until(lambda: "pipe" in wchan.read_text(), 3):
+            time.sleep(1.0)  # a kernel that does not say: long enough for the script to reach its read
+        sent = time.monotonic()
+        os.kill(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+        assert proc.returncode == 143, err
+        assert time.monotonic() - sent < 5.0
+        assert err.strip().splitlines() == ["fxval: interrupted"]
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        proc.kill()
+        _kill_session(proc.pid)

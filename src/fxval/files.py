@@ -16,6 +16,8 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
+from fxval.processes import keep_on_forced_exit, remove_on_forced_exit
+
 _umask_lock = threading.Lock()
 
 
@@ -48,6 +50,7 @@ def atomic_target(path: Path, *, fsync: bool = False) -> Iterator[Path]:
             break
         except FileExistsError:
             continue
+    remove_on_forced_exit(tmp)  # a signal that ends the process mid-write leaves no temporary file
     try:
         yield tmp
         if fsync:
@@ -61,6 +64,8 @@ def atomic_target(path: Path, *, fsync: bool = False) -> Iterator[Path]:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    finally:
+        keep_on_forced_exit(tmp)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

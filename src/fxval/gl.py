@@ -8,7 +8,6 @@ Nothing here knows an effect. Effects declare their passes as :class:`FrameShade
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import functools
 import re
 import statistics
@@ -64,7 +63,7 @@ def finish(ctx) -> None:
 def _gl_finish():
     """``glFinish`` of the current EGL context as a ctypes function (which releases the lock), or None."""
     try:
-        egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+        egl = ctypes.CDLL("libEGL.so.1")  # the library moderngl's EGL context was made with (glvnd's soname)
         egl.eglGetProcAddress.restype = ctypes.c_void_p
         egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
         address = egl.eglGetProcAddress(b"glFinish")

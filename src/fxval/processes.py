@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import ctypes.util
 import os
 import shutil
 import signal
@@ -42,7 +41,7 @@ def die_with_parent(parent_pid: int) -> None:
     process (fxval starts them from the main thread).
     """
     if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc = ctypes.CDLL(None, use_errno=True)  # the C library this interpreter runs on
         if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
             if os.getppid() != parent_pid:
                 os._exit(1)
@@ -120,9 +119,9 @@ class SignalWatch:
         read_end, write_end = os.pipe()
         os.set_blocking(write_end, False)  # the interpreter's C handler must never block on it
         self._pipe = (read_end, write_end)
+        # SIGINT keeps Python's own handler (KeyboardInterrupt), or SIG_IGN where fxval was started with it
+        # ignored (nohup, a shell's background job): an ignored signal writes nothing to the pipe.
         self._previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated)}
-        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started in the background (nohup, &)
-            self._previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.SIG_IGN)
         self._previous_wakeup = signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
         threading.Thread(target=self._watch, args=(read_end,), name="fxval-signal-watch", daemon=True).start()
         return self
