@@ -54,11 +54,12 @@ def _kill_session(sid: int) -> None:
             pass
 
 
-def test_a_sigkilled_jobs_run_leaves_no_process_behind(tmp_path):
-    """SIGKILL of the run only (as a CI timeout or the OOM killer does it): its pool workers and
-    multiprocessing's resource tracker go with it, within 5 s."""
+@pytest.mark.parametrize("engine", [["--jobs", "2"], ["--workers", "2"]], ids=["jobs", "dask-workers"])
+def test_a_sigkilled_run_leaves_no_process_behind(tmp_path, engine):
+    """SIGKILL of the run only (as a CI timeout or the OOM killer does it): its pool workers (or Dask's
+    nannies and workers) and multiprocessing's resource tracker go with it, within 5 s."""
     env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache")}  # cold: the workers have references to render
-    proc = subprocess.Popen([*FXVAL, "run", "--effects", "shading", "--res", "64x36", "--quiet", "--jobs", "2",
+    proc = subprocess.Popen([*FXVAL, "run", "--effects", "shading", "--res", "64x36", "--quiet", *engine,
                              "--out", str(tmp_path / "out")], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             env=env, cwd=tmp_path, start_new_session=True)
     try:
