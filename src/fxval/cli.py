@@ -5,7 +5,8 @@ failed, could not be computed (error), or is unjudged (no bound applies to it: a
 with no thresholds and no approved baseline; CI must not go green on nothing judged); 2 on bad input
 (one line on stderr naming the file, key or value and what is wrong; ``--debug`` adds the traceback),
 130 on SIGINT and 143 on SIGTERM ("fxval: interrupted"; the staging folder of the report is removed
-first).
+first), within seconds even inside a long render (:class:`fxval.processes.SignalWatch`). The processes a
+command starts (``--jobs`` workers, the Mitsuba probe) die with it, SIGKILL included.
 """
 
 from __future__ import annotations
@@ -467,8 +468,9 @@ COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": c
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    watch = SignalWatch()  # a signal takes effect within seconds, even inside a long call into C
     try:
-        with SignalWatch():  # a signal takes effect within seconds, even inside a long call into C
+        with watch:
             return COMMANDS[args.command](args)
     except InputError as err:
         if args.debug:
@@ -476,10 +478,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fxval: error: {one_line(str(err))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("fxval: interrupted", file=sys.stderr)
+        watch.say_interrupted()
         return EXIT_INTERRUPTED
     except Terminated:
-        print("fxval: interrupted", file=sys.stderr)
+        watch.say_interrupted()
         return EXIT_TERMINATED
 
 

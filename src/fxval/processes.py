@@ -99,11 +99,18 @@ def _raise_terminated(signum, frame):
 
 class SignalWatch:
     """SIGTERM raises :class:`Terminated` and SIGINT KeyboardInterrupt in the main thread, as usual, and a
-    watch thread ends the process :data:`GRACE_S` seconds after either if the main thread has not finished
-    by then (see the module docstring). Use it around a whole command, in the main thread::
+    watch thread ends the process :data:`GRACE_S` seconds after either if it is still there by then (see the
+    module docstring). A command that returns ends the watch; one that unwinds from a signal leaves it
+    running, so that the grace covers the process's exit too (a Dask cluster's shut-down, say). Use it
+    around a whole command, in the main thread, and say the interruption through it (once, whoever ends
+    the process)::
 
-        with SignalWatch():
-            return command(args)
+        watch = SignalWatch()
+        try:
+            with watch:
+                return command(args)
+        except (KeyboardInterrupt, Terminated):
+            watch.say_interrupted()
     """
 
     def __init__(self, grace_s: float = GRACE_S):
@@ -112,6 +119,14 @@ class SignalWatch:
         self._previous: dict = {}
         self._previous_wakeup = -1
         self._pipe: tuple[int, int] | None = None
+        self._said = threading.Lock()  # held once "fxval: interrupted" is written
+
+    def say_interrupted(self) -> None:
+        """Write "fxval: interrupted" to stderr, unless it was written already."""
+        if self._said.acquire(blocking=False):
+            sys.stderr.flush()
+            with contextlib.suppress(OSError):
+                os.write(2, b"fxval: interrupted\n")
 
     def __enter__(self) -> "SignalWatch":
         if threading.current_thread() is not threading.main_thread():
@@ -126,8 +141,9 @@ class SignalWatch:
         threading.Thread(target=self._watch, args=(read_end,), name="fxval-signal-watch", daemon=True).start()
         return self
 
-    def __exit__(self, *exc) -> None:
-        self._finished.set()
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        if exc_type is None or not issubclass(exc_type, (KeyboardInterrupt, Terminated)):
+            self._finished.set()
         if self._pipe is None:
             return
         signal.set_wakeup_fd(self._previous_wakeup)
@@ -148,9 +164,7 @@ class SignalWatch:
         finally:
             os.close(read_end)
 
-    @staticmethod
-    def _force_exit(signum: int) -> None:
+    def _force_exit(self, signum: int) -> None:
         remove_registered()
-        with contextlib.suppress(OSError):
-            os.write(2, b"fxval: interrupted\n")
+        self.say_interrupted()
         os._exit(128 + signum)
