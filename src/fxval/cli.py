@@ -5,18 +5,18 @@ failed, could not be computed (error), or is unjudged (no bound applies to it: a
 with no thresholds and no approved baseline; CI must not go green on nothing judged); 2 on bad input
 (one line on stderr naming the file, key or value and what is wrong; ``--debug`` adds the traceback),
 130 on SIGINT and 143 on SIGTERM ("fxval: interrupted"; the staging folder of the report is removed
-first).
+first), within seconds even inside a long render (:class:`fxval.processes.SignalWatch`). The processes a
+command starts (``--jobs`` workers, the Mitsuba probe) die with it, SIGKILL included.
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from fxval.errors import InputError, one_line
+from fxval.processes import SignalWatch, Terminated
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
@@ -487,34 +487,23 @@ COMMANDS = {"run": cmd_run, "info": cmd_info, "scenes": cmd_scenes, "effects": c
             "scene": lambda args: __import__("fxval.scene_info", fromlist=["cmd_scene"]).cmd_scene(args)}
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised in the main thread so that staging folders are removed as on Ctrl-C."""
-
-
-def _raise_terminated(signum, frame):
-    raise Terminated()
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    in_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers live there only
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
+    watch = SignalWatch()  # a signal takes effect within seconds, even inside a long call into C
     try:
-        return COMMANDS[args.command](args)
+        with watch:
+            return COMMANDS[args.command](args)
     except InputError as err:
         if args.debug:
             raise
         print(f"fxval: error: {one_line(str(err))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("fxval: interrupted", file=sys.stderr)
+        watch.say_interrupted()
         return EXIT_INTERRUPTED
     except Terminated:
-        print("fxval: interrupted", file=sys.stderr)
+        watch.say_interrupted()
         return EXIT_TERMINATED
-    finally:
-        if in_main_thread:
-            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,8 @@ begun ahead of the one being finished (:meth:`fxval.run.Runner.run_cases`).
 
 The workers write nothing: renders and metrics come back to this process, which caches them as it always
 does. They ignore Ctrl-C (the terminal sends it to the whole process group): this process is interrupted,
-stops them and leaves no half-written output, as a run without workers does.
+stops them and leaves no half-written output, as a run without workers does. They die with this process,
+SIGKILL included (:func:`fxval.processes.die_with_parent`).
 
 ``--jobs 1`` (the default, and pytest's unless set) starts no worker: everything renders in this process,
 one thing after another, as before. With more, realtime frames are timed while the workers keep the other
@@ -54,8 +55,9 @@ class JobPool:
 
         self.jobs = jobs
         self._executor = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_worker_start)
+                                             initializer=_worker_start, initargs=(os.getpid(),))
         self._scenes: dict[str, bytes] = {}  # geometry digest -> the pickled geometry, made once per run
+        self._unfinished: set = set()  # the futures of work the workers have not finished
         self._variant: str | None = None
 
     def variant(self) -> str:
@@ -76,8 +78,7 @@ class JobPool:
         geometry = request.geometry
         if geometry.digest not in self._scenes:
             self._scenes[geometry.digest] = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
-        future = self._executor.submit(_render_passes, chunk_tasks(request, self.variant()),
-                                       self._scenes[geometry.digest])
+        future = self._submit(_render_passes, chunk_tasks(request, self.variant()), self._scenes[geometry.digest])
         if progress is not None:
             future.add_done_callback(lambda f: f.cancelled() or f.exception() or progress(request.spp, request.spp))
         return PooledRendering(future, request.spp, self.variant())
@@ -87,9 +88,24 @@ class JobPool:
     def submit_metrics(self, ref, test, mask, *, code: str):
         """:func:`fxval.compare.compute_metrics` of ``test`` against ``ref`` on a worker whose metric code
         digest is ``code`` (:func:`measured_by`): a future of (metrics as a dict, FLIP map)."""
-        return self._executor.submit(measured_by, code, ref, test, mask)
+        return self._submit(measured_by, code, ref, test, mask)
+
+    def _submit(self, function, *args):
+        future = self._executor.submit(function, *args)
+        self._unfinished.add(future)
+        future.add_done_callback(self._unfinished.discard)
+        return future
 
     def close(self) -> None:
+        """Stop the workers: at once where some of their work is unfinished (an interrupted or failed run,
+        which nothing waits for: a signal must end the run within seconds), else once they are idle."""
+        if self._unfinished:
+            terminate = getattr(self._executor, "terminate_workers", None)  # Python 3.14 and later
+            if terminate is not None:
+                terminate()
+            else:  # the executor's own table of its processes: no public way to reach them before 3.14
+                for process in list((self._executor._processes or {}).values()):
+                    process.terminate()
         self._executor.shutdown(wait=True, cancel_futures=True)
         self._scenes.clear()
 
@@ -109,14 +125,17 @@ class PooledRendering:
 
 # ---- in a worker ----------------------------------------------------------------------------------------
 
-def _worker_start() -> None:
-    """A worker process: Ctrl-C is this process's parent's to handle, and the farm's per-worker set-up
-    (its own Dr.Jit kernel folder, for machines that share one over the network) is not wanted here: the
-    workers of one machine share the user's, as runs without workers do."""
+def _worker_start(parent_pid: int) -> None:
+    """A worker process: it dies with the run that started it (``parent_pid``: a SIGKILL of the run would
+    leave it blocked on its pipe forever otherwise), Ctrl-C is its parent's to handle, and the farm's
+    per-worker set-up (its own Dr.Jit kernel folder, for machines that share one over the network) is not
+    wanted here: the workers of one machine share the user's, as runs without workers do."""
     import signal
 
     from fxval import farm
+    from fxval.processes import die_with_parent
 
+    die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     farm._SET_UP.append(True)
 
