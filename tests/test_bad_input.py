@@ -754,3 +754,16 @@ def test_a_mesh_of_zero_area_triangles_only(tmp_path):
 def test_alpha_cutoff_without_a_texture(tmp_path):
     path = _write_scene(tmp_path, _scene("albedo = [0.7, 0.2, 0.2]", "albedo = [0.7, 0.2, 0.2]\nalpha_cutoff = 0.5"))
     _assert_bad_input(tmp_path, _run_case(tmp_path, scene=str(path)), "materials.red", "alpha_cutoff needs")
+
+
+@pytest.mark.parametrize("command", [["effects"], ["scenes"], ["diff", "--help"]])
+def test_a_closed_stdout_pipe_is_no_traceback(command, tmp_path):
+    """``fxval effects | head`` closes the pipe before fxval has written everything: that ends fxval quietly
+    with 141 (128 + SIGPIPE, as a shell reports it), never a BrokenPipeError traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "fxval.cli", *command], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=tmp_path, env={**os.environ, "HOME": str(tmp_path)})
+    proc.stdout.close()  # the reader goes away before the first byte
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert proc.returncode in (0, 141), (proc.returncode, err)

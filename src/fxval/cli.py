@@ -12,6 +12,7 @@ command starts (``--jobs`` workers, the Mitsuba probe) die with it, SIGKILL incl
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from fxval.processes import SignalWatch, Terminated
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a program stopped by a closed pipe
 EXR_HELP = ("write the obtained images as exact float32 EXRs, and the FLIP map as error.exr (default: half "
             "floats, a fifth of the size, and the FLIP map in error.png and the viewer)")
 
@@ -492,7 +494,9 @@ def main(argv: list[str] | None = None) -> int:
     watch = SignalWatch()  # a signal takes effect within seconds, even inside a long call into C
     try:
         with watch:
-            return COMMANDS[args.command](args)
+            status = COMMANDS[args.command](args)
+            sys.stdout.flush()  # a closed pipe is met here, in the handler below, rather than at exit
+            return status
     except InputError as err:
         if args.debug:
             raise
@@ -504,6 +508,10 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         watch.say_interrupted()
         return EXIT_TERMINATED
+    except BrokenPipeError:  # the reader of stdout went away (`fxval effects | head`): not an error of fxval's
+        # Python flushes stdout at exit: point it at /dev/null so that the flush cannot raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":
