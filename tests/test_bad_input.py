@@ -17,36 +17,13 @@ import numpy as np
 import pytest
 
 from fxval.cache import RenderCache
+from scene_texts import scene_toml
 
 EXIT_BAD_INPUT = 2
 
 # One camera, one spotlight, one material, one sphere: the smallest valid scene. Bad scenes are derived
 # from it by replacing one line (see ``_scene``), so each test changes exactly one thing.
-VALID_SCENE = """\
-name = "tiny"
-description = "one sphere under one spotlight"
-
-[camera]
-position = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov = 40.0
-
-[[lights]]
-name = "key"
-position = [0.0, 1.0, 4.0]
-target = [0.0, 0.0, 0.0]
-intensity = [20.0, 20.0, 20.0]
-
-[materials.red]
-albedo = [0.7, 0.2, 0.2]
-
-[[meshes]]
-name = "ball"
-shape = "sphere"
-radius = 1.0
-subdivisions = 2
-material = "red"
-"""
+VALID_SCENE = scene_toml("tiny", description="one sphere under one spotlight")
 
 
 def _scene(old: str | None = None, new: str | None = None) -> str:

@@ -24,6 +24,7 @@ import pytest
 from fxval.errors import InputError
 from fxval.scene.files import read_file_mesh
 from fxval.scene.load import load_scene
+from scene_texts import scene_toml
 
 POSITIONS = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], "<f4")
 UVS = np.array([[0, 0], [1, 0], [0, 1]], "<f4")
@@ -51,24 +52,8 @@ BASE = {
                   {"bufferView": 2, "componentType": 5125, "count": 3, "type": "SCALAR"}],
 }
 
-SCENE = """\
-name = "gltf_input"
-[camera]
-position = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov = 40.0
-[[lights]]
-name = "key"
-position = [0.0, 1.0, 4.0]
-target = [0.0, 0.0, 0.0]
-intensity = [20.0, 20.0, 20.0]
-[materials.grey]
-albedo = [0.5, 0.5, 0.5]
-[[meshes]]
-name = "tri"
-shape = "file"
-file = "{file}"
-"""
+SCENE = scene_toml("gltf_input", materials="[materials.grey]\nalbedo = [0.5, 0.5, 0.5]\n",
+                   meshes='[[meshes]]\nname = "tri"\nshape = "file"\nfile = "{file}"\n', separator="")
 
 
 def set_path(doc: dict, path: str, value) -> dict:

@@ -18,33 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scene_texts import scene_toml
 
 EXIT_BAD_INPUT = 2
 
-SCENE = """\
-name = "tiny"
-
-[camera]
-position = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov = 40.0
-
-[[lights]]
-name = "key"
-position = [0.0, 1.0, 4.0]
-target = [0.0, 0.0, 0.0]
-intensity = [20.0, 20.0, 20.0]
-
-[materials.red]
-albedo = [0.7, 0.2, 0.2]
-
-[[meshes]]
-name = "ball"
-shape = "sphere"
-radius = 1.0
-subdivisions = 2
-material = "red"
-"""
+SCENE = scene_toml("tiny")
 
 
 def _fxval(tmp_path: Path, *args: str, env: dict | None = None, memory_limit: int | None = None,

@@ -27,6 +27,7 @@ from fxval.errors import InputError
 from fxval.imageio import write_png
 from fxval.outdir import READS_ONLY, WRITERS, Writer
 from fxval.pytest_plugin import OPTIONS as PYTEST_OPTIONS
+from scene_texts import scene_toml
 
 FXVAL = [sys.executable, "-m", "fxval.cli"]
 PYTEST = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist"]
@@ -420,27 +421,4 @@ def test_the_preview_is_never_a_file_the_scene_reads(tmp_path):
     assert _snapshot(tmp_path) == before
 
 
-SCENE_WITH_TEXTURE = """\
-name = "textured"
-
-[camera]
-position = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov = 40.0
-
-[[lights]]
-name = "key"
-position = [0.0, 1.0, 4.0]
-target = [0.0, 0.0, 0.0]
-intensity = [20.0, 20.0, 20.0]
-
-[materials.red]
-albedo_texture = "tex.png"
-
-[[meshes]]
-name = "ball"
-shape = "sphere"
-radius = 1.0
-subdivisions = 2
-material = "red"
-"""
+SCENE_WITH_TEXTURE = scene_toml("textured", materials='[materials.red]\nalbedo_texture = "tex.png"\n')
