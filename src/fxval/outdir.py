@@ -343,7 +343,9 @@ def remove_stale_stages(target: Path, kind: str) -> list[Path]:
 
 
 @contextlib.contextmanager
-def _locked(folder: Path):
+def folder_lock(folder: Path):
+    """An exclusive ``flock`` of ``folder`` for the block: output folders land under it, and the render
+    cache's store takes the same lock for its own entries."""
     fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
@@ -403,7 +405,7 @@ class OutputFolder:
             raise RuntimeError("nothing staged")
         files = _files_under(self.staging) - {MARKER}
         self._write_marker(files, {name: _sha256(self.staging / name) for name in files})
-        with _locked(self.target.parent):
+        with folder_lock(self.target.parent):
             check_replaceable(self.target, option=self.option, kind=self.kind, inputs=self.inputs)  # still ours
             old = None
             if self.target.exists():

@@ -41,7 +41,7 @@ import xxhash
 
 from fxval.errors import InputError
 from fxval.files import atomic_write_bytes
-from fxval.outdir import _locked as folder_lock  # an flock of a folder: the one output folders land under
+from fxval.outdir import folder_lock
 
 ENTRY_SUFFIX = ".entry"
 # The folders fxval keeps in a local cache folder: entries (renders/KK/) and render claims (claims/KK/).
