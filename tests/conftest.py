@@ -1,3 +1,4 @@
+import signal
 from pathlib import Path
 
 import pytest
@@ -6,6 +7,14 @@ pytest_plugins = ["pytester"]
 
 # A user's project with its own pyproject.toml and [tool.fxval]; tests/test_plugin.py runs it as a user would.
 collect_ignore = ["example_project"]
+
+
+def pytest_configure(config):
+    # A suite started in the background of a non-interactive shell inherits SIGINT ignored, and so would every
+    # fxval it starts (an ignored signal stays ignored across exec): the Ctrl-C tests need fxval to hear SIGINT
+    # as it does from a terminal.
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_addoption(parser):

@@ -197,3 +197,15 @@ def test_a_run_on_a_damaged_cache_renders_again_and_gives_the_same_metrics(tmp_p
     c = json.loads((tmp_path / "c" / "results.json").read_text())["cases"]
     assert all(k["timings"]["reference_cached"] and k["timings"]["realtime_cached"] for k in c)
     assert [k["metrics"] for k in c] == [k["metrics"] for k in a]
+
+
+def test_an_entry_is_read_with_the_memory_its_file_needs(tmp_path):
+    """A cache hit under a memory limit (``ulimit -v`` on a CI runner): reading an entry asks for its own
+    size, not for the entry size limit (8 GiB) up front, which failed every warm run under such a limit."""
+    entry = tmp_path / "entry.npz"
+    entry.write_bytes(b"x" * 1000)
+    code = ("import resource, sys; from pathlib import Path; from fxval.store import entry_file; "
+            "resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30)); "
+            "sys.exit(0 if entry_file(Path(sys.argv[1])) == b'x' * 1000 else 3)")
+    proc = subprocess.run([sys.executable, "-c", code, str(entry)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr

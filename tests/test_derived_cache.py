@@ -38,8 +38,8 @@ class CountingCache(RenderCache):
         self.served: Counter = Counter()
         self.stored: Counter = Counter()
 
-    def load(self, key):
-        hit = super().load(key)
+    def load(self, key, *, valid=None):
+        hit = super().load(key, valid=valid)
         record = hit[1].get("derived") if hit is not None else None
         if isinstance(record, dict):
             if self.refuse_derived:

@@ -177,8 +177,8 @@ def cmd_run(args) -> int:
     specs = plan(_split(args.effects, "--effects"), scene=args.scene,
                  variants=_split(args.variants, "--variants"), resolution=parse_resolution(args.res),
                  quality=args.quality, mode=args.mode)
-    thresholds = _threshold_options(args)
     _print_skipped(args)
+    thresholds = _threshold_options(args)
     _junit_target(args)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     out = Path(args.out)

@@ -198,8 +198,10 @@ def entry_file(path: Path) -> bytes | None:
         if not stat.S_ISREG(info.st_mode) or info.st_size > ENTRY_SIZE_LIMIT:
             return None
         with os.fdopen(os.dup(fd), "rb") as f:
-            data = f.read(ENTRY_SIZE_LIMIT + 1)
-        return data if len(data) <= ENTRY_SIZE_LIMIT else None
+            # Read what the file holds (a read of the limit itself would ask for the limit's memory up front),
+            # and one byte more: a file that grew since fstat is being written by someone, a miss.
+            data = f.read(info.st_size + 1)
+        return data if len(data) == info.st_size else None
     except OSError:
         return None
     finally:
