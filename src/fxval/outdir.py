@@ -147,13 +147,37 @@ def _sha256(path: Path) -> str:
 
 
 def _changed(folder: Path, listed: dict[str, str | None]) -> list[str]:
-    """The listed files whose content is not what fxval wrote (a user's edit of a report's file)."""
+    """The listed files that are present and not provably as fxval wrote them: their content differs from the
+    recorded SHA-256 (a user's edit of a report's file), or the marker records no digest for them (a marker
+    of an older format, or one a user wrote, proves nothing about the file it names)."""
     changed = []
     for name, digest in sorted(listed.items()):
         path = folder / name
-        if digest is not None and path.is_file() and _sha256(path) != digest:
+        if not (path.exists() or path.is_symlink()):
+            continue
+        if digest is None or not path.is_file() or _sha256(path) != digest:
             changed.append(name)
     return changed
+
+
+def _folders_under(folder: Path) -> set[str]:
+    """Every folder below ``folder`` (not ``folder`` itself), as relative POSIX paths."""
+    found = set()
+    for root, dirs, _files in os.walk(folder):
+        rel = Path(root).relative_to(folder)
+        for name in dirs:
+            if not (Path(root) / name).is_symlink():
+                found.add((rel / name).as_posix())
+    return found
+
+
+def _parents_of(names: Iterable[str]) -> set[str]:
+    """Every folder that the relative POSIX paths ``names`` lie in (the root not counted)."""
+    parents = set()
+    for name in names:
+        parts = name.split("/")[:-1]
+        parents.update("/".join(parts[:i]) for i in range(1, len(parts) + 1))
+    return parents
 
 
 def _files_under(folder: Path) -> set[str]:
@@ -222,7 +246,9 @@ def check_replaceable(path: Path, *, option: str = "--out", kind: str = "report"
     if odd:
         raise _refuse(option, path, f"holds links or special files ({_listing(odd)}), which fxval never "
                                     "writes; move them away or give another folder")
-    foreign = sorted(found - set(listed) - {MARKER})
+    # A folder holding no file fxval listed is not fxval's either (a user's empty folder inside a report).
+    foreign = sorted((found - set(listed) - {MARKER})
+                     | (_folders_under(path) - _parents_of(name for name in listed if name in found)))
     if foreign:
         raise _refuse(option, path, f"holds files fxval did not write ({_listing(foreign)}); move them away or "
                                     "give another folder")
