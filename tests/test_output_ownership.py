@@ -6,6 +6,7 @@ checks run against the real marker and layout without rendering anything.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import os
@@ -16,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from fxval.errors import InputError
-from fxval.outdir import MARKER, OutputFolder, check_replaceable
+from fxval.outdir import MARKER, OutputFolder, check_replaceable, register_stage, remove_stale_stages
 
 FXVAL = [sys.executable, "-m", "fxval.cli"]
 
@@ -85,3 +86,37 @@ def test_a_folder_holding_no_listed_file_is_not_fxvals(tmp_path, folder):
     with pytest.raises(InputError, match=re.escape(folder)):
         check_replaceable(out)
     assert _tree(tmp_path) == before
+
+
+def _lookalike_stage(parent: Path, target_name: str, pid: int = 999999) -> Path:
+    """A user's folder named and marked like a staging folder of a dead process."""
+    digest = hashlib.sha256(target_name.encode()).hexdigest()[:10]
+    stage = parent / f".fxval-stage-{digest}-{pid}-mine"
+    stage.mkdir()
+    (stage / "thesis.txt").write_text("work\n")
+    (stage / MARKER).write_text(json.dumps({"fxval_output": 1, "kind": "report", "files": []}))
+    return stage
+
+
+def test_a_folder_that_merely_looks_like_a_stale_stage_is_left_alone(tmp_path):
+    stage = _lookalike_stage(tmp_path, "out")
+    assert remove_stale_stages(tmp_path / "out") == []
+    _report(tmp_path / "out", {"index.html": "<p>"})
+    assert (stage / "thesis.txt").read_text() == "work\n"
+    # A token copied from a real stage's marker proves nothing without fxval's record of that folder.
+    doc = json.loads((tmp_path / "out" / MARKER).read_text())
+    (stage / MARKER).write_text(json.dumps({**doc, "files": [], "sha256": {}}))
+    assert remove_stale_stages(tmp_path / "out") == []
+    assert (stage / "thesis.txt").read_text() == "work\n"
+
+
+def test_a_recorded_stage_of_a_dead_process_is_removed_and_one_of_a_live_process_is_not(tmp_path):
+    stage = _lookalike_stage(tmp_path, "out")
+    record = register_stage(stage, "tok")
+    doc = json.loads((stage / MARKER).read_text())
+    (stage / MARKER).write_text(json.dumps({**doc, "stage_token": "tok"}))
+    assert remove_stale_stages(tmp_path / "out") == []  # recorded by this very process, which is alive
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    record.write_text(json.dumps({**json.loads(record.read_text()), "pid": int(dead.stdout)}))
+    assert remove_stale_stages(tmp_path / "out") == [stage]
+    assert not stage.exists() and not record.exists()

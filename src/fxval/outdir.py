@@ -28,7 +28,9 @@ marker from its first moment) and moved into place at the end, under an exclusiv
 parent folder: the previous report is renamed aside, the new one renamed in, the old one removed. Two
 runs given the same ``--out`` at once therefore both finish, each with a whole report, and the later one
 wins. A staging folder is removed when its run fails or is interrupted (SIGINT, SIGTERM); one left by a
-run that was killed (SIGKILL) is removed by the next run into the same place, once its process is gone.
+run that was killed (SIGKILL) is removed by the next run into the same place, once its process is gone,
+and only when fxval's per-user registry of stages (:func:`stage_registry_dir`) records that folder with
+the token its marker holds: a user's folder that merely looks like a stage is never removed.
 
 **Single files** (``fxval scene --preview``, ``--junit-xml``; :func:`check_output_file`) are written
 to a new path, or over a file that carries fxval's own mark; any other existing file, a folder, a link,
@@ -50,6 +52,7 @@ import fcntl
 import hashlib
 import json
 import os
+import secrets
 import shutil
 import stat
 import tempfile
@@ -346,10 +349,66 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_stages(target: Path, kind: str) -> list[Path]:
+def stage_registry_dir() -> Path:
+    """The per-user folder where fxval records each staging folder it creates (one small file per stage),
+    outside any folder of the user's: only what is recorded there is ever cleaned up as a stale stage."""
+    import platformdirs
+
+    return Path(platformdirs.user_state_dir("fxval")) / "stages"
+
+
+def _stage_record_path(stage: Path) -> Path:
+    key = hashlib.sha256(str(real_path(stage)).encode("utf-8", "surrogateescape")).hexdigest()[:32]
+    return stage_registry_dir() / f"{key}.json"
+
+
+def register_stage(stage: Path, token: str) -> Path:
+    """Record that this process made the staging folder ``stage`` (its real path, this pid, and ``token``,
+    which the stage's marker also holds); returns the record's path."""
+    record = _stage_record_path(stage)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"path": str(real_path(stage)), "token": token, "pid": os.getpid()}
+    atomic_write_bytes(record, json.dumps(doc).encode())
+    remove_on_forced_exit(record)
+    return record
+
+
+def unregister_stage(stage: Path) -> None:
+    """Forget the record of ``stage`` (it landed or was removed)."""
+    record = _stage_record_path(stage)
+    with contextlib.suppress(OSError):
+        record.unlink()
+    keep_on_forced_exit(record)
+
+
+def _stage_token(stage: Path) -> str | None:
+    try:
+        if not stat.S_ISREG((stage / MARKER).lstat().st_mode):
+            return None
+        token = json.loads((stage / MARKER).read_text(encoding="utf-8")).get("stage_token")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return token if isinstance(token, str) and token else None
+
+
+def _recorded_by_fxval(stage: Path) -> dict | None:
+    """The registry's record of ``stage`` when fxval made it: same real path, same token as its marker."""
+    try:
+        doc = json.loads(_stage_record_path(stage).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(doc, dict) and doc.get("path") == str(real_path(stage)) and isinstance(doc.get("pid"), int)
+            and isinstance(doc.get("token"), str) and doc["token"] and doc["token"] == _stage_token(stage)):
+        return None
+    return doc
+
+
+def remove_stale_stages(target: Path) -> list[Path]:
     """Remove staging folders beside ``target`` left by runs that were killed; returns what was removed.
 
-    Only folders with this target's staging prefix, holding fxval's staging marker, whose process is gone.
+    Only folders that fxval's registry (:func:`stage_registry_dir`) records at that real path, with the
+    token the folder's marker holds, whose process is gone: a folder that merely looks like a stage (its
+    name, a marker) is a user's and stays.
     """
     removed = []
     prefix = _stage_prefix(target)
@@ -357,14 +416,13 @@ def remove_stale_stages(target: Path, kind: str) -> list[Path]:
         for entry in target.parent.iterdir():
             if not entry.name.startswith(prefix) or entry.is_symlink() or not entry.is_dir():
                 continue
-            try:
-                pid = int(entry.name[len(prefix):].split("-", 1)[0])
-            except (IndexError, ValueError):
-                continue
-            if _pid_alive(pid) or _read_marker(entry, kind) is None:
+            record = _recorded_by_fxval(entry)
+            if record is None or _pid_alive(record["pid"]):
                 continue
             shutil.rmtree(entry, ignore_errors=True)
-            removed.append(entry)
+            if not entry.exists():
+                unregister_stage(entry)
+                removed.append(entry)
     return removed
 
 
@@ -398,6 +456,7 @@ class OutputFolder:
         self.inputs = tuple(inputs)
         check_replaceable(self.target, option=option, kind=kind, inputs=self.inputs)
         self.staging: Path | None = None
+        self._token: str | None = None  # the stage's token, in its marker and in fxval's registry of stages
 
     def __enter__(self) -> "OutputFolder":
         self.stage()
@@ -410,11 +469,13 @@ class OutputFolder:
         if self.staging is None:
             try:
                 self.target.parent.mkdir(parents=True, exist_ok=True)
-                remove_stale_stages(self.target, self.kind)
+                remove_stale_stages(self.target)
                 prefix = f"{_stage_prefix(self.target)}{os.getpid()}-"
                 self.staging = Path(tempfile.mkdtemp(prefix=prefix, dir=self.target.parent))
                 remove_on_forced_exit(self.staging)
                 apply_umask_to_dir(self.staging)
+                self._token = secrets.token_hex(16)
+                register_stage(self.staging, self._token)
                 self._write_marker(set())
             except OSError as err:
                 raise _refuse(self.option, self.target, f"cannot create the folder ({err.strerror or err})") from None
@@ -422,7 +483,7 @@ class OutputFolder:
 
     def _write_marker(self, files: set[str], digests: dict[str, str] | None = None) -> None:
         doc = {"fxval_output": MARKER_FORMAT, "kind": self.kind, "files": sorted(files),
-               "sha256": dict(sorted((digests or {}).items()))}
+               "sha256": dict(sorted((digests or {}).items())), "stage_token": self._token}
         atomic_write_bytes(self.staging / MARKER, (json.dumps(doc, indent=0) + "\n").encode())
 
     def land(self) -> Path:
@@ -437,20 +498,26 @@ class OutputFolder:
             if self.target.exists():
                 old = Path(tempfile.mkdtemp(prefix=f"{_stage_prefix(self.target)}{os.getpid()}-old-",
                                             dir=self.target.parent))
-                # The marker lets a later run clean this aside-folder up if this process dies right here.
+                # The record and the marker let a later run clean this aside-folder up if this process dies
+                # right here.
+                old_token = secrets.token_hex(16)
+                register_stage(old, old_token)
                 (old / MARKER).write_text(json.dumps({"fxval_output": MARKER_FORMAT, "kind": self.kind,
-                                                      "files": []}))
+                                                      "files": [], "stage_token": old_token}))
                 os.replace(self.target, old / "previous")
             os.replace(self.staging, self.target)
+            unregister_stage(self.staging)
             keep_on_forced_exit(self.staging)
             self.staging = None
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
+            unregister_stage(old)
         return self.target
 
     def discard(self) -> None:
         if self.staging is not None:
             shutil.rmtree(self.staging, ignore_errors=True)
+            unregister_stage(self.staging)
             keep_on_forced_exit(self.staging)
             self.staging = None
 
