@@ -172,18 +172,33 @@ class LocalStore:
 
 
 def check_cache_folder(folder: Path, root: Path) -> None:
-    """``folder`` (one of the cache's own, under ``root``) is a folder or absent; anything else is a cache
-    whose structure is not fxval's: an :class:`InputError` naming it (fxval writes nothing over it)."""
+    """``folder`` (one of the cache's own, under ``root``) and every folder between it and ``root`` is a real
+    folder or absent; anything else (a file, or a symbolic link, which would make fxval read and write
+    entries somewhere outside the cache) is a cache whose structure is not fxval's: an :class:`InputError`
+    naming it (fxval writes nothing over it, and never through it). ``root`` itself may be a link."""
+    folder, root = Path(folder), Path(root)
     try:
-        mode = folder.stat().st_mode
-    except FileNotFoundError:
-        return
-    except OSError as err:
-        raise InputError(f"render cache folder {root}: {folder} cannot be used ({err.strerror}); not a cache of "
-                         "fxval (set --cache or FXVAL_CACHE_DIR to another folder)") from None
-    if not stat.S_ISDIR(mode):
-        raise InputError(f"render cache folder {root}: {folder} is not a folder, as fxval keeps it: not a cache "
-                         "of fxval (set --cache or FXVAL_CACHE_DIR to another folder)")
+        below = folder.relative_to(root).parts
+    except ValueError:
+        below = (folder.name,)
+        root = folder.parent
+    level = root
+    for part in below:
+        level = level / part
+        try:
+            mode = level.lstat().st_mode
+        except FileNotFoundError:
+            return
+        except OSError as err:
+            raise InputError(f"render cache folder {root}: {level} cannot be used ({err.strerror}); not a cache "
+                             "of fxval (set --cache or FXVAL_CACHE_DIR to another folder)") from None
+        if stat.S_ISLNK(mode):
+            raise InputError(f"render cache folder {root}: {level} is a symbolic link, and fxval never reads or "
+                             "writes its cache through a link (remove the link, or set --cache or FXVAL_CACHE_DIR "
+                             "to another folder)")
+        if not stat.S_ISDIR(mode):
+            raise InputError(f"render cache folder {root}: {level} is not a folder, as fxval keeps it: not a "
+                             "cache of fxval (set --cache or FXVAL_CACHE_DIR to another folder)")
 
 
 def entry_file(path: Path) -> bytes | None:
