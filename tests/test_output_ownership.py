@@ -17,7 +17,9 @@ from pathlib import Path
 import pytest
 
 from fxval.errors import InputError
-from fxval.outdir import MARKER, OutputFolder, check_replaceable, register_stage, remove_stale_stages
+from fxval.cache import RenderCache
+from fxval.outdir import (MARKER, OutputFolder, check_baselines_folder, check_replaceable, register_stage,
+                          remove_stale_stages)
 
 FXVAL = [sys.executable, "-m", "fxval.cli"]
 
@@ -120,3 +122,73 @@ def test_a_recorded_stage_of_a_dead_process_is_removed_and_one_of_a_live_process
     record.write_text(json.dumps({**json.loads(record.read_text()), "pid": int(dead.stdout)}))
     assert remove_stale_stages(tmp_path / "out") == [stage]
     assert not stage.exists() and not record.exists()
+
+
+def _cli(tmp_path: Path, *args, cmd=None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "FXVAL_CACHE_DIR": str(tmp_path / "cache"), "HOME": str(tmp_path / "home")}
+    return subprocess.run([*(cmd or FXVAL), *map(str, args)], capture_output=True, text=True, env=env,
+                          cwd=tmp_path, timeout=300)
+
+
+def _one_line_exit_2(proc: subprocess.CompletedProcess, *names: str) -> None:
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert len(lines) == 1 and lines[0].startswith("fxval: error: ") and "Traceback" not in proc.stderr, proc.stderr
+    for name in names:
+        assert name in lines[0], (name, lines[0])
+
+
+def test_baselines_are_never_written_into_an_output_folder_or_the_cache(tmp_path):
+    report = _report(tmp_path / "out1", {"index.html": "<p>"})
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for folder in [report, report / "bl", report / "deeper" / "bl", cache, cache / "bl"]:
+        with pytest.raises(InputError, match="keep baselines in a folder of their own"):
+            check_baselines_folder(folder, option="--baselines", cache_root=cache)
+    with pytest.raises(InputError, match="--fxval-report"):
+        check_baselines_folder(tmp_path / "rep2" / "bl", option="--fxval-baselines",
+                               output_folders=[("--fxval-report", tmp_path / "rep2")])
+    check_baselines_folder(tmp_path / "baselines", option="--baselines", cache_root=cache)
+
+
+@pytest.mark.parametrize("args", [("--metrics", "shading", "--res", "64x36", "--quiet"),
+                                  ("shading", "blinn_phong", "--res", "64x36")])
+@pytest.mark.parametrize("where", ["out1", "out1/bl", "cache"])
+def test_approve_refuses_a_report_folder_or_the_cache_as_baselines(tmp_path, args, where):
+    report = _report(tmp_path / "out1", {"index.html": "<p>"})
+    (tmp_path / "cache").mkdir()
+    before = _tree(tmp_path)
+    proc = _cli(tmp_path, "approve", *args, "--baselines", tmp_path / where)
+    _one_line_exit_2(proc, "--baselines", str(tmp_path / where))
+    assert _tree(tmp_path) == before
+    check_replaceable(report)
+
+
+def test_pytest_refuses_baselines_inside_the_report_folder_before_any_test(tmp_path):
+    (tmp_path / "test_x.py").write_text("def test_a(fxval_case):\n"
+                                        "    fxval_case('shading', 'blinn_phong', resolution=(64, 36))\n")
+    proc = _cli(tmp_path, "-q", "-p", "no:cacheprovider", "test_x.py", "--fxval-approve",
+                "--fxval-baselines=rep2/bl", "--fxval-report=rep2", cmd=[sys.executable, "-m", "pytest"])
+    assert proc.returncode == 4, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "--fxval-baselines" in proc.stderr and "--fxval-report" in proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout and "passed" not in proc.stdout
+    assert not (tmp_path / "rep2").exists()
+
+
+@pytest.mark.parametrize("existing", [True, False])
+def test_a_cache_inside_the_output_folder_is_refused_with_nothing_created(tmp_path, existing):
+    if existing:
+        _report(tmp_path / "r3", {"index.html": "<p>"})
+    before = _tree(tmp_path)
+    proc = _cli(tmp_path, "run", "--effects", "shading", "--res", "64x36", "--quiet", "--out", "r3",
+                "--cache", "r3/cache")
+    _one_line_exit_2(proc, "--out")
+    assert _tree(tmp_path) == before
+
+
+def test_a_cache_inside_an_output_folder_of_fxval_is_refused(tmp_path):
+    report = _report(tmp_path / "out1", {"index.html": "<p>"})
+    with pytest.raises(InputError, match="output folder of fxval"):
+        RenderCache(report / "sub" / "cache")
+    assert not (report / "sub").exists()
+    check_replaceable(report)

@@ -469,12 +469,16 @@ def add_approve_parser(subparsers):
 
 
 def run_approve(args) -> int:
+    from fxval.cache import local_cache_root
     from fxval.effects import effect
+    from fxval.outdir import check_baselines_folder
     from fxval.run import parse_resolution
 
     resolution = parse_resolution(args.res)
     params = parse_params(args.param)
     scene = args.scene or effect(args.effect).default_scene
-    path = approve(Path(args.baselines or DEFAULT_FOLDER), args.effect, args.variant, scene, resolution, params=params)
+    folder = Path(args.baselines or DEFAULT_FOLDER)
+    check_baselines_folder(folder, option="--baselines", cache_root=local_cache_root(args.cache))
+    path = approve(folder, args.effect, args.variant, scene, resolution, params=params)
     print(path)
     return 0

@@ -46,6 +46,16 @@ def default_cache_dir() -> Path:
     return Path(platformdirs.user_cache_dir("fxval"))
 
 
+def local_cache_root(location: Path | str | None = None) -> Path:
+    """The folder on this machine that holds the entries of the cache at ``location`` (``--cache``; None:
+    :func:`default_cache_location`): the folder itself, or the one a store URL is read through. Nothing is
+    created: what other options are checked against before anything is written."""
+    from fxval.store import is_url
+
+    location = location if location is not None else default_cache_location()
+    return default_cache_dir() if is_url(location) else Path(location)
+
+
 def is_number(value) -> bool:
     """A real number (not a bool), as a cache entry's info holds timings."""
     return isinstance(value, (int, float)) and not isinstance(value, bool)

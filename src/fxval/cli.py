@@ -164,6 +164,15 @@ def _split(text: str | None, option: str) -> list[str] | None:
     return names
 
 
+def check_out_before_cache(out, cache_location) -> None:
+    """Check the ``--out`` folder against the render cache before the cache is opened (opening makes its
+    folder): a cache inside the output folder is refused with nothing created."""
+    from fxval.cache import local_cache_root
+    from fxval.outdir import check_replaceable
+
+    check_replaceable(Path(out).absolute(), option="--out", inputs=[local_cache_root(cache_location)])
+
+
 def cmd_run(args) -> int:
     from rich.console import Console
 
@@ -180,6 +189,7 @@ def cmd_run(args) -> int:
     _print_skipped(args)
     thresholds = _threshold_options(args)
     _junit_target(args)
+    check_out_before_cache(args.out, args.cache or project.cache)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     out = Path(args.out)
     engine = engine_for(cluster=args.cluster, workers=args.workers, jobs=args.jobs, metrics=args.farm_metrics,
@@ -320,6 +330,7 @@ def cmd_sweep(args) -> int:
     _check_best_options(args)
     thresholds = _threshold_options(args)
     _junit_target(args)
+    check_out_before_cache(args.out, args.cache or project.cache)
     cache = RenderCache(args.cache or project.cache, refresh=args.refresh)
     command = command_line() or shlex.join(
         ["fxval", "sweep", args.effect, "--variant", args.variant, *[a for p in args.param for a in ("--param", p)],
@@ -452,14 +463,17 @@ def _approve_metrics(args, project) -> int:
     """``fxval approve --metrics [EFFECT [VARIANT]]``: run the cases, record their metrics as approved."""
     from fxval.approved import ApprovedFile, folder_for
     from fxval.baselines import parse_params
-    from fxval.cache import RenderCache
+    from fxval.cache import RenderCache, local_cache_root
     from fxval.case import make_case, parse_resolution
     from fxval.effects import effect, effects
+    from fxval.outdir import check_baselines_folder
     from fxval.run import run
     from fxval.scene import load_scene
     from fxval.scene.geometry import build_geometry
 
     approved = ApprovedFile(folder_for(args.baselines, project))
+    check_baselines_folder(approved.folder, option="--baselines",
+                           cache_root=local_cache_root(args.cache or project.cache))
     approved.check_writable()  # before rendering: the approvals must have somewhere to go
     resolution, params = parse_resolution(args.res), parse_params(args.param)
     specs = []

@@ -121,9 +121,9 @@ def _valid_name(name) -> bool:
     return all(part not in ("", ".", "..") for part in name.split("/"))
 
 
-def _read_marker(folder: Path, kind: str) -> dict[str, str | None] | None:
+def _read_marker(folder: Path, kind: str | None) -> dict[str, str | None] | None:
     """The files that the folder's marker says fxval wrote, each with its SHA-256 as written (None in a
-    marker that records none), or None without a valid marker of ``kind``."""
+    marker that records none), or None without a valid marker of ``kind`` (of any kind for None)."""
     marker = folder / MARKER
     try:
         if not stat.S_ISREG(marker.lstat().st_mode):  # a link or a folder is no marker of fxval's
@@ -131,7 +131,9 @@ def _read_marker(folder: Path, kind: str) -> dict[str, str | None] | None:
         doc = json.loads(marker.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if not (isinstance(doc, dict) and doc.get("fxval_output") == MARKER_FORMAT and doc.get("kind") == kind
+    kind_ok = isinstance(doc, dict) and (doc.get("kind") == kind if kind is not None
+                                         else isinstance(doc.get("kind"), str))
+    if not (kind_ok and doc.get("fxval_output") == MARKER_FORMAT
             and isinstance(doc.get("files"), list) and all(_valid_name(f) for f in doc["files"])):
         return None
     digests = doc.get("sha256", {})
@@ -259,6 +261,47 @@ def check_replaceable(path: Path, *, option: str = "--out", kind: str = "report"
     if changed:
         raise _refuse(option, path, f"holds files changed since fxval wrote them ({_listing(changed)}); move "
                                     "them away or give another folder")
+
+
+def output_folder_around(path) -> Path | None:
+    """The output folder of fxval (one holding a valid marker, of any kind) that ``path`` is or lies inside,
+    by real paths, or None."""
+    real = real_path(path)
+    for folder in [real, *real.parents]:
+        if _read_marker(folder, None) is not None:
+            return folder
+    return None
+
+
+def check_baselines_folder(folder: Path, *, option: str, cache_root: Path | None = None,
+                           output_folders: Iterable[tuple[str, Path | None]] = ()) -> None:
+    """Raise :class:`InputError` unless approved baselines may be written into ``folder``: never into (or
+    below) an output folder of fxval, which a later run replaces whole and would then refuse as holding
+    files it did not write, nor into the render cache, nor into an output folder this command writes.
+
+    Parameters
+    ----------
+    folder : Path
+        The baselines folder (it may not exist yet).
+    option : str
+        The option that names it, for the message ("--baselines").
+    cache_root : Path, optional
+        The local folder of the render cache in use.
+    output_folders : iterable of (option, path)
+        Output folders this same command replaces whole (``--fxval-report``), existing or not.
+    """
+    real = real_path(folder)
+    holder = output_folder_around(folder)
+    if holder is not None:
+        raise _refuse(option, Path(folder), f"is inside {holder}, an output folder of fxval that a later run "
+                                            "replaces whole; keep baselines in a folder of their own")
+    if cache_root is not None and real.is_relative_to(real_path(cache_root)):
+        raise _refuse(option, Path(folder), f"is inside the render cache {cache_root}; keep baselines in a "
+                                            "folder of their own")
+    for output_option, output in output_folders:
+        if output is not None and real.is_relative_to(real_path(output)):
+            raise _refuse(option, Path(folder), f"is inside the folder of {output_option} {output}, which fxval "
+                                                "replaces whole; keep baselines in a folder of their own")
 
 
 def png_mark(kind: str):

@@ -393,6 +393,13 @@ def pytest_sessionstart(session):
             if not is_url(cache):
                 check_writable_folder(Path(cache), option="--fxval-cache")
         if option(session.config, "fxval_approve"):  # the approvals must have somewhere to go
+            from fxval.cache import local_cache_root
+            from fxval.outdir import check_baselines_folder
+
+            report = option(session.config, "fxval_report")
+            check_baselines_folder(fx.approved().folder, option="--fxval-baselines",
+                                   cache_root=local_cache_root(cache or fx.project.cache),
+                                   output_folders=[("--fxval-report", Path(report) if report else None)])
             fx.approved().check_writable()
     except InputError as err:
         raise pytest.UsageError(f"fxval: {err}") from None

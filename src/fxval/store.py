@@ -41,7 +41,7 @@ import xxhash
 
 from fxval.errors import InputError
 from fxval.files import atomic_write_bytes
-from fxval.outdir import folder_lock
+from fxval.outdir import folder_lock, output_folder_around
 
 ENTRY_SUFFIX = ".entry"
 # The folders fxval keeps in a local cache folder: entries (renders/KK/) and render claims (claims/KK/).
@@ -115,6 +115,10 @@ class LocalStore:
         found now, with its name, rather than after the first render; and check that the folders fxval keeps
         in it are folders (a cache whose structure is not fxval's is refused, never written into)."""
         where = f"render cache folder {self.root}"
+        holder = output_folder_around(self.root)
+        if holder is not None:  # a later run replaces that folder whole, and would refuse the cache in it
+            raise InputError(f"{where}: is inside {holder}, an output folder of fxval that a run replaces whole "
+                             "(set --cache or FXVAL_CACHE_DIR to a folder outside it)")
         for p in [self.root, *self.root.parents]:
             if p.exists() or p.is_symlink():
                 if not p.is_dir():
