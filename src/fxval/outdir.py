@@ -12,8 +12,9 @@ every file fxval wrote there with its SHA-256. A folder holding a valid marker o
 nothing else, each file as fxval wrote it, an empty folder, or a path that does not exist yet may be
 given; anything else is refused:
 
-* a folder holding any file the marker does not list (a user's notes beside a report, at any depth), a
-  listed file whose content is no longer what fxval wrote (a user's edit of its ``index.html``), a
+* a folder holding any file the marker does not list (a user's notes beside a report, at any depth), or
+  a folder (empty or not) that holds no listed file, a listed file whose content is no longer what fxval
+  wrote (a user's edit of its ``index.html``) or whose SHA-256 the marker does not record, a
   symbolic link or anything that is not a plain file or folder at any depth (fxval writes neither), or a
   non-empty folder without a valid marker (fail closed: a report of a version of fxval that wrote no
   marker is refused too; delete it yourself, or give another folder);
@@ -55,7 +56,6 @@ import os
 import secrets
 import shutil
 import stat
-import tempfile
 import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -405,15 +405,40 @@ def _stage_record_path(stage: Path) -> Path:
     return stage_registry_dir() / f"{key}.json"
 
 
-def register_stage(stage: Path, token: str) -> Path:
+def register_stage(stage: Path, token: str) -> Path | None:
     """Record that this process made the staging folder ``stage`` (its real path, this pid, and ``token``,
-    which the stage's marker also holds); returns the record's path."""
+    which the stage's marker also holds); returns the record's path, or None where the per-user state folder
+    cannot be written (the run goes on; a stage it leaves when killed is then not cleaned up for it)."""
     record = _stage_record_path(stage)
-    record.parent.mkdir(parents=True, exist_ok=True)
     doc = {"path": str(real_path(stage)), "token": token, "pid": os.getpid()}
-    atomic_write_bytes(record, json.dumps(doc).encode())
+    try:
+        record.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(record, json.dumps(doc).encode())
+    except OSError:
+        return None
     remove_on_forced_exit(record)
     return record
+
+
+def make_stage(target: Path, token: str, *, role: str = "") -> Path:
+    """Create a new staging folder beside ``target`` (removed on a forced exit), recorded in the registry
+    before it exists, so that no moment is left in which a killed run's stage is unknown to the cleaner."""
+    for _attempt in range(100):
+        stage = target.parent / f"{_stage_prefix(target)}{os.getpid()}-{role}{secrets.token_hex(4)}"
+        if stage.exists() or stage.is_symlink():
+            continue
+        register_stage(stage, token)
+        try:
+            os.mkdir(stage, 0o700)
+        except FileExistsError:
+            unregister_stage(stage)
+            continue
+        except OSError:
+            unregister_stage(stage)
+            raise
+        remove_on_forced_exit(stage)
+        return stage
+    raise FileExistsError(f"no free staging name beside {target}")
 
 
 def unregister_stage(stage: Path) -> None:
@@ -441,9 +466,13 @@ def _recorded_by_fxval(stage: Path) -> dict | None:
     except (OSError, ValueError):
         return None
     if not (isinstance(doc, dict) and doc.get("path") == str(real_path(stage)) and isinstance(doc.get("pid"), int)
-            and isinstance(doc.get("token"), str) and doc["token"] and doc["token"] == _stage_token(stage)):
+            and isinstance(doc.get("token"), str) and doc["token"]):
         return None
-    return doc
+    # The token in its marker, or an empty folder: one killed between being made and its marker's writing.
+    with contextlib.suppress(OSError):
+        if doc["token"] == _stage_token(stage) or not os.listdir(stage):
+            return doc
+    return None
 
 
 def remove_stale_stages(target: Path) -> list[Path]:
@@ -513,12 +542,9 @@ class OutputFolder:
             try:
                 self.target.parent.mkdir(parents=True, exist_ok=True)
                 remove_stale_stages(self.target)
-                prefix = f"{_stage_prefix(self.target)}{os.getpid()}-"
-                self.staging = Path(tempfile.mkdtemp(prefix=prefix, dir=self.target.parent))
-                remove_on_forced_exit(self.staging)
-                apply_umask_to_dir(self.staging)
                 self._token = secrets.token_hex(16)
-                register_stage(self.staging, self._token)
+                self.staging = make_stage(self.target, self._token)
+                apply_umask_to_dir(self.staging)
                 self._write_marker(set())
             except OSError as err:
                 raise _refuse(self.option, self.target, f"cannot create the folder ({err.strerror or err})") from None
@@ -539,12 +565,11 @@ class OutputFolder:
             check_replaceable(self.target, option=self.option, kind=self.kind, inputs=self.inputs)  # still ours
             old = None
             if self.target.exists():
-                old = Path(tempfile.mkdtemp(prefix=f"{_stage_prefix(self.target)}{os.getpid()}-old-",
-                                            dir=self.target.parent))
                 # The record and the marker let a later run clean this aside-folder up if this process dies
                 # right here.
                 old_token = secrets.token_hex(16)
-                register_stage(old, old_token)
+                old = make_stage(self.target, old_token, role="old-")
+                keep_on_forced_exit(old)  # it holds the previous report until the new one is in place
                 (old / MARKER).write_text(json.dumps({"fxval_output": MARKER_FORMAT, "kind": self.kind,
                                                       "files": [], "stage_token": old_token}))
                 os.replace(self.target, old / "previous")
@@ -605,7 +630,8 @@ WRITERS: tuple[Writer, ...] = (
            "(real paths), never a link"),
     Writer("run", "--cache", "store", ("run", *_TINY_RUN, "--out", "{tmp}/out", "--cache", "{tmp}/cache"),
            "{tmp}/cache", "a folder (made when missing) that must be writable; fxval writes only its own "
-           "entries under renders/ and derived/ in it, never a file given as the folder"),
+           "entries under renders/ and claims/ in it, never a file given as the folder, never through a link "
+           "below it, never inside an output folder of fxval (or --out)"),
     Writer("sweep", "--out", "folder", ("sweep", *_TINY_SWEEP, "--out", "{tmp}/out"), "{tmp}/out", _FOLDER_RULE),
     Writer("sweep", "--junit-xml", "file",
            ("sweep", *_TINY_SWEEP, "--out", "{tmp}/out", "--junit-xml", "{tmp}/j.xml"), "{tmp}/j.xml",
@@ -622,7 +648,8 @@ WRITERS: tuple[Writer, ...] = (
     Writer("approve", "--baselines", "baseline",
            ("approve", "shading", "blinn_phong", "--scene", "calibration", "--res", "64x36", "--baselines", "{tmp}/b"),
            f"{{tmp}}/b/{_BASELINE}.exr", "writes NAME.exr and NAME.json into the folder (made when missing): a new "
-           "baseline, or one fxval wrote (the EXR's fxval_baseline attribute, the JSON's record); never a link"),
+           "baseline, or one fxval wrote (the EXR's fxval_baseline attribute, the JSON's record); never a link, "
+           "never in (or below) an output folder of fxval or the render cache"),
     Writer("approve", "--baselines", "baseline",
            ("approve", "--metrics", "shading", "blinn_phong", "--res", "64x36", "--quiet", "--baselines", "{tmp}/b"),
            "{tmp}/b/approved-metrics.json", "with --metrics: approved-metrics.json in the folder: a new file or "
