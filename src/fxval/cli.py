@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-from fxval.errors import InputError, one_line
+from fxval.errors import InputError, one_line, path_name_problem, shown_name
 from fxval.processes import SignalWatch, Terminated
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
@@ -26,9 +26,52 @@ EXR_HELP = ("write the obtained images as exact float32 EXRs, and the FLIP map a
             "floats, a fifth of the size, and the FLIP map in error.png and the viewer)")
 
 
+NAME_MAX_BYTES = 255  # the longest name of one file or folder that Linux and macOS file systems take
+# The options (and positionals) whose value is a path that fxval reads or writes.
+PATH_DESTS = frozenset({"out", "junit_xml", "cache", "compare_to", "baselines", "scene", "preview", "mask",
+                        "old", "new", "ref", "test"})
+
+
 class _Parser(argparse.ArgumentParser):
+    """The parser of ``fxval`` and of each of its commands: every value is checked as it is read, before
+    anything renders (no ``--`` as a value, UTF-8 text only, no path whose names the file system refuses)."""
+
     def error(self, message):  # argparse's own errors follow the one-line, exit-2 rule too
-        self.exit(EXIT_BAD_INPUT, f"fxval: error: {message}\n")
+        self.exit(EXIT_BAD_INPUT, f"fxval: error: {one_line(message)}\n")
+
+    def _get_values(self, action, arg_strings):
+        # Python 3.11 drops '--' from an option's values: '--out=--' would leave the option an empty list.
+        if action.option_strings and "--" in arg_strings:
+            self.error(f"argument {'/'.join(action.option_strings)}: '--' is not a value (give the option its "
+                       f"value, e.g. {action.option_strings[-1]}=VALUE)")
+        return super()._get_values(action, arg_strings)
+
+    def parse_known_args(self, args=None, namespace=None):
+        namespace, extras = super().parse_known_args(args, namespace)
+        for action in self._actions:
+            value = getattr(namespace, action.dest, None)
+            for text in value if isinstance(value, list) else [value]:
+                if isinstance(text, str) and action.default is not text:
+                    problem = value_problem(text, path=action.dest in PATH_DESTS)
+                    if problem:
+                        name = "/".join(action.option_strings) or action.metavar or action.dest
+                        self.error(f"argument {name}: {problem}")
+        return namespace, extras
+
+
+def value_problem(text: str, *, path: bool) -> str | None:
+    """Why a command-line value cannot be used (None when it can): bytes that are not UTF-8 (a report,
+    JSON and JUnit XML hold only UTF-8 text) or, for a path, a name longer than the file system takes."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return f"{os.fsencode(text)!r}: not UTF-8 text (fxval's files and reports hold only UTF-8)"
+    if path and "://" not in text:  # a store URL (s3://...) is not a file system path
+        longest = max((len(part.encode("utf-8")) for part in text.split("/")), default=0)
+        if longest > NAME_MAX_BYTES:
+            return (f"{shown_name(text)}: a file or folder name of {longest} bytes (file systems take at "
+                    f"most {NAME_MAX_BYTES})")
+    return None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -512,6 +555,12 @@ def main(argv: list[str] | None = None) -> int:
         # Python flushes stdout at exit: point it at /dev/null so that the flush cannot raise again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_BROKEN_PIPE
+    except OSError as err:
+        problem = path_name_problem(err)  # a path the user gave whose name the file system refuses
+        if problem is None or args.debug:
+            raise
+        print(f"fxval: error: {problem}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

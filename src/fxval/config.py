@@ -66,12 +66,11 @@ What is checked, and when (every problem is one line naming the file, key or val
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fxval.errors import InputError
-from fxval.inputfiles import file_problem, folder_problem, read_text
+from fxval.inputfiles import file_problem, folder_problem, parse_toml, read_text
 
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
@@ -99,11 +98,7 @@ class ProjectConfig:
 
 
 def _read_toml(path: Path, what: str = "file") -> dict:
-    text = read_text(path, what)
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: malformed TOML: {err}") from None
+    return parse_toml(read_text(path, what), path)
 
 
 def _type_name(value) -> str:

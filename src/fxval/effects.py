@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.inputfiles import parse_toml
 from fxval.scene.geometry import SceneGeometry
 from fxval.scene.model import FLOAT32_MAX
 
@@ -408,11 +408,10 @@ def _load_declaration(path: Path) -> dict:
     """``path`` (an effect's ``effect.toml``) checked as pbrt checks a scene: a key nobody reads, a
     missing one or one of the wrong type is an error that names the file and the key."""
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_text()
     except OSError as err:
         raise InputError(f"{path}: cannot read the effect's declaration ({err.strerror})") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: malformed TOML: {err}") from None
+    data = parse_toml(text, path)
     unknown = sorted(set(data) - set(_DECLARATION_KEYS))
     if unknown:
         raise InputError(f"{path}: unknown key '{unknown[0]}' (known: {', '.join(_DECLARATION_KEYS)})")
@@ -431,11 +430,10 @@ def _load_declaration(path: Path) -> dict:
 @lru_cache(maxsize=None)
 def _load_thresholds(path: Path) -> dict[str, dict[str, float]]:
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         return {}
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: malformed TOML: {err}") from None
+    data = parse_toml(text, path)
     for variant, table in data.items():
         if not isinstance(table, dict):
             raise InputError(f"{path}: '{variant}' must be a table of bounds")

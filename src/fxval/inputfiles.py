@@ -7,6 +7,7 @@ the start of every session.
 from __future__ import annotations
 
 import stat
+import tomllib
 from pathlib import Path
 
 from fxval.errors import InputError
@@ -62,3 +63,14 @@ def read_text(path: Path, what: str = "file") -> str:
     except UnicodeDecodeError as err:
         line = raw[: err.start].count(b"\n") + 1
         raise InputError(f"{path}: {what} is not UTF-8 text (line {line}, byte {err.start})") from None
+
+
+def parse_toml(text: str, source) -> dict:
+    """``text`` (the contents of the TOML file ``source``) parsed; malformed TOML, or tables and arrays
+    nested deeper than the parser's recursion allows, is an :class:`InputError` naming ``source``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{source}: malformed TOML: {err}") from None
+    except RecursionError:
+        raise InputError(f"{source}: malformed TOML: arrays or tables nested too deep") from None

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 from pydantic import ValidationError
 
 from fxval.errors import InputError
-from fxval.inputfiles import file_problem
+from fxval.inputfiles import file_problem, parse_toml
 from fxval.scene.limits import check_scene_entries
 from fxval.scene.model import Scene
 
@@ -89,9 +88,8 @@ def load_scene(name_or_path: str | Path) -> Scene:
     except OSError as err:
         raise InputError(f"{path}: cannot read scene file ({err.strerror})") from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(f"{path}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: malformed TOML: {err}") from None
+    data = parse_toml(text, path)
     return scene_from_dict(data, source=str(path), base_dir=path.resolve().parent)
