@@ -197,13 +197,17 @@ class FxvalSession:
         if self._output is None:
             report = option(self.config, "fxval_report")
             if report:
-                from fxval.errors import InputError
+                from fxval.errors import InputError, path_name_problem
                 from fxval.outdir import OutputFolder
 
                 try:
                     self._output = OutputFolder(Path(report), option="--fxval-report")
                 except InputError as err:
                     raise pytest.UsageError(f"fxval: {err}") from None
+                except OSError as err:  # a name the file system refuses (too long, a loop of links)
+                    if path_name_problem(err) is None:
+                        raise
+                    raise pytest.UsageError(f"fxval: --fxval-report {path_name_problem(err)}") from None
         return self._output
 
     def output_dir(self) -> Path:
@@ -374,13 +378,13 @@ def pytest_runtest_makereport(item, call):
 
 def pytest_sessionstart(session):
     """Read the project's [tool.fxval] now: a bad configuration is one usage error, not N test errors."""
-    from fxval.errors import InputError
+    from fxval.errors import InputError, path_name_problem
 
     fx = session.config.stash.get(STASH, None)
     if fx is None:
         return
-    fx.output_folder()  # a --fxval-report folder that fxval may not replace is refused before any test runs
     try:
+        fx.output_folder()  # a --fxval-report folder that fxval may not replace is refused before any test runs
         fx.project
         from fxval.config import check_threshold_options
 
@@ -396,6 +400,10 @@ def pytest_sessionstart(session):
             fx.approved().check_writable()
     except InputError as err:
         raise pytest.UsageError(f"fxval: {err}") from None
+    except OSError as err:  # a path option whose name the file system refuses (too long, a loop of links)
+        if path_name_problem(err) is None:
+            raise
+        raise pytest.UsageError(f"fxval: {path_name_problem(err)}") from None
 
 
 def pytest_sessionfinish(session, exitstatus):
