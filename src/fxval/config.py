@@ -71,6 +71,7 @@ from pathlib import Path
 
 from fxval.errors import InputError
 from fxval.inputfiles import file_problem, folder_problem, parse_toml, read_text
+from fxval.pool import process_count_problem
 
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
@@ -286,10 +287,11 @@ def _read_farm(table: dict, source: str, cfg: ProjectConfig) -> None:
     cluster, workers, jobs = table.get("cluster"), table.get("workers"), table.get("jobs")
     if cluster is not None and (not isinstance(cluster, str) or not cluster):
         raise InputError(f"{source}: 'cluster' must be a Dask scheduler address (a string), got {_got(cluster)}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise InputError(f"{source}: 'workers' must be a positive integer, got {_got(workers)}")
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
-        raise InputError(f"{source}: 'jobs' must be a positive integer, got {_got(jobs)}")
+    for key, count in (("workers", workers), ("jobs", jobs)):
+        if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
+            raise InputError(f"{source}: '{key}' must be a positive integer, got {_got(count)}")
+        if count is not None and process_count_problem(count):
+            raise InputError(f"{source}: '{key}' = {_got(count)}: {process_count_problem(count)}")
     given = [k for k, v in (("cluster", cluster), ("workers", workers), ("jobs", jobs)) if v is not None]
     if len(given) > 1:
         raise InputError(f"{source}: {' and '.join(repr(k) for k in given)} both given; give one of them")

@@ -523,8 +523,10 @@ def open_engine(*, cluster: str | None = None, workers: int | None = None, jobs:
         if asked and cluster is None and workers is None:
             raise InputError(f"{flag}: there is no farm to {what} on; give --cluster ADDRESS or --workers N"
                              + (" (--jobs N computes metrics on its workers without it)" if metrics else ""))
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise InputError(f"--workers {workers!r}: expected a positive number of worker processes")
+    if workers is not None:
+        from fxval.pool import check_jobs
+
+        workers = check_jobs(workers, option="--workers")
     if cluster is None and workers is None:
         from fxval.pool import JobPool, check_jobs
         from fxval.references import InProcess
@@ -554,14 +556,11 @@ def engine_for(*, cluster: str | None, workers, jobs=None, metrics: bool = False
     from an ini file) when one is given, else of the project's (``[tool.fxval]``, :mod:`fxval.config`);
     ``metrics`` (``--farm-metrics``), ``realtime`` (``--farm-realtime``) or the project's ``farm_metrics``,
     ``farm_realtime``."""
-    if isinstance(workers, str):
-        try:
-            workers = int(workers)
-        except ValueError:
-            raise InputError(f"--workers {workers!r}: expected a positive number of worker processes") from None
-    if jobs is not None:
-        from fxval.pool import check_jobs
+    from fxval.pool import check_jobs
 
+    if workers is not None:
+        workers = check_jobs(workers, option="--workers")
+    if jobs is not None:
         jobs = check_jobs(jobs)
     if cluster is None and workers is None and jobs is None and project is not None:
         cluster, workers, jobs = project.cluster, project.workers, project.jobs

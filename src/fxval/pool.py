@@ -31,16 +31,44 @@ from dataclasses import dataclass
 from fxval.errors import InputError
 
 
+PROCESSES_PER_CORE = 4  # more worker processes than this per core only wait on one another
+MAX_PROCESSES = 256  # the most worker processes on any machine: each holds a scene and a renderer's memory
+
+
+def max_processes() -> int:
+    """The most worker processes ``--jobs`` or ``--workers`` may start on this machine:
+    :data:`PROCESSES_PER_CORE` per core, at most :data:`MAX_PROCESSES`."""
+    return min(MAX_PROCESSES, PROCESSES_PER_CORE * (os.cpu_count() or 1))
+
+
+def process_count_problem(count) -> str | None:
+    """Why ``count`` is not a usable number of worker processes (None when it is)."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        return "expected a positive number of processes"
+    if count > max_processes():
+        return (f"more than {max_processes()} processes ({PROCESSES_PER_CORE} per core of this machine's "
+                f"{os.cpu_count() or 1}, at most {MAX_PROCESSES})")
+    return None
+
+
 def check_jobs(jobs, *, option: str = "--jobs") -> int:
-    """``jobs`` as a positive number of processes (text from an ini file or TOML too), else an InputError."""
+    """``jobs`` as a number of processes (text from an ini file or TOML too) from 1 to
+    :func:`max_processes`, else an InputError."""
     if isinstance(jobs, str):
-        try:
-            jobs = int(jobs)
-        except ValueError:
-            raise InputError(f"{option} {jobs!r}: expected a positive number of processes") from None
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise InputError(f"{option} {jobs!r}: expected a positive number of processes")
+        text = jobs.strip()
+        if not (text.isascii() and text.isdigit()):
+            raise InputError(f"{option} {shown_value(jobs)}: expected a positive number of processes")
+        jobs = int(text)
+    problem = process_count_problem(jobs)
+    if problem:
+        raise InputError(f"{option} {shown_value(jobs)}: {problem}")
     return jobs
+
+
+def shown_value(value) -> str:
+    """``value`` as a message shows it: a number of any length cut to its first digits."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:30] + f"... ({len(text)} characters)"
 
 
 class JobPool:

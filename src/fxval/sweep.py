@@ -16,6 +16,7 @@ from pathlib import Path
 
 from fxval.errors import InputError
 
+MAX_GRID_POINTS = 1000  # a sweep's grid points at most: each is a case in the report, with its images
 CHARTED = (("ssim", "SSIM"), ("relmse", "relMSE"), ("flip", "FLIP"), ("ms", "realtime ms per frame"))
 
 
@@ -33,6 +34,9 @@ def parse_param(text: str) -> tuple[str, list[float]]:
     bad = [v for v in items if not math.isfinite(float(v))]
     if bad:
         raise InputError(f"--param '{text}': value '{bad[0]}' of '{name.strip()}' is not a finite number")
+    twice = [v for i, v in enumerate(items) if float(v) in parsed[:i]]
+    if twice:  # one point twice would be two identical cases writing the same folder of the report
+        raise InputError(f"--param '{text}': value '{twice[0]}' of '{name.strip()}' is given twice")
     return name.strip(), parsed
 
 
@@ -45,6 +49,10 @@ def parse_grid(texts: list[str]) -> dict[str, list[float]]:
         if name in grid:
             raise InputError(f"--param '{text}': parameter '{name}' given twice")
         grid[name] = values
+    points = math.prod(len(v) for v in grid.values())
+    if points > MAX_GRID_POINTS:
+        raise InputError(f"--param: a grid of {points} points ({' x '.join(str(len(v)) for v in grid.values())}); "
+                         f"a sweep takes at most {MAX_GRID_POINTS}")
     return grid
 
 
