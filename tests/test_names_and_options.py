@@ -200,3 +200,32 @@ def test_a_sweep_grid_is_bounded():
     assert len(parse_grid([f"a={values}", f"b={','.join(str(v) for v in range(25))}"])["a"]) == 40  # 1000
     with pytest.raises(InputError, match=f"1040 points .* at most {MAX_GRID_POINTS}"):
         parse_grid([f"a={values}", f"b={','.join(str(v) for v in range(26))}"])
+
+
+@pytest.mark.parametrize("text", ["６４x36", " 64x36", "64x36 ", "064x036", "64x0x36", "64 x 36", "+64x36", "6_4x36"])
+def test_a_resolution_is_ascii_digits_only(text):
+    from fxval.case import parse_resolution
+
+    with pytest.raises(InputError, match="ASCII digits"):
+        parse_resolution(text)
+    assert parse_resolution("64x36") == parse_resolution("64X36") == (64, 36)
+
+
+@pytest.mark.parametrize("bound", ["1_0", "１", "1e1_0", " 2e-4", "0x10"])
+def test_a_bound_is_a_plain_number(bound):
+    from fxval.config import parse_threshold_option
+
+    with pytest.raises(InputError, match="threshold"):
+        parse_threshold_option(f"shading/blinn_phong:max_relmse={bound}")
+    assert parse_threshold_option("shading/blinn_phong:max_relmse=2.5e-4")[2] == 2.5e-4
+
+
+@pytest.mark.parametrize("value", ["1_0", "١"])
+def test_parameter_values_are_plain_numbers(value):
+    from fxval.baselines import parse_param as parse_approve_param
+    from fxval.sweep import parse_param as parse_sweep_param
+
+    with pytest.raises(InputError, match="not a plain number"):
+        parse_sweep_param(f"threshold=0.5,{value}")
+    with pytest.raises(InputError, match="not a plain number"):
+        parse_approve_param(f"threshold={value}")

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.inputfiles import plain_number
 from fxval.files import atomic_target, atomic_write_bytes
 from fxval.imageio import read_exr_channels
 
@@ -423,6 +424,8 @@ def parse_param(text: str) -> tuple[str, int | float]:
     name, value = name.strip(), value.strip()
     if not sep or not name or not value:
         raise InputError(f"--param '{text}': expected NAME=VALUE, e.g. exponent=32")
+    if plain_number(value) is None and value.lower().lstrip("+-") not in ("inf", "infinity", "nan"):
+        raise InputError(f"--param '{text}': value '{value}' is not a plain number (e.g. 32 or 0.5)")
     try:
         number: int | float = int(value)
     except ValueError:

@@ -11,6 +11,7 @@ a parameter the variant does not declare or out of its range). What needs the sc
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from fxval.errors import InputError
@@ -31,12 +32,15 @@ class Case:
     params: tuple = ()  # sorted (name, value) pairs, overriding the variant's defaults (checked values)
 
 
+# ASCII digits, no spaces or leading zeros (a sign and 0 are read, to be refused as not positive)
+RESOLUTION = re.compile(r"(-?(?:0|[1-9][0-9]*))[xX](-?(?:0|[1-9][0-9]*))")
+
+
 def parse_resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise InputError(f"resolution '{text}': expected WIDTHxHEIGHT, e.g. 640x360") from None
-    return check_resolution((w, h))
+    match = RESOLUTION.fullmatch(text)
+    if match is None:
+        raise InputError(f"resolution {text!r}: expected WIDTHxHEIGHT in ASCII digits, e.g. 640x360")
+    return check_resolution((int(match[1]), int(match[2])))
 
 
 def check_resolution(res) -> tuple[int, int]:

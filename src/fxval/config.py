@@ -70,7 +70,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fxval.errors import InputError
-from fxval.inputfiles import file_problem, folder_problem, parse_toml, read_text
+from fxval.inputfiles import file_problem, folder_problem, parse_toml, plain_number, read_text
 from fxval.pool import process_count_problem
 
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
@@ -319,6 +319,8 @@ def parse_threshold_option(text: str) -> tuple[tuple[str, str, str | None], str,
         if len(parts) not in (2, 3) or not all(parts):
             raise ValueError
         bound = float(value)
+        if plain_number(value) is None and math.isfinite(bound):  # '1_0', fullwidth digits, spaces
+            raise InputError(f"threshold '{text}': bound {value!r} is not a plain number (e.g. 2e-4 or 0.5)")
         if not math.isfinite(bound):
             raise InputError(f"threshold '{text}': bound must be a finite number, got {value.strip()!r}")
     except ValueError:

@@ -6,11 +6,16 @@ the start of every session.
 
 from __future__ import annotations
 
+import re
 import stat
 import tomllib
 from pathlib import Path
 
 from fxval.errors import InputError
+
+# A number as the command line takes it: ASCII digits, an optional sign, point and exponent; no
+# underscores (float('1_0') is 10), no other scripts' digits, no spaces, no inf or nan.
+PLAIN_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
 def file_problem(path: Path) -> str | None:
@@ -74,3 +79,8 @@ def parse_toml(text: str, source) -> dict:
         raise InputError(f"{source}: malformed TOML: {err}") from None
     except RecursionError:
         raise InputError(f"{source}: malformed TOML: arrays or tables nested too deep") from None
+
+
+def plain_number(text: str) -> float | None:
+    """``text`` as a float when it is a plain decimal or scientific number (:data:`PLAIN_NUMBER`), else None."""
+    return float(text) if PLAIN_NUMBER.fullmatch(text) else None

@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 from fxval.errors import InputError
+from fxval.inputfiles import plain_number
 
 MAX_GRID_POINTS = 1000  # a sweep's grid points at most: each is a case in the report, with its images
 CHARTED = (("ssim", "SSIM"), ("relmse", "relMSE"), ("flip", "FLIP"), ("ms", "realtime ms per frame"))
@@ -28,6 +29,9 @@ def parse_param(text: str) -> tuple[str, list[float]]:
     try:
         if not sep or not name.strip() or not all(items):
             raise ValueError
+        plain = [v for v in items if plain_number(v) is None and math.isfinite(float(v))]
+        if plain:  # '1_0' is 10 to float(), and digits of other scripts are digits to it
+            raise InputError(f"--param '{text}': value {plain[0]!r} is not a plain number (e.g. 0.5 or 2e-4)")
         parsed = [float(v) for v in items]
     except ValueError:
         raise InputError(f"--param '{text}': expected NAME=VALUE[,VALUE...], e.g. radius=0.5,1,2") from None
