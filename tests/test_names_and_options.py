@@ -229,3 +229,33 @@ def test_parameter_values_are_plain_numbers(value):
         parse_sweep_param(f"threshold=0.5,{value}")
     with pytest.raises(InputError, match="not a plain number"):
         parse_approve_param(f"threshold={value}")
+
+
+def _results(tmp_path: Path, name: str, effect: str, status: str) -> Path:
+    import json
+
+    path = tmp_path / name
+    case = {"effect": effect, "variant": "v", "scene": "s", "mode": "isolated", "resolution": [64, 36],
+            "quality": "draft", "status": status}
+    path.write_text(json.dumps({"schema_version": 4, "cases": [case]}))
+    return path
+
+
+@pytest.mark.parametrize("effect", ["a\nworse   forged: injected", "a\x1b[2J\x1b[31mred", "e" * 1_000_000])
+def test_diff_prints_case_names_escaped_and_cut(tmp_path, effect):
+    from fxval.diff import SHOWN_LIMIT, diff_lines, diff_runs
+
+    old, new = _results(tmp_path, "old.json", effect, "pass"), _results(tmp_path, "new.json", effect, "fail")
+    lines = diff_lines(diff_runs(old, new))
+    assert any("a" in line or "eeee" in line for line in lines[1:])
+    for line in lines:
+        assert line.isprintable() and len(line) < SHOWN_LIMIT + 100, line[:200]
+
+
+def test_a_results_json_of_too_many_containers_is_refused_before_parsing(tmp_path):
+    from fxval.resultsfile import RESULTS_CONTAINER_LIMIT, read_results
+
+    flood = tmp_path / "flood.json"
+    flood.write_bytes(b'{"schema_version": 4, "cases": [' + b"{}," * RESULTS_CONTAINER_LIMIT + b"{}]}")
+    with pytest.raises(InputError, match=f"flood.json: .*objects and arrays, at most {RESULTS_CONTAINER_LIMIT}"):
+        read_results(flood)

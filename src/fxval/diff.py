@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fxval.approved import JUDGED, tolerance
+from fxval.errors import shown_name
 from fxval.resultsfile import check_results, read_results, results_file
 
 __all__ = ["MetricMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser", "cmd_diff"]
@@ -34,6 +35,7 @@ __all__ = ["MetricMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_r
 # rank (fail and unjudged) is worse too, since neither is a pass.
 STATUS_RANK = {"pass": 2, "fail": 1, "unjudged": 1, "error": 0}
 DIRECTIONS = ("better", "worse", "changed")
+SHOWN_LIMIT = 300  # characters of a case name or value diff prints: a longer one is cut, with its length
 
 
 @dataclass(frozen=True)
@@ -245,20 +247,26 @@ def diff_runs(old, new) -> RunDiff:
     return RunDiff(old_name, new_name, by_case, _environment_changes(old_doc, new_doc), old_root, new_root)
 
 
+def shown(text) -> str:
+    """A name or value of a results.json as diff prints it: control characters (a newline, an ANSI
+    escape) escaped, and cut past :data:`SHOWN_LIMIT` characters (the file is untrusted input)."""
+    return shown_name(text, SHOWN_LIMIT)
+
+
 def diff_lines(result: RunDiff) -> list[str]:
     """The readable report of ``result``: one block per changed case, then the counts."""
-    lines = [f"fxval diff: {result.old} -> {result.new}"]
+    lines = [f"fxval diff: {shown(result.old)} -> {shown(result.new)}"]
     for name, (a, b) in result.environment.items():
-        lines.append(f"note: {name} differs: {a} -> {b} (metrics may move for that reason alone)")
+        lines.append(f"note: {name} differs: {shown(a)} -> {shown(b)} (metrics may move for that reason alone)")
     for c in result.changed:
         verdict = "worse" if c.worse else "better" if c.better else "changed"
         if c.change != "kept":
             status = c.new_status if c.change == "added" else c.old_status
-            lines.append(f"{verdict:7} {c.case_id}: {c.change} ({status})")
+            lines.append(f"{verdict:7} {shown(c.case_id)}: {c.change} ({status})")
             continue
         status = f": {c.old_status} -> {c.new_status}" if c.status_changed else ""
-        lines.append(f"{verdict:7} {c.case_id}{status}")
-        lines += [f"        {m.direction:7} {m.line()}" for m in c.moves]
+        lines.append(f"{verdict:7} {shown(c.case_id)}{status}")
+        lines += [f"        {m.direction:7} {shown(m.line())}" for m in c.moves]
     counts = {k: sum(1 for c in result.by_case.values() if c.change == k) for k in ("added", "removed")}
     lines.append(f"{len(result.worse)} worse, {len(result.better)} better, {counts['added']} added, "
                  f"{counts['removed']} removed, of {len(result.by_case)} cases")

@@ -28,13 +28,13 @@ def one_line(message: str) -> str:
     return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(message).strip())
 
 
-def shown_name(name) -> str:
+def shown_name(name, limit: int = SHOWN_NAME_LIMIT) -> str:
     """``name`` (a path, a case name) as one short printable string: control characters and undecodable
-    bytes escaped, anything past :data:`SHOWN_NAME_LIMIT` characters cut and its full length given."""
+    bytes escaped, anything past ``limit`` characters cut and its full length given."""
     text = one_line(name)
-    if len(text) <= SHOWN_NAME_LIMIT:
+    if len(text) <= limit:
         return text
-    return f"{text[:SHOWN_NAME_LIMIT - 20]}... ({len(str(name))} characters)"
+    return f"{text[:limit - 20]}... ({len(str(name))} characters)"
 
 
 def path_name_problem(err: OSError) -> str | None:

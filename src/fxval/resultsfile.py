@@ -3,7 +3,8 @@
 One reader for every command that reads an earlier run (``fxval diff``, ``fxval run --compare-to``): the
 file may come from another machine, an old fxval or a hand edit. It is read only when it is a regular
 file (a FIFO or a device such as ``/dev/zero`` is refused without blocking), of at most
-:data:`RESULTS_SIZE_LIMIT` bytes, nested at most :data:`RESULTS_DEPTH_LIMIT` deep, and every field that
+:data:`RESULTS_SIZE_LIMIT` bytes holding at most :data:`RESULTS_CONTAINER_LIMIT` objects and arrays,
+nested at most :data:`RESULTS_DEPTH_LIMIT` deep, and every field that
 fxval uses is checked against a schema (pydantic) of what any schema_version wrote. Anything else is one
 :class:`fxval.errors.InputError` that names the file and the JSON path of the bad value
 (``cases[3].status``).
@@ -21,11 +22,13 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, Stri
 
 from fxval.errors import InputError
 
-__all__ = ["RESULTS_SIZE_LIMIT", "RESULTS_DEPTH_LIMIT", "read_regular_file", "results_file", "read_results",
+__all__ = ["RESULTS_SIZE_LIMIT", "RESULTS_CONTAINER_LIMIT", "RESULTS_DEPTH_LIMIT", "read_regular_file", "results_file", "read_results",
            "check_results"]
 
-# A results.json of thousands of cases is a few MB; a bound keeps a hostile or wrong file from filling memory.
-RESULTS_SIZE_LIMIT = 256 * 2**20
+# A results.json holds about 5 kB and 25 objects and arrays per case (one case of shading at 64x36: 4.6 kB,
+# 23): the bounds take some 14,000 cases, and keep a hostile or wrong file from filling memory when parsed.
+RESULTS_SIZE_LIMIT = 64 * 2**20
+RESULTS_CONTAINER_LIMIT = 1_000_000  # objects and arrays ('{' and '[' counted before parsing)
 # What fxval writes is nested about 6 deep; a deeper file is not one of fxval's.
 RESULTS_DEPTH_LIMIT = 64
 
@@ -188,8 +191,14 @@ def read_results(path) -> dict:
     """
     path = results_file(Path(path))
     raw = read_regular_file(path, RESULTS_SIZE_LIMIT, "results.json")
+    containers = raw.count(b"{") + raw.count(b"[")  # an over-count (brackets in strings too) errs safe
+    if containers > RESULTS_CONTAINER_LIMIT:
+        raise InputError(f"{path}: not a results.json of fxval ({containers} objects and arrays, at most "
+                         f"{RESULTS_CONTAINER_LIMIT})")
     try:
         doc = json.loads(raw.decode("utf-8"))
+    except MemoryError:
+        raise InputError(f"{path}: too large to read in this machine's memory ({len(raw)} bytes)") from None
     except RecursionError:
         raise InputError(f"{path}: not a results.json of fxval (nested too deep)") from None
     except (UnicodeDecodeError, ValueError) as err:
