@@ -66,12 +66,12 @@ What is checked, and when (every problem is one line naming the file, key or val
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fxval.errors import InputError
-from fxval.inputfiles import file_problem, folder_problem, read_text
+from fxval.inputfiles import file_problem, folder_problem, parse_toml, plain_number, read_text
+from fxval.pool import process_count_problem
 
 # fxval.effects (numpy, the effect registry) is imported only where needed: the pytest plugin reads
 # this configuration at the start of every session of a project that has fxval installed.
@@ -99,11 +99,7 @@ class ProjectConfig:
 
 
 def _read_toml(path: Path, what: str = "file") -> dict:
-    text = read_text(path, what)
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: malformed TOML: {err}") from None
+    return parse_toml(read_text(path, what), path)
 
 
 def _type_name(value) -> str:
@@ -291,10 +287,11 @@ def _read_farm(table: dict, source: str, cfg: ProjectConfig) -> None:
     cluster, workers, jobs = table.get("cluster"), table.get("workers"), table.get("jobs")
     if cluster is not None and (not isinstance(cluster, str) or not cluster):
         raise InputError(f"{source}: 'cluster' must be a Dask scheduler address (a string), got {_got(cluster)}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise InputError(f"{source}: 'workers' must be a positive integer, got {_got(workers)}")
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
-        raise InputError(f"{source}: 'jobs' must be a positive integer, got {_got(jobs)}")
+    for key, count in (("workers", workers), ("jobs", jobs)):
+        if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
+            raise InputError(f"{source}: '{key}' must be a positive integer, got {_got(count)}")
+        if count is not None and process_count_problem(count):
+            raise InputError(f"{source}: '{key}' = {_got(count)}: {process_count_problem(count)}")
     given = [k for k, v in (("cluster", cluster), ("workers", workers), ("jobs", jobs)) if v is not None]
     if len(given) > 1:
         raise InputError(f"{source}: {' and '.join(repr(k) for k in given)} both given; give one of them")
@@ -322,6 +319,8 @@ def parse_threshold_option(text: str) -> tuple[tuple[str, str, str | None], str,
         if len(parts) not in (2, 3) or not all(parts):
             raise ValueError
         bound = float(value)
+        if plain_number(value) is None and math.isfinite(bound):  # '1_0', fullwidth digits, spaces
+            raise InputError(f"threshold '{text}': bound {value!r} is not a plain number (e.g. 2e-4 or 0.5)")
         if not math.isfinite(bound):
             raise InputError(f"threshold '{text}': bound must be a finite number, got {value.strip()!r}")
     except ValueError:

@@ -15,7 +15,9 @@ import math
 from pathlib import Path
 
 from fxval.errors import InputError
+from fxval.inputfiles import plain_number
 
+MAX_GRID_POINTS = 1000  # a sweep's grid points at most: each is a case in the report, with its images
 CHARTED = (("ssim", "SSIM"), ("relmse", "relMSE"), ("flip", "FLIP"), ("ms", "realtime ms per frame"))
 
 
@@ -27,12 +29,18 @@ def parse_param(text: str) -> tuple[str, list[float]]:
     try:
         if not sep or not name.strip() or not all(items):
             raise ValueError
+        plain = [v for v in items if plain_number(v) is None and math.isfinite(float(v))]
+        if plain:  # '1_0' is 10 to float(), and digits of other scripts are digits to it
+            raise InputError(f"--param '{text}': value {plain[0]!r} is not a plain number (e.g. 0.5 or 2e-4)")
         parsed = [float(v) for v in items]
     except ValueError:
         raise InputError(f"--param '{text}': expected NAME=VALUE[,VALUE...], e.g. radius=0.5,1,2") from None
     bad = [v for v in items if not math.isfinite(float(v))]
     if bad:
         raise InputError(f"--param '{text}': value '{bad[0]}' of '{name.strip()}' is not a finite number")
+    twice = [v for i, v in enumerate(items) if float(v) in parsed[:i]]
+    if twice:  # one point twice would be two identical cases writing the same folder of the report
+        raise InputError(f"--param '{text}': value '{twice[0]}' of '{name.strip()}' is given twice")
     return name.strip(), parsed
 
 
@@ -45,6 +53,10 @@ def parse_grid(texts: list[str]) -> dict[str, list[float]]:
         if name in grid:
             raise InputError(f"--param '{text}': parameter '{name}' given twice")
         grid[name] = values
+    points = math.prod(len(v) for v in grid.values())
+    if points > MAX_GRID_POINTS:
+        raise InputError(f"--param: a grid of {points} points ({' x '.join(str(len(v)) for v in grid.values())}); "
+                         f"a sweep takes at most {MAX_GRID_POINTS}")
     return grid
 
 
