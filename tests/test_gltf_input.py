@@ -399,7 +399,7 @@ def test_the_scene_elements_are_bounded_before_reading(tmp_path):
                                          "type": "VEC3"})
     big = set_path(big, "meshes.0.primitives.0.attributes", {"POSITION": 0})
     big = set_path(big, "nodes", [{"children": [1, 2, 3]}] + [{"mesh": 0}] * 3)
-    refused(write(tmp_path, big), "vertices and indices", "limit")
+    refused(write(tmp_path, big), "mesh instances hold", "FXVAL_MAX_TRIANGLES")
 
 
 # ---- the examples through the CLI ------------------------------------------------------------------
@@ -446,3 +446,64 @@ def test_an_image_outside_the_folder_is_not_rendered_by_fxval_run(tmp_path):
     assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1, proc.stderr
     assert "images[0].uri '../../secret/private.png'" in proc.stderr and "leaves the glTF's folder" in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+# ---- sizes bounded before the work they multiply -----------------------------------------------------------
+
+UNBUFFERED = {"componentType": 5126, "type": "VEC3"}  # an accessor of zeros: no bytes in the file at all
+
+
+@pytest.mark.parametrize("array", ["materials", "nodes", "meshes", "images", "accessors"])
+def test_a_top_level_array_beyond_the_limit_is_refused_before_its_items_are_checked(tmp_path, array):
+    from fxval.scene import gltf_input
+
+    doc = set_path(BASE, array, [{}] * (gltf_input.MAX_ARRAY_ITEMS + 1))
+    refused(write(tmp_path, doc), f"{array}: {gltf_input.MAX_ARRAY_ITEMS + 1} items", "limit")
+
+
+def test_primitives_of_all_meshes_beyond_the_limit_are_refused(tmp_path):
+    from fxval.scene import gltf_input
+
+    doc = set_path(BASE, "meshes.0.primitives", BASE["meshes"][0]["primitives"] * (gltf_input.MAX_PRIMITIVES + 1))
+    refused(write(tmp_path, doc), "primitives together", "limit")
+
+
+def test_mesh_instances_times_primitives_beyond_the_limit_are_refused_before_any_is_read(tmp_path):
+    from fxval.scene import gltf_input
+
+    instances = gltf_input.MAX_PRIMITIVES // 2 + 1
+    doc = set_path(BASE, "meshes.0.primitives", BASE["meshes"][0]["primitives"] * 2)
+    doc = set_path(doc, "nodes", [{"children": list(range(1, instances + 1))}] + [{"mesh": 0}] * instances)
+    refused(write(tmp_path, doc), f"{instances} mesh instances hold {2 * instances} primitives", "limit")
+
+
+def test_the_instances_of_a_mesh_share_its_decoded_accessors(tmp_path):
+    doc = set_path(BASE, "nodes", [{"children": [1, 2]}, {"mesh": 0}, {"mesh": 0, "translation": [1.0, 0.0, 0.0]}])
+    prims, _ = load(write(tmp_path, doc))
+    assert len(prims) == 2
+    assert np.shares_memory(prims[0].uvs, prims[1].uvs)
+    assert not np.array_equal(prims[0].positions, prims[1].positions)
+
+
+def test_the_triangles_of_all_instances_are_counted_from_the_accessors_before_any_is_decoded(tmp_path,
+                                                                                            monkeypatch):
+    monkeypatch.setenv("FXVAL_MAX_TRIANGLES", "10")
+    doc = set_path(BASE, "accessors", [dict(UNBUFFERED, count=18)])
+    doc = set_path(doc, "meshes.0.primitives.0", {"attributes": {"POSITION": 0}})
+    doc = set_path(doc, "nodes", [{"children": [1, 2]}, {"mesh": 0}, {"mesh": 0}])
+    refused(write(tmp_path, doc), "2 mesh instances: 12 triangles", "FXVAL_MAX_TRIANGLES")
+
+
+@pytest.mark.parametrize("mode, corners", [(5, 13), (6, 13)])
+def test_strips_and_fans_are_counted_too(tmp_path, monkeypatch, mode, corners):
+    monkeypatch.setenv("FXVAL_MAX_TRIANGLES", "10")
+    doc = set_path(BASE, "accessors", [dict(UNBUFFERED, count=corners)])
+    doc = set_path(doc, "meshes.0.primitives.0", {"attributes": {"POSITION": 0}, "mode": mode})
+    refused(write(tmp_path, doc), "11 triangles", "FXVAL_MAX_TRIANGLES")
+
+
+def test_vertices_beyond_three_per_allowed_triangle_are_refused_whatever_the_indices_use(tmp_path, monkeypatch):
+    monkeypatch.setenv("FXVAL_MAX_TRIANGLES", "10")
+    doc = set_path(BASE, "accessors.0", dict(UNBUFFERED, count=31))
+    doc = set_path(doc, "accessors.1", {"componentType": 5126, "type": "VEC2", "count": 31})
+    refused(write(tmp_path, doc), "31 vertices", "FXVAL_MAX_TRIANGLES")

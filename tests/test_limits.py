@@ -385,3 +385,58 @@ def test_an_absurd_resolution_is_refused_before_anything_allocates(tmp_path, com
         ["run", "--scene", "s.toml", "--effects", "shading", "--res", res, "--out", "out", "--quiet"]
     proc = _fxval(tmp_path, *args, memory_limit=BOMB_MEMORY_LIMIT, timeout=60)
     _one_line_error(proc, f"resolution {res}")
+
+
+# ---- the longest side of an image ----------------------------------------------------------------------
+
+
+def _png(width: int, height: int, depth: int, colour_type: int, row_filter: int) -> bytes:
+    """A PNG of zero samples whose every row carries ``row_filter`` (4: Paeth, the slow one to undo)."""
+    channels = {0: 1, 2: 3, 4: 2, 6: 4}[colour_type]
+    row = bytes([row_filter]) + bytes((width * channels * depth + 7) // 8)
+    packed = zlib.compress(row * height, 9)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, depth, colour_type, 0, 0, 0))
+            + chunk(b"IDAT", packed) + chunk(b"IEND", b""))
+
+
+def _jpeg_declaring(width: int, height: int) -> bytes:
+    """A 4x4 JPEG whose frame header is then made to declare ``width`` x ``height``."""
+    import io
+
+    from PIL import Image
+
+    out = io.BytesIO()
+    Image.new("RGB", (4, 4)).save(out, "JPEG")
+    data = bytearray(out.getvalue())
+    at = data.index(b"\xff\xc0")
+    data[at + 5:at + 9] = struct.pack(">HH", height, width)
+    return bytes(data)
+
+
+PNG16_PAETH, PNG8 = (lambda w, h: _png(w, h, 16, 2, 4)), (lambda w, h: _png(w, h, 8, 0, 4))
+
+
+@pytest.mark.parametrize("make, width, height", [
+    pytest.param(PNG16_PAETH, 2_000_000, 1, id="png16-paeth-wide"),
+    pytest.param(PNG16_PAETH, 1, 40_000, id="png16-paeth-tall"),
+    pytest.param(PNG8, 2_000_000, 1, id="png8-wide"), pytest.param(PNG8, 1, 40_000, id="png8-tall"),
+    pytest.param(_jpeg_declaring, 60_000, 1, id="jpeg-wide"), pytest.param(_jpeg_declaring, 1, 40_000, id="jpeg-tall")])
+def test_an_image_longer_than_the_side_limit_is_refused_from_its_header(make, width, height):
+    """A 16-bit PNG is unfiltered one anti-diagonal at a time: a 2,000,000x1 one inside the pixel budget
+    would take minutes. Every format is refused on its header instead."""
+    from fxval.errors import InputError
+    from fxval.imageio import MAX_IMAGE_SIDE, read_pixels
+
+    with pytest.raises(InputError, match=f"{width}x{height} pixels, a side longer than fxval's limit of "
+                                         f"{MAX_IMAGE_SIDE}"):
+        read_pixels(make(width, height), "hostile.png")
+
+
+def test_an_image_as_long_as_the_side_limit_is_read():
+    from fxval.imageio import MAX_IMAGE_SIDE, read_pixels
+
+    assert read_pixels(_png(MAX_IMAGE_SIDE, 1, 8, 0, 4), "long.png").shape == (1, MAX_IMAGE_SIDE)

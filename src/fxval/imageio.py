@@ -49,7 +49,7 @@ from fxval.files import atomic_target
 from fxval.inputfiles import file_problem
 
 __all__ = ["read_image", "read_pixels", "pillow_pixels", "pixel_allowance", "charge_pixels", "read_exr_channels",
-           "image_header", "image_size", "max_image_pixels", "check_pixel_budget", "ImageHeader", "linear_rgb",
+           "image_header", "image_size", "max_image_pixels", "check_pixel_budget", "MAX_IMAGE_SIDE", "ImageHeader", "linear_rgb",
            "write_exr", "stored_precision", "exr_precision", "write_png", "srgb_encode", "srgb_decode"]
 
 _EXR_MAGIC = b"\x76\x2f\x31\x01"
@@ -59,6 +59,10 @@ _EXR_MAGIC = b"\x76\x2f\x31\x01"
 # 0.8 GB. The header is checked before any pixel is decoded: a 430 KB PNG may declare 12000x12000 pixels.
 MAX_PIXELS_VARIABLE = "FXVAL_MAX_PIXELS"
 DEFAULT_MAX_PIXELS = 8192 * 8192
+# The longest side of any image read, whatever the pixel budget: a 16-bit PNG's row filters are undone one
+# anti-diagonal at a time (width + height - 1 steps), so a 2,000,000x1 image inside the budget would take
+# minutes; at this bound the worst takes about a second. No texture or render fxval reads is longer.
+MAX_IMAGE_SIDE = 32768
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 # The raster formats read through Pillow: those a texture or a glTF image is stored in. Pillow would try
@@ -296,10 +300,13 @@ class ImageHeader:
 
 
 def check_pixel_budget(header: ImageHeader, name: str) -> None:
-    """An :class:`InputError` naming ``name`` if ``header`` declares an empty image or more pixels than
-    :func:`max_image_pixels`, with how to raise the budget."""
+    """An :class:`InputError` naming ``name`` if ``header`` declares an empty image, a side longer than
+    :data:`MAX_IMAGE_SIDE` or more pixels than :func:`max_image_pixels`, with how to raise the budget."""
     if header.width <= 0 or header.height <= 0:
         raise InputError(f"{name}: the image declares an empty size ({header.width}x{header.height})")
+    if max(header.width, header.height) > MAX_IMAGE_SIDE:
+        raise InputError(f"{name}: the image declares {header.width}x{header.height} pixels, a side longer than "
+                         f"fxval's limit of {MAX_IMAGE_SIDE} pixels")
     budget = max_image_pixels()
     if header.pixels > budget:
         side = math.isqrt(budget)

@@ -25,6 +25,7 @@ sparse accessors, points and lines.
 from __future__ import annotations
 
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,8 @@ import numpy as np
 from fxval.errors import InputError
 from fxval.imageio import read_pixels
 from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, note_read, where_of
-from fxval.scene.gltf_input import MAX_SCENE_ELEMENTS, GltfFile, quoted
+from fxval.scene.gltf_input import MAX_PRIMITIVES, GltfFile, quoted
+from fxval.scene.limits import TRIANGLES as TRIANGLE_LIMIT
 
 COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
@@ -57,6 +59,7 @@ class _Reader:
         self.file = GltfFile(path, self.where)  # every index, accessor and bufferView checked here
         self.gltf = self.file.doc
         self._buffers: dict[int, bytes] = {}
+        self._accessors: dict[int, np.ndarray] = {}
         self._check_extensions()
 
     def fail(self, what: str) -> InputError:
@@ -88,8 +91,16 @@ class _Reader:
         return self.buffer(view.buffer), view.byteOffset, view.byteStride
 
     def accessor(self, index: int) -> np.ndarray:
-        """An accessor's elements as a (count, width) array (float64 where normalized or float); its offsets,
-        stride and bounds were checked with the document."""
+        """An accessor's elements as a read-only (count, width) array (float64 where normalized or float),
+        decoded once per file: the primitives of every instance of a mesh share it. Its offsets, stride and
+        bounds were checked with the document."""
+        if index not in self._accessors:
+            values = self._decode_accessor(index)
+            values.flags.writeable = False
+            self._accessors[index] = values
+        return self._accessors[index]
+
+    def _decode_accessor(self, index: int) -> np.ndarray:
         acc = self.gltf.accessors[index]
         where = f"accessors[{index}]"
         if acc.sparse is not None:
@@ -272,17 +283,50 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
     return FileMaterial(validated(Material, fields, f"{reader.where} {where}"), image, None, float(base[3]))
 
 
+def primitive_triangles(mode: int | None, corners: int) -> int:
+    """The triangles a primitive of ``mode`` makes of ``corners`` indices (or vertices), as :func:`_faces`
+    makes them; 0 for points and lines."""
+    mode = TRIANGLES if mode is None else mode
+    if mode == TRIANGLES:
+        return corners // 3
+    if mode in (STRIP, FAN):
+        return max(corners - 2, 0)
+    return 0
+
+
+def check_instance_sizes(reader: _Reader, instances: list[tuple[int, np.ndarray]]) -> None:
+    """Refuse, from the accessors' counts before any buffer is decoded, a scene whose mesh instances hold
+    more than :data:`~fxval.scene.gltf_input.MAX_PRIMITIVES` primitives, more triangles than
+    ``FXVAL_MAX_TRIANGLES``, or more than three vertices per allowed triangle (each attribute of a vertex
+    is decoded and transformed per instance: unused vertices cost as much as used ones)."""
+    gltf = reader.gltf
+    primitives = sum(len(gltf.meshes[mesh_index].primitives) for mesh_index, _ in instances)
+    if primitives > MAX_PRIMITIVES:
+        raise reader.fail(f"its scene's {len(instances)} mesh instances hold {primitives} primitives, more than "
+                          f"fxval's limit of {MAX_PRIMITIVES}")
+    per_mesh = []
+    for mesh in gltf.meshes:
+        vertices = triangles = 0
+        for prim in mesh.primitives:
+            count = gltf.accessors[prim.attributes["POSITION"]].count if "POSITION" in prim.attributes else 0
+            corners = count if prim.indices is None else gltf.accessors[prim.indices].count
+            vertices += count
+            triangles += primitive_triangles(prim.mode, corners)
+        per_mesh.append((vertices, triangles))
+    vertices = sum(per_mesh[mesh_index][0] for mesh_index, _ in instances)
+    triangles = sum(per_mesh[mesh_index][1] for mesh_index, _ in instances)
+    TRIANGLE_LIMIT.check(triangles, f"{reader.where}: its scene's {len(instances)} mesh instances")
+    limit = TRIANGLE_LIMIT.value()
+    if vertices > 3 * limit:
+        raise reader.fail(f"its scene's {len(instances)} mesh instances hold {vertices} vertices, more than three "
+                          f"for each of the {limit} triangles allowed (set {TRIANGLE_LIMIT.variable} to raise it)")
+
+
 def read_gltf(path: Path, spec) -> tuple[list[Primitive], dict[str, FileMaterial]]:
     reader = _Reader(path, spec)
     gltf = reader.gltf
     instances = _mesh_instances(reader)
-    elements = sum(gltf.accessors[prim.attributes["POSITION"]].count
-                   + (0 if prim.indices is None else gltf.accessors[prim.indices].count)
-                   for mesh_index, _ in instances for prim in gltf.meshes[mesh_index].primitives
-                   if "POSITION" in prim.attributes)
-    if elements > MAX_SCENE_ELEMENTS:
-        raise reader.fail(f"its scene's mesh instances hold {elements} vertices and indices, more than fxval's "
-                          f"limit of {MAX_SCENE_ELEMENTS}")
+    check_instance_sizes(reader, instances)
     prims, used = [], set()
     for mesh_index, matrix in instances:
         for p_index, prim in enumerate(gltf.meshes[mesh_index].primitives):
@@ -290,7 +334,7 @@ def read_gltf(path: Path, spec) -> tuple[list[Primitive], dict[str, FileMaterial
             if prim.material is not None:
                 used.add(prim.material)
     names = [material_name(gltf, i) for i in range(len(gltf.materials or []))]
-    dupes = sorted({n for n in names if names.count(n) > 1})
+    dupes = sorted(n for n, times in Counter(names).items() if times > 1)
     if dupes:
         raise reader.fail(f"two materials are named '{dupes[0]}' (a scene entry replaces materials by name)")
     overridden = set(spec.materials)

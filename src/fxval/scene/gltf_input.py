@@ -17,8 +17,11 @@ Limits, each checked before what it bounds is read: the JSON at most :data:`MAX_
 or a .glb's JSON chunk) with at most :data:`MAX_JSON_CONTAINERS` objects and arrays and
 :data:`MAX_JSON_SEPARATORS` commas; all buffers together at most :data:`MAX_BUFFER_BYTES` (each read only
 up to its ``byteLength``), and an image file as large at most; an accessor at most
-:data:`MAX_ACCESSOR_COUNT` elements; the mesh instances of the scene at most :data:`MAX_SCENE_ELEMENTS`
-vertices and indices together.
+:data:`MAX_ACCESSOR_COUNT` elements; each top-level array (nodes, meshes, materials, textures, images,
+accessors, ...) at most :data:`MAX_ARRAY_ITEMS` items and the meshes at most :data:`MAX_PRIMITIVES`
+primitives together, counted before the document's values are checked. The mesh instances of the scene
+(:mod:`fxval.scene.gltf`) are bounded by the same :data:`MAX_PRIMITIVES` and by ``FXVAL_MAX_TRIANGLES``
+(:data:`fxval.scene.limits.TRIANGLES`), counted from the accessors' counts before any buffer is decoded.
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ MAX_JSON_CONTAINERS = 500_000  # objects and arrays in the JSON ('{' and '[' cou
 MAX_JSON_SEPARATORS = 5_000_000  # commas in the JSON: a bound on the number of values it holds
 MAX_BUFFER_BYTES = 2**30  # all buffers together (.bin files, data URIs, a .glb's binary chunk), or one image
 MAX_ACCESSOR_COUNT = 2**24  # elements of one accessor
-MAX_SCENE_ELEMENTS = 2**25  # vertices and indices of all mesh instances of the scene together
+MAX_ARRAY_ITEMS = 65_536  # items of each top-level array (nodes, meshes, materials, images, ...)
+MAX_PRIMITIVES = 65_536  # primitives of all meshes together; also primitives of all mesh instances of the scene
 
 COMPONENT_SIZES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
 FLOAT, UNSIGNED_INT = 5126, 5125
@@ -328,6 +332,7 @@ class GltfFile:
             raise self.fail(f"is not valid glTF JSON ({' '.join(str(err).split())[:120]})") from None
         if not isinstance(data, dict):
             raise self.fail(f"is not a glTF document (its JSON is {type(data).__name__}, not an object)")
+        check_array_sizes(data, self.fail)
         null = null_path(data) if b"null" in raw else None
         if null is not None:
             raise self.fail(f"{null}: null is not a glTF value (leave the key out)")
@@ -373,6 +378,21 @@ class GltfFile:
             return base64.b64decode(payload, validate=True)
         except (binascii.Error, ValueError):
             raise self.fail(f"{what} {shown_uri}: a malformed base64 data URI") from None
+
+
+def check_array_sizes(data: dict, fail) -> None:
+    """Refuse a parsed document (not yet checked) with a top-level array of more than :data:`MAX_ARRAY_ITEMS`
+    items, or meshes of more than :data:`MAX_PRIMITIVES` primitives together: every later pass over the
+    document is bounded by them."""
+    for key, value in data.items():
+        if isinstance(value, list) and len(value) > MAX_ARRAY_ITEMS:
+            raise fail(f"{key}: {len(value)} items, more than fxval's limit of {MAX_ARRAY_ITEMS}")
+    meshes = data.get("meshes")
+    if isinstance(meshes, list):
+        primitives = sum(len(mesh["primitives"]) for mesh in meshes
+                         if isinstance(mesh, dict) and isinstance(mesh.get("primitives"), list))
+        if primitives > MAX_PRIMITIVES:
+            raise fail(f"meshes: {primitives} primitives together, more than fxval's limit of {MAX_PRIMITIVES}")
 
 
 def quoted(uri: str, most: int = 200) -> str:
