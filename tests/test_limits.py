@@ -390,17 +390,13 @@ def test_an_absurd_resolution_is_refused_before_anything_allocates(tmp_path, com
 # ---- the longest side of an image ----------------------------------------------------------------------
 
 
-def _png(width: int, height: int, depth: int, colour_type: int, row_filter: int) -> bytes:
+def _filtered_png(width: int, height: int, depth: int, colour_type: int, row_filter: int) -> bytes:
     """A PNG of zero samples whose every row carries ``row_filter`` (4: Paeth, the slow one to undo)."""
     channels = {0: 1, 2: 3, 4: 2, 6: 4}[colour_type]
     row = bytes([row_filter]) + bytes((width * channels * depth + 7) // 8)
-    packed = zlib.compress(row * height, 9)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
-
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, depth, colour_type, 0, 0, 0))
-            + chunk(b"IDAT", packed) + chunk(b"IEND", b""))
+    ihdr = struct.pack(">IIBBBBB", width, height, depth, colour_type, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", zlib.compress(row * height, 9))
+            + _chunk(b"IEND", b""))
 
 
 def _jpeg_declaring(width: int, height: int) -> bytes:
@@ -417,7 +413,7 @@ def _jpeg_declaring(width: int, height: int) -> bytes:
     return bytes(data)
 
 
-PNG16_PAETH, PNG8 = (lambda w, h: _png(w, h, 16, 2, 4)), (lambda w, h: _png(w, h, 8, 0, 4))
+PNG16_PAETH, PNG8 = (lambda w, h: _filtered_png(w, h, 16, 2, 4)), (lambda w, h: _filtered_png(w, h, 8, 0, 4))
 
 
 @pytest.mark.parametrize("make, width, height", [
@@ -439,4 +435,51 @@ def test_an_image_longer_than_the_side_limit_is_refused_from_its_header(make, wi
 def test_an_image_as_long_as_the_side_limit_is_read():
     from fxval.imageio import MAX_IMAGE_SIDE, read_pixels
 
-    assert read_pixels(_png(MAX_IMAGE_SIDE, 1, 8, 0, 4), "long.png").shape == (1, MAX_IMAGE_SIDE)
+    assert read_pixels(_filtered_png(MAX_IMAGE_SIDE, 1, 8, 0, 4), "long.png").shape == (1, MAX_IMAGE_SIDE)
+
+
+# ---- the memory a texture takes ----------------------------------------------------------------------
+
+
+def test_a_texture_is_made_within_about_16_bytes_a_pixel(tmp_path):
+    """A 4096x4096 RGB texture (16.8 Mpixel) is made within 700 MB of address space, the interpreter and
+    numpy included: its float32 texels are 200 MB (in float64, one copy alone would be 400 MB)."""
+    from PIL import Image
+
+    Image.new("RGB", (4096, 4096), (200, 100, 50)).save(tmp_path / "big.png")
+    (tmp_path / "scene.toml").write_text(scene_toml("big_texture", materials=(
+        '[materials.red]\nalbedo_texture = "big.png"\nalbedo_factor = [0.5, 0.25, 1.0]\n')))
+    code = ("import sys; from fxval.scene.load import load_scene; from fxval.scene.textures import load_texture; "
+            "t = load_texture(load_scene(sys.argv[1]), 'red', 'big.png'); print(t.texels.shape, t.texels.dtype)")
+
+    def limit_memory():
+        resource.setrlimit(resource.RLIMIT_AS, (700 * 2**20, 700 * 2**20))
+
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path / "scene.toml")], capture_output=True,
+                          text=True, timeout=120, preexec_fn=limit_memory)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["(4096,", "4096,", "3)", "float32"]
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+@pytest.mark.parametrize("dissolve", [1.0, 0.6])
+def test_texels_are_the_float64_srgb_formula_rounded_once_to_float32(dtype, channels, dissolve):
+    """The texels and alpha are float32 of the float64 formula (sRGB decode of code / top, times the
+    factor; alpha code / top times the dissolve), whichever way the texture is made."""
+    from fxval.scene.model import Material
+    from fxval.scene.textures import srgb_to_linear, texture_from_pixels
+
+    top = np.iinfo(dtype).max
+    pixels = np.random.default_rng(channels).integers(0, top + 1, (7, 5, channels), dtype=dtype)
+    material = Material(albedo_texture="t.png", albedo_factor=[0.3, 0.77, 1.0], alpha_cutoff=0.5)
+    texture = texture_from_pixels("t.png", pixels, material, "test", dissolve=dissolve)
+    colour = pixels[..., :3] if channels >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    expected = (srgb_to_linear(colour / float(top)) * np.array([0.3, 0.77, 1.0])).astype(np.float32)
+    assert texture.texels.tobytes() == expected.tobytes()
+    if channels in (2, 4):
+        assert texture.alpha.tobytes() == ((pixels[..., -1] / float(top)) * dissolve).astype(np.float32).tobytes()
+    elif dissolve < 1.0:
+        assert np.all(texture.alpha == np.float32(dissolve))
+    else:
+        assert texture.alpha is None

@@ -304,15 +304,15 @@ def check_pixel_budget(header: ImageHeader, name: str) -> None:
     :data:`MAX_IMAGE_SIDE` or more pixels than :func:`max_image_pixels`, with how to raise the budget."""
     if header.width <= 0 or header.height <= 0:
         raise InputError(f"{name}: the image declares an empty size ({header.width}x{header.height})")
-    if max(header.width, header.height) > MAX_IMAGE_SIDE:
-        raise InputError(f"{name}: the image declares {header.width}x{header.height} pixels, a side longer than "
-                         f"fxval's limit of {MAX_IMAGE_SIDE} pixels")
     budget = max_image_pixels()
     if header.pixels > budget:
         side = math.isqrt(budget)
         square = f"{side}x{side}, " if side * side == budget else ""
         raise InputError(f"{name}: the image declares {header.width}x{header.height} = {header.pixels} pixels, "
                          f"more than the budget of {budget} pixels ({square}set {MAX_PIXELS_VARIABLE} to raise it)")
+    if max(header.width, header.height) > MAX_IMAGE_SIDE:
+        raise InputError(f"{name}: the image declares {header.width}x{header.height} pixels, a side longer than "
+                         f"fxval's limit of {MAX_IMAGE_SIDE} pixels")
 
 
 @dataclass

@@ -45,6 +45,7 @@ from fxval.scene.textures import (  # noqa: F401  (Texture and the texture helpe
     load_texture,
     make_texture,
     srgb_to_linear,
+    texture_from_pixels,
 )
 
 # Faces meeting at more than this angle keep separate normals (box corners, cylinder caps).
@@ -409,18 +410,8 @@ def build_meshes(scene: Scene, spec) -> tuple[list[TriangleMesh], dict[str, Mate
 
 
 def _file_texture(fm: FileMaterial, where: str) -> Texture:
-    colour, alpha = decode_image(fm.image, where)
-    if fm.alpha_image is not None:
-        own, separate = decode_image(fm.alpha_image, where + " map_d")
-        alpha = separate if separate is not None else own[..., 0]
-        if alpha.shape != colour.shape[:2]:
-            raise InputError(f"{where}: its opacity map is {alpha.shape[1]}x{alpha.shape[0]}, its colour map "
-                             f"{colour.shape[1]}x{colour.shape[0]}")
-    if fm.material.alpha_cutoff is None:
-        alpha = None
-    elif fm.dissolve < 1.0:
-        alpha = (alpha if alpha is not None else np.ones(colour.shape[:2])) * fm.dissolve
-    return make_texture(fm.material.albedo_texture, colour, alpha, fm.material)
+    return texture_from_pixels(fm.material.albedo_texture, fm.image, fm.material, where, opacity=fm.alpha_image,
+                               dissolve=fm.dissolve)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ for and an environment variable that raises (or lowers) it:
     image counts again), each image's declared size counted before it is decoded
     (:func:`fxval.imageio.pixel_allowance`). Each texture pixel takes 16 bytes of memory as linear float32
     RGB and alpha, so the default is about 4 GB: a Sponza-class scene (about a hundred materials over a few
-    dozen 1024x1024 images) fits.
+    dozen 1024x1024 images) fits. While one image is made into a texture its stored samples (1 to 8 bytes a
+    pixel) are held besides (:func:`fxval.scene.textures.texture_from_pixels`), never a float64 copy.
 
 The resolution is limited on its own (:func:`fxval.case.check_resolution`), and each image read by the
 pixel budget ``FXVAL_MAX_PIXELS`` (:func:`fxval.imageio.max_image_pixels`).

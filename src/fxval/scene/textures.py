@@ -63,16 +63,99 @@ def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
-def decode_image(data: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """8- or 16-bit grey, grey+alpha, RGB or RGBA pixels -> (linear RGB float64, linear alpha or None)."""
+ROWS_PIXELS = 1 << 20  # pixels of the rows looked up at once: their index copy takes 8 bytes a pixel
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One channel of an image as its stored codes ``(H, W)`` and the float64 value of every code
+    (``table[code]``): an image is decoded to float32 through the table, never held in float64."""
+
+    codes: np.ndarray
+    table: np.ndarray
+
+    def scaled(self, factor: float) -> Channel:
+        """The channel with every value multiplied by ``factor`` (in float64, as the values would be)."""
+        return Channel(self.codes, self.table * factor)
+
+    def all_at_least(self, bound: float) -> bool:
+        """Whether every value the image holds is at least ``bound``."""
+        present = np.zeros(len(self.table), dtype=bool)
+        for rows in self._row_blocks():
+            present[self.codes[rows]] = True
+        return bool(np.all(self.table[present] >= bound))
+
+    def float32(self) -> np.ndarray:
+        """The values as float32 ``(H, W)``: ``float32(table[code])`` for every pixel."""
+        lut = self.table.astype(np.float32)
+        out = np.empty(self.codes.shape, dtype=np.float32)
+        for rows in self._row_blocks():
+            out[rows] = lut[self.codes[rows]]
+        return out
+
+    def _row_blocks(self) -> list[slice]:
+        height, width = self.codes.shape
+        step = max(1, ROWS_PIXELS // max(width, 1))
+        return [slice(start, start + step) for start in range(0, height, step)]
+
+
+def code_table(dtype: np.dtype, srgb: bool) -> np.ndarray:
+    """The float64 value of every code of an 8- or 16-bit sample: ``code / top``, sRGB-decoded
+    (:func:`srgb_to_linear`) when ``srgb``."""
+    top = 255.0 if dtype == np.uint8 else 65535.0
+    values = np.arange(int(top) + 1, dtype=np.float64) / top
+    return srgb_to_linear(values) if srgb else values
+
+
+def image_channels(data: np.ndarray, where: str) -> tuple[list[Channel], Channel | None]:
+    """8- or 16-bit grey, grey+alpha, RGB or RGBA pixels as their (linear) red, green and blue channels and
+    their linear alpha channel (None without one), 1 to 2 bytes a sample as stored."""
     if data.ndim == 2:
         data = data[..., None]
     if data.ndim != 3 or data.shape[2] not in (1, 2, 3, 4) or data.dtype not in (np.uint8, np.uint16):
         raise InputError(f"{where}: expected an 8- or 16-bit RGB image, got {data.dtype} {data.shape}")
-    scale = 255.0 if data.dtype == np.uint8 else 65535.0
-    colour = data[..., :3] if data.shape[2] >= 3 else np.repeat(data[..., :1], 3, axis=2)
-    alpha = data[..., -1] / scale if data.shape[2] in (2, 4) else None
-    return srgb_to_linear(colour / scale), alpha
+    colour_table = code_table(data.dtype, srgb=True)
+    colour = [Channel(data[..., c if data.shape[2] >= 3 else 0], colour_table) for c in range(3)]
+    alpha = Channel(data[..., -1], code_table(data.dtype, srgb=False)) if data.shape[2] in (2, 4) else None
+    return colour, alpha
+
+
+def decode_image(data: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """8- or 16-bit grey, grey+alpha, RGB or RGBA pixels -> (linear RGB float64, linear alpha or None).
+    24 to 32 bytes a pixel: :func:`texture_from_pixels` makes a texture in 16."""
+    colour, alpha = image_channels(data, where)
+    rgb = np.stack([channel.table[channel.codes] for channel in colour], axis=-1)
+    return rgb, None if alpha is None else alpha.table[alpha.codes]
+
+
+def texture_from_pixels(name: str, pixels: np.ndarray, material, where: str, *, opacity: np.ndarray | None = None,
+                        dissolve: float = 1.0) -> Texture:
+    """The texture of ``material`` made of stored samples (:func:`fxval.imageio.read_pixels`): its colour
+    factor applied, its alpha (``opacity``'s alpha, else its first channel, when given: an MTL ``map_d``)
+    times ``dissolve`` kept when the material has an alpha test and some texel's alpha is below 1.
+
+    The texels are those of :func:`make_texture` of :func:`decode_image` to the bit, made channel by channel
+    through each code's value: 12 bytes a pixel for the texels and 4 for the alpha, with the samples.
+    """
+    colour, alpha = image_channels(pixels, where)
+    if opacity is not None:
+        own, separate = image_channels(opacity, f"{where} map_d")
+        alpha = separate if separate is not None else own[0]
+        if alpha.codes.shape != colour[0].codes.shape:
+            raise InputError(f"{where}: its opacity map is {alpha.codes.shape[1]}x{alpha.codes.shape[0]}, its colour "
+                             f"map {colour[0].codes.shape[1]}x{colour[0].codes.shape[0]}")
+    if material.alpha_cutoff is None:
+        alpha_texels = None
+    elif dissolve < 1.0:
+        alpha_texels = (np.full(colour[0].codes.shape, np.float32(dissolve)) if alpha is None
+                        else alpha.scaled(dissolve).float32())
+    else:
+        alpha_texels = None if alpha is None or alpha.all_at_least(1.0) else alpha.float32()
+    factor = np.asarray(material.albedo_factor, dtype=np.float64)
+    texels = np.empty((*colour[0].codes.shape, 3), dtype=np.float32)
+    for c, channel in enumerate(colour):
+        texels[..., c] = channel.scaled(factor[c]).float32()
+    return Texture(name=name, texels=texels, alpha=alpha_texels, wrap=material.wrap)
 
 
 def read_image(path, where: str) -> np.ndarray:
@@ -108,7 +191,4 @@ def load_texture(scene, material_name: str, ref: str) -> Texture:
         charge_pixels(data.shape[0] * data.shape[1], where)  # each material holds its own copy
     else:
         data = read_image(scene.resolve(ref), where)
-    colour, alpha = decode_image(data, where)
-    if material.alpha_cutoff is None:
-        alpha = None
-    return make_texture(ref, colour, alpha, material)
+    return texture_from_pixels(ref, data, material, where)
