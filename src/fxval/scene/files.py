@@ -28,6 +28,7 @@ from fxval.imageio import pillow_pixels
 from fxval.inputfiles import file_problem
 
 GLTF_SUFFIXES = (".gltf", ".glb")
+MAX_NAMED_FILE_BYTES = 2**30  # an MTL file or a texture an OBJ's MTL names (a glTF's images have the same bound)
 MASK_FROM_OPACITY = 0.5  # the alpha test of MTL opacity and glTF BLEND (documented approximations)
 
 
@@ -78,22 +79,62 @@ def recording_reads() -> Iterator[list[Path]]:
         _READS.reset(token)
 
 
-def _recording_resolver(path: str):
-    """trimesh's resolver of the files a mesh file names (an OBJ's MTL, its textures), noting each one read
-    (trimesh is imported here, not at the top: a run whose scenes are baked never loads it)."""
+def confined_file(folder: Path, name: str, where: str) -> Path:
+    """The regular file ``name`` (as a mesh file writes it: a path relative to its folder) names inside
+    ``folder`` (a real path), within :data:`MAX_NAMED_FILE_BYTES`, or an :class:`InputError` starting with
+    ``where``: an absolute path, a path whose real path (symbolic links followed) leaves ``folder``, a
+    missing file, a folder, a pipe or device, or a file too large. The same rule as a glTF's URIs."""
+    if not name or "\x00" in name:
+        raise InputError(f"{where}: not a file name")
+    if name.startswith(("/", "\\")) or os.path.isabs(name):
+        raise InputError(f"{where}: an absolute path; a mesh file names files by paths relative to its own folder")
+    real = Path(os.path.realpath(folder / name))
+    if not real.is_relative_to(folder):
+        raise InputError(f"{where}: leaves the mesh file's folder ({folder}); fxval reads only files inside it")
+    problem = file_problem(real)
+    if problem is not None:
+        raise InputError(f"{where}: {problem}")
+    size = real.stat().st_size
+    if size > MAX_NAMED_FILE_BYTES:
+        raise InputError(f"{where}: {size} bytes, more than fxval's limit of {MAX_NAMED_FILE_BYTES}")
+    return real
+
+
+def _confined_resolver(path: Path, where: str):
+    """trimesh's resolver of the files a mesh file names (an OBJ's MTL, the MTL's textures), reading only
+    what :func:`confined_file` allows and noting each file read. trimesh swallows every exception its
+    resolver raises (it renders the mesh without the material), so the first refusal is kept in
+    ``refusal`` for the caller to raise (trimesh is imported here, not at the top: a run whose scenes are
+    baked never loads it)."""
     import trimesh
 
-    class RecordingResolver(trimesh.resolvers.FilePathResolver):
-        def get(self, name: str):
-            data = super().get(name)
-            for candidate in (name.strip(), name.strip().lstrip("/"), os.path.split(name)[-1]):  # as super().get
-                with contextlib.suppress(ValueError):
-                    if self.absolute(candidate).exists():
-                        note_read(self.absolute(candidate))
-                        break
+    class ConfinedResolver(trimesh.resolvers.FilePathResolver):
+        refusal: InputError | None = None
+        mtl: str | None = None
+
+        def __getitem__(self, name: str):  # how trimesh asks for the OBJ's mtllib
+            data = self.fetch(name, f"{where}: mtllib '{name}'")
+            self.mtl = name
             return data
 
-    return RecordingResolver(path)
+        def get(self, name: str):  # how trimesh asks for an MTL's map_Kd
+            return self.fetch(name, f"{where}: its MTL '{self.mtl}' map_Kd '{name}'")
+
+        def fetch(self, name: str, what: str) -> bytes:
+            try:
+                file = confined_file(Path(os.path.realpath(self.parent)), name.strip(), what)
+                with open(file, "rb") as f:
+                    data = f.read(MAX_NAMED_FILE_BYTES)
+            except InputError as err:
+                self.refusal = self.refusal or err
+                raise FileNotFoundError(name) from None
+            except OSError as err:
+                self.refusal = self.refusal or InputError(f"{what}: cannot be read ({err.strerror})")
+                raise FileNotFoundError(name) from None
+            note_read(file)
+            return data
+
+    return ConfinedResolver(str(path))
 
 
 def where_of(spec) -> str:
@@ -117,14 +158,18 @@ def _trimesh_load(path: Path, spec):
     import trimesh
 
     note_read(path)
+    resolver = _confined_resolver(path, where_of(spec))
     try:
-        return trimesh.load(str(path), force="scene", process=False, resolver=_recording_resolver(str(path)))
+        loaded = trimesh.load(str(path), force="scene", process=False, resolver=resolver)
     except Exception as err:  # trimesh raises many kinds; the user needs the file and the reason
         reason = f"{type(err).__name__}: {' '.join(str(err).split())}"  # one line, whatever trimesh says
         if isinstance(err, ImportError) and not _is_utf8(path):
             # trimesh reaches for charset_normalizer (not installed) to guess the encoding of non-UTF-8 text
             reason = "binary data or text that is not UTF-8"
         raise InputError(f"{where_of(spec)}: cannot be read as a mesh ({reason})") from None
+    if resolver.refusal is not None:
+        raise resolver.refusal
+    return loaded
 
 
 def _is_utf8(path: Path) -> bool:
@@ -179,7 +224,9 @@ def _mtl_material(mat, path: Path, spec, materials: dict) -> str:
     if "map_d" in kw:
         from fxval.scene.textures import read_image
 
-        alpha_image = read_image(path.parent / " ".join(kw["map_d"]), f"{where_of(spec)} material '{name}' map_d")
+        map_d = " ".join(kw["map_d"])
+        where = f"{where_of(spec)} material '{name}' map_d '{map_d}'"
+        alpha_image = read_image(confined_file(Path(os.path.realpath(path.parent)), map_d, where), where)
     dissolve = float(np.ravel(kw.get("d", [1.0]))[0])
     masked = image is not None and (alpha_image is not None or dissolve < 1.0 or _has_alpha(image))
     fields = {"specular": [float(c) for c in np.ravel(kw.get("ks", [0.0, 0.0, 0.0]))[:3]],
