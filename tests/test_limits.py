@@ -483,3 +483,12 @@ def test_texels_are_the_float64_srgb_formula_rounded_once_to_float32(dtype, chan
         assert np.all(texture.alpha == np.float32(dissolve))
     else:
         assert texture.alpha is None
+
+
+def test_an_image_within_the_budget_that_does_not_fit_the_memory_is_one_line(tmp_path):
+    """An 8000x8000 PNG is within the pixel budget, but its float32 RGB (768 MB) does not fit 600 MB of
+    address space: one line naming the image and FXVAL_MAX_PIXELS, not a MemoryError traceback."""
+    (tmp_path / "a.png").write_bytes(_png(8000, 8000, colour_type=0))
+    (tmp_path / "b.png").write_bytes(_png(8000, 8000, colour_type=0))
+    proc = _fxval(tmp_path, "compare", "a.png", "b.png", memory_limit=600 * 2**20)
+    _one_line_error(proc, "a.png", "not enough memory", "FXVAL_MAX_PIXELS")

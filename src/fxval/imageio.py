@@ -49,7 +49,8 @@ from fxval.files import atomic_target
 from fxval.inputfiles import file_problem
 
 __all__ = ["read_image", "read_pixels", "pillow_pixels", "pixel_allowance", "charge_pixels", "read_exr_channels",
-           "image_header", "image_size", "max_image_pixels", "check_pixel_budget", "MAX_IMAGE_SIDE", "ImageHeader", "linear_rgb",
+           "image_header", "image_size", "max_image_pixels", "check_pixel_budget", "memory_for", "MAX_IMAGE_SIDE",
+           "ImageHeader", "linear_rgb",
            "write_exr", "stored_precision", "exr_precision", "write_png", "srgb_encode", "srgb_decode"]
 
 _EXR_MAGIC = b"\x76\x2f\x31\x01"
@@ -299,6 +300,18 @@ class ImageHeader:
         return self.width * self.height
 
 
+@contextlib.contextmanager
+def memory_for(name: str, variable: str = MAX_PIXELS_VARIABLE) -> Iterator[None]:
+    """Within the block, running out of memory while decoding the image ``name`` is an InputError naming
+    it, with the limit ``variable`` that refuses such images before they are decoded: an image within the
+    budget may still not fit the memory at hand."""
+    try:
+        yield
+    except MemoryError:
+        raise InputError(f"{name}: not enough memory to decode this image (set {variable} lower to refuse "
+                         "images of its size before decoding, or free memory)") from None
+
+
 def check_pixel_budget(header: ImageHeader, name: str) -> None:
     """An :class:`InputError` naming ``name`` if ``header`` declares an empty image, a side longer than
     :data:`MAX_IMAGE_SIDE` or more pixels than :func:`max_image_pixels`, with how to raise the budget."""
@@ -450,7 +463,7 @@ def read_pixels(source, name: str) -> np.ndarray:
         or declares more pixels than the budget.
     """
     stream = _source_bytes(source)
-    with stream:
+    with stream, memory_for(name):
         head = stream.read(64)
         stream.seek(0)
         ihdr = _png_ihdr(head)
@@ -482,7 +495,7 @@ def pillow_pixels(image, name: str, *, charged: bool = False) -> np.ndarray:
     try:
         image.load()
         return _pillow_samples(image, name)
-    except InputError:
+    except (InputError, MemoryError):
         raise
     except Exception as exc:
         raise InputError(f"{name}: cannot read {image.format or 'the'} image, corrupt or truncated "
@@ -576,9 +589,10 @@ def read_image(path: PathLike) -> np.ndarray:
         the budget.
     """
     name = os.fspath(path)
-    if _checked_image_file(name) == ".exr":
-        return _read_exr(name)
-    return linear_rgb(read_pixels(name, name), name)
+    with memory_for(name):
+        if _checked_image_file(name) == ".exr":
+            return _read_exr(name)
+        return linear_rgb(read_pixels(name, name), name)
 
 
 def _checked_image_file(name: str) -> str:

@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from fxval.errors import InputError
-from fxval.imageio import charge_pixels, read_pixels
+from fxval.imageio import charge_pixels, memory_for, read_pixels
 from fxval.inputfiles import file_problem
+from fxval.scene.limits import TEXTURE_PIXELS
 
 
 @dataclass(frozen=True)
@@ -137,6 +138,12 @@ def texture_from_pixels(name: str, pixels: np.ndarray, material, where: str, *, 
     The texels are those of :func:`make_texture` of :func:`decode_image` to the bit, made channel by channel
     through each code's value: 12 bytes a pixel for the texels and 4 for the alpha, with the samples.
     """
+    with memory_for(where, TEXTURE_PIXELS.variable):
+        return _texture(name, pixels, material, where, opacity, dissolve)
+
+
+def _texture(name: str, pixels: np.ndarray, material, where: str, opacity: np.ndarray | None,
+             dissolve: float) -> Texture:
     colour, alpha = image_channels(pixels, where)
     if opacity is not None:
         own, separate = image_channels(opacity, f"{where} map_d")
