@@ -9,7 +9,9 @@ for and an environment variable that raises (or lowers) it:
     emitter that every reference sample chooses among.
 ``FXVAL_MAX_TRIANGLES`` (default 4,000,000)
     Triangles of all meshes together. The triangles of the built-in shapes are counted from their keys
-    when the scene is loaded, before a mesh is made; those of mesh files as each file is read.
+    when the scene is loaded, before a mesh is made; those of mesh files as each file is read, a glTF's
+    from its accessors' counts for every mesh instance before any buffer is decoded (with at most three
+    vertices per allowed triangle).
 ``FXVAL_MAX_TEXTURE_PIXELS`` (default 268,435,456: 256 textures of 1024x1024)
     Pixels of all textures together (scene materials', glTF and OBJ files' own; a material's copy of an
     image counts again), each image's declared size counted before it is decoded
