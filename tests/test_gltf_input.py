@@ -471,7 +471,7 @@ def test_primitives_of_all_meshes_beyond_the_limit_are_refused(tmp_path):
 def test_mesh_instances_times_primitives_beyond_the_limit_are_refused_before_any_is_read(tmp_path):
     from fxval.scene import gltf_input
 
-    instances = gltf_input.MAX_PRIMITIVES // 2 + 1
+    instances = gltf_input.MAX_INSTANCED_PRIMITIVES // 2 + 1
     doc = set_path(BASE, "meshes.0.primitives", BASE["meshes"][0]["primitives"] * 2)
     doc = set_path(doc, "nodes", [{"children": list(range(1, instances + 1))}] + [{"mesh": 0}] * instances)
     refused(write(tmp_path, doc), f"{instances} mesh instances hold {2 * instances} primitives", "limit")

@@ -33,7 +33,7 @@ import numpy as np
 from fxval.errors import InputError
 from fxval.imageio import read_pixels
 from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, note_read, where_of
-from fxval.scene.gltf_input import MAX_PRIMITIVES, GltfFile, quoted
+from fxval.scene.gltf_input import MAX_INSTANCED_PRIMITIVES, GltfFile, quoted
 from fxval.scene.limits import TRIANGLES as TRIANGLE_LIMIT
 
 COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
@@ -296,14 +296,14 @@ def primitive_triangles(mode: int | None, corners: int) -> int:
 
 def check_instance_sizes(reader: _Reader, instances: list[tuple[int, np.ndarray]]) -> None:
     """Refuse, from the accessors' counts before any buffer is decoded, a scene whose mesh instances hold
-    more than :data:`~fxval.scene.gltf_input.MAX_PRIMITIVES` primitives, more triangles than
+    more than :data:`~fxval.scene.gltf_input.MAX_INSTANCED_PRIMITIVES` primitives, more triangles than
     ``FXVAL_MAX_TRIANGLES``, or more than three vertices per allowed triangle (each attribute of a vertex
     is decoded and transformed per instance: unused vertices cost as much as used ones)."""
     gltf = reader.gltf
     primitives = sum(len(gltf.meshes[mesh_index].primitives) for mesh_index, _ in instances)
-    if primitives > MAX_PRIMITIVES:
+    if primitives > MAX_INSTANCED_PRIMITIVES:
         raise reader.fail(f"its scene's {len(instances)} mesh instances hold {primitives} primitives, more than "
-                          f"fxval's limit of {MAX_PRIMITIVES}")
+                          f"fxval's limit of {MAX_INSTANCED_PRIMITIVES}")
     per_mesh = []
     for mesh in gltf.meshes:
         vertices = triangles = 0

@@ -20,7 +20,8 @@ up to its ``byteLength``), and an image file as large at most; an accessor at mo
 :data:`MAX_ACCESSOR_COUNT` elements; each top-level array (nodes, meshes, materials, textures, images,
 accessors, ...) at most :data:`MAX_ARRAY_ITEMS` items and the meshes at most :data:`MAX_PRIMITIVES`
 primitives together, counted before the document's values are checked. The mesh instances of the scene
-(:mod:`fxval.scene.gltf`) are bounded by the same :data:`MAX_PRIMITIVES` and by ``FXVAL_MAX_TRIANGLES``
+(:mod:`fxval.scene.gltf`) hold at most :data:`MAX_INSTANCED_PRIMITIVES` primitives together and are bounded
+by ``FXVAL_MAX_TRIANGLES``
 (:data:`fxval.scene.limits.TRIANGLES`), counted from the accessors' counts before any buffer is decoded.
 """
 
@@ -49,7 +50,10 @@ MAX_JSON_SEPARATORS = 5_000_000  # commas in the JSON: a bound on the number of 
 MAX_BUFFER_BYTES = 2**30  # all buffers together (.bin files, data URIs, a .glb's binary chunk), or one image
 MAX_ACCESSOR_COUNT = 2**24  # elements of one accessor
 MAX_ARRAY_ITEMS = 65_536  # items of each top-level array (nodes, meshes, materials, images, ...)
-MAX_PRIMITIVES = 65_536  # primitives of all meshes together; also primitives of all mesh instances of the scene
+MAX_PRIMITIVES = 65_536  # primitives of all meshes together
+# Primitives of all mesh instances of the scene together: each is a mesh to bake and draw, about 0.6 ms
+# apiece from file to preview, so the most takes about ten seconds.
+MAX_INSTANCED_PRIMITIVES = 16_384
 
 COMPONENT_SIZES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
 FLOAT, UNSIGNED_INT = 5126, 5125
