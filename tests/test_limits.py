@@ -422,8 +422,8 @@ PNG16_PAETH, PNG8 = (lambda w, h: _filtered_png(w, h, 16, 2, 4)), (lambda w, h: 
     pytest.param(PNG8, 2_000_000, 1, id="png8-wide"), pytest.param(PNG8, 1, 40_000, id="png8-tall"),
     pytest.param(_jpeg_declaring, 60_000, 1, id="jpeg-wide"), pytest.param(_jpeg_declaring, 1, 40_000, id="jpeg-tall")])
 def test_an_image_longer_than_the_side_limit_is_refused_from_its_header(make, width, height):
-    """A 16-bit PNG is unfiltered one anti-diagonal at a time: a 2,000,000x1 one inside the pixel budget
-    would take minutes. Every format is refused on its header instead."""
+    """A 16-bit PNG is unfiltered one anti-diagonal at a time, so a 2,000,000x1 one inside the pixel budget
+    means 2,000,000 steps: every format is refused on its header instead."""
     from fxval.errors import InputError
     from fxval.imageio import MAX_IMAGE_SIDE, read_pixels
 

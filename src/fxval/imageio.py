@@ -61,8 +61,8 @@ _EXR_MAGIC = b"\x76\x2f\x31\x01"
 MAX_PIXELS_VARIABLE = "FXVAL_MAX_PIXELS"
 DEFAULT_MAX_PIXELS = 8192 * 8192
 # The longest side of any image read, whatever the pixel budget: a 16-bit PNG's row filters are undone one
-# anti-diagonal at a time (width + height - 1 steps), so a 2,000,000x1 image inside the budget would take
-# minutes; at this bound the worst takes about a second. No texture or render fxval reads is longer.
+# anti-diagonal at a time (width + height - 1 steps), so the side, not the pixel count, bounds that work.
+# No texture or render fxval reads is longer.
 MAX_IMAGE_SIDE = 32768
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -51,8 +51,8 @@ MAX_BUFFER_BYTES = 2**30  # all buffers together (.bin files, data URIs, a .glb'
 MAX_ACCESSOR_COUNT = 2**24  # elements of one accessor
 MAX_ARRAY_ITEMS = 65_536  # items of each top-level array (nodes, meshes, materials, images, ...)
 MAX_PRIMITIVES = 65_536  # primitives of all meshes together
-# Primitives of all mesh instances of the scene together: each is a mesh to bake and draw, about 0.6 ms
-# apiece from file to preview, so the most takes about ten seconds.
+# Primitives of all mesh instances of the scene together: each instance of each is a mesh baked and drawn on
+# its own, so this bounds that work whatever the node tree multiplies.
 MAX_INSTANCED_PRIMITIVES = 16_384
 
 COMPONENT_SIZES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
