@@ -744,3 +744,17 @@ def test_a_closed_stdout_pipe_is_no_traceback(command, tmp_path):
     proc.wait(timeout=120)
     assert "Traceback" not in err and "BrokenPipe" not in err, err
     assert proc.returncode in (0, 141), (proc.returncode, err)
+
+
+def test_running_out_of_memory_is_one_line(monkeypatch, capsys):
+    """Inputs within every documented limit can still exceed a small machine's memory (a texture's upload to
+    GL, say): that ends fxval with one line naming the limits to lower, not a MemoryError traceback."""
+    from fxval import cli
+
+    def exhausts_memory(args):
+        raise MemoryError()
+
+    monkeypatch.setitem(cli.COMMANDS, "scenes", exhausts_memory)
+    assert cli.main(["scenes"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("fxval: error: out of memory") and "FXVAL_MAX_PIXELS" in err, err

@@ -575,6 +575,14 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"fxval: error: {problem}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except MemoryError:
+        if args.debug:
+            raise
+        # Every input is bounded by a documented limit (README: input limits); what is within them can still
+        # exceed this machine's memory, and that is one line that says which limits to lower.
+        print("fxval: error: out of memory: lower the resolution, or FXVAL_MAX_PIXELS, FXVAL_MAX_TEXTURE_PIXELS or "
+              "FXVAL_MAX_TRIANGLES so that inputs this large are refused before they are read", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":
