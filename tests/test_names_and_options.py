@@ -225,9 +225,9 @@ def test_parameter_values_are_plain_numbers(value):
     from fxval.baselines import parse_param as parse_approve_param
     from fxval.sweep import parse_param as parse_sweep_param
 
-    with pytest.raises(InputError, match="not a plain number"):
+    with pytest.raises(InputError, match="not a number \\(a plain decimal"):
         parse_sweep_param(f"threshold=0.5,{value}")
-    with pytest.raises(InputError, match="not a plain number"):
+    with pytest.raises(InputError, match="not a number \\(a plain decimal"):
         parse_approve_param(f"threshold={value}")
 
 

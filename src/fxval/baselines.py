@@ -425,7 +425,7 @@ def parse_param(text: str) -> tuple[str, int | float]:
     if not sep or not name or not value:
         raise InputError(f"--param '{text}': expected NAME=VALUE, e.g. exponent=32")
     if plain_number(value) is None and value.lower().lstrip("+-") not in ("inf", "infinity", "nan"):
-        raise InputError(f"--param '{text}': value '{value}' is not a plain number (e.g. 32 or 0.5)")
+        raise InputError(f"--param '{text}': value '{value}' is not a number (a plain decimal or scientific one, e.g. 32 or 0.5)")
     try:
         number: int | float = int(value)
     except ValueError:

@@ -320,7 +320,7 @@ def parse_threshold_option(text: str) -> tuple[tuple[str, str, str | None], str,
             raise ValueError
         bound = float(value)
         if plain_number(value) is None and math.isfinite(bound):  # '1_0', fullwidth digits, spaces
-            raise InputError(f"threshold '{text}': bound {value!r} is not a plain number (e.g. 2e-4 or 0.5)")
+            raise InputError(f"threshold '{text}': bound {value!r} is not a number (a plain decimal or scientific one, e.g. 2e-4 or 0.5)")
         if not math.isfinite(bound):
             raise InputError(f"threshold '{text}': bound must be a finite number, got {value.strip()!r}")
     except ValueError:

@@ -31,7 +31,7 @@ def parse_param(text: str) -> tuple[str, list[float]]:
             raise ValueError
         plain = [v for v in items if plain_number(v) is None and math.isfinite(float(v))]
         if plain:  # '1_0' is 10 to float(), and digits of other scripts are digits to it
-            raise InputError(f"--param '{text}': value {plain[0]!r} is not a plain number (e.g. 0.5 or 2e-4)")
+            raise InputError(f"--param '{text}': value {plain[0]!r} is not a number (a plain decimal or scientific one, e.g. 0.5 or 2e-4)")
         parsed = [float(v) for v in items]
     except ValueError:
         raise InputError(f"--param '{text}': expected NAME=VALUE[,VALUE...], e.g. radius=0.5,1,2") from None
