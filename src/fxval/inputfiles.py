@@ -6,6 +6,7 @@ the start of every session.
 
 from __future__ import annotations
 
+import os
 import re
 import stat
 import tomllib
@@ -37,6 +38,21 @@ def file_problem(path: Path) -> str | None:
     if not stat.S_ISREG(mode):
         return "is not a regular file (a device, pipe or socket)"
     return None
+
+
+def path_inside(folder: Path, name: str, where: str, *, owner: str) -> Path:
+    """The real path (symbolic links followed) of the file that ``name``, a path relative to ``folder`` (a
+    real path), names there, or an :class:`InputError` starting with ``where``: an empty name, an absolute
+    path, or one whose real path leaves ``folder``. ``owner`` names the file that gave the name ("glTF",
+    "mesh file"): the one rule by which every file a scene's own files name is confined to their folder."""
+    if not name or "\x00" in name:
+        raise InputError(f"{where}: not a file name")
+    if name.startswith(("/", "\\")) or os.path.isabs(name):
+        raise InputError(f"{where}: an absolute path; a {owner} names files by paths relative to its own folder")
+    real = Path(os.path.realpath(folder / name))
+    if not real.is_relative_to(folder):
+        raise InputError(f"{where}: leaves the {owner}'s folder ({folder}); fxval reads only files inside it")
+    return real
 
 
 def folder_problem(path: Path) -> str | None:

@@ -25,7 +25,7 @@ import numpy as np
 
 from fxval.errors import InputError
 from fxval.imageio import pillow_pixels
-from fxval.inputfiles import file_problem
+from fxval.inputfiles import file_problem, path_inside
 
 GLTF_SUFFIXES = (".gltf", ".glb")
 MAX_NAMED_FILE_BYTES = 2**30  # an MTL file or a texture an OBJ's MTL names (a glTF's images have the same bound)
@@ -84,13 +84,7 @@ def confined_file(folder: Path, name: str, where: str) -> Path:
     ``folder`` (a real path), within :data:`MAX_NAMED_FILE_BYTES`, or an :class:`InputError` starting with
     ``where``: an absolute path, a path whose real path (symbolic links followed) leaves ``folder``, a
     missing file, a folder, a pipe or device, or a file too large. The same rule as a glTF's URIs."""
-    if not name or "\x00" in name:
-        raise InputError(f"{where}: not a file name")
-    if name.startswith(("/", "\\")) or os.path.isabs(name):
-        raise InputError(f"{where}: an absolute path; a mesh file names files by paths relative to its own folder")
-    real = Path(os.path.realpath(folder / name))
-    if not real.is_relative_to(folder):
-        raise InputError(f"{where}: leaves the mesh file's folder ({folder}); fxval reads only files inside it")
+    real = path_inside(folder, name, where, owner="mesh file")
     problem = file_problem(real)
     if problem is not None:
         raise InputError(f"{where}: {problem}")

@@ -41,7 +41,7 @@ from urllib.parse import unquote
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from fxval.errors import InputError
-from fxval.inputfiles import file_problem
+from fxval.inputfiles import file_problem, path_inside
 from fxval.scene.files import note_read
 
 MAX_JSON_BYTES = 64 * 2**20  # a .gltf file, or the JSON chunk of a .glb
@@ -415,14 +415,7 @@ def resolve_uri(folder: Path, uri: str, where: str) -> Path:
         decoded.encode("utf-8")
     except UnicodeError:
         raise InputError(f"{where}: its percent-encoding is not UTF-8") from None
-    if not decoded or "\x00" in decoded:
-        raise InputError(f"{where}: not a file name")
-    if decoded.startswith(("/", "\\")) or os.path.isabs(decoded):
-        raise InputError(f"{where}: an absolute path; a glTF names files by paths relative to its own folder")
-    real = Path(os.path.realpath(folder / decoded))
-    if not real.is_relative_to(folder):
-        raise InputError(f"{where}: leaves the glTF's folder ({folder}); fxval reads only files inside it")
-    return real
+    return path_inside(folder, decoded, where, owner="glTF")
 
 
 def element_size(acc: Accessor) -> int:
