@@ -18,7 +18,7 @@ import contextlib
 import os
 from collections.abc import Iterator
 from contextvars import ContextVar
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,16 +44,23 @@ class Primitive:
     uvs: np.ndarray | None = None
     normals: np.ndarray | None = None
     material: str | None = None
+    tangents: np.ndarray | None = None  # (V, 4): xyz and the bitangent's sign w (glTF's TANGENT), or None
 
 
 @dataclass
 class FileMaterial:
-    """A material a file declares, in fxval's model, and its texture's pixels (as stored) if it has one."""
+    """A material a file declares, in fxval's model, and its textures' pixels (as stored).
 
-    material: object  # fxval.scene.model.Material
+    A :class:`~fxval.scene.model.Material`'s texture is ``image`` (with ``alpha_image`` and ``dissolve``); a
+    :class:`~fxval.scene.model.MetallicRoughness`'s are ``slot_images``, by slot name
+    (:data:`~fxval.scene.model.TEXTURE_SLOTS`), one for each slot the material has.
+    """
+
+    material: object  # fxval.scene.model.Material or MetallicRoughness
     image: np.ndarray | None = None
     alpha_image: np.ndarray | None = None  # a separate opacity image (MTL map_d)
     dissolve: float = 1.0  # a uniform opacity factor (MTL d)
+    slot_images: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 _READS: ContextVar[list[Path] | None] = ContextVar("fxval_scene_reads", default=None)

@@ -54,7 +54,9 @@ SMOOTHING_ANGLE = math.radians(40.0)
 
 @dataclass(frozen=True)
 class TriangleMesh:
-    """World-space triangles. positions/normals (N, 3) float32, uvs (N, 2) float32, indices (M, 3) uint32."""
+    """World-space triangles. positions/normals (N, 3) float32, uvs (N, 2) float32, indices (M, 3) uint32;
+    tangents (N, 4) float32 (xyz, and w the sign of the bitangent b = w n x t, MikkTSpace's convention) where
+    the material has a normal map, else None."""
 
     name: str
     material: str
@@ -62,6 +64,7 @@ class TriangleMesh:
     normals: np.ndarray
     uvs: np.ndarray
     indices: np.ndarray
+    tangents: np.ndarray | None = None
 
 
 def transform_matrix(t: Transform) -> np.ndarray:

@@ -5,11 +5,13 @@ Units: metres for lengths, degrees for angles, linear Rec.709 RGB for colours. L
 falling linearly *in angle* to zero at ``cutoff_angle``, and inverse-square distance falloff. The ambient
 term is a constant radiance from every direction.
 
-Materials are Lambert plus a normalised Blinn-Phong lobe::
+A scene's materials are Lambert plus a normalised Blinn-Phong lobe (:class:`Material`)::
 
     f(wi, wo) = albedo / pi + specular * (exponent + 8) / (8 pi) * max(0, n.h)^exponent
 
-which both renderers evaluate (the realtime shader in GLSL, the reference as a Mitsuba BSDF plugin).
+and a glTF file's are glTF 2.0's metallic-roughness model (:class:`MetallicRoughness`, the BRDF of the
+specification's Appendix B); both renderers evaluate each (the realtime shader in GLSL, the reference as a
+Mitsuba BSDF plugin), and neither is ever turned into the other.
 
 Every model forbids unknown keys, so a misspelt key fails loudly (pbrt-v4's rule). Numbers are strict: a
 bool is not a number (pydantic would take ``radius = true`` as 1.0), every float must be finite in float32,
@@ -23,7 +25,8 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag,
+                      TypeAdapter, model_validator)
 
 FLOAT32_MAX = 3.4028234663852886e38  # numpy.finfo(numpy.float32).max
 FLOAT32_TINY = 1.1754943508222875e-38  # the smallest normal float32 (GPUs may flush subnormals to zero)
@@ -139,6 +142,107 @@ class Material(Strict):
         if self.alpha_cutoff is not None and self.albedo_texture is None:
             raise ValueError("alpha_cutoff needs an albedo_texture (its alpha channel is tested)")
         return self
+
+
+class TextureSlot(Strict):
+    """One texture of a metallic-roughness material: its image and how its texture coordinates are read.
+
+    ``offset``, ``rotation`` and ``scale`` are glTF's ``KHR_texture_transform``: the texture is sampled at
+    ``T(offset) R(rotation) S(scale) (u, v, 1)``, with the extension's rotation matrix (see :meth:`uv_matrix`).
+    """
+
+    image: str = Field(description="the image: a file's own image ('FILE#images[N]') or a file next to the scene")
+    wrap: Literal["repeat", "clamp"] = "repeat"
+    offset: tuple[Float, Float] = (0.0, 0.0)
+    rotation: Float = Field(default=0.0, description="radians")
+    scale: tuple[Float, Float] = (1.0, 1.0)
+
+    def uv_matrix(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """The first two rows of the 3x3 matrix that maps (u, v, 1) to where the texture is sampled."""
+        c, s = math.cos(self.rotation), math.sin(self.rotation)
+        (sx, sy), (tx, ty) = self.scale, self.offset
+        # T R S, with KHR_texture_transform's R = mat3(c, -s, 0, s, c, 0, 0, 0, 1) (GLSL's columns).
+        return (c * sx, s * sy, tx), (-s * sx, c * sy, ty)
+
+    @property
+    def transformed(self) -> bool:
+        return self.offset != (0.0, 0.0) or self.rotation != 0.0 or self.scale != (1.0, 1.0)
+
+
+MIN_ROUGHNESS = 0.045  # below it a GGX lobe under a point light is narrower than a pixel: both sides clamp
+
+
+class MetallicRoughness(Strict):
+    """glTF 2.0's metallic-roughness material, with the specification's defaults for every absent value.
+
+    Per texel: base colour = ``base_color`` x ``base_color_texture`` (sRGB), metallic = ``metallic`` x the
+    ``metallic_roughness_texture``'s blue channel, roughness = ``roughness`` x its green channel (linear),
+    clamped below at :data:`MIN_ROUGHNESS`. The BRDF (Appendix B of the specification)::
+
+        c_diff = base (1 - metallic),  f0 = 0.04 (1 - metallic) + base metallic,  a = roughness^2
+        F = f0 + (1 - f0) (1 - |v.h|)^5
+        f = (1 - F) c_diff / pi + F D V
+        D = a^2 / (pi ((n.h)^2 (a^2 - 1) + 1)^2)
+        V = 0.5 / (n.l sqrt((n.v)^2 (1 - a^2) + a^2) + n.v sqrt((n.l)^2 (1 - a^2) + a^2))
+
+    (V is the height-correlated Smith term of GGX). ``normal_texture`` perturbs the shading normal in the
+    tangent frame of the mesh (``n = normalize(t x + b y + n z)``, x and y scaled by ``normal_scale``, b =
+    sign x n x t); ``occlusion_texture``'s red channel darkens the ambient term only (by
+    ``1 + occlusion_strength (occlusion - 1)``); ``emissive`` x ``emissive_texture`` is radiance the surface
+    emits (glTF's emissive factor times ``KHR_materials_emissive_strength``). Two-sided, as every fxval
+    material: a face seen from behind is shaded with its normal turned towards the viewer.
+    """
+
+    model: Literal["metallic_roughness"]
+    base_color: UnitColour = (1.0, 1.0, 1.0)
+    base_alpha: Annotated[Float, Field(ge=0.0, le=1.0)] = 1.0
+    base_color_texture: TextureSlot | None = None
+    metallic: Annotated[Float, Field(ge=0.0, le=1.0)] = 1.0
+    roughness: Annotated[Float, Field(ge=0.0, le=1.0)] = 1.0
+    metallic_roughness_texture: TextureSlot | None = None
+    normal_texture: TextureSlot | None = None
+    normal_scale: Float = 1.0
+    occlusion_texture: TextureSlot | None = None
+    occlusion_strength: Annotated[Float, Field(ge=0.0, le=1.0)] = 1.0
+    emissive: NonNegColour = (0.0, 0.0, 0.0)
+    emissive_texture: TextureSlot | None = None
+    alpha_mode: Literal["OPAQUE", "MASK", "BLEND"] = "OPAQUE"
+    alpha_cutoff: Annotated[Float, Field(gt=0.0, le=1.0)] | None = Field(
+        default=None, description="MASK (and BLEND, see fxval.scene.gltf): the surface exists where alpha >= this")
+    texture_scale: Pos = 1.0  # a scene material's; always 1 for a glTF's (KHR_texture_transform scales there)
+
+    def slots(self) -> dict[str, TextureSlot]:
+        """The textures the material has, by slot name (:data:`TEXTURE_SLOTS`)."""
+        return {slot: getattr(self, f"{slot}_texture") for slot in TEXTURE_SLOTS
+                if getattr(self, f"{slot}_texture") is not None}
+
+    @property
+    def emits(self) -> bool:
+        return any(self.emissive)
+
+
+TEXTURE_SLOTS = ("base_color", "metallic_roughness", "normal", "occlusion", "emissive")
+
+
+def slot_key(material: str, slot: str) -> str:
+    """The key of a material's texture in a baked scene's textures: the base colour's is the material's own
+    name (what the alpha test, fur and the albedo-reading passes look up), the others ``MATERIAL#SLOT``."""
+    return material if slot == "base_color" else f"{material}#{slot}"
+
+
+def _material_kind(value) -> str:
+    model = value.get("model") if isinstance(value, dict) else getattr(value, "model", None)
+    return "metallic_roughness" if model == "metallic_roughness" else "blinn_phong"
+
+
+AnyMaterial = Annotated[Union[Annotated[Material, Tag("blinn_phong")],
+                              Annotated[MetallicRoughness, Tag("metallic_roughness")]],
+                        Discriminator(_material_kind)]
+MATERIAL_ADAPTER = TypeAdapter(AnyMaterial)
+
+
+def is_metallic_roughness(material) -> bool:
+    return isinstance(material, MetallicRoughness)
 
 
 def _uniform_scale(value):
@@ -261,7 +365,7 @@ class Scene(Strict):
     camera: Camera
     ambient: Ambient = Ambient()
     lights: list[Spotlight] = Field(default_factory=list)
-    materials: dict[str, Material]
+    materials: dict[str, AnyMaterial] = Field(default_factory=dict)  # none needed where files bring their own
     meshes: Annotated[list[MeshSpec], Field(min_length=1)]
     # Folder that relative file names (meshes, textures) are resolved against; not part of the TOML.
     base_dir: Path | None = Field(default=None, exclude=True)

@@ -21,12 +21,14 @@ from fxval.scene.limits import TEXTURE_PIXELS
 @dataclass(frozen=True)
 class Texture:
     """Linear-RGB float32 texels (H, W, 3), row 0 at the top; ``alpha`` (H, W) float32 or None (opaque);
-    ``wrap``: 'repeat' or 'clamp' (to the edge), on both axes."""
+    ``wrap``: 'repeat' or 'clamp' (to the edge), on both axes; ``uv_matrix``: the first two rows of the 3x3
+    matrix both renderers apply to (u, v, 1) before they sample (KHR_texture_transform's)."""
 
     name: str
     texels: np.ndarray
     alpha: np.ndarray | None = None
     wrap: str = "repeat"
+    uv_matrix: tuple[tuple[float, float, float], tuple[float, float, float]] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
 
 def _builtin_texture(name: str) -> np.ndarray:
