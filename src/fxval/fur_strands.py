@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fxval.errors import InputError
+from fxval.scene.model import is_metallic_roughness
 
 
 @dataclass(frozen=True)
@@ -142,7 +143,9 @@ def skin_texels(geometry, material: str) -> np.ndarray:
     tex = geometry.textures.get(material)
     if tex is not None:
         return np.asarray(tex.texels, dtype=np.float32)
-    return np.asarray(geometry.material(material).albedo, dtype=np.float32).reshape(1, 1, 3)
+    mat = geometry.material(material)
+    albedo = [c * (1.0 - mat.metallic) for c in mat.base_color] if is_metallic_roughness(mat) else mat.albedo
+    return np.asarray(albedo, dtype=np.float32).reshape(1, 1, 3)
 
 
 def _roots(skin: FurSkin, count: int, rng: np.random.Generator):

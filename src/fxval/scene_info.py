@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from fxval.compare_cli import exposure_stops
+from fxval.scene.model import is_metallic_roughness
 
 
 def add_parser(sub) -> None:
@@ -52,14 +53,39 @@ def describe(geometry) -> list[str]:
              f"materials: {len(used)} used"]
     for name in used:
         mat = geometry.material(name)
-        kind = "texture" if name in geometry.textures else f"albedo {_vec(mat.albedo)}"
         alpha = f", alpha test >= {mat.alpha_cutoff:g}" if mat.alpha_cutoff is not None else ""
-        lines.append(f"  {name}: {kind}, specular {_vec(mat.specular)}, exponent {mat.exponent:.4g}{alpha}")
+        if is_metallic_roughness(mat):
+            lines.append(f"  {name}: {metallic_roughness_summary(mat)}{alpha}")
+            continue
+        kind = "texture" if name in geometry.textures else f"albedo {_vec(mat.albedo)}"
+        lines.append(f"  {name}: Blinn-Phong, {kind}, specular {_vec(mat.specular)}, exponent {mat.exponent:.4g}{alpha}")
     lines.append(f"textures: {len(geometry.textures)}")
     for name, tex in sorted(geometry.textures.items()):
         h, w, _ = tex.texels.shape
         lines.append(f"  {name}: {w}x{h}, {tex.wrap}" + (", with alpha" if tex.alpha is not None else ""))
     return lines
+
+
+def metallic_roughness_summary(mat) -> str:
+    """One line on a metallic-roughness material: each value as a factor and the texture it multiplies."""
+    def factor(value: str, slot: str) -> str:
+        return f"{value} x texture" if getattr(mat, f"{slot}_texture") is not None else value
+
+    parts = [f"base colour {factor(_vec(mat.base_color), 'base_color')}",
+             f"metallic {factor(f'{mat.metallic:.3g}', 'metallic_roughness')}",
+             f"roughness {factor(f'{mat.roughness:.3g}', 'metallic_roughness')}"]
+    if mat.normal_texture is not None:
+        parts.append(f"normal map (scale {mat.normal_scale:.3g})")
+    if mat.occlusion_texture is not None:
+        parts.append(f"occlusion map (strength {mat.occlusion_strength:.3g})")
+    if mat.emits:
+        parts.append(f"emissive {factor(_vec(mat.emissive), 'emissive')}")
+    if mat.alpha_mode != "OPAQUE":
+        parts.append(f"alpha {mat.alpha_mode}")
+    transformed = [slot for slot, spec in mat.slots().items() if spec.transformed]
+    if transformed:
+        parts.append(f"texture transform on {', '.join(transformed)}")
+    return "metallic-roughness, " + ", ".join(parts)
 
 
 def _vec(v) -> str:

@@ -21,7 +21,7 @@ import numpy as np
 
 from fxval.cache import RenderCache, content_key
 from fxval.provenance import source_digest
-from fxval.scene.model import Material, Scene
+from fxval.scene.model import MATERIAL_ADAPTER, Scene
 
 LIBRARIES = ("numpy", "trimesh", "pydantic", "imageio")  # what reads the files and makes the shapes
 MESH_ARRAYS = ("positions", "normals", "uvs", "indices")
@@ -67,14 +67,17 @@ def keep_baked(cache: RenderCache, geometries) -> None:
 def store_baked(cache: RenderCache, geometry) -> None:
     """Store a baked ``geometry`` (a SceneGeometry) with the digests of the files its bake read."""
     arrays = {f"mesh{i}.{k}": getattr(m, k) for i, m in enumerate(geometry.meshes) for k in MESH_ARRAYS}
+    arrays.update({f"mesh{i}.tangents": m.tangents for i, m in enumerate(geometry.meshes) if m.tangents is not None})
     textures = []
     for i, (key, tex) in enumerate(sorted(geometry.textures.items())):
         arrays[f"texture{i}.texels"] = tex.texels
         if tex.alpha is not None:
             arrays[f"texture{i}.alpha"] = tex.alpha
-        textures.append({"key": key, "name": tex.name, "wrap": tex.wrap, "alpha": tex.alpha is not None})
+        textures.append({"key": key, "name": tex.name, "wrap": tex.wrap, "alpha": tex.alpha is not None,
+                         "uv_matrix": [list(row) for row in tex.uv_matrix]})
     info = {"files": file_digests(list(geometry.read_files)), "digest": geometry.digest, "textures": textures,
-            "meshes": [{"name": m.name, "material": m.material} for m in geometry.meshes],
+            "meshes": [{"name": m.name, "material": m.material, "tangents": m.tangents is not None}
+                       for m in geometry.meshes],
             "materials": {name: m.model_dump(mode="json") for name, m in geometry.materials.items()}}
     cache.store(bake_key(geometry.scene), arrays, info)
 
@@ -99,11 +102,13 @@ def _geometry_of(scene: Scene, arrays: dict, info: dict):
     from fxval.scene.textures import Texture
 
     meshes = tuple(TriangleMesh(name=m["name"], material=m["material"],
+                                tangents=np.ascontiguousarray(arrays[f"mesh{i}.tangents"]) if m["tangents"] else None,
                                 **{k: np.ascontiguousarray(arrays[f"mesh{i}.{k}"]) for k in MESH_ARRAYS})
                    for i, m in enumerate(info["meshes"]))
     textures = {t["key"]: Texture(name=t["name"], texels=arrays[f"texture{i}.texels"], wrap=t["wrap"],
-                                  alpha=arrays[f"texture{i}.alpha"] if t["alpha"] else None)
+                                  alpha=arrays[f"texture{i}.alpha"] if t["alpha"] else None,
+                                  uv_matrix=tuple(tuple(float(x) for x in row) for row in t["uv_matrix"]))
                 for i, t in enumerate(info["textures"])}
-    materials = {name: Material.model_validate(m) for name, m in info["materials"].items()}
+    materials = {name: MATERIAL_ADAPTER.validate_python(m) for name, m in info["materials"].items()}
     return SceneGeometry(scene=scene, meshes=meshes, textures=textures, digest=info["digest"], materials=materials,
                          read_files=None)

@@ -36,6 +36,7 @@ from fxval.scene.model import (
     TetrahedronMesh,
     TorusMesh,
     Transform,
+    is_metallic_roughness,
 )
 from fxval.scene.limits import TEXTURE_PIXELS, TRIANGLES, TriangleCount
 from fxval.scene.textures import (  # noqa: F401  (Texture and the texture helpers were defined here)
@@ -45,8 +46,10 @@ from fxval.scene.textures import (  # noqa: F401  (Texture and the texture helpe
     load_texture,
     make_texture,
     srgb_to_linear,
+    load_slot_textures,
     texture_from_pixels,
 )
+from fxval.scene.tangents import vertex_tangents
 
 # Faces meeting at more than this angle keep separate normals (box corners, cylinder caps).
 SMOOTHING_ANGLE = math.radians(40.0)
@@ -330,8 +333,10 @@ def _given_normals(prim: Primitive) -> np.ndarray | None:
 def _bake(spec, prim: Primitive, material: tuple[str, Material], label: str) -> TriangleMesh:
     """One primitive in world space: normals (its own, else creased), uvs (its own, else planar), checked."""
     normals = _given_normals(prim)
+    given_tangents = None
     if normals is not None and (prim.uvs is None or prim.uvs.ndim == 2):
         positions, uv_obj, indices = prim.positions, prim.uvs, prim.faces
+        given_tangents = prim.tangents
     else:
         positions, normals, uv_obj, indices = crease_normals(prim.positions, prim.faces, SMOOTHING_ANGLE, prim.uvs)
     m = transform_matrix(spec.transform)
@@ -348,12 +353,29 @@ def _bake(spec, prim: Primitive, material: tuple[str, Material], label: str) -> 
         if not np.all(np.abs(values) <= FLOAT32_MAX):  # also false for NaN
             raise InputError(f"{label}: {what} not finite in float32 after its transform "
                              f"(at most {FLOAT32_MAX:.6g})")
+    tangents = None
+    if is_metallic_roughness(material[1]) and material[1].normal_texture is not None:
+        tangents = _world_tangents(given_tangents, m, positions, normals, uvs, indices)
     return TriangleMesh(
         name=label_name(spec, prim), material=material[0],
         positions=np.ascontiguousarray(positions, dtype=np.float32),
         normals=np.ascontiguousarray(normals, dtype=np.float32),
         uvs=np.ascontiguousarray(uvs, dtype=np.float32),
-        indices=np.ascontiguousarray(indices, dtype=np.uint32))
+        indices=np.ascontiguousarray(indices, dtype=np.uint32), tangents=tangents)
+
+
+def _world_tangents(given: np.ndarray | None, m: np.ndarray, positions, normals, uvs, indices) -> np.ndarray:
+    """A normal-mapped primitive's tangents in world space: its file's (directions under the entry's
+    transform, the sign flipped where it mirrors) where they are usable, else made from the world-space
+    mesh (:func:`fxval.scene.tangents.vertex_tangents`)."""
+    if given is not None and given.shape == (len(positions), 4):
+        xyz = given[:, :3] @ m[:3, :3].T
+        xyz = xyz - normals * np.sum(xyz * normals, axis=1, keepdims=True)
+        length = np.linalg.norm(xyz, axis=1, keepdims=True)
+        if np.all(np.isfinite(length)) and np.all(length > 1e-12):
+            sign = np.where(given[:, 3] < 0, -1.0, 1.0) * (1.0 if np.linalg.det(m[:3, :3]) > 0 else -1.0)
+            return np.ascontiguousarray(np.column_stack([xyz / length, sign]), dtype=np.float32)
+    return vertex_tangents(positions, normals, uvs, indices)
 
 
 def label_name(spec, prim: Primitive) -> str:
@@ -394,7 +416,10 @@ def build_meshes(scene: Scene, spec) -> tuple[list[TriangleMesh], dict[str, Mate
     for name, fm in file_materials.items():
         full = f"{spec.name}/{name}"
         materials[full] = fm.material
-        if fm.image is not None:
+        if is_metallic_roughness(fm.material):
+            textures.update(load_slot_textures(scene, full, fm.material, fm.slot_images,
+                                               f"{where_of(spec)} material '{name}'"))
+        elif fm.image is not None:
             textures[full] = _file_texture(fm, f"{where_of(spec)} material '{name}'")
     label = f"mesh '{spec.name}'" + (f" file '{spec.file}'" if isinstance(spec, FileMesh) else "")
     meshes = []
@@ -443,13 +468,15 @@ def _digest(scene: Scene, meshes, textures, materials) -> str:
     for name in sorted(set(materials) - set(scene.materials)):  # imported: not in the scene's own JSON
         h.update(f"{name}={materials[name].model_dump_json()}".encode())
     for m in meshes:
-        for arr in (m.positions, m.normals, m.uvs, m.indices):
+        for arr in (m.positions, m.normals, m.uvs, m.indices) + ((m.tangents,) if m.tangents is not None else ()):
             h.update(arr.tobytes())
     for name in sorted(textures):
         h.update(name.encode())
         h.update(textures[name].texels.tobytes())
         if textures[name].alpha is not None:
             h.update(textures[name].alpha.tobytes() + textures[name].wrap.encode())
+        if textures[name].uv_matrix != Texture.uv_matrix:
+            h.update(repr(textures[name].uv_matrix).encode())
     return h.hexdigest()
 
 
@@ -510,7 +537,9 @@ def _build(scene: Scene) -> SceneGeometry:
             materials.update(imported)
             textures.update(imported_textures)
         for name, mat in scene.materials.items():
-            if mat.albedo_texture is not None:
+            if is_metallic_roughness(mat):
+                textures.update(load_slot_textures(scene, name, mat))
+            elif mat.albedo_texture is not None:
                 textures[name] = load_texture(scene, name, mat.albedo_texture)
     return SceneGeometry(scene=scene, meshes=tuple(meshes), textures=textures,
                          digest=_digest(scene, meshes, textures, materials), materials=materials,

@@ -201,3 +201,61 @@ def load_texture(scene, material_name: str, ref: str) -> Texture:
     else:
         data = read_image(scene.resolve(ref), where)
     return texture_from_pixels(ref, data, material, where)
+
+
+def slot_texture(name: str, pixels: np.ndarray, material, slot: str, where: str) -> Texture:
+    """The texture of slot ``slot`` of a :class:`~fxval.scene.model.MetallicRoughness` ``material`` made of
+    stored samples, with the material's factors applied, as both renderers read it:
+
+    * ``base_color``: sRGB-decoded x ``base_color``; its alpha x ``base_alpha``, kept for MASK and BLEND;
+    * ``metallic_roughness``: linear; green x ``roughness``, blue x ``metallic`` (red is not read);
+    * ``normal``: the stored values, linear in [0, 1] (a renderer decodes 2c - 1);
+    * ``occlusion``: ``1 + occlusion_strength x (red - 1)`` in every channel, the ambient term's factor;
+    * ``emissive``: sRGB-decoded x ``emissive`` (radiance).
+    """
+    with memory_for(where, TEXTURE_PIXELS.variable):
+        colour, alpha = image_channels(pixels, where)
+        if slot == "base_color":
+            factors, keep_alpha = material.base_color, material.alpha_mode != "OPAQUE"
+        elif slot == "emissive":
+            factors, keep_alpha = material.emissive, False
+        else:
+            colour, keep_alpha = [Channel(c.codes, code_table(c.codes.dtype, srgb=False)) for c in colour], False
+            if slot == "metallic_roughness":
+                factors = (1.0, material.roughness, material.metallic)
+            elif slot == "occlusion":
+                red = colour[0]
+                colour = [Channel(red.codes, 1.0 + material.occlusion_strength * (red.table - 1.0))] * 3
+                factors = (1.0, 1.0, 1.0)
+            else:
+                factors = (1.0, 1.0, 1.0)
+        texels = np.empty((*colour[0].codes.shape, 3), dtype=np.float32)
+        for c, channel in enumerate(colour):
+            texels[..., c] = channel.scaled(float(factors[c])).float32()
+        alpha_texels = None
+        if keep_alpha:
+            if material.base_alpha < 1.0:
+                alpha_texels = (np.full(colour[0].codes.shape, np.float32(material.base_alpha)) if alpha is None
+                                else alpha.scaled(material.base_alpha).float32())
+            elif alpha is not None and not alpha.all_at_least(1.0):
+                alpha_texels = alpha.float32()
+        spec = material.slots()[slot]
+        return Texture(name=name, texels=texels, alpha=alpha_texels, wrap=spec.wrap, uv_matrix=spec.uv_matrix())
+
+
+def load_slot_textures(scene, material_name: str, material, images: dict[str, np.ndarray] | None = None,
+                       where: str | None = None) -> dict[str, Texture]:
+    """Every texture of a metallic-roughness ``material``, by :func:`fxval.scene.model.slot_key`: from
+    ``images`` (slot -> stored pixels, a file's own images) or else from the image file each slot names
+    (relative to the scene file)."""
+    from fxval.scene.model import slot_key
+
+    out = {}
+    for slot, spec in material.slots().items():
+        here = f"{where or f'material {material_name!r}'} {slot}_texture {spec.image!r}"
+        if images is not None and slot in images:
+            data = images[slot]
+        else:
+            data = read_image(scene.resolve(spec.image), here)
+        out[slot_key(material_name, slot)] = slot_texture(spec.image, data, material, slot, here)
+    return out
