@@ -197,3 +197,63 @@ def scaled_scene(scene: dict, factor: float) -> dict:
         if "albedo_texture" in material and name in planar:
             material["texture_scale"] = float(material.get("texture_scale", 1.0)) / factor
     return out
+
+
+def _bumps_normal_map(rng, size: int = 128) -> np.ndarray:
+    """A tangent-space normal map (uint8 RGB) of smooth bumps: the gradient of a sum of random waves."""
+    y, x = np.mgrid[0:size, 0:size] / size
+    dx, dy = np.zeros((size, size)), np.zeros((size, size))
+    for _ in range(4):
+        fx, fy = (int(f) for f in rng.integers(1, 5, size=2))  # whole periods: the map tiles seamlessly
+        phase, amplitude = rng.uniform(0, 2 * math.pi), rng.uniform(0.05, 0.15)
+        wave = np.cos(2 * math.pi * (fx * x + fy * y) + phase) * amplitude * 2 * math.pi
+        dx, dy = dx + fx * wave, dy + fy * wave
+    n = np.stack([-dx, dy, np.ones_like(dx)], axis=-1)  # +Y is up the image (the map's convention)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return np.round((n * 0.5 + 0.5) * 255).astype(np.uint8)
+
+
+def _metallic_roughness_map(rng, size: int = 64) -> np.ndarray:
+    """A metallic-roughness texture (uint8 RGB): patches of metal (blue) with varying roughness (green)."""
+    y, x = np.mgrid[0:size, 0:size] / size
+    metal = (np.sin(2 * math.pi * (2 * x + rng.uniform())) * np.sin(2 * math.pi * (2 * y + rng.uniform())) > 0.2)
+    rough = 0.25 + 0.6 * (0.5 + 0.5 * np.sin(2 * math.pi * (3 * x + 2 * y) + rng.uniform(0, 6)))
+    out = np.zeros((size, size, 3), dtype=np.uint8)
+    out[..., 1] = np.round(rough * 255)
+    out[..., 2] = np.where(metal, 255, 0)
+    return out
+
+
+def _metallic_roughness_material(rng, index: int, texture_scale: float, folder: Path) -> dict:
+    """A random metallic-roughness material: factors, and (each with probability 1/2) a base colour, a
+    metallic-roughness and a normal texture, written into ``folder``."""
+    from PIL import Image
+
+    material: dict = {"model": "metallic_roughness",
+                      "base_color": [float(c) for c in rng.uniform(0.1, 0.9, size=3)],
+                      "metallic": float(rng.choice([0.0, 1.0, rng.uniform()])),
+                      "roughness": float(rng.uniform(0.15, 1.0)), "texture_scale": texture_scale}
+    if rng.random() < 0.5:
+        material["base_color_texture"] = {"image": "builtin:tiles"}
+    if rng.random() < 0.5:
+        name = f"mr_{index}.png"
+        Image.fromarray(_metallic_roughness_map(rng)).save(Path(folder) / name)
+        material["metallic_roughness_texture"] = {"image": name}
+        material["metallic"], material["roughness"] = 1.0, 1.0  # the texture alone (the glTF defaults)
+    if rng.random() < 0.5:
+        name = f"normal_{index}.png"
+        Image.fromarray(_bumps_normal_map(rng)).save(Path(folder) / name)
+        material["normal_texture"] = {"image": name}
+    return material
+
+
+def metallic_roughness_scene(seed: int, *, scale: float = 1.0, folder: Path) -> dict:
+    """:func:`random_scene` with glTF metallic-roughness materials (random factors, textured metallic,
+    roughness and normal maps, written into ``folder``) in place of its Blinn-Phong ones."""
+    scene = random_scene(seed, scale=scale, folder=folder, shapes=("sphere", "box", "cylinder", "torus", "arch"))
+    rng = np.random.default_rng(seed + 1_000_003)
+    torus = {m["material"] for m in scene["meshes"] if m["shape"] == "torus"}
+    scene["materials"] = {name: _metallic_roughness_material(rng, i, 1.0 if name in torus else 1.0 / scale, folder)
+                          for i, name in enumerate(scene["materials"])}
+    scene["name"] = f"metallic_roughness_{seed}_{scale:g}m"
+    return scene

@@ -12,6 +12,10 @@ from fxval.scene.limits import check_scene_entries
 from fxval.scene.model import Scene
 
 
+UNION_TAGS = frozenset({"sphere", "box", "cylinder", "plane", "torus", "tetrahedron", "arch", "file",
+                        "blinn_phong", "metallic_roughness"})
+
+
 def _format_location(loc: tuple) -> str:
     out = ""
     for part in loc:
@@ -26,7 +30,7 @@ def _first_error(source: str, err: ValidationError) -> InputError:
     """One line naming the file, the key and the reason (the first problem found)."""
     e = err.errors()[0]
     # Discriminated unions add the tag ('sphere', 'box', ...) to the location: drop it, it is not a key.
-    loc = tuple(p for p in e["loc"] if p not in {"sphere", "box", "cylinder", "plane", "torus", "arch", "file"})
+    loc = tuple(p for p in e["loc"] if p not in UNION_TAGS)
     key = _format_location(loc)
     msg = e["msg"]
     if e["type"] == "extra_forbidden":

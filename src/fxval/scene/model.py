@@ -231,8 +231,10 @@ def slot_key(material: str, slot: str) -> str:
 
 
 def _material_kind(value) -> str:
-    model = value.get("model") if isinstance(value, dict) else getattr(value, "model", None)
-    return "metallic_roughness" if model == "metallic_roughness" else "blinn_phong"
+    """A material with a ``model`` key is checked as the one model that has it (so a misspelt model is
+    named as such); one without is Blinn-Phong."""
+    has_model = "model" in value if isinstance(value, dict) else hasattr(value, "model")
+    return "metallic_roughness" if has_model else "blinn_phong"
 
 
 AnyMaterial = Annotated[Union[Annotated[Material, Tag("blinn_phong")],

@@ -189,15 +189,21 @@ def make_texture(name: str, colour: np.ndarray, alpha: np.ndarray | None, materi
                    wrap=material.wrap)
 
 
+def builtin_pixels(ref: str, where: str) -> np.ndarray:
+    """The pixels of a ``builtin:NAME`` texture, charged to the scene's pixel budget."""
+    name = ref.split(":", 1)[1]
+    if name not in BUILTIN_TEXTURES:
+        raise InputError(f"{where}: unknown builtin texture (known: {', '.join(BUILTIN_TEXTURES)})")
+    data = _builtin_texture(name)
+    charge_pixels(data.shape[0] * data.shape[1], where)  # each material holds its own copy
+    return data
+
+
 def load_texture(scene, material_name: str, ref: str) -> Texture:
     where = f"material '{material_name}' albedo_texture '{ref}'"
     material = scene.materials[material_name]
     if ref.startswith("builtin:"):
-        name = ref.split(":", 1)[1]
-        if name not in BUILTIN_TEXTURES:
-            raise InputError(f"{where}: unknown builtin texture (known: {', '.join(BUILTIN_TEXTURES)})")
-        data = _builtin_texture(name)
-        charge_pixels(data.shape[0] * data.shape[1], where)  # each material holds its own copy
+        data = builtin_pixels(ref, where)
     else:
         data = read_image(scene.resolve(ref), where)
     return texture_from_pixels(ref, data, material, where)
@@ -255,6 +261,8 @@ def load_slot_textures(scene, material_name: str, material, images: dict[str, np
         here = f"{where or f'material {material_name!r}'} {slot}_texture {spec.image!r}"
         if images is not None and slot in images:
             data = images[slot]
+        elif spec.image.startswith("builtin:"):
+            data = builtin_pixels(spec.image, here)
         else:
             data = read_image(scene.resolve(spec.image), here)
         out[slot_key(material_name, slot)] = slot_texture(spec.image, data, material, slot, here)
