@@ -6,6 +6,14 @@ each complete one with a variant and bind the other. It provides the realtime pr
 read: :data:`LIT` (the lit HDR frame and its depth: Blinn-Phong, PCF shadows, its own GLSL here) and
 :data:`GBUFFER` (normals and view depth, albedo).
 
+Materials: a scene's Blinn-Phong :class:`~fxval.scene.model.Material` s are drawn by ``gbuffer.frag`` and
+shaded by the variant's ``spot_radiance``; glTF's :class:`~fxval.scene.model.MetallicRoughness` by
+``gbuffer_mr.frag`` (its slot textures, KHR_texture_transform, the normal map in the mesh's tangent frame)
+and shaded by the pipeline's own ``metallic_roughness.glsl``, whatever the variant: the lighting pass picks
+per pixel on the G-buffer's ``g_specular.a`` (0 Blinn-Phong, 1 + metallic metallic-roughness). Emitted
+radiance (a G-buffer target of its own, allocated only where some material emits) is added once a frame,
+where the camera sees the surface.
+
 Pixel footprint: the scene is rasterised at ``supersample`` x ``supersample`` samples per pixel (a regular
 grid, one sample at the centre of each sub-pixel) and box-filtered down, which integrates the same pixel
 square that Mitsuba's box reconstruction filter does. The view-space depth in the G-buffer is the distance
@@ -23,6 +31,7 @@ from fxval.effects import FromRealtime, MaskSpec, RealtimeOutput, RealtimeProduc
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.optics import vertical_fov
 from fxval.scene.geometry import SceneGeometry
+from fxval.scene.model import MIN_ROUGHNESS, TEXTURE_SLOTS, is_metallic_roughness, slot_key
 
 HERE = Path(__file__).parent
 
@@ -69,12 +78,15 @@ LIGHT_UNIFORMS = {
 }
 LIGHTING_UNIFORMS = LIGHT_UNIFORMS | {
     "g_albedo_tex", "g_normal_tex", "g_position_tex", "g_specular_tex", "camera_position",
-    "shadow_map", "light_view_proj", "shadow_texel", "shadow_texel_size", "light",
+    "shadow_map", "light_view_proj", "shadow_texel", "shadow_texel_size", "light", "min_roughness",
 }
 
 # The lighting pass: a shading variant defines spot_radiance, a shadows variant shadow_visibility.
+# Its sources end with the pipeline's metallic-roughness BRDF (called per pixel where the G-buffer holds a
+# metallic-roughness material), so every variant's frame shades glTF materials the same way.
+METALLIC_ROUGHNESS = HERE / "metallic_roughness.glsl"
 LIGHTING = FrameShader(
-    "lighting pass", (HERE / "lighting.frag",),
+    "lighting pass", (HERE / "lighting.frag", METALLIC_ROUGHNESS),
     hooks=(Hook("vec3 spot_radiance(Surface s, SpotLight L)"), Hook("float shadow_visibility(Surface s, SpotLight L)")),
     host_uniforms=frozenset(LIGHTING_UNIFORMS))
 GBUFFER_PASS = FrameShader(
@@ -82,7 +94,17 @@ GBUFFER_PASS = FrameShader(
     host_uniforms=frozenset({"view_proj", "camera_position", "camera_forward", "albedo", "has_albedo_map",
                              "albedo_map", "specular", "exponent", "object_id", "alpha_cutoff"}))
 SHADOW_PASS = FrameShader("deferred shadow-map pass", (HERE / "shadow_map.frag",), vertex=HERE / "shadow_map.vert",
-                          host_uniforms=frozenset({"light_view_proj", "albedo_map", "alpha_cutoff"}))
+                          host_uniforms=frozenset({"light_view_proj", "albedo_map", "alpha_cutoff", "albedo_uv"}))
+# The G-buffer pass of metallic-roughness materials: one sampler, flag and uv matrix (``SLOT_map``,
+# ``has_SLOT_map``, ``SLOT_uv``) per texture slot, the material's own values where a slot has no texture.
+GBUFFER_MR_UNIFORMS = frozenset({
+    "view_proj", "camera_position", "camera_forward", "object_id", "alpha_cutoff", "base_color", "metallic",
+    "roughness", "normal_scale", "emissive",
+    *(f"{prefix}{slot}{suffix}" for slot in TEXTURE_SLOTS for prefix, suffix in (("", "_map"), ("has_", "_map"),
+                                                                                  ("", "_uv"))),
+})
+GBUFFER_MR_PASS = FrameShader("deferred G-buffer pass, metallic-roughness", (HERE / "gbuffer_mr.frag",),
+                              vertex=HERE / "gbuffer_mr.vert", host_uniforms=GBUFFER_MR_UNIFORMS)
 # The same passes with the alpha test (``#define ALPHA_TEST``), for alpha-tested materials only: a shader that
 # may discard costs every fragment its early depth test, which a software rasterizer feels the most.
 ALPHA_TEST = HERE / "alpha_test.glsl"
@@ -90,8 +112,13 @@ GBUFFER_ALPHA_PASS = FrameShader("deferred G-buffer pass, alpha-tested", (ALPHA_
                                  vertex=HERE / "gbuffer.vert", host_uniforms=GBUFFER_PASS.host_uniforms)
 SHADOW_ALPHA_PASS = FrameShader("deferred shadow-map pass, alpha-tested", (ALPHA_TEST, HERE / "shadow_map.frag"),
                                 vertex=HERE / "shadow_map.vert", host_uniforms=SHADOW_PASS.host_uniforms)
+GBUFFER_MR_ALPHA_PASS = FrameShader("deferred G-buffer pass, metallic-roughness, alpha-tested",
+                                    (ALPHA_TEST, HERE / "gbuffer_mr.frag"), vertex=HERE / "gbuffer_mr.vert",
+                                    host_uniforms=GBUFFER_MR_UNIFORMS)
 AMBIENT_PASS = FrameShader("deferred ambient pass", (HERE / "ambient.frag",),
                            host_uniforms=frozenset({"g_albedo_tex", "ambient_radiance"}))
+EMISSION_PASS = FrameShader("deferred emission pass", (HERE / "emission.frag",),
+                            host_uniforms=frozenset({"g_albedo_tex", "g_emission_tex"}))
 RESOLVE_PASS = FrameShader("supersample resolve", (HERE / "resolve.frag",), host_uniforms=frozenset({"hdr_tex", "factor"}))
 
 # The pipeline's own hook implementations: its standard BRDF and shadow filter (the shading and shadows
@@ -111,6 +138,13 @@ LIT_LIGHTING = BLINN_PHONG_LIGHTING.bind("shadow_visibility", PCF, PCF_DEFAULTS)
 
 GL_LINEAR_MIPMAP_LINEAR, GL_LINEAR = 0x2703, 0x2601
 ANISOTROPY = 16.0
+IDENTITY_UV = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+
+
+def uv_matrix_bytes(rows) -> bytes:
+    """A texture's uv_matrix (two rows of the 3x3 matrix applied to (u, v, 1)) as a GLSL ``mat2x3``, whose
+    columns are those rows: ``vec3(uv, 1.0) * M`` is then M (u, v, 1)."""
+    return np.asarray(rows, dtype="f4").reshape(2, 3).tobytes()
 
 
 def upload_texture(ctx, tex):
@@ -152,6 +186,15 @@ class DeferredRenderer(Owned):
         self.shadow_alpha_prog = session.program(SHADOW_ALPHA_PASS)
         self.ambient_prog = session.program(AMBIENT_PASS)
         self.resolve_prog = session.program(RESOLVE_PASS)
+        materials = [geometry.material(mesh.material) for mesh in geometry.meshes]
+        self.metallic_roughness = any(is_metallic_roughness(m) for m in materials)
+        # Emission's target and pass exist only where some material emits (glTF's emissive).
+        self.emits = any(is_metallic_roughness(m) and m.emits for m in materials)
+        if self.metallic_roughness:
+            self.gbuffer_mr_prog = session.program(GBUFFER_MR_PASS)
+            self.gbuffer_mr_alpha_prog = session.program(GBUFFER_MR_ALPHA_PASS)
+        if self.emits:
+            self.emission_prog = session.program(EMISSION_PASS)
         self._upload_meshes()
         self._allocate_targets()
 
@@ -161,18 +204,31 @@ class DeferredRenderer(Owned):
         self.textures = {name: self.own(upload_texture(ctx, tex)) for name, tex in self.geometry.textures.items()}
         self.draws = []
         for index, mesh in enumerate(self.geometry.meshes):
-            interleaved = np.hstack([mesh.positions, mesh.normals, mesh.uvs]).astype("f4")
+            mat = self.geometry.material(mesh.material)
+            pbr = is_metallic_roughness(mat)
+            # A metallic-roughness mesh's tangents (a normal map's frame) follow its uvs in the vertex buffer.
+            tangents = pbr and mesh.tangents is not None
+            if pbr and not tangents and slot_key(mesh.material, "normal") in self.geometry.textures:
+                # The geometry code gives every normal-mapped mesh its tangents (the file's, or MikkTSpace's).
+                raise ValueError(f"mesh '{mesh.name}': material '{mesh.material}' has a normal map but the mesh "
+                                 "has no tangents")
+            columns = [mesh.positions, mesh.normals, mesh.uvs] + ([mesh.tangents] if tangents else [])
+            interleaved = np.hstack(columns).astype("f4")
             vbo = self.own(ctx.buffer(interleaved.tobytes()))
             ibo = self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))
-            mat = self.geometry.material(mesh.material)
             tested = self._alpha_tested(mesh, mat)
-            vao = self.own(ctx.vertex_array(
-                self.gbuffer_alpha_prog if tested else self.gbuffer_prog,
-                [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")], index_buffer=ibo, index_element_size=4,
-            ))
+            if pbr:
+                program = self.gbuffer_mr_alpha_prog if tested else self.gbuffer_mr_prog
+            else:
+                program = self.gbuffer_alpha_prog if tested else self.gbuffer_prog
+            attributes = (vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent") if tangents else (
+                vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")
+            vao = self.own(ctx.vertex_array(program, [attributes], index_buffer=ibo, index_element_size=4))
+            rest = "16x" if tangents else ""
             shadow_vao = self.own(ctx.vertex_array(
                 self.shadow_alpha_prog if tested else self.shadow_prog,
-                [(vbo, "3f 12x 2f", "in_position", "in_uv") if tested else (vbo, "3f 20x", "in_position")],
+                [(vbo, f"3f 12x 2f {rest}".strip(), "in_position", "in_uv") if tested
+                 else (vbo, "3f 36x" if tangents else "3f 20x", "in_position")],
                 index_buffer=ibo, index_element_size=4))
             self.draws.append((index + 1, mesh, mat, vao, shadow_vao))
 
@@ -186,6 +242,13 @@ class DeferredRenderer(Owned):
         self.g_textures = self.float_textures(size, 4, 4, 4, 4)
         self.g_depth = self.own(ctx.depth_texture(size))
         self.gbuffer_fbo = self.own(ctx.framebuffer(color_attachments=self.g_textures, depth_attachment=self.g_depth))
+        self.g_emission = None
+        if self.emits:
+            # Location 4 of the metallic-roughness G-buffer pass; Blinn-Phong materials (which emit nothing and
+            # write no location 4) are drawn into gbuffer_fbo, which shares the other targets and the depth.
+            (self.g_emission,) = self.float_textures(size, 4)
+            self.gbuffer_emission_fbo = self.own(ctx.framebuffer(color_attachments=[*self.g_textures, self.g_emission],
+                                                                 depth_attachment=self.g_depth))
         (self.hdr_ss,) = self.float_textures(size, 4)
         self.hdr_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr_ss]))
         self.hdr = self.own(ctx.texture(self.resolution, 4, dtype="f4"))
@@ -222,17 +285,29 @@ class DeferredRenderer(Owned):
     # ---- frame -----------------------------------------------------------------------------------
     def _draw_gbuffer(self) -> None:
         ctx = self.ctx
+        if self.emits:
+            self.gbuffer_emission_fbo.use()
+            self.gbuffer_emission_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self.gbuffer_fbo.use()
         self.gbuffer_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)  # two-sided
         ctx.disable(ctx.BLEND)
-        for prog in (self.gbuffer_prog, self.gbuffer_alpha_prog):
+        programs = [self.gbuffer_prog, self.gbuffer_alpha_prog]
+        if self.metallic_roughness:
+            programs += [self.gbuffer_mr_prog, self.gbuffer_mr_alpha_prog]
+        for prog in programs:
             prog["view_proj"].write(gl_matrix(self.proj @ self.view))
             set_uniforms(prog, {"camera_position": tuple(self.camera_position),
                                 "camera_forward": tuple(self.camera_forward)})
         for object_id, mesh, mat, vao, _ in self.draws:
             prog = vao.program
+            if is_metallic_roughness(mat):
+                (self.gbuffer_emission_fbo if self.emits else self.gbuffer_fbo).use()
+                self._set_metallic_roughness(prog, mesh, mat, object_id)
+                vao.render()
+                self.gbuffer_fbo.use()
+                continue
             textured = mesh.material in self.textures
             if textured:
                 self.textures[mesh.material].use(location=0)
@@ -243,6 +318,26 @@ class DeferredRenderer(Owned):
                 **({"alpha_cutoff": float(mat.alpha_cutoff)} if prog is self.gbuffer_alpha_prog else {}),
             })
             vao.render()
+
+    def _set_metallic_roughness(self, prog, mesh, mat, object_id: int) -> None:
+        """The uniforms and texture units of a metallic-roughness material's G-buffer draw (gbuffer_mr.frag)."""
+        values = {
+            "object_id": float(object_id), "base_color": tuple(mat.base_color), "metallic": float(mat.metallic),
+            "roughness": float(mat.roughness), "normal_scale": float(mat.normal_scale),
+            "emissive": tuple(mat.emissive),
+        }
+        if prog is self.gbuffer_mr_alpha_prog:
+            values["alpha_cutoff"] = float(mat.alpha_cutoff)
+        for unit, slot in enumerate(TEXTURE_SLOTS):
+            key = slot_key(mesh.material, slot)
+            tex = self.geometry.textures.get(key)
+            values[f"has_{slot}_map"] = tex is not None
+            values[f"{slot}_map"] = unit
+            if tex is not None:
+                self.textures[key].use(location=unit)
+            if f"{slot}_uv" in prog:
+                prog[f"{slot}_uv"].write(uv_matrix_bytes(tex.uv_matrix if tex is not None else IDENTITY_UV))
+        set_uniforms(prog, values)
 
     def _draw_shadow_map(self, light_matrix) -> None:
         """The depth of the scene seen from one light, into the shared shadow map."""
@@ -257,6 +352,9 @@ class DeferredRenderer(Owned):
             if shadow_vao.program is self.shadow_alpha_prog:
                 self.textures[mesh.material].use(location=0)
                 set_uniforms(self.shadow_alpha_prog, {"albedo_map": 0, "alpha_cutoff": float(mat.alpha_cutoff)})
+                # The base colour's KHR_texture_transform (metallic-roughness); Blinn-Phong's uvs are its own.
+                rows = self.geometry.textures[mesh.material].uv_matrix if is_metallic_roughness(mat) else IDENTITY_UV
+                self.shadow_alpha_prog["albedo_uv"].write(uv_matrix_bytes(rows))
             shadow_vao.render()
 
     def _clear_lighting(self) -> None:
@@ -279,7 +377,8 @@ class DeferredRenderer(Owned):
         cutoff, beam = math.radians(light.cutoff_angle), math.radians(light.beam_width)
         set_uniforms(prog, {"g_albedo_tex": 0, "g_normal_tex": 1, "g_position_tex": 2, "g_specular_tex": 3,
                             "camera_position": tuple(self.camera_position), "shadow_map": 4,
-                            "shadow_texel": (1.0 / self.shadow_map_size,) * 2, **params})
+                            "shadow_texel": (1.0 / self.shadow_map_size,) * 2, "min_roughness": MIN_ROUGHNESS,
+                            **params})
         set_uniforms(prog, {
             "light.position": tuple(light.position), "light.direction": tuple(axis),
             "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
@@ -305,6 +404,21 @@ class DeferredRenderer(Owned):
         self.session.draw_fullscreen(self.ambient_prog)
         ctx.disable(ctx.BLEND)
 
+    def _draw_emission(self) -> None:
+        """Emitted radiance where the camera sees a surface, added once (skipped where nothing emits)."""
+        if not self.emits:
+            return
+        ctx = self.ctx
+        self.hdr_fbo.use()
+        ctx.disable(ctx.DEPTH_TEST)
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = (ctx.ONE, ctx.ONE)
+        self.g_textures[0].use(location=0)
+        self.g_emission.use(location=1)
+        set_uniforms(self.emission_prog, {"g_albedo_tex": 0, "g_emission_tex": 1})
+        self.session.draw_fullscreen(self.emission_prog)
+        ctx.disable(ctx.BLEND)
+
     def _resolve(self) -> None:
         self.resolve_fbo.use()
         self.hdr_ss.use(location=0)
@@ -323,7 +437,10 @@ class DeferredRenderer(Owned):
             if shadows:
                 passes.append(("shadow_maps", lambda m=matrix: self._draw_shadow_map(m)))
             passes.append(("lighting", lambda l=light, m=matrix: self._draw_light(prog, params, l, m)))
-        passes += [("lighting", lambda: self._draw_ambient(ambient)), ("resolve", self._resolve)]
+        passes.append(("lighting", lambda: self._draw_ambient(ambient)))
+        if self.emits:
+            passes.append(("lighting", self._draw_emission))
+        passes.append(("resolve", self._resolve))
         timings = self.session.run_frames(frames, passes)
         image = np.frombuffer(self.hdr.read(), dtype="f4").reshape(self.resolution[1], self.resolution[0], 4)
         return flip_rows(image[..., :3]), timings

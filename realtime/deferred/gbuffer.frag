@@ -17,7 +17,7 @@ uniform float object_id;
 layout(location = 0) out vec4 g_albedo;    // rgb: diffuse albedo, a: object id (0 = nothing)
 layout(location = 1) out vec4 g_normal;    // xyz: world shading normal facing the camera, w: view depth
 layout(location = 2) out vec4 g_position;  // xyz: world position, w: Blinn-Phong exponent
-layout(location = 3) out vec4 g_specular;  // rgb: specular colour
+layout(location = 3) out vec4 g_specular;  // rgb: specular colour, a: 0 (Blinn-Phong; gbuffer_mr.frag's is >= 1)
 
 void main() {
 #ifdef ALPHA_TEST
@@ -31,5 +31,5 @@ void main() {
     g_albedo = vec4(a, object_id);
     g_normal = vec4(n, dot(v_position - camera_position, camera_forward));
     g_position = vec4(v_position, exponent);
-    g_specular = vec4(specular, 1.0);
+    g_specular = vec4(specular, 0.0);
 }

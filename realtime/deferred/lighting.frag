@@ -30,6 +30,14 @@ struct Surface {
     vec3 albedo;
     vec3 specular;
     float exponent;
+    // The material model the G-buffer holds (g_specular.a >= 1: metallic-roughness, whose BRDF the pipeline
+    // owns, metallic_roughness.glsl; else Blinn-Phong, the variant's spot_radiance). For a metallic-roughness
+    // surface albedo is c_diff x occlusion (what the ambient term sees), specular the base colour and
+    // exponent the roughness.
+    bool metallic_roughness;
+    vec3 base_color;
+    float metallic;
+    float roughness;
 };
 
 // Mitsuba's spot falloff (the light model both sides share, so the frame owns it and every shading variant
@@ -69,6 +77,7 @@ vec3 shadow_map_coord(Surface s, SpotLight L, float normal_offset, float depth_b
 }
 
 vec3 spot_radiance(Surface s, SpotLight L);
+vec3 metallic_roughness_radiance(Surface s, SpotLight L);
 float shadow_visibility(Surface s, SpotLight L);
 
 out vec4 frag_color;
@@ -84,9 +93,14 @@ void main() {
     s.normal = normalize(n.xyz);
     s.view_dir = normalize(camera_position - p.xyz);
     s.albedo = a.rgb;
-    s.specular = texelFetch(g_specular_tex, px, 0).rgb;
+    vec4 sp = texelFetch(g_specular_tex, px, 0);
+    s.specular = sp.rgb;
     s.exponent = p.w;
-    vec3 radiance = spot_radiance(s, light);
+    s.metallic_roughness = sp.a >= 1.0;
+    s.base_color = sp.rgb;
+    s.metallic = max(sp.a - 1.0, 0.0);
+    s.roughness = p.w;
+    vec3 radiance = s.metallic_roughness ? metallic_roughness_radiance(s, light) : spot_radiance(s, light);
     if (all(equal(radiance, vec3(0.0)))) discard;
     frag_color = vec4(radiance * shadow_visibility(s, light), 1.0);
 }
