@@ -24,7 +24,10 @@ vec3 metallic_roughness_radiance(Surface s, SpotLight L) {
     float q = 1.0 - v_dot_h;
     float q2 = q * q;
     vec3 F = f0 + (1.0 - f0) * (q2 * q2 * q);
-    float d = n_dot_h * n_dot_h * (a2 - 1.0) + 1.0;
+    // (n.h)^2 (a^2 - 1) + 1 as |n x h|^2 + a^2 (n.h)^2: the same number, without the cancellation of
+    // 1 - (n.h)^2 in float32, which at the lobe's peak of a smooth surface is most of D (Filament's form).
+    vec3 n_x_h = cross(s.normal, h);
+    float d = dot(n_x_h, n_x_h) + a2 * n_dot_h * n_dot_h;
     float D = a2 / (PI * d * d);
     float V = 0.5 / (n_dot_l * sqrt(n_dot_v * n_dot_v * (1.0 - a2) + a2)
                      + n_dot_v * sqrt(n_dot_l * n_dot_l * (1.0 - a2) + a2));
