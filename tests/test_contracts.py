@@ -25,7 +25,10 @@ def test_every_frame_shader_declares_exactly_the_prototypes_its_glsl_leaves_open
         for variant in eff.variants.values():
             for frame in eff.frame_shaders(variant):
                 source = "\n".join(p.read_text() for p in frame.fragment)
-                prototypes = glsl_functions(source, bodies=False)
+                # Left open: declared and not defined by the frame's own parts (the deferred lighting pass
+                # declares its metallic-roughness BRDF, which a later part of the frame defines).
+                defined = glsl_functions(source, bodies=True)
+                prototypes = {k: v for k, v in glsl_functions(source, bodies=False).items() if k not in defined}
                 declared = {h.name for h in frame.hooks}
                 assert declared == set(prototypes), (eff.name, frame.label)
                 for hook in frame.hooks:
