@@ -25,10 +25,10 @@ CAMERA = {"position": [0.0, 0.0, 2.5], "target": [0.0, 0.0, 0.0], "fov": 60.0}
 _digests = itertools.count()
 
 
-def quad(name: str, material: str, *, x=(-1.0, 1.0), normal_z=1.0, tangent=None) -> TriangleMesh:
-    """The square x0 <= x <= x1, -1 <= y <= 1 at z = 0; uv = ((x + 1) / 2, (1 - y) / 2) (v = 0 at the top)."""
-    (x0, x1) = x
-    p = np.array([[x0, -1, 0], [x1, -1, 0], [x1, 1, 0], [x0, 1, 0]], dtype=np.float32)
+def quad(name: str, material: str, *, x=(-1.0, 1.0), y=(-1.0, 1.0), z=0.0, normal_z=1.0, tangent=None) -> TriangleMesh:
+    """The rectangle x0 <= x <= x1, y0 <= y <= y1 at z; uv = ((x + 1) / 2, (1 - y) / 2) (v = 0 at the top)."""
+    (x0, x1), (y0, y1) = x, y
+    p = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=np.float32)
     uv = np.stack([(p[:, 0] + 1) / 2, (1 - p[:, 1]) / 2], axis=1).astype(np.float32)
     n = np.tile(np.float32([0, 0, normal_z]), (4, 1))
     t = None if tangent is None else np.tile(np.float32(tangent), (4, 1))
@@ -362,3 +362,46 @@ def test_alpha_tested_metallic_roughness_discards_by_the_base_colour_alpha_throu
     u = (p[..., 0] + 1) / 2
     assert seen.sum() > 1000
     assert np.all(u[seen] > 0.45)  # only the right half: u + 0.5 wraps onto the texture's opaque left half
+
+
+def test_shadows_fall_from_the_alpha_tested_part_of_a_metallic_roughness_occluder():
+    """The shadow map of meshes with tangents in their vertex buffers, and the alpha test of the shadow pass
+    through the base colour's uv matrix: the wall behind a half-cut occluder is dark exactly where the ray to
+    the light meets the occluder's opaque half (hard shadows, the shadows effect's frame)."""
+    from fxval.effects import RealtimeRequest, effect
+    from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, render_direct
+    from fxval.scene.model import TextureSlot
+
+    alpha = np.zeros((64, 64), np.float32)
+    alpha[:, :32] = 1.0
+    slot = TextureSlot(image="a.png", offset=(0.5, 0.0))  # opaque where u + 0.5 wraps to [0, 0.5): x in [0, 0.5]
+    flat = np.float32([0.5, 0.5, 1.0])
+    geom = geometry(
+        {"wall": {"model": "metallic_roughness", "base_color": [0.7, 0.7, 0.7], "metallic": 0.0, "roughness": 0.8,
+                  "normal_texture": {"image": "n.png"}},
+         "leaf": {"model": "metallic_roughness", "metallic": 0.0, "roughness": 0.8, "alpha_mode": "MASK",
+                  "alpha_cutoff": 0.5, "base_color_texture": slot.model_dump()}},
+        [quad("wall", "wall", tangent=(1.0, 0.0, 0.0, 1.0)),
+         quad("leaf", "leaf", x=(-0.5, 0.5), y=(-0.5, 0.5), z=0.5, tangent=(1.0, 0.0, 0.0, 1.0))],
+        {slot_key("wall", "normal"): Texture("n", constant(flat)),
+         "leaf": Texture("a", constant((0.4, 0.6, 0.3), 64), alpha=alpha, uv_matrix=slot.uv_matrix())})
+    variant = effect("shadows").variant("hard")
+    request = RealtimeRequest(geometry=geom, resolution=RES, variant=variant,
+                              params={p.name: p.default for p in variant.params}, mode="end_to_end", frames=(0, 1))
+    out = render_direct(request, BLINN_PHONG_LIGHTING, also_unshadowed=True)
+    from fxval.gl import session
+    from fxval.realtime.deferred import renderer_for
+
+    r = renderer_for(session(), geom, RES)
+    g = r.gbuffer()
+    assert r.draws[1][4].program is r.shadow_alpha_prog and r.draws[0][4].program is r.shadow_prog
+    p = g["position"].astype(np.float64)
+    q = p + (np.array(LIGHT["position"]) - p) * (0.5 / LIGHT["position"][2])  # the ray's point at z = 0.5
+    inside = np.minimum.reduce([q[..., 0], 0.5 - q[..., 0], q[..., 1] + 0.5, 0.5 - q[..., 1]])
+    wall = g["ids"] == 1
+    shadowed, lit = covered(g, wall & (inside > 0.03)), covered(g, wall & (inside < -0.03))
+    assert shadowed.sum() > 30 and lit.sum() > 200, (shadowed.sum(), lit.sum())
+    unshadowed = out.extras["unshadowed"]
+    assert unshadowed[shadowed].min() > 0.01
+    assert np.all(out.image[shadowed] == 0)
+    assert np.array_equal(out.image[lit], unshadowed[lit])
