@@ -405,3 +405,29 @@ def test_shadows_fall_from_the_alpha_tested_part_of_a_metallic_roughness_occlude
     assert unshadowed[shadowed].min() > 0.01
     assert np.all(out.image[shadowed] == 0)
     assert np.array_equal(out.image[lit], unshadowed[lit])
+
+
+def test_the_interior_mask_leaves_out_steps_of_roughness_and_of_a_metals_base_colour():
+    """A roughness step and a metal's base colour step leave c_diff (the albedo) flat, yet the two renderers'
+    sample patterns integrate their highlights differently: the interior mask leaves them out too."""
+    from fxval.realtime.deferred import interior_mask, texture_edges
+
+    mr = np.zeros((64, 64, 3), np.float32)
+    mr[:, :32], mr[:, 32:] = (0.0, 0.25, 1.0), (0.0, 0.6, 1.0)  # all metal; roughness steps at u = 0.5
+    base = np.zeros((64, 64, 3), np.float32)
+    base[:32], base[32:] = (0.9, 0.6, 0.3), (0.5, 0.8, 0.9)  # base colour steps at v = 0.5
+    mat = {"model": "metallic_roughness", "base_color_texture": {"image": "b.png"},
+           "metallic_roughness_texture": {"image": "mr.png"}}
+    geom = geometry({"m": mat}, [quad("q", "m")], {"m": Texture("b", base), slot_key("m", "metallic_roughness"):
+                                                   Texture("mr", mr)})
+    _, g = render(geom)
+    assert not texture_edges(g["albedo"]).any()  # c_diff = 0 everywhere: the albedo shows no step
+    mask = interior_mask(g, SS)
+    uv = uv_of(g["position"].astype(np.float64))
+    # Pixels holding a sub-sample next to a step (the sub-samples are 1/132 apart in u and v).
+    step = (g["ids"] > 0) & ((np.abs(uv[..., 0] - 0.5) < 0.006) | (np.abs(uv[..., 1] - 0.5) < 0.006))
+    near = per_pixel(step.astype(float)) > 0
+    off = np.abs(uv - 0.5)
+    far = covered(g, np.all((off > 0.06) & (off < 0.42), axis=-1))  # off the steps and the quad's silhouette
+    assert near.sum() > 100 and not np.any(mask & near)
+    assert far.sum() > 300 and mask[far].all()

@@ -464,7 +464,10 @@ class DeferredRenderer(Owned):
         h, w = self.ss_size[1], self.ss_size[0]
         read = [flip_rows(np.frombuffer(t.read(), dtype="f4").reshape(h, w, 4)) for t in self.g_textures]
         return {"albedo": read[0][..., :3], "normal": read[1][..., :3], "depth": read[1][..., 3],
-                "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32)}
+                "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32),
+                # Blinn-Phong: (ks, 0) and the exponent; metallic-roughness: (base colour, 1 + metallic) and
+                # the roughness (see gbuffer_mr.frag).
+                "specular": read[3], "exponent": read[2][..., 3]}
 
 
 def geometry_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
@@ -565,10 +568,29 @@ def _texture_edges(albedo_ss: np.ndarray) -> np.ndarray:
     return edges
 
 
+def material_edges(gbuffer: dict) -> np.ndarray | None:
+    """Sub-samples (H*s, W*s) at a step of a metallic-roughness material's base colour, or of its metallic or
+    roughness (:func:`texture_edges` of each), which its albedo (c_diff, 0 on a metal) need not show; None
+    where no sub-sample sees such a material (a Blinn-Phong scene's mask is the albedo's alone)."""
+    spec = gbuffer.get("specular")
+    if spec is None:
+        return None
+    pbr = spec[..., 3] >= 1.0
+    if not pbr.any():
+        return None
+    edges = texture_edges(np.where(pbr[..., None], spec[..., :3], np.float32(0.0)))
+    # Each parameter on its own (as a grey image): a roughness step is relative to the roughness.
+    for value in (spec[..., 3] - np.float32(1.0), gbuffer["exponent"]):
+        grey = np.where(pbr, value, np.float32(0.0))
+        edges |= texture_edges(np.repeat(grey[..., None], 3, axis=2))
+    return edges
+
+
 def interior_mask(gbuffer: dict, supersample: int) -> np.ndarray:
     """Pixels on smooth, continuous surface: no sub-sample of the pixel or of its 8 neighbours is at a
     break of the surface (:func:`surface_breaks`: a silhouette, a depth discontinuity, a crease, the
-    background), and no sub-sample of the pixel itself is at a texture edge (:func:`texture_edges`).
+    background), and no sub-sample of the pixel itself is at a texture edge (:func:`texture_edges`; for
+    metallic-roughness materials also of base colour, metallic and roughness, :func:`material_edges`).
 
     This is the mask of exactness checks: across a break the two renderers integrate the same footprint
     with different sample patterns, which is footprint noise, not a shading difference. It is computed
@@ -586,6 +608,9 @@ def interior_mask(gbuffer: dict, supersample: int) -> np.ndarray:
     h, w = bad.shape
     padded = np.pad(bad, 1, constant_values=True)
     out = ~per_pixel(texture_edges(gbuffer["albedo"])) if "albedo" in gbuffer else np.ones_like(bad)
+    edges = material_edges(gbuffer)
+    if edges is not None:
+        out &= ~per_pixel(edges)
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
             out &= ~padded[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
