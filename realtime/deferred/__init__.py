@@ -285,11 +285,11 @@ class DeferredRenderer(Owned):
     # ---- frame -----------------------------------------------------------------------------------
     def _draw_gbuffer(self) -> None:
         ctx = self.ctx
-        if self.emits:
-            self.gbuffer_emission_fbo.use()
-            self.gbuffer_emission_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        # Cleared through the framebuffer that holds every target (the emission one too, where there is one).
+        cleared = self.gbuffer_emission_fbo if self.emits else self.gbuffer_fbo
+        cleared.use()
+        cleared.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self.gbuffer_fbo.use()
-        self.gbuffer_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)  # two-sided
         ctx.disable(ctx.BLEND)
