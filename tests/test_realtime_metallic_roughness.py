@@ -312,8 +312,8 @@ def test_ambient_sees_the_diffuse_colour_times_occlusion():
     ambient = np.array([0.2, 0.25, 0.3])
     mat = {"model": "metallic_roughness", "base_color": list(base), "metallic": metallic, "roughness": 0.5,
            "occlusion_texture": {"image": "o.png"}}
-    geom = geometry({"m": mat}, [quad("q", "m")], {slot_key("m", "occlusion"): Texture("o", constant((occlusion,) * 3))},
-                    ambient=tuple(ambient))
+    occlusion_map = {slot_key("m", "occlusion"): Texture("o", constant((occlusion,) * 3))}
+    geom = geometry({"m": mat}, [quad("q", "m")], occlusion_map, ambient=tuple(ambient))
     image, g = render(geom, ambient=True)
     p = g["position"].astype(np.float64)
     direct = metallic_roughness(p, np.array([0, 0, 1.0]), base, metallic, 0.5)
