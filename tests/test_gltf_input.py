@@ -118,7 +118,7 @@ def test_the_valid_gltf_and_glb_load(tmp_path):
     """The positive control; ``extras`` and ``extensions`` hold any JSON, null included."""
     prims, materials = load(write(tmp_path / "gltf", {**BASE, "extras": {"free": None, "list": [None]}}))
     assert np.array_equal(prims[0].positions, POSITIONS) and prims[0].faces.tolist() == [[0, 1, 2]]
-    assert np.array_equal(prims[0].uvs, UVS) and materials["paint"].image.shape == (2, 2, 3)
+    assert np.array_equal(prims[0].uvs, UVS) and materials["paint"].slot_images["base_color"].shape == (2, 2, 3)
     folder = tmp_path / "glb"
     write(folder, BASE)
     (folder / "m.glb").write_bytes(glb(glb_doc(), BLOB))
@@ -337,7 +337,7 @@ def test_uris_inside_the_folder_are_read(tmp_path):
     (folder / "sub").mkdir()
     (folder / "my mesh.bin").write_bytes(BLOB)
     prims, materials = load(scene)
-    assert np.array_equal(prims[0].positions, POSITIONS) and materials["paint"].image.shape == (2, 2, 3)
+    assert np.array_equal(prims[0].positions, POSITIONS) and materials["paint"].slot_images["base_color"].shape == (2, 2, 3)
     (folder / "inner.bin").symlink_to(folder / "my mesh.bin")
     doc = set_path(doc, "buffers.0.uri", "data:application/octet-stream;base64," + base64.b64encode(BLOB).decode())
     doc = set_path(doc, "images.0.uri", "t.png")

@@ -86,6 +86,48 @@ def recording_reads() -> Iterator[list[Path]]:
         _READS.reset(token)
 
 
+@dataclass(frozen=True)
+class FileNote:
+    """Something of a mesh file that fxval does not use, one per kind and file (printed once at load as
+    ``fxval: warning: WHERE: TEXT``): ``kind`` names it briefly (``"extension KHR_materials_clearcoat"``,
+    ``"texture coordinate sets"``, ``"doubleSided false"``...), ``names`` the materials (or meshes) it
+    concerns, all of them (the line shows a few)."""
+
+    where: str
+    kind: str
+    text: str
+    names: tuple[str, ...] = ()
+
+    @property
+    def line(self) -> str:
+        return f"fxval: warning: {self.where}: {self.text}"
+
+
+_NOTES: ContextVar[list[FileNote] | None] = ContextVar("fxval_scene_notes", default=None)
+
+
+def note_unused(note: FileNote) -> None:
+    """Print ``note``'s warning line on stderr, and keep it for :func:`recording_notes`."""
+    import sys
+
+    print(note.line, file=sys.stderr)
+    notes = _NOTES.get()
+    if notes is not None:
+        notes.append(note)
+
+
+@contextlib.contextmanager
+def recording_notes() -> Iterator[list[FileNote]]:
+    """The :class:`FileNote` s of the mesh files read while the block runs, in the order noted (what
+    ``fxval scene`` lists; a scene loaded from the baked cache reads no file, so keep them with the bake)."""
+    notes: list[FileNote] = []
+    token = _NOTES.set(notes)
+    try:
+        yield notes
+    finally:
+        _NOTES.reset(token)
+
+
 def confined_file(folder: Path, name: str, where: str) -> Path:
     """The regular file ``name`` (as a mesh file writes it: a path relative to its folder) names inside
     ``folder`` (a real path), within :data:`MAX_NAMED_FILE_BYTES`, or an :class:`InputError` starting with

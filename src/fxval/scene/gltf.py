@@ -2,54 +2,75 @@
 by :mod:`fxval.scene.gltf_input`.
 
 Every primitive of every mesh of the default scene's node tree (node transforms applied) is one
-:class:`~fxval.scene.files.Primitive`. Materials map onto fxval's Lambert + normalised Blinn-Phong model by
-one rule, applied to both renderers alike (they read the same :class:`~fxval.scene.model.Material`):
+:class:`~fxval.scene.files.Primitive`, with its TANGENT attribute where it has one and normals (xyz
+transformed as a direction and renormalised, w the sign of the bitangent, flipped where the node's matrix
+mirrors; ignored without normals, as the specification says). Every material is glTF's own metallic-roughness
+model, :class:`~fxval.scene.model.MetallicRoughness` (never Blinn-Phong), with the specification's default
+for every absent value: ``baseColorFactor`` [1, 1, 1, 1], ``metallicFactor`` 1, ``roughnessFactor`` 1 (a
+factor multiplies its texture: an absent one means "what the texture says"), normal ``scale`` 1, occlusion
+``strength`` 1, ``emissiveFactor`` 0 (an emissive texture without a factor emits nothing, so it is not
+read), ``alphaMode`` OPAQUE and ``alphaCutoff`` 0.5. Each texture is a
+:class:`~fxval.scene.model.TextureSlot` (``FILE#images[N]``, its sampler's wrap, its KHR_texture_transform)
+whose stored pixels are the :class:`~fxval.scene.files.FileMaterial`'s ``slot_images``.
 
-* diffuse albedo = base colour x (1 - metallic) (``baseColorFactor`` times ``baseColorTexture``, sRGB);
-* specular = 0.04 x (1 - metallic) + base colour factor x metallic (the texture does not tint it);
-* Blinn-Phong exponent n = 2 / roughness^4 - 2, clamped to [1, 10000] (roughness^2 is the GGX alpha, and
-  2 / alpha^2 - 2 the exponent whose lobe has the same width, after Walter et al. 2007);
-* ``alphaMode`` MASK is an alpha test of the base colour's alpha (texture x factor) against ``alphaCutoff``
-  on both sides; BLEND is approximated by the same test at 0.5 (fxval has no transparency), with a warning;
-* ``doubleSided`` false is approximated as two-sided: both renderers shade every face on both sides;
-* texture coordinates of set 0 with the base colour texture's sampler: REPEAT or CLAMP_TO_EDGE, the same on
-  both axes (Mitsuba's bitmap has one wrap mode); its filters are fxval's own (trilinear, anisotropic);
-* ignored: normal, occlusion and metallic-roughness textures (their factors are used), cameras and
-  KHR_lights_punctual (a scene file's camera and spotlights are used).
+Implemented: KHR_texture_transform, KHR_materials_emissive_strength, KHR_mesh_quantization. What else a
+file holds is ONE warning line per kind at load (:class:`~fxval.scene.files.FileNote`, naming the materials
+it concerns): each other extension it uses, textures on texture coordinate sets other than 0 (not read: the
+factors alone apply), sampler filters (fxval's are its own: trilinear, anisotropic), cameras, animations,
+skins, morph targets, ``doubleSided`` false (every face is shaded on both sides), and ``alphaMode`` BLEND
+(approximated as MASK at 0.5: fxval renders no transparency).
 
-Refused, with one line naming the file and what: emission, shading extensions (KHR_materials_*,
-KHR_texture_transform), compressed geometry or images, other texture coordinate sets, mirrored wrap,
-sparse accessors, points and lines.
+Refused, with one line naming the file and what: an extension in ``extensionsRequired`` that fxval does
+not implement, compressed geometry or images, mirrored or mixed wrap modes, sparse accessors, points and
+lines.
 """
 
 from __future__ import annotations
 
-import sys
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from fxval.errors import InputError
 from fxval.imageio import read_pixels
-from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, Primitive, note_read, where_of
-from fxval.scene.gltf_input import MAX_INSTANCED_PRIMITIVES, GltfFile, quoted
+from fxval.scene.files import MASK_FROM_OPACITY, FileMaterial, FileNote, Primitive, note_read, note_unused, where_of
+from fxval.scene.gltf_input import (MAX_INSTANCED_PRIMITIVES, EmissiveStrength, GltfFile, TextureTransform,
+                                    first_problem, quoted)
 from fxval.scene.limits import TRIANGLES as TRIANGLE_LIMIT
 
 COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 WRAPS = {10497: "repeat", 33071: "clamp", 33648: "mirror"}
-IGNORED_EXTENSIONS = {"KHR_lights_punctual", "KHR_mesh_quantization"}
+TRANSFORM, EMISSIVE_STRENGTH, QUANTIZATION = ("KHR_texture_transform", "KHR_materials_emissive_strength",
+                                              "KHR_mesh_quantization")
+SUPPORTED_EXTENSIONS = (TRANSFORM, EMISSIVE_STRENGTH, QUANTIZATION)
+# What an extension fxval does not implement changes, for its warning line (others: "ignored").
+IGNORED_BECAUSE = {"KHR_lights_punctual": "the scene file's spotlights light the scene",
+                   "KHR_materials_unlit": "shaded as lit metallic-roughness materials",
+                   "KHR_texture_basisu": "its textures' fallback images are read",
+                   "EXT_texture_webp": "its textures' fallback images are read",
+                   "KHR_draco_mesh_compression": "its primitives' uncompressed accessors are read",
+                   "EXT_meshopt_compression": "its uncompressed fallback buffers are read"}
+SHOWN_NAMES = 3  # materials named in a warning line, then "and N more"
+SLOT_KEYS = {"base_color": "pbrMetallicRoughness.baseColorTexture",
+             "metallic_roughness": "pbrMetallicRoughness.metallicRoughnessTexture",
+             "normal": "normalTexture", "occlusion": "occlusionTexture", "emissive": "emissiveTexture"}
 
 
-def roughness_to_exponent(roughness: float) -> float:
-    """The Blinn-Phong exponent of a metallic-roughness material (see the module's rule)."""
-    r4 = max(float(roughness), 0.0) ** 4
-    return 10000.0 if r4 < 2.0 / 10002.0 else float(np.clip(2.0 / r4 - 2.0, 1.0, 10000.0))
+def named(names) -> str:
+    """A few names in quotes, then "and N more": ``'a', 'b', 'c' and 4 more``."""
+    names = list(dict.fromkeys(names))
+    shown = ", ".join(f"'{n}'" for n in names[:SHOWN_NAMES])
+    return shown + (f" and {len(names) - SHOWN_NAMES} more" if len(names) > SHOWN_NAMES else "")
 
 
-def warn(message: str) -> None:
-    print(f"fxval: warning: {message}", file=sys.stderr)
+def extensions_of(obj) -> dict:
+    """The ``extensions`` object of a glTF object (kept unchecked by :mod:`fxval.scene.gltf_input`), or {}
+    when it has none or it is not an object."""
+    value = (getattr(obj, "model_extra", None) or {}).get("extensions") if obj is not None else None
+    return value if isinstance(value, dict) else {}
 
 
 class _Reader:
@@ -60,17 +81,35 @@ class _Reader:
         self.gltf = self.file.doc
         self._buffers: dict[int, bytes] = {}
         self._accessors: dict[int, np.ndarray] = {}
+        self._images: dict[int, np.ndarray] = {}
+        self.unused: dict[str, tuple[str, list[str]]] = {}  # kind -> (text, names), in the order found
         self._check_extensions()
 
     def fail(self, what: str) -> InputError:
         return InputError(f"{self.where}: {what}")
 
     def _check_extensions(self) -> None:
-        used = set(self.gltf.extensionsUsed) | set(self.gltf.extensionsRequired)
-        refused = sorted(e for e in used if e not in IGNORED_EXTENSIONS)
+        refused = [e for e in self.gltf.extensionsRequired if e not in SUPPORTED_EXTENSIONS]
         if refused:
-            raise self.fail(f"uses the extension {refused[0]}, which fxval does not support (it changes shading, "
-                            "geometry or images; supported: core glTF 2.0, KHR_lights_punctual is ignored)")
+            raise self.fail(f"requires the extension {refused[0]} (extensionsRequired), which fxval does not "
+                            f"implement (it implements {', '.join(SUPPORTED_EXTENSIONS)} on core glTF 2.0)")
+
+    def note(self, kind: str, text: str, name: str | None = None) -> None:
+        """Note that the file holds ``kind`` (``text`` says what fxval does instead), for material or mesh
+        ``name``; :meth:`warn_unused` prints one line per kind."""
+        names = self.unused.setdefault(kind, (text, []))[1]
+        if name is not None:
+            names.append(name)
+
+    def warn_unused(self) -> list[FileNote]:
+        notes = []
+        for kind, (text, names) in self.unused.items():
+            names = list(dict.fromkeys(names))
+            on = f" (materials {named(names)})" if names else ""
+            note = FileNote(self.where, kind, text.format(names=named(names), on=on), tuple(names))
+            note_unused(note)
+            notes.append(note)
+        return notes
 
     def buffer(self, index: int) -> bytes:
         """Buffer ``index``'s declared bytes (a file or data URI shorter than its byteLength is refused)."""
@@ -137,8 +176,15 @@ class _Reader:
             data = buf[offset:offset + self.gltf.bufferViews[img.bufferView].byteLength]
         else:
             raise self.fail(f"{what} has neither a uri nor a bufferView")
-        named = what if img.uri is None else f"{what} ({'a data uri' if img.uri.startswith('data:') else img.uri})"
-        return read_pixels(data, f"{self.where}: {named}")
+        label = what if img.uri is None else f"{what} ({'a data uri' if img.uri.startswith('data:') else img.uri})"
+        return read_pixels(data, f"{self.where}: {label}")
+
+    def image_once(self, index: int) -> np.ndarray:
+        """:meth:`image`, read once per file (slots and materials share images; each is counted once in the
+        pixel budget)."""
+        if index not in self._images:
+            self._images[index] = self.image(index)
+        return self._images[index]
 
 
 def _node_matrix(node) -> np.ndarray:
@@ -214,9 +260,9 @@ def _primitive(reader: _Reader, mesh_index: int, p_index: int, prim, matrix: np.
     if not np.all(np.isfinite(positions)):
         raise reader.fail(f"{where}: its positions overflow under its nodes' transforms")
     normals = None
+    det = np.linalg.det(matrix[:3, :3])
     if "NORMAL" in attrs:
         normals = reader.accessor(attrs["NORMAL"])[:, :3]
-        det = np.linalg.det(matrix[:3, :3])
         if det == 0.0:  # a zero scale: no direction survives, so the renderers make creased normals
             normals = None
         else:
@@ -228,59 +274,153 @@ def _primitive(reader: _Reader, mesh_index: int, p_index: int, prim, matrix: np.
             faces = faces[:, ::-1]
     uvs = reader.accessor(attrs["TEXCOORD_0"])[:, :2] if "TEXCOORD_0" in attrs else None  # v = 0 at the top
     name = reader.gltf.meshes[mesh_index].name or f"mesh{mesh_index}"
+    tangents = None
+    if "TANGENT" in attrs and normals is not None:  # without normals, the file's tangents are ignored (spec)
+        tangents = _tangents(reader.accessor(attrs["TANGENT"]), matrix[:3, :3], det)
+        if tangents is None:
+            reader.note("tangents", "primitives {names} have zero-length tangents: ignored (tangents are "
+                        "generated from their normals and texture coordinates)", f"{name}.{p_index}")
+    if (getattr(prim, "model_extra", None) or {}).get("targets"):
+        reader.note("morph targets", "morph targets of meshes {names} are ignored (the base shape is drawn)", name)
     return Primitive(f"{name}.{p_index}", positions, faces, uvs, normals,
-                     None if prim.material is None else material_name(reader.gltf, prim.material))
+                     None if prim.material is None else material_name(reader.gltf, prim.material), tangents)
+
+
+def _tangents(raw: np.ndarray, linear: np.ndarray, det: float) -> np.ndarray | None:
+    """A TANGENT accessor's (V, 4) values in world space: xyz transformed by the node's ``linear`` part as
+    a direction and renormalised, w the bitangent's sign (+1 or -1), flipped where ``det`` < 0 (a mirror
+    turns the frame's handedness); None where a tangent is zero or does not survive the transform."""
+    if det == 0.0:
+        return None
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        xyz = raw[:, :3] @ linear.T
+        length = np.linalg.norm(xyz, axis=1, keepdims=True)
+        unit = xyz / length
+    if not np.all(np.isfinite(unit)) or np.any(length < 1e-30):
+        return None
+    w = np.where(raw[:, 3] >= 0.0, 1.0, -1.0) * (-1.0 if det < 0 else 1.0)
+    return np.concatenate([unit, w[:, None]], axis=1)
 
 
 def material_name(gltf, index: int) -> str:
     return gltf.materials[index].name or f"material{index}"
 
 
-def _texture(reader: _Reader, ref, where: str) -> tuple[np.ndarray, str]:
-    if (ref.texCoord or 0) != 0:
-        raise reader.fail(f"{where} uses texture coordinate set {ref.texCoord}; fxval reads set 0 only")
+def _slot(reader: _Reader, ref, key: str, where: str, material: str):
+    """The :class:`~fxval.scene.model.TextureSlot` fields and stored pixels of textureInfo ``ref`` (at
+    ``where.key``), or None where it samples a texture coordinate set other than 0 (noted, not read)."""
+    path = f"{where}.{key}"
+    transform = _extension(reader, ref, TRANSFORM, TextureTransform, path)
+    tex_coord = ref.texCoord if transform is None or transform.texCoord is None else transform.texCoord
+    if tex_coord != 0:
+        reader.note("texture coordinate sets", "textures of materials {names} on texture coordinate sets other "
+                    "than 0 are ignored (fxval reads TEXCOORD_0 only; their factors alone apply)", material)
+        return None
     tex = reader.gltf.textures[ref.index]
     if tex.source is None:
-        raise reader.fail(f"{where}: textures[{ref.index}] has no image source")
-    wrap = "repeat"
+        raise reader.fail(f"{path}: textures[{ref.index}] has no image source")
+    fields = {"image": f"{reader.spec.file}#images[{tex.source}]", "wrap": "repeat"}
     if tex.sampler is not None:
         s = reader.gltf.samplers[tex.sampler]
         ws, wt = WRAPS.get(s.wrapS or 10497), WRAPS.get(s.wrapT or 10497)
         if ws != wt or ws == "mirror" or ws is None:
-            raise reader.fail(f"{where}: sampler wrap modes ({s.wrapS}, {s.wrapT}) are not supported (fxval "
+            raise reader.fail(f"{path}: sampler wrap modes ({s.wrapS}, {s.wrapT}) are not supported (fxval "
                               "takes REPEAT or CLAMP_TO_EDGE, the same on both axes)")
-        wrap = ws
-    return reader.image(tex.source), wrap
+        fields["wrap"] = ws
+        if s.magFilter is not None or s.minFilter is not None:
+            reader.note("sampler filters", "sampler filters of materials {names} are ignored (fxval filters "
+                        "every texture its own way: trilinear, anisotropic)", material)
+    if transform is not None:
+        fields.update(offset=list(transform.offset), rotation=transform.rotation, scale=list(transform.scale))
+    return fields, reader.image_once(tex.source)
+
+
+def _extension(reader: _Reader, obj, name: str, model, where: str):
+    """Extension ``name`` of glTF object ``obj`` checked by ``model``, or None where it has none."""
+    value = extensions_of(obj).get(name)
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise reader.fail(f"{where}.extensions.{name}: must be an object (got {type(value).__name__})")
+    try:
+        return model.model_validate(value)
+    except ValidationError as err:
+        raise reader.fail(f"{where}.extensions.{name}.{first_problem(err)}") from None
 
 
 def _material(reader: _Reader, index: int) -> FileMaterial:
+    """glTF material ``index`` as a :class:`~fxval.scene.model.MetallicRoughness` (see the module), with
+    its textures' stored pixels by slot."""
     from fxval.scene.load import validated
-    from fxval.scene.model import Material
+    from fxval.scene.model import MetallicRoughness
 
     m = reader.gltf.materials[index]
-    where = f"materials[{index}] ('{material_name(reader.gltf, index)}')"
-    if any(m.emissiveFactor or []) or m.emissiveTexture is not None:
-        raise reader.fail(f"{where} is emissive; fxval models no emission (the scene's spotlights light it)")
+    name = material_name(reader.gltf, index)
+    where = f"materials[{index}]"
     pbr = m.pbrMetallicRoughness
-    base = list(pbr.baseColorFactor) if pbr and pbr.baseColorFactor else [1.0, 1.0, 1.0, 1.0]
-    metallic = 1.0 if pbr is None or pbr.metallicFactor is None else float(pbr.metallicFactor)
-    roughness = 1.0 if pbr is None or pbr.roughnessFactor is None else float(pbr.roughnessFactor)
-    diffuse = [float(np.clip(c * (1.0 - metallic), 0.0, 1.0)) for c in base[:3]]
-    fields = {"specular": [float(np.clip(0.04 * (1.0 - metallic) + c * metallic, 0.0, 1.0)) for c in base[:3]],
-              "exponent": roughness_to_exponent(roughness)}
-    image = None
-    if pbr is not None and pbr.baseColorTexture is not None:
-        image, fields["wrap"] = _texture(reader, pbr.baseColorTexture, where)
-        fields.update(albedo_texture=f"{reader.spec.file}#{where}", albedo_factor=diffuse)
-        mode = m.alphaMode or "OPAQUE"
-        if mode == "BLEND":
-            warn(f"{reader.where}: {where} has alphaMode BLEND, approximated as MASK at {MASK_FROM_OPACITY}")
-        if mode != "OPAQUE":
-            cutoff = MASK_FROM_OPACITY if mode == "BLEND" or m.alphaCutoff is None else float(m.alphaCutoff)
-            fields["alpha_cutoff"] = min(max(cutoff, 1e-6), 1.0)
-    else:
-        fields["albedo"] = diffuse
-    return FileMaterial(validated(Material, fields, f"{reader.where} {where}"), image, None, float(base[3]))
+    base = list(pbr.baseColorFactor) if pbr is not None else [1.0, 1.0, 1.0, 1.0]
+    fields = {"model": "metallic_roughness", "base_color": base[:3], "base_alpha": base[3],
+              "metallic": 1.0 if pbr is None else pbr.metallicFactor,
+              "roughness": 1.0 if pbr is None else pbr.roughnessFactor}
+    strength = _extension(reader, m, EMISSIVE_STRENGTH, EmissiveStrength, where)
+    emissive = [c * (1.0 if strength is None else strength.emissiveStrength) for c in m.emissiveFactor]
+    fields["emissive"] = emissive
+    refs = {"base_color": pbr and pbr.baseColorTexture, "metallic_roughness": pbr and pbr.metallicRoughnessTexture,
+            "normal": m.normalTexture, "occlusion": m.occlusionTexture,
+            "emissive": m.emissiveTexture if any(emissive) else None}  # times a zero factor: no light
+    images = {}
+    for slot, ref in refs.items():
+        if ref is None:
+            continue
+        made = _slot(reader, ref, SLOT_KEYS[slot], where, name)
+        if made is not None:
+            fields[f"{slot}_texture"], images[slot] = made
+    if m.normalTexture is not None:
+        fields["normal_scale"] = m.normalTexture.scale
+    if m.occlusionTexture is not None:
+        fields["occlusion_strength"] = m.occlusionTexture.strength
+    mode = m.alphaMode
+    fields["alpha_mode"] = mode
+    if mode == "BLEND":
+        reader.note("alphaMode BLEND", f"materials {{names}} have alphaMode BLEND, approximated as MASK at "
+                    f"{MASK_FROM_OPACITY} (fxval renders no transparency)", name)
+    if mode != "OPAQUE":
+        cutoff = MASK_FROM_OPACITY if mode == "BLEND" or m.alphaCutoff is None else float(m.alphaCutoff)
+        fields["alpha_cutoff"] = min(max(cutoff, 1e-6), 1.0)
+    if not m.doubleSided:
+        reader.note("doubleSided false", "materials {names} are single-sided (doubleSided false): drawn "
+                    "two-sided, as fxval shades every face on both sides", name)
+    for ext in extensions_of(m):
+        if ext not in SUPPORTED_EXTENSIONS:
+            _note_extension(reader, ext, name)
+    for slot, ref in refs.items():
+        for ext in extensions_of(ref):
+            if ext not in SUPPORTED_EXTENSIONS:
+                _note_extension(reader, ext, name)
+    material = validated(MetallicRoughness, fields, f"{reader.where} {where} ('{name}')")
+    return FileMaterial(material, slot_images=images)
+
+
+def _note_extension(reader: _Reader, ext: str, name: str | None) -> None:
+    reader.note(f"extension {ext}", f"the extension {ext} is not implemented: "
+                f"{IGNORED_BECAUSE.get(ext, 'ignored')}" + "{on}", name)
+
+
+def _note_document(reader: _Reader) -> None:
+    """The unused kinds that are the document's, not a material's: cameras, animations, skins, and each
+    extension it lists that fxval does not implement."""
+    gltf = reader.gltf
+    extra = gltf.model_extra or {}
+    for key, text in (("cameras", "its {count} camera{s} are ignored (the scene file's camera is used)"),
+                      ("animations", "its {count} animation{s} are ignored (the rest pose is drawn)"),
+                      ("skins", "its {count} skin{s} are ignored (meshes are drawn unskinned, at their nodes)")):
+        value = extra.get(key)
+        if isinstance(value, list) and value:
+            count = len(value)
+            reader.note(key, text.format(count=count, s="" if count == 1 else "s"))
+    for ext in gltf.extensionsUsed:
+        if ext not in SUPPORTED_EXTENSIONS:
+            _note_extension(reader, ext, None)
 
 
 def primitive_triangles(mode: int | None, corners: int) -> int:
@@ -323,6 +463,8 @@ def check_instance_sizes(reader: _Reader, instances: list[tuple[int, np.ndarray]
 
 
 def read_gltf(path: Path, spec) -> tuple[list[Primitive], dict[str, FileMaterial]]:
+    """The primitives and materials of glTF file ``path`` of mesh entry ``spec``; what of the file fxval
+    does not use is one warning line per kind (:func:`fxval.scene.files.recording_notes` keeps them)."""
     reader = _Reader(path, spec)
     gltf = reader.gltf
     instances = _mesh_instances(reader)
@@ -337,9 +479,10 @@ def read_gltf(path: Path, spec) -> tuple[list[Primitive], dict[str, FileMaterial
     dupes = sorted(n for n, times in Counter(names).items() if times > 1)
     if dupes:
         raise reader.fail(f"two materials are named '{dupes[0]}' (a scene entry replaces materials by name)")
-    overridden = set(spec.materials)
+    overridden = set(spec.materials) if spec.material is None else set(names)  # an entry's material: all
     materials = {names[i]: _material(reader, i) for i in sorted(used) if names[i] not in overridden}
     if not prims:
         raise reader.fail("holds no triangles (no mesh in its scene's nodes)")
+    _note_document(reader)
+    reader.warn_unused()
     return prims, materials
-

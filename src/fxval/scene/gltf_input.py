@@ -141,6 +141,14 @@ class TextureInfo(Strict):
     texCoord: Index = 0
 
 
+class NormalTextureInfo(TextureInfo):
+    scale: float = 1.0  # glTF 2.0: any number, default 1
+
+
+class OcclusionTextureInfo(TextureInfo):
+    strength: Unit = 1.0  # glTF 2.0: in [0, 1], default 1
+
+
 class PbrMetallicRoughness(Strict):
     baseColorFactor: fixed(Unit, 4) = [1.0, 1.0, 1.0, 1.0]
     metallicFactor: Unit = 1.0
@@ -152,13 +160,28 @@ class PbrMetallicRoughness(Strict):
 class Material(Strict):
     name: str | None = None
     pbrMetallicRoughness: PbrMetallicRoughness | None = None
-    normalTexture: TextureInfo | None = None
-    occlusionTexture: TextureInfo | None = None
+    normalTexture: NormalTextureInfo | None = None
+    occlusionTexture: OcclusionTextureInfo | None = None
     emissiveTexture: TextureInfo | None = None
     emissiveFactor: fixed(Unit, 3) = [0.0, 0.0, 0.0]
     alphaMode: Literal["OPAQUE", "MASK", "BLEND"] = "OPAQUE"
     alphaCutoff: Annotated[float, Field(ge=0.0)] | None = None
     doubleSided: bool = False
+
+
+class TextureTransform(Strict):
+    """``KHR_texture_transform`` on a textureInfo (its ``extensions`` object, checked when fxval reads it)."""
+
+    offset: fixed(float, 2) = [0.0, 0.0]
+    rotation: float = 0.0
+    scale: fixed(float, 2) = [1.0, 1.0]
+    texCoord: Index | None = None
+
+
+class EmissiveStrength(Strict):
+    """``KHR_materials_emissive_strength`` on a material."""
+
+    emissiveStrength: Annotated[float, Field(ge=0.0)] = 1.0
 
 
 class Texture(Strict):
@@ -432,6 +455,9 @@ def attribute_problem(name: str, acc: Accessor, quantized: bool) -> str | None:
     if name == "NORMAL":
         ok = acc.type == "VEC3" and (kind == FLOAT or (quantized and kind in (5120, 5122) and normalized))
         return None if ok else "must be a VEC3 of floats"
+    if name == "TANGENT":
+        ok = acc.type == "VEC4" and (kind == FLOAT or (quantized and kind in (5120, 5122) and normalized))
+        return None if ok else "must be a VEC4 of floats"
     if name.startswith("TEXCOORD_"):
         ok = acc.type == "VEC2" and (kind == FLOAT or (kind in (5121, 5123) and normalized)
                                      or (quantized and kind in QUANTIZED))
