@@ -701,14 +701,12 @@ def _quad_gltf(tmp_path: Path, **changes) -> None:
 
 
 @pytest.mark.parametrize("changes, needles", [
-    ({"extensionsUsed": ["KHR_materials_transmission"]}, ["extension KHR_materials_transmission"]),
-    ({"materials": [{"name": "paint", "emissiveFactor": [1, 1, 1]}]}, ["materials[0]", "emissive"]),
+    ({"extensionsUsed": ["KHR_materials_transmission"], "extensionsRequired": ["KHR_materials_transmission"]},
+     ["extension KHR_materials_transmission", "extensionsRequired"]),
     ({"materials": [{"name": "paint", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
       "textures": [{"source": 0, "sampler": 0}], "images": [{"uri": "t.png"}],
       "samplers": [{"wrapS": 33648, "wrapT": 33648}]}, ["wrap modes", "33648"]),
-    ({"materials": [{"name": "paint", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0, "texCoord": 1}}}],
-      "textures": [{"source": 0}], "images": [{"uri": "t.png"}]}, ["texture coordinate set 1"]),
-])
+])  # what fxval ignores (other extensions, emission's light, texture coordinate sets): tests/test_gltf_materials.py
 def test_gltf_features_fxval_does_not_support_are_one_clear_line(tmp_path, changes, needles):
     _quad_gltf(tmp_path, **changes)
     path = _write_scene(tmp_path, _file_mesh("m.gltf").replace('material = "red"\n', ""))
