@@ -3,10 +3,14 @@
     .venv/bin/python scripts/make_courtyard.py [OUT_DIR] [--sections N]
 
 OUT_DIR defaults to scenes/courtyard. The file is what a user brings: 100+ primitives under a node tree
-(translations, rotations), seven metallic-roughness materials, a tiled floor texture (REPEAT sampler),
-plaster and fabric textures, alpha-masked ivy (a leaf texture with alpha, alphaMode MASK), vertex normals
-on some primitives and none on others. The scene file adds a fur rug (a box declared with ``fur``). ``--sections`` sets the columns' tessellation (the benchmark's
-300k-triangle scene uses it). Deterministic: the same bytes on every run.
+(translations, rotations), nine metallic-roughness materials, a tiled floor texture (REPEAT sampler) with a
+metallic-roughness texture and a normal map (with a TANGENT attribute), plaster walls with a
+metallic-roughness texture whose blue channel is about 0.002 and no factors (the Khronos Sponza's case) and a
+normal map without tangents (generated), fabric textures, alpha-masked ivy (a leaf texture with alpha,
+alphaMode MASK), a leaded window of alphaMode BLEND (fxval approximates it as MASK at 0.5, with a warning),
+an emissive lantern globe (KHR_materials_emissive_strength), vertex normals on some primitives and none on
+others. The scene file adds a fur rug (a box declared with ``fur``). ``--sections`` sets the columns'
+tessellation (the benchmark's 300k-triangle scene uses it). Deterministic: the same bytes on every run.
 """
 
 from __future__ import annotations
@@ -20,15 +24,21 @@ from pathlib import Path
 
 import numpy as np
 
-MATERIALS = [  # name, base colour (linear), metallic, roughness, texture, alpha mode
-    ("floor_tiles", (1.0, 1.0, 1.0), 0.0, 0.55, "tiles.png", "OPAQUE"),
-    ("stone", (0.62, 0.57, 0.5), 0.0, 0.8, None, "OPAQUE"),
-    ("plaster", (0.9, 0.85, 0.8), 0.0, 0.9, "plaster.png", "OPAQUE"),
-    ("fabric", (1.0, 1.0, 1.0), 0.0, 0.7, "fabric.png", "OPAQUE"),
-    ("ivy", (1.0, 1.0, 1.0), 0.0, 0.6, "leaves.png", "MASK"),
-    ("bronze", (0.75, 0.5, 0.25), 1.0, 0.35, None, "OPAQUE"),
-    ("terracotta", (0.6, 0.3, 0.18), 0.0, 0.5, None, "OPAQUE"),
+MATERIALS = [  # name, base colour (linear), metallic, roughness (None: absent), texture, alpha mode, more
+    ("floor_tiles", (1.0, 1.0, 1.0), None, None, "tiles.png", "OPAQUE",
+     {"metallicRoughnessTexture": "tiles_mr.png", "normalTexture": "tiles_normal.png"}),
+    ("stone", (0.62, 0.57, 0.5), 0.0, 0.8, None, "OPAQUE", {}),
+    ("plaster", (0.9, 0.85, 0.8), None, None, "plaster.png", "OPAQUE",
+     {"metallicRoughnessTexture": "plaster_mr.png", "normalTexture": "plaster_normal.png"}),
+    ("fabric", (1.0, 1.0, 1.0), 0.0, 0.7, "fabric.png", "OPAQUE", {}),
+    ("ivy", (1.0, 1.0, 1.0), 0.0, 0.6, "leaves.png", "MASK", {}),
+    ("bronze", (0.75, 0.5, 0.25), 1.0, 0.35, None, "OPAQUE", {}),
+    ("terracotta", (0.6, 0.3, 0.18), 0.0, 0.5, None, "OPAQUE", {}),
+    ("window", (1.0, 1.0, 1.0), 0.0, 0.3, "window.png", "BLEND", {}),
+    ("lantern", (0.9, 0.85, 0.7), 0.0, 0.4, None, "OPAQUE",
+     {"emissiveFactor": [1.0, 0.8, 0.5], "emissiveStrength": 3.0}),
 ]
+FLOOR, PLASTER, FABRIC, IVY, BRONZE, TERRACOTTA, STONE, WINDOW, LANTERN = (0, 2, 3, 4, 5, 6, 1, 7, 8)
 
 
 def _png(pixels: np.ndarray) -> bytes:
@@ -61,7 +71,37 @@ def textures() -> dict[str, np.ndarray]:
         inside = (u / r) ** 2 + (v / (0.45 * r)) ** 2 < 1.0
         shade = 0.75 + 0.25 * math.cos(3 * a)
         leaves[inside] = (60 * shade, 120 * shade, 40 * shade, 255)
-    return {"tiles.png": tiles, "plaster.png": plaster, "fabric.png": fabric, "leaves.png": leaves}
+    # Metallic-roughness: green roughness, blue metallic (about 0.002: a dielectric, as Sponza's are).
+    tiles_mr = np.stack([np.full((n, n), 255.0), 90 + 25 * tile, (rng.random((n, n)) < 0.5) * 1.0], axis=-1)
+    tiles_mr[grout] = (255, 230, 0)
+    m = 64
+    plaster_mr = np.stack([np.full((m, m), 255.0), np.full((m, m), 230.0), (rng.random((m, m)) < 0.5) * 1.0], -1)
+    # Normal maps (tangent space: x right, y up the image), from height fields: grooves along the grout, and
+    # the plaster's waves.
+    groove = np.clip(np.minimum(np.minimum((x * 4) % 1, 1 - (x * 4) % 1), np.minimum((y * 4) % 1, 1 - (y * 4) % 1))
+                     / 0.05, 0.0, 1.0)
+    tiles_normal = _normal_map(groove, 6.0)
+    plaster_normal = _normal_map(np.sin(2 * np.pi * (3 * x + 0.3 * np.sin(2 * np.pi * 2 * y))), 0.6)
+    # A leaded window: lead cames (opaque) around panes of alpha 0.3 (BLEND; below MASK's 0.5, so not drawn).
+    k = 64
+    wy, wx = np.mgrid[0:k, 0:k] / k
+    came = (np.minimum((wx * 4) % 1, (wy * 6) % 1) < 0.08)
+    window = np.zeros((k, k, 4))
+    window[...] = (150, 180, 170, 77)
+    window[came] = (40, 40, 45, 255)
+    return {"tiles.png": tiles, "plaster.png": plaster, "fabric.png": fabric, "leaves.png": leaves,
+            "tiles_mr.png": tiles_mr, "plaster_mr.png": plaster_mr, "tiles_normal.png": tiles_normal,
+            "plaster_normal.png": plaster_normal, "window.png": window}
+
+
+def _normal_map(height: np.ndarray, strength: float) -> np.ndarray:
+    """A tangent-space normal map (8-bit values) of a tileable height field whose rows run down the image:
+    x along the columns, y up the image (the rows' opposite), as glTF's normal textures are."""
+    d_col = (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1)) / 2  # per texel
+    d_up = -(np.roll(height, -1, axis=0) - np.roll(height, 1, axis=0)) / 2
+    v = np.stack([-strength * d_col, -strength * d_up, np.ones_like(height)], axis=-1)
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.round((v + 1.0) / 2.0 * 255.0)
 
 
 class Builder:
@@ -85,14 +125,16 @@ class Builder:
 
     def mesh(self, name: str, parts, translation=(0.0, 0.0, 0.0), rotation=None) -> None:
         """A node with one mesh of primitives ``parts``: (positions, faces, uvs or None, normals or None,
-        material index)."""
+        material index[, tangents])."""
         prims = []
-        for pos, faces, uv, normals, material in parts:
+        for pos, faces, uv, normals, material, *tangents in parts:
             attrs = {"POSITION": self._accessor(pos.astype("<f4"), "VEC3", 5126, 34962)}
             if normals is not None:
                 attrs["NORMAL"] = self._accessor(normals.astype("<f4"), "VEC3", 5126, 34962)
             if uv is not None:
                 attrs["TEXCOORD_0"] = self._accessor(uv.astype("<f4"), "VEC2", 5126, 34962)
+            if tangents:
+                attrs["TANGENT"] = self._accessor(tangents[0].astype("<f4"), "VEC4", 5126, 34962)
             index = self._accessor(faces.astype("<u4").ravel(), "SCALAR", 5125, 34963)
             prims.append({"attributes": attrs, "indices": index, "material": material})
         self.meshes.append({"name": name, "primitives": prims})
@@ -148,12 +190,14 @@ FACE_MX = (0.0, -math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4))
 def _court(b: Builder, sections: int) -> None:
     hw, hl, bay = 6.0, 12.0, 2.4
     pos, faces, uv, nrm = _quad(2 * hw, 2 * hl, (hw, hl))  # 2 m tiles, the sampler repeats
-    b.mesh("floor", [(pos, faces, uv, nrm, 0)], translation=(0.0, 0.0, hl), rotation=(-Y_TO_Z[0], 0, 0, Y_TO_Z[3]))
+    tangents = np.tile([1.0, 0.0, 0.0, 1.0], (len(pos), 1))  # u runs along +X, the image's up along +Y
+    b.mesh("floor", [(pos, faces, uv, nrm, FLOOR, tangents)], translation=(0.0, 0.0, hl),
+           rotation=(-Y_TO_Z[0], 0, 0, Y_TO_Z[3]))
     for side, sx, facing in (("west", -1.0, FACE_X), ("east", 1.0, FACE_MX)):
         wall, wf, wuv, wn = _quad(2 * hl, 8.0, (6.0, 2.0))
-        b.mesh(f"wall_{side}", [(wall, wf, wuv, wn, 2)], translation=(sx * hw, 0.0, 0.0), rotation=facing)
+        b.mesh(f"wall_{side}", [(wall, wf, wuv, wn, PLASTER)], translation=(sx * hw, 0.0, 0.0), rotation=facing)
     back, bf, buv, bn = _quad(2 * hw, 8.0, (3.0, 2.0))
-    b.mesh("wall_north", [(back, bf, buv, bn, 2)], translation=(0.0, 0.0, -hl))
+    b.mesh("wall_north", [(back, bf, buv, bn, PLASTER)], translation=(0.0, 0.0, -hl))
     zs = [-hl + 1.2 + bay * i for i in range(10)]
     for side, sx in (("west", -1.0), ("east", 1.0)):
         for level, (y0, height) in enumerate([(0.0, 3.0), (4.4, 2.4)]):
@@ -168,6 +212,10 @@ def _court(b: Builder, sections: int) -> None:
             b.mesh(f"cornice_{side}_{level}", [(p, f, None, None, 1)],
                    translation=(sx * 4.2, y0 + height + bay / 2 + 0.2, 0.0))
     _dressing(b, zs, hw)
+    p, f, uv, n = _quad(2.0, 3.0)  # a leaded window in the north wall, 5 cm in front of the plaster
+    b.mesh("window", [(p, f, uv, n, WINDOW)], translation=(0.0, 3.5, -hl + 0.05))
+    sp, sf, sn = _sphere(0.18)  # a lantern globe hanging over the court
+    b.mesh("lantern", [(sp, sf, None, sn, LANTERN)], translation=(0.0, 3.2, 1.5))
 
 
 def _dressing(b: Builder, zs, hw: float) -> None:
@@ -197,16 +245,28 @@ def build(folder: Path, *, sections: int = 24) -> Path:
         (folder / name).write_bytes(_png(np.clip(pixels, 0, 255).astype(np.uint8)))
     tex_names = list(images)
     materials = []
-    for name, base, metallic, rough, tex, mode in MATERIALS:
-        pbr = {"baseColorFactor": [*base, 1.0], "metallicFactor": metallic, "roughnessFactor": rough}
+    for name, base, metallic, rough, tex, mode, more in MATERIALS:
+        pbr = {"baseColorFactor": [*base, 1.0]}
+        if metallic is not None:  # absent: 1, times the metallic-roughness texture
+            pbr.update(metallicFactor=metallic, roughnessFactor=rough)
         if tex is not None:
             pbr["baseColorTexture"] = {"index": tex_names.index(tex)}
+        if "metallicRoughnessTexture" in more:
+            pbr["metallicRoughnessTexture"] = {"index": tex_names.index(more["metallicRoughnessTexture"])}
         m = {"name": name, "pbrMetallicRoughness": pbr, "doubleSided": True}
+        if "normalTexture" in more:
+            m["normalTexture"] = {"index": tex_names.index(more["normalTexture"])}
+        if "emissiveFactor" in more:
+            m["emissiveFactor"] = more["emissiveFactor"]
+            m["extensions"] = {"KHR_materials_emissive_strength": {"emissiveStrength": more["emissiveStrength"]}}
         if mode == "MASK":
             m.update(alphaMode="MASK", alphaCutoff=0.5)
+        elif mode == "BLEND":
+            m.update(alphaMode="BLEND")
         materials.append(m)
     (folder / "courtyard.bin").write_bytes(bytes(b.blob))
-    doc = {"asset": {"version": "2.0", "generator": "fxval scripts/make_courtyard.py"}, "scene": 0,
+    doc = {"asset": {"version": "2.0", "generator": "fxval scripts/make_courtyard.py"},
+           "extensionsUsed": ["KHR_materials_emissive_strength"], "scene": 0,
            "scenes": [{"nodes": list(range(len(b.nodes)))}], "nodes": b.nodes, "meshes": b.meshes,
            "materials": materials, "buffers": [{"uri": "courtyard.bin", "byteLength": len(b.blob)}],
            "bufferViews": b.views, "accessors": b.accessors, "samplers": [{"wrapS": 10497, "wrapT": 10497}],
@@ -233,7 +293,7 @@ def _light_toml(name: str, position, target, intensity, cutoff_angle: float, bea
 SCENE_TOML = """\
 # The Sponza-like test courtyard (scripts/make_courtyard.py): one glTF mesh entry brings its materials.
 name = "courtyard"
-description = "A glTF courtyard: 100+ primitives, 7 materials, a tiled floor, alpha-masked ivy"
+description = "A glTF courtyard: 100+ primitives, 9 metallic-roughness materials, normal maps, alpha-masked ivy, a lantern"
 
 [camera]
 position = [0.0, 1.7, 11.0]

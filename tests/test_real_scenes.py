@@ -99,7 +99,14 @@ def _quad_scene(folder: Path, file: str, *, own_material: bool, entry: dict | No
     return str(folder / "scene.toml")
 
 
-@pytest.mark.parametrize("maker", [_obj, _ply, _gltf], ids=["obj", "ply", "gltf"])
+NEEDS_MR_GEOMETRY = pytest.mark.xfail(
+    reason="issue 28: glTF materials are MetallicRoughness now (fxval.scene.gltf); baking their slot textures "
+           "(geometry) and drawing them (both renderers, fxval scene) is the lead's part: remove this mark when it "
+           "lands", strict=False)
+
+
+@pytest.mark.parametrize("maker", [_obj, _ply, pytest.param(_gltf, marks=NEEDS_MR_GEOMETRY)],
+                         ids=["obj", "ply", "gltf"])
 def test_red_on_top_of_the_image_is_on_top_of_the_quad_in_both_renderers(tmp_path, maker):
     """Fails on the previous code: trimesh's v = 0 is the image's bottom, both renderers sample v = 0 at its
     top, so OBJ, PLY and (through trimesh) glTF quads were upside down in both, and the metrics agreed."""
@@ -118,24 +125,6 @@ def test_red_on_top_of_the_image_is_on_top_of_the_quad_in_both_renderers(tmp_pat
         top, bottom = albedo[20, 32], albedo[44, 32]  # row 0 is the top of the rendered image
         assert top[0] > 0.5 and top[2] < 0.1, top
         assert bottom[2] > 0.5 and bottom[0] < 0.1, bottom
-
-
-def test_gltf_materials_map_by_the_documented_rule(tmp_path):
-    from fxval.scene.gltf import roughness_to_exponent
-
-    _red_on_top(tmp_path)
-    material = {"pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.8, 1.0, 1.0], "metallicFactor": 0.25,
-                                         "roughnessFactor": 0.5, "baseColorTexture": {"index": 0}},
-                "alphaMode": "MASK", "alphaCutoff": 0.3}
-    geometry = build_geometry(load_scene(_quad_scene(tmp_path, _gltf(tmp_path, material), own_material=True)))
-    mat = geometry.material("quad/quad")
-    assert mat.albedo_factor == pytest.approx((0.375, 0.6, 0.75))  # base x (1 - metallic)
-    assert mat.specular == pytest.approx((0.04 * 0.75 + 0.125, 0.03 + 0.2, 0.03 + 0.25))
-    assert mat.exponent == pytest.approx(2 / 0.5 ** 4 - 2) == roughness_to_exponent(0.5)
-    assert roughness_to_exponent(1.0) == 1.0 and roughness_to_exponent(0.0) == 10000.0
-    assert mat.alpha_cutoff == 0.3
-    texels = geometry.textures["quad/quad"].texels
-    assert texels[0, 0] == pytest.approx([0.375, 0.0, 0.0], abs=1e-6)  # the factor times the linear texel
 
 
 def test_a_scene_entry_replaces_a_gltf_material_by_name(tmp_path):
@@ -213,6 +202,7 @@ def test_crease_normals_equal_their_pairwise_definition(monkeypatch, chunk):
                                                                               geometry.SMOOTHING_ANGLE), atol=1e-9)
 
 
+@NEEDS_MR_GEOMETRY
 def test_a_baked_scene_is_loaded_from_the_cache_until_a_file_it_read_changes(tmp_path):
     """A later run loads the baked scene (the same arrays, textures and materials); a change to any file the
     bake read (the glTF's texture, its buffer; an OBJ's MTL and its texture) is a miss."""
@@ -340,6 +330,7 @@ def test_fxval_run_lists_the_skipped_effects(tmp_path, capsys):
     assert "skipped: fur (needs a fur-bearing surface" in out and "skipped: dof (needs an aperture" in out, out
 
 
+@NEEDS_MR_GEOMETRY
 def test_fxval_scene_describes_the_courtyard_and_writes_a_preview(tmp_path):
     import os
 
@@ -354,7 +345,7 @@ def test_fxval_scene_describes_the_courtyard_and_writes_a_preview(tmp_path):
 
     assert load_baked(RenderCache(tmp_path / "cache"), load_scene(str(COURTYARD))) is not None
     text = out.stdout
-    assert "107 primitives" in text and "8 used" in text and "courtyard/ivy: 256x256, repeat, with alpha" in text
+    assert "109 primitives" in text and "10 used" in text and "courtyard/ivy: 256x256, repeat, with alpha" in text
     assert "sun_west: lights" in text and "effects that apply: bloom, dof, fur, phong, shading, shadows, ssao" in text
     import imageio.v3 as iio
 
@@ -368,13 +359,38 @@ def test_the_courtyard_is_a_sponza_like_gltf(tmp_path):
     import make_courtyard
 
     path = make_courtyard.build(tmp_path / "court")
-    for name in ("courtyard.gltf", "courtyard.bin", "leaves.png", "tiles.png"):  # committed output is current
+    made = sorted(f.name for f in (tmp_path / "court").iterdir())
+    assert made == sorted(f.name for f in COURTYARD.parent.iterdir())
+    for name in made:  # the committed output is current
         assert (tmp_path / "court" / name).read_bytes() == (COURTYARD.parent / name).read_bytes(), name
-    assert sum(f.stat().st_size for f in COURTYARD.parent.iterdir()) < 5e6
+    assert sum(f.stat().st_size for f in COURTYARD.parent.iterdir()) < 1e6
+    assert path.exists()
+
+
+def test_the_courtyards_materials_are_textured_metallic_roughness(capfd):
+    """Its glTF materials have metallic-roughness textures with absent factors (a dielectric plaster whose
+    texture's blue channel is about 0.002), normal maps with and without tangents, an emissive lantern and
+    a BLEND window (its one warning)."""
+    from fxval.scene.files import read_file_mesh
+
+    scene = load_scene(str(COURTYARD))
+    prims, materials = read_file_mesh(scene, scene.meshes[0])
+    plaster, floor = materials["plaster"], materials["floor_tiles"]
+    assert (plaster.material.metallic, plaster.material.roughness) == (1.0, 1.0)  # absent: the texture says
+    assert plaster.slot_images["metallic_roughness"][..., 2].mean() / 255 < 0.004
+    assert set(floor.slot_images) == set(plaster.slot_images) == {"base_color", "metallic_roughness", "normal"}
+    assert any(p.tangents is not None and p.material == "floor_tiles" for p in prims)
+    assert all(p.tangents is None for p in prims if p.material == "plaster")  # generated by the bake
+    assert materials["lantern"].material.emits and materials["window"].material.alpha_mode == "BLEND"
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'window'" in err[0] and "BLEND" in err[0], err
+
+
+@NEEDS_MR_GEOMETRY
+def test_the_courtyard_bakes_with_its_textures():
     geometry = build_geometry(load_scene(str(COURTYARD)))
     assert len(geometry.meshes) >= 100 and len(geometry.materials) >= 5
     assert any(t.alpha is not None for t in geometry.textures.values())
-    assert path.exists()
 
 
 def _courtyard_cases(resolution: tuple[int, int]) -> list:
@@ -399,6 +415,7 @@ def _bound(case, name: str):
     return bound
 
 
+@pytest.mark.xfail(reason=NEEDS_MR_GEOMETRY.kwargs["reason"], run=False)  # minutes of rendering: not run
 def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
     """The suite's run of the courtyard, a user's glTF scene, at 160x90, draft quality.
 

@@ -411,13 +411,13 @@ def _note_document(reader: _Reader) -> None:
     extension it lists that fxval does not implement."""
     gltf = reader.gltf
     extra = gltf.model_extra or {}
-    for key, text in (("cameras", "its {count} camera{s} are ignored (the scene file's camera is used)"),
-                      ("animations", "its {count} animation{s} are ignored (the rest pose is drawn)"),
-                      ("skins", "its {count} skin{s} are ignored (meshes are drawn unskinned, at their nodes)")):
+    for key, text in (("cameras", "its {count} {key} {are} ignored (the scene file's camera is used)"),
+                      ("animations", "its {count} {key} {are} ignored (the rest pose is drawn)"),
+                      ("skins", "its {count} {key} {are} ignored (meshes are drawn unskinned, at their nodes)")):
         value = extra.get(key)
         if isinstance(value, list) and value:
-            count = len(value)
-            reader.note(key, text.format(count=count, s="" if count == 1 else "s"))
+            one = len(value) == 1
+            reader.note(key, text.format(count=len(value), key=key[:-1] if one else key, are="is" if one else "are"))
     for ext in gltf.extensionsUsed:
         if ext not in SUPPORTED_EXTENSIONS:
             _note_extension(reader, ext, None)
