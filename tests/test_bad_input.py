@@ -690,7 +690,8 @@ def _quad_gltf(tmp_path: Path, **changes) -> None:
     (tmp_path / "m.bin").write_bytes(blob)
     doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
            "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0}]}],
-           "materials": [{"name": "paint"}], "buffers": [{"uri": "m.bin", "byteLength": len(blob)}],
+           "materials": [{"name": "paint", "doubleSided": True}],  # single-sided: a warning line, not tested here
+           "buffers": [{"uri": "m.bin", "byteLength": len(blob)}],
            "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36,
                                                                               "byteLength": 12}],
            "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from fxval.errors import InputError
-from fxval.scene.files import read_file_mesh, recording_notes
+from fxval.scene.files import print_notes, read_file_mesh, recording_notes
 from fxval.scene.load import load_scene
 from fxval.scene.model import MetallicRoughness
 
@@ -172,9 +172,13 @@ def test_the_sponza_trap_is_a_textured_dielectric(tmp_path, capfd):
 
 def test_what_fxval_does_not_use_is_one_warning_per_kind_naming_the_materials(tmp_path, capfd):
     path, answers = assets.unused_parts(tmp_path)
-    with recording_notes() as notes:
-        _, materials = read(path)
+    _, materials = read(path)  # outside a recording: printed at once
     lines = capfd.readouterr().err.strip().splitlines()
+    with recording_notes() as notes:
+        read(path)
+    assert capfd.readouterr().err == ""  # recorded: the caller prints them once the scene has loaded
+    print_notes(notes)
+    assert capfd.readouterr().err.strip().splitlines() == lines
     assert len(lines) == len(answers["kinds"]) == len(notes), lines
     assert all(line.startswith("fxval: warning: mesh 'unused' file 'unused.gltf': ") for line in lines), lines
     by_kind = {note.kind: note for note in notes}

@@ -140,7 +140,8 @@ def _quad_gltf(folder: Path, image_uri: str) -> str:
            "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2,
                                        "material": 0}]}],
            "materials": [{"name": "quad", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0},
-                                                                   "metallicFactor": 0.0}}],
+                                                                   "metallicFactor": 0.0},
+                          "doubleSided": True}],  # single-sided is a warning line, not what is tested here
            "textures": [{"source": 0}], "images": [{"uri": image_uri}],
            "buffers": [{"uri": "quad.bin", "byteLength": len(blob)}],
            "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},

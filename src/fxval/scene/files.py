@@ -107,19 +107,29 @@ _NOTES: ContextVar[list[FileNote] | None] = ContextVar("fxval_scene_notes", defa
 
 
 def note_unused(note: FileNote) -> None:
-    """Print ``note``'s warning line on stderr, and keep it for :func:`recording_notes`."""
-    import sys
-
-    print(note.line, file=sys.stderr)
+    """Keep ``note`` for the :func:`recording_notes` block that runs, or, outside one, print its warning
+    line on stderr now."""
     notes = _NOTES.get()
     if notes is not None:
         notes.append(note)
+    else:
+        print_notes([note])
+
+
+def print_notes(notes: list[FileNote]) -> None:
+    """Each note's warning line on stderr, in order."""
+    import sys
+
+    for note in notes:
+        print(note.line, file=sys.stderr)
 
 
 @contextlib.contextmanager
 def recording_notes() -> Iterator[list[FileNote]]:
-    """The :class:`FileNote` s of the mesh files read while the block runs, in the order noted (what
-    ``fxval scene`` lists; a scene loaded from the baked cache reads no file, so keep them with the bake)."""
+    """The :class:`FileNote` s of the mesh files read while the block runs, in the order noted, kept and not
+    printed: the caller prints them (:func:`print_notes`) once the whole scene has loaded, so that bad input
+    found later is still one line, and keeps them with the bake (``fxval scene`` lists them; a scene loaded
+    from the baked cache reads no file)."""
     notes: list[FileNote] = []
     token = _NOTES.set(notes)
     try:

@@ -102,6 +102,7 @@ class _Reader:
             names.append(name)
 
     def warn_unused(self) -> list[FileNote]:
+        """One :class:`~fxval.scene.files.FileNote` per kind noted (:func:`~fxval.scene.files.note_unused`)."""
         notes = []
         for kind, (text, names) in self.unused.items():
             names = list(dict.fromkeys(names))
