@@ -296,3 +296,20 @@ def test_mirrored_tangents_flip_their_sign_and_follow_the_mirror():
     assert _tangents(np.array([[0.0, 0.0, 0.0, 1.0]]), np.identity(3), 1.0) is None
     turn = np.array([[math.cos(1.0), -math.sin(1.0), 0.0], [math.sin(1.0), math.cos(1.0), 0.0], [0.0, 0.0, 1.0]])
     assert _tangents(raw[:1], 3.0 * turn, 27.0)[0, :3] == pytest.approx([math.cos(1.0), math.sin(1.0), 0.0])
+
+
+def test_an_extension_name_of_braces_is_one_warning_line(tmp_path, capfd):
+    """The file's own text in a warning is never read as a format string."""
+    read(_one_quad(tmp_path, {"name": "odd", "doubleSided": True}, extensionsUsed=["EXT_{0}_{x}"]))
+    lines = capfd.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "the extension EXT_{0}_{x} is not implemented" in lines[0], lines
+
+
+@pytest.mark.xfail(reason="issue 28: fxval scene bakes and describes MetallicRoughness materials once the lead's "
+                          "geometry and scene_info land; remove this mark then", strict=False)
+def test_fxval_scene_takes_a_scene_of_gltf_meshes_without_a_materials_table(tmp_path):
+    """Failed before issue 28 with "key 'materials': required key is missing"."""
+    path, _ = assets.sponza_trap(tmp_path)
+    proc = _fxval_scene(tmp_path, path)
+    assert proc.returncode == 0, proc.stderr
+    assert "sponza_stone" in proc.stdout

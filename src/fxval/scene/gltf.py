@@ -403,7 +403,8 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
 
 
 def _note_extension(reader: _Reader, ext: str, name: str | None) -> None:
-    reader.note(f"extension {ext}", f"the extension {ext} is not implemented: "
+    shown = ext.replace("{", "{{").replace("}", "}}")  # the file's text, inside a format string
+    reader.note(f"extension {ext}", f"the extension {shown} is not implemented: "
                 f"{IGNORED_BECAUSE.get(ext, 'ignored')}" + "{on}", name)
 
 
