@@ -86,6 +86,58 @@ def recording_reads() -> Iterator[list[Path]]:
         _READS.reset(token)
 
 
+@dataclass(frozen=True)
+class FileNote:
+    """Something of a mesh file that fxval does not use, one per kind and file (printed once at load as
+    ``fxval: warning: WHERE: TEXT``): ``kind`` names it briefly (``"extension KHR_materials_clearcoat"``,
+    ``"texture coordinate sets"``, ``"doubleSided false"``...), ``names`` the materials (or meshes) it
+    concerns, all of them (the line shows a few)."""
+
+    where: str
+    kind: str
+    text: str
+    names: tuple[str, ...] = ()
+
+    @property
+    def line(self) -> str:
+        return f"fxval: warning: {self.where}: {self.text}"
+
+
+_NOTES: ContextVar[list[FileNote] | None] = ContextVar("fxval_scene_notes", default=None)
+
+
+def note_unused(note: FileNote) -> None:
+    """Keep ``note`` for the :func:`recording_notes` block that runs, or, outside one, print its warning
+    line on stderr now."""
+    notes = _NOTES.get()
+    if notes is not None:
+        notes.append(note)
+    else:
+        print_notes([note])
+
+
+def print_notes(notes: list[FileNote]) -> None:
+    """Each note's warning line on stderr, in order."""
+    import sys
+
+    for note in notes:
+        print(note.line, file=sys.stderr)
+
+
+@contextlib.contextmanager
+def recording_notes() -> Iterator[list[FileNote]]:
+    """The :class:`FileNote` s of the mesh files read while the block runs, in the order noted, kept and not
+    printed: the caller prints them (:func:`print_notes`) once the whole scene has loaded, so that bad input
+    found later is still one line, and keeps them with the bake (``fxval scene`` lists them; a scene loaded
+    from the baked cache reads no file)."""
+    notes: list[FileNote] = []
+    token = _NOTES.set(notes)
+    try:
+        yield notes
+    finally:
+        _NOTES.reset(token)
+
+
 def confined_file(folder: Path, name: str, where: str) -> Path:
     """The regular file ``name`` (as a mesh file writes it: a path relative to its folder) names inside
     ``folder`` (a real path), within :data:`MAX_NAMED_FILE_BYTES`, or an :class:`InputError` starting with
