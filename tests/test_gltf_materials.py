@@ -305,8 +305,6 @@ def test_an_extension_name_of_braces_is_one_warning_line(tmp_path, capfd):
     assert len(lines) == 1 and "the extension EXT_{0}_{x} is not implemented" in lines[0], lines
 
 
-@pytest.mark.xfail(reason="issue 28: fxval scene bakes and describes MetallicRoughness materials once the lead's "
-                          "geometry and scene_info land; remove this mark then", strict=False)
 def test_fxval_scene_takes_a_scene_of_gltf_meshes_without_a_materials_table(tmp_path):
     """Failed before issue 28 with "key 'materials': required key is missing"."""
     path, _ = assets.sponza_trap(tmp_path)

@@ -99,13 +99,7 @@ def _quad_scene(folder: Path, file: str, *, own_material: bool, entry: dict | No
     return str(folder / "scene.toml")
 
 
-NEEDS_MR_GEOMETRY = pytest.mark.xfail(
-    reason="issue 28: glTF materials are MetallicRoughness now (fxval.scene.gltf); baking their slot textures "
-           "(geometry) and drawing them (both renderers, fxval scene) is the lead's part: remove this mark when it "
-           "lands", strict=False)
-
-
-@pytest.mark.parametrize("maker", [_obj, _ply, pytest.param(_gltf, marks=NEEDS_MR_GEOMETRY)],
+@pytest.mark.parametrize("maker", [_obj, _ply, _gltf],
                          ids=["obj", "ply", "gltf"])
 def test_red_on_top_of_the_image_is_on_top_of_the_quad_in_both_renderers(tmp_path, maker):
     """Fails on the previous code: trimesh's v = 0 is the image's bottom, both renderers sample v = 0 at its
@@ -202,7 +196,6 @@ def test_crease_normals_equal_their_pairwise_definition(monkeypatch, chunk):
                                                                               geometry.SMOOTHING_ANGLE), atol=1e-9)
 
 
-@NEEDS_MR_GEOMETRY
 def test_a_baked_scene_is_loaded_from_the_cache_until_a_file_it_read_changes(tmp_path):
     """A later run loads the baked scene (the same arrays, textures and materials); a change to any file the
     bake read (the glTF's texture, its buffer; an OBJ's MTL and its texture) is a miss."""
@@ -330,7 +323,6 @@ def test_fxval_run_lists_the_skipped_effects(tmp_path, capsys):
     assert "skipped: fur (needs a fur-bearing surface" in out and "skipped: dof (needs an aperture" in out, out
 
 
-@NEEDS_MR_GEOMETRY
 def test_fxval_scene_describes_the_courtyard_and_writes_a_preview(tmp_path):
     import os
 
@@ -386,7 +378,6 @@ def test_the_courtyards_materials_are_textured_metallic_roughness(capfd):
     assert len(err) == 1 and "'window'" in err[0] and "BLEND" in err[0], err
 
 
-@NEEDS_MR_GEOMETRY
 def test_the_courtyard_bakes_with_its_textures():
     geometry = build_geometry(load_scene(str(COURTYARD)))
     assert len(geometry.meshes) >= 100 and len(geometry.materials) >= 5
@@ -415,7 +406,6 @@ def _bound(case, name: str):
     return bound
 
 
-@pytest.mark.xfail(reason=NEEDS_MR_GEOMETRY.kwargs["reason"], run=False)  # minutes of rendering: not run
 def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
     """The suite's run of the courtyard, a user's glTF scene, at 160x90, draft quality.
 

@@ -59,6 +59,9 @@ def describe(geometry) -> list[str]:
             continue
         kind = "texture" if name in geometry.textures else f"albedo {_vec(mat.albedo)}"
         lines.append(f"  {name}: Blinn-Phong, {kind}, specular {_vec(mat.specular)}, exponent {mat.exponent:.4g}{alpha}")
+    if geometry.notes:
+        lines.append(f"not used by fxval: {len(geometry.notes)} kinds")
+        lines += [f"  {note.line.removeprefix('fxval: warning: ')}" for note in geometry.notes]
     lines.append(f"textures: {len(geometry.textures)}")
     for name, tex in sorted(geometry.textures.items()):
         h, w, _ = tex.texels.shape

@@ -13,6 +13,7 @@ nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from importlib import metadata
 from pathlib import Path
@@ -76,6 +77,7 @@ def store_baked(cache: RenderCache, geometry) -> None:
         textures.append({"key": key, "name": tex.name, "wrap": tex.wrap, "alpha": tex.alpha is not None,
                          "uv_matrix": [list(row) for row in tex.uv_matrix]})
     info = {"files": file_digests(list(geometry.read_files)), "digest": geometry.digest, "textures": textures,
+            "notes": [dataclasses.asdict(note) for note in geometry.notes],
             "meshes": [{"name": m.name, "material": m.material, "tangents": m.tangents is not None}
                        for m in geometry.meshes],
             "materials": {name: m.model_dump(mode="json") for name, m in geometry.materials.items()}}
@@ -98,6 +100,7 @@ def load_baked(cache: RenderCache, scene: Scene):
 
 def _geometry_of(scene: Scene, arrays: dict, info: dict):
     """The SceneGeometry a baked entry's ``arrays`` and ``info`` hold."""
+    from fxval.scene.files import FileNote
     from fxval.scene.geometry import SceneGeometry, TriangleMesh
     from fxval.scene.textures import Texture
 
@@ -110,5 +113,6 @@ def _geometry_of(scene: Scene, arrays: dict, info: dict):
                                   uv_matrix=tuple(tuple(float(x) for x in row) for row in t["uv_matrix"]))
                 for i, t in enumerate(info["textures"])}
     materials = {name: MATERIAL_ADAPTER.validate_python(m) for name, m in info["materials"].items()}
+    notes = tuple(FileNote(n["where"], n["kind"], n["text"], tuple(n["names"])) for n in info["notes"])
     return SceneGeometry(scene=scene, meshes=meshes, textures=textures, digest=info["digest"], materials=materials,
-                         read_files=None)
+                         read_files=None, notes=notes)

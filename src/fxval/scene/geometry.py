@@ -22,7 +22,8 @@ import numpy as np
 # (fxval.scene.baked) never loads it.
 from fxval.errors import InputError
 from fxval.imageio import pixel_allowance
-from fxval.scene.files import FileMaterial, Primitive, read_file_mesh, recording_reads, where_of
+from fxval.scene.files import (FileMaterial, FileNote, Primitive, print_notes, read_file_mesh, recording_notes,
+                               recording_reads, where_of)
 from fxval.scene.model import (
     FLOAT32_MAX,
     ArchMesh,
@@ -452,6 +453,8 @@ class SceneGeometry:
     materials: dict[str, Material] = field(default_factory=dict)
     # The files its bake read (fxval.scene.baked keeps it by them), or None: loaded from the cache.
     read_files: tuple[Path, ...] | None = field(default=(), compare=False, repr=False)
+    # What of its files fxval does not use, one note per kind and file (each printed once, as a warning).
+    notes: tuple[FileNote, ...] = field(default=(), compare=False, repr=False)
 
     def material(self, name: str) -> Material:
         return self.materials[name] if name in self.materials else self.scene.materials[name]
@@ -510,7 +513,9 @@ def build_geometry(scene: Scene, *, cache=None) -> SceneGeometry:
             loaded = load_baked(cache, scene)
         if loaded is not None:
             check_geometry(loaded)
-        _GEOMETRY_CACHE[key] = loaded if loaded is not None else _build(scene)
+        geometry = loaded if loaded is not None else _build(scene)
+        print_notes(list(geometry.notes))  # once the whole scene has loaded: bad input is still one line
+        _GEOMETRY_CACHE[key] = geometry
     return _GEOMETRY_CACHE[key]
 
 
@@ -529,7 +534,7 @@ def _build(scene: Scene) -> SceneGeometry:
     triangles = TriangleCount(source)
     allowance = pixel_allowance(TEXTURE_PIXELS.value(), f"{TEXTURE_PIXELS.what} in the scene's textures",
                                 TEXTURE_PIXELS.variable)
-    with recording_reads() as files, allowance:
+    with recording_reads() as files, recording_notes() as notes, allowance:
         for spec in scene.meshes:
             baked, imported, imported_textures = build_meshes(scene, spec)
             triangles.add(sum(len(m.indices) for m in baked), f"mesh '{spec.name}'")
@@ -543,7 +548,7 @@ def _build(scene: Scene) -> SceneGeometry:
                 textures[name] = load_texture(scene, name, mat.albedo_texture)
     return SceneGeometry(scene=scene, meshes=tuple(meshes), textures=textures,
                          digest=_digest(scene, meshes, textures, materials), materials=materials,
-                         read_files=tuple(files))
+                         read_files=tuple(files), notes=tuple(notes))
 
 
 def build_mesh(scene: Scene, spec) -> TriangleMesh:
