@@ -8,6 +8,7 @@ Each claim is also shown to bite: a deliberately broken variant fails it on the 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ import tomli_w
 
 from fxval.cache import RenderCache
 from fxval.run import CaseSpec, plan, run
-from fxval.scenegen import SHAPES, random_scene, scaled_scene, scan_scene
+from fxval.scenegen import SHAPES, metallic_roughness_scene, random_scene, scaled_scene, scan_scene
 
 # (seed, scale in metres, resolution): every seed at one scale/resolution pairing, the extremes crossed.
 GENERATED = [(seed, scale, res) for seed, (scale, res) in enumerate(
@@ -67,6 +68,42 @@ def test_the_claim_bites_on_generated_scenes(tmp_path, cache, broken_variant):
         case = judged_as(_shading(_write(random_scene(seed, scale=scale, folder=folder), folder), res, cache, name),
                          "blinn_phong", "shading")
         assert "relmse" in failed_metrics(case), case.metrics
+
+
+# glTF's metallic-roughness model: random factors, textured metallic, roughness and normal maps (seeds the
+# Blinn-Phong cases do not use), at both ends of the scale range and between.
+METALLIC_ROUGHNESS = [(20, 0.01, (320, 180)), (21, 1.0, (320, 180)), (22, 100.0, (320, 180)), (23, 1.0, (160, 90))]
+
+
+@pytest.mark.parametrize("seed, scale, res", METALLIC_ROUGHNESS,
+                         ids=[f"seed{s}-{m:g}m-{r[0]}x{r[1]}" for s, m, r in METALLIC_ROUGHNESS])
+def test_metallic_roughness_shading_equals_mitsuba_on_generated_scenes(tmp_path, cache, seed, scale, res):
+    scene = metallic_roughness_scene(seed, scale=scale, folder=tmp_path)
+    case = _shading(_write(scene, tmp_path), res, cache)
+    bounds = {b.name: b for b in case.bounds}
+    assert bounds["max_relmse"].kind == "accuracy" and bounds["max_relmse"].value == 1e-4
+    assert case.status == "pass", (case.failures, case.metrics)
+    assert case.mask_fraction > 0.1
+
+
+def test_the_claim_bites_on_metallic_roughness(tmp_path, monkeypatch):
+    """The glTF BRDF with its commonest slip, the perceptual roughness taken as GGX's alpha (not squared),
+    fails the same bound on a generated scene (a fresh cache: the broken frame is not the cached one)."""
+    import fxval.realtime.deferred as deferred
+    import fxval.realtime.shading as shading
+    source = deferred.METALLIC_ROUGHNESS.read_text()
+    assert "float a = r * r;" in source
+    broken = tmp_path / "metallic_roughness_alpha_is_r.glsl"
+    broken.write_text(source.replace("float a = r * r;", "float a = r;"))
+    lighting = dataclasses.replace(deferred.LIGHTING, fragment=(deferred.LIGHTING.fragment[0], broken))
+    monkeypatch.setattr(shading, "UNSHADOWED_LIGHTING", lighting.bind("shadow_visibility", deferred.UNSHADOWED))
+    folder = tmp_path / "scene"
+    folder.mkdir()
+    case = _shading(_write(metallic_roughness_scene(21, scale=1.0, folder=folder), folder), (160, 90),
+                    RenderCache(tmp_path / "cache"))
+    from fxval.testing import failed_metrics
+
+    assert case.status == "fail" and "relmse" in failed_metrics(case), case.metrics
 
 
 def _gbuffer_mask(scene: dict, res):
