@@ -6,7 +6,9 @@ point lights that random choice is the only source of noise apart from the pixel
 all of them leaves the expectation unchanged and removes light-selection noise; a test checks that both
 agree. Shadows are exact: one shadow ray per light, ``ray_test`` from the shading point to the light.
 
-Ambient is off: the realtime ambient term is unoccluded and is validated by the SSAO effect.
+Ambient is off: the realtime ambient term is unoccluded and is validated by the SSAO effect. Emissive
+(metallic-roughness) materials add their emitted radiance where the camera sees them (primary hits only: it
+lights nothing else, as the realtime side has it).
 """
 
 from __future__ import annotations
@@ -16,8 +18,8 @@ from functools import partial
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import (BSDF_NAME, PHONG_BSDF_NAME, first_surface, has_alpha_test, occluded,
-                                 register_integrator, scene_dict)
+from fxval.mitsuba_scene import (BSDF_NAME, PHONG_BSDF_NAME, emission, first_surface, has_alpha_test, has_emission,
+                                 occluded, register_integrator, scene_dict)
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_direct_all_lights"
@@ -35,6 +37,8 @@ def _direct_all_lights(mi, dr):
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
             result = mi.Spectrum(0.0)
+            if has_emission(scene):  # emissive materials: their radiance where the camera sees them, once
+                result += dr.select(valid, emission(si, ray, valid), 0.0)
             for emitter in scene.emitters():
                 ds, weight = emitter.sample_direction(si, sampler.next_2d(), valid)
                 lit = valid & (ds.pdf > 0)

@@ -1,6 +1,6 @@
-"""The material model as Mitsuba BSDF plugins: Lambert + normalised Blinn-Phong (``BSDF_NAME``), and the
-same materials read as reflection-vector Phong (``PHONG_BSDF_NAME``), registered by
-:func:`fxval.mitsuba_scene.scene_dict`.
+"""The material models as Mitsuba BSDF plugins: Lambert + normalised Blinn-Phong (``BSDF_NAME``), the
+same materials read as reflection-vector Phong (``PHONG_BSDF_NAME``), and glTF's metallic-roughness model
+(``METALLIC_ROUGHNESS_BSDF_NAME``), registered by :func:`fxval.mitsuba_scene.scene_dict`.
 
 Imported only once Mitsuba's variant is chosen and set (:func:`fxval.mitsuba_env.mitsuba`): the classes
 derive from that variant's ``mi.BSDF``.
@@ -9,7 +9,8 @@ derive from that variant's ``mi.BSDF``.
 from __future__ import annotations
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import OPACITY
+from fxval.mitsuba_scene import EMISSION, OPACITY, TANGENT, TANGENT_SIGN
+from fxval.scene.model import MIN_ROUGHNESS
 
 mi = mitsuba()  # first: it sets up the libLLVM that Dr.Jit loads
 
@@ -123,3 +124,183 @@ class PhongBSDF(BlinnPhongBSDF):
 
     def to_string(self):
         return f"PhongBSDF[albedo={self.albedo}, specular={self.specular}, exponent={self.exponent}]"
+
+
+class MetallicRoughnessBSDF(mi.BSDF):
+    """glTF 2.0's metallic-roughness BRDF (``fxval.scene.model.MetallicRoughness``), two-sided, per texel.
+
+    Properties: ``base_color`` (texture or colour); ``alpha`` (texture) and ``alpha_cutoff``: the alpha test,
+    as ``BlinnPhongBSDF`` has it; ``metallic_roughness`` (texture: green = roughness, blue = metallic) or the
+    numbers ``metallic`` and ``roughness``; ``normal`` (texture of raw [0, 1] values) and ``normal_scale``;
+    ``occlusion`` (texture, channel 0: the factor on the ambient term); ``emissive`` (texture or colour:
+    radiance, read through the attribute ``emission``).
+
+    Computed in the shading frame of the interpolated normal n (Mitsuba's ``sh_frame``), which is the
+    world-space arithmetic of the contract's rules rotated: with a normal map, t = the mesh's interpolated
+    ``vertex_tangent`` made orthogonal to n, b = sign(``vertex_tangent_sign``) n x t, n' = normalize(t c.x +
+    b c.y + n c.z) for c = 2 texel - 1 with c.xy scaled by ``normal_scale``; n' is turned over where the
+    viewer is behind n (two-sided), and the BRDF is evaluated on it: zero unless n'.l > 0 and n'.v > 0.
+
+    Sampling is cosine-weighted around n' (the references evaluate the BRDF only against delta lights; this
+    stays unbiased for any integrator).
+    """
+
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        self.base_color = props.get_texture("base_color")
+        self.alpha = props.get_texture("alpha") if "alpha" in props else None
+        self.alpha_cutoff = float(props.get("alpha_cutoff", 0.0))
+        self.metallic_roughness = props.get_texture("metallic_roughness") if "metallic_roughness" in props else None
+        self.metallic = mi.Float(float(props.get("metallic", 1.0)))
+        self.roughness = mi.Float(float(props.get("roughness", 1.0)))
+        self.normal = props.get_texture("normal") if "normal" in props else None
+        self.normal_scale = mi.Float(float(props.get("normal_scale", 1.0)))
+        self.occlusion = props.get_texture("occlusion") if "occlusion" in props else None
+        self.emissive = props.get_texture("emissive") if "emissive" in props else None
+        self.m_flags = (
+            mi.BSDFFlags.DiffuseReflection
+            | mi.BSDFFlags.GlossyReflection
+            | mi.BSDFFlags.FrontSide
+            | mi.BSDFFlags.BackSide
+        )
+        self.m_components = [self.m_flags]
+
+    # -------------------------------------------------------------- the material at a point
+
+    def _metallic_roughness(self, si, active):
+        if self.metallic_roughness is None:
+            return self.metallic, self.roughness
+        mr = self.metallic_roughness.eval(si, active)
+        return mr.z, mr.y
+
+    def _tangent_frame(self, si, active):
+        """t and b of the normal map in the shading frame: the mesh's interpolated tangent made orthogonal to n,
+        and sign(w) n x t."""
+        t_i = si.to_local(si.shape.eval_attribute_3(TANGENT, si, active))
+        sign = dr.select(si.shape.eval_attribute_1(TANGENT_SIGN, si, active) >= 0.0, 1.0, -1.0)
+        t = mi.Vector3f(t_i.x, t_i.y, 0.0)  # t_i - n (n . t_i), n = z
+        length2 = dr.squared_norm(t)
+        # A mesh without tangents (or a degenerate one) falls back on the frame's own first axis.
+        t = dr.select(length2 > 1e-20, t * dr.rsqrt(dr.maximum(length2, 1e-20)), mi.Vector3f(1.0, 0.0, 0.0))
+        return t, sign * mi.Vector3f(-t.y, t.x, 0.0)  # b = s n x t
+
+    def shading_normal(self, si, active=True):
+        """n' in the shading frame (rule 2), before the two-sided flip: (0, 0, 1) without a normal map."""
+        if self.normal is None:
+            return mi.Vector3f(0.0, 0.0, 1.0)
+        t, b = self._tangent_frame(si, active)
+        c = 2.0 * self.normal.eval(si, active) - 1.0
+        return dr.normalize(t * (c.x * self.normal_scale) + b * (c.y * self.normal_scale)
+                            + mi.Vector3f(0.0, 0.0, c.z))
+
+    def _normal(self, si, active):
+        """n' turned towards the viewer's side of the interpolated normal (rule 3)."""
+        n = self.shading_normal(si, active)
+        return dr.select(si.wi.z < 0.0, -n, n)
+
+    # The terms of the BRDF (separate, so that a test can break one of them).
+    min_roughness = MIN_ROUGHNESS
+
+    @staticmethod
+    def _fresnel(f0, n, wi, h):
+        return f0 + (1.0 - f0) * dr.power(1.0 - dr.maximum(dr.dot(wi, h), 0.0), 5.0)
+
+    @staticmethod
+    def _visibility(n_dot_v, n_dot_l, a2):
+        """The height-correlated Smith term of GGX, with the 1 / (4 n.l n.v) of the microfacet BRDF."""
+        return 0.5 / (n_dot_l * dr.sqrt(dr.square(n_dot_v) * (1.0 - a2) + a2)
+                      + n_dot_v * dr.sqrt(dr.square(n_dot_l) * (1.0 - a2) + a2))
+
+    @staticmethod
+    def _diffuse(F, c_diff):
+        return (1.0 - F) * c_diff * dr.inv_pi
+
+    def _brdf(self, si, n, wi, wo, active):
+        """f(wi, wo) on the shading normal n (local frame), and n.wo; zero unless n.wi > 0 and n.wo > 0."""
+        n_dot_v, n_dot_l = dr.dot(n, wi), dr.dot(n, wo)
+        ok = active & (n_dot_v > 0.0) & (n_dot_l > 0.0)
+        base = self.base_color.eval(si, ok)
+        metallic, roughness = self._metallic_roughness(si, ok)
+        r = dr.maximum(roughness, self.min_roughness)
+        a2 = dr.square(r * r)
+        h = dr.normalize(wi + wo)
+        c_diff = base * (1.0 - metallic)
+        F = self._fresnel(0.04 * (1.0 - metallic) + base * metallic, n, wi, h)
+        # (n.h)^2 (a^2 - 1) + 1 as (n.h)^2 a^2 + |n x h|^2: 1 - (n.h)^2 cancels in float32 near the mirror
+        # direction, where a rough-0.045 lobe is a few 1e-6 wide.
+        D = a2 / (dr.pi * dr.square(dr.square(dr.dot(n, h)) * a2 + dr.squared_norm(dr.cross(n, h))))
+        f = self._diffuse(F, c_diff) + F * (D * self._visibility(n_dot_v, n_dot_l, a2))
+        return dr.select(ok, f, 0.0), dr.select(ok, n_dot_l, 0.0)
+
+    # -------------------------------------------------------------- mi.BSDF
+
+    def eval(self, ctx, si, wo, active=True):
+        f, cos = self._brdf(si, self._normal(si, active), si.wi, wo, active)
+        return f * cos
+
+    def pdf(self, ctx, si, wo, active=True):
+        n = self._normal(si, active)
+        return dr.select(active, dr.maximum(dr.dot(n, wo), 0.0) * dr.inv_pi, 0.0)
+
+    def eval_pdf(self, ctx, si, wo, active=True):
+        n = self._normal(si, active)
+        f, cos = self._brdf(si, n, si.wi, wo, active)
+        return f * cos, dr.select(active, dr.maximum(dr.dot(n, wo), 0.0) * dr.inv_pi, 0.0)
+
+    def sample(self, ctx, si, sample1, sample2, active=True):
+        n = self._normal(si, active)
+        local = mi.warp.square_to_cosine_hemisphere(sample2)
+        bs = mi.BSDFSample3f()
+        bs.wo = mi.Frame3f(n).to_world(local)
+        bs.pdf = dr.select(active, mi.warp.square_to_cosine_hemisphere_pdf(local), 0.0)
+        bs.eta = 1.0
+        bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+        bs.sampled_component = mi.UInt32(0)
+        f, cos = self._brdf(si, n, si.wi, bs.wo, active & (bs.pdf > 0))
+        return bs, dr.select(bs.pdf > 0, f * cos / dr.maximum(bs.pdf, 1e-12), 0.0)
+
+    def eval_diffuse_reflectance(self, si, active=True):
+        """The albedo the ambient term sees: c_diff x occlusion (rule 5)."""
+        metallic, _ = self._metallic_roughness(si, active)
+        albedo = self.base_color.eval(si, active) * (1.0 - metallic)
+        if self.occlusion is not None:
+            albedo = albedo * self.occlusion.eval(si, active).x
+        return albedo
+
+    def has_attribute(self, name, active=True):
+        if name == OPACITY:
+            return self.alpha is not None
+        return name == EMISSION and self.emissive is not None
+
+    def eval_attribute_1(self, name, si, active=True):
+        """``opacity``: 1 where the alpha test keeps the surface, 0 where it cuts it away."""
+        if name != OPACITY or self.alpha is None:
+            return mi.Float(1.0)
+        return dr.select(self.alpha.eval_1(si, active) >= self.alpha_cutoff, 1.0, 0.0)
+
+    def eval_attribute_3(self, name, si, active=True):
+        """``emission``: the radiance the surface emits (both sides), zero for a material that does not."""
+        if name != EMISSION or self.emissive is None:
+            return mi.Color3f(0.0)
+        return self.emissive.eval(si, active)
+
+    def traverse(self, callback):
+        callback.put("base_color", self.base_color, +mi.ParamFlags.Differentiable)
+        if self.metallic_roughness is not None:
+            callback.put("metallic_roughness", self.metallic_roughness, +mi.ParamFlags.Differentiable)
+        callback.put("metallic", self.metallic, +mi.ParamFlags.Differentiable)
+        callback.put("roughness", self.roughness, +mi.ParamFlags.Differentiable)
+        callback.put("normal_scale", self.normal_scale, +mi.ParamFlags.Differentiable)
+        for key in ("normal", "occlusion", "emissive"):
+            if getattr(self, key) is not None:
+                callback.put(key, getattr(self, key), +mi.ParamFlags.Differentiable)
+
+    def parameters_changed(self, keys=None):
+        for key in keys or []:
+            if key in ("metallic", "roughness", "normal_scale"):
+                dr.make_opaque(getattr(self, key))
+
+    def to_string(self):
+        return (f"MetallicRoughnessBSDF[base_color={self.base_color}, metallic_roughness={self.metallic_roughness}, "
+                f"metallic={self.metallic}, roughness={self.roughness}, normal={self.normal is not None}, "
+                f"occlusion={self.occlusion is not None}, emissive={self.emissive is not None}]")

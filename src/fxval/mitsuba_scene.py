@@ -12,9 +12,11 @@ import numpy as np
 
 from fxval.mitsuba_env import mitsuba
 from fxval.scene.geometry import SceneGeometry
+from fxval.scene.model import is_metallic_roughness, slot_key
 
 BSDF_NAME = "fxval_blinn_phong"
 PHONG_BSDF_NAME = "fxval_phong"  # the same materials read as reflection-vector Phong
+METALLIC_ROUGHNESS_BSDF_NAME = "fxval_metallic_roughness"  # glTF's materials (fxval.scene.model.MetallicRoughness)
 _REGISTERED = False
 
 
@@ -24,10 +26,12 @@ def _register_bsdf() -> None:
     if _REGISTERED:
         return
     mi = mitsuba()
-    from fxval.mitsuba_bsdf import BlinnPhongBSDF, PhongBSDF  # subclasses of the chosen variant's mi.BSDF
+    # subclasses of the chosen variant's mi.BSDF
+    from fxval.mitsuba_bsdf import BlinnPhongBSDF, MetallicRoughnessBSDF, PhongBSDF
 
     mi.register_bsdf(BSDF_NAME, lambda props: BlinnPhongBSDF(props))
     mi.register_bsdf(PHONG_BSDF_NAME, lambda props: PhongBSDF(props))
+    mi.register_bsdf(METALLIC_ROUGHNESS_BSDF_NAME, lambda props: MetallicRoughnessBSDF(props))
     _REGISTERED = True
 
 
@@ -54,18 +58,63 @@ def first_surface(scene, ray, active):
     return si, active & si.is_valid()
 
 
-def _bitmap(texels: np.ndarray, wrap: str):
+IDENTITY_UV = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+
+
+def _bitmap(texels: np.ndarray, wrap: str, uv_matrix=IDENTITY_UV):
+    """A bilinear bitmap texture of ``texels``, sampled at ``uv_matrix`` (u, v, 1) (a Texture's ``uv_matrix``:
+    KHR_texture_transform, as Mitsuba's ``to_uv``)."""
     mi = mitsuba()
     # Texels are already linear (decoded once, for both renderers); Mitsuba's "clamp" is GL's CLAMP_TO_EDGE.
-    return mi.load_dict({"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(texels)), "raw": True,
-                         "filter_type": "bilinear", "wrap_mode": wrap})
+    d = {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(texels)), "raw": True,
+         "filter_type": "bilinear", "wrap_mode": wrap}
+    rows = tuple(tuple(float(x) for x in row) for row in uv_matrix)
+    if rows != IDENTITY_UV:
+        d["to_uv"] = mi.ScalarTransform3f([list(rows[0]), list(rows[1]), [0.0, 0.0, 1.0]])
+    return mi.load_dict(d)
+
+
+def _texture_bitmap(tex, channels: slice = slice(None)):
+    return _bitmap(tex.texels[..., channels], tex.wrap, tex.uv_matrix)
+
+
+def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
+    """The metallic-roughness plugin of a :class:`fxval.scene.model.MetallicRoughness` material, its slots'
+    textures read from ``geometry.textures[slot_key(material_name, slot)]`` (factors already applied)."""
+    mi = mitsuba()
+    mat = geometry.material(material_name)
+    textures = {slot: geometry.textures.get(slot_key(material_name, slot)) for slot in
+                ("base_color", "metallic_roughness", "normal", "occlusion", "emissive")}
+    base = textures["base_color"]
+    d = {"type": METALLIC_ROUGHNESS_BSDF_NAME,
+         "base_color": _texture_bitmap(base) if base is not None else mi.load_dict(
+             {"type": "rgb", "value": list(mat.base_color)}),
+         "metallic": float(mat.metallic), "roughness": float(mat.roughness),
+         "normal_scale": float(mat.normal_scale)}
+    if base is not None and base.alpha is not None and mat.alpha_cutoff is not None:
+        d.update(alpha=_bitmap(base.alpha[..., None], base.wrap, base.uv_matrix), alpha_cutoff=float(mat.alpha_cutoff))
+    if textures["metallic_roughness"] is not None:
+        d["metallic_roughness"] = _texture_bitmap(textures["metallic_roughness"])
+    if textures["normal"] is not None:
+        d["normal"] = _texture_bitmap(textures["normal"])
+    if textures["occlusion"] is not None:
+        d["occlusion"] = _texture_bitmap(textures["occlusion"], slice(0, 1))  # channel 0 only
+    if textures["emissive"] is not None:
+        d["emissive"] = _texture_bitmap(textures["emissive"])
+    elif any(mat.emissive):
+        d["emissive"] = mi.load_dict({"type": "rgb", "value": list(mat.emissive)})
+    return mi.load_dict(d)
 
 
 def _bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
+    """The plugin of a material: a MetallicRoughness material's own, whatever ``plugin`` (which names the
+    Blinn-Phong family's plugin for ``Material``s: BSDF_NAME or PHONG_BSDF_NAME)."""
     mi = mitsuba()
     mat = geometry.material(material_name)
+    if is_metallic_roughness(mat):
+        return _metallic_roughness_bsdf(geometry, material_name)
     tex = geometry.textures.get(material_name)
-    albedo = _bitmap(tex.texels, tex.wrap) if tex is not None else mi.load_dict(
+    albedo = _bitmap(tex.texels, tex.wrap, tex.uv_matrix) if tex is not None else mi.load_dict(
         {"type": "rgb", "value": list(mat.albedo)})
     d = {"type": plugin, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
     if tex is not None and tex.alpha is not None and mat.alpha_cutoff is not None:
@@ -74,6 +123,9 @@ def _bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
 
 
 OPACITY = "opacity"
+EMISSION = "emission"  # the attribute (eval_attribute_3) of a fxval BSDF's emitted radiance, W/(m^2 sr)
+TANGENT = "vertex_tangent"  # the mesh attributes of the tangent frame of a normal map (TriangleMesh.tangents)
+TANGENT_SIGN = "vertex_tangent_sign"
 # Alpha-tested surfaces a ray passes through before it counts as a miss that far (the realtime side has no
 # limit; a stack of more cut-away surfaces than this along one ray is taken as opaque).
 MAX_ALPHA_LAYERS = 16
@@ -82,6 +134,17 @@ MAX_ALPHA_LAYERS = 16
 def has_alpha_test(scene) -> bool:
     """Whether any shape of a loaded Mitsuba scene has an alpha-tested fxval BSDF."""
     return any(getattr(shape.bsdf(), "alpha", None) is not None for shape in scene.shapes())
+
+
+def has_emission(scene) -> bool:
+    """Whether any shape of a loaded Mitsuba scene has a fxval BSDF that emits (a metallic-roughness
+    material's ``emissive``)."""
+    return any(getattr(shape.bsdf(), "emissive", None) is not None for shape in scene.shapes())
+
+
+def emission(si, ray, active):
+    """The radiance the first surface ``si`` emits towards the ray's origin (0 where none)."""
+    return si.bsdf(ray).eval_attribute_3(EMISSION, si, active)
 
 
 def _cut_away(si, ray, active):
@@ -146,6 +209,10 @@ def _mesh(geometry: SceneGeometry, tri, bsdf):
     params["vertex_texcoords"] = mi.Float(tri.uvs.ravel())
     params["faces"] = mi.UInt32(tri.indices.ravel())
     params.update()
+    if tri.tangents is not None:  # the tangent frame of a normal map: xyz, and w the bitangent's sign
+        tangents = np.asarray(tri.tangents, dtype=np.float32)
+        mesh.add_attribute(TANGENT, 3, mi.Float(np.ascontiguousarray(tangents[:, :3]).ravel()))
+        mesh.add_attribute(TANGENT_SIGN, 1, mi.Float(np.ascontiguousarray(tangents[:, 3])))
     return mesh
 
 
