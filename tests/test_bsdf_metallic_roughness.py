@@ -356,3 +356,182 @@ def test_eval_is_the_models_formula():
                                     "NoRoughnessClamp", "CosineOfIncident", "OneSided"])
 def test_eval_check_rejects(broken):
     assert eval_problems(BROKEN[broken]), broken
+
+
+# ------------------------------------------------------------------ energy
+
+def _half_vector_nodes(a: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoints and widths of theta_h cells on [0, pi/2]: a uniform grid merged with GGX's own (the lobe of
+    roughness 0.045 is a few thousandths of a radian wide)."""
+    x = np.linspace(0.0, 1.0, n + 1)
+    with np.errstate(divide="ignore"):
+        ggx = np.arctan(a * np.sqrt(x / (1.0 - x)))
+    edges = np.unique(np.concatenate([np.linspace(0.0, np.pi / 2, n + 1), ggx]))
+    return 0.5 * (edges[1:] + edges[:-1]), np.diff(edges)
+
+
+def _half_vector_quadrature(material, theta: float, n: int, n_phi: int):
+    """wi, and the wo and weights of a quadrature over half vectors h (wo = wi mirrored about h, d(omega_o) =
+    4 (wi.h) d(omega_h)), midpoint rule on a grid that resolves the GGX lobe."""
+    a = max(material[2], MIN_ROUGHNESS) ** 2
+    th, dth = _half_vector_nodes(a, n)
+    ph = (np.arange(n_phi) + 0.5) * (2 * np.pi / n_phi)
+    T, P = (g.ravel() for g in np.meshgrid(th, ph, indexing="ij"))
+    wi = np.array(direction(theta, phi=0.0))
+    side = 1.0 if wi[2] >= 0 else -1.0
+    h = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), side * np.cos(T)], axis=1)
+    ih = h @ wi
+    weight = np.where(ih > 0, 4 * ih * np.sin(T) * np.repeat(dth, n_phi) * (2 * np.pi / n_phi), 0.0)
+    return wi, 2 * ih[:, None] * h - wi, weight
+
+
+def directional_albedo(name: str, material, theta: float, n: int = 1024, n_phi: int = 256) -> np.ndarray:
+    """Integral of the plugin's eval(wi, wo) over all wo, per channel."""
+    wi, wo, weight = _half_vector_quadrature(material, theta, n, n_phi)
+    f = rgb(load(name, material).eval(mi.BSDFContext(), interaction(mi.Vector3f(wi), len(wo)), vec(wo)))
+    return np.sum(f * weight[:, None], axis=0)
+
+
+def model_albedo(material, theta: float, n: int = 2048, n_phi: int = 512) -> np.ndarray:
+    """The same integral of :func:`model_f` (float64, finer)."""
+    wi, wo, weight = _half_vector_quadrature(material, theta, n, n_phi)
+    return np.sum(model_f(*material, np.broadcast_to(wi, wo.shape).copy(), wo) * weight[:, None], axis=0)
+
+
+ENERGY_CASES = [((1.0, 1.0, 1.0), m, r) for m in (0.0, 1.0) for r in (0.045, 0.3, 1.0)]
+ENERGY_ANGLES = (0.0, 45.0, 80.0, 135.0)
+ALBEDOS: dict = {}  # (material, theta): the plugin's directional albedo, for the log
+
+
+def energy_problems(name: str, cases=ENERGY_CASES, angles=ENERGY_ANGLES) -> list[str]:
+    """A white base reflects at most what it receives, at every roughness: a metal at every angle, a
+    dielectric up to 45 degrees from the normal (beyond, the model itself reflects more:
+    test_white_dielectric_at_grazing_incidence_reflects_more_than_it_receives). Single-scattering GGX loses
+    energy, so nothing bounds the albedo from below but 0."""
+    found = []
+    for material in cases:
+        for theta in angles:
+            a = directional_albedo(name, material, theta)
+            ALBEDOS[material, theta] = round(float(a[0]), 4)
+            grazing = 45.0 < theta < 135.0
+            if (material[1] == 1.0 or not grazing) and np.any(a > 1 + 2e-3) or np.any(a <= 0):
+                found.append(f"{material} theta {theta}: directional albedo {np.round(a, 4).tolist()}")
+    return found
+
+
+def test_energy_at_most_one():
+    assert energy_problems(NAME) == []
+    print(ALBEDOS)
+
+
+def test_energy_check_rejects():
+    assert energy_problems(BROKEN["VisibilityWithoutHalf"], cases=[ENERGY_CASES[4]], angles=[0.0])
+
+
+def test_white_dielectric_at_grazing_incidence_reflects_more_than_it_receives():
+    """glTF's BRDF mixes Lambert and GGX by (1 - F) and F of each pair of directions, which does not conserve
+    energy: a white dielectric lit at 80 degrees reflects 1.35 (roughness 0.045) and 1.22 (0.3) of what it
+    receives, by its formula integrated in float64 here and by the plugin (a property of the model both
+    renderers share, not of the plugin; metals stay below 1)."""
+    for roughness, albedo in ((0.045, 1.3537), (0.3, 1.2213)):
+        material = ((1.0, 1.0, 1.0), 0.0, roughness)
+        assert model_albedo(material, 80.0) == pytest.approx([albedo] * 3, rel=1e-3)
+        assert directional_albedo(NAME, material, 80.0) == pytest.approx([albedo] * 3, rel=2e-3)
+
+
+def lambert_part_closed_form(theta: float, f0: float = 0.04, n: int = 400_000) -> float:
+    """The integral of (1 - F(v.h)) cos(theta_o) / pi over the hemisphere, for wi at ``theta`` (a dense midpoint
+    rule over wo; at normal incidence a 1-D integral: v.h = cos(theta_o / 2))."""
+    if theta == 0.0:
+        t = (np.arange(n) + 0.5) * (np.pi / 2 / n)
+        F = f0 + (1 - f0) * (1 - np.cos(t / 2)) ** 5
+        return float(np.sum(2 * (1 - F) * np.cos(t) * np.sin(t)) * (np.pi / 2 / n))
+    m = int(math.sqrt(n))
+    t, p = (np.arange(m) + 0.5) * (np.pi / 2 / m), (np.arange(2 * m) + 0.5) * (np.pi / m)
+    T, P = np.meshgrid(t, p, indexing="ij")
+    wo = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], axis=-1)
+    wi = np.array(direction(theta, phi=0.0))
+    h = wo + wi
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    F = f0 + (1 - f0) * (1 - np.maximum(h @ wi, 0)) ** 5
+    return float(np.sum((1 - F) * np.cos(T) * np.sin(T)) / np.pi * (np.pi / 2 / m) * (np.pi / m))
+
+
+def lambert_problems(name: str, base=(0.8, 0.5, 0.2), angles=(0.0, 60.0)) -> list[str]:
+    """The Lambert part of a rough dielectric (its albedo less that of a black one: the specular part does
+    not depend on the base colour) is the base colour times its (1 - F)-weighted closed form."""
+    found = []
+    for theta in angles:
+        for r in (0.3, 1.0):
+            part = (directional_albedo(name, (base, 0.0, r), theta)
+                    - directional_albedo(name, ((0.0, 0.0, 0.0), 0.0, r), theta))
+            want = np.asarray(base) * lambert_part_closed_form(theta)
+            if not np.allclose(part, want, rtol=1e-3):
+                found.append(f"theta {theta} roughness {r}: Lambert part {np.round(part, 5).tolist()} != "
+                             f"{np.round(want, 5).tolist()}")
+    return found
+
+
+def test_lambert_part_is_fresnel_weighted():
+    assert lambert_problems(NAME) == []
+
+
+def test_lambert_check_rejects():
+    assert lambert_problems(BROKEN["DiffuseWithoutFresnel"], angles=(0.0,))
+
+
+# ------------------------------------------------------------------ reciprocity and two-sidedness
+
+def reciprocity_problems(name: str, n: int = 20000) -> list[str]:
+    rng = np.random.default_rng(5)
+    wi, wo = unit_vectors(rng, n), unit_vectors(rng, n)
+    wo[: n // 2, 2] = np.abs(wo[: n // 2, 2]) * np.sign(wi[: n // 2, 2])
+    keep = (np.abs(wi[:, 2]) > 1e-3) & (np.abs(wo[:, 2]) > 1e-3)
+    wi, wo = wi[keep], wo[keep]
+    found = []
+    for material in MATERIALS:
+        bsdf, ctx = load(name, material), mi.BSDFContext()
+        # eval carries n'.wo; the BSDF itself is eval / |n'.wo| (n' = n without a normal map)
+        f_io = rgb(bsdf.eval(ctx, interaction(vec(wi), len(wi)), vec(wo))) / np.abs(wo[:, 2:])
+        f_oi = rgb(bsdf.eval(ctx, interaction(vec(wo), len(wo)), vec(wi))) / np.abs(wi[:, 2:])
+        if not np.allclose(f_io, f_oi, rtol=1e-4, atol=1e-7):
+            found.append(f"{material}: f(wi, wo) != f(wo, wi)")
+    return found
+
+
+def test_reciprocity():
+    assert reciprocity_problems(NAME) == []
+
+
+def test_reciprocity_check_rejects():
+    assert reciprocity_problems(BROKEN["CosineOfIncident"])
+
+
+def sidedness_problems(name: str, material=MATERIALS[2], n: int = 20000) -> list[str]:
+    rng = np.random.default_rng(7)
+    wi, wo = unit_vectors(rng, n), unit_vectors(rng, n)
+    wi[:, 2], wo[:, 2] = np.abs(wi[:, 2]) + 1e-3, np.abs(wo[:, 2]) + 1e-3
+    flip = np.array([1, 1, -1])
+    bsdf, ctx = load(name, material), mi.BSDFContext()
+
+    def ev(a, b):
+        si = interaction(vec(a), n)
+        return rgb(bsdf.eval(ctx, si, vec(b))), np.array(bsdf.pdf(ctx, si, vec(b)))
+
+    front, back, across, across2 = ev(wi, wo), ev(wi * flip, wo * flip), ev(wi, wo * flip), ev(wi * flip, wo)
+    found = []
+    if not (np.array_equal(front[0], back[0]) and np.array_equal(front[1], back[1])):
+        found.append("the back side differs from the front side")
+    if not np.all(front[0] > 0):
+        found.append("eval is 0 for directions on one side")
+    if any(np.any(x[0] != 0) or np.any(x[1] != 0) for x in (across, across2)):
+        found.append("eval or pdf nonzero across the surface (the material does not transmit)")
+    return found
+
+
+def test_two_sided_on_the_shading_normal():
+    assert sidedness_problems(NAME) == []
+
+
+def test_sidedness_check_rejects():
+    assert sidedness_problems(BROKEN["OneSided"])
