@@ -535,3 +535,192 @@ def test_two_sided_on_the_shading_normal():
 
 def test_sidedness_check_rejects():
     assert sidedness_problems(BROKEN["OneSided"])
+
+
+# ------------------------------------------------------------------ scenes built as fxval builds them
+
+class plugin_named:
+    """Within it, ``mitsuba_scene._bsdf`` builds metallic-roughness materials with the plugin ``name``."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __enter__(self):
+        self.saved, mitsuba_scene.METALLIC_ROUGHNESS_BSDF_NAME = mitsuba_scene.METALLIC_ROUGHNESS_BSDF_NAME, self.name
+
+    def __exit__(self, *exc):
+        mitsuba_scene.METALLIC_ROUGHNESS_BSDF_NAME = self.saved
+
+
+def constant(value, size: int = 2) -> np.ndarray:
+    return np.full((size, size, 3), value, dtype=np.float32)
+
+
+def quad_mesh(tangent=(1.0, 0.0, 0.0, 1.0)) -> TriangleMesh:
+    """The square [-1, 1]^2 at z = 0, normal +z, u along +x and v along -y (row 0 of a texture at y = 1)."""
+    positions = np.array([(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)], dtype=np.float32)
+    uvs = np.stack([(positions[:, 0] + 1) / 2, (1 - positions[:, 1]) / 2], axis=1).astype(np.float32)
+    return TriangleMesh(name="quad", material="mat", positions=positions,
+                        normals=np.tile(np.float32([0, 0, 1]), (4, 1)), uvs=uvs,
+                        indices=np.array([(0, 1, 2), (0, 2, 3)], dtype=np.uint32),
+                        tangents=None if tangent is None else np.tile(np.float32(tangent), (4, 1)))
+
+
+def quad_geometry(material: MetallicRoughness, textures: dict | None = None, *, tangent=(1.0, 0.0, 0.0, 1.0),
+                  lights=(), camera=((0.0, 0.0, 3.0), (0.0, 0.0, 0.0)), fov: float = 45.0) -> SceneGeometry:
+    scene = Scene(name="t", camera=Camera(position=camera[0], target=camera[1], fov=fov), lights=list(lights),
+                  materials={"mat": material}, meshes=[PlaneMesh(name="quad", material="mat", shape="plane")])
+    textures = {slot_key("mat", slot): tex if isinstance(tex, Texture) else Texture(name=slot, texels=tex)
+                for slot, tex in (textures or {}).items()}
+    return SceneGeometry(scene=scene, meshes=(quad_mesh(tangent),), textures=textures, digest="test",
+                         materials={"mat": material})
+
+
+SLOT = TextureSlot(image="test")
+
+
+def intersect(geometry: SceneGeometry, origins: np.ndarray, directions: np.ndarray, plugin: str = NAME):
+    """The plugin object of the quad (built by _bsdf, on the mesh _mesh makes), the loaded scene, and the
+    interactions of the rays."""
+    with plugin_named(plugin):
+        bsdf = mitsuba_scene._bsdf(geometry, "mat")
+    scene = mi.load_dict({"type": "scene", "quad": mitsuba_scene._mesh(geometry, geometry.meshes[0], bsdf)})
+    ray = mi.Ray3f(mi.Point3f(*origins.T), mi.Vector3f(*directions.T))
+    si = scene.ray_intersect(ray)
+    assert np.all(np.array(si.is_valid())), "a test ray missed the quad"
+    return bsdf, scene, si
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+# (tangent xyzw, normal texel, normal_scale, viewer side): a plain frame, a mirrored one (w < 0), a tangent
+# that is not orthogonal to n (nor unit), a scaled normal, and a face seen from behind.
+NORMAL_CASES = [((1.0, 0.0, 0.0, 1.0), (0.7, 0.4, 0.8), 1.0, 1),
+                ((1.0, 0.0, 0.0, -1.0), (0.7, 0.4, 0.8), 1.0, 1),
+                ((0.8, 0.6, 0.9, 1.0), (0.3, 0.65, 0.9), 1.0, 1),
+                ((1.0, 0.0, 0.0, 1.0), (0.8, 0.3, 0.7), 0.5, 1),
+                ((0.0, 1.0, 0.0, -1.0), (0.7, 0.4, 0.8), 1.0, -1)]
+
+
+def expected_normal(tangent, texel, scale, side) -> np.ndarray:
+    """Rule 2 (and 3) of the contract in float64, for the quad's interpolated normal (0, 0, 1)."""
+    n = np.array([0.0, 0.0, 1.0])
+    t_i = np.asarray(tangent[:3])
+    t = _unit(t_i - n * (n @ t_i))
+    b = (1.0 if tangent[3] >= 0 else -1.0) * np.cross(n, t)
+    c = 2 * np.asarray(texel) - 1
+    return side * _unit(t * c[0] * scale + b * c[1] * scale + n * c[2])
+
+
+def normal_map_problems(name: str, cases=NORMAL_CASES, n: int = 2000) -> list[str]:
+    found = []
+    rng = np.random.default_rng(11)
+    for tangent, texel, scale, side in cases:
+        material = MetallicRoughness(model="metallic_roughness", base_color=(0.6, 0.5, 0.4), metallic=0.3,
+                                     roughness=0.35, normal_texture=SLOT, normal_scale=scale)
+        geometry = quad_geometry(material, {"normal": constant(texel)}, tangent=tangent)
+        targets = np.column_stack([rng.uniform(-0.9, 0.9, (n, 2)), np.zeros(n)])
+        wi = unit_vectors(rng, n)
+        wi[:, 2] = side * (np.abs(wi[:, 2]) + 0.05)
+        wi = _unit(wi)
+        bsdf, _, si = intersect(geometry, targets + wi, -wi, name)
+        got_n = np.stack([np.array(c) for c in si.to_world(bsdf.shading_normal(si))], axis=1)
+        want_n = expected_normal(tangent, texel, scale, 1)
+        if not np.allclose(got_n, want_n, atol=2e-6):
+            found.append(f"{tangent, texel, scale}: n' {np.round(got_n[0], 5).tolist()} != {np.round(want_n, 5)}")
+        wo = unit_vectors(rng, n)
+        got = rgb(si.bsdf().eval(mi.BSDFContext(), si, si.to_local(vec(wo))))
+        want = model_f(material.base_color, material.metallic, material.roughness, wi, wo,
+                       n_prime=expected_normal(tangent, texel, scale, 1))
+        if not np.allclose(got, want, rtol=2e-3, atol=1e-6):
+            found.append(f"{tangent, texel, scale, side}: eval differs from the formula on n'")
+    return found
+
+
+def test_normal_map_tilts_the_shading_normal():
+    assert normal_map_problems(NAME) == []
+
+
+@pytest.mark.parametrize("broken,case", [("BitangentUnsigned", 1), ("TangentNotOrthogonalised", 2),
+                                         ("NormalScaleOnAll", 3), ("OneSided", 4)])
+def test_normal_map_check_rejects(broken, case):
+    assert normal_map_problems(BROKEN[broken], cases=[NORMAL_CASES[case]]), broken
+
+
+def test_normal_scale_zero_is_the_unperturbed_normal():
+    rng = np.random.default_rng(12)
+    wi, wo = _unit(rng.normal(size=(500, 3)) + [0, 0, 2]), unit_vectors(rng, 500)
+    targets = np.column_stack([rng.uniform(-0.9, 0.9, (500, 2)), np.zeros(500)])
+    plain = MetallicRoughness(model="metallic_roughness", base_color=(0.6, 0.5, 0.4), metallic=0.3, roughness=0.35)
+    evals = []
+    for material, textures in ((plain, {}), (plain.model_copy(update={"normal_texture": SLOT, "normal_scale": 0.0}),
+                                             {"normal": constant((0.9, 0.1, 0.6))})):
+        _, _, si = intersect(quad_geometry(material, textures, tangent=(0.6, 0.8, 0.0, -1.0)), targets + wi, -wi)
+        evals.append(rgb(si.bsdf().eval(mi.BSDFContext(), si, si.to_local(vec(wo)))))
+    assert np.allclose(evals[0], evals[1], rtol=1e-5, atol=1e-8)
+    assert np.allclose(evals[0], model_f((0.6, 0.5, 0.4), 0.3, 0.35, wi, wo), rtol=2e-3, atol=1e-6)
+
+
+def test_a_mesh_without_tangents_has_no_tangent_attributes():
+    geometry = quad_geometry(MetallicRoughness(model="metallic_roughness"), tangent=None)
+    mesh = mitsuba_scene._mesh(geometry, geometry.meshes[0], mitsuba_scene._bsdf(geometry, "mat"))
+    assert not mesh.has_attribute(mitsuba_scene.TANGENT)
+    with_tangents = quad_geometry(MetallicRoughness(model="metallic_roughness"))
+    mesh = mitsuba_scene._mesh(with_tangents, with_tangents.meshes[0], mitsuba_scene._bsdf(with_tangents, "mat"))
+    assert mesh.has_attribute(mitsuba_scene.TANGENT) and mesh.has_attribute(mitsuba_scene.TANGENT_SIGN)
+
+
+# ------------------------------------------------------------------ KHR_texture_transform through _bitmap
+
+TRANSFORM = TextureSlot(image="test", offset=(0.25, -0.1), rotation=0.6, scale=(2.0, 0.5))
+
+
+def texture_transform_problems(bitmap=mitsuba_scene._bitmap, slot=TRANSFORM, size: int = 8) -> list[str]:
+    """A uv_matrix M (offset, rotation, scale) samples texel (i, j) at the (u, v) that M maps onto its centre."""
+    texels = np.zeros((size, size, 3), dtype=np.float32)
+    texels[..., 0] = np.arange(size * size).reshape(size, size) / (size * size)  # every texel its own value
+    texels[..., 1] = 0.5
+    m = np.array(slot.uv_matrix())
+    rows, cols = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
+    target = np.stack([(cols.ravel() + 0.5) / size, (rows.ravel() + 0.5) / size], axis=1)
+    uv = np.linalg.solve(m[:, :2], (target - m[:, 2]).T).T  # M (u, v, 1) = the texel's centre
+    texture = bitmap(texels, "repeat", slot.uv_matrix())
+    got = rgb(texture.eval(interaction(mi.Vector3f(0, 0, 1), len(uv), mi.Point2f(uv[:, 0], uv[:, 1]))))
+    want = texels.reshape(-1, 3)
+    if not np.allclose(got, want, atol=1e-4):
+        return [f"{np.sum(~np.all(np.isclose(got, want, atol=1e-4), axis=1))} of {len(uv)} texels sampled wrong"]
+    return []
+
+
+def test_texture_transform_samples_the_expected_texel():
+    assert texture_transform_problems() == []
+    assert texture_transform_problems(slot=TextureSlot(image="test", rotation=-2.0, scale=(-1.0, 3.0))) == []
+
+
+@pytest.mark.parametrize("broken", ["ignored", "transposed", "inverse"])
+def test_texture_transform_check_rejects(broken):
+    def bitmap(texels, wrap, uv_matrix):
+        m = np.vstack([np.array(uv_matrix), [0.0, 0.0, 1.0]])
+        transposed = m.copy()
+        transposed[:2, :2] = m[:2, :2].T  # the rotation the other way round
+        wrong = {"ignored": np.eye(3), "transposed": transposed, "inverse": np.linalg.inv(m)}[broken]
+        return mitsuba_scene._bitmap(texels, wrap, tuple(map(tuple, wrong[:2])))
+
+    assert texture_transform_problems(bitmap)
+
+
+def test_bsdf_samples_every_slot_through_its_own_transform():
+    """_bsdf hands each slot's uv_matrix to its bitmap: a base colour texture with a transform is the base
+    colour the transform says at a hit point."""
+    texels = np.zeros((2, 2, 3), dtype=np.float32)
+    texels[0, 0], texels[0, 1], texels[1, 0], texels[1, 1] = (0.9, 0, 0), (0, 0.9, 0), (0, 0, 0.9), (0.5, 0.5, 0.5)
+    shift = TextureSlot(image="test", offset=(0.5, 0.0))  # u + 0.5: the other column
+    material = MetallicRoughness(model="metallic_roughness", base_color_texture=shift, metallic=0.0, roughness=1.0)
+    geometry = quad_geometry(material, {"base_color": Texture(name="b", texels=texels, uv_matrix=shift.uv_matrix(),
+                                                              wrap="repeat")})
+    # uv of the hit (0.25, 0.25) at the quad's point (-0.5, 0.5): the transform reads texel (0, 1)
+    bsdf, _, si = intersect(geometry, np.array([[-0.5, 0.5, 1.0]]), np.array([[0.0, 0.0, -1.0]]))
+    assert rgb(si.bsdf().eval_diffuse_reflectance(si)) == pytest.approx(np.array([[0.0, 0.9, 0.0]]), abs=1e-5)
