@@ -724,3 +724,169 @@ def test_bsdf_samples_every_slot_through_its_own_transform():
     # uv of the hit (0.25, 0.25) at the quad's point (-0.5, 0.5): the transform reads texel (0, 1)
     bsdf, _, si = intersect(geometry, np.array([[-0.5, 0.5, 1.0]]), np.array([[0.0, 0.0, -1.0]]))
     assert rgb(si.bsdf().eval_diffuse_reflectance(si)) == pytest.approx(np.array([[0.0, 0.9, 0.0]]), abs=1e-5)
+
+
+# ------------------------------------------------------------------ the alpha test and the ambient albedo
+
+class AlphaIgnored(Plugin):
+    def eval_attribute_1(self, name, si, active=True):
+        return mi.Float(1.0)
+
+
+class EmissionTwice(Plugin):
+    def eval_attribute_3(self, name, si, active=True):
+        return 2.0 * Plugin.eval_attribute_3(self, name, si, active)
+
+
+for _cls in (AlphaIgnored, EmissionTwice):
+    BROKEN[_cls.__name__] = f"fxval_test_mr_{_cls.__name__.lower()}"
+    mi.register_bsdf(BROKEN[_cls.__name__], _factory(_cls))
+
+
+def alpha_problems(name: str) -> list[str]:
+    """Alpha 1 on the texture's left half and 0 on its right (cutoff 0.5, bilinear): the left of the quad exists,
+    the right is cut away, and rays pass through the cut part to what lies behind."""
+    alpha = np.zeros((4, 4), dtype=np.float32)
+    alpha[:, :2] = 1.0
+    material = MetallicRoughness(model="metallic_roughness", base_color_texture=SLOT, alpha_mode="MASK",
+                                 alpha_cutoff=0.5)
+    geometry = quad_geometry(material, {"base_color": Texture(name="b", texels=constant(0.5, 4), alpha=alpha)})
+    xs = np.array([-0.8, -0.3, 0.3, 0.8])
+    origins = np.column_stack([xs, np.zeros(4), np.ones(4)])
+    bsdf, scene, si = intersect(geometry, origins, np.tile([0.0, 0.0, -1.0], (4, 1)), name)
+    found = []
+    if not mitsuba_scene.has_alpha_test(scene):
+        found.append("has_alpha_test is False")
+    opacity = np.array(si.bsdf().eval_attribute_1(mitsuba_scene.OPACITY, si))
+    if not np.array_equal(opacity, [1.0, 1.0, 0.0, 0.0]):
+        found.append(f"opacity {opacity.tolist()} != [1, 1, 0, 0]")
+    ray = mi.Ray3f(mi.Point3f(*origins.T), mi.Vector3f(0.0, 0.0, -1.0))
+    hit = np.array(mitsuba_scene.first_surface(scene, ray, mi.Bool(True))[1])
+    if not np.array_equal(hit, [True, True, False, False]):
+        found.append(f"first_surface hits {hit.tolist()} != [True, True, False, False]")
+    return found
+
+
+def test_alpha_test():
+    assert alpha_problems(NAME) == []
+
+
+def test_alpha_check_rejects():
+    assert alpha_problems(BROKEN["AlphaIgnored"])
+
+
+def ambient_problems(name: str) -> list[str]:
+    """The albedo the ambient term sees (rule 5): c_diff x occlusion = base (1 - metallic) occlusion."""
+    found = []
+    for metallic, occlusion in ((0.25, 0.5), (0.0, 1.0), (1.0, 0.7), (0.6, 0.2)):
+        material = MetallicRoughness(model="metallic_roughness", base_color=(0.8, 0.6, 0.4),
+                                     metallic_roughness_texture=SLOT, occlusion_texture=SLOT)
+        geometry = quad_geometry(material, {"metallic_roughness": constant((0.0, 0.5, metallic)),
+                                            "occlusion": constant((occlusion, 0.9, 0.9))})
+        _, _, si = intersect(geometry, np.array([[0.1, 0.2, 1.0]]), np.array([[0.0, 0.0, -1.0]]), name)
+        got = rgb(si.bsdf().eval_diffuse_reflectance(si))[0]
+        want = np.array([0.8, 0.6, 0.4]) * (1 - metallic) * occlusion
+        if not np.allclose(got, want, rtol=1e-5, atol=1e-7):
+            found.append(f"metallic {metallic} occlusion {occlusion}: {np.round(got, 5).tolist()} != {want.tolist()}")
+    return found
+
+
+def test_ambient_albedo_is_c_diff_times_occlusion():
+    assert ambient_problems(NAME) == []
+
+
+@pytest.mark.parametrize("broken", ["AmbientWithoutOcclusion", "AmbientWithoutMetallic"])
+def test_ambient_check_rejects(broken):
+    assert ambient_problems(BROKEN[broken])
+
+
+# ------------------------------------------------------------------ emission and a render, by the direct integrator
+
+from fxval.reference.direct import INTEGRATOR as DIRECT  # noqa: E402
+from fxval.reference.direct import register as register_direct  # noqa: E402
+
+register_direct()
+RESOLUTION = (31, 31)  # an odd size: the centre pixel is centred on the camera's target
+CENTRE = (15, 15)
+SPOTS = [Spotlight(name="a", position=(0.6, 0.4, 2.0), target=(0.0, 0.0, 0.0), intensity=(8.0, 6.0, 4.0),
+                   cutoff_angle=60.0, beam_width=50.0),
+         Spotlight(name="b", position=(-1.0, -0.5, 1.5), target=(0.0, 0.0, 0.0), intensity=(2.0, 3.0, 5.0),
+                   cutoff_angle=60.0, beam_width=50.0)]
+CAMERA = ((0.3, -0.6, 3.0), (0.0, 0.0, 0.0))
+
+
+def render(geometry: SceneGeometry, plugin: str = NAME, integrator: str = DIRECT, spp: int = 16) -> np.ndarray:
+    with plugin_named(plugin):
+        d = mitsuba_scene.scene_dict(geometry, RESOLUTION, seed=0, integrator={"type": integrator})
+    return np.array(mi.render(mi.load_dict(d), spp=spp, seed=0), dtype=np.float64)[..., :3]
+
+
+def closed_form(material: MetallicRoughness, lights, camera=CAMERA) -> np.ndarray:
+    """f I cos / d^2 summed over the spotlights, at the quad's point the camera looks at (its target)."""
+    p = np.asarray(camera[1])
+    wi = _unit(np.asarray(camera[0]) - p)[None]
+    total = np.zeros(3)
+    for light in lights:
+        to_light = np.asarray(light.position) - p
+        f_cos = model_f(material.base_color, material.metallic, material.roughness, wi, _unit(to_light)[None])[0]
+        total += f_cos * np.asarray(light.intensity) / (to_light @ to_light)
+    return total
+
+
+def direct_problems(plugin: str = NAME, integrator: str = DIRECT) -> list[str]:
+    """The centre pixel of a quad under two spotlights is f I cos / d^2 of each, plus what the quad emits (once)."""
+    lit = MetallicRoughness(model="metallic_roughness", base_color=(0.7, 0.5, 0.3), metallic=0.5, roughness=0.4)
+    emitting = lit.model_copy(update={"emissive": (0.3, 0.2, 0.1)})
+    found = []
+    for material, lights, emitted in ((lit, SPOTS, 0.0), (emitting, [], 1.0), (emitting, SPOTS, 1.0)):
+        geometry = quad_geometry(material, lights=lights, camera=CAMERA, fov=10.0)
+        got = render(geometry, plugin, integrator)[CENTRE]
+        want = closed_form(material, lights) + emitted * np.asarray(material.emissive)
+        if not np.allclose(got, want, rtol=1e-3):
+            found.append(f"{len(lights)} lights, emissive {material.emissive}: centre pixel "
+                         f"{np.round(got, 5).tolist()} != {np.round(want, 5).tolist()}")
+    return found
+
+
+def test_direct_render_matches_the_closed_form_and_adds_emission_once():
+    assert direct_problems() == []
+
+
+def _emission_per_light(mi, dr):
+    """The direct integrator with the emission added once per spotlight instead of once."""
+    from fxval.reference.direct import _direct_all_lights
+
+    base = _direct_all_lights(mi, dr)
+
+    class EmissionPerLight(base):
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            result, valid, aovs = base.sample(self, scene, sampler, ray, medium, active)
+            si, ok = mitsuba_scene.first_surface(scene, ray, active)
+            for _ in range(len(scene.emitters()) - 1):
+                result += dr.select(ok, mitsuba_scene.emission(si, ray, ok), 0.0)
+            return result, valid, aovs
+
+    return EmissionPerLight
+
+
+mitsuba_scene.register_integrator("fxval_test_emission_per_light", _emission_per_light)
+
+
+@pytest.mark.parametrize("plugin,integrator", [("EmissionTwice", DIRECT), ("CosineOfIncident", DIRECT),
+                                               (None, "fxval_test_emission_per_light")])
+def test_direct_check_rejects(plugin, integrator):
+    assert direct_problems(NAME if plugin is None else BROKEN[plugin], integrator)
+
+
+def test_textured_material_renders_as_its_numbers():
+    """The same material through constant textures (base colour, metallic-roughness, occlusion, emissive) and
+    through its numbers renders the same image."""
+    numbers = MetallicRoughness(model="metallic_roughness", base_color=(0.7, 0.5, 0.3), metallic=0.5, roughness=0.4,
+                                emissive=(0.05, 0.1, 0.02))
+    textured = numbers.model_copy(update={"base_color_texture": SLOT, "metallic_roughness_texture": SLOT,
+                                          "occlusion_texture": SLOT, "emissive_texture": SLOT})
+    textures = {"base_color": constant((0.7, 0.5, 0.3)), "metallic_roughness": constant((0.0, 0.4, 0.5)),
+                "occlusion": constant((0.3, 0.3, 0.3)), "emissive": constant((0.05, 0.1, 0.02))}
+    a = render(quad_geometry(numbers, lights=SPOTS, camera=CAMERA, fov=10.0))
+    b = render(quad_geometry(textured, textures, lights=SPOTS, camera=CAMERA, fov=10.0))
+    assert np.allclose(a, b, rtol=1e-5, atol=1e-7)
