@@ -890,3 +890,22 @@ def test_textured_material_renders_as_its_numbers():
     a = render(quad_geometry(numbers, lights=SPOTS, camera=CAMERA, fov=10.0))
     b = render(quad_geometry(textured, textures, lights=SPOTS, camera=CAMERA, fov=10.0))
     assert np.allclose(a, b, rtol=1e-5, atol=1e-7)
+
+
+def test_ambient_occlusion_reference_sees_c_diff_times_occlusion():
+    """reference/ao on a lone quad (nothing occludes it): its ambient-lit colour and its albedo AOV are
+    ambient x base (1 - metallic) x occlusion."""
+    from fxval.reference.ao import REFERENCE as AO
+    from fxval.references import ReferenceJob
+    from fxval.scene.model import Ambient
+
+    material = MetallicRoughness(model="metallic_roughness", base_color=(0.7, 0.5, 0.3), metallic=0.5,
+                                 roughness=0.4, occlusion_texture=SLOT)
+    geometry = quad_geometry(material, {"occlusion": constant((0.5, 0.5, 0.5))}, camera=CAMERA, fov=10.0)
+    scene = geometry.scene.model_copy(update={"ambient": Ambient(radiance=(2.0, 1.0, 0.5))})
+    geometry = SceneGeometry(scene=scene, meshes=geometry.meshes, textures=geometry.textures, digest="test",
+                             materials=geometry.materials)
+    out = AO.prepare(ReferenceJob(geometry=geometry, resolution=(15, 15), params=dict(AO.defaults)))(0, 16)
+    albedo = np.array([0.7, 0.5, 0.3]) * 0.5 * 0.5
+    assert out["albedo"][7, 7] == pytest.approx(albedo, rel=1e-5)
+    assert out["color"][7, 7] == pytest.approx(albedo * [2.0, 1.0, 0.5], rel=1e-5)
