@@ -650,6 +650,30 @@ def test_normal_map_check_rejects(broken, case):
     assert normal_map_problems(BROKEN[broken], cases=[NORMAL_CASES[case]]), broken
 
 
+def test_sampling_around_a_mapped_normal():
+    """With a normal map, sample draws cosine-weighted around n' (turned to the viewer's side): its pdf is
+    pdf(wo), its weight eval / pdf, and its directions lie above n'."""
+    rng = np.random.default_rng(13)
+    for tangent, texel, scale, side in (NORMAL_CASES[2], NORMAL_CASES[4]):
+        material = MetallicRoughness(model="metallic_roughness", base_color=(0.6, 0.5, 0.4), metallic=0.3,
+                                     roughness=0.35, normal_texture=SLOT, normal_scale=scale)
+        n = 4096
+        wi = unit_vectors(rng, n)
+        wi[:, 2] = side * (np.abs(wi[:, 2]) + 0.05)
+        wi = _unit(wi)
+        targets = np.column_stack([rng.uniform(-0.9, 0.9, (n, 2)), np.zeros(n)])
+        _, _, si = intersect(quad_geometry(material, {"normal": constant(texel)}, tangent=tangent), targets + wi, -wi)
+        bsdf, ctx, u = si.bsdf(), mi.BSDFContext(), rng.random((3, n))
+        bs, weight = bsdf.sample(ctx, si, mi.Float(u[0]), mi.Point2f(u[1], u[2]))
+        f, pdf = rgb(bsdf.eval(ctx, si, bs.wo)), np.array(bsdf.pdf(ctx, si, bs.wo), dtype=np.float64)
+        wo = np.stack([np.array(c) for c in si.to_world(bs.wo)], axis=1)
+        n_side = expected_normal(tangent, texel, scale, side)
+        assert np.all(wo @ n_side > -1e-6)
+        assert np.allclose(np.array(bs.pdf), pdf, rtol=1e-5)
+        assert np.allclose(rgb(weight), f / pdf[:, None], rtol=1e-4, atol=1e-6)
+        assert np.mean(np.any(rgb(weight) > 0, axis=1)) > 0.5  # most samples light up
+
+
 def test_normal_scale_zero_is_the_unperturbed_normal():
     rng = np.random.default_rng(12)
     wi, wo = _unit(rng.normal(size=(500, 3)) + [0, 0, 2]), unit_vectors(rng, 500)
