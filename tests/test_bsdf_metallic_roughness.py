@@ -860,7 +860,7 @@ def closed_form(material: MetallicRoughness, lights, camera=CAMERA) -> np.ndarra
 def direct_problems(plugin: str = NAME, integrator: str = DIRECT) -> list[str]:
     """The centre pixel of a quad under two spotlights is f I cos / d^2 of each, plus what the quad emits (once)."""
     lit = MetallicRoughness(model="metallic_roughness", base_color=(0.7, 0.5, 0.3), metallic=0.5, roughness=0.4)
-    emitting = lit.model_copy(update={"emissive": (0.3, 0.2, 0.1)})
+    emitting = lit.model_copy(update={"emissive": (3.0, 2.0, 0.1)})  # above 1: KHR_materials_emissive_strength
     found = []
     for material, lights, emitted in ((lit, SPOTS, 0.0), (emitting, [], 1.0), (emitting, SPOTS, 1.0)):
         geometry = quad_geometry(material, lights=lights, camera=CAMERA, fov=10.0)

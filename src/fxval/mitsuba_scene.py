@@ -12,7 +12,7 @@ import numpy as np
 
 from fxval.mitsuba_env import mitsuba
 from fxval.scene.geometry import SceneGeometry
-from fxval.scene.model import is_metallic_roughness, slot_key
+from fxval.scene.model import TEXTURE_SLOTS, is_metallic_roughness, slot_key
 
 BSDF_NAME = "fxval_blinn_phong"
 PHONG_BSDF_NAME = "fxval_phong"  # the same materials read as reflection-vector Phong
@@ -83,8 +83,7 @@ def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
     textures read from ``geometry.textures[slot_key(material_name, slot)]`` (factors already applied)."""
     mi = mitsuba()
     mat = geometry.material(material_name)
-    textures = {slot: geometry.textures.get(slot_key(material_name, slot)) for slot in
-                ("base_color", "metallic_roughness", "normal", "occlusion", "emissive")}
+    textures = {slot: geometry.textures.get(slot_key(material_name, slot)) for slot in TEXTURE_SLOTS}
     base = textures["base_color"]
     d = {"type": METALLIC_ROUGHNESS_BSDF_NAME,
          "base_color": _texture_bitmap(base) if base is not None else mi.load_dict(
@@ -102,7 +101,8 @@ def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
     if textures["emissive"] is not None:
         d["emissive"] = _texture_bitmap(textures["emissive"])
     elif any(mat.emissive):
-        d["emissive"] = mi.load_dict({"type": "rgb", "value": list(mat.emissive)})
+        # "srgb" unbounded: radiance may exceed 1 ("rgb" refuses a reflectance above 1)
+        d["emissive"] = mi.load_dict({"type": "srgb", "color": [float(c) for c in mat.emissive], "unbounded": True})
     return mi.load_dict(d)
 
 
