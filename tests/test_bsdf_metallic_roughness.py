@@ -197,9 +197,9 @@ class TangentNotOrthogonalised(Plugin):
     """The interpolated tangent used as it is (not made orthogonal to n first)."""
 
     def _tangent_frame(self, si, active):
-        t = dr.normalize(si.to_local(si.shape.eval_attribute_3(mitsuba_scene.TANGENT, si, active)))
-        sign = dr.select(si.shape.eval_attribute_1(mitsuba_scene.TANGENT_SIGN, si, active) >= 0.0, 1.0, -1.0)
-        return t, sign * dr.cross(mi.Vector3f(0.0, 0.0, 1.0), t)
+        t4, _ = self._interpolated_tangent(si, active)
+        t = dr.normalize(si.to_local(mi.Vector3f(t4.x, t4.y, t4.z)))
+        return t, dr.select(t4.w >= 0.0, 1.0, -1.0) * dr.cross(mi.Vector3f(0.0, 0.0, 1.0), t)
 
 
 class NormalScaleOnAll(Plugin):
@@ -672,6 +672,66 @@ def test_sampling_around_a_mapped_normal():
         assert np.allclose(np.array(bs.pdf), pdf, rtol=1e-5)
         assert np.allclose(rgb(weight), f / pdf[:, None], rtol=1e-4, atol=1e-6)
         assert np.mean(np.any(rgb(weight) > 0, axis=1)) > 0.5  # most samples light up
+
+
+class FirstVertexTangent(Plugin):
+    """The tangent of the triangle's first vertex, not interpolated."""
+
+    def _interpolated_tangent(self, si, active):
+        first_face, size, positions, faces, tangents = self._tangent_buffers()
+        shape_id = dr.reinterpret_array(mi.UInt32, si.shape)
+        base = dr.gather(mi.UInt32, first_face, shape_id, active & (shape_id < size))
+        known = active & (base > 0)
+        i0 = dr.gather(mi.UInt32, faces, 3 * (base - 1 + si.prim_index), known)
+        return dr.gather(mi.Vector4f, tangents, i0, known), known
+
+
+BROKEN["FirstVertexTangent"] = "fxval_test_mr_firstvertextangent"
+mi.register_bsdf(BROKEN["FirstVertexTangent"], _factory(FirstVertexTangent))
+
+
+def interpolated_tangent_problems(name: str, n: int = 3000) -> list[str]:
+    """Two meshes share a normal-mapped material (as scene_dict builds them): at every hit, the tangent the
+    plugin interpolates is the mesh's ``vertex_tangent`` attribute as Mitsuba interpolates it, and its w
+    the attribute ``vertex_tangent_sign``'s."""
+    rng = np.random.default_rng(21)
+    material = MetallicRoughness(model="metallic_roughness", normal_texture=SLOT)
+    quads = []
+    for k, shift in enumerate((-1.5, 1.5)):
+        q = quad_mesh()
+        tangents = np.column_stack([rng.normal(size=(4, 3)), np.where(rng.random(4) < 0.5, -1.0, 1.0)])
+        quads.append(TriangleMesh(name=f"q{k}", material="mat", positions=q.positions + np.float32([shift, 0, 0]),
+                                  normals=q.normals, uvs=q.uvs, indices=q.indices, tangents=tangents.astype(np.float32)))
+    geometry = quad_geometry(material, {"normal": constant((0.6, 0.4, 0.9))})
+    geometry = SceneGeometry(scene=geometry.scene, meshes=tuple(quads), textures=geometry.textures, digest="test",
+                             materials=geometry.materials)
+    with plugin_named(name):
+        d = mitsuba_scene.scene_dict(geometry, (8, 8), seed=0, integrator={"type": DIRECT})
+    scene = mi.load_dict(d)
+    origins = np.column_stack([rng.uniform(-2.45, 2.45, n), rng.uniform(-0.95, 0.95, n), np.ones(n)])
+    origins = origins[np.abs(np.abs(origins[:, 0]) - 1.5) < 0.95]
+    si = scene.ray_intersect(mi.Ray3f(mi.Point3f(*origins.T), mi.Vector3f(0.0, 0.0, -1.0)))
+    assert np.all(np.array(si.is_valid()))
+    bsdf = d["mesh_0"].bsdf()
+    assert d["mesh_1"].bsdf() is bsdf, "the meshes do not share their material's BSDF"
+    t4, known = bsdf._interpolated_tangent(si, mi.Bool(True))
+    got = np.stack([np.array(c) for c in (t4.x, t4.y, t4.z, t4.w)], axis=1)
+    want = np.column_stack([np.stack([np.array(c) for c in si.shape.eval_attribute_3(mitsuba_scene.TANGENT, si)],
+                                     axis=1), np.array(si.shape.eval_attribute_1(mitsuba_scene.TANGENT_SIGN, si))])
+    found = []
+    if not np.all(np.array(known)):
+        found.append("the plugin does not know the tangents of a mesh drawn with it")
+    if not np.allclose(got, want, atol=1e-5):
+        found.append(f"interpolated tangents differ from the mesh attribute's by up to {np.max(np.abs(got - want)):.3g}")
+    return found
+
+
+def test_tangents_are_interpolated_as_the_mesh_attribute():
+    assert interpolated_tangent_problems(NAME) == []
+
+
+def test_tangent_check_rejects():
+    assert interpolated_tangent_problems(BROKEN["FirstVertexTangent"])
 
 
 def test_normal_scale_zero_is_the_unperturbed_normal():

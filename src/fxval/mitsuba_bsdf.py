@@ -8,8 +8,10 @@ derive from that variant's ``mi.BSDF``.
 
 from __future__ import annotations
 
+import numpy as np
+
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import EMISSION, OPACITY, TANGENT, TANGENT_SIGN
+from fxval.mitsuba_scene import EMISSION, OPACITY
 from fxval.scene.model import MIN_ROUGHNESS
 
 mi = mitsuba()  # first: it sets up the libLLVM that Dr.Jit loads
@@ -137,9 +139,11 @@ class MetallicRoughnessBSDF(mi.BSDF):
 
     Computed in the shading frame of the interpolated normal n (Mitsuba's ``sh_frame``), which is the
     world-space arithmetic of the contract's rules rotated: with a normal map, t = the mesh's interpolated
-    ``vertex_tangent`` made orthogonal to n, b = sign(``vertex_tangent_sign``) n x t, n' = normalize(t c.x +
-    b c.y + n c.z) for c = 2 texel - 1 with c.xy scaled by ``normal_scale``; n' is turned over where the
-    viewer is behind n (two-sided), and the BRDF is evaluated on it: zero unless n'.l > 0 and n'.v > 0.
+    tangent (xyz) made orthogonal to n, b = sign(w) n x t, n' = normalize(t c.x + b c.y + n c.z) for
+    c = 2 texel - 1 with c.xy scaled by ``normal_scale``; n' is turned over where the viewer is behind n
+    (two-sided), and the BRDF is evaluated on it: zero unless n'.l > 0 and n'.v > 0. The tangents are those
+    ``fxval.mitsuba_scene._mesh`` hands over (:meth:`add_tangents`, the same as the mesh's ``vertex_tangent``
+    and ``vertex_tangent_sign`` attributes); where the plugin has none for a mesh, t is the frame's own.
 
     Sampling is cosine-weighted around n' (the references evaluate the BRDF only against delta lights; this
     stays unbiased for any integrator).
@@ -149,14 +153,18 @@ class MetallicRoughnessBSDF(mi.BSDF):
         mi.BSDF.__init__(self, props)
         self.base_color = props.get_texture("base_color")
         self.alpha = props.get_texture("alpha") if "alpha" in props else None
-        self.alpha_cutoff = float(props.get("alpha_cutoff", 0.0))
         self.metallic_roughness = props.get_texture("metallic_roughness") if "metallic_roughness" in props else None
-        self.metallic = mi.Float(float(props.get("metallic", 1.0)))
-        self.roughness = mi.Float(float(props.get("roughness", 1.0)))
+        # Numbers are opaque, not literals: materials that differ only in them share one compiled callable
+        # (Dr.Jit merges identical ones; a scene of 100 materials would otherwise compile 100 of them).
+        self.alpha_cutoff = dr.opaque(mi.Float, float(props.get("alpha_cutoff", 0.0)))
+        self.metallic = dr.opaque(mi.Float, float(props.get("metallic", 1.0)))
+        self.roughness = dr.opaque(mi.Float, float(props.get("roughness", 1.0)))
         self.normal = props.get_texture("normal") if "normal" in props else None
-        self.normal_scale = mi.Float(float(props.get("normal_scale", 1.0)))
+        self.normal_scale = dr.opaque(mi.Float, float(props.get("normal_scale", 1.0)))
         self.occlusion = props.get_texture("occlusion") if "occlusion" in props else None
         self.emissive = props.get_texture("emissive") if "emissive" in props else None
+        self._tangent_meshes: list = []  # add_tangents
+        self._tangent_data = None
         self.m_flags = (
             mi.BSDFFlags.DiffuseReflection
             | mi.BSDFFlags.GlossyReflection
@@ -173,16 +181,70 @@ class MetallicRoughnessBSDF(mi.BSDF):
         mr = self.metallic_roughness.eval(si, active)
         return mr.z, mr.y
 
+    def add_tangents(self, shape, positions, indices, tangents) -> None:
+        """The tangent frame of a mesh ``shape`` drawn with this material (``fxval.mitsuba_scene._mesh``):
+        its world-space vertex positions (N, 3), triangles (M, 3) and tangents (N, 4: xyz, w the sign).
+
+        The BSDF interpolates the tangents itself, from its own copies, rather than through the shape's
+        ``vertex_tangent`` attribute: ``si.shape.eval_attribute_3`` inside a BSDF is a call nested in the
+        call of every BSDF, which Dr.Jit records for every shape of the scene in every material's trace
+        (100 materials on 100 meshes: a 230,000-operation kernel and 40 s of compilation a render)."""
+        shape_id = int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))[0])
+        self._tangent_meshes.append((shape_id, np.asarray(positions, np.float32), np.asarray(indices, np.uint32),
+                                     np.asarray(tangents, np.float32)))
+        self._tangent_data = None
+
+    def _tangent_buffers(self):
+        if self._tangent_data is None and self._tangent_meshes:
+            ids = [m[0] for m in self._tangent_meshes]
+            first_face = np.zeros(max(ids) + 1, dtype=np.uint32)  # by shape id: 1 + its first face, 0: none
+            positions, faces, tangents, vertices, count = [], [], [], 0, 0
+            for shape_id, p, f, t in self._tangent_meshes:
+                first_face[shape_id] = count + 1
+                positions.append(p)
+                faces.append(f + np.uint32(vertices))
+                tangents.append(t)
+                vertices, count = vertices + len(p), count + len(f)
+            # The table's size is opaque, not a literal: materials that differ only in their data share one
+            # compiled callable (Dr.Jit merges identical ones), whatever their meshes.
+            self._tangent_data = (mi.UInt32(first_face), dr.opaque(mi.UInt32, len(first_face)),
+                                  mi.Float(np.concatenate(positions).ravel()),
+                                  mi.UInt32(np.concatenate(faces).ravel()), mi.Float(np.concatenate(tangents).ravel()))
+        return self._tangent_data
+
+    def _interpolated_tangent(self, si, active):
+        """The tangent (xyz, w) of the mesh at si, interpolated with the barycentric coordinates of si.p in
+        its triangle, and where the BSDF knows the shape's tangents."""
+        first_face, size, positions, faces, tangents = self._tangent_buffers()
+        shape_id = dr.reinterpret_array(mi.UInt32, si.shape)
+        base = dr.gather(mi.UInt32, first_face, shape_id, active & (shape_id < size))
+        known = active & (base > 0)
+        face = base - 1 + si.prim_index
+        index = [dr.gather(mi.UInt32, faces, 3 * face + k, known) for k in range(3)]
+        p0, p1, p2 = (dr.gather(mi.Point3f, positions, i, known) for i in index)
+        du, dv, rel = p1 - p0, p2 - p0, si.p - p0
+        d00, d01, d11 = dr.dot(du, du), dr.dot(du, dv), dr.dot(dv, dv)
+        d20, d21 = dr.dot(rel, du), dr.dot(rel, dv)
+        inv = dr.rcp(d00 * d11 - d01 * d01)
+        b1, b2 = (d11 * d20 - d01 * d21) * inv, (d00 * d21 - d01 * d20) * inv
+        t0, t1, t2 = (dr.gather(mi.Vector4f, tangents, i, known) for i in index)
+        return (1.0 - b1 - b2) * t0 + b1 * t1 + b2 * t2, known
+
     def _tangent_frame(self, si, active):
         """t and b of the normal map in the shading frame: the mesh's interpolated tangent made orthogonal to n,
         and sign(w) n x t."""
-        t_i = si.to_local(si.shape.eval_attribute_3(TANGENT, si, active))
-        sign = dr.select(si.shape.eval_attribute_1(TANGENT_SIGN, si, active) >= 0.0, 1.0, -1.0)
+        if self._tangent_buffers() is None:
+            t_i, sign, known = mi.Vector3f(1.0, 0.0, 0.0), mi.Float(1.0), mi.Bool(False)
+        else:
+            t4, known = self._interpolated_tangent(si, active)
+            t_i = si.to_local(mi.Vector3f(t4.x, t4.y, t4.z))
+            sign = dr.select(t4.w >= 0.0, 1.0, -1.0)
         t = mi.Vector3f(t_i.x, t_i.y, 0.0)  # t_i - n (n . t_i), n = z
         length2 = dr.squared_norm(t)
         # A mesh without tangents (or a degenerate one) falls back on the frame's own first axis.
-        t = dr.select(length2 > 1e-20, t * dr.rsqrt(dr.maximum(length2, 1e-20)), mi.Vector3f(1.0, 0.0, 0.0))
-        return t, sign * mi.Vector3f(-t.y, t.x, 0.0)  # b = s n x t
+        ok = known & (length2 > 1e-20)
+        t = dr.select(ok, t * dr.rsqrt(dr.maximum(length2, 1e-20)), mi.Vector3f(1.0, 0.0, 0.0))
+        return t, dr.select(ok, sign, 1.0) * mi.Vector3f(-t.y, t.x, 0.0)  # b = s n x t
 
     def shading_normal(self, si, active=True):
         """n' in the shading frame (rule 2), before the two-sided flip: (0, 0, 1) without a normal map."""

@@ -213,6 +213,8 @@ def _mesh(geometry: SceneGeometry, tri, bsdf):
         tangents = np.asarray(tri.tangents, dtype=np.float32)
         mesh.add_attribute(TANGENT, 3, mi.Float(np.ascontiguousarray(tangents[:, :3]).ravel()))
         mesh.add_attribute(TANGENT_SIGN, 1, mi.Float(np.ascontiguousarray(tangents[:, 3])))
+        if getattr(bsdf, "normal", None) is not None:  # a normal-mapped metallic-roughness material
+            bsdf.add_tangents(mesh, tri.positions, tri.indices, tangents)
     return mesh
 
 
