@@ -200,7 +200,8 @@ def scaled_scene(scene: dict, factor: float) -> dict:
 
 
 def _bumps_normal_map(rng, size: int = 128) -> np.ndarray:
-    """A tangent-space normal map (uint8 RGB) of smooth bumps: the gradient of a sum of random waves."""
+    """A tangent-space normal map (uint8 RGB) of smooth bumps: the gradient of a sum of random waves, tilting
+    the normal by at most 10-20 degrees (a brick or plaster map's range away from its edges)."""
     y, x = np.mgrid[0:size, 0:size] / size
     dx, dy = np.zeros((size, size)), np.zeros((size, size))
     for _ in range(4):
@@ -208,6 +209,9 @@ def _bumps_normal_map(rng, size: int = 128) -> np.ndarray:
         phase, amplitude = rng.uniform(0, 2 * math.pi), rng.uniform(0.05, 0.15)
         wave = np.cos(2 * math.pi * (fx * x + fy * y) + phase) * amplitude * 2 * math.pi
         dx, dy = dx + fx * wave, dy + fy * wave
+    steepest = float(np.max(np.hypot(dx, dy)))
+    slope = math.tan(math.radians(rng.uniform(10.0, 20.0))) / max(steepest, 1e-12)
+    dx, dy = dx * slope, dy * slope
     n = np.stack([-dx, dy, np.ones_like(dx)], axis=-1)  # +Y is up the image (the map's convention)
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
     return np.round((n * 0.5 + 0.5) * 255).astype(np.uint8)
