@@ -186,7 +186,7 @@ def metal_rough_spheres(folder: Path) -> tuple[Path, dict]:
     """Nine spheres (radius 0.4, 1 m apart) in a grid: metallic varies along X, roughness along Y; factors
     only, no textures. Answers: each sphere's material values, at the point nearest the camera."""
     g = Gltf("spheres")
-    positions, faces, normals = _sphere(0.4)
+    positions, faces, normals = _sphere(0.4, rings=48, segments=96)  # facets finer than a lobe
     points = {}
     for i, metallic in enumerate(SPHERE_METALLIC):
         for j, roughness in enumerate(SPHERE_ROUGHNESS):
