@@ -60,7 +60,7 @@ def describe(geometry) -> list[str]:
         kind = "texture" if name in geometry.textures else f"albedo {_vec(mat.albedo)}"
         lines.append(f"  {name}: Blinn-Phong, {kind}, specular {_vec(mat.specular)}, exponent {mat.exponent:.4g}{alpha}")
     if geometry.notes:
-        lines.append(f"not used by fxval: {len(geometry.notes)} kinds")
+        lines.append(f"not used by fxval: {len(geometry.notes)} kind{'s' if len(geometry.notes) > 1 else ''}")
         lines += [f"  {note.line.removeprefix('fxval: warning: ')}" for note in geometry.notes]
     lines.append(f"textures: {len(geometry.textures)}")
     for name, tex in sorted(geometry.textures.items()):
