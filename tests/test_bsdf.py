@@ -33,7 +33,7 @@ if mi.variant().startswith("scalar"):  # the checks run on arrays of directions,
 
 from mitsuba.chi2 import BSDFAdapter, ChiSquareTest, SphericalDomain
 
-mitsuba_scene._register_bsdf()
+mitsuba_scene.register_bsdfs()
 NAME = mitsuba_scene.BSDF_NAME
 
 # (albedo, specular, exponent): pure Lambert, the scenes' kind of material, a tight lobe over a dark base.

@@ -9,7 +9,7 @@
   dielectric is the (1 - F)-weighted albedo of its closed form;
 - reciprocity and two-sidedness on the shading normal;
 - the normal map (rule 2 of the shared contract: tangent frame from the mesh's attributes, normal_scale),
-  KHR_texture_transform through ``_bitmap``, the alpha test, the ambient albedo (c_diff x occlusion);
+  KHR_texture_transform through ``bitmap_texture``, the alpha test, the ambient albedo (c_diff x occlusion);
 - the direct integrator adds emission once, at the surface the camera sees, and a tiny render of a quad
   under a spotlight equals f I cos / d^2 at its centre pixel.
 
@@ -40,7 +40,7 @@ if mi.variant().startswith("scalar"):  # the checks run on arrays of directions,
 
 from mitsuba.chi2 import BSDFAdapter, ChiSquareTest, SphericalDomain
 
-mitsuba_scene._register_bsdf()
+mitsuba_scene.register_bsdfs()
 NAME = mitsuba_scene.METALLIC_ROUGHNESS_BSDF_NAME
 
 # (base colour, metallic, roughness)
@@ -313,8 +313,8 @@ GRID = [(b, m, r) for b in GRID_BASES for m in (0.0, 0.5, 1.0) for r in (0.0, 0.
 def grid_bsdf(name: str):
     base = np.array([[b for b, _, _ in GRID]], dtype=np.float32)
     mr = np.array([[(0.0, r, m) for _, m, r in GRID]], dtype=np.float32)
-    return mi.load_dict({"type": name, "base_color": mitsuba_scene._bitmap(base, "clamp"),
-                         "metallic_roughness": mitsuba_scene._bitmap(mr, "clamp")})
+    return mi.load_dict({"type": name, "base_color": mitsuba_scene.bitmap_texture(base, "clamp"),
+                         "metallic_roughness": mitsuba_scene.bitmap_texture(mr, "clamp")})
 
 
 def eval_pairs(n: int, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -540,7 +540,7 @@ def test_sidedness_check_rejects():
 # ------------------------------------------------------------------ scenes built as fxval builds them
 
 class plugin_named:
-    """Within it, ``mitsuba_scene._bsdf`` builds metallic-roughness materials with the plugin ``name``."""
+    """Within it, ``mitsuba_scene.material_bsdf`` builds metallic-roughness materials with the plugin ``name``."""
 
     def __init__(self, name: str):
         self.name = name
@@ -580,11 +580,11 @@ SLOT = TextureSlot(image="test")
 
 
 def intersect(geometry: SceneGeometry, origins: np.ndarray, directions: np.ndarray, plugin: str = NAME):
-    """The plugin object of the quad (built by _bsdf, on the mesh _mesh makes), the loaded scene, and the
+    """The plugin object of the quad (built by material_bsdf, on the mesh mesh_shape makes), the loaded scene, and the
     interactions of the rays."""
     with plugin_named(plugin):
-        bsdf = mitsuba_scene._bsdf(geometry, "mat")
-    scene = mi.load_dict({"type": "scene", "quad": mitsuba_scene._mesh(geometry, geometry.meshes[0], bsdf)})
+        bsdf = mitsuba_scene.material_bsdf(geometry, "mat")
+    scene = mi.load_dict({"type": "scene", "quad": mitsuba_scene.mesh_shape(geometry, geometry.meshes[0], bsdf)})
     ray = mi.Ray3f(mi.Point3f(*origins.T), mi.Vector3f(*directions.T))
     si = scene.ray_intersect(ray)
     assert np.all(np.array(si.is_valid())), "a test ray missed the quad"
@@ -750,19 +750,19 @@ def test_normal_scale_zero_is_the_unperturbed_normal():
 
 def test_a_mesh_without_tangents_has_no_tangent_attributes():
     geometry = quad_geometry(MetallicRoughness(model="metallic_roughness"), tangent=None)
-    mesh = mitsuba_scene._mesh(geometry, geometry.meshes[0], mitsuba_scene._bsdf(geometry, "mat"))
+    mesh = mitsuba_scene.mesh_shape(geometry, geometry.meshes[0], mitsuba_scene.material_bsdf(geometry, "mat"))
     assert not mesh.has_attribute(mitsuba_scene.TANGENT)
     with_tangents = quad_geometry(MetallicRoughness(model="metallic_roughness"))
-    mesh = mitsuba_scene._mesh(with_tangents, with_tangents.meshes[0], mitsuba_scene._bsdf(with_tangents, "mat"))
+    mesh = mitsuba_scene.mesh_shape(with_tangents, with_tangents.meshes[0], mitsuba_scene.material_bsdf(with_tangents, "mat"))
     assert mesh.has_attribute(mitsuba_scene.TANGENT) and mesh.has_attribute(mitsuba_scene.TANGENT_SIGN)
 
 
-# ------------------------------------------------------------------ KHR_texture_transform through _bitmap
+# ------------------------------------------------------------------ KHR_texture_transform through bitmap_texture
 
 TRANSFORM = TextureSlot(image="test", offset=(0.25, -0.1), rotation=0.6, scale=(2.0, 0.5))
 
 
-def texture_transform_problems(bitmap=mitsuba_scene._bitmap, slot=TRANSFORM, size: int = 8) -> list[str]:
+def texture_transform_problems(bitmap=mitsuba_scene.bitmap_texture, slot=TRANSFORM, size: int = 8) -> list[str]:
     """A uv_matrix M (offset, rotation, scale) samples texel (i, j) at the (u, v) that M maps onto its centre."""
     texels = np.zeros((size, size, 3), dtype=np.float32)
     texels[..., 0] = np.arange(size * size).reshape(size, size) / (size * size)  # every texel its own value
@@ -791,13 +791,13 @@ def test_texture_transform_check_rejects(broken):
         transposed = m.copy()
         transposed[:2, :2] = m[:2, :2].T  # the rotation the other way round
         wrong = {"ignored": np.eye(3), "transposed": transposed, "inverse": np.linalg.inv(m)}[broken]
-        return mitsuba_scene._bitmap(texels, wrap, tuple(map(tuple, wrong[:2])))
+        return mitsuba_scene.bitmap_texture(texels, wrap, tuple(map(tuple, wrong[:2])))
 
     assert texture_transform_problems(bitmap)
 
 
 def test_bsdf_samples_every_slot_through_its_own_transform():
-    """_bsdf hands each slot's uv_matrix to its bitmap: a base colour texture with a transform is the base
+    """material_bsdf hands each slot's uv_matrix to its bitmap: a base colour texture with a transform is the base
     colour the transform says at a hit point."""
     texels = np.zeros((2, 2, 3), dtype=np.float32)
     texels[0, 0], texels[0, 1], texels[1, 0], texels[1, 1] = (0.9, 0, 0), (0, 0.9, 0), (0, 0, 0.9), (0.5, 0.5, 0.5)
@@ -938,9 +938,9 @@ def test_direct_render_matches_the_closed_form_and_adds_emission_once():
 
 def _emission_per_light(mi, dr):
     """The direct integrator with the emission added once per spotlight instead of once."""
-    from fxval.reference.direct import _direct_all_lights
+    from fxval.reference.direct import define_direct_all_lights
 
-    base = _direct_all_lights(mi, dr)
+    base = define_direct_all_lights(mi, dr)
 
     class EmissionPerLight(base):
         def sample(self, scene, sampler, ray, medium=None, active=True):

@@ -287,15 +287,15 @@ def test_the_assets_scenes_have_no_materials_table(tmp_path):
 
 
 def test_mirrored_tangents_flip_their_sign_and_follow_the_mirror():
-    from fxval.scene.gltf import _tangents
+    from fxval.scene.gltf import file_tangents
 
     raw = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 2.0, 0.0, -1.0]])
     mirror = np.diag([-1.0, 1.0, 1.0])
-    out = _tangents(raw, mirror, -1.0)
+    out = file_tangents(raw, mirror, -1.0)
     assert out.tolist() == [[-1.0, 0.0, 0.0, -1.0], [0.0, 1.0, 0.0, 1.0]]
-    assert _tangents(np.array([[0.0, 0.0, 0.0, 1.0]]), np.identity(3), 1.0) is None
+    assert file_tangents(np.array([[0.0, 0.0, 0.0, 1.0]]), np.identity(3), 1.0) is None
     turn = np.array([[math.cos(1.0), -math.sin(1.0), 0.0], [math.sin(1.0), math.cos(1.0), 0.0], [0.0, 0.0, 1.0]])
-    assert _tangents(raw[:1], 3.0 * turn, 27.0)[0, :3] == pytest.approx([math.cos(1.0), math.sin(1.0), 0.0])
+    assert file_tangents(raw[:1], 3.0 * turn, 27.0)[0, :3] == pytest.approx([math.cos(1.0), math.sin(1.0), 0.0])
 
 
 def test_an_extension_name_of_braces_is_one_warning_line(tmp_path, capfd):

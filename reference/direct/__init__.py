@@ -25,7 +25,7 @@ from fxval.references import ReferenceJob, ReferenceProduct
 INTEGRATOR = "fxval_direct_all_lights"
 
 
-def _direct_all_lights(mi, dr):
+def define_direct_all_lights(mi, dr):
     class DirectAllLights(mi.SamplingIntegrator):
         def __init__(self, props):
             mi.SamplingIntegrator.__init__(self, props)
@@ -58,7 +58,7 @@ def _direct_all_lights(mi, dr):
 
 
 # Registers the integrator once per process (bloom and thinlens render their images with it too).
-register = partial(register_integrator, INTEGRATOR, _direct_all_lights)
+register = partial(register_integrator, INTEGRATOR, define_direct_all_lights)
 
 
 def prepare(job: ReferenceJob):

@@ -19,7 +19,7 @@ import numpy as np
 
 from fxval.files import atomic_write_bytes
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import _bsdf, _mesh, _register_bsdf, light_dicts, sensor_dict
+from fxval.mitsuba_scene import material_bsdf, mesh_shape, register_bsdfs, light_dicts, sensor_dict
 from fxval.references import ReferenceJob, ReferenceProduct
 
 
@@ -49,7 +49,7 @@ def fur_geometry(geometry, preset_name: str | None):
 
 def prepare(job: ReferenceJob):
     mi = mitsuba()
-    _register_bsdf()
+    register_bsdfs()
     if job.params["strand_bsdf"] not in ("diffuse", "hair"):
         from fxval.errors import InputError
 
@@ -77,7 +77,7 @@ def prepare(job: ReferenceJob):
                 d["ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": ambient}}
         black = mi.load_dict({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}})
         for i, tri in enumerate(parts):
-            d[f"mesh_{i}"] = _mesh(geometry, tri, black if coverage else _bsdf(geometry, tri.material))
+            d[f"mesh_{i}"] = mesh_shape(geometry, tri, black if coverage else material_bsdf(geometry, tri.material))
         for k, (path, colour) in enumerate(files):
             albedo = [1.0, 1.0, 1.0] if coverage else [float(c) for c in colour]
             bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}}

@@ -142,7 +142,7 @@ class MetallicRoughnessBSDF(mi.BSDF):
     tangent (xyz) made orthogonal to n, b = sign(w) n x t, n' = normalize(t c.x + b c.y + n c.z) for
     c = 2 texel - 1 with c.xy scaled by ``normal_scale``; n' is turned over where the viewer is behind n
     (two-sided), and the BRDF is evaluated on it: zero unless n'.l > 0 and n'.v > 0. The tangents are those
-    ``fxval.mitsuba_scene._mesh`` hands over (:meth:`add_tangents`, the same as the mesh's ``vertex_tangent``
+    ``fxval.mitsuba_scene.mesh_shape`` hands over (:meth:`add_tangents`, the same as the mesh's ``vertex_tangent``
     and ``vertex_tangent_sign`` attributes); where the plugin has none for a mesh, t is the frame's own.
 
     Sampling is cosine-weighted around n' (the references evaluate the BRDF only against delta lights; this
@@ -182,7 +182,7 @@ class MetallicRoughnessBSDF(mi.BSDF):
         return mr.z, mr.y
 
     def add_tangents(self, shape, positions, indices, tangents) -> None:
-        """The tangent frame of a mesh ``shape`` drawn with this material (``fxval.mitsuba_scene._mesh``):
+        """The tangent frame of a mesh ``shape`` drawn with this material (``fxval.mitsuba_scene.mesh_shape``):
         its world-space vertex positions (N, 3), triangles (M, 3) and tangents (N, 4: xyz, w the sign).
 
         The BSDF interpolates the tangents itself, from its own copies, rather than through the shape's

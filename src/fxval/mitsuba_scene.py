@@ -20,7 +20,7 @@ METALLIC_ROUGHNESS_BSDF_NAME = "fxval_metallic_roughness"  # glTF's materials (f
 _REGISTERED = False
 
 
-def _register_bsdf() -> None:
+def register_bsdfs() -> None:
     """Register the material model's BSDF plugins (:mod:`fxval.mitsuba_bsdf`) once per process."""
     global _REGISTERED
     if _REGISTERED:
@@ -61,7 +61,7 @@ def first_surface(scene, ray, active):
 IDENTITY_UV = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
 
-def _bitmap(texels: np.ndarray, wrap: str, uv_matrix=IDENTITY_UV):
+def bitmap_texture(texels: np.ndarray, wrap: str, uv_matrix=IDENTITY_UV):
     """A bilinear bitmap texture of ``texels``, sampled at ``uv_matrix`` (u, v, 1) (a Texture's ``uv_matrix``:
     KHR_texture_transform, as Mitsuba's ``to_uv``)."""
     mi = mitsuba()
@@ -75,7 +75,7 @@ def _bitmap(texels: np.ndarray, wrap: str, uv_matrix=IDENTITY_UV):
 
 
 def _texture_bitmap(tex, channels: slice = slice(None)):
-    return _bitmap(tex.texels[..., channels], tex.wrap, tex.uv_matrix)
+    return bitmap_texture(tex.texels[..., channels], tex.wrap, tex.uv_matrix)
 
 
 def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
@@ -91,7 +91,7 @@ def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
          "metallic": float(mat.metallic), "roughness": float(mat.roughness),
          "normal_scale": float(mat.normal_scale)}
     if base is not None and base.alpha is not None and mat.alpha_cutoff is not None:
-        d.update(alpha=_bitmap(base.alpha[..., None], base.wrap, base.uv_matrix), alpha_cutoff=float(mat.alpha_cutoff))
+        d.update(alpha=bitmap_texture(base.alpha[..., None], base.wrap, base.uv_matrix), alpha_cutoff=float(mat.alpha_cutoff))
     if textures["metallic_roughness"] is not None:
         d["metallic_roughness"] = _texture_bitmap(textures["metallic_roughness"])
     if textures["normal"] is not None:
@@ -106,7 +106,7 @@ def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
     return mi.load_dict(d)
 
 
-def _bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
+def material_bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
     """The plugin of a material: a MetallicRoughness material's own, whatever ``plugin`` (which names the
     Blinn-Phong family's plugin for ``Material``s: BSDF_NAME or PHONG_BSDF_NAME)."""
     mi = mitsuba()
@@ -114,11 +114,11 @@ def _bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
     if is_metallic_roughness(mat):
         return _metallic_roughness_bsdf(geometry, material_name)
     tex = geometry.textures.get(material_name)
-    albedo = _bitmap(tex.texels, tex.wrap, tex.uv_matrix) if tex is not None else mi.load_dict(
+    albedo = bitmap_texture(tex.texels, tex.wrap, tex.uv_matrix) if tex is not None else mi.load_dict(
         {"type": "rgb", "value": list(mat.albedo)})
     d = {"type": plugin, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
     if tex is not None and tex.alpha is not None and mat.alpha_cutoff is not None:
-        d.update(alpha=_bitmap(tex.alpha[..., None], tex.wrap), alpha_cutoff=float(mat.alpha_cutoff))
+        d.update(alpha=bitmap_texture(tex.alpha[..., None], tex.wrap), alpha_cutoff=float(mat.alpha_cutoff))
     return mi.load_dict(d)
 
 
@@ -191,7 +191,7 @@ def occluded(scene, ray, active, masked: bool):
     return hit | pending
 
 
-def _mesh(geometry: SceneGeometry, tri, bsdf):
+def mesh_shape(geometry: SceneGeometry, tri, bsdf):
     mi = mitsuba()
     props = mi.Properties()
     props["bsdf"] = bsdf
@@ -282,15 +282,15 @@ def scene_dict(
     bsdf: str = BSDF_NAME,  # the materials' plugin: BSDF_NAME, or PHONG_BSDF_NAME (the same read as Phong)
 ) -> dict:
     """The Mitsuba scene dict of ``geometry`` as seen by the scene camera at ``resolution``."""
-    _register_bsdf()
-    bsdfs = {name: _bsdf(geometry, name, bsdf) for name in sorted({tri.material for tri in geometry.meshes})}
+    register_bsdfs()
+    bsdfs = {name: material_bsdf(geometry, name, bsdf) for name in sorted({tri.material for tri in geometry.meshes})}
     d: dict = {
         "type": "scene",
         "integrator": integrator,
         "sensor": sensor_dict(geometry, resolution, seed=seed, thin_lens=thin_lens),
     }
     for i, tri in enumerate(geometry.meshes):
-        d[f"mesh_{i}"] = _mesh(geometry, tri, bsdfs[tri.material])
+        d[f"mesh_{i}"] = mesh_shape(geometry, tri, bsdfs[tri.material])
     if lights:
         d.update(light_dicts(geometry))
     if ambient and any(geometry.scene.ambient.radiance):

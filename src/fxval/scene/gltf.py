@@ -277,7 +277,7 @@ def _primitive(reader: _Reader, mesh_index: int, p_index: int, prim, matrix: np.
     name = reader.gltf.meshes[mesh_index].name or f"mesh{mesh_index}"
     tangents = None
     if "TANGENT" in attrs and normals is not None:  # without normals, the file's tangents are ignored (spec)
-        tangents = _tangents(reader.accessor(attrs["TANGENT"]), matrix[:3, :3], det)
+        tangents = file_tangents(reader.accessor(attrs["TANGENT"]), matrix[:3, :3], det)
         if tangents is None:
             reader.note("tangents", "primitives {names} have zero-length tangents: ignored (tangents are "
                         "generated from their normals and texture coordinates)", f"{name}.{p_index}")
@@ -287,7 +287,7 @@ def _primitive(reader: _Reader, mesh_index: int, p_index: int, prim, matrix: np.
                      None if prim.material is None else material_name(reader.gltf, prim.material), tangents)
 
 
-def _tangents(raw: np.ndarray, linear: np.ndarray, det: float) -> np.ndarray | None:
+def file_tangents(raw: np.ndarray, linear: np.ndarray, det: float) -> np.ndarray | None:
     """A TANGENT accessor's (V, 4) values in world space: xyz transformed by the node's ``linear`` part as
     a direction and renormalised, w the bitangent's sign (+1 or -1), flipped where ``det`` < 0 (a mirror
     turns the frame's handedness); None where a tangent is zero or does not survive the transform."""
