@@ -423,7 +423,8 @@ def unused_parts(folder: Path) -> tuple[Path, dict]:
              ("plain", {})]
     single = [name for name, _ in specs[:5]]
     for k, (name, extra) in enumerate(specs):
-        m = g.material({"name": name, **extra, "doubleSided": name not in single})
+        pbr = {"metallicFactor": 0.0, **extra.get("pbrMetallicRoughness", {})}  # dielectrics, as stated
+        m = g.material({"name": name, **extra, "pbrMetallicRoughness": pbr, "doubleSided": name not in single})
         primitive = {"targets": [{"POSITION": 0}]} if name == "plain" else None
         g.mesh(name, pos, faces, m, normals=normals, uvs=uvs, primitive=primitive,
                node={"translation": [(k % 3 - 1) * 0.6, (k // 3) * 0.6 - 0.3, 0.0]})

@@ -226,7 +226,7 @@ def test_an_emissive_texture_without_a_factor_emits_nothing(tmp_path):
 def test_a_texture_transform_that_names_set_0_overrides_the_texcoord(tmp_path, capfd):
     ext = {"KHR_texture_transform": {"texCoord": 0, "scale": [2.0, 2.0]}}
     _, materials = read(_one_quad(tmp_path, {"name": "tiled", "pbrMetallicRoughness": {
-        "baseColorTexture": {"index": "TEX", "texCoord": 1, "extensions": ext}}}))
+        "metallicFactor": 0.0, "baseColorTexture": {"index": "TEX", "texCoord": 1, "extensions": ext}}}))
     assert materials["tiled"].material.base_color_texture.scale == (2.0, 2.0)
     assert capfd.readouterr().err == ""
 
@@ -300,7 +300,8 @@ def test_mirrored_tangents_flip_their_sign_and_follow_the_mirror():
 
 def test_an_extension_name_of_braces_is_one_warning_line(tmp_path, capfd):
     """The file's own text in a warning is never read as a format string."""
-    read(_one_quad(tmp_path, {"name": "odd", "doubleSided": True}, extensionsUsed=["EXT_{0}_{x}"]))
+    read(_one_quad(tmp_path, {"name": "odd", "doubleSided": True, "pbrMetallicRoughness": {"metallicFactor": 0.0}},
+                   extensionsUsed=["EXT_{0}_{x}"]))
     lines = capfd.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "the extension EXT_{0}_{x} is not implemented" in lines[0], lines
 
@@ -311,3 +312,19 @@ def test_fxval_scene_takes_a_scene_of_gltf_meshes_without_a_materials_table(tmp_
     proc = _fxval_scene(tmp_path, path)
     assert proc.returncode == 0, proc.stderr
     assert "sponza_stone" in proc.stdout
+
+
+def test_a_material_metallic_only_by_the_default_is_one_warning(tmp_path, capfd):
+    """Neither a metallicFactor nor a metallicRoughnessTexture: the specification makes it metal, which is
+    rarely what an exporter meant; the user is told, once, with the materials' names."""
+    g = assets.Gltf("bare")
+    pos, faces, normals, uvs = assets.quad()
+    for name, pbr in (("default_metal", {"baseColorFactor": [0.8, 0.2, 0.1, 1.0]}),
+                      ("stated_metal", {"metallicFactor": 1.0}), ("dielectric", {"metallicFactor": 0.0})):
+        g.mesh(name, pos, faces, g.material({"name": name, "pbrMetallicRoughness": pbr}), normals=normals, uvs=uvs)
+    path = g.write(tmp_path)
+    prims, materials = read(path)
+    assert materials["default_metal"].material.metallic == 1.0  # the specification's default, as read
+    err = capfd.readouterr().err
+    lines = [line for line in err.splitlines() if "metallicFactor" in line]
+    assert len(lines) == 1 and "'default_metal'" in lines[0] and "stated_metal" not in lines[0], err

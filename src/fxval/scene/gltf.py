@@ -376,6 +376,9 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
         made = _slot(reader, ref, SLOT_KEYS[slot], where, name)
         if made is not None:
             fields[f"{slot}_texture"], images[slot] = made
+    if "metallic_roughness_texture" not in fields and (pbr is None or "metallicFactor" not in pbr.model_fields_set):
+        reader.note("metallic by default", "materials {names} give neither a metallicFactor nor a "
+                    "metallicRoughnessTexture: the specification's default (1) draws them as bare metal", name)
     if m.normalTexture is not None:
         fields["normal_scale"] = m.normalTexture.scale
     if m.occlusionTexture is not None:
