@@ -7,7 +7,7 @@ OUT_DIR defaults to scenes/courtyard. The file is what a user brings: 100+ primi
 metallic-roughness texture and a normal map (with a TANGENT attribute), plaster walls with a
 metallic-roughness texture whose blue channel is about 0.002 and no factors (the Khronos Sponza's case) and a
 normal map without tangents (generated), fabric textures, alpha-masked ivy (a leaf texture with alpha,
-alphaMode MASK), a leaded window of alphaMode BLEND (fxval approximates it as MASK at 0.5, with a warning),
+alphaMode MASK), a leaded window of alphaMode BLEND (glass-ish: panes of alpha 0.3 composited over the wall behind),
 an emissive lantern globe (KHR_materials_emissive_strength), vertex normals on some primitives and none on
 others. The scene file adds a fur rug (a box declared with ``fur``). ``--sections`` sets the columns'
 tessellation (the benchmark's 300k-triangle scene uses it). Deterministic: the same bytes on every run.
@@ -82,7 +82,7 @@ def textures() -> dict[str, np.ndarray]:
                      / 0.05, 0.0, 1.0)
     tiles_normal = _normal_map(groove, 6.0)
     plaster_normal = _normal_map(np.sin(2 * np.pi * (3 * x + 0.3 * np.sin(2 * np.pi * 2 * y))), 0.6)
-    # A leaded window: lead cames (opaque) around panes of alpha 0.3 (BLEND; below MASK's 0.5, so not drawn).
+    # A leaded window: lead cames (opaque) around panes of alpha 0.3 (BLEND: 30 % pane over the wall behind).
     k = 64
     wy, wx = np.mgrid[0:k, 0:k] / k
     came = (np.minimum((wx * 4) % 1, (wy * 6) % 1) < 0.08)

@@ -17,7 +17,7 @@ known answers, worked out here from the glTF 2.0 specification, not from fxval:
   with no metallicFactor (the Khronos Sponza's materials: metal by the factor's default, dielectric by the
   texture);
 * :func:`unused_parts`: what fxval does not use, one of each kind (extensions, a second texture
-  coordinate set, sampler filters, cameras, animations, skins, morph targets, doubleSided false, BLEND).
+  coordinate set, sampler filters, cameras, animations, skins, morph targets, doubleSided false; BLEND is rendered, not warned about).
 
 The answers (``answers["points"][NAME]``) are the values the renderers must see at named points of the
 surface: ``uv`` (TEXCOORD_0), ``position`` (world space, on the surface), ``material`` (the file's name),
@@ -399,14 +399,13 @@ def sponza_trap(folder: Path) -> tuple[Path, dict]:
 # ---- (g) what fxval does not use ----------------------------------------------------------------------------
 
 UNUSED_KINDS = ("extension KHR_materials_clearcoat", "extension KHR_lights_punctual", "texture coordinate sets",
-                "sampler filters", "cameras", "animations", "skins", "morph targets", "doubleSided false",
-                "alphaMode BLEND")
+                "sampler filters", "cameras", "animations", "skins", "morph targets", "doubleSided false")
 
 
 def unused_parts(folder: Path) -> tuple[Path, dict]:
     """Six quads whose file holds one of each kind fxval does not use: KHR_materials_clearcoat on two
     materials, KHR_lights_punctual, an occlusion texture on TEXCOORD_1, sampler filters, a camera, an
-    animation, a skin, a morph target, five single-sided materials and one BLEND. Answers: per kind (the
+    animation, a skin, a morph target, five single-sided materials and one BLEND (rendered: no warning of its own). Answers: per kind (the
     warning's ``kind``), the material (or mesh) names it concerns."""
     g = Gltf("unused")
     g.doc["extensionsUsed"] = ["KHR_materials_clearcoat", "KHR_lights_punctual"]
@@ -433,5 +432,5 @@ def unused_parts(folder: Path) -> tuple[Path, dict]:
     answers = {"extension KHR_materials_clearcoat": ["coat_a", "coat_b"], "extension KHR_lights_punctual": [],
                "texture coordinate sets": ["second_set"], "sampler filters": ["filtered", "glass"],
                "cameras": [], "animations": [], "skins": [], "morph targets": ["plain"],
-               "doubleSided false": single, "alphaMode BLEND": ["glass"]}
+               "doubleSided false": single}
     return g.write(folder), {"kinds": answers}

@@ -190,9 +190,9 @@ def test_what_fxval_does_not_use_is_one_warning_per_kind_naming_the_materials(tm
         for name in names[:3]:
             assert f"'{name}'" in note.line, (kind, note.line)
     assert "and 2 more" in by_kind["doubleSided false"].line  # five materials: three named
-    assert "0.5" in by_kind["alphaMode BLEND"].line
+    assert not any("BLEND" in line for line in lines)  # rendered as transparency: nothing to warn about
     glass = materials["glass"].material
-    assert (glass.alpha_mode, glass.alpha_cutoff) == ("BLEND", 0.5)
+    assert (glass.alpha_mode, glass.alpha_cutoff) == ("BLEND", None)
     assert materials["second_set"].material.occlusion_texture is None  # TEXCOORD_1: not read
     assert "occlusion" not in materials["second_set"].slot_images
 

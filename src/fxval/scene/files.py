@@ -8,8 +8,9 @@ v = 0 at the bottom, so their v is flipped here, once.
 
 OBJ materials (MTL) map onto fxval's model directly: ``Kd`` is the albedo (the factor of ``map_Kd`` when
 there is one), ``Ks`` the specular colour, ``Ns`` the Blinn-Phong exponent (clamped to [1, 10000]). Opacity
-(``map_d``, else ``map_Kd``'s alpha, times ``d``) is an alpha test at 0.5: fxval renders no transparency on
-either side, so a dissolve below 1/2 removes the surface and one above keeps it whole.
+(``map_d``, else ``map_Kd``'s alpha, times ``d``) is an alpha test at 0.5: a Blinn-Phong material has no
+transparency on either side (only glTF's BLEND, a metallic-roughness material, is blended), so a dissolve
+below 1/2 removes the surface and one above keeps it whole.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from fxval.inputfiles import file_problem, path_inside
 
 GLTF_SUFFIXES = (".gltf", ".glb")
 MAX_NAMED_FILE_BYTES = 2**30  # an MTL file or a texture an OBJ's MTL names (a glTF's images have the same bound)
-MASK_FROM_OPACITY = 0.5  # the alpha test of MTL opacity and glTF BLEND (documented approximations)
+MASK_FROM_OPACITY = 0.5  # the alpha test of MTL opacity (a documented approximation) and glTF MASK's default
 
 
 @dataclass

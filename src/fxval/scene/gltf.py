@@ -9,7 +9,7 @@ model, :class:`~fxval.scene.model.MetallicRoughness` (never Blinn-Phong), with t
 for every absent value: ``baseColorFactor`` [1, 1, 1, 1], ``metallicFactor`` 1, ``roughnessFactor`` 1 (a
 factor multiplies its texture: an absent one means "what the texture says"), normal ``scale`` 1, occlusion
 ``strength`` 1, ``emissiveFactor`` 0 (an emissive texture without a factor emits nothing, so it is not
-read), ``alphaMode`` OPAQUE and ``alphaCutoff`` 0.5. Each texture is a
+read), ``alphaMode`` OPAQUE and ``alphaCutoff`` 0.5 (for MASK). Each texture is a
 :class:`~fxval.scene.model.TextureSlot` (``FILE#images[N]``, its sampler's wrap, its KHR_texture_transform)
 whose stored pixels are the :class:`~fxval.scene.files.FileMaterial`'s ``slot_images``.
 
@@ -17,8 +17,16 @@ Implemented: KHR_texture_transform, KHR_materials_emissive_strength, KHR_mesh_qu
 file holds is ONE warning line per kind at load (:class:`~fxval.scene.files.FileNote`, naming the materials
 it concerns): each other extension it uses, textures on texture coordinate sets other than 0 (not read: the
 factors alone apply), sampler filters (fxval's are its own: trilinear, anisotropic), cameras, animations,
-skins, morph targets, ``doubleSided`` false (every face is shaded on both sides), and ``alphaMode`` BLEND
-(approximated as MASK at 0.5: fxval renders no transparency).
+skins, morph targets and ``doubleSided`` false (every face is shaded on both sides).
+
+``alphaMode`` BLEND is rendered as transparency, the same on both sides: the surface is composited "over" what
+lies behind it with coverage alpha = the base colour's alpha (texture alpha x ``baseColorFactor``'s alpha,
+linear), pixel = alpha x its own shading + (1 - alpha) x what lies behind. A BLEND surface casts no shadow and
+occludes no AO ray; it is not in the realtime G-buffer (SSAO, the interior mask and the G-buffer product see
+what is behind it). The realtime side sorts BLEND meshes back to front per object, by the distance of each
+mesh's centre from the camera (within a mesh nothing is sorted: a mesh whose own blended triangles overlap
+on screen is the approximation); the reference is exact (stochastic transparency, which converges to the
+composite in any order). See :class:`~fxval.scene.model.MetallicRoughness`.
 
 Refused, with one line naming the file and what: an extension in ``extensionsRequired`` that fxval does
 not implement, compressed geometry or images, mirrored or mixed wrap modes, sparse accessors, points and
@@ -382,11 +390,8 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
         fields["occlusion_strength"] = m.occlusionTexture.strength
     mode = m.alphaMode
     fields["alpha_mode"] = mode
-    if mode == "BLEND":
-        reader.note("alphaMode BLEND", f"materials {{names}} have alphaMode BLEND, approximated as MASK at "
-                    f"{MASK_FROM_OPACITY} (fxval renders no transparency)", name)
-    if mode != "OPAQUE":
-        cutoff = MASK_FROM_OPACITY if mode == "BLEND" or m.alphaCutoff is None else float(m.alphaCutoff)
+    if mode == "MASK":  # BLEND has no cutoff: its alpha is coverage (see the module)
+        cutoff = MASK_FROM_OPACITY if m.alphaCutoff is None else float(m.alphaCutoff)
         fields["alpha_cutoff"] = min(max(cutoff, 1e-6), 1.0)
     if not m.doubleSided:
         reader.note("doubleSided false", "materials {names} are single-sided (doubleSided false): drawn "

@@ -191,6 +191,16 @@ class MetallicRoughness(Strict):
     ``1 + occlusion_strength (occlusion - 1)``); ``emissive`` x ``emissive_texture`` is radiance the surface
     emits (glTF's emissive factor times ``KHR_materials_emissive_strength``). Two-sided, as every fxval
     material: a face seen from behind is shaded with its normal turned towards the viewer.
+
+    ``alpha_mode``: OPAQUE; MASK, the alpha test (the surface exists where the base colour's alpha >=
+    ``alpha_cutoff``); BLEND, transparency: the surface is composited "over" what lies behind it with
+    coverage alpha = the base colour's alpha (``base_alpha`` x the texture's alpha, linear), pixel = alpha x
+    (its own shading: every light, ambient, emission) + (1 - alpha) x (what lies behind). A BLEND surface
+    casts no shadow and occludes no AO ray, on both sides, and is not in the realtime G-buffer (SSAO, the
+    interior mask and the G-buffer product see what is behind it). The reference is exact (stochastic
+    transparency at the camera ray); the realtime side sorts BLEND meshes back to front per object (by the
+    distance of each mesh's centre from the camera), never within a mesh: where two BLEND meshes interleave
+    in depth, or one mesh's blended triangles overlap on screen, it composites them in the wrong order.
     """
 
     model: Literal["metallic_roughness"]
@@ -208,8 +218,19 @@ class MetallicRoughness(Strict):
     emissive_texture: TextureSlot | None = None
     alpha_mode: Literal["OPAQUE", "MASK", "BLEND"] = "OPAQUE"
     alpha_cutoff: Annotated[Float, Field(gt=0.0, le=1.0)] | None = Field(
-        default=None, description="MASK (and BLEND, see fxval.scene.gltf): the surface exists where alpha >= this")
+        default=None, description="MASK: the surface exists where alpha >= this (BLEND has none: alpha is coverage)")
     texture_scale: Pos = 1.0  # a scene material's; always 1 for a glTF's (KHR_texture_transform scales there)
+
+    @model_validator(mode="after")
+    def _check(self) -> "MetallicRoughness":
+        if self.alpha_mode == "BLEND" and self.alpha_cutoff is not None:
+            raise ValueError("alpha_cutoff is MASK's alpha test: a BLEND material's alpha is its coverage")
+        return self
+
+    @property
+    def blends(self) -> bool:
+        """Whether the material is composited over what lies behind it (``alpha_mode`` BLEND)."""
+        return self.alpha_mode == "BLEND"
 
     def slots(self) -> dict[str, TextureSlot]:
         """The textures the material has, by slot name (:data:`TEXTURE_SLOTS`)."""
