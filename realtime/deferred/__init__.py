@@ -120,6 +120,29 @@ AMBIENT_PASS = FrameShader("deferred ambient pass", (HERE / "ambient.frag",),
 EMISSION_PASS = FrameShader("deferred emission pass", (HERE / "emission.frag",),
                             host_uniforms=frozenset({"g_albedo_tex", "g_emission_tex"}))
 RESOLVE_PASS = FrameShader("supersample resolve", (HERE / "resolve.frag",), host_uniforms=frozenset({"hdr_tex", "factor"}))
+# BLEND materials (glTF's alphaMode BLEND): a forward pass after the opaque lighting (blend_forward.frag), made
+# from the frame in use (its lighting.frag and BRDF, its shadow_visibility: forward_frame), and the composite
+# of its layers over the opaque frame (blend_composite.frag).
+BLEND_FORWARD_DEFINE = HERE / "blend_forward_define.glsl"
+BLEND_FORWARD = HERE / "blend_forward.frag"
+BLEND_FORWARD_UNIFORMS = (LIGHTING_UNIFORMS | GBUFFER_MR_UNIFORMS | {"base_alpha", "ambient_pass", "ambient_radiance"}) - {
+    "object_id", "alpha_cutoff", "camera_forward"}
+BLEND_COMPOSITE_PASS = FrameShader("BLEND composite", (HERE / "blend_composite.frag",),
+                                   host_uniforms=frozenset({"blend_tex"}))
+BLEND_RESET_PASS = FrameShader("BLEND coverage reset", (HERE / "blend_reset.frag",))
+
+
+def forward_frame(frame: FrameShader) -> FrameShader:
+    """The forward pass of BLEND materials that goes with the lighting frame ``frame`` (:data:`LIGHTING`
+    with its hooks bound or left to a variant): the same lighting.frag and BRDF sources, and the same
+    ``shadow_visibility`` (bound, or the variant's when the frame leaves it open)."""
+    import dataclasses
+
+    hook = next(h for h in frame.hooks if h.name == "shadow_visibility")
+    return dataclasses.replace(
+        frame, label=f"{frame.label}, BLEND forward pass", fragment=(BLEND_FORWARD_DEFINE, *frame.fragment, BLEND_FORWARD),
+        hooks=(hook,), bound=tuple(b for b in frame.bound if b.hook == "shadow_visibility"),
+        vertex=HERE / "gbuffer_mr.vert", host_uniforms=frozenset(BLEND_FORWARD_UNIFORMS))
 
 # The pipeline's own hook implementations: its standard BRDF and shadow filter (the shading and shadows
 # effects declare them as their variants blinn_phong and pcf), and no shadows at all.
@@ -188,6 +211,13 @@ class DeferredRenderer(Owned):
         self.resolve_prog = session.program(RESOLVE_PASS)
         materials = [geometry.material(mesh.material) for mesh in geometry.meshes]
         self.metallic_roughness = any(is_metallic_roughness(m) for m in materials)
+        # BLEND materials: drawn only by the forward pass (not into the G-buffer nor the shadow maps); its
+        # target and passes exist only where some material blends.
+        self.blends = any(is_metallic_roughness(m) and m.blends for m in materials)
+        if self.blends:
+            self.blend_composite_prog = session.program(BLEND_COMPOSITE_PASS)
+            self.blend_reset_prog = session.program(BLEND_RESET_PASS)
+        self._forward_vaos: dict = {}
         # Emission's target and pass exist only where some material emits (glTF's emissive).
         self.emits = any(is_metallic_roughness(m) and m.emits for m in materials)
         if self.metallic_roughness:
@@ -202,7 +232,7 @@ class DeferredRenderer(Owned):
     def _upload_meshes(self) -> None:
         ctx = self.ctx
         self.textures = {name: self.own(upload_texture(ctx, tex)) for name, tex in self.geometry.textures.items()}
-        self.draws = []
+        self.draws, self.blend_draws = [], []
         for index, mesh in enumerate(self.geometry.meshes):
             mat = self.geometry.material(mesh.material)
             pbr = is_metallic_roughness(mat)
@@ -216,6 +246,9 @@ class DeferredRenderer(Owned):
             interleaved = np.hstack(columns).astype("f4")
             vbo = self.own(ctx.buffer(interleaved.tobytes()))
             ibo = self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))
+            if pbr and mat.blends:  # the forward pass's vertex arrays are made per program (_forward_vao)
+                self.blend_draws.append((index + 1, mesh, mat, vbo, ibo, tangents))
+                continue
             tested = self._alpha_tested(mesh, mat)
             if pbr:
                 program = self.gbuffer_mr_alpha_prog if tested else self.gbuffer_mr_prog
@@ -251,6 +284,11 @@ class DeferredRenderer(Owned):
                                                                  depth_attachment=self.g_depth))
         (self.hdr_ss,) = self.float_textures(size, 4)
         self.hdr_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr_ss]))
+        if self.blends:
+            # The BLEND layers (rgb: their alpha-weighted radiance, a: their coverage), depth-tested against
+            # the opaque scene's depth.
+            (self.blend_ss,) = self.float_textures(size, 4)
+            self.blend_fbo = self.own(ctx.framebuffer(color_attachments=[self.blend_ss], depth_attachment=self.g_depth))
         self.hdr = self.own(ctx.texture(self.resolution, 4, dtype="f4"))
         self.resolve_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr]))
         n = self.shadow_map_size
@@ -326,6 +364,9 @@ class DeferredRenderer(Owned):
             "roughness": float(mat.roughness), "normal_scale": float(mat.normal_scale),
             "emissive": tuple(mat.emissive),
         }
+        if mat.blends:  # the forward pass (blend_forward.frag): its coverage, no object id
+            values = {k: v for k, v in values.items() if k != "object_id"}
+            values["base_alpha"] = float(mat.base_alpha)
         if prog is self.gbuffer_mr_alpha_prog:
             values["alpha_cutoff"] = float(mat.alpha_cutoff)
         for unit, slot in enumerate(TEXTURE_SLOTS):
@@ -360,6 +401,82 @@ class DeferredRenderer(Owned):
     def _clear_lighting(self) -> None:
         self.hdr_fbo.use()
         self.hdr_fbo.clear(0.0, 0.0, 0.0, 0.0)
+        if self.blends:
+            self.blend_fbo.use()
+            self.blend_fbo.clear(0.0, 0.0, 0.0, 0.0)
+
+    # ---- BLEND materials -------------------------------------------------------------------------
+    def _forward_vao(self, prog, index: int, vbo, ibo, tangents: bool):
+        key = (id(prog), index)
+        if key not in self._forward_vaos:
+            attributes = (vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent") if tangents else (
+                vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")
+            self._forward_vaos[key] = self.own(self.ctx.vertex_array(prog, [attributes], index_buffer=ibo,
+                                                                     index_element_size=4))
+        return self._forward_vaos[key]
+
+    def blend_order(self) -> list:
+        """The BLEND meshes nearest the camera first, by the distance of each mesh's bounding-box centre
+        (sorted per object: nothing is sorted within a mesh)."""
+        def distance(draw):
+            mesh = draw[1]
+            centre = (mesh.positions.min(axis=0) + mesh.positions.max(axis=0)) / 2.0
+            return float(np.linalg.norm(centre - self.camera_position))
+        return sorted(self.blend_draws, key=distance)
+
+    def _draw_blend(self, prog, params: dict, light=None, light_matrix=None, ambient: bool = False) -> None:
+        """One term of every BLEND mesh (a light's, or ambient and emission where ``light`` is None) into the
+        layers' target: its coverage is reset to 0 first, then the meshes are drawn nearest first with the
+        "under" operator (rgb += (1 - A) alpha L, A += (1 - A) alpha), which weights each mesh by the
+        transmittance of those in front of it: the "over" composite of the meshes drawn back to front. Its
+        coverage A is the same for every term, and the last term's is what the composite reads."""
+        ctx = self.ctx
+        fbo = self.blend_fbo
+        fbo.use()
+        ctx.disable(ctx.DEPTH_TEST)
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = (ctx.ZERO, ctx.ONE, ctx.ZERO, ctx.ZERO)  # rgb kept, coverage 0
+        self.session.draw_fullscreen(self.blend_reset_prog)
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.CULL_FACE)
+        fbo.depth_mask = False
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = (ctx.ONE_MINUS_DST_ALPHA, ctx.ONE, ctx.ONE_MINUS_DST_ALPHA, ctx.ONE)
+        prog["view_proj"].write(gl_matrix(self.proj @ self.view))
+        values = {"camera_position": tuple(self.camera_position), "min_roughness": MIN_ROUGHNESS,
+                  "ambient_pass": light is None,
+                  "ambient_radiance": tuple(self.geometry.scene.ambient.radiance) if ambient else (0.0, 0.0, 0.0)}
+        if light is not None:
+            self.shadow_map.use(location=len(TEXTURE_SLOTS))
+            axis = np.subtract(light.target, light.position)
+            axis = axis / np.linalg.norm(axis)
+            cutoff, beam = math.radians(light.cutoff_angle), math.radians(light.beam_width)
+            values.update({
+                "shadow_map": len(TEXTURE_SLOTS), "shadow_texel": (1.0 / self.shadow_map_size,) * 2, **params,
+                "light.position": tuple(light.position), "light.direction": tuple(axis),
+                "light.intensity": tuple(light.intensity), "light.cutoff": cutoff, "light.beam_width": beam,
+                "light.cos_cutoff": math.cos(cutoff), "light.cos_beam_width": math.cos(beam),
+                "shadow_texel_size": self.shadow_texel_size(light)})
+            if "light_view_proj" in prog:
+                prog["light_view_proj"].write(gl_matrix(light_matrix))
+        set_uniforms(prog, {k: v for k, v in values.items() if k in prog})
+        for object_id, mesh, mat, vbo, ibo, tangents in self.blend_order():
+            self._set_metallic_roughness(prog, mesh, mat, object_id)
+            self._forward_vao(prog, object_id, vbo, ibo, tangents).render()
+        fbo.depth_mask = True
+        ctx.disable(ctx.BLEND)
+
+    def _composite_blend(self) -> None:
+        """The BLEND layers over the opaque frame: hdr = C + (1 - A) hdr."""
+        ctx = self.ctx
+        self.hdr_fbo.use()
+        ctx.disable(ctx.DEPTH_TEST)
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = (ctx.ONE, ctx.ONE_MINUS_SRC_ALPHA)
+        self.blend_ss.use(location=0)
+        set_uniforms(self.blend_composite_prog, {"blend_tex": 0})
+        self.session.draw_fullscreen(self.blend_composite_prog)
+        ctx.disable(ctx.BLEND)
 
     def _draw_light(self, prog, params: dict, light, light_matrix) -> None:
         """One light's contribution, added to the HDR target (the state is set anew: a shadow map pass may
@@ -426,9 +543,22 @@ class DeferredRenderer(Owned):
         self.session.draw_fullscreen(self.resolve_prog)
 
     def render(self, prog, params: dict, *, frames: tuple[int, int] = (1, 3), ambient: bool = False,
-               shadows: bool = True):
+               shadows: bool = True, frame: FrameShader | None = None, variant=None):
         """Warm-up + timed frames of the lighting program ``prog`` (a :data:`LIGHTING` frame completed, its
-        uniform values ``params``); returns (HDR image (H, W, 3), GPU ms per pass)."""
+        uniform values ``params``); returns (HDR image (H, W, 3), GPU ms per pass).
+
+        A scene with BLEND materials needs the ``frame`` and ``variant`` ``prog`` was built from: its BLEND
+        meshes are drawn by that frame's forward pass (:func:`forward_frame`), in every term the opaque frame
+        has (each light after its lighting pass, with its shadow map; ambient and emission), and composited
+        over the opaque frame before the resolve."""
+        forward = None
+        if self.blends:
+            if frame is None:
+                raise ValueError("a scene with BLEND materials renders with the lighting frame its program was "
+                                 "built from (render(..., frame=, variant=))")
+            fwd = forward_frame(frame)
+            forward = self.session.program(fwd, variant if fwd.open_hooks else None)
+            forward_params = {k: v for k, v in params.items() if k in forward}
         # Each light's shadow map is drawn just before its lighting pass, into the one shared map; the passes
         # of a name are timed together (one "shadow_maps", one "lighting" time a frame).
         passes = [("gbuffer", self._draw_gbuffer), ("lighting", self._clear_lighting)]
@@ -437,9 +567,14 @@ class DeferredRenderer(Owned):
             if shadows:
                 passes.append(("shadow_maps", lambda m=matrix: self._draw_shadow_map(m)))
             passes.append(("lighting", lambda l=light, m=matrix: self._draw_light(prog, params, l, m)))
+            if forward is not None:
+                passes.append(("lighting", lambda l=light, m=matrix: self._draw_blend(forward, forward_params, l, m)))
         passes.append(("lighting", lambda: self._draw_ambient(ambient)))
         if self.emits:
             passes.append(("lighting", self._draw_emission))
+        if forward is not None:
+            passes.append(("lighting", lambda: self._draw_blend(forward, forward_params, ambient=ambient)))
+            passes.append(("lighting", self._composite_blend))
         passes.append(("resolve", self._resolve))
         timings = self.session.run_frames(frames, passes)
         image = np.frombuffer(self.hdr.read(), dtype="f4").reshape(self.resolution[1], self.resolution[0], 4)
@@ -643,9 +778,10 @@ def render_direct(request, frame: FrameShader, *, ambient: bool = False, also_un
             if b.hook != "shadow_visibility":
                 unshadowed = unshadowed.bind(b.hook, b.glsl, dict(b.params))
         extras["unshadowed"], _ = r.render(gpu.program(unshadowed), unshadowed.bound_params, frames=(0, 1),
-                                           ambient=ambient, shadows=False)
+                                           ambient=ambient, shadows=False, frame=unshadowed)
     shadowed = not any(b.glsl == UNSHADOWED for b in frame.bound)
-    image, timings = r.render(prog, params, frames=request.frames, ambient=ambient, shadows=shadowed)
+    image, timings = r.render(prog, params, frames=request.frames, ambient=ambient, shadows=shadowed, frame=frame,
+                              variant=request.variant)
     g = r.gbuffer()
     extras.update({"ids_ss": g["ids"], "supersample": np.array(r.supersample),
                    "interior": interior_mask(g, r.supersample)})
@@ -672,7 +808,8 @@ def _lit_frame(session, geometry, resolution, frames):
     """The direct-lit frame (Blinn-Phong, PCF shadows) and its view depth at each pixel's centre sub-sample
     (0 where no surface), as post-process effects (DoF, bloom) start from."""
     r = renderer_for(session, geometry, resolution)
-    image, timings = r.render(session.program(LIT_LIGHTING), LIT_LIGHTING.bound_params, frames=frames)
+    image, timings = r.render(session.program(LIT_LIGHTING), LIT_LIGHTING.bound_params, frames=frames,
+                              frame=LIT_LIGHTING)
     s = r.supersample
     centre = (slice(s // 2, None, s), slice(s // 2, None, s))
     depth_ss = np.frombuffer(r.normal_depth_texture.read(), dtype="f4").reshape(r.ss_size[1], r.ss_size[0], 4)[..., 3]

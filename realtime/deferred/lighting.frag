@@ -82,6 +82,7 @@ float shadow_visibility(Surface s, SpotLight L);
 
 out vec4 frag_color;
 
+#ifndef BLEND_FORWARD  // the lighting pass; the forward pass of BLEND materials has its own (blend_forward.frag)
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     vec4 a = texelFetch(g_albedo_tex, px, 0);
@@ -104,3 +105,4 @@ void main() {
     if (all(equal(radiance, vec3(0.0)))) discard;
     frag_color = vec4(radiance * shadow_visibility(s, light), 1.0);
 }
+#endif

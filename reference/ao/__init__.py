@@ -15,6 +15,9 @@ Outputs per pixel, each the mean over the pixel's footprint (box filter):
   exactly as a render would);
 * ``coverage``: the fraction of the footprint that sees a surface;
 * ``depth``, ``normal``, ``albedo``: pinhole AOVs of the same view, for the realtime pass in isolated mode.
+
+BLEND surfaces are not there: camera rays and AO rays pass through them, as the realtime G-buffer (which
+SSAO reads) does not hold them.
 """
 
 from __future__ import annotations
@@ -24,8 +27,8 @@ from functools import partial
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import (first_surface, has_alpha_test, occluded, register_integrator, render_aovs,
-                                 scene_dict)
+from fxval.mitsuba_scene import (first_surface, has_alpha_test, has_blend, occluded, register_integrator,
+                                 render_aovs, scene_dict)
 from fxval.references import OncePerReference, ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_ambient_occlusion"
@@ -40,13 +43,13 @@ def _ambient_occlusion(mi, dr):
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             masked = has_alpha_test(scene)  # alpha-tested surfaces: rays pass where the test cuts them
-            si, valid = first_surface(scene, ray, active)
+            si, valid = first_surface(scene, ray, active)  # through BLEND surfaces: not in the G-buffer
             n = si.sh_frame.n
             n = dr.select(dr.dot(n, -ray.d) < 0, -n, n)  # two-sided: the hemisphere the viewer sees
             direction = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
             occlusion_ray = si.spawn_ray(direction)
             occlusion_ray.maxt = self.radius
-            visible = valid & ~occluded(scene, occlusion_ray, valid, masked)
+            visible = valid & ~occluded(scene, occlusion_ray, valid, masked, has_blend(scene))
             v = dr.select(visible | ~valid, 1.0, 0.0)  # no surface: unoccluded, as the realtime side reports
             albedo = si.bsdf(ray).eval_diffuse_reflectance(si, valid)
             return self.ambient * albedo * dr.select(valid, v, 0.0), valid, [v, dr.select(valid, 1.0, 0.0)]

@@ -8,7 +8,9 @@ agree. Shadows are exact: one shadow ray per light, ``ray_test`` from the shadin
 
 Ambient is off: the realtime ambient term is unoccluded and is validated by the SSAO effect. Emissive
 (metallic-roughness) materials add their emitted radiance where the camera sees them (primary hits only: it
-lights nothing else, as the realtime side has it).
+lights nothing else, as the realtime side has it). A BLEND material (``fxval.scene.model.MetallicRoughness``)
+is stochastic transparency: the camera ray stops at it with probability its alpha and goes on otherwise,
+which converges to the "over" composite; shadow rays pass through it.
 """
 
 from __future__ import annotations
@@ -18,8 +20,8 @@ from functools import partial
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import (BSDF_NAME, PHONG_BSDF_NAME, emission, first_surface, has_alpha_test, has_emission,
-                                 occluded, register_integrator, scene_dict)
+from fxval.mitsuba_scene import (BSDF_NAME, PHONG_BSDF_NAME, emission, first_surface, has_alpha_test, has_blend,
+                                 has_emission, occluded, register_integrator, scene_dict)
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_direct_all_lights"
@@ -33,7 +35,8 @@ def _direct_all_lights(mi, dr):
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             masked = has_alpha_test(scene)  # alpha-tested surfaces: rays pass where the test cuts them
-            si, valid = first_surface(scene, ray, active)
+            blend = has_blend(scene)  # BLEND surfaces: no shadow; the camera ray goes on with probability 1 - alpha
+            si, valid = first_surface(scene, ray, active, sampler)
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
             result = mi.Spectrum(0.0)
@@ -43,7 +46,7 @@ def _direct_all_lights(mi, dr):
                 ds, weight = emitter.sample_direction(si, sampler.next_2d(), valid)
                 lit = valid & (ds.pdf > 0)
                 if self.shadows:
-                    lit &= ~occluded(scene, si.spawn_ray_to(ds.p), lit, masked)
+                    lit &= ~occluded(scene, si.spawn_ray_to(ds.p), lit, masked, blend)
                 f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)
                 result += dr.select(lit, f * weight, 0.0)
             return result, valid, []

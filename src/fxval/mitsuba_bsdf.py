@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import EMISSION, OPACITY
+from fxval.mitsuba_scene import BLEND_ALPHA, EMISSION, OPACITY
 from fxval.scene.model import MIN_ROUGHNESS
 
 mi = mitsuba()  # first: it sets up the libLLVM that Dr.Jit loads
@@ -91,7 +91,10 @@ class BlinnPhongBSDF(mi.BSDF):
         return name == OPACITY and self.alpha is not None
 
     def eval_attribute_1(self, name, si, active=True):
-        """``opacity``: 1 where the alpha test keeps the surface, 0 where it cuts it away."""
+        """``opacity``: 1 where the alpha test keeps the surface, 0 where it cuts it away; ``blend_alpha``:
+        -1 (a Blinn-Phong material never blends)."""
+        if name == BLEND_ALPHA:
+            return mi.Float(-1.0)
         if self.alpha is None:
             return mi.Float(1.0)
         return dr.select(self.alpha.eval_1(si, active) >= self.alpha_cutoff, 1.0, 0.0)
@@ -135,7 +138,9 @@ class MetallicRoughnessBSDF(mi.BSDF):
     as ``BlinnPhongBSDF`` has it; ``metallic_roughness`` (texture: green = roughness, blue = metallic) or the
     numbers ``metallic`` and ``roughness``; ``normal`` (texture of raw [0, 1] values) and ``normal_scale``;
     ``occlusion`` (texture, channel 0: the factor on the ambient term); ``emissive`` (texture or colour:
-    radiance, read through the attribute ``emission``).
+    radiance, read through the attribute ``emission``); ``coverage`` (texture or number), only for a BLEND
+    material: its alpha, read through the attribute ``blend_alpha`` (-1 for a material that does not blend;
+    ``fxval.mitsuba_scene.first_hit`` composites it).
 
     Computed in the shading frame of the interpolated normal n (Mitsuba's ``sh_frame``), which is the
     world-space arithmetic of the contract's rules rotated: with a normal map, t = the mesh's interpolated
@@ -163,6 +168,7 @@ class MetallicRoughnessBSDF(mi.BSDF):
         self.normal_scale = dr.opaque(mi.Float, float(props.get("normal_scale", 1.0)))
         self.occlusion = props.get_texture("occlusion") if "occlusion" in props else None
         self.emissive = props.get_texture("emissive") if "emissive" in props else None
+        self.coverage = props.get_texture("coverage") if "coverage" in props else None
         self._tangent_meshes: list = []  # add_tangents
         self._tangent_data = None
         self.m_flags = (
@@ -332,10 +338,15 @@ class MetallicRoughnessBSDF(mi.BSDF):
     def has_attribute(self, name, active=True):
         if name == OPACITY:
             return self.alpha is not None
+        if name == BLEND_ALPHA:
+            return self.coverage is not None
         return name == EMISSION and self.emissive is not None
 
     def eval_attribute_1(self, name, si, active=True):
-        """``opacity``: 1 where the alpha test keeps the surface, 0 where it cuts it away."""
+        """``opacity``: 1 where the alpha test keeps the surface, 0 where it cuts it away; ``blend_alpha``:
+        a BLEND material's coverage alpha, -1 for a material that does not blend."""
+        if name == BLEND_ALPHA:
+            return mi.Float(-1.0) if self.coverage is None else self.coverage.eval_1(si, active)
         if name != OPACITY or self.alpha is None:
             return mi.Float(1.0)
         return dr.select(self.alpha.eval_1(si, active) >= self.alpha_cutoff, 1.0, 0.0)

@@ -52,10 +52,22 @@ def register_integrator(name: str, define) -> None:
     _INTEGRATORS.add(name)
 
 
-def first_surface(scene, ray, active):
-    """The first surface ``ray`` hits where the alpha test keeps it, and where there is one."""
-    si = first_hit(scene, ray, active, has_alpha_test(scene))
+def first_surface(scene, ray, active, sampler=None):
+    """The first surface ``ray`` hits where the alpha test keeps it, and where there is one.
+
+    BLEND surfaces (:func:`has_blend`): with a ``sampler``, the camera ray stops at one with probability its
+    alpha and goes on through it otherwise (stochastic transparency: the mean over a pixel's samples is the
+    "over" composite, exactly); without one, it passes through every BLEND surface (what a G-buffer holds:
+    the AOVs, ambient occlusion)."""
+    si = first_hit(scene, ray, active, has_alpha_test(scene), blend=_blend_mode(scene, sampler))
     return si, active & si.is_valid()
+
+
+def _blend_mode(scene, sampler):
+    """first_hit's ``blend``: None where the scene has no BLEND surface, else the sampler or "skip"."""
+    if not has_blend(scene):
+        return None
+    return "skip" if sampler is None else sampler
 
 
 IDENTITY_UV = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
@@ -92,6 +104,10 @@ def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
          "normal_scale": float(mat.normal_scale)}
     if base is not None and base.alpha is not None and mat.alpha_cutoff is not None:
         d.update(alpha=_bitmap(base.alpha[..., None], base.wrap, base.uv_matrix), alpha_cutoff=float(mat.alpha_cutoff))
+    if mat.blends:  # coverage: the base colour's alpha (texture alpha x base_alpha, already multiplied)
+        d["coverage"] = (_bitmap(base.alpha[..., None], base.wrap, base.uv_matrix)
+                         if base is not None and base.alpha is not None else
+                         mi.load_dict({"type": "rgb", "value": [float(mat.base_alpha if base is None else 1.0)] * 3}))
     if textures["metallic_roughness"] is not None:
         d["metallic_roughness"] = _texture_bitmap(textures["metallic_roughness"])
     if textures["normal"] is not None:
@@ -123,6 +139,7 @@ def _bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
 
 
 OPACITY = "opacity"
+BLEND_ALPHA = "blend_alpha"  # a BLEND material's coverage alpha (a fxval BSDF's attribute; -1: it does not blend)
 EMISSION = "emission"  # the attribute (eval_attribute_3) of a fxval BSDF's emitted radiance, W/(m^2 sr)
 TANGENT = "vertex_tangent"  # the mesh attributes of the tangent frame of a normal map (TriangleMesh.tangents)
 TANGENT_SIGN = "vertex_tangent_sign"
@@ -136,6 +153,12 @@ def has_alpha_test(scene) -> bool:
     return any(getattr(shape.bsdf(), "alpha", None) is not None for shape in scene.shapes())
 
 
+def has_blend(scene) -> bool:
+    """Whether any shape of a loaded Mitsuba scene has a BLEND material (decided once per scene: scenes
+    without one trace exactly as before)."""
+    return any(getattr(shape.bsdf(), "coverage", None) is not None for shape in scene.shapes())
+
+
 def has_emission(scene) -> bool:
     """Whether any shape of a loaded Mitsuba scene has a fxval BSDF that emits (a metallic-roughness
     material's ``emissive``)."""
@@ -147,32 +170,48 @@ def emission(si, ray, active):
     return si.bsdf(ray).eval_attribute_3(EMISSION, si, active)
 
 
-def _cut_away(si, ray, active):
-    return active & si.is_valid() & (si.bsdf(ray).eval_attribute_1(OPACITY, si, active) < 0.5)
+def _cut_away(si, ray, active, masked: bool = True, blend=None):
+    """Where the ray goes on through the surface it hit: the alpha test cuts it away (``masked``), or it is
+    a BLEND surface (``blend``: "skip", every one; a sampler, with probability 1 - alpha; None: none)."""
+    valid = active & si.is_valid()
+    cut = valid & (si.bsdf(ray).eval_attribute_1(OPACITY, si, valid) < 0.5) if masked else mitsuba().Bool(False)
+    if blend is not None:
+        alpha = si.bsdf(ray).eval_attribute_1(BLEND_ALPHA, si, valid)
+        through = alpha >= 0.0  # a BLEND surface
+        if not isinstance(blend, str):
+            through &= blend.next_1d(valid) >= alpha  # stops with probability alpha
+        cut |= valid & through
+    return cut
 
 
-def first_hit(scene, ray, active, masked: bool):
+def first_hit(scene, ray, active, masked: bool, blend=None):
     """``scene.ray_intersect`` that passes through surfaces the alpha test cuts away (``masked``: the scene
-    has such surfaces, :func:`has_alpha_test`; else the plain intersection)."""
+    has such surfaces, :func:`has_alpha_test`) and through BLEND surfaces as ``blend`` says (None: the scene
+    has none; "skip": through every one; a sampler: through each with probability 1 - its alpha); else the
+    plain intersection."""
     import drjit as dr
 
     si = scene.ray_intersect(ray, active)
-    if not masked:
+    if not masked and blend is None:
         return si
+    pending = mitsuba().Bool(active)  # rays not yet stopped (a BLEND surface's draw is made once per hit)
     for _ in range(MAX_ALPHA_LAYERS):
-        cut = _cut_away(si, ray, active)
+        cut = _cut_away(si, ray, pending, masked, blend)
         if not dr.any(cut):
             break
         nxt = scene.ray_intersect(si.spawn_ray(ray.d), cut)
         si = dr.select(cut, nxt, si)
+        pending = cut
     return si
 
 
-def occluded(scene, ray, active, masked: bool):
-    """``scene.ray_test`` through the alpha test: occluded when an opaque surface lies within ``ray.maxt``."""
+def occluded(scene, ray, active, masked: bool, blend: bool = False):
+    """``scene.ray_test`` through the alpha test (``masked``) and through every BLEND surface (``blend``:
+    the scene has some, :func:`has_blend`; they cast no shadow and occlude no AO ray): occluded when an
+    opaque surface lies within ``ray.maxt``."""
     import drjit as dr
 
-    if not masked:
+    if not masked and not blend:
         return scene.ray_test(ray, active)
     mi = mitsuba()
     hit = mi.Bool(False)
@@ -180,7 +219,7 @@ def occluded(scene, ray, active, masked: bool):
     for _ in range(MAX_ALPHA_LAYERS):
         si = scene.ray_intersect(r, pending)
         valid = pending & si.is_valid()
-        cut = _cut_away(si, r, valid)
+        cut = _cut_away(si, r, valid, masked, "skip" if blend else None)
         hit |= valid & ~cut
         pending = cut
         if not dr.any(pending):

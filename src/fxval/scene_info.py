@@ -123,7 +123,8 @@ def preview(geometry, resolution: tuple[int, int], path: Path, exposure: float,
     start = time.perf_counter()
     gpu = session()
     r = renderer_for(gpu, geometry, resolution, supersample=1, shadow_map_size=1024)
-    image, _ = r.render(gpu.program(LIT_LIGHTING), LIT_LIGHTING.bound_params, frames=(0, 1), ambient=True)
+    image, _ = r.render(gpu.program(LIT_LIGHTING), LIT_LIGHTING.bound_params, frames=(0, 1), ambient=True,
+                        frame=LIT_LIGHTING)
     if rule is not None:
         path = check_output_file(path, **rule)
     write_png(path, tonemap(image, exposure=exposure), pnginfo=png_mark(PREVIEW_KIND))
