@@ -130,6 +130,8 @@ BLEND_FORWARD_UNIFORMS = (LIGHTING_UNIFORMS | GBUFFER_MR_UNIFORMS | {"base_alpha
 BLEND_COMPOSITE_PASS = FrameShader("BLEND composite", (HERE / "blend_composite.frag",),
                                    host_uniforms=frozenset({"blend_tex"}))
 BLEND_RESET_PASS = FrameShader("BLEND coverage reset", (HERE / "blend_reset.frag",))
+BLEND_MASK_PASS = FrameShader("BLEND layers for the interior mask", (HERE / "blend_mask.frag",),
+                              vertex=HERE / "gbuffer_mr.vert", host_uniforms=GBUFFER_MR_UNIFORMS | {"base_alpha"})
 
 
 def forward_frame(frame: FrameShader) -> FrameShader:
@@ -289,6 +291,8 @@ class DeferredRenderer(Owned):
             # the opaque scene's depth.
             (self.blend_ss,) = self.float_textures(size, 4)
             self.blend_fbo = self.own(ctx.framebuffer(color_attachments=[self.blend_ss], depth_attachment=self.g_depth))
+            # Cleared through a framebuffer of its own: a clear of blend_fbo would clear the opaque depth too.
+            self.blend_clear_fbo = self.own(ctx.framebuffer(color_attachments=[self.blend_ss]))
         self.hdr = self.own(ctx.texture(self.resolution, 4, dtype="f4"))
         self.resolve_fbo = self.own(ctx.framebuffer(color_attachments=[self.hdr]))
         n = self.shadow_map_size
@@ -402,8 +406,8 @@ class DeferredRenderer(Owned):
         self.hdr_fbo.use()
         self.hdr_fbo.clear(0.0, 0.0, 0.0, 0.0)
         if self.blends:
-            self.blend_fbo.use()
-            self.blend_fbo.clear(0.0, 0.0, 0.0, 0.0)
+            self.blend_clear_fbo.use()
+            self.blend_clear_fbo.clear(0.0, 0.0, 0.0, 0.0)
 
     # ---- BLEND materials -------------------------------------------------------------------------
     def _forward_vao(self, prog, index: int, vbo, ibo, tangents: bool):
@@ -411,9 +415,35 @@ class DeferredRenderer(Owned):
         if key not in self._forward_vaos:
             attributes = (vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent") if tangents else (
                 vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")
+            # skip_errors: the mask pass reads no normal nor tangent (optimised away)
             self._forward_vaos[key] = self.own(self.ctx.vertex_array(prog, [attributes], index_buffer=ibo,
-                                                                     index_element_size=4))
+                                                                     index_element_size=4, skip_errors=True))
         return self._forward_vaos[key]
+
+    def blend_layers(self) -> np.ndarray | None:
+        """The BLEND layers each sub-sample sees, for the interior mask (H*s, W*s, 4; row 0 at the top; see
+        blend_mask.frag), None where no material blends. Drawn over the G-buffer's depth, after a frame."""
+        if not self.blends:
+            return None
+        ctx = self.ctx
+        prog = self.session.program(BLEND_MASK_PASS)
+        self.blend_clear_fbo.use()
+        self.blend_clear_fbo.clear(0.0, 0.0, 0.0, 0.0)
+        self.blend_fbo.use()
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.CULL_FACE)
+        self.blend_fbo.depth_mask = False
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = (ctx.ONE, ctx.ONE)
+        prog["view_proj"].write(gl_matrix(self.proj @ self.view))
+        for object_id, mesh, mat, vbo, ibo, tangents in self.blend_draws:
+            self._set_metallic_roughness(prog, mesh, mat, object_id)
+            set_uniforms(prog, {"object_id": float(object_id)})
+            self._forward_vao(prog, object_id, vbo, ibo, tangents).render()
+        self.blend_fbo.depth_mask = True
+        ctx.disable(ctx.BLEND)
+        h, w = self.ss_size[1], self.ss_size[0]
+        return flip_rows(np.frombuffer(self.blend_ss.read(), dtype="f4").reshape(h, w, 4)).copy()
 
     def blend_order(self) -> list:
         """The BLEND meshes nearest the camera first, by the distance of each mesh's bounding-box centre
@@ -598,11 +628,14 @@ class DeferredRenderer(Owned):
         """The supersampled G-buffer read back (row 0 at the top)."""
         h, w = self.ss_size[1], self.ss_size[0]
         read = [flip_rows(np.frombuffer(t.read(), dtype="f4").reshape(h, w, 4)) for t in self.g_textures]
-        return {"albedo": read[0][..., :3], "normal": read[1][..., :3], "depth": read[1][..., 3],
-                "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32),
-                # Blinn-Phong: (ks, 0) and the exponent; metallic-roughness: (base colour, 1 + metallic) and
-                # the roughness (see gbuffer_mr.frag).
-                "specular": read[3], "exponent": read[2][..., 3]}
+        out = {"albedo": read[0][..., :3], "normal": read[1][..., :3], "depth": read[1][..., 3],
+               "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32),
+               # Blinn-Phong: (ks, 0) and the exponent; metallic-roughness: (base colour, 1 + metallic) and
+               # the roughness (see gbuffer_mr.frag).
+               "specular": read[3], "exponent": read[2][..., 3]}
+        if self.blends:  # not G-buffer targets: the BLEND layers in front of it (the interior mask's)
+            out["blend"] = self.blend_layers()
+        return out
 
 
 def geometry_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
@@ -721,11 +754,25 @@ def material_edges(gbuffer: dict) -> np.ndarray | None:
     return edges
 
 
+def blend_silhouettes(ids_ss: np.ndarray) -> np.ndarray:
+    """Sub-samples (H*s, W*s) where the BLEND layers in front (the sum of their object ids) differ from a
+    4-neighbour's: a layer's silhouette, a step of the composite however smooth the surface behind."""
+    out = np.zeros(ids_ss.shape, dtype=bool)
+    for a, b in _adjacent_pairs(ids_ss.shape):
+        pair = ids_ss[a] != ids_ss[b]
+        out[a] |= pair
+        out[b] |= pair
+    return out
+
+
 def interior_mask(gbuffer: dict, supersample: int) -> np.ndarray:
     """Pixels on smooth, continuous surface: no sub-sample of the pixel or of its 8 neighbours is at a
     break of the surface (:func:`surface_breaks`: a silhouette, a depth discontinuity, a crease, the
     background), and no sub-sample of the pixel itself is at a texture edge (:func:`texture_edges`; for
     metallic-roughness materials also of base colour, metallic and roughness, :func:`material_edges`).
+
+    BLEND layers (``gbuffer["blend"]``, where some material blends) add their silhouettes to the breaks and
+    their alpha x base colour's steps to the texture edges.
 
     This is the mask of exactness checks: across a break the two renderers integrate the same footprint
     with different sample patterns, which is footprint noise, not a shading difference. It is computed
@@ -740,12 +787,17 @@ def interior_mask(gbuffer: dict, supersample: int) -> np.ndarray:
         return sub.reshape(h, s, w, s).any(axis=(1, 3))
 
     bad = per_pixel(surface_breaks(gbuffer["normal"], gbuffer["position"], gbuffer["ids"] > 0))
+    layers = gbuffer.get("blend")  # BLEND layers in front (DeferredRenderer.blend_layers): theirs are breaks too
+    if layers is not None:
+        bad |= per_pixel(blend_silhouettes(layers[..., 3]))
     h, w = bad.shape
     padded = np.pad(bad, 1, constant_values=True)
     out = ~per_pixel(texture_edges(gbuffer["albedo"])) if "albedo" in gbuffer else np.ones_like(bad)
     edges = material_edges(gbuffer)
     if edges is not None:
         out &= ~per_pixel(edges)
+    if layers is not None:
+        out &= ~per_pixel(texture_edges(np.ascontiguousarray(layers[..., :3])))
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
             out &= ~padded[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
