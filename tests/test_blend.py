@@ -9,8 +9,6 @@ the BLEND quad's shadow is absent on both sides; an additive blend fails.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import tomli_w
@@ -158,3 +156,31 @@ def test_the_claim_bites_on_an_additive_blend(tmp_path, monkeypatch):
     folder.mkdir()
     case = _shading(_blended_scene(folder), RenderCache(tmp_path / "cache"))
     assert case.status == "fail" and "relmse" in failed_metrics(case), case.metrics
+
+
+def test_nothing_extra_runs_where_no_material_blends():
+    """An opaque scene's renderer has no BLEND target nor pass, its Mitsuba scene no BLEND surface (first_hit
+    and occluded take their plain paths), and its G-buffer read-back no BLEND layers."""
+    from fxval.gl import session
+    from fxval.mitsuba_env import mitsuba
+    from fxval.mitsuba_scene import has_blend, scene_dict
+    from fxval.reference import direct
+    from fxval.realtime.deferred import renderer_for
+
+    opaque = geometry(OPAQUE_FRONT, [BACK, FRONT])
+    r = renderer_for(session(), opaque, RES)
+    assert not r.blends and not hasattr(r, "blend_ss") and "blend" not in r.gbuffer()
+    direct.register()
+    mi = mitsuba()
+    assert not has_blend(mi.load_dict(scene_dict(opaque, RES, seed=0, integrator={"type": direct.INTEGRATOR})))
+    assert has_blend(mi.load_dict(scene_dict(_scenes()[0], RES, seed=0, integrator={"type": direct.INTEGRATOR})))
+
+
+def test_a_blend_material_has_no_alpha_cutoff():
+    from pydantic import ValidationError
+
+    from fxval.scene.model import MATERIAL_ADAPTER
+
+    assert MATERIAL_ADAPTER.validate_python(MATERIALS["front"]).blends
+    with pytest.raises(ValidationError, match="alpha_cutoff is MASK's"):
+        MATERIAL_ADAPTER.validate_python({**MATERIALS["front"], "alpha_cutoff": 0.5})

@@ -143,8 +143,8 @@ BLEND_ALPHA = "blend_alpha"  # a BLEND material's coverage alpha (a fxval BSDF's
 EMISSION = "emission"  # the attribute (eval_attribute_3) of a fxval BSDF's emitted radiance, W/(m^2 sr)
 TANGENT = "vertex_tangent"  # the mesh attributes of the tangent frame of a normal map (TriangleMesh.tangents)
 TANGENT_SIGN = "vertex_tangent_sign"
-# Alpha-tested surfaces a ray passes through before it counts as a miss that far (the realtime side has no
-# limit; a stack of more cut-away surfaces than this along one ray is taken as opaque).
+# Alpha-tested (or BLEND) surfaces a ray passes through before it counts as a miss that far (the realtime side
+# has no limit; a stack of more cut-away or see-through surfaces than this along one ray is taken as opaque).
 MAX_ALPHA_LAYERS = 16
 
 
