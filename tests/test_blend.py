@@ -30,6 +30,9 @@ BACK = quad("back", "back", z=0.0)
 # Between the light (LIGHT: at (0.8, 0.6, 1.5), aimed at the origin) and the back quad: an opaque one would
 # shadow the back quad's middle.
 FRONT = quad("front", "front", x=(-0.5, 0.5), y=(-0.5, 0.5), z=0.5)
+# The forward pass's output, and the deliberately wrong blend: unweighted, added over the opaque frame.
+RIGHT_BLEND = "frag_color = vec4(alpha * radiance, alpha);"
+ADDITIVE_BLEND = "frag_color = vec4(radiance, 0.0);"
 CENTRE = (slice(RES[1] // 2 - 4, RES[1] // 2 + 4), slice(RES[0] // 2 - 4, RES[0] // 2 + 4))  # inside both quads
 
 
@@ -88,8 +91,8 @@ def test_a_blend_quad_casts_no_shadow_on_either_side():
     from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, render_direct
 
     variant = effect("shadows").variant("pcf")
-    request = RealtimeRequest(geometry=both, resolution=RES, variant=variant, params=variant.resolve_params({}, where="test"),
-                              mode="end_to_end", frames=(0, 1))
+    request = RealtimeRequest(geometry=both, resolution=RES, variant=variant,
+                              params=variant.resolve_params({}, where="test"), mode="end_to_end", frames=(0, 1))
     out = render_direct(request, BLINN_PHONG_LIGHTING, also_unshadowed=True)
     np.testing.assert_allclose(out.image, out.extras["unshadowed"], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(out.image, _realtime(both), rtol=1e-5, atol=1e-6)
@@ -104,9 +107,9 @@ def test_an_additive_blend_fails_the_known_answer(tmp_path, monkeypatch):
     import fxval.realtime.deferred as deferred
 
     source = deferred.BLEND_FORWARD.read_text()
-    assert "frag_color = vec4(alpha * radiance, alpha);" in source
+    assert RIGHT_BLEND in source
     broken = tmp_path / "blend_forward_additive.frag"
-    broken.write_text(source.replace("frag_color = vec4(alpha * radiance, alpha);", "frag_color = vec4(radiance, 0.0);"))
+    broken.write_text(source.replace(RIGHT_BLEND, ADDITIVE_BLEND))
     monkeypatch.setattr(deferred, "BLEND_FORWARD", broken)
     both, front, back = _scenes()
     image = _realtime(both)
@@ -150,7 +153,7 @@ def test_the_claim_bites_on_an_additive_blend(tmp_path, monkeypatch):
 
     source = deferred.BLEND_FORWARD.read_text()
     broken = tmp_path / "blend_forward_additive.frag"
-    broken.write_text(source.replace("frag_color = vec4(alpha * radiance, alpha);", "frag_color = vec4(radiance, 0.0);"))
+    broken.write_text(source.replace(RIGHT_BLEND, ADDITIVE_BLEND))
     monkeypatch.setattr(deferred, "BLEND_FORWARD", broken)
     folder = tmp_path / "scene"
     folder.mkdir()

@@ -14,6 +14,14 @@ per pixel on the G-buffer's ``g_specular.a`` (0 Blinn-Phong, 1 + metallic metall
 radiance (a G-buffer target of its own, allocated only where some material emits) is added once a frame,
 where the camera sees the surface.
 
+BLEND materials (glTF's alphaMode BLEND) are in neither the G-buffer nor the shadow maps: after each light's
+lighting pass, and after ambient and emission, a forward pass (``blend_forward.frag``, :func:`forward_frame`:
+the frame's own lighting.frag, BRDF and shadow_visibility, the opaque scene's shadow map) draws every BLEND
+mesh, depth-tested against the opaque depth without writing it, nearest first with the "under" operator
+into a target of its own; the layers are then composited over the opaque frame (``hdr = C + (1 - A) hdr``),
+which is the "over" composite of the meshes back to front. Sorted per object (by each mesh's bounding-box
+centre), never within a mesh. Nothing of it exists where no material blends.
+
 Pixel footprint: the scene is rasterised at ``supersample`` x ``supersample`` samples per pixel (a regular
 grid, one sample at the centre of each sub-pixel) and box-filtered down, which integrates the same pixel
 square that Mitsuba's box reconstruction filter does. The view-space depth in the G-buffer is the distance
@@ -125,8 +133,9 @@ RESOLVE_PASS = FrameShader("supersample resolve", (HERE / "resolve.frag",), host
 # of its layers over the opaque frame (blend_composite.frag).
 BLEND_FORWARD_DEFINE = HERE / "blend_forward_define.glsl"
 BLEND_FORWARD = HERE / "blend_forward.frag"
-BLEND_FORWARD_UNIFORMS = (LIGHTING_UNIFORMS | GBUFFER_MR_UNIFORMS | {"base_alpha", "ambient_pass", "ambient_radiance"}) - {
-    "object_id", "alpha_cutoff", "camera_forward"}
+BLEND_FORWARD_UNIFORMS = (LIGHTING_UNIFORMS | GBUFFER_MR_UNIFORMS
+                          | {"base_alpha", "ambient_pass", "ambient_radiance"}) - {"object_id", "alpha_cutoff",
+                                                                                  "camera_forward"}
 BLEND_COMPOSITE_PASS = FrameShader("BLEND composite", (HERE / "blend_composite.frag",),
                                    host_uniforms=frozenset({"blend_tex"}))
 BLEND_RESET_PASS = FrameShader("BLEND coverage reset", (HERE / "blend_reset.frag",))
@@ -142,7 +151,8 @@ def forward_frame(frame: FrameShader) -> FrameShader:
 
     hook = next(h for h in frame.hooks if h.name == "shadow_visibility")
     return dataclasses.replace(
-        frame, label=f"{frame.label}, BLEND forward pass", fragment=(BLEND_FORWARD_DEFINE, *frame.fragment, BLEND_FORWARD),
+        frame, label=f"{frame.label}, BLEND forward pass",
+        fragment=(BLEND_FORWARD_DEFINE, *frame.fragment, BLEND_FORWARD),
         hooks=(hook,), bound=tuple(b for b in frame.bound if b.hook == "shadow_visibility"),
         vertex=HERE / "gbuffer_mr.vert", host_uniforms=frozenset(BLEND_FORWARD_UNIFORMS))
 

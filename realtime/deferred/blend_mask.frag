@@ -14,6 +14,7 @@ uniform float object_id;
 out vec4 frag_color;
 
 void main() {
-    vec4 b = has_base_color_map ? texture(base_color_map, vec3(v_uv, 1.0) * base_color_uv) : vec4(base_color, base_alpha);
+    vec4 b = has_base_color_map ? texture(base_color_map, vec3(v_uv, 1.0) * base_color_uv)
+                                : vec4(base_color, base_alpha);
     frag_color = vec4(b.rgb * b.a, object_id);
 }
