@@ -187,3 +187,22 @@ def test_a_blend_material_has_no_alpha_cutoff():
     assert MATERIAL_ADAPTER.validate_python(MATERIALS["front"]).blends
     with pytest.raises(ValidationError, match="alpha_cutoff is MASK's"):
         MATERIAL_ADAPTER.validate_python({**MATERIALS["front"], "alpha_cutoff": 0.5})
+
+
+def test_the_g_buffer_and_the_reference_aovs_see_what_is_behind_a_blend_surface():
+    """Not in the G-buffer: the realtime G-buffer and Mitsuba's pinhole AOVs (which the AO reference's rays
+    start from) both hold the back quad (view depth 2.5 m) where the BLEND quad (2.0 m) covers it."""
+    from fxval.gl import session
+    from fxval.mitsuba_scene import render_aovs
+    from fxval.realtime.deferred import renderer_for
+
+    both = _scenes()[0]
+    r = renderer_for(session(), both, RES)
+    r.render_gbuffer(frames=(0, 1))
+    g = r.gbuffer()
+    s = r.supersample
+    np.testing.assert_allclose(g["depth"][CENTRE[0].start * s:CENTRE[0].stop * s,
+                                          CENTRE[1].start * s:CENTRE[1].stop * s], 2.5, rtol=1e-5)
+    assert set(np.unique(g["ids"])) == {0, 1}  # the back quad's id (1) and the sky; the BLEND quad's is 2
+    aovs = render_aovs(both, RES, spp=4)
+    np.testing.assert_allclose(aovs["depth"][CENTRE], 2.5, rtol=1e-4)
