@@ -20,7 +20,8 @@ the frame's own lighting.frag, BRDF and shadow_visibility, the opaque scene's sh
 mesh, depth-tested against the opaque depth without writing it, nearest first with the "under" operator
 into a target of its own; the layers are then composited over the opaque frame (``hdr = C + (1 - A) hdr``),
 which is the "over" composite of the meshes back to front. Sorted per object (by each mesh's bounding-box
-centre), never within a mesh. Nothing of it exists where no material blends.
+centre); within a mesh, its triangles that face the camera go first (nearest for a convex closed mesh), and
+nothing is sorted further. Nothing of it exists where no material blends.
 
 Pixel footprint: the scene is rasterised at ``supersample`` x ``supersample`` samples per pixel (a regular
 grid, one sample at the centre of each sub-pixel) and box-filtered down, which integrates the same pixel
@@ -457,7 +458,7 @@ class DeferredRenderer(Owned):
 
     def blend_order(self) -> list:
         """The BLEND meshes nearest the camera first, by the distance of each mesh's bounding-box centre
-        (sorted per object: nothing is sorted within a mesh)."""
+        (sorted per object; within a mesh, :meth:`_draw_blend` draws the faces towards the camera first)."""
         def distance(draw):
             mesh = draw[1]
             centre = (mesh.positions.min(axis=0) + mesh.positions.max(axis=0)) / 2.0
@@ -500,9 +501,18 @@ class DeferredRenderer(Owned):
             if "light_view_proj" in prog:
                 prog["light_view_proj"].write(gl_matrix(light_matrix))
         set_uniforms(prog, {k: v for k, v in values.items() if k in prog})
+        ctx.enable(ctx.CULL_FACE)
         for object_id, mesh, mat, vbo, ibo, tangents in self.blend_order():
             self._set_metallic_roughness(prog, mesh, mat, object_id)
-            self._forward_vao(prog, object_id, vbo, ibo, tangents).render()
+            vao = self._forward_vao(prog, object_id, vbo, ibo, tangents)
+            # Within a mesh: its triangles that face the camera (counter-clockwise on screen) before those that
+            # face away, each drawn once: nearest first for a convex closed mesh (whose faces are wound
+            # outwards); otherwise in the mesh's own order.
+            for culled in ("back", "front"):
+                ctx.cull_face = culled
+                vao.render()
+        ctx.disable(ctx.CULL_FACE)
+        ctx.cull_face = "back"
         fbo.depth_mask = True
         ctx.disable(ctx.BLEND)
 

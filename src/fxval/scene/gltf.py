@@ -24,8 +24,9 @@ lies behind it with coverage alpha = the base colour's alpha (texture alpha x ``
 linear), pixel = alpha x its own shading + (1 - alpha) x what lies behind. A BLEND surface casts no shadow and
 occludes no AO ray; it is not in the realtime G-buffer (SSAO, the interior mask and the G-buffer product see
 what is behind it). The realtime side sorts BLEND meshes back to front per object, by the distance of each
-mesh's centre from the camera (within a mesh nothing is sorted: a mesh whose own blended triangles overlap
-on screen is the approximation); the reference is exact (stochastic transparency, which converges to the
+mesh's bounding-box centre from the camera, and within a mesh puts the triangles that face the camera over
+those that face away (exact for a convex closed mesh; interleaved meshes and a non-convex mesh's own
+overlaps are the approximation); the reference is exact (stochastic transparency, which converges to the
 composite in any order). See :class:`~fxval.scene.model.MetallicRoughness`.
 
 Refused, with one line naming the file and what: an extension in ``extensionsRequired`` that fxval does

@@ -199,8 +199,10 @@ class MetallicRoughness(Strict):
     casts no shadow and occludes no AO ray, on both sides, and is not in the realtime G-buffer (SSAO, the
     interior mask and the G-buffer product see what is behind it). The reference is exact (stochastic
     transparency at the camera ray); the realtime side sorts BLEND meshes back to front per object (by the
-    distance of each mesh's centre from the camera), never within a mesh: where two BLEND meshes interleave
-    in depth, or one mesh's blended triangles overlap on screen, it composites them in the wrong order.
+    distance of each mesh's bounding-box centre from the camera) and, within a mesh, composites the
+    triangles that face the camera over those that face away (exact for a convex closed mesh), never
+    sorting further: where two BLEND meshes interleave in depth, or a non-convex mesh overlaps itself on
+    screen with layers facing the same way, it may composite them in the wrong order.
     """
 
     model: Literal["metallic_roughness"]
