@@ -431,3 +431,28 @@ def test_the_interior_mask_leaves_out_steps_of_roughness_and_of_a_metals_base_co
     far = covered(g, np.all((off > 0.06) & (off < 0.42), axis=-1))  # off the steps and the quad's silhouette
     assert near.sum() > 100 and not np.any(mask & near)
     assert far.sum() > 300 and mask[far].all()
+
+
+def test_the_interior_mask_keeps_an_8_bit_metallic_texture_s_noise_and_leaves_out_its_steps():
+    """Real metallic-roughness maps of dielectrics hold metallic 0 or 1/255 texel by texel (the Khronos
+    Sponza's blue channel averages 0.001-0.004): metallic mixes the two lobes linearly, so that is no edge
+    and the surface stays in the mask; a step from dielectric to metal is one."""
+    from fxval.realtime.deferred import interior_mask
+
+    rng = np.random.default_rng(3)
+    mr = np.zeros((64, 64, 3), np.float32)
+    mr[..., 1] = 0.7
+    mr[..., 2] = rng.integers(0, 2, (64, 64)) / 255.0  # quantisation noise around metallic 0
+    mr[:, 48:, 2] = 1.0  # metal from u = 0.75
+    mat = {"model": "metallic_roughness", "base_color": [0.6, 0.5, 0.4],
+           "metallic_roughness_texture": {"image": "mr.png"}}
+    geom = geometry({"m": mat}, [quad("q", "m")], {slot_key("m", "metallic_roughness"): Texture("mr", mr)})
+    _, g = render(geom)
+    mask = interior_mask(g, SS)
+    uv = uv_of(g["position"].astype(np.float64))
+    step = (g["ids"] > 0) & (np.abs(uv[..., 0] - 0.75) < 0.006)
+    near = per_pixel(step.astype(float)) > 0
+    off = np.abs(uv - 0.5)
+    noisy = covered(g, np.all(off < 0.42, axis=-1) & (uv[..., 0] < 0.69) & (uv[..., 0] > 0.08))
+    assert near.sum() > 25 and not np.any(mask & near)  # one line across the quad
+    assert noisy.sum() > 300 and mask[noisy].all()

@@ -31,6 +31,7 @@ along the camera's forward axis, in metres.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -767,10 +768,25 @@ def material_edges(gbuffer: dict) -> np.ndarray | None:
     if not pbr.any():
         return None
     edges = texture_edges(np.where(pbr[..., None], spec[..., :3], np.float32(0.0)))
-    # Each parameter on its own (as a grey image): a roughness step is relative to the roughness.
-    for value in (spec[..., 3] - np.float32(1.0), gbuffer["exponent"]):
-        grey = np.where(pbr, value, np.float32(0.0))
-        edges |= texture_edges(np.repeat(grey[..., None], 3, axis=2))
+    # Metallic mixes two lobes linearly, so its step counts on the full range (an 8-bit texture's 1/255
+    # around 0 is no edge); roughness's is relative to the roughness, no finer than the clamp.
+    for value, floor in ((spec[..., 3] - np.float32(1.0), 1.0), (gbuffer["exponent"], MIN_ROUGHNESS)):
+        edges |= parameter_steps(np.where(pbr, value, np.float32(0.0)), floor=floor)
+    return edges
+
+
+def parameter_steps(value_ss: np.ndarray, *, floor: float) -> np.ndarray:
+    """Sub-samples (H*s, W*s) whose scalar material parameter differs from a 4-neighbour's by more than
+    MAX_ALBEDO_STEP times the larger of the two values, or of ``floor`` where both are below it."""
+    return _in_bands(functools.partial(_parameter_steps, floor=np.float32(floor)), value_ss)
+
+
+def _parameter_steps(value: np.ndarray, *, floor: np.float32) -> np.ndarray:
+    edges = np.zeros(value.shape, dtype=bool)
+    for a, b in _adjacent_pairs(edges.shape):
+        pair = np.abs(value[a] - value[b]) > MAX_ALBEDO_STEP * np.maximum(np.maximum(value[a], value[b]), floor)
+        edges[a] |= pair
+        edges[b] |= pair
     return edges
 
 
