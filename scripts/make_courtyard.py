@@ -2,6 +2,8 @@
 
     .venv/bin/python scripts/make_courtyard.py [OUT_DIR] [--sections N]
 
+    .venv/bin/python scripts/make_courtyard.py OUT_DIR --sponza [--sections N] [--texture-size N]
+
 OUT_DIR defaults to scenes/courtyard. The file is what a user brings: 100+ primitives under a node tree
 (translations, rotations), nine metallic-roughness materials, a tiled floor texture (REPEAT sampler) with a
 metallic-roughness texture and a normal map (with a TANGENT attribute), plaster walls with a
@@ -10,7 +12,9 @@ normal map without tangents (generated), fabric textures, alpha-masked ivy (a le
 alphaMode MASK), a leaded window of alphaMode BLEND (glass-ish: panes of alpha 0.3 composited over the wall behind),
 an emissive lantern globe (KHR_materials_emissive_strength), vertex normals on some primitives and none on
 others. The scene file adds a fur rug (a box declared with ``fur``). ``--sections`` sets the columns'
-tessellation (the benchmark's 300k-triangle scene uses it). Deterministic: the same bytes on every run.
+tessellation (the benchmark's 300k-triangle scene uses it). ``--sponza`` writes a Sponza-class scene instead
+(:func:`build_sponza`: 260k+ triangles, 45 textures of 1024x1024), never committed: benchmarks and tests make
+it where they keep their files (:func:`sponza_folder`). Deterministic: the same bytes on every run.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ MATERIALS = [  # name, base colour (linear), metallic, roughness (None: absent),
 FLOOR, PLASTER, FABRIC, IVY, BRONZE, TERRACOTTA, STONE, WINDOW, LANTERN = (0, 2, 3, 4, 5, 6, 1, 7, 8)
 
 
-def _png(pixels: np.ndarray) -> bytes:
+def _png(pixels: np.ndarray, level: int = 9) -> bytes:
     """A PNG (8-bit RGB or RGBA) written with zlib only, so the bytes never depend on an image library."""
     h, w, c = pixels.shape
     raw = b"".join(b"\x00" + pixels[y].tobytes() for y in range(h))
@@ -50,7 +54,7 @@ def _png(pixels: np.ndarray) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
     header = struct.pack(">IIBBBBB", w, h, 8, 6 if c == 4 else 2, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw, level)) + chunk(b"IEND", b"")
 
 
 def textures() -> dict[str, np.ndarray]:
@@ -325,12 +329,195 @@ transform = { translate = [0.0, 0.02, 4.0], rotate = [0.0, 20.0, 0.0] }
 """
 
 
+# The Sponza-class scene (build_sponza): the courtyard's node tree, columns tessellated to a Sponza's triangle
+# count, and each primitive group given materials of its own with 1024x1024 textures, as the Khronos Sponza's
+# are: 25 base-colour images (three with alpha, for MASK foliage), metallic-roughness and normal maps shared
+# by several materials, and one normal map stored twice under two names (byte-identical files, as exporters
+# write them).
+SPONZA_KINDS = (  # material group, how many, base-colour pattern, metallic-roughness map, normal map
+    ("floor", 1, "tiles", True, True), ("plaster", 3, "plaster", True, True), ("stone", 6, "bricks", True, True),
+    ("arch", 4, "bricks", True, True), ("cornice", 2, "plaster", True, True), ("foliage", 3, "leaves", False, False),
+    ("fabric", 3, "fabric", False, False), ("plinth", 2, "bricks", True, True), ("vase", 1, "metal", True, False))
+SPONZA_MAPS = 10  # metallic-roughness maps, and normal maps (the last a byte copy of the first)
+SPONZA_VERSION = 1  # of what build_sponza writes: part of its folder's name in sponza_folder
+
+
+def _noise(rng, n: int, cells: int) -> np.ndarray:
+    """Blocky value noise in [0, 1) at ``cells`` x ``cells`` cells, upsampled to n x n (it tiles)."""
+    return np.kron(rng.random((cells, cells)), np.ones((n // cells, n // cells)))
+
+
+def sponza_image(pattern: str, k: int, n: int) -> np.ndarray:
+    """Base-colour texels (0-255, RGB, or RGBA for 'leaves') of pattern ``pattern``, variant ``k``."""
+    rng = np.random.default_rng(1000 + k)
+    y, x = np.mgrid[0:n, 0:n] / n
+    tint = rng.uniform(0.75, 1.0, size=3)
+    detail = (0.85 + 0.15 * _noise(rng, n, 64) + 0.05 * _noise(rng, n, 256))[..., None]
+    if pattern in ("tiles", "bricks"):
+        rows = 4 + k % 4
+        shift = 0.5 * (np.floor(y * rows) % 2) if pattern == "bricks" else 0.0
+        brick = np.floor(x * rows / 2 + shift) + 7 * np.floor(y * rows)
+        mortar = np.minimum((x * rows / 2 + shift) % 1 * 2, (y * rows) % 1) < 0.06
+        base = (170 + 30 * np.sin(brick * 1.7))[..., None] * tint * detail
+        base[mortar] = (90, 82, 72)
+    elif pattern == "plaster":
+        base = (205 + 25 * np.sin(2 * np.pi * (3 * x + 0.3 * np.sin(2 * np.pi * (2 + k) * y))))[..., None] * tint * detail
+    elif pattern == "fabric":
+        stripe = np.sin(2 * np.pi * (6 + 2 * k) * x) > 0.2
+        base = np.where(stripe[..., None], np.array([150, 30, 40]), np.array([200, 160, 60])) * tint * detail
+    elif pattern == "metal":
+        base = np.full((n, n, 3), 200.0) * tint * detail
+    else:  # leaves: ellipses of leaf colour on transparent black
+        base = np.zeros((n, n, 4))
+        for cx, cy, r, a in zip(rng.uniform(0, 1, 60), rng.uniform(0, 1, 60), rng.uniform(0.04, 0.1, 60),
+                                rng.uniform(0, np.pi, 60)):
+            dx, dy = (x - cx + 0.5) % 1 - 0.5, (y - cy + 0.5) % 1 - 0.5
+            u, v = dx * math.cos(a) + dy * math.sin(a), -dx * math.sin(a) + dy * math.cos(a)
+            inside = (u / r) ** 2 + (v / (0.45 * r)) ** 2 < 1.0
+            shade = 0.75 + 0.25 * math.cos(3 * a)
+            base[inside] = (60 * shade * tint[0], 120 * shade * tint[1], 40 * shade * tint[2], 255)
+    return base
+
+
+def sponza_maps(k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Metallic-roughness (green roughness, blue metallic: about 0.002, a dielectric, or 1 on metal patches for
+    odd ``k``) and tangent-space normal texels (0-255) of variant ``k``."""
+    rng = np.random.default_rng(2000 + k)
+    y, x = np.mgrid[0:n, 0:n] / n
+    rough = 120 + 100 * _noise(rng, n, 32)
+    metal = (_noise(rng, n, 8) > 0.7) * 254.0 if k % 2 else (rng.random((n, n)) < 0.5) * 1.0
+    mr = np.stack([np.full((n, n), 255.0), rough, metal], axis=-1)
+    rows = 4 + k % 4
+    groove = np.clip(np.minimum(np.minimum((x * rows) % 1, 1 - (x * rows) % 1),
+                                np.minimum((y * rows) % 1, 1 - (y * rows) % 1)) / 0.05, 0.0, 1.0)
+    return mr, _normal_map(groove + 0.2 * np.sin(2 * np.pi * (k + 1) * x), 4.0)
+
+
+def _sponza_materials(n: int) -> tuple[list[dict], list[tuple[str, np.ndarray]], dict[str, list[int]]]:
+    """The materials (glTF), the images (file name, texels) and each group's material indices."""
+    images: list[tuple[str, np.ndarray]] = []
+    for k in range(SPONZA_MAPS):
+        mr, normal = sponza_maps(k, n)
+        images += [(f"mr_{k}.png", mr), (f"normal_{k}.png", normal if k < SPONZA_MAPS - 1 else images[1][1])]
+    materials, groups = [], {}
+    for group, count, pattern, has_mr, has_normal in SPONZA_KINDS:
+        for j in range(count):
+            index = len(materials)
+            images.append((f"{group}_{j}.png", sponza_image(pattern, index, n)))
+            pbr = {"baseColorTexture": {"index": len(images) - 1}}  # no factors: the textures' own values
+            m = {"name": f"{group}_{j}", "pbrMetallicRoughness": pbr, "doubleSided": True}
+            if has_mr:
+                pbr["metallicRoughnessTexture"] = {"index": 2 * (index % SPONZA_MAPS)}
+            else:
+                pbr.update(metallicFactor=0.0, roughnessFactor=0.7)
+            if has_normal:
+                m["normalTexture"] = {"index": 2 * (index % SPONZA_MAPS) + 1}
+            if pattern == "leaves":
+                m.update(alphaMode="MASK", alphaCutoff=0.5)
+            materials.append(m)
+            groups.setdefault(group, []).append(index)
+    groups["glass"] = [len(materials)]
+    materials.append({"name": "glass", "pbrMetallicRoughness": {"baseColorFactor": [0.6, 0.7, 0.65, 0.3],
+                      "metallicFactor": 0.0, "roughnessFactor": 0.3}, "alphaMode": "BLEND", "doubleSided": True})
+    groups["lantern"] = [len(materials)]
+    materials.append({"name": "lantern", "pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.85, 0.7, 1.0],
+                      "metallicFactor": 0.0, "roughnessFactor": 0.4}, "emissiveFactor": [1.0, 0.8, 0.5],
+                      "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 3.0}}, "doubleSided": True})
+    return materials, images, groups
+
+
+def _sponza_group(mesh_name: str, primitive: int) -> tuple[str, int]:
+    """The material group of a primitive of the courtyard's node tree, and which of the group's materials."""
+    parts = mesh_name.split("_")
+    number = int(parts[-1]) if parts[-1].isdigit() else 0
+    if mesh_name == "floor":
+        return "floor", 0
+    if mesh_name.startswith("wall"):
+        return "plaster", {"west": 0, "east": 1, "north": 2}[parts[1]]
+    if mesh_name.startswith("column"):
+        return "stone", number + 3 * int(parts[2])
+    if mesh_name.startswith(("arch", "cornice")):
+        return parts[0], number + int(parts[2])
+    if mesh_name.startswith("ivy"):
+        return "foliage", number
+    if mesh_name.startswith("drape"):
+        return "fabric", number
+    if mesh_name.startswith("urn"):
+        return ("plinth", number) if primitive == 0 else ("vase", 0)
+    return ("glass", 0) if mesh_name == "window" else ("lantern", 0)
+
+
+def build_sponza(folder: Path, *, sections: int = 1600, texture_size: int = 1024) -> Path:
+    """Write a Sponza-class scene into ``folder`` (sponza.gltf, sponza.bin, its PNGs and sponza.toml): the
+    courtyard's 109 primitives with columns of ``sections`` sections (1600: about 265k triangles), 27
+    materials and 45 images of ``texture_size`` squared (see SPONZA_KINDS); returns the .gltf's path."""
+    folder.mkdir(parents=True, exist_ok=True)
+    b = Builder()
+    _court(b, sections)
+    materials, images, groups = _sponza_materials(texture_size)
+    for mesh in b.meshes:
+        for p_index, prim in enumerate(mesh["primitives"]):
+            group, k = _sponza_group(mesh["name"], p_index)
+            prim["material"] = groups[group][k % len(groups[group])]
+    for name, pixels in images:
+        (folder / name).write_bytes(_png(np.clip(pixels, 0, 255).astype(np.uint8), level=6))
+    (folder / "sponza.bin").write_bytes(bytes(b.blob))
+    doc = {"asset": {"version": "2.0", "generator": "fxval scripts/make_courtyard.py --sponza"},
+           "extensionsUsed": ["KHR_materials_emissive_strength"], "scene": 0,
+           "scenes": [{"nodes": list(range(len(b.nodes)))}], "nodes": b.nodes, "meshes": b.meshes,
+           "materials": materials, "buffers": [{"uri": "sponza.bin", "byteLength": len(b.blob)}],
+           "bufferViews": b.views, "accessors": b.accessors, "samplers": [{"wrapS": 10497, "wrapT": 10497}],
+           "images": [{"uri": name} for name, _ in images],
+           "textures": [{"source": i, "sampler": 0} for i in range(len(images))]}
+    path = folder / "sponza.gltf"
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+    (folder / "sponza.toml").write_text(SPONZA_TOML)
+    return path
+
+
+def sponza_folder(root: Path, *, sections: int = 1600, texture_size: int = 1024) -> Path:
+    """The folder under ``root`` holding the Sponza-class scene of these parameters, written once (to a
+    temporary sibling, then renamed: a reader never sees half a scene); returns its sponza.toml."""
+    folder = Path(root) / f"sponza-v{SPONZA_VERSION}-s{sections}-t{texture_size}"
+    if not (folder / "sponza.toml").exists():
+        import shutil
+        import tempfile
+
+        Path(root).mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=folder.name + ".", dir=root))
+        build_sponza(tmp, sections=sections, texture_size=texture_size)
+        try:
+            tmp.rename(folder)
+        except OSError:  # another process wrote it first
+            shutil.rmtree(tmp, ignore_errors=True)
+    return folder / "sponza.toml"
+
+
+SPONZA_TOML = SCENE_TOML.split("[materials.pelt]")[0].replace(
+    '"courtyard"', '"sponza_class"', 1).replace(
+    "# The Sponza-like test courtyard (scripts/make_courtyard.py): one glTF mesh entry brings its materials.",
+    "# A Sponza-class scene (scripts/make_courtyard.py --sponza): one glTF mesh entry brings its materials.").replace(
+    'description = "A glTF courtyard: 100+ primitives, 9 metallic-roughness materials, normal maps, alpha-masked ivy, '
+    'a lantern"', 'description = "A Sponza-class glTF: 260k+ triangles, 109 primitives, 27 materials, 45 textures '
+    'of 1024x1024, alpha-masked foliage"') + """[[meshes]]
+name = "sponza"
+shape = "file"
+file = "sponza.gltf"
+"""
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("out", nargs="?", default=str(Path(__file__).resolve().parent.parent / "scenes" / "courtyard"))
-    p.add_argument("--sections", type=int, default=24, help="sections of each column (tessellation)")
+    p.add_argument("--sections", type=int, default=None, help="sections of each column (tessellation; default 24, "
+                   "or 1600 with --sponza)")
+    p.add_argument("--sponza", action="store_true", help="write the Sponza-class scene (build_sponza) instead")
+    p.add_argument("--texture-size", type=int, default=1024, help="with --sponza: each texture's width and height")
     args = p.parse_args()
-    print(build(Path(args.out), sections=args.sections))
+    if args.sponza:
+        print(build_sponza(Path(args.out), sections=args.sections or 1600, texture_size=args.texture_size))
+    else:
+        print(build(Path(args.out), sections=args.sections or 24))
 
 
 if __name__ == "__main__":
