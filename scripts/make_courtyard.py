@@ -339,7 +339,7 @@ SPONZA_KINDS = (  # material group, how many, base-colour pattern, metallic-roug
     ("arch", 4, "bricks", True, True), ("cornice", 2, "plaster", True, True), ("foliage", 3, "leaves", False, False),
     ("fabric", 3, "fabric", False, False), ("plinth", 2, "bricks", True, True), ("vase", 1, "metal", True, False))
 SPONZA_MAPS = 10  # metallic-roughness maps, and normal maps (the last a byte copy of the first)
-SPONZA_VERSION = 1  # of what build_sponza writes: part of its folder's name in sponza_folder
+SPONZA_VERSION = 2  # of what build_sponza writes: part of its folder's name in sponza_folder
 
 
 def _noise(rng, n: int, cells: int) -> np.ndarray:
@@ -436,8 +436,10 @@ def _sponza_group(mesh_name: str, primitive: int) -> tuple[str, int]:
         return "plaster", {"west": 0, "east": 1, "north": 2}[parts[1]]
     if mesh_name.startswith("column"):
         return "stone", number + 3 * int(parts[2])
-    if mesh_name.startswith(("arch", "cornice")):
-        return parts[0], number + int(parts[2])
+    if mesh_name.startswith("arch"):
+        return "arch", number + int(parts[2])
+    if mesh_name.startswith("cornice"):
+        return "cornice", ("west", "east").index(parts[1])
     if mesh_name.startswith("ivy"):
         return "foliage", number
     if mesh_name.startswith("drape"):

@@ -42,6 +42,7 @@ from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.optics import vertical_fov
 from fxval.scene.geometry import SceneGeometry
 from fxval.scene.model import MIN_ROUGHNESS, TEXTURE_SLOTS, is_metallic_roughness, slot_key
+from fxval.scene.textures import code_table
 
 HERE = Path(__file__).parent
 
@@ -186,17 +187,48 @@ def uv_matrix_bytes(rows) -> bytes:
 
 def upload_texture(ctx, tex):
     """A material's texture as the G-buffer samples it: linear RGB and alpha (1 where it has none),
-    mipmapped (box-filtered in linear light), trilinear and anisotropic; the alpha test reads level 0
-    bilinearly, as Mitsuba's bitmap does (``gbuffer.frag``)."""
-    h, w, _ = tex.texels.shape
-    alpha = tex.alpha if tex.alpha is not None else np.ones((h, w), dtype=np.float32)
-    rgba = np.concatenate([tex.texels, alpha[..., None]], axis=2).astype("f4")
-    t = ctx.texture((w, h), 4, rgba.tobytes(), dtype="f4")
+    mipmapped by GL (box-filtered in linear light), trilinear and anisotropic; the alpha test reads level 0
+    bilinearly, as Mitsuba's bitmap does (``gbuffer.frag``).
+
+    A texture of float32 texels goes up as float32. One holding its image's 8-bit samples
+    (:attr:`~fxval.scene.textures.Texture.compact`) goes up at 8 bits where they are linear (RGBA8: GL reads
+    code / 255 exactly) and as half floats, decoded here, where they are sRGB: llvmpipe's SRGB8_ALPHA8 decode
+    is an approximation (up to 2.5 % off at dark codes, 0.8 % RMS over the 256 codes, where the reference
+    decodes exactly), and half floats hold the exact decode to a relative 2^-11 at 8 bytes a texel, half of
+    float32's.
+    """
+    h, w = tex.shape
+    if tex.compact and not tex.srgb:
+        image = tex.image
+        t = ctx.texture((w, h), image.shape[2], image, alignment=1)
+        if image.shape[2] == 4 and not tex.image_alpha:
+            t.swizzle = "RGB1"
+    elif tex.compact:
+        t = ctx.texture((w, h), 4, half_float_rgba(tex), dtype="f2")
+    else:
+        alpha = tex.alpha if tex.alpha is not None else np.ones((h, w), dtype=np.float32)
+        rgba = np.concatenate([tex.texels, alpha[..., None]], axis=2).astype("f4")
+        t = ctx.texture((w, h), 4, rgba, dtype="f4")
     t.build_mipmaps()
     t.filter = (GL_LINEAR_MIPMAP_LINEAR, GL_LINEAR)
     t.anisotropy = ANISOTROPY
     t.repeat_x = t.repeat_y = tex.wrap == "repeat"
     return t
+
+
+def half_float_rgba(tex) -> np.ndarray:
+    """A compact sRGB texture's linear RGBA as float16 (H, W, 4): each code decoded exactly
+    (:func:`~fxval.scene.textures.code_table`) and rounded once to half; alpha linear, or 1."""
+    image = tex.image
+    out = np.empty((*image.shape[:2], 4), dtype=np.float16)
+    colour = code_table(np.dtype(np.uint8), srgb=True).astype(np.float16)
+    for c in range(3):
+        np.take(colour, image[..., c], out=out[..., c])
+    if tex.image_alpha:
+        np.take(code_table(np.dtype(np.uint8), srgb=False).astype(np.float16), image[..., 3], out=out[..., 3])
+    else:
+        out[..., 3] = 1.0
+    return out
 
 
 class DeferredRenderer(Owned):
@@ -245,7 +277,16 @@ class DeferredRenderer(Owned):
     # ---- resources -------------------------------------------------------------------------------
     def _upload_meshes(self) -> None:
         ctx = self.ctx
-        self.textures = {name: self.own(upload_texture(ctx, tex)) for name, tex in self.geometry.textures.items()}
+        # One GL texture per image and the way it is read: materials and slots that share an image (and a wrap)
+        # share it; the uv transform is each draw's uniform.
+        uploaded: dict = {}
+        self.textures = {}
+        for name, tex in self.geometry.textures.items():
+            key = (("image", id(tex.image), tex.srgb, tex.image_alpha, tex.wrap) if tex.compact
+                   else ("texels", id(tex)))
+            if key not in uploaded:
+                uploaded[key] = self.own(upload_texture(ctx, tex))
+            self.textures[name] = uploaded[key]
         self.draws, self.blend_draws = [], []
         for index, mesh in enumerate(self.geometry.meshes):
             mat = self.geometry.material(mesh.material)
@@ -281,7 +322,7 @@ class DeferredRenderer(Owned):
 
     def _alpha_tested(self, mesh, mat) -> bool:
         tex = self.geometry.textures.get(mesh.material)
-        return mat.alpha_cutoff is not None and tex is not None and tex.alpha is not None
+        return mat.alpha_cutoff is not None and tex is not None and tex.has_alpha
 
     def _allocate_targets(self) -> None:
         ctx = self.ctx

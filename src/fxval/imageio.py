@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import hashlib
 import io
 import math
 import os
@@ -440,7 +441,40 @@ def _pillow_open(stream, name: str, known_format: str | None = None):
         raise InputError(f"{name}: cannot read the image header, corrupt or truncated ({_one_line(exc)})") from None
 
 
+_DECODED: contextvars.ContextVar[dict[bytes, np.ndarray] | None] = contextvars.ContextVar("decoded", default=None)
+
+
+@contextlib.contextmanager
+def decoding_once() -> Iterator[None]:
+    """Within the block, :func:`read_pixels` decodes each image content once: a source whose bytes equal
+    those of one read before (the same file, a copy of it, or the same bytes embedded twice) returns that
+    image's array, read-only, charged to the pixel allowance once. A scene's bake holds it, so every
+    material, slot and renderer that names an image shares one array of its samples."""
+    token = _DECODED.set({})
+    try:
+        yield
+    finally:
+        _DECODED.reset(token)
+
+
 def read_pixels(source, name: str) -> np.ndarray:
+    """:func:`decode_pixels` of ``source``, or the array of the same content decoded before within
+    :func:`decoding_once` (read-only)."""
+    seen = _DECODED.get()
+    if seen is None:
+        return decode_pixels(source, name)
+    if not isinstance(source, (bytes, bytearray, memoryview)):
+        with _source_bytes(source) as stream:
+            source = stream.read()
+    key = hashlib.sha256(source).digest()
+    if key not in seen:
+        pixels = decode_pixels(source, name)
+        pixels.flags.writeable = False
+        seen[key] = pixels
+    return seen[key]
+
+
+def decode_pixels(source, name: str) -> np.ndarray:
     """The samples of a raster image (a path, or the bytes of one) as stored, decoded within the pixel
     budget: ``uint8`` or ``uint16`` (16-bit PNG), ``(H, W)`` grey or ``(H, W, C)`` with C = 2 (grey and
     alpha), 3 (RGB) or 4 (RGBA). A palette image is expanded to RGB (RGBA if it has transparency), other

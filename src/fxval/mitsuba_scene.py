@@ -73,12 +73,15 @@ def _blend_mode(scene, sampler):
 IDENTITY_UV = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
 
-def bitmap_texture(texels: np.ndarray, wrap: str, uv_matrix=IDENTITY_UV):
+def bitmap_texture(texels: np.ndarray, wrap: str, uv_matrix=IDENTITY_UV, *, raw: bool = True):
     """A bilinear bitmap texture of ``texels``, sampled at ``uv_matrix`` (u, v, 1) (a Texture's ``uv_matrix``:
-    KHR_texture_transform, as Mitsuba's ``to_uv``)."""
+    KHR_texture_transform, as Mitsuba's ``to_uv``); ``raw``: the values as they are (float texels, decoded
+    once for both renderers, or linear 8-bit samples: code / 255), else 8-bit sRGB samples Mitsuba decodes."""
     mi = mitsuba()
-    # Texels are already linear (decoded once, for both renderers); Mitsuba's "clamp" is GL's CLAMP_TO_EDGE.
-    d = {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(texels)), "raw": True,
+    # Mitsuba's "clamp" is GL's CLAMP_TO_EDGE. Bitmap takes writeable arrays only, and copies what it takes
+    # (a shared image is read-only: the copy is passing, the texture keeps its own).
+    data = np.ascontiguousarray(texels)
+    d = {"type": "bitmap", "bitmap": mi.Bitmap(data if data.flags.writeable else data.copy()), "raw": raw,
          "filter_type": "bilinear", "wrap_mode": wrap}
     rows = tuple(tuple(float(x) for x in row) for row in uv_matrix)
     if rows != IDENTITY_UV:
@@ -86,11 +89,29 @@ def bitmap_texture(texels: np.ndarray, wrap: str, uv_matrix=IDENTITY_UV):
     return mi.load_dict(d)
 
 
-def _texture_bitmap(tex, channels: slice = slice(None)):
-    return bitmap_texture(tex.texels[..., channels], tex.wrap, tex.uv_matrix)
+def texture_plugin(tex, part: str = "colour", shared: dict | None = None):
+    """The Mitsuba bitmap texture of a :class:`~fxval.scene.textures.Texture`: its ``part`` "colour" (RGB),
+    "red" (channel 0) or "alpha". One holding its image's 8-bit samples
+    (:attr:`~fxval.scene.textures.Texture.compact`) stays 8-bit in Mitsuba (its bitmap texture keeps uint8
+    data and decodes sRGB per texel before it filters, to float32 precision), and ``shared`` (a dict the
+    caller keeps for one scene) holds one plugin per image, part, wrap and uv transform, for every material
+    and slot that reads it."""
+    key = (("image", id(tex.image)) if tex.compact else ("texels", id(tex)), part, tex.wrap, tex.uv_matrix)
+    if shared is not None and key in shared:
+        return shared[key][1]
+    if tex.compact:
+        image = tex.image
+        samples = {"colour": image[..., :3], "red": image[..., :1], "alpha": image[..., 3:4]}[part]
+        plugin = bitmap_texture(samples, tex.wrap, tex.uv_matrix, raw=part == "alpha" or not tex.srgb)
+    else:
+        values = {"colour": lambda: tex.texels, "red": lambda: tex.texels[..., :1], "alpha": lambda: tex.alpha[..., None]}
+        plugin = bitmap_texture(values[part](), tex.wrap, tex.uv_matrix)
+    if shared is not None:
+        shared[key] = (tex, plugin)  # the texture too: its id stays its own while the plugin is kept
+    return plugin
 
 
-def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
+def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str, shared: dict | None = None):
     """The metallic-roughness plugin of a :class:`fxval.scene.model.MetallicRoughness` material, its slots'
     textures read from ``geometry.textures[slot_key(material_name, slot)]`` (factors already applied)."""
     mi = mitsuba()
@@ -98,43 +119,43 @@ def _metallic_roughness_bsdf(geometry: SceneGeometry, material_name: str):
     textures = {slot: geometry.textures.get(slot_key(material_name, slot)) for slot in TEXTURE_SLOTS}
     base = textures["base_color"]
     d = {"type": METALLIC_ROUGHNESS_BSDF_NAME,
-         "base_color": _texture_bitmap(base) if base is not None else mi.load_dict(
+         "base_color": texture_plugin(base, shared=shared) if base is not None else mi.load_dict(
              {"type": "rgb", "value": list(mat.base_color)}),
          "metallic": float(mat.metallic), "roughness": float(mat.roughness),
          "normal_scale": float(mat.normal_scale)}
-    if base is not None and base.alpha is not None and mat.alpha_cutoff is not None:
-        d.update(alpha=bitmap_texture(base.alpha[..., None], base.wrap, base.uv_matrix), alpha_cutoff=float(mat.alpha_cutoff))
+    if base is not None and base.has_alpha and mat.alpha_cutoff is not None:
+        d.update(alpha=texture_plugin(base, "alpha", shared), alpha_cutoff=float(mat.alpha_cutoff))
     if mat.blends:  # coverage: the base colour's alpha (texture alpha x base_alpha, already multiplied)
-        d["coverage"] = (bitmap_texture(base.alpha[..., None], base.wrap, base.uv_matrix)
-                         if base is not None and base.alpha is not None else
+        d["coverage"] = (texture_plugin(base, "alpha", shared) if base is not None and base.has_alpha else
                          mi.load_dict({"type": "rgb", "value": [float(mat.base_alpha if base is None else 1.0)] * 3}))
     if textures["metallic_roughness"] is not None:
-        d["metallic_roughness"] = _texture_bitmap(textures["metallic_roughness"])
+        d["metallic_roughness"] = texture_plugin(textures["metallic_roughness"], shared=shared)
     if textures["normal"] is not None:
-        d["normal"] = _texture_bitmap(textures["normal"])
+        d["normal"] = texture_plugin(textures["normal"], shared=shared)
     if textures["occlusion"] is not None:
-        d["occlusion"] = _texture_bitmap(textures["occlusion"], slice(0, 1))  # channel 0 only
+        d["occlusion"] = texture_plugin(textures["occlusion"], "red", shared)  # channel 0 only
     if textures["emissive"] is not None:
-        d["emissive"] = _texture_bitmap(textures["emissive"])
+        d["emissive"] = texture_plugin(textures["emissive"], shared=shared)
     elif any(mat.emissive):
         # "srgb" unbounded: radiance may exceed 1 ("rgb" refuses a reflectance above 1)
         d["emissive"] = mi.load_dict({"type": "srgb", "color": [float(c) for c in mat.emissive], "unbounded": True})
     return mi.load_dict(d)
 
 
-def material_bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME):
+def material_bsdf(geometry: SceneGeometry, material_name: str, plugin: str = BSDF_NAME, shared: dict | None = None):
     """The plugin of a material: a MetallicRoughness material's own, whatever ``plugin`` (which names the
-    Blinn-Phong family's plugin for ``Material``s: BSDF_NAME or PHONG_BSDF_NAME)."""
+    Blinn-Phong family's plugin for ``Material``s: BSDF_NAME or PHONG_BSDF_NAME); ``shared``: the textures
+    of the scene's materials made so far (:func:`texture_plugin`)."""
     mi = mitsuba()
     mat = geometry.material(material_name)
     if is_metallic_roughness(mat):
-        return _metallic_roughness_bsdf(geometry, material_name)
+        return _metallic_roughness_bsdf(geometry, material_name, shared)
     tex = geometry.textures.get(material_name)
-    albedo = bitmap_texture(tex.texels, tex.wrap, tex.uv_matrix) if tex is not None else mi.load_dict(
+    albedo = texture_plugin(tex, shared=shared) if tex is not None else mi.load_dict(
         {"type": "rgb", "value": list(mat.albedo)})
     d = {"type": plugin, "albedo": albedo, "specular": list(mat.specular), "exponent": float(mat.exponent)}
-    if tex is not None and tex.alpha is not None and mat.alpha_cutoff is not None:
-        d.update(alpha=bitmap_texture(tex.alpha[..., None], tex.wrap), alpha_cutoff=float(mat.alpha_cutoff))
+    if tex is not None and tex.has_alpha and mat.alpha_cutoff is not None:
+        d.update(alpha=texture_plugin(tex, "alpha", shared), alpha_cutoff=float(mat.alpha_cutoff))
     return mi.load_dict(d)
 
 
@@ -322,7 +343,9 @@ def scene_dict(
 ) -> dict:
     """The Mitsuba scene dict of ``geometry`` as seen by the scene camera at ``resolution``."""
     register_bsdfs()
-    bsdfs = {name: material_bsdf(geometry, name, bsdf) for name in sorted({tri.material for tri in geometry.meshes})}
+    shared: dict = {}  # one Mitsuba texture per image, however many materials read it
+    bsdfs = {name: material_bsdf(geometry, name, bsdf, shared)
+             for name in sorted({tri.material for tri in geometry.meshes})}
     d: dict = {
         "type": "scene",
         "integrator": integrator,

@@ -64,8 +64,8 @@ def describe(geometry) -> list[str]:
         lines += [f"  {note.line.removeprefix('fxval: warning: ')}" for note in geometry.notes]
     lines.append(f"textures: {len(geometry.textures)}")
     for name, tex in sorted(geometry.textures.items()):
-        h, w, _ = tex.texels.shape
-        lines.append(f"  {name}: {w}x{h}, {tex.wrap}" + (", with alpha" if tex.alpha is not None else ""))
+        h, w = tex.shape
+        lines.append(f"  {name}: {w}x{h}, {tex.wrap}" + (", with alpha" if tex.has_alpha else ""))
     return lines
 
 

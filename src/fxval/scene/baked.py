@@ -26,11 +26,14 @@ from fxval.scene.model import MATERIAL_ADAPTER, Scene
 
 LIBRARIES = ("numpy", "trimesh", "pydantic", "imageio")  # what reads the files and makes the shapes
 MESH_ARRAYS = ("positions", "normals", "uvs", "indices")
+# What an entry holds: 2, textures whose factors are 1 as their images' 8-bit samples, each image once.
+BAKE_FORMAT = 2
 
 
 def bake_key(scene: Scene) -> str:
     """The cache key of ``scene``'s baked geometry (without the files it reads: see the module)."""
-    return content_key({"kind": "baked-scene", "scene": scene.model_dump_json(), "base_dir": str(scene.base_dir),
+    return content_key({"kind": "baked-scene", "format": BAKE_FORMAT, "scene": scene.model_dump_json(),
+                        "base_dir": str(scene.base_dir),
                         "code": source_digest("fxval.scene.geometry"),
                         "libraries": {name: metadata.version(name) for name in LIBRARIES}})
 
@@ -69,13 +72,20 @@ def store_baked(cache: RenderCache, geometry) -> None:
     """Store a baked ``geometry`` (a SceneGeometry) with the digests of the files its bake read."""
     arrays = {f"mesh{i}.{k}": getattr(m, k) for i, m in enumerate(geometry.meshes) for k in MESH_ARRAYS}
     arrays.update({f"mesh{i}.tangents": m.tangents for i, m in enumerate(geometry.meshes) if m.tangents is not None})
-    textures = []
+    textures, images = [], {}  # images: id -> index, each stored once however many textures share it
     for i, (key, tex) in enumerate(sorted(geometry.textures.items())):
-        arrays[f"texture{i}.texels"] = tex.texels
-        if tex.alpha is not None:
-            arrays[f"texture{i}.alpha"] = tex.alpha
-        textures.append({"key": key, "name": tex.name, "wrap": tex.wrap, "alpha": tex.alpha is not None,
-                         "uv_matrix": [list(row) for row in tex.uv_matrix]})
+        record = {"key": key, "name": tex.name, "wrap": tex.wrap, "alpha": tex.has_alpha,
+                  "uv_matrix": [list(row) for row in tex.uv_matrix]}
+        if tex.compact:
+            if id(tex.image) not in images:
+                images[id(tex.image)] = len(images)
+                arrays[f"image{images[id(tex.image)]}"] = tex.image
+            record.update(image=images[id(tex.image)], srgb=tex.srgb)
+        else:
+            arrays[f"texture{i}.texels"] = tex.texels
+            if tex.alpha is not None:
+                arrays[f"texture{i}.alpha"] = tex.alpha
+        textures.append(record)
     info = {"files": file_digests(list(geometry.read_files)), "digest": geometry.digest, "textures": textures,
             "notes": [dataclasses.asdict(note) for note in geometry.notes],
             "meshes": [{"name": m.name, "material": m.material, "tangents": m.tangents is not None}
@@ -108,10 +118,16 @@ def _geometry_of(scene: Scene, arrays: dict, info: dict):
                                 tangents=np.ascontiguousarray(arrays[f"mesh{i}.tangents"]) if m["tangents"] else None,
                                 **{k: np.ascontiguousarray(arrays[f"mesh{i}.{k}"]) for k in MESH_ARRAYS})
                    for i, m in enumerate(info["meshes"]))
-    textures = {t["key"]: Texture(name=t["name"], texels=arrays[f"texture{i}.texels"], wrap=t["wrap"],
-                                  alpha=arrays[f"texture{i}.alpha"] if t["alpha"] else None,
-                                  uv_matrix=tuple(tuple(float(x) for x in row) for row in t["uv_matrix"]))
-                for i, t in enumerate(info["textures"])}
+    textures = {}
+    for i, t in enumerate(info["textures"]):
+        uv_matrix = tuple(tuple(float(x) for x in row) for row in t["uv_matrix"])
+        if "image" in t:
+            textures[t["key"]] = Texture(t["name"], image=arrays[f"image{int(t['image'])}"], srgb=bool(t["srgb"]),
+                                         image_alpha=bool(t["alpha"]), wrap=t["wrap"], uv_matrix=uv_matrix)
+        else:
+            textures[t["key"]] = Texture(name=t["name"], texels=arrays[f"texture{i}.texels"], wrap=t["wrap"],
+                                         alpha=arrays[f"texture{i}.alpha"] if t["alpha"] else None,
+                                         uv_matrix=uv_matrix)
     materials = {name: MATERIAL_ADAPTER.validate_python(m) for name, m in info["materials"].items()}
     notes = tuple(FileNote(n["where"], n["kind"], n["text"], tuple(n["names"])) for n in info["notes"])
     return SceneGeometry(scene=scene, meshes=meshes, textures=textures, digest=info["digest"], materials=materials,

@@ -21,7 +21,7 @@ import numpy as np
 # trimesh (1-2 s to import) is imported by the functions that make shapes: a run whose scenes are all baked
 # (fxval.scene.baked) never loads it.
 from fxval.errors import InputError
-from fxval.imageio import pixel_allowance
+from fxval.imageio import decoding_once, pixel_allowance
 from fxval.scene.files import (FileMaterial, FileNote, Primitive, print_notes, read_file_mesh, recording_notes,
                                recording_reads, where_of)
 from fxval.scene.model import (
@@ -42,6 +42,7 @@ from fxval.scene.model import (
 from fxval.scene.limits import TEXTURE_PIXELS, TRIANGLES, TriangleCount
 from fxval.scene.textures import (  # noqa: F401  (Texture and the texture helpers were defined here)
     BUILTIN_TEXTURES,
+    IDENTITY_UV,
     Texture,
     decode_image,
     load_texture,
@@ -473,13 +474,21 @@ def _digest(scene: Scene, meshes, textures, materials) -> str:
     for m in meshes:
         for arr in (m.positions, m.normals, m.uvs, m.indices) + ((m.tangents,) if m.tangents is not None else ()):
             h.update(arr.tobytes())
+    images: dict[int, bytes] = {}  # id -> digest: an image several textures share is hashed once
     for name in sorted(textures):
+        tex = textures[name]
         h.update(name.encode())
-        h.update(textures[name].texels.tobytes())
-        if textures[name].alpha is not None:
-            h.update(textures[name].alpha.tobytes() + textures[name].wrap.encode())
-        if textures[name].uv_matrix != Texture.uv_matrix:
-            h.update(repr(textures[name].uv_matrix).encode())
+        if tex.compact:
+            if id(tex.image) not in images:
+                images[id(tex.image)] = hashlib.sha256(tex.image.tobytes()).digest()
+            h.update(b"image" + images[id(tex.image)] + repr((tex.image.shape, tex.srgb, tex.image_alpha)).encode()
+                     + tex.wrap.encode())
+        else:
+            h.update(tex.texels.tobytes())
+            if tex.alpha is not None:
+                h.update(tex.alpha.tobytes() + tex.wrap.encode())
+        if tex.uv_matrix != IDENTITY_UV:
+            h.update(repr(tex.uv_matrix).encode())
     return h.hexdigest()
 
 
@@ -524,7 +533,7 @@ def check_geometry(geometry: SceneGeometry) -> None:
     triangles or texture pixels exceed the limits in force (:mod:`fxval.scene.limits`)."""
     source = f"scene '{geometry.scene.name}'"
     TRIANGLES.check(sum(len(m.indices) for m in geometry.meshes), f"{source}: its meshes hold")
-    TEXTURE_PIXELS.check(sum(t.texels.shape[0] * t.texels.shape[1] for t in geometry.textures.values()),
+    TEXTURE_PIXELS.check(sum(t.shape[0] * t.shape[1] for t in geometry.textures.values()),
                          f"{source}: its textures hold")
 
 
@@ -534,7 +543,7 @@ def _build(scene: Scene) -> SceneGeometry:
     triangles = TriangleCount(source)
     allowance = pixel_allowance(TEXTURE_PIXELS.value(), f"{TEXTURE_PIXELS.what} in the scene's textures",
                                 TEXTURE_PIXELS.variable)
-    with recording_reads() as files, recording_notes() as notes, allowance:
+    with recording_reads() as files, recording_notes() as notes, allowance, decoding_once():
         for spec in scene.meshes:
             baked, imported, imported_textures = build_meshes(scene, spec)
             triangles.add(sum(len(m.indices) for m in baked), f"mesh '{spec.name}'")

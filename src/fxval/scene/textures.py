@@ -18,17 +18,95 @@ from fxval.inputfiles import file_problem
 from fxval.scene.limits import TEXTURE_PIXELS
 
 
-@dataclass(frozen=True)
-class Texture:
-    """Linear-RGB float32 texels (H, W, 3), row 0 at the top; ``alpha`` (H, W) float32 or None (opaque);
-    ``wrap``: 'repeat' or 'clamp' (to the edge), on both axes; ``uv_matrix``: the first two rows of the 3x3
-    matrix both renderers apply to (u, v, 1) before they sample (KHR_texture_transform's)."""
+IDENTITY_UV = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
-    name: str
-    texels: np.ndarray
-    alpha: np.ndarray | None = None
-    wrap: str = "repeat"
-    uv_matrix: tuple[tuple[float, float, float], tuple[float, float, float]] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+
+class Texture:
+    """A texture both renderers sample, row 0 at the top; ``wrap``: 'repeat' or 'clamp' (to the edge), on both
+    axes; ``uv_matrix``: the first two rows of the 3x3 matrix both renderers apply to (u, v, 1) before they
+    sample (KHR_texture_transform's).
+
+    It holds its texels one of two ways:
+
+    * as float32 arrays: ``texels`` (H, W, 3), linear RGB with the material's factors applied, and ``alpha``
+      (H, W) or None (opaque): a texture whose factors change its values (or a 16-bit or grey image);
+    * as the image's stored 8-bit samples, ``image`` (H, W, 3 or 4) uint8, shared by every texture made of
+      the same file (:func:`fxval.imageio.decoding_once`): one whose factors are all 1 (a glTF texture
+      without factors, the common case). ``srgb`` says whether the colour channels are sRGB-encoded (base
+      colour, emissive) or linear (metallic-roughness, normal); ``image_alpha`` whether channel 3 is its
+      alpha (linear). Each renderer reads the samples at their own depth (:attr:`compact`); ``texels`` and
+      ``alpha`` are then decoded on each access (the float32 values the first form would hold, to the bit),
+      and not kept.
+    """
+
+    __slots__ = ("name", "wrap", "uv_matrix", "image", "srgb", "image_alpha", "float_texels", "float_alpha")
+
+    def __init__(self, name: str, texels: np.ndarray | None = None, alpha: np.ndarray | None = None,
+                 wrap: str = "repeat", uv_matrix=IDENTITY_UV, *, image: np.ndarray | None = None, srgb: bool = True,
+                 image_alpha: bool = False):
+        if (texels is None) == (image is None):
+            raise ValueError("a Texture holds either float texels or an 8-bit image")
+        if image is not None and (image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4)):
+            raise ValueError(f"a Texture's image is 8-bit RGB or RGBA, not {image.dtype} {image.shape}")
+        self.name, self.wrap, self.uv_matrix = name, wrap, uv_matrix
+        self.image, self.srgb, self.image_alpha = image, srgb, bool(image_alpha and image is not None
+                                                                    and image.shape[2] == 4)
+        self.float_texels, self.float_alpha = texels, alpha
+
+    @property
+    def compact(self) -> bool:
+        """Whether it holds its image's 8-bit samples (not float32 texels)."""
+        return self.image is not None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W)."""
+        source = self.image if self.image is not None else self.float_texels
+        return int(source.shape[0]), int(source.shape[1])
+
+    @property
+    def has_alpha(self) -> bool:
+        return self.image_alpha if self.image is not None else self.float_alpha is not None
+
+    @property
+    def texels(self) -> np.ndarray:
+        """Linear RGB float32 (H, W, 3) (decoded from ``image`` on each access where it is compact)."""
+        if self.image is None:
+            return self.float_texels
+        table = code_table(np.dtype(np.uint8), srgb=self.srgb).astype(np.float32)
+        return table[self.image[..., :3]]
+
+    @property
+    def alpha(self) -> np.ndarray | None:
+        """Linear alpha float32 (H, W), or None (opaque)."""
+        if self.image is None:
+            return self.float_alpha
+        if not self.image_alpha:
+            return None
+        return code_table(np.dtype(np.uint8), srgb=False).astype(np.float32)[self.image[..., 3]]
+
+    @property
+    def nbytes(self) -> int:
+        """The bytes it holds (an image shared with other textures counted in each)."""
+        if self.image is not None:
+            return self.image.nbytes
+        return self.float_texels.nbytes + (0 if self.float_alpha is None else self.float_alpha.nbytes)
+
+    def __repr__(self) -> str:
+        h, w = self.shape
+        kind = f"8-bit {'sRGB' if self.srgb else 'linear'}" if self.compact else "float32"
+        return f"Texture({self.name!r}, {w}x{h} {kind}, {self.wrap}{', alpha' if self.has_alpha else ''})"
+
+
+def compact_texture(name: str, pixels: np.ndarray, *, srgb: bool, keep_alpha: bool, wrap: str,
+                    uv_matrix=IDENTITY_UV) -> Texture | None:
+    """A texture holding ``pixels`` (stored samples) as they are, or None where they are not 8-bit RGB or
+    RGBA; its alpha kept where ``keep_alpha`` and some texel's alpha is below 1."""
+    if pixels.dtype != np.uint8 or pixels.ndim != 3 or pixels.shape[2] not in (3, 4):
+        return None
+    alpha = keep_alpha and pixels.shape[2] == 4 and bool(np.any(pixels[..., 3] < 255))
+    return Texture(name, image=np.ascontiguousarray(pixels), srgb=srgb, image_alpha=alpha, wrap=wrap,
+                   uv_matrix=uv_matrix)
 
 
 def _builtin_texture(name: str) -> np.ndarray:
@@ -132,14 +210,21 @@ def decode_image(data: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray |
 
 
 def texture_from_pixels(name: str, pixels: np.ndarray, material, where: str, *, opacity: np.ndarray | None = None,
-                        dissolve: float = 1.0) -> Texture:
+                        dissolve: float = 1.0, compact: bool = True) -> Texture:
     """The texture of ``material`` made of stored samples (:func:`fxval.imageio.read_pixels`): its colour
     factor applied, its alpha (``opacity``'s alpha, else its first channel, when given: an MTL ``map_d``)
     times ``dissolve`` kept when the material has an alpha test and some texel's alpha is below 1.
 
     The texels are those of :func:`make_texture` of :func:`decode_image` to the bit, made channel by channel
-    through each code's value: 12 bytes a pixel for the texels and 4 for the alpha, with the samples.
+    through each code's value: 12 bytes a pixel for the texels and 4 for the alpha, with the samples. Where
+    ``compact`` and the colour factor is 1, with neither an opacity map nor a dissolve, it holds the 8-bit
+    samples themselves (:class:`Texture`).
     """
+    if compact and opacity is None and dissolve >= 1.0 and all(f == 1.0 for f in material.albedo_factor):
+        made = compact_texture(name, pixels, srgb=True, keep_alpha=material.alpha_cutoff is not None,
+                               wrap=material.wrap)
+        if made is not None:
+            return made
     with memory_for(where, TEXTURE_PIXELS.variable):
         return _texture(name, pixels, material, where, opacity, dissolve)
 
@@ -203,13 +288,31 @@ def load_texture(scene, material_name: str, ref: str) -> Texture:
     where = f"material '{material_name}' albedo_texture '{ref}'"
     material = scene.materials[material_name]
     if ref.startswith("builtin:"):
-        data = builtin_pixels(ref, where)
+        # The embedded scenes' builtins stay float32, as their figures were measured (each is 256x256).
+        return texture_from_pixels(ref, builtin_pixels(ref, where), material, where, compact=False)
+    return texture_from_pixels(ref, read_image(scene.resolve(ref), where), material, where)
+
+
+def compact_slot(name: str, pixels: np.ndarray, material, slot: str) -> Texture | None:
+    """The texture of ``slot`` holding ``pixels`` as stored (:func:`compact_texture`) where the material's
+    factors leave its values as they are (all 1: base colour, emissive, metallic-roughness; a normal map's
+    are its own), else None."""
+    spec = material.slots()[slot]
+    if slot == "base_color" and tuple(material.base_color) == (1.0, 1.0, 1.0) and material.base_alpha == 1.0:
+        srgb, keep_alpha = True, material.alpha_mode != "OPAQUE"
+    elif slot == "emissive" and tuple(material.emissive) == (1.0, 1.0, 1.0):
+        srgb, keep_alpha = True, False
+    elif slot == "metallic_roughness" and material.roughness == 1.0 and material.metallic == 1.0:
+        srgb, keep_alpha = False, False
+    elif slot == "normal":
+        srgb, keep_alpha = False, False
     else:
-        data = read_image(scene.resolve(ref), where)
-    return texture_from_pixels(ref, data, material, where)
+        return None
+    return compact_texture(name, pixels, srgb=srgb, keep_alpha=keep_alpha, wrap=spec.wrap,
+                           uv_matrix=spec.uv_matrix())
 
 
-def slot_texture(name: str, pixels: np.ndarray, material, slot: str, where: str) -> Texture:
+def slot_texture(name: str, pixels: np.ndarray, material, slot: str, where: str, *, compact: bool = True) -> Texture:
     """The texture of slot ``slot`` of a :class:`~fxval.scene.model.MetallicRoughness` ``material`` made of
     stored samples, with the material's factors applied, as both renderers read it:
 
@@ -218,7 +321,12 @@ def slot_texture(name: str, pixels: np.ndarray, material, slot: str, where: str)
     * ``normal``: the stored values, linear in [0, 1] (a renderer decodes 2c - 1);
     * ``occlusion``: ``1 + occlusion_strength x (red - 1)`` in every channel, the ambient term's factor;
     * ``emissive``: sRGB-decoded x ``emissive`` (radiance).
+
+    Where ``compact`` and those factors are 1, it holds the 8-bit samples themselves (:func:`compact_slot`).
     """
+    made = compact_slot(name, pixels, material, slot) if compact else None
+    if made is not None:
+        return made
     with memory_for(where, TEXTURE_PIXELS.variable):
         colour, alpha = image_channels(pixels, where)
         if slot == "base_color":
@@ -259,11 +367,13 @@ def load_slot_textures(scene, material_name: str, material, images: dict[str, np
     out = {}
     for slot, spec in material.slots().items():
         here = f"{where or f'material {material_name!r}'} {slot}_texture {spec.image!r}"
+        builtin = (images is None or slot not in images) and spec.image.startswith("builtin:")
         if images is not None and slot in images:
             data = images[slot]
-        elif spec.image.startswith("builtin:"):
+        elif builtin:
             data = builtin_pixels(spec.image, here)
         else:
             data = read_image(scene.resolve(spec.image), here)
-        out[slot_key(material_name, slot)] = slot_texture(spec.image, data, material, slot, here)
+        out[slot_key(material_name, slot)] = slot_texture(spec.image, data, material, slot, here,
+                                                          compact=not builtin)
     return out
