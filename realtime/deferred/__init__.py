@@ -192,10 +192,11 @@ def upload_texture(ctx, tex):
 
     A texture of float32 texels goes up as float32. One holding its image's 8-bit samples
     (:attr:`~fxval.scene.textures.Texture.compact`) goes up at 8 bits where they are linear (RGBA8: GL reads
-    code / 255 exactly) and as half floats, decoded here, where they are sRGB: llvmpipe's SRGB8_ALPHA8 decode
-    is an approximation (up to 2.5 % off at dark codes, 0.8 % RMS over the 256 codes, where the reference
-    decodes exactly), and half floats hold the exact decode to a relative 2^-11 at 8 bytes a texel, half of
-    float32's.
+    code / 255 exactly at level 0; its mip levels are stored at 8 bits, within one code of the exact mean on
+    llvmpipe) and as half floats, decoded here, where they are sRGB: llvmpipe's SRGB8_ALPHA8 decode is an
+    approximation (up to 2.5 % off at dark codes, 0.8 % RMS over the 256 codes, where the reference decodes
+    exactly; its mipmap generation does average in linear light), and half floats hold the exact decode to a
+    relative 2^-11 at 8 bytes a texel, half of float32's (tests/test_texture_memory.py).
     """
     h, w = tex.shape
     if tex.compact and not tex.srgb:

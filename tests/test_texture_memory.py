@@ -1,7 +1,8 @@
 """A Sponza-class scene (scripts/make_courtyard.py build_sponza: 265k triangles, 109 primitives, 45 textures
 of 1024x1024) bakes in the memory its images take as stored, not as float32 texels per material slot.
 
-The scene is generated once per parameters under the render cache folder (never committed)."""
+The scene is generated once per parameters under the render cache folder (never committed). And GL reads
+such compact textures (8-bit samples) as it reads their float32 texels, mip levels included."""
 
 from __future__ import annotations
 
@@ -99,3 +100,61 @@ def test_compact_textures_decode_as_the_float_path_does():
         assert (compact.alpha is None) == (full.alpha is None)
         if full.alpha is not None:
             assert compact.alpha.tobytes() == full.alpha.tobytes()
+
+
+def sampled_levels(tex, levels=(0, 1)) -> list[np.ndarray]:
+    """The RGBA GL reads of ``tex`` (uploaded as the deferred renderer does) at texel centres of each mip
+    level of ``levels``."""
+    from fxval.gl import context
+    from realtime.deferred import upload_texture
+
+    ctx = context()
+    prog = ctx.program(
+        vertex_shader="#version 330\nin vec2 p; out vec2 uv; void main() { uv = p * 0.5 + 0.5; "
+                      "gl_Position = vec4(p, 0.0, 1.0); }",
+        fragment_shader="#version 330\nuniform sampler2D t; uniform float lod; in vec2 uv; out vec4 c; "
+                        "void main() { c = textureLod(t, uv, lod); }")
+    vbo = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4"))
+    vao = ctx.vertex_array(prog, [(vbo, "2f", "p")])
+    gl_texture = upload_texture(ctx, tex)
+    # llvmpipe's anisotropic filter blends neighbouring texels even at one texel a pixel: read the levels.
+    gl_texture.anisotropy = 1.0
+    out = []
+    h, w = tex.shape
+    for level in levels:
+        size = (w >> level, h >> level)
+        target = ctx.texture(size, 4, dtype="f4")
+        fbo = ctx.framebuffer([target])
+        fbo.use()
+        gl_texture.use(0)
+        prog["t"], prog["lod"] = 0, float(level)
+        vao.render(mode=ctx.TRIANGLE_STRIP)
+        out.append(np.frombuffer(target.read(), dtype="f4").reshape(size[1], size[0], 4).copy())
+        fbo.release()
+        target.release()
+    for obj in (gl_texture, vao, vbo, prog):
+        obj.release()
+    return out
+
+
+def test_gl_reads_compact_textures_as_their_float_texels():
+    """Level 0 and GL's own mip level 1 of a compact texture are those of its float32 texels: within half
+    float's rounding (2^-11 relative at level 0) for sRGB images, which go up decoded, and exactly at level 0 (code /
+    255) and within one 8-bit step at level 1 for linear ones (GL keeps their mip levels at 8 bits).
+    Both are averaged in linear light."""
+    sys.path.insert(0, str(ROOT))
+    from fxval.scene.textures import Texture
+
+    rng = np.random.default_rng(5)
+    image = (rng.random((32, 32, 4)) * 255).astype(np.uint8)
+    # Level 1 of a half-float texture carries its texels' rounding and its own (llvmpipe truncates: one ulp);
+    # that of an RGBA8 one is stored at 8 bits (llvmpipe's is within one code of the exact mean, not half).
+    for srgb, level0, level1 in ((True, 2.0**-11, 2.0**-9), (False, 1e-6, 1.01 / 255)):
+        compact = Texture("c", image=image, srgb=srgb, image_alpha=True, wrap="clamp")
+        full = Texture("f", compact.texels, compact.alpha, wrap="clamp")
+        got, want = sampled_levels(compact), sampled_levels(full)
+        for level, (g, f), bound in zip((0, 1), zip(got, want), (level0, level1)):
+            scale = np.maximum(np.abs(f), 1e-3) if srgb else 1.0
+            assert np.max(np.abs(g - f) / scale) <= bound, (srgb, level)
+        box = compact.texels.reshape(16, 2, 16, 2, 3).mean(axis=(1, 3))
+        assert np.max(np.abs(want[1][..., :3] - box)) < 1e-5  # the float upload's level 1: a linear-light box
