@@ -9,8 +9,8 @@ foliage), written once under the render cache folder (``generated/``, by its par
 each in a process of its own with an empty render cache: wall seconds and the process's peak resident set
 size (its rusage). A third pass, in this process, profiles where the memory goes: the baked scene's texture
 and geometry bytes, and the resident memory added by the GL textures and by Mitsuba's BSDFs of every
-material. ``--baseline DIR`` runs steps 1 and 2 also with the fxval of another checkout (its ``src`` and the
-repository root on PYTHONPATH), side by side. Prints the table and writes it to docs/performance.md (its own
+material. ``--baseline DIR`` runs steps 1 and 2 also with the fxval of another checkout (its ``src`` on
+PYTHONPATH, its ``realtime`` and ``reference`` folders as fxval's), side by side. Prints the table and writes it to docs/performance.md (its own
 section). Targets: ``fxval scene`` in at most 10 s and 1.5 GB.
 
     .venv/bin/python benchmarks/bench_sponza.py [--baseline DIR]
@@ -41,10 +41,14 @@ def stage(args: list[str], code: Path | None, cache: Path) -> tuple[float, int, 
     """One fxval command in its own process with render cache ``cache`` (and the fxval of checkout
     ``code``, else this one): (wall s, its peak RSS in bytes, results.json's stages_s where it wrote one)."""
     env = {**os.environ, "FXVAL_CACHE_DIR": str(cache)}
+    overlay = ""
     if code is not None:
-        env["PYTHONPATH"] = os.pathsep.join([str(code / "src"), str(code)])
+        env["PYTHONPATH"] = str(code / "src")
+        # Its effects and ground truths (fxval.realtime, fxval.reference) are the checkout's folders of those
+        # names, as its editable install maps them.
+        overlay = f"import fxval; fxval.__path__.append({str(code)!r})\n"
     # The process's own high-water mark (VmHWM): getrusage's ru_maxrss keeps this process's from before the exec.
-    wrapper = ("import runpy, sys; sys.argv = ['fxval'] + sys.argv[1:]\n"
+    wrapper = (overlay + "import runpy, sys; sys.argv = ['fxval'] + sys.argv[1:]\n"
                "try:\n    runpy.run_module('fxval.cli', run_name='__main__')\n"
                "finally:\n    print('PEAK_RSS', next(int(l.split()[1]) * 1024 for l in open('/proc/self/status') "
                "if l.startswith('VmHWM:')), file=sys.stderr)\n")
@@ -70,8 +74,7 @@ def profile(toml: Path) -> list[str]:
     from fxval.scene import load_scene
     from fxval.scene.geometry import build_geometry
 
-    sys.path.insert(0, str(ROOT))
-    from realtime.deferred import upload_texture
+    from fxval.realtime.deferred import upload_texture
 
     process = psutil.Process()
     rss = [process.memory_info().rss]

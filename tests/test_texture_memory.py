@@ -106,7 +106,7 @@ def sampled_levels(tex, levels=(0, 1)) -> list[np.ndarray]:
     """The RGBA GL reads of ``tex`` (uploaded as the deferred renderer does) at texel centres of each mip
     level of ``levels``."""
     from fxval.gl import context
-    from realtime.deferred import upload_texture
+    from fxval.realtime.deferred import upload_texture
 
     ctx = context()
     prog = ctx.program(
@@ -142,7 +142,6 @@ def test_gl_reads_compact_textures_as_their_float_texels():
     float's rounding (2^-11 relative at level 0) for sRGB images, which go up decoded, and exactly at level 0 (code /
     255) and within one 8-bit step at level 1 for linear ones (GL keeps their mip levels at 8 bits).
     Both are averaged in linear light."""
-    sys.path.insert(0, str(ROOT))
     from fxval.scene.textures import Texture
 
     rng = np.random.default_rng(5)

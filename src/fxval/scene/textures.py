@@ -288,7 +288,7 @@ def load_texture(scene, material_name: str, ref: str) -> Texture:
     where = f"material '{material_name}' albedo_texture '{ref}'"
     material = scene.materials[material_name]
     if ref.startswith("builtin:"):
-        # The embedded scenes' builtins stay float32, as their figures were measured (each is 256x256).
+        # Builtins (256x256, the embedded scenes') stay float32: the path their approved figures come from.
         return texture_from_pixels(ref, builtin_pixels(ref, where), material, where, compact=False)
     return texture_from_pixels(ref, read_image(scene.resolve(ref), where), material, where)
 
