@@ -448,8 +448,9 @@ _DECODED: contextvars.ContextVar[dict[bytes, np.ndarray] | None] = contextvars.C
 def decoding_once() -> Iterator[None]:
     """Within the block, :func:`read_pixels` decodes each image content once: a source whose bytes equal
     those of one read before (the same file, a copy of it, or the same bytes embedded twice) returns that
-    image's array, read-only, charged to the pixel allowance once. A scene's bake holds it, so every
-    material, slot and renderer that names an image shares one array of its samples."""
+    image's array, read-only. A scene's bake holds it, so every material, slot and renderer that names an
+    image shares one array of its samples. Each read is still charged to the pixel allowance: the limit
+    counts the texels the scene's materials read, however they are stored."""
     token = _DECODED.set({})
     try:
         yield
@@ -467,11 +468,13 @@ def read_pixels(source, name: str) -> np.ndarray:
         with _source_bytes(source) as stream:
             source = stream.read()
     key = hashlib.sha256(source).digest()
-    if key not in seen:
-        pixels = decode_pixels(source, name)
-        pixels.flags.writeable = False
-        seen[key] = pixels
-    return seen[key]
+    if key in seen:
+        charge_pixels(seen[key].shape[0] * seen[key].shape[1], name)
+        return seen[key]
+    pixels = decode_pixels(source, name)
+    pixels.flags.writeable = False
+    seen[key] = pixels
+    return pixels
 
 
 def decode_pixels(source, name: str) -> np.ndarray:
