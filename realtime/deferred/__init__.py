@@ -635,6 +635,20 @@ class DeferredRenderer(Owned):
         """Only the G-buffer pass (for effects that start from it); returns its GPU ms."""
         return self.session.run_frames(frames, [("gbuffer", self._draw_gbuffer)])
 
+    def shared_gbuffer(self, frames: tuple[int, int]) -> tuple[dict, dict[str, float]]:
+        """The G-buffer's normal/depth target and albedo (read back, read-only) and the pass's GPU ms,
+        rendered on the first call for ``frames`` and the same for every later one: the pass draws the
+        same geometry from the same camera each time, so every variant that starts from it reads one
+        render. Held by the renderer, so it goes when the renderer's targets do."""
+        held = self.__dict__.get("_shared_gbuffer")
+        if held is None or held[0] != frames:
+            timings = self.render_gbuffer(frames=frames)
+            albedo = np.ascontiguousarray(self.gbuffer()["albedo"])
+            albedo.flags.writeable = False
+            held = self._shared_gbuffer = (frames, {"normal_depth": self.normal_depth_texture, "albedo": albedo},
+                                           timings)
+        return dict(held[1]), dict(held[2])
+
     @property
     def normal_depth_texture(self):
         """The G-buffer target holding the world normal (xyz, facing the camera) and view depth (w)."""
@@ -910,11 +924,12 @@ def _gbuffer(session, geometry, resolution, frames):
     """The G-buffer at one sample per pixel: its normal/depth target (a GL texture, world normal facing the
     camera and view depth) and albedo (read back)."""
     r = renderer_for(session, geometry, resolution, supersample=1)
-    timings = r.render_gbuffer(frames=frames)
-    return {"normal_depth": r.normal_depth_texture, "albedo": r.gbuffer()["albedo"]}, timings
+    return r.shared_gbuffer(tuple(frames))
 
 
 # Every variant of every effect that reads it gets the same lit frame, rendered once per session.
 LIT = RealtimeProduct("lit", ("color", "depth"), _lit_frame)
+# Not the session's memo: its normal/depth output is a texture of its renderer, so the renderer holds the one
+# render every variant reads (DeferredRenderer.shared_gbuffer), and it cannot outlive the texture.
 GBUFFER = RealtimeProduct("gbuffer", ("normal_depth", "albedo"), _gbuffer, shared=False)
 LIT_COLOR, LIT_DEPTH = FromRealtime(LIT, "color"), FromRealtime(LIT, "depth")

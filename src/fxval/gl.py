@@ -13,6 +13,7 @@ import re
 import statistics
 from contextlib import contextmanager
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -403,6 +404,15 @@ class GpuSession:
                 self._memo.popitem(last=False)
             self._memo[key] = compute()
         return self._memo[key]
+
+    def release_where(self, unneeded: Callable[[object], bool]) -> None:
+        """Release the resources, and forget the memos, whose key ``unneeded(key)`` says no later work
+        reads (a run's scene after its last case), rather than holding them until evicted: each is a
+        scene's or resolution's framebuffers, which dominate a run's memory."""
+        for key in [k for k in self._resources if unneeded(k)]:
+            self._resources.pop(key).release()
+        for key in [k for k in self._memo if unneeded(k)]:
+            del self._memo[key]
 
     def run_frames(self, frames: tuple[int, int], passes) -> dict[str, float]:
         """Warm-up then timed frames of ``passes`` ``[(name, draw), ...]``; ``name`` None: untimed.

@@ -111,6 +111,10 @@ class JobPool:
             future.add_done_callback(lambda f: f.cancelled() or f.exception() or progress(request.spp, request.spp))
         return PooledRendering(future, request.spp, self.variant())
 
+    def forget_scene(self, digest: str) -> None:
+        """Drop the pickled geometry of a scene no later reference of the run renders."""
+        self._scenes.pop(digest, None)
+
     measures = True  # metrics are computed on the workers (fxval.run.Runner._metrics_later)
 
     def submit_metrics(self, ref, test, mask, *, code: str):

@@ -256,10 +256,16 @@ class Runner:
         self.stages["reference"] += time.perf_counter() - t
         return result
 
+    @staticmethod
+    def reference_key(eff: Effect, spec: CaseSpec, seed: int) -> tuple:
+        """What tells one reference of a run from another: cases with one key compare with one render."""
+        prod = product(eff.reference)
+        return prod.name, spec.scene, spec.resolution, spec.quality, seed, tuple(sorted(eff.reference_params.items()))
+
     def _submit(self, eff: Effect, spec: CaseSpec, seed: int, progress: Progress):
         """The case's reference with ``seed``, looked up or started once per run (its progress bar too)."""
         prod = product(eff.reference)
-        key = (prod.name, spec.scene, spec.resolution, spec.quality, seed, tuple(sorted(eff.reference_params.items())))
+        key = self.reference_key(eff, spec, seed)
         if key not in self._refs:
             spp = prod.spp[spec.quality]
             report = progress.task(f"reference {prod.name} / {spec.scene} (seed {seed})", spp)
@@ -394,8 +400,32 @@ class Runner:
             begun.append(self.begin_case(spec, out_dir, progress, bounds=case_bounds))
             while len(begun) > ahead:
                 results.append(self.finish_case(begun.pop(0)))
-        results += [self.finish_case(work) for work in begun]
+                self.release_unneeded(specs[len(results):])
+        while begun:
+            results.append(self.finish_case(begun.pop(0)))
+            self.release_unneeded(specs[len(results):])
         return results
+
+    def release_unneeded(self, later: list[Case]) -> None:
+        """Let go of what this run made for the cases finished so far and no case of ``later`` reads: the
+        references (by :meth:`reference_key`), the scenes and, in the GL session, every resource and memo
+        of those scenes (framebuffers, a lit frame, a G-buffer, fitted weights). What several cases share is
+        so made once and held only while a case still needs it, and a run's memory follows what its cases
+        share, not how many there are."""
+        needed_refs = {self.reference_key(effect(s.effect), s, seed) for s in later for seed in NOISE_SEEDS}
+        for key in [k for k in self._refs if k not in needed_refs]:
+            del self._refs[key]
+        needed_scenes = {s.scene for s in later}
+        kept = {self._geometry[s].digest for s in needed_scenes if s in self._geometry}
+        gone = {self._geometry.pop(s).digest for s in [s for s in self._geometry if s not in needed_scenes]} - kept
+        if not gone:
+            return
+        if self._gpu is not None:
+            self._gpu.release_where(lambda key: isinstance(key, tuple) and any(d in key for d in gone))
+        forget = getattr(self.engine, "forget_scene", None)
+        if forget is not None:
+            for digest in gone:
+                forget(digest)
 
     def default_bounds(self, spec: Case) -> list[Bound]:
         from fxval.config import resolve_bounds
