@@ -1,8 +1,9 @@
 """Times `fxval run` (by default the foundation's effects, shading + shadows, on their default scenes,
-640x360, draft; `--effects all` for every effect): cold cache, then warm.
+640x360, draft; `--effects all` for every effect, the default run): cold cache, then warm.
 
 Each run is a fresh `fxval run` process; stage times come from its results.json (`stages_s`), the whole
-wall time from this script. Targets on a 2-core machine: cold <= 60 s, warm <= 10 s.
+wall time and the run's peak resident memory from this script. Targets on a 2-core machine: cold <= 60 s,
+warm <= 10 s, and at most 1.5 GB peak RSS for any run.
 
     .venv/bin/python benchmarks/bench_run.py [--repeat N]
 """
@@ -20,19 +21,26 @@ import time
 from pathlib import Path
 
 TARGETS = {"cold": 60.0, "warm": 10.0}
+PEAK_TARGET_GB = 1.5  # peak RSS of any one run, `--effects all` (the default run's 73 cases) included
 
 
 def one_run(cache: Path, out: Path, effects: str) -> dict:
+    """One `fxval run` process: its wall time, its peak resident memory (its own, from wait4: not the
+    largest of every child so far, as RUSAGE_CHILDREN's) and its stage times."""
     env = {**os.environ, "FXVAL_CACHE_DIR": str(cache)}
-    start = time.perf_counter()
     chosen = [] if effects == "all" else ["--effects", effects]
-    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--quiet", "--out", str(out), *chosen],
-                          env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - start
-    if proc.returncode not in (0, 1):
-        sys.exit(f"fxval run failed ({proc.returncode}): {proc.stderr.strip()}")
+    with tempfile.TemporaryFile(mode="w+") as err:
+        start = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "fxval.cli", "run", "--quiet", "--out", str(out), *chosen],
+                                env=env, stdout=subprocess.DEVNULL, stderr=err, text=True)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode not in (0, 1):
+            err.seek(0)
+            sys.exit(f"fxval run failed ({proc.returncode}): {err.read().strip()}")
     stages = json.loads((out / "results.json").read_text())["stages_s"]
-    return {"wall": wall, **stages}
+    return {"wall": wall, "peak_gb": usage.ru_maxrss * 1024 / 1e9, **stages}  # ru_maxrss: KiB on Linux
 
 
 def main() -> int:
@@ -48,14 +56,17 @@ def main() -> int:
             rows["cold"].append(one_run(cache, Path(tmp) / "cold", args.effects))
             rows["warm"].append(one_run(cache, Path(tmp) / "warm", args.effects))
     print(f"effects: {args.effects}")
-    print(f"{'run':<6}{'wall s':>9}{'reference':>11}{'realtime':>10}{'metrics':>9}{'report':>8}   target")
+    print(f"{'run':<6}{'wall s':>9}{'peak GB':>9}{'reference':>11}{'realtime':>10}{'metrics':>9}{'report':>8}"
+          f"   target (peak RSS <= {PEAK_TARGET_GB} GB)")
     ok = True
     for name, runs in rows.items():
         med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
         met = med["wall"] <= TARGETS[name]
-        ok &= met
-        print(f"{name:<6}{med['wall']:>9.1f}{med['reference']:>11.1f}{med['realtime']:>10.1f}"
-              f"{med['metrics']:>9.1f}{med['report']:>8.1f}   <= {TARGETS[name]:.0f} s {'ok' if met else 'MISSED'}")
+        small = max(r["peak_gb"] for r in runs) <= PEAK_TARGET_GB
+        ok &= met and small
+        print(f"{name:<6}{med['wall']:>9.1f}{med['peak_gb']:>9.2f}{med['reference']:>11.1f}{med['realtime']:>10.1f}"
+              f"{med['metrics']:>9.1f}{med['report']:>8.1f}   <= {TARGETS[name]:.0f} s {'ok' if met else 'MISSED'}, "
+              f"memory {'ok' if small else 'MISSED'}")
     return 0 if ok else 1
 
 
