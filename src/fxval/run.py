@@ -388,23 +388,34 @@ class Runner:
 
     def run_cases(self, specs: list[Case], bounds: list[list[Bound]], out_dir: Path,
                   progress: Progress) -> list[CaseResult]:
-        """:meth:`run_case` of each of ``specs``, in order. When the engine computes metrics on workers (a
-        :class:`fxval.pool.JobPool`, a Dask farm with ``--farm-metrics``) or renders the realtime frames
-        there (``--farm-realtime``), up to two cases per worker are begun before the oldest is finished: the
-        workers work on those while this process goes on with the next."""
+        """:meth:`run_case` of each of ``specs``, their results in the order of ``specs``. They run scene by
+        scene (in the order ``specs`` first names each, in order within a scene), so that a scene's
+        references and GL resources, let go after its last case (:meth:`release_unneeded`), are never held
+        beside another scene's. When the engine computes metrics on workers (a :class:`fxval.pool.JobPool`,
+        a Dask farm with ``--farm-metrics``) or renders the realtime frames there (``--farm-realtime``), up
+        to two cases per worker are begun before the oldest is finished: the workers work on those while
+        this process goes on with the next."""
         on_workers = getattr(self.engine, "measures", False) or getattr(self.engine, "renders_realtime", False)
         ahead = 2 * getattr(self.engine, "jobs", 0) if on_workers else 0
-        begun: list[CaseWork] = []
-        results = []
-        for spec, case_bounds in zip(specs, bounds):
-            begun.append(self.begin_case(spec, out_dir, progress, bounds=case_bounds))
+        first_named: dict = {}
+        for spec in specs:
+            first_named.setdefault(spec.scene, len(first_named))
+        order = sorted(range(len(specs)), key=lambda i: first_named[specs[i].scene])  # stable: in order within
+        begun: list[tuple[int, CaseWork]] = []
+        results: dict[int, CaseResult] = {}
+
+        def finish_oldest() -> None:
+            index, work = begun.pop(0)
+            results[index] = self.finish_case(work)
+            self.release_unneeded([specs[i] for i in order[len(results):]])
+
+        for index in order:
+            begun.append((index, self.begin_case(specs[index], out_dir, progress, bounds=bounds[index])))
             while len(begun) > ahead:
-                results.append(self.finish_case(begun.pop(0)))
-                self.release_unneeded(specs[len(results):])
+                finish_oldest()
         while begun:
-            results.append(self.finish_case(begun.pop(0)))
-            self.release_unneeded(specs[len(results):])
-        return results
+            finish_oldest()
+        return [results[i] for i in range(len(specs))]
 
     def release_unneeded(self, later: list[Case]) -> None:
         """Let go of what this run made for the cases finished so far and no case of ``later`` reads: the
