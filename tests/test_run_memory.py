@@ -33,12 +33,13 @@ from fxval.cache import RenderCache
 from fxval.case import make_case
 from fxval.run import run
 
-count, first, cache, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4])
+count, first, cache = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
 # Isolated SSAO: its inputs are the reference's own AOVs, so each case is one cheap GL pass and its arrays.
 specs = [make_case("ssao", "seed", "atrium", mode="isolated", resolution=(320, 180), quality="draft",
                    params={"bias": 0.02 + 0.0005 * (first + i)}) for i in range(count)]
 tracemalloc.start()
-result = run(specs, out, cache=RenderCache(cache), quiet=True)
+# No report folder: every case's files are still written (into a scratch folder), the page is not.
+result = run(specs, None, cache=RenderCache(cache), quiet=True)
 print(json.dumps({"rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
                   "traced": tracemalloc.get_traced_memory()[1],
                   "statuses": sorted({c.status for c in result.cases}), "cases": len(result.cases)}))
@@ -48,9 +49,7 @@ print(json.dumps({"rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 10
 def _probe(tmp_path: Path, count: int, first: int) -> dict:
     """Peaks of one run of ``count`` cases, their parameters starting at the ``first``-th."""
     cache = tmp_path / "cache"
-    proc = subprocess.run([sys.executable, "-c", PROBE, str(count), str(first), str(cache),
-                           str(tmp_path / f"out-{count}-{first}")],
-                          capture_output=True, text=True, timeout=600,
+    proc = subprocess.run([sys.executable, "-c", PROBE, str(count), str(first), str(cache)], capture_output=True, text=True, timeout=600,
                           env={**os.environ, "FXVAL_CACHE_DIR": str(cache)})
     assert proc.returncode == 0, proc.stderr[-3000:]
     found = json.loads(proc.stdout.strip().splitlines()[-1])
