@@ -4,9 +4,9 @@ Each run is a fresh process (its peak resident memory is its own) that runs N ca
 with its own parameters (so each renders its own realtime frame and writes its own arrays) against one
 shared reference, and reports its peak RSS and the peak of the memory Python and numpy allocate
 (tracemalloc) while it runs. A case whose arrays outlived its written results would add each
-case's images, masks and error maps to both peaks: at 320x180 that is about 2 MB a case, so the 35 cases
-more of the long run would add some 70 MB, beyond the 10% allowed (RSS here is about 0.5 GB, tracemalloc's
-peak a few tens of MB).
+case's images, masks and error maps to both peaks: at 320x180 that is about 1.7 MB a case, so the 35 cases
+more of the long run would add some 60 MB, beyond the 10% allowed (the short run's RSS is some 270 MB, its
+tracemalloc peak some 65 MB).
 """
 
 from __future__ import annotations
