@@ -2,9 +2,11 @@
 640x360, draft; `--effects all` for every effect): cold cache, then warm.
 
 Each run is a fresh `fxval run` process; stage times come from its results.json (`stages_s`), the whole
-wall time from this script. Targets on a 2-core machine: cold <= 60 s, warm <= 10 s.
+wall time from this script. Targets on a 2-core machine: cold <= 60 s, warm <= 10 s. Then the report's
+size by kind of file (the viewer's data, EXRs, PNGs, the rest), against 30 MB for the default run's
+73 cases at 640x360 scaled to the cases and resolution run.
 
-    .venv/bin/python benchmarks/bench_run.py [--repeat N]
+    .venv/bin/python benchmarks/bench_run.py [--repeat N] [--effects all] [--res WxH] [--exr]
 """
 
 from __future__ import annotations
@@ -20,14 +22,27 @@ import time
 from pathlib import Path
 
 TARGETS = {"cold": 60.0, "warm": 10.0}
+REPORT_BYTES_PER_CASE_PIXEL = 30e6 / 73 / (640 * 360)  # the default run's report: 30 MB for 73 cases
+KINDS = (("viewer data", (".view.js",)), ("EXR", (".exr",)), ("PNG", (".png",)))
 
 
-def one_run(cache: Path, out: Path, effects: str) -> dict:
+def report_sizes(folder: Path) -> dict[str, int]:
+    """Bytes of the report in ``folder`` by kind of file (``KINDS``, then "other"), and "total"."""
+    sizes = {name: 0 for name, _ in KINDS} | {"other": 0}
+    for path in folder.rglob("*"):
+        if path.is_file():
+            kind = next((name for name, ends in KINDS if path.name.endswith(ends)), "other")
+            sizes[kind] += path.stat().st_size
+    sizes["total"] = sum(sizes.values())
+    return sizes
+
+
+def one_run(cache: Path, out: Path, effects: str, options: list[str]) -> dict:
     env = {**os.environ, "FXVAL_CACHE_DIR": str(cache)}
     start = time.perf_counter()
     chosen = [] if effects == "all" else ["--effects", effects]
-    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--quiet", "--out", str(out), *chosen],
-                          env=env, capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "run", "--quiet", "--out", str(out), *chosen,
+                           *options], env=env, capture_output=True, text=True)
     wall = time.perf_counter() - start
     if proc.returncode not in (0, 1):
         sys.exit(f"fxval run failed ({proc.returncode}): {proc.stderr.strip()}")
@@ -39,14 +54,19 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=1, help="cold+warm pairs to run (medians are reported)")
     ap.add_argument("--effects", default="shading,shadows", help="comma-separated effects, or 'all'")
+    ap.add_argument("--res", default="640x360", help="resolution WxH")
+    ap.add_argument("--exr", action="store_true", help="with fxval run --exr (the obtained images as files)")
     args = ap.parse_args()
+    options = ["--res", args.res] + (["--exr"] if args.exr else [])
     rows: dict[str, list[dict]] = {"cold": [], "warm": []}
     for _ in range(args.repeat):
         with tempfile.TemporaryDirectory() as tmp:
             cache = Path(tmp) / "cache"
             # The Mitsuba variant probe is cached per machine, not per render cache: keep it out of "cold".
-            rows["cold"].append(one_run(cache, Path(tmp) / "cold", args.effects))
-            rows["warm"].append(one_run(cache, Path(tmp) / "warm", args.effects))
+            rows["cold"].append(one_run(cache, Path(tmp) / "cold", args.effects, options))
+            rows["warm"].append(one_run(cache, Path(tmp) / "warm", args.effects, options))
+            sizes = report_sizes(Path(tmp) / "warm")
+            cases = len(json.loads((Path(tmp) / "warm" / "results.json").read_text())["cases"])
     print(f"effects: {args.effects}")
     print(f"{'run':<6}{'wall s':>9}{'reference':>11}{'realtime':>10}{'metrics':>9}{'report':>8}   target")
     ok = True
@@ -56,6 +76,14 @@ def main() -> int:
         ok &= met
         print(f"{name:<6}{med['wall']:>9.1f}{med['reference']:>11.1f}{med['realtime']:>10.1f}"
               f"{med['metrics']:>9.1f}{med['report']:>8.1f}   <= {TARGETS[name]:.0f} s {'ok' if met else 'MISSED'}")
+    width, height = (int(v) for v in args.res.split("x"))
+    bound = REPORT_BYTES_PER_CASE_PIXEL * cases * width * height
+    print(f"report of {cases} cases at {args.res}{' --exr' if args.exr else ''}: "
+          + ", ".join(f"{kind} {size / 1e6:.2f} MB" for kind, size in sizes.items()))
+    if not args.exr:  # the obtained images' files are asked for: no bound
+        ok &= sizes["total"] <= bound
+        print(f"report size <= {bound / 1e6:.2f} MB (30 MB for 73 cases at 640x360) "
+              f"{'ok' if sizes['total'] <= bound else 'MISSED'}")
     return 0 if ok else 1
 
 

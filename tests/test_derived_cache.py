@@ -71,7 +71,8 @@ def three_runs(tmp_path_factory):
     runs = {}
     for name, refuse in (("first", False), ("warm", False), ("recomputed", True)):
         cache = CountingCache(folder, refuse_derived=refuse)
-        runs[name] = (run(specs, root / name, cache=cache, quiet=True), cache, root / name)
+        # --exr: the obtained images' files are derived and cached too.
+        runs[name] = (run(specs, root / name, cache=cache, quiet=True, exr=True), cache, root / name)
     return runs
 
 

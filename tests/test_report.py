@@ -407,12 +407,13 @@ def _shading_run(out: Path, *options: str) -> tuple[Path, dict]:
 
 @pytest.fixture(scope="module")
 def shading_runs(tmp_path_factory):
-    """The same case written with half-float EXRs (the default) and with ``--exr`` (float32)."""
+    """The same case written as the default writes it (the viewer's data) and with ``--exr`` (the obtained
+    images as files too)."""
     root = tmp_path_factory.mktemp("obtained")
-    return {"half": _shading_run(root / "half"), "exact": _shading_run(root / "exact", "--exr")}
+    return {"default": _shading_run(root / "default"), "exact": _shading_run(root / "exact", "--exr")}
 
 
-@pytest.mark.parametrize("kind", ["half", "exact"])
+@pytest.mark.parametrize("kind", ["default", "exact"])
 def test_a_case_folder_holds_only_the_files_results_json_lists(shading_runs, kind):
     folder, results = shading_runs[kind]
     listed = {Path(p) for case in results["cases"] for p in case["images"].values()}
@@ -423,21 +424,26 @@ def test_a_case_folder_holds_only_the_files_results_json_lists(shading_runs, kin
     assert all(p.parts[0] in ("cases", "references") for p in listed)
 
 
-def test_the_obtained_exrs_are_the_realtime_output_to_half_precision(shading_runs):
-    (half_dir, half), (exact_dir, exact) = shading_runs["half"], shading_runs["exact"]
-    (half_case,), (exact_case,) = half["cases"], exact["cases"]
+def test_the_obtained_images_are_files_only_with_exr(shading_runs):
+    (default_dir, default), (exact_dir, exact) = shading_runs["default"], shading_runs["exact"]
+    (default_case,), (exact_case,) = default["cases"], exact["cases"]
+    obtained = {"realtime", "reference", "realtime_png", "reference_png", "error_exr"}
+    assert not obtained & set(default_case["images"]) and obtained <= set(exact_case["images"])
+    assert not list(default_dir.rglob("*.exr")) and {p.name for p in default_dir.rglob("*.png")} <= {
+        "error.png", "shading-quality-cost.png"}
+    # The metrics are computed before any encoding: the same whatever is written.
+    assert json.dumps(default_case["metrics"]) == json.dumps(exact_case["metrics"])
     for side in ("realtime", "reference"):
-        rounded, full = half_dir / half_case["images"][side], exact_dir / exact_case["images"][side]
-        assert (exr_precision(rounded), exr_precision(full)) == ("half", "float")
-        # --exr's float32 file is the render itself (fxval.imageio's float32 round trip is exact): the
-        # default file is that to half precision, and the viewer shows the very same half floats.
-        assert np.array_equal(read_image(rounded), read_image(full).astype(np.float16).astype(np.float32))
-        view = half_dir / half_case["images"][f"{side}_view"]
-        assert np.array_equal(decode(read_view(view)[1]), read_image(rounded))
-    # The FLIP map as an EXR only with --exr (float32; the viewer has it to half precision).
-    assert "error_exr" not in half_case["images"] and not (half_dir / half_case["images"]["realtime"]).with_name(
-        "error.exr").exists()
+        # --exr's float32 file is the render itself (fxval.imageio's float32 round trip is exact); the
+        # viewer has it in RGBE, each channel to within 1/256 of the pixel's brightest, in both runs alike.
+        full = read_image(exact_dir / exact_case["images"][side])
+        assert exr_precision(exact_dir / exact_case["images"][side]) == "float"
+        shown = decode(read_view(default_dir / default_case["images"][f"{side}_view"])[1])
+        assert np.array_equal(shown, decode(read_view(exact_dir / exact_case["images"][f"{side}_view"])[1]))
+        peak = np.maximum(full, 0).max(axis=-1, keepdims=True)
+        assert np.all(np.abs(shown - np.maximum(full, 0)) <= peak / 256 + 2.0 ** -126)
+    # The FLIP map: a float32 EXR with --exr only; the viewer has it to within 1/510.
     flip = read_image(exact_dir / exact_case["images"]["error_exr"])[..., 0]
     assert exr_precision(exact_dir / exact_case["images"]["error_exr"]) == "float"
-    shown = decode(read_view(exact_dir / exact_case["images"]["error_view"])[1])
-    assert np.array_equal(shown, flip.astype(np.float16).astype(np.float32))
+    shown = decode(read_view(default_dir / default_case["images"]["error_view"])[1])
+    assert np.abs(shown - flip).max() <= 1 / 510 + 1e-7

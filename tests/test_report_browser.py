@@ -17,9 +17,8 @@ import numpy as np
 import pytest
 
 from fxval.cache import RenderCache
-from fxval.imageio import read_image
 from fxval.run import plan, run
-from fxval.viewdata import decode, read_view, write_view
+from fxval.viewdata import decode, encode_half, read_view, write_view
 
 RES = (192, 108)
 
@@ -89,15 +88,26 @@ def test_opens_from_disk_without_network(page, report):
     assert page.locator(".banner").text_content().startswith(("PASS", "FAIL"))
     assert page.requests, "the page made no requests at all?"
     assert all(url.startswith(("file://", "data:")) for url in page.requests), page.requests
-    for case in json.loads((report / "results.json").read_text())["cases"]:  # the obtained images as files
+    cases = json.loads((report / "results.json").read_text())["cases"]
+    for case in cases:  # the viewer's data and the FLIP map's picture; the obtained images' files with --exr
         images = case["images"]
-        for key, suffix in (("realtime", ".exr"), ("reference", ".exr"),
-                            ("realtime_png", ".png"), ("reference_png", ".png"), ("error", ".png")):
-            assert images[key].endswith(suffix) and (report / images[key]).is_file(), (key, images)
-        assert images["realtime"].startswith("cases/") and images["reference"].startswith("references/")
-        assert images["reference_png"].startswith("references/") and "error_exr" not in images  # --exr only
-    size = sum(f.stat().st_size for f in report.rglob("*") if f.is_file())
-    assert size < 30e6 * (RES[0] * RES[1]) / (640 * 360)  # these 5 cases at 640x360: about 19 MB
+        assert images["error"].endswith(".png") and (report / images["error"]).is_file(), images
+        assert not {"realtime", "reference", "realtime_png", "reference_png", "error_exr"} & set(images)
+        assert images["realtime_view"].startswith("cases/") and images["reference_view"].startswith("references/")
+
+
+def test_the_report_stays_within_its_size_per_case(report):
+    """The report's bytes per case and pixel within those of 30 MB for the default run's 73 cases at
+    640x360, which the encodings before (half floats in the viewer, half-float EXRs and display PNGs of
+    every case) exceeded: the viewer's half-float data of these cases alone is over it."""
+    cases = json.loads((report / "results.json").read_text())["cases"]
+    # Without OLD's realtime images, which this run copied into since/ for --compare-to: a plain run has none.
+    own = [f for f in report.rglob("*") if f.is_file() and "since" not in f.relative_to(report).parts]
+    bound = 30e6 / 73 / (640 * 360) * RES[0] * RES[1] * len(cases)
+    assert sum(f.stat().st_size for f in own) < bound
+    views = {case["images"][key] for case in cases for key in ("realtime_view", "reference_view", "error_view")}
+    halves = sum(len(f'{{"data": "{encode_half(decode(read_view(report / v)[1]))}"}}') for v in views)
+    assert halves > bound
 
 
 def test_swipe_slider_moves_the_split(page):
@@ -257,7 +267,7 @@ def _case(report: Path, case_id: str) -> dict:
 
 
 def _data(report: Path, case: dict, key: str) -> np.ndarray:
-    """The values the viewer has of one image (half floats), from its script."""
+    """The values the viewer has of one image, from its script."""
     return decode(read_view(report / case["images"][key])[1]).astype(np.float64)
 
 
@@ -390,19 +400,19 @@ def test_a_rectangle_gives_mean_min_max_and_histograms(page, report):
     stats = viewer.locator(".statistics")
     assert [int(stats.get_attribute(f"data-{k}")) for k in ("x0", "y0", "x1", "y1")] == [x0, y0, x1 + 1, y1 + 1]
     case = _case(report, case_id)
-    flip = decode(read_view(report / case["images"]["error_view"])[1])[..., None]  # an EXR with --exr only
-    for name, key in (("reference", "reference"), ("realtime", "realtime"), ("FLIP", "error_view")):
-        exr = (flip if key == "error_view" else read_image(report / case["images"][key]))[y0:y1 + 1, x0:x1 + 1]
+    for name, key in (("reference", "reference_view"), ("realtime", "realtime_view"), ("FLIP", "error_view")):
+        values = _data(report, case, key)  # the viewer's data, as fxval.viewdata decodes it
+        values = (values[..., None] if values.ndim == 2 else values)[y0:y1 + 1, x0:x1 + 1]
+        values = values.reshape(-1, values.shape[-1])
         row = stats.locator(f'tr[data-image="{name}"]')
         mean = np.array(json.loads(row.get_attribute("data-mean")))
-        assert np.allclose(mean, exr.reshape(-1, exr.shape[-1]).mean(axis=0), rtol=1e-3, atol=1e-6), name
+        assert np.allclose(mean, values.mean(axis=0), rtol=1e-5, atol=1e-9), name
         printed = np.array([float(v) for v in row.locator("td").nth(1).text_content().split()])
         assert np.allclose(printed, mean, rtol=1.5e-3, atol=1e-6), name
-        half = exr.astype(np.float16).astype(np.float64).reshape(-1, exr.shape[-1])
-        assert json.loads(row.get_attribute("data-min")) == list(half.min(axis=0))
-        assert json.loads(row.get_attribute("data-max")) == list(half.max(axis=0))
+        assert json.loads(row.get_attribute("data-min")) == list(values.min(axis=0))
+        assert json.loads(row.get_attribute("data-max")) == list(values.max(axis=0))
         counts = json.loads(row.locator("canvas.histogram").get_attribute("data-counts"))
-        assert [sum(c) for c in counts] == [exr.shape[0] * exr.shape[1]] * exr.shape[-1]
+        assert [sum(c) for c in counts] == [values.shape[0]] * values.shape[-1]
     page.mouse.move(box["x"] - 20, box["y"] - 20)
     shot = _shot(viewer.locator('canvas[data-role="reference"]'))  # the rectangle is drawn in every image
     pink = (shot[..., 0] > 230) & (shot[..., 1] < 110) & (shot[..., 2] > 100) & (shot[..., 2] < 160)

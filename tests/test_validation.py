@@ -245,8 +245,8 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
     assert not case["passed"] and case["failures"] and case["status"] == "fail" and case["error"] is None
     assert (out / "index.html").is_file() and (out / case["images"]["error"]).is_file()
     assert "report:" in capsys.readouterr().out
-    # float32 images of both sides (always written; --exr is kept for old command lines), and the viewer's
-    # data is those images as half floats.
+    # float32 images of both sides (--exr), and the viewer's data is those images in RGBE: each channel
+    # to within 1/256 of the pixel's brightest.
     from fxval.imageio import read_image
     from fxval.viewdata import decode, read_view
 
@@ -254,7 +254,8 @@ def test_cli_exits_1_when_a_case_fails(broken_variant, tmp_path, monkeypatch, ca
         exact = read_image(out / case["images"][side])
         assert exact.dtype == np.float32 and exact.shape == (90, 160, 3)
         shown = decode(read_view(out / case["images"][f"{side}_view"])[1])
-        assert np.all(np.abs(shown - exact) <= np.abs(exact) / 2048 + 2.0 ** -25)
+        peak = np.maximum(exact, 0).max(axis=-1, keepdims=True)
+        assert np.all(np.abs(shown - np.maximum(exact, 0)) <= peak / 256 + 2.0 ** -126)
 
 
 def test_progress_in_a_log_is_one_line_per_finished_render(tmp_path):

@@ -240,16 +240,25 @@ def _key(params: dict) -> tuple:
 
 
 def _column(target: Path, case, name: str, side: str) -> dict:
-    """One column's data, and its picture tonemapped from the case's float32 EXR of ``side``."""
+    """One column's data, and its picture tonemapped from the case's EXR of ``side`` (with ``--exr``), else
+    from the viewer's data of it."""
     from fxval.compare import tonemap
     from fxval.imageio import read_image, write_png
+    from fxval.viewdata import decode, read_view
 
     if case is None:
         return {"params": {}, "metrics": {}, "figures": {}, "ms": None, "case": None, "picture": None}
-    picture, exr = None, (case.images or {}).get(side)
+    picture, images = None, case.images or {}
+    exr, view = images.get(side), images.get(f"{side}_view")
     if exr and (target / exr).is_file():
+        image = read_image(target / exr)
+    elif view and (target / view).is_file():
+        image = decode(read_view(target / view)[1])
+    else:
+        image = None
+    if image is not None:
         picture = f"sweep/best-{name}.png"
-        write_png(target / picture, tonemap(read_image(target / exr), exposure=case.exposure))
+        write_png(target / picture, tonemap(image, exposure=case.exposure))
     return {"params": dict(case.params), "metrics": dict(case.metrics or {}), "figures": dict(case.figures or {}),
             "ms": (case.timings.get("realtime_ms") or {}).get("total"), "case": case.case_id, "picture": picture}
 

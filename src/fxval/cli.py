@@ -22,8 +22,8 @@ from fxval.processes import SignalWatch, Terminated
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a program stopped by a closed pipe
-EXR_HELP = ("write the obtained images as exact float32 EXRs, and the FLIP map as error.exr (default: half "
-            "floats, a fifth of the size, and the FLIP map in error.png and the viewer)")
+EXR_HELP = ("also write the obtained images as files: exact float32 EXRs of both sides and the FLIP map "
+            "(error.exr), and display PNGs (default: the viewer's compact data and error.png only)")
 
 
 NAME_MAX_BYTES = 255  # the longest name of one file or folder that Linux and macOS file systems take

@@ -14,7 +14,7 @@ command line           ini                    meaning
 =====================  =====================  ====================================================
 --fxval-report DIR     fxval_report           write the session's index.html and results.json (the effects'
                                               plots, fur's shell-count sweep, are made only for a report)
---fxval-exr            fxval_exr              exact float32 EXRs of both sides and the FLIP map (else half)
+--fxval-exr            fxval_exr              float32 EXRs and PNGs of both sides, the FLIP map's EXR
 --fxval-quality Q      fxval_quality          reference quality, draft (default) or final
 --fxval-refresh        fxval_refresh          render references again (ignore the cache)
 --fxval-cache DIR      fxval_cache            render cache folder, or a store URL (s3://bucket/prefix)
@@ -60,7 +60,7 @@ import pytest
 OPTIONS = {
     # dest: (flag, ini type, help)
     "fxval_report": ("--fxval-report", "string", "write the session's report (index.html, results.json) to DIR"),
-    "fxval_exr": ("--fxval-exr", "bool", "write the obtained images as exact float32 EXRs, and the FLIP map's (default: half floats)"),
+    "fxval_exr": ("--fxval-exr", "bool", "also write the obtained images as float32 EXRs (the FLIP map's too) and display PNGs"),
     "fxval_quality": ("--fxval-quality", "string", "reference quality: draft (default) or final"),
     "fxval_refresh": ("--fxval-refresh", "bool", "render references again instead of using the cache"),
     "fxval_cache": ("--fxval-cache", "string", "render cache folder, or a store URL (s3://bucket/prefix)"),

@@ -51,14 +51,15 @@ images, a figure that could not be measured) is written as null::
                         may show ms, as fur's shell-count sweep does; cached, they are from that time)},
         "exposure": display exposure in stops, of the metrics and the viewer,
         "command": the command line that reproduces this case alone,
-        "images": {"reference_view", "realtime_view", "error_view", "mask_view": the viewer's data (half
-                       floats; see fxval.viewdata), "plot_NAME": an effect's plots, and the obtained images
-                       as files, for CI artefacts: "reference", "realtime": EXRs of both sides (half
-                       floats, float32 where a value is beyond half range; float32 with --exr; the
-                       reference's in references/, shared by the cases that compare with it, as is its
-                       "reference_png"), "error_exr" (with --exr only): the FLIP map as a float32 EXR
-                       (channel Y), "error": the FLIP map as a PNG in false colour, "realtime_png",
-                       "reference_png": both sides' display values (fxval.compare.tonemap)
+        "images": {"reference_view", "realtime_view", "error_view", "mask_view": the viewer's data (RGBE
+                       and 8-bit grey in lossless WebP, or half floats in earlier reports; see
+                       fxval.viewdata), "plot_NAME": an effect's plots, "error": the FLIP map as a PNG in
+                       false colour, and with --exr only the obtained images as files, for CI artefacts:
+                       "reference", "realtime": float32 EXRs of both sides (the reference's in
+                       references/, shared by the cases that compare with it, as is its "reference_png"),
+                       "error_exr": the FLIP map as a float32 EXR (channel Y), "realtime_png",
+                       "reference_png": both sides' display values (fxval.compare.tonemap); reports of
+                       schema 5 before it had half-float EXRs and both PNGs without --exr too
                    }  (paths relative to results.json; an error case has those it got to)
       }]
     }

@@ -32,7 +32,7 @@ from fxval.references import ReferenceResult, product, render_reference, submit_
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
 from fxval.scene.geometry import SceneGeometry, build_geometry
-from fxval.viewdata import write_case_obtained, write_obtained, write_view
+from fxval.viewdata import IMAGE_VIEW, MAP_VIEW, write_case_obtained, write_obtained, write_view
 
 FRAMES = {"draft": (1, 2), "final": (3, 10)}  # (warm-up, timed) realtime frames
 NOISE_SEEDS = (0, 1)  # the reference and its independent twin, for the noise floor
@@ -155,7 +155,7 @@ class _LoggedTask:
 @dataclass
 class Runner:
     cache: RenderCache
-    exr: bool = False  # the obtained images as exact float32 EXRs, and the FLIP map's too; else half floats
+    exr: bool = False  # the obtained images as files too: float32 EXRs (FLIP map's too), display PNGs
     stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
                                                               "metrics": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)  # reference key -> fxval.references.PendingReference
@@ -609,13 +609,17 @@ class Runner:
         (out_dir / rel).mkdir(parents=True, exist_ok=True)
         if not (out_dir / f"{ref_rel}.view.js").exists():
             (out_dir / "references").mkdir(parents=True, exist_ok=True)
-            self._view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", work.ref_img)
-            side = {"side": "reference", "stem": Path(ref_rel).name, "image": work.ref_img, "exact": self.exr}
-            derived.cached_files(self.cache, "obtained", inputs=side, code=self._code("fxval.viewdata"),
-                                 folder=out_dir / "references", write=lambda scratch: write_obtained(scratch, **side))
+            self._view(out_dir / f"{ref_rel}.view.js", f"{ref_rel}.view.js", work.ref_img, encoding=IMAGE_VIEW)
+            if self.exr:
+                side = {"side": "reference", "stem": Path(ref_rel).name, "image": work.ref_img, "exact": True}
+                derived.cached_files(self.cache, "obtained", inputs=side, code=self._code("fxval.viewdata"),
+                                     folder=out_dir / "references",
+                                     write=lambda scratch: write_obtained(scratch, **side))
         images["reference_view"] = f"{ref_rel}.view.js"
-        images.update(reference=f"{ref_rel}.exr", reference_png=f"{ref_rel}.png")  # write_obtained's names
-        self._view(out_dir / rel / "realtime.view.js", f"{rel}/realtime.view.js", work.out.image)
+        if self.exr:
+            images.update(reference=f"{ref_rel}.exr", reference_png=f"{ref_rel}.png")  # write_obtained's names
+        self._view(out_dir / rel / "realtime.view.js", f"{rel}/realtime.view.js", work.out.image,
+                   encoding=IMAGE_VIEW)
         images["realtime_view"] = f"{rel}/realtime.view.js"
         self.stages["report"] += time.perf_counter() - t
 
@@ -625,13 +629,13 @@ class Runner:
         rel, _ = self._paths(work)
         case_dir, images = work.out_dir / rel, work.images
         images["error_view"] = f"{rel}/flip.view.js"
-        self._view(case_dir / "flip.view.js", images["error_view"], work.flip_map)
+        self._view(case_dir / "flip.view.js", images["error_view"], work.flip_map, encoding=MAP_VIEW)
         self._derived_file("error picture", case_dir / "error.png", inputs={"flip_map": work.flip_map},
                            module="fxval.compare",
                            write=lambda to: compare.error_map_png(to, work.flip_map, vmax=1.0, label="FLIP"))
         images["error"] = f"{rel}/error.png"
-        if work.ref_img is not None and work.out is not None:  # the obtained images, for CI artefacts
-            sides = {"realtime": work.out.image, "flip_map": work.flip_map, "exact": self.exr}
+        if self.exr and work.ref_img is not None and work.out is not None:  # the obtained images, on request
+            sides = {"realtime": work.out.image, "flip_map": work.flip_map, "exact": True}
             obtained = derived.cached_files(self.cache, "obtained", inputs=sides, code=self._code("fxval.viewdata"),
                                             folder=case_dir,
                                             write=lambda scratch: write_case_obtained(scratch, **sides))
@@ -748,8 +752,9 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
 
     The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
     (an :class:`fxval.approved.ApprovedFile`), ``project`` (a :class:`fxval.config.ProjectConfig`) and
-    ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr``: the obtained images as exact
-    float32 EXRs, and the FLIP map's (``error.exr``), rather than half floats (:mod:`fxval.viewdata`).
+    ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr``: the obtained images as files
+    too, exact float32 EXRs of both sides and the FLIP map (``error.exr``) and display PNGs; without it the
+    report holds the viewer's data only (:mod:`fxval.viewdata`).
     ``compare_to`` (an earlier report folder or its results.json, only read) adds what changed since it
     to the report (:func:`fxval.report.write_report`); one that cannot be read is one warning, on stderr
     and in the report, and the run goes on without it.

@@ -4,15 +4,30 @@ A page opened from disk may not read pixels of images loaded from files (the can
 ``fetch`` them, but it may run ``<script src>`` files and read pixels of ``data:`` images. So each image
 is a script ``*.view.js`` beside the others of its case (``cases/CASE/realtime.view.js``, ``flip.view.js``,
 ``mask.view.js``; ``references/NAME.view.js``, one per reference however many cases use it) that hands the
-viewer its data (deflated half floats; a mask's a lossless WebP as a ``data:`` URI), under the name it is
+viewer its data (a lossless WebP as a ``data:`` URI, or deflated half floats), under the name it is
 loaded by (its path relative to the report)::
 
-    fxvalView("cases/CASE/realtime.view.js", {"width": W, "height": H, "encoding": "half", "channels": 3,
-                                              "filter": "up", "data": "base64..."})
+    fxvalView("cases/CASE/realtime.view.js", {"width": W, "height": H, "encoding": "rgbe",
+                                              "image": "data:image/webp;base64,..."})
 
 Encodings:
 
-``half`` (the default)
+``rgbe`` (a report's reference and realtime images, :data:`IMAGE_VIEW`; a lossless WebP)
+    Linear HDR values in Greg Ward's shared-exponent form, the one of Radiance ``.hdr`` files: the upper
+    H rows hold the 8-bit mantissas (R, G, B), the lower H rows the exponent byte E (in all three
+    channels). A channel is ``(m + 0.5) * 2**(E - 136)``, and 0 where E is 0 or the value is negative:
+    each channel to within 1/256 of the pixel's brightest channel (at most 0.4%), and the range covers
+    any float. Visually lossless: one step of an 8-bit sRGB display is at least 0.89% of a linear value,
+    so at any exposure the viewer's picture is that of the exact values to within one display step; and
+    less than half the size of ``half`` (deflate cannot pack the low mantissa bits of a rendering, WebP's
+    predictors and entropy coder pack the shared-exponent bytes well). The metrics are computed on the
+    exact images before any encoding; only what the viewer prints and computes (pixel values, error
+    modes, rectangle statistics) carries this precision, so an error mode shows differences under 0.4%
+    of a pixel as noise, and ``--exr`` writes the exact images as files.
+``unorm8`` (a report's FLIP map and interior mask, :data:`MAP_VIEW`)
+    Values in [0, 1] as 8-bit grey in an image of H rows (lossless WebP): to within 1/510, finer than the
+    256 colours of the viewer's FLIP colour map; a fifth of the size of a FLIP map as ``half``.
+``half`` (reports before these; still read and written on request)
     Linear values as IEEE half floats (11 significant bits: 1/2048 of each value, the precision the
     viewer's pixel values, error modes and rectangle statistics are computed in), ``channels`` (1 or 3)
     per pixel, row-major from the top. With ``"filter": "up"`` (absent in reports before it: none),
@@ -24,17 +39,10 @@ Encodings:
     browser inflates it with ``DecompressionStream``, which a page opened from ``file://`` may use, and
     adds the rows back up. NaN is written as 0 and values beyond the half range as +-65504 (the largest
     half).
-``rgbe`` (reports before half floats; still read)
-    Linear HDR values in Greg Ward's shared-exponent form, the one of Radiance ``.hdr`` files: the upper
-    H rows hold the 8-bit mantissas (R, G, B), the lower H rows the exponent byte E (in all three
-    channels). A channel is ``(m + 0.5) * 2**(E - 136)``, and 0 where E is 0: 1/256 of the pixel's
-    brightest channel is the precision, about a third of a percent, and the range covers any float.
-``unorm8``
-    Values in [0, 1] (a mask) as 8-bit grey in an image of H rows.
 
-The viewer decodes these in the page; :func:`decode` here does the same, for the tests. The obtained
-images of a case are also written as plain files for CI artefacts (:func:`write_case_obtained`, and
-:func:`write_obtained` for the reference's, once per run).
+The viewer decodes these in the page; :func:`decode` here does the same, for the tests. With ``--exr``
+the obtained images of a case are also written as plain files for CI artefacts (:func:`write_case_obtained`,
+and :func:`write_obtained` for the reference's, once per run).
 """
 
 from __future__ import annotations
@@ -49,10 +57,12 @@ import numpy as np
 
 from fxval.files import atomic_write_bytes
 
-__all__ = ["encode_rgbe", "decode_rgbe", "encode_half", "decode_half", "write_view", "read_view", "decode",
+__all__ = ["IMAGE_VIEW", "MAP_VIEW", "encode_rgbe", "decode_rgbe", "encode_half", "decode_half", "write_view", "read_view", "decode",
            "copy_view", "write_obtained", "write_case_obtained"]
 
 FUNCTION = "fxvalView"
+IMAGE_VIEW = "rgbe"  # the encoding of a report's reference and realtime images (module docstring)
+MAP_VIEW = "unorm8"  # and of its FLIP maps and masks
 ENCODINGS = ("half", "rgbe", "unorm8")
 HALF_MAX = float(np.finfo(np.float16).max)
 
