@@ -494,9 +494,24 @@ def error_map_png(path, error, *, vmax: float = 1.0, label: str = "FLIP", cmap: 
 
     The top of the PNG is that picture pixel for pixel (no resampling); under it is a white strip of
     ``_BAR_HEIGHT`` pixels (50) with a horizontal colour bar ticked at 0, ``vmax / 2`` and *vmax* and
-    titled *label*. *path* is replaced if it exists; a destination folder that does not exist raises
+    titled *label*, drawn in the colours the picture leaves of 256 where it leaves enough: a palette PNG. *path* is replaced if it exists; a destination folder that does not exist raises
     :class:`~fxval.errors.InputError`, a bad *error* or *vmax* ``ValueError``.
     """
     picture = error_map_image(error, vmax=vmax, cmap=cmap)
     bar = _scale_bar(picture.shape[1], vmax=float(vmax), cmap=cmap, label=label)
-    write_png(path, np.concatenate([picture, bar], axis=0))
+    write_png(path, np.concatenate([picture, _bar_in_room(bar, picture)], axis=0))
+
+
+def _bar_in_room(bar: np.ndarray, picture: np.ndarray) -> np.ndarray:
+    """``bar`` in as many colours as ``picture`` leaves of 256, when that is at least 64, so that the two
+    are one palette PNG, about a third of the bytes of an RGB one (:func:`fxval.imageio.write_png`);
+    the picture keeps its every pixel, the bar's anti-aliased edges and gradient come within a few
+    levels. ``bar`` itself otherwise."""
+    from PIL import Image
+
+    room = 256 - len(np.unique(picture.reshape(-1, 3), axis=0))
+    if room < 64:
+        return bar
+    fewer = Image.fromarray(np.ascontiguousarray(bar)).quantize(room, method=Image.Quantize.MEDIANCUT,
+                                                                 dither=Image.Dither.NONE)
+    return np.asarray(fewer.convert("RGB"))

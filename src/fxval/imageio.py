@@ -232,7 +232,8 @@ def write_png(path: PathLike, display_rgb_0_1, *, pnginfo=None) -> None:
     display_rgb_0_1 : array_like
         ``(H, W, 3)`` RGB, ``(H, W, 4)`` RGBA or ``(H, W)`` grey.  Floating
         point values are clipped to ``[0, 1]`` and rounded to ``0..255``;
-        ``uint8`` arrays are written unchanged.
+        ``uint8`` arrays are written unchanged. An RGB image of at most 256 colours is written as
+        a palette PNG (the same pixels, fewer bytes).
     pnginfo : PIL.PngImagePlugin.PngInfo, optional
         Text chunks to write before the image data (fxval's mark: :func:`fxval.outdir.png_mark`).
 
@@ -255,9 +256,30 @@ def write_png(path: PathLike, display_rgb_0_1, *, pnginfo=None) -> None:
         if bad:
             raise ValueError(f"write_png got {bad} non-finite values")
         arr = np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8)
+    indexed = _palette_of(arr)
     with _atomic_target(path) as tmp:
         extra = {} if pnginfo is None else {"pnginfo": pnginfo}
-        iio.imwrite(tmp, np.ascontiguousarray(arr), extension=".png", **extra)
+        if indexed is None:
+            iio.imwrite(tmp, np.ascontiguousarray(arr), extension=".png", **extra)
+        else:  # the same pixels, in a third of the bytes or less
+            from PIL import Image
+
+            picture = Image.fromarray(indexed[0], mode="P")
+            picture.putpalette(indexed[1].reshape(-1).tolist())
+            picture.save(tmp, format="PNG", **extra)
+
+
+def _palette_of(arr: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(indices, palette)`` of an ``(H, W, 3)`` uint8 image of at most 256 colours (a false-colour map):
+    ``palette[indices]`` is the image; None for any other image."""
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.size == 0:
+        return None
+    packed = (arr[..., 0].astype(np.uint32) << 16) | (arr[..., 1].astype(np.uint32) << 8) | arr[..., 2]
+    colours, indices = np.unique(packed.reshape(-1), return_inverse=True)
+    if len(colours) > 256:
+        return None
+    palette = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255], axis=-1).astype(np.uint8)
+    return indices.reshape(arr.shape[:2]).astype(np.uint8), palette
 
 
 # --------------------------------------------------------------------------
