@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 
 from fxval.cache import RenderCache
+from fxval.compare import tonemap
+from fxval.imageio import write_exr, write_png
 from fxval.run import plan, run
 from fxval.viewdata import decode, encode_half, read_view, write_view
 
@@ -96,18 +98,27 @@ def test_opens_from_disk_without_network(page, report):
         assert images["realtime_view"].startswith("cases/") and images["reference_view"].startswith("references/")
 
 
-def test_the_report_stays_within_its_size_per_case(report):
-    """The report's bytes per case and pixel within those of 30 MB for the default run's 73 cases at
-    640x360, which the encodings before (half floats in the viewer, half-float EXRs and display PNGs of
-    every case) exceeded: the viewer's half-float data of these cases alone is over it."""
+BYTES_PER_CASE_PIXEL = 3.5  # of a case's files and its share of the references', at this resolution
+
+
+def test_the_report_stays_within_its_size_per_case(report, tmp_path):
+    """The cases' and references' files within 3.5 bytes per case and pixel; what the encodings before wrote
+    of the same images (half floats in the viewer, half-float EXRs and display PNGs of both sides) was over
+    it. (At 640x360 an image compresses better and the default run's 73 cases are 30 MB with the page:
+    benchmarks/bench_run.py measures that.)"""
     cases = json.loads((report / "results.json").read_text())["cases"]
-    # Without OLD's realtime images, which this run copied into since/ for --compare-to: a plain run has none.
-    own = [f for f in report.rglob("*") if f.is_file() and "since" not in f.relative_to(report).parts]
-    bound = 30e6 / 73 / (640 * 360) * RES[0] * RES[1] * len(cases)
+    bound = BYTES_PER_CASE_PIXEL * RES[0] * RES[1] * len(cases)
+    own = [f for sub in ("cases", "references") for f in (report / sub).rglob("*") if f.is_file()]
     assert sum(f.stat().st_size for f in own) < bound
-    views = {case["images"][key] for case in cases for key in ("realtime_view", "reference_view", "error_view")}
-    halves = sum(len(f'{{"data": "{encode_half(decode(read_view(report / v)[1]))}"}}') for v in views)
-    assert halves > bound
+    before = sum(f.stat().st_size for f in own if not f.name.endswith(".view.js"))  # error.png, the plots
+    for view in {case["images"][key] for case in cases for key in ("realtime_view", "reference_view")}:
+        image = decode(read_view(report / view)[1])
+        write_exr(tmp_path / "image.exr", image, precision="half")
+        write_png(tmp_path / "image.png", tonemap(image))
+        before += len(encode_half(image)) + (tmp_path / "image.exr").stat().st_size
+        before += (tmp_path / "image.png").stat().st_size
+    before += sum(len(encode_half(decode(read_view(report / case["images"]["error_view"])[1]))) for case in cases)
+    assert before > bound
 
 
 def test_swipe_slider_moves_the_split(page):

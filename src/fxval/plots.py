@@ -97,4 +97,19 @@ def save_png(fig, path: Path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     pyplot().close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, _in_a_palette(buf.getvalue()))
+
+
+def _in_a_palette(png: bytes) -> bytes:
+    """An opaque chart's PNG in 256 colours (median cut, not dithered): its lines, marks and text keep
+    their colours, only anti-aliased edges come within a few levels, at a third of the bytes (a report
+    holds a chart or two per case). Anything else unchanged."""
+    from PIL import Image
+
+    chart = Image.open(io.BytesIO(png))
+    if chart.mode == "RGBA" and chart.getextrema()[3][0] < 255:
+        return png
+    fewer = chart.convert("RGB").quantize(256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    fewer.save(out, format="PNG", optimize=True)
+    return out.getvalue()

@@ -126,8 +126,9 @@ def _webp(pixels: np.ndarray) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    # Lossless: exact bytes back in the browser. This effort is 0.2 s for 640x360, within 6% of the smallest.
-    Image.fromarray(pixels).save(buf, format="WEBP", lossless=True, quality=50, method=2, exact=True)
+    # Lossless: exact bytes back in the browser. This effort is within a few percent of the smallest
+    # libwebp makes, at a small part of the time of its highest.
+    Image.fromarray(pixels).save(buf, format="WEBP", lossless=True, quality=50, method=3, exact=True)
     return buf.getvalue()
 
 
