@@ -2,8 +2,8 @@
 
 The page needs no network: its CSS and script (``report_assets/``) are inlined, and everything else it
 shows lies beside it, by the relative paths of each :class:`~fxval.results.CaseResult` (``case.images``):
-the viewer's data (:mod:`fxval.viewdata`, half floats in scripts, so that it works from ``file://``), the
-obtained images as files, the FLIP maps and the charts. The output folder can be copied or archived as a
+the viewer's data (:mod:`fxval.viewdata`, compact images in scripts, so that it works from ``file://``),
+the FLIP maps, the charts and, with ``--exr``, the obtained images as files. The output folder can be copied or archived as a
 whole and opened from disk.
 
 Sections, failures first (:func:`failures_first`): the summary matrix (sortable, filterable, its state in
