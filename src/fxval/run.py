@@ -7,6 +7,7 @@ moved into place at the end, so a failed or interrupted run leaves no half-writt
 
 from __future__ import annotations
 
+import hashlib
 import os
 import platform
 import shutil
@@ -165,6 +166,7 @@ class Runner:
     _names: dict = field(default_factory=dict)  # (kind, file name) -> what it holds, see _file_name
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
     _pending: dict = field(default_factory=dict)  # derived key -> a value being computed (derived.cached_later)
+    _pictures: dict = field(default_factory=dict)  # (output folder, digest) -> the plot file first written
 
     @property
     def gpu(self):
@@ -653,7 +655,17 @@ class Runner:
             # A plot may show ms (fur's shell-count sweep): a cached one's were measured when it was made.
             work.timings.update(plots_cached=made.cached, plots_measured_at=_utc(made.computed_at))
             for key, name in made.value.items():
-                images[key] = f"{rel}/{name}"
+                images[key] = self._once(work.out_dir, f"{rel}/{name}")
+
+    def _once(self, out_dir: Path, rel: str) -> str:
+        """``rel`` (a plot fxval just wrote into its output folder), or the same bytes written for an earlier
+        case of this run, which this one then refers to (``rel`` removed): a plot that cases share, such as
+        bloom's radial profile of both its modes, is stored once."""
+        digest = hashlib.sha256((out_dir / rel).read_bytes()).hexdigest()
+        first = self._pictures.setdefault((str(out_dir), digest), rel)
+        if first != rel:
+            (out_dir / rel).unlink()
+        return first
 
     def _result(self, work: "CaseWork") -> CaseResult:
         return CaseResult(
