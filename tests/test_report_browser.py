@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 
 from fxval.cache import RenderCache
-from fxval.imageio import read_image
+from fxval.compare import tonemap
+from fxval.imageio import write_exr, write_png
 from fxval.run import plan, run
-from fxval.viewdata import decode, read_view, write_view
+from fxval.viewdata import decode, encode_half, read_view, write_view
 
 RES = (192, 108)
 
@@ -89,15 +90,35 @@ def test_opens_from_disk_without_network(page, report):
     assert page.locator(".banner").text_content().startswith(("PASS", "FAIL"))
     assert page.requests, "the page made no requests at all?"
     assert all(url.startswith(("file://", "data:")) for url in page.requests), page.requests
-    for case in json.loads((report / "results.json").read_text())["cases"]:  # the obtained images as files
+    cases = json.loads((report / "results.json").read_text())["cases"]
+    for case in cases:  # the viewer's data and the FLIP map's picture; the obtained images' files with --exr
         images = case["images"]
-        for key, suffix in (("realtime", ".exr"), ("reference", ".exr"),
-                            ("realtime_png", ".png"), ("reference_png", ".png"), ("error", ".png")):
-            assert images[key].endswith(suffix) and (report / images[key]).is_file(), (key, images)
-        assert images["realtime"].startswith("cases/") and images["reference"].startswith("references/")
-        assert images["reference_png"].startswith("references/") and "error_exr" not in images  # --exr only
-    size = sum(f.stat().st_size for f in report.rglob("*") if f.is_file())
-    assert size < 30e6 * (RES[0] * RES[1]) / (640 * 360)  # these 5 cases at 640x360: about 19 MB
+        assert images["error"].endswith(".png") and (report / images["error"]).is_file(), images
+        assert not {"realtime", "reference", "realtime_png", "reference_png", "error_exr"} & set(images)
+        assert images["realtime_view"].startswith("cases/") and images["reference_view"].startswith("references/")
+
+
+BYTES_PER_CASE_PIXEL = 3.5  # of a case's files and its share of the references', at this resolution
+
+
+def test_the_report_stays_within_its_size_per_case(report, tmp_path):
+    """The cases' and references' files within 3.5 bytes per case and pixel; what the encodings before wrote
+    of the same images (half floats in the viewer, half-float EXRs and display PNGs of both sides) was over
+    it. (At 640x360 an image compresses better and the default run's 73 cases are 30 MB with the page:
+    benchmarks/bench_run.py measures that.)"""
+    cases = json.loads((report / "results.json").read_text())["cases"]
+    bound = BYTES_PER_CASE_PIXEL * RES[0] * RES[1] * len(cases)
+    own = [f for sub in ("cases", "references") for f in (report / sub).rglob("*") if f.is_file()]
+    assert sum(f.stat().st_size for f in own) < bound
+    before = sum(f.stat().st_size for f in own if not f.name.endswith(".view.js"))  # error.png, the plots
+    for view in {case["images"][key] for case in cases for key in ("realtime_view", "reference_view")}:
+        image = decode(read_view(report / view)[1])
+        write_exr(tmp_path / "image.exr", image, precision="half")
+        write_png(tmp_path / "image.png", tonemap(image))
+        before += len(encode_half(image)) + (tmp_path / "image.exr").stat().st_size
+        before += (tmp_path / "image.png").stat().st_size
+    before += sum(len(encode_half(decode(read_view(report / case["images"]["error_view"])[1]))) for case in cases)
+    assert before > bound
 
 
 def test_swipe_slider_moves_the_split(page):
@@ -257,7 +278,7 @@ def _case(report: Path, case_id: str) -> dict:
 
 
 def _data(report: Path, case: dict, key: str) -> np.ndarray:
-    """The values the viewer has of one image (half floats), from its script."""
+    """The values the viewer has of one image, from its script."""
     return decode(read_view(report / case["images"][key])[1]).astype(np.float64)
 
 
@@ -390,19 +411,19 @@ def test_a_rectangle_gives_mean_min_max_and_histograms(page, report):
     stats = viewer.locator(".statistics")
     assert [int(stats.get_attribute(f"data-{k}")) for k in ("x0", "y0", "x1", "y1")] == [x0, y0, x1 + 1, y1 + 1]
     case = _case(report, case_id)
-    flip = decode(read_view(report / case["images"]["error_view"])[1])[..., None]  # an EXR with --exr only
-    for name, key in (("reference", "reference"), ("realtime", "realtime"), ("FLIP", "error_view")):
-        exr = (flip if key == "error_view" else read_image(report / case["images"][key]))[y0:y1 + 1, x0:x1 + 1]
+    for name, key in (("reference", "reference_view"), ("realtime", "realtime_view"), ("FLIP", "error_view")):
+        values = _data(report, case, key)  # the viewer's data, as fxval.viewdata decodes it
+        values = (values[..., None] if values.ndim == 2 else values)[y0:y1 + 1, x0:x1 + 1]
+        values = values.reshape(-1, values.shape[-1])
         row = stats.locator(f'tr[data-image="{name}"]')
         mean = np.array(json.loads(row.get_attribute("data-mean")))
-        assert np.allclose(mean, exr.reshape(-1, exr.shape[-1]).mean(axis=0), rtol=1e-3, atol=1e-6), name
+        assert np.allclose(mean, values.mean(axis=0), rtol=1e-5, atol=1e-9), name
         printed = np.array([float(v) for v in row.locator("td").nth(1).text_content().split()])
         assert np.allclose(printed, mean, rtol=1.5e-3, atol=1e-6), name
-        half = exr.astype(np.float16).astype(np.float64).reshape(-1, exr.shape[-1])
-        assert json.loads(row.get_attribute("data-min")) == list(half.min(axis=0))
-        assert json.loads(row.get_attribute("data-max")) == list(half.max(axis=0))
+        assert json.loads(row.get_attribute("data-min")) == list(values.min(axis=0))
+        assert json.loads(row.get_attribute("data-max")) == list(values.max(axis=0))
         counts = json.loads(row.locator("canvas.histogram").get_attribute("data-counts"))
-        assert [sum(c) for c in counts] == [exr.shape[0] * exr.shape[1]] * exr.shape[-1]
+        assert [sum(c) for c in counts] == [values.shape[0]] * values.shape[-1]
     page.mouse.move(box["x"] - 20, box["y"] - 20)
     shot = _shot(viewer.locator('canvas[data-role="reference"]'))  # the rectangle is drawn in every image
     pink = (shot[..., 0] > 230) & (shot[..., 1] < 110) & (shot[..., 2] > 100) & (shot[..., 2] < 160)
