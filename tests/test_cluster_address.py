@@ -24,6 +24,18 @@ def _run(tmp_path, address: str) -> tuple[subprocess.CompletedProcess, float]:
     return proc, time.monotonic() - start
 
 
+@pytest.fixture(scope="module")
+def refusal_seconds(tmp_path_factory) -> float:
+    """How long the same command takes to start and refuse a bad resolution, which no connection precedes:
+    the machine's own start-up time, against which "at once" is measured (a loaded machine starts slowly)."""
+    tmp = tmp_path_factory.mktemp("refusal")
+    start = time.monotonic()
+    proc = subprocess.run([*RUN[:-2], "0x36", "--quiet", "--out", str(tmp / "out")], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "FXVAL_CACHE_DIR": str(tmp / "c")})
+    assert proc.returncode == 2 and "resolution 0x36" in proc.stderr, proc.stderr
+    return time.monotonic() - start
+
+
 def _one_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
     lines = proc.stderr.splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("fxval: error: --cluster "), proc.stderr
@@ -32,18 +44,18 @@ def _one_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
 
 
 @pytest.mark.parametrize("address", ["foo://bar", "http://host:8786", "TCP://127.0.0.1:8786", "://x"])
-def test_an_unknown_scheme_is_refused_at_once(tmp_path, address):
+def test_an_unknown_scheme_is_refused_at_once(tmp_path, address, refusal_seconds):
     proc, seconds = _run(tmp_path, address)
     _one_line(proc, address, "unknown address scheme", "tcp")
-    assert seconds < 9  # no connection tried (it waited 10 s at exit for a half-made Client)
+    assert seconds < refusal_seconds + 5  # no connection tried (a half-made Client waits 10 s at exit)
     assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("address", ["tcp://", "tcp://:::", "tls://127.0.0.1:1", "inproc://x", "tcp:/x"])
-def test_an_address_dask_cannot_use_is_one_line_without_noise(tmp_path, address):
+def test_an_address_dask_cannot_use_is_one_line_without_noise(tmp_path, address, refusal_seconds):
     proc, seconds = _run(tmp_path, address)
     _one_line(proc, address, "no Dask scheduler answers there")
-    assert "Exception ignored" not in proc.stderr and seconds < 9
+    assert "Exception ignored" not in proc.stderr and seconds < refusal_seconds + 5
 
 
 def test_the_schemes_are_dasks_own():
