@@ -160,7 +160,7 @@ def torus() -> dict:
 EMBEDDED: dict[str, Callable[[], dict]] = {"atrium": atrium, "calibration": calibration, "torus": torus}
 
 
-# ---- the seed paper's failure cases (issue 19), appended -------------------------------------------------
+# ---- the seed paper's failure cases: scenes where its techniques are expected to break -------------------
 
 
 def atrium_far_focus() -> dict:
