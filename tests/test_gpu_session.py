@@ -135,3 +135,40 @@ def test_a_run_renders_in_its_own_session_and_releases_it(tmp_path):
     assert runner.gpu is not process and runner.gpu.ctx is process.ctx
     runner.release()
     assert runner._gpu is None
+
+
+def _frames_drawn(frames, first_frame_s: float) -> tuple[int, dict]:
+    """How many frames ``run_frames(frames, ...)`` draws of a pass whose first frame takes ``first_frame_s``
+    (later ones are fast), and its timings."""
+    import time
+
+    from fxval.gl import session
+
+    drawn = []
+
+    def draw():
+        drawn.append(1)
+        if len(drawn) == 1:
+            time.sleep(first_frame_s)
+
+    timings = session().run_frames(frames, [("pass", draw)])
+    return len(drawn), timings
+
+
+@pytest.mark.parametrize("frames", [(1, 2), (3, 10)])
+def test_a_slow_first_frame_is_followed_by_one_timed_frame(frames):
+    from fxval.gl import SLOW_FRAME_S
+
+    assert _frames_drawn(frames, 0.0)[0] == sum(frames)
+    drawn, timings = _frames_drawn(frames, SLOW_FRAME_S)
+    assert drawn == 2
+    assert timings["pass"] < SLOW_FRAME_S * 1e3  # the timed frame is the second, not the slow first
+
+
+def test_a_slow_frame_without_warm_up_is_timed_once():
+    from fxval.gl import SLOW_FRAME_S, timing_source
+
+    drawn, timings = _frames_drawn((0, 3), SLOW_FRAME_S)
+    assert drawn == 1
+    if timing_source() == "wall_clock":  # a GPU's timer query does not see the host's sleep
+        assert timings["pass"] >= SLOW_FRAME_S * 1e3

@@ -509,7 +509,8 @@ def _bar_in_room(bar: np.ndarray, picture: np.ndarray) -> np.ndarray:
     levels. ``bar`` itself otherwise."""
     from PIL import Image
 
-    room = 256 - len(np.unique(picture.reshape(-1, 3), axis=0))
+    colours = Image.fromarray(np.ascontiguousarray(picture)).getcolors(256)  # None: more than 256
+    room = 0 if colours is None else 256 - len(colours)
     if room < 64:
         return bar
     fewer = Image.fromarray(np.ascontiguousarray(bar)).quantize(room, method=Image.Quantize.MEDIANCUT,

@@ -11,6 +11,7 @@ import ctypes
 import functools
 import re
 import statistics
+import time
 from contextlib import contextmanager
 from collections import OrderedDict
 from collections.abc import Callable
@@ -331,6 +332,8 @@ class FrameShader:
 
 # ---- the GPU session ---------------------------------------------------------------------------------------
 
+SLOW_FRAME_S = 1.0  # a first frame this long or longer is followed by one timed frame (GpuSession.run_frames)
+
 class GpuSession:
     """Owns the GL context and everything made in it: programs (one per frame shader and variant), a
     fullscreen vertex array per program, the passes and framebuffers of each (scene, resolution), and
@@ -419,11 +422,17 @@ class GpuSession:
 
         Returns the median ms of each named pass over the timed frames (see :class:`GpuTimer`); passes of
         one name in a frame (one per light) are timed as their sum.
+
+        A first frame of :data:`SLOW_FRAME_S` or more (a large scene on a software rasteriser) is followed
+        by one timed frame only: a frame that long varies by a few percent from one to the next, so more of
+        them would multiply the run's cost without changing what its time says.
         """
         timer = GpuTimer()
         warmup, timed = frames
-        for frame in range(warmup + timed):
+        frame, end = 0, warmup + timed
+        while frame < end:
             timer.recording = frame >= warmup
+            start = time.perf_counter()
             for name, draw in passes:
                 if name is None:
                     draw()
@@ -431,6 +440,10 @@ class GpuSession:
                 with timer.measure(name):
                     draw()
             timer.end_frame()
+            if frame == 0 and end > 1 and time.perf_counter() - start >= SLOW_FRAME_S:
+                warmup = min(warmup, 1)
+                end = warmup + min(timed, 1)
+            frame += 1
         finish(self.ctx)
         return {k: v for k, v in timer.medians().items() if k != "total"}
 
@@ -524,8 +537,6 @@ class GpuTimer:
 
     @contextmanager
     def measure(self, name: str):
-        import time
-
         ctx = context()
         query = ctx.query(time=True)
         start = time.perf_counter()
