@@ -18,6 +18,7 @@ from fxval.compare import (
     compute_metrics,
     error_map_image,
     error_map_png,
+    error_thumbnail_png,
     flip,
     non_finite,
     psnr,
@@ -351,6 +352,22 @@ def test_error_map_png_adds_a_bar_and_keeps_pixels(tmp_path):
     bar = png[h:]
     assert len(np.unique(bar.reshape(-1, 3), axis=0)) > 10  # colours and text were drawn
     assert os.listdir(tmp_path) == ["flip.png"]
+
+
+def test_error_thumbnail_keeps_the_largest_error_of_each_block(tmp_path):
+    error = np.zeros((360, 640), dtype=np.float32)
+    error[100, 333] = 0.9  # one pixel: a box filter would dilute it to 0.9 / 16
+    path = tmp_path / "thumbnail.png"
+    error_thumbnail_png(path, error, vmax=1.0)
+    png = iio.imread(path)
+    assert png.shape[:2] == (90, 160)  # blocks of 4: 640 / 4 = 160 <= 192 wide
+    expected = np.zeros((90, 160), dtype=np.float32)
+    expected[100 // 4, 333 // 4] = 0.9
+    np.testing.assert_array_equal(png[..., :3], error_map_image(expected, vmax=1.0))
+    # A width the blocks do not divide: the last block is cut short, nothing is dropped.
+    error_thumbnail_png(path, np.full((37, 1001), 0.5, dtype=np.float32), vmax=1.0)
+    assert iio.imread(path).shape[:2] == (7, 167)  # blocks of ceil(1001 / 192) = 6: ceil(37 / 6), ceil(1001 / 6)
+    assert os.listdir(tmp_path) == ["thumbnail.png"]
 
 
 # ---------------------------------------------------------------------------

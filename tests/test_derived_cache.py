@@ -107,11 +107,12 @@ def test_a_warm_run_computes_nothing_derived(three_runs):
 def test_cached_derived_values_are_the_recomputed_ones(three_runs):
     first, warm, recomputed = (three_runs[name] for name in ("first", "warm", "recomputed"))
     assert recomputed[1].served == Counter()  # really recomputed: every kind stored anew
-    assert set(recomputed[1].stored) == {"metrics", "figures", "plots", "view", "error picture", "obtained",
-                                         "cost chart"}
+    assert set(recomputed[1].stored) == {"metrics", "figures", "plots", "view", "error picture",
+                                         "error thumbnail", "obtained", "cost chart"}
     assert _derived_fields(warm[0]) == _derived_fields(recomputed[0]) == _derived_fields(first[0])
     warm_files, recomputed_files = _files(warm[2]), _files(recomputed[2])
-    for name in ("radial_profile.png", "shell_count_sweep.png", "flip.view.js", "mask.view.js", "error.png", ".exr"):
+    for name in ("radial_profile.png", "shell_count_sweep.png", "flip.view.js", "mask.view.js", "error.png", "thumbnail.png",
+                 ".exr"):
         assert any(n.endswith(name) for n in warm_files), name
     assert warm_files.keys() == recomputed_files.keys() == _files(first[2]).keys()
     differ = [n for n in warm_files if warm_files[n] != recomputed_files[n]]

@@ -91,10 +91,10 @@ def test_opens_from_disk_without_network(page, report):
     assert page.requests, "the page made no requests at all?"
     assert all(url.startswith(("file://", "data:")) for url in page.requests), page.requests
     cases = json.loads((report / "results.json").read_text())["cases"]
-    for case in cases:  # the viewer's data and the FLIP map's picture; the obtained images' files with --exr
+    for case in cases:  # the viewer's data and the FLIP map's thumbnail; the files of the images with --exr
         images = case["images"]
-        assert images["error"].endswith(".png") and (report / images["error"]).is_file(), images
-        assert not {"realtime", "reference", "realtime_png", "reference_png", "error_exr"} & set(images)
+        assert images["thumbnail"].endswith(".png") and (report / images["thumbnail"]).is_file(), images
+        assert not {"realtime", "reference", "realtime_png", "reference_png", "error_exr", "error"} & set(images)
         assert images["realtime_view"].startswith("cases/") and images["reference_view"].startswith("references/")
 
 
@@ -110,7 +110,7 @@ def test_the_report_stays_within_its_size_per_case(report, tmp_path):
     bound = BYTES_PER_CASE_PIXEL * RES[0] * RES[1] * len(cases)
     own = [f for sub in ("cases", "references") for f in (report / sub).rglob("*") if f.is_file()]
     assert sum(f.stat().st_size for f in own) < bound
-    before = sum(f.stat().st_size for f in own if not f.name.endswith(".view.js"))  # error.png, the plots
+    before = sum(f.stat().st_size for f in own if not f.name.endswith(".view.js"))  # the thumbnails, the plots
     for view in {case["images"][key] for case in cases for key in ("realtime_view", "reference_view")}:
         image = decode(read_view(report / view)[1])
         write_exr(tmp_path / "image.exr", image, precision="half")

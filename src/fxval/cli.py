@@ -23,7 +23,8 @@ EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a program stopped by a closed pipe
 EXR_HELP = ("also write the obtained images as files: exact float32 EXRs of both sides and the FLIP map "
-            "(error.exr), and display PNGs (default: the viewer's compact data and error.png only)")
+            "(error.exr), display PNGs and the FLIP map's picture (error.png) (default: the viewer's compact data "
+            "and a thumbnail of each FLIP map only)")
 
 
 NAME_MAX_BYTES = 255  # the longest name of one file or folder that Linux and macOS file systems take

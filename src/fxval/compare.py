@@ -51,6 +51,7 @@ __all__ = [
     "compute_metrics",
     "error_map_image",
     "error_map_png",
+    "error_thumbnail_png",
     "flip",
     "psnr",
     "relmse",
@@ -500,6 +501,29 @@ def error_map_png(path, error, *, vmax: float = 1.0, label: str = "FLIP", cmap: 
     picture = error_map_image(error, vmax=vmax, cmap=cmap)
     bar = _scale_bar(picture.shape[1], vmax=float(vmax), cmap=cmap, label=label)
     write_png(path, np.concatenate([picture, _bar_in_room(bar, picture)], axis=0))
+
+
+THUMBNAIL_WIDTH = 192  # pixels: twice the report matrix's thumbnail width, sharp on a high-density screen
+
+
+def error_thumbnail_png(path, error, *, vmax: float = 1.0, width: int = THUMBNAIL_WIDTH, cmap: str = "magma") -> None:
+    """Write a thumbnail of :func:`error_map_image` of *error* at most *width* pixels wide, atomically.
+
+    Each thumbnail pixel shows the largest error of the block of *error* it covers (blocks of
+    ``ceil(W / width)`` pixels a side, the last row and column of blocks cut short), so that a small spot
+    of large error stays visible at a glance. *error* and *vmax* as :func:`error_map_image`.
+    """
+    error = np.asarray(error, dtype=np.float32)
+    if error.ndim != 2 or error.size == 0:
+        raise ValueError(f"error_thumbnail_png expects a non-empty 2-D error map, got shape {error.shape}")
+    if width < 1:
+        raise ValueError(f"width must be at least 1, got {width}")
+    step = -(-error.shape[1] // width)
+    h, w = -(-error.shape[0] // step), -(-error.shape[1] // step)
+    padded = np.full((h * step, w * step), -np.inf, dtype=np.float32)
+    padded[: error.shape[0], : error.shape[1]] = error
+    blocks = padded.reshape(h, step, w, step).max(axis=(1, 3))
+    write_png(path, error_map_image(blocks, vmax=vmax, cmap=cmap))
 
 
 def _bar_in_room(bar: np.ndarray, picture: np.ndarray) -> np.ndarray:

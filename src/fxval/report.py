@@ -267,9 +267,9 @@ def _summary_row(case: CaseResult, anchor: str, extra: str = "") -> str:
     rt, seconds, _, _ = _timings(case)
     res = case.resolution if isinstance(case.resolution, (list, tuple)) else (0, 0)
     pixels = res[0] * res[1] if len(res) == 2 and all(_is_number(v) for v in res) else None
-    error_png = (case.images or {}).get("error")
-    thumb = (f'<a href="#{_href(anchor)}"><img class="thumb" src="{_href(error_png)}" alt="FLIP map"></a>'
-             if error_png else "")
+    picture = (case.images or {}).get("thumbnail") or (case.images or {}).get("error")
+    thumb = (f'<a href="#{_href(anchor)}"><img class="thumb" src="{_href(picture)}" alt="FLIP map"></a>'
+             if picture else "")
     cells = [
         f'<td><a href="#{_href(anchor)}">{_esc(case.case_id)}</a></td>',
         f"<td>{thumb}</td>",

@@ -53,8 +53,10 @@ images, a figure that could not be measured) is written as null::
         "command": the command line that reproduces this case alone,
         "images": {"reference_view", "realtime_view", "error_view", "mask_view": the viewer's data (RGBE
                        and 8-bit grey in lossless WebP, or half floats in earlier reports; see
-                       fxval.viewdata), "plot_NAME": an effect's plots, "error": the FLIP map as a PNG in
-                       false colour, and with --exr only the obtained images as files, for CI artefacts:
+                       fxval.viewdata), "plot_NAME": an effect's plots, "thumbnail": a small picture of the
+                       FLIP map (each pixel the largest error of its block), and with --exr only (or a
+                       pytest session's error maps) "error": the FLIP map as a PNG in false colour with
+                       its scale, and the obtained images as files, for CI artefacts:
                        "reference", "realtime": float32 EXRs of both sides (the reference's in
                        references/, shared by the cases that compare with it, as is its "reference_png"),
                        "error_exr": the FLIP map as a float32 EXR (channel Y), "realtime_png",

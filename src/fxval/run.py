@@ -157,6 +157,9 @@ class _LoggedTask:
 class Runner:
     cache: RenderCache
     exr: bool = False  # the obtained images as files too: float32 EXRs (FLIP map's too), display PNGs
+    # The FLIP map as a full-size picture with its scale (error.png), for messages that point at it; a
+    # report draws the map from its viewer data, and its matrix from a small thumbnail.
+    error_picture: bool = True
     stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
                                                               "metrics": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)  # reference key -> fxval.references.PendingReference
@@ -673,10 +676,15 @@ class Runner:
         case_dir, images = work.out_dir / rel, work.images
         images["error_view"] = f"{rel}/flip.view.js"
         self._view(case_dir / "flip.view.js", images["error_view"], work.flip_map, encoding=MAP_VIEW)
-        self._derived_file("error picture", case_dir / "error.png", inputs={"flip_map": work.flip_map},
+        self._derived_file("error thumbnail", case_dir / "thumbnail.png", inputs={"flip_map": work.flip_map},
                            module="fxval.compare",
-                           write=lambda to: compare.error_map_png(to, work.flip_map, vmax=1.0, label="FLIP"))
-        images["error"] = f"{rel}/error.png"
+                           write=lambda to: compare.error_thumbnail_png(to, work.flip_map, vmax=1.0))
+        images["thumbnail"] = f"{rel}/thumbnail.png"
+        if self.error_picture:
+            self._derived_file("error picture", case_dir / "error.png", inputs={"flip_map": work.flip_map},
+                               module="fxval.compare",
+                               write=lambda to: compare.error_map_png(to, work.flip_map, vmax=1.0, label="FLIP"))
+            images["error"] = f"{rel}/error.png"
         if self.exr and work.ref_img is not None and work.out is not None:  # the obtained images, on request
             sides = {"realtime": work.out.image, "flip_map": work.flip_map, "exact": True}
             obtained = derived.cached_files(self.cache, "obtained", inputs=sides, code=self._code("fxval.viewdata"),
@@ -806,8 +814,9 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     The bounds of each case are :func:`fxval.config.resolve_bounds`: the effect's defaults, ``approved``
     (an :class:`fxval.approved.ApprovedFile`), ``project`` (a :class:`fxval.config.ProjectConfig`) and
     ``threshold_options`` (``EFFECT/VARIANT[/SCENE]:NAME=BOUND``). ``exr``: the obtained images as files
-    too, exact float32 EXRs of both sides and the FLIP map (``error.exr``) and display PNGs; without it the
-    report holds the viewer's data only (:mod:`fxval.viewdata`).
+    too, exact float32 EXRs of both sides and the FLIP map (``error.exr``), display PNGs and the FLIP map's
+    picture with its scale (``error.png``); without it the report holds the viewer's data
+    (:mod:`fxval.viewdata`) and a small picture of each FLIP map (``thumbnail.png``) only.
     ``compare_to`` (an earlier report folder or its results.json, only read) adds what changed since it
     to the report (:func:`fxval.report.write_report`); one that cannot be read is one warning, on stderr
     and in the report, and the run goes on without it.
@@ -823,7 +832,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     compare_to, notes = _readable_compare_to(compare_to)
     # Releasing the runner closes the engine. Plots are pictures only a report shows: without a report
     # folder they would be drawn (fur's sweep renders frames of its own) into a scratch folder, unseen.
-    runner = Runner(cache=cache, exr=exr, engine=engine, plots=out_dir is not None)
+    runner = Runner(cache=cache, exr=exr, error_picture=exr, engine=engine, plots=out_dir is not None)
     scratch = None
     try:
         runner.check(specs)

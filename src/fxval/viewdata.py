@@ -126,9 +126,9 @@ def _webp(pixels: np.ndarray) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    # Lossless: exact bytes back in the browser. This effort is within a few percent of the smallest
-    # libwebp makes, at a small part of the time of its highest.
-    Image.fromarray(pixels).save(buf, format="WEBP", lossless=True, quality=50, method=3, exact=True)
+    # Lossless: exact bytes back in the browser. This effort is within about 5% of the smallest libwebp
+    # makes, at a small part of the time of its highest (and half that of the next effort up).
+    Image.fromarray(pixels).save(buf, format="WEBP", lossless=True, quality=25, method=2, exact=True)
     return buf.getvalue()
 
 
