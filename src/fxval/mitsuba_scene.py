@@ -215,6 +215,21 @@ def first_hit(scene, ray, active, masked: bool, blend=None):
     si = scene.ray_intersect(ray, active)
     if not masked and blend is None:
         return si
+    if blend is None or isinstance(blend, str):
+        # One symbolic loop: the render stays one kernel, with no wavefront of surface interactions held
+        # in memory for each layer.
+        def passes_through(si, cut, layer):
+            return cut & (layer < MAX_ALPHA_LAYERS)
+
+        def next_layer(si, cut, layer):
+            nxt = scene.ray_intersect(si.spawn_ray(ray.d), cut)
+            si = dr.select(cut, nxt, si)
+            return si, _cut_away(si, ray, cut, masked, blend), layer + 1
+
+        first = _cut_away(si, ray, mitsuba().Bool(active), masked, blend)
+        si, _, _ = dr.while_loop((si, first, mitsuba().UInt32(0)), passes_through, next_layer,
+                                 labels=("si", "cut", "layer"), label="fxval.first_hit")
+        return si
     pending = mitsuba().Bool(active)  # rays not yet stopped (a BLEND surface's draw is made once per hit)
     for _ in range(MAX_ALPHA_LAYERS):
         cut = _cut_away(si, ray, pending, masked, blend)
@@ -235,19 +250,23 @@ def occluded(scene, ray, active, masked: bool, blend: bool = False):
     if not masked and not blend:
         return scene.ray_test(ray, active)
     mi = mitsuba()
-    hit = mi.Bool(False)
-    pending, r = mi.Bool(active), mi.Ray3f(ray)
-    for _ in range(MAX_ALPHA_LAYERS):
+
+    def more(hit, pending, r, layer):
+        return pending & (layer < MAX_ALPHA_LAYERS)
+
+    def next_layer(hit, pending, r, layer):
         si = scene.ray_intersect(r, pending)
         valid = pending & si.is_valid()
         cut = _cut_away(si, r, valid, masked, "skip" if blend else None)
         hit |= valid & ~cut
-        pending = cut
-        if not dr.any(pending):
-            break
         nxt = si.spawn_ray(r.d)
         nxt.maxt = r.maxt - si.t
-        r = dr.select(pending, nxt, r)
+        return hit, cut, dr.select(cut, nxt, r), layer + 1
+
+    # One symbolic loop (see first_hit); a ray still pending after MAX_ALPHA_LAYERS counts as occluded.
+    hit, pending, _, _ = dr.while_loop((mi.Bool(False), mi.Bool(active), mi.Ray3f(ray), mi.UInt32(0)), more,
+                                       next_layer, labels=("hit", "pending", "ray", "layer"),
+                                       label="fxval.occluded")
     return hit | pending
 
 
