@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import os
 import shutil
 import signal
@@ -168,3 +169,20 @@ class SignalWatch:
         remove_registered()
         self.say_interrupted()
         os._exit(128 + signum)
+
+
+def return_freed_memory() -> None:
+    """Give the memory this process has freed back to the system, after a run let go of a scene.
+
+    glibc keeps freed blocks below its mmap threshold (which each large block freed raises, up to 32 MB)
+    in its heap for reuse, and Dr.Jit keeps freed buffers in a cache of its own, so without this the
+    resident set stays at the largest it has been, and the next scene's frames and buffers come on top.
+    Elsewhere than glibc there is no ``malloc_trim`` and only Dr.Jit's cache is flushed.
+    """
+    gc.collect()
+    drjit = sys.modules.get("drjit")
+    if drjit is not None:
+        drjit.flush_malloc_cache()
+    trim = getattr(ctypes.CDLL(None), "malloc_trim", None)
+    if trim is not None:
+        trim(0)

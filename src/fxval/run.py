@@ -28,7 +28,7 @@ from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, 
 from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
 from fxval.names import safe_filename
-from fxval.processes import keep_on_forced_exit, remove_on_forced_exit
+from fxval.processes import keep_on_forced_exit, remove_on_forced_exit, return_freed_memory
 from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
@@ -442,6 +442,7 @@ class Runner:
         if forget is not None:
             for digest in gone:
                 forget(digest)
+        return_freed_memory()
 
     def default_bounds(self, spec: Case) -> list[Bound]:
         from fxval.config import resolve_bounds
