@@ -143,7 +143,9 @@ def test_a_users_toml_variant_declares_options_and_renders(tmp_path):
         geometry = build_geometry(load_scene("calibration"))
         out = eff.render(RealtimeRequest(geometry, (32, 18), eff.variant("my_pyramid"), {"levels": 4},
                                          "end_to_end", (0, 1), effect_params=dict(eff.reference_params)))
-        assert set(out.timings_ms) == {"gbuffer", "shadow_maps", "lighting", "resolve", "bloom", "total"}
+        assert set(out.timings_ms) == {"bloom", "total"}  # its own pass; the lit frame it reads is shared
+        [lit] = out.shared.values()
+        assert lit["product"] == "lit" and set(lit["ms"]) == {"gbuffer", "shadow_maps", "lighting", "resolve", "total"}
     finally:
         unregister_variant("bloom", "my_pyramid")
 

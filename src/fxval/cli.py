@@ -316,6 +316,12 @@ def _print_summary(console, result) -> None:
             verdict,
         )
     console.print(table)
+    # "GPU ms" above are each variant's own passes; what cases read from one render is its own line.
+    for entry in result.shared_passes():
+        n = len(entry["cases"])
+        console.print(f"shared: {escape(entry['product'])} of {escape(entry['scene'])} "
+                      f"{number(entry['ms'].get('total'), '.1f')} GPU ms, read by {n} case{'' if n == 1 else 's'} "
+                      "(in none of their GPU ms)", soft_wrap=True)
     for c in result.cases:
         if c.status == "error":
             console.print(f"[bold red]error[/bold red]: {escape(c.case_id)} could not be computed: "

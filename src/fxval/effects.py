@@ -138,9 +138,18 @@ class RealtimeRequest:
 
 @dataclass
 class RealtimeOutput:
+    """A case's realtime frame and what it cost.
+
+    ``timings_ms`` are the GPU ms of the variant's own passes and their ``total``; the realtime products
+    it read (a lit frame, a G-buffer), rendered once for every case that reads them, are timed apart in
+    ``shared``: :func:`shared_product_key` -> :func:`shared_product_entry`, so that no case is charged
+    for work it does not do and that is not repeated for it.
+    """
+
     image: np.ndarray  # linear HDR float32 (H, W, 3), row 0 at the top
-    timings_ms: dict[str, float]  # GPU ms per pass and 'total'
+    timings_ms: dict[str, float]  # GPU ms of the variant's own passes and 'total'
     extras: dict[str, np.ndarray] = field(default_factory=dict)  # e.g. object ids, for masks
+    shared: dict[str, dict] = field(default_factory=dict)  # the products read, by key, with their passes' ms
 
 
 @dataclass(frozen=True)
@@ -189,7 +198,8 @@ class RealtimeProduct:
 
     ``render(session, geometry, resolution, frames)`` returns (outputs by name, GPU ms per pass); with
     ``shared`` it runs once per session for the same scene, resolution and frames, and every effect that
-    reads it gets the same outputs (and times).
+    reads it gets the same outputs (and times), which are so reported apart from each effect's own passes
+    (:attr:`RealtimeOutput.shared`).
     """
 
     name: str
@@ -202,6 +212,23 @@ class RealtimeProduct:
         if not self.shared:
             return compute()
         return session.memo(("product", self.name, geometry.digest, tuple(resolution), tuple(frames)), compute)
+
+
+def shared_product_key(product_name: str, geometry, resolution, frames) -> str:
+    """The name of one render of a realtime product: the product, the scene (its name and the first
+    digits of its digest: two scene files of one name are two renders), resolution and frames
+    (warm-up + timed), e.g. ``lit/calibration-1a2b3c4d/64x36/1+2``."""
+    w, h = resolution
+    warm, timed = frames
+    return f"{product_name}/{geometry.scene.name}-{geometry.digest[:8]}/{w}x{h}/{warm}+{timed}"
+
+
+def shared_product_entry(product_name: str, geometry, resolution, frames, ms: dict) -> dict:
+    """What results.json reports once of one render of a realtime product (its ``shared_passes``, less the
+    cases that read it): the product, scene, resolution, frames and GPU ms per pass with their ``total``."""
+    passes = {k: float(v) for k, v in ms.items() if k != "total"}
+    return {"product": product_name, "scene": geometry.scene.name, "resolution": [int(v) for v in resolution],
+            "frames": [int(v) for v in frames], "ms": {**passes, "total": sum(passes.values())}}
 
 
 @dataclass(frozen=True)
@@ -347,21 +374,25 @@ class Effect:
     def render(self, request: RealtimeRequest) -> RealtimeOutput:
         """The realtime output of ``request``: the mode's declared inputs resolved (reference outputs, or
         realtime products rendered in the request's session), the variant's options checked, the effect's
-        passes run, and the ms of every pass (the inputs' and the effect's) with their ``total``."""
+        passes run. Its ``timings_ms`` are the ms of the effect's own passes with their ``total``; the
+        products it read are in its ``shared``, each with the ms of its passes (a product is rendered once
+        for all the cases that read it, so its time is no one case's)."""
         gpu = request.gpu
-        inputs, timings = {}, {}
+        inputs, shared = {}, {}
         for name, source in self.inputs.get(request.mode, {}).items():
             if isinstance(source, FromReference):
                 inputs[name] = request.reference[source.output]
             else:
-                outputs, ms = source.product.outputs_of(gpu, request.geometry, request.resolution, request.frames)
+                where = (request.geometry, request.resolution, request.frames)
+                outputs, ms = source.product.outputs_of(gpu, *where)
                 inputs[name] = outputs[source.output]
-                timings.update(ms)
+                shared[shared_product_key(source.product.name, *where)] = shared_product_entry(
+                    source.product.name, *where, ms)
         request = dataclasses.replace(request, session=gpu, inputs=inputs, options=self.options_of(request.variant))
         out = self.compute(request)
-        timings.update({k: v for k, v in out.timings_ms.items() if k != "total"})
-        timings["total"] = sum(timings.values())
-        return RealtimeOutput(image=out.image, timings_ms=timings, extras=out.extras)
+        own = {k: v for k, v in out.timings_ms.items() if k != "total"}
+        own["total"] = sum(own.values())
+        return RealtimeOutput(image=out.image, timings_ms=own, extras=out.extras, shared=shared)
 
 
 def check_cases(specs, gpu=None) -> None:

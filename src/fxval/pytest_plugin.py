@@ -229,19 +229,27 @@ class FxvalSession:
         return Path(tempfile.mkdtemp(prefix="fxval-pytest-"))
 
     def worker_part(self) -> str:
-        """What an xdist worker sends the controller: its cases (as results.json holds them), their tests,
-        its stage times and its approvals, as JSON."""
+        """What an xdist worker sends the controller: its cases (as results.json holds them), the realtime
+        products they read (results.json's "shared_passes"), their tests, its stage times and its approvals,
+        as JSON."""
         from fxval.results import RunResult
 
-        cases = RunResult(environment={}, cases=self.cases).to_json()["cases"]
+        doc = RunResult(environment={}, cases=self.cases).to_json()
         approved = self.approved().cases if self.approved_keys else {}
-        return json.dumps({"cases": cases, "tests": self.tests, "stages": dict(self._runner.stages if self._runner else {}),
+        return json.dumps({"cases": doc["cases"], "shared_passes": doc["shared_passes"], "tests": self.tests,
+                           "stages": dict(self._runner.stages if self._runner else {}),
                            "approved": {k: approved[k] for k in self.approved_keys}})
 
     def merge(self, part: str) -> None:
         """Take in an xdist worker's :meth:`worker_part` (on the controller)."""
         doc = json.loads(part)
-        self.cases += [_case_from_json(c) for c in doc["cases"]]
+        products = {e["key"]: {k: v for k, v in e.items() if k not in ("key", "cases")}
+                    for e in doc.get("shared_passes", [])}
+        for case_doc in doc["cases"]:
+            case = _case_from_json(case_doc)
+            case.shared_passes = {key: products[key] for key in (case.timings or {}).get("shared", [])
+                                  if key in products}
+            self.cases.append(case)
         self.tests += doc["tests"]
         for stage, seconds in doc["stages"].items():
             self.merged_stages[stage] = self.merged_stages.get(stage, 0.0) + seconds

@@ -47,6 +47,8 @@ NOISE_FLOOR_WARNING = (
 )
 
 DASH = "\u2014"
+# How the report names the realtime products that effects read (fxval.effects.RealtimeProduct).
+PRODUCT_LABELS = {"lit": "lit frame", "gbuffer": "G-buffer"}
 INF = "\u221e"
 
 
@@ -465,8 +467,9 @@ FILE_LINKS = (("realtime", "realtime EXR"), ("reference", "reference EXR"), ("er
               ("realtime_png", "realtime PNG"), ("reference_png", "reference PNG"), ("error", "FLIP map (PNG)"))
 
 
-def _case_section(case: CaseResult, anchor: str, since: "Since | None" = None) -> str:
-    """The case's section: open when it failed or could not be computed, collapsed otherwise."""
+def _case_section(case: CaseResult, anchor: str, since: "Since | None" = None, shared: dict | None = None) -> str:
+    """The case's section: open when it failed or could not be computed, collapsed otherwise. ``shared``:
+    the run's realtime product renders by key (:meth:`fxval.results.RunResult.shared_passes`)."""
     status = _status(case)
     opened = " open" if status in ("FAIL", "ERROR") else ""
     parts = [
@@ -493,12 +496,12 @@ def _case_section(case: CaseResult, anchor: str, since: "Since | None" = None) -
     links = [f'<a href="{_href(images[k])}">{_esc(label)}</a>' for k, label in FILE_LINKS if images.get(k)]
     if links:
         parts.append(f"<p>Files: {' &middot; '.join(links)}</p>")
-    parts.append(_case_tables(case, status))
+    parts.append(_case_tables(case, status, shared))
     parts.append("</details></section>")
     return "\n".join(parts)
 
 
-def _case_tables(case: CaseResult, status: str) -> str:
+def _case_tables(case: CaseResult, status: str, shared: dict | None = None) -> str:
     rt, _, _, _ = _timings(case)
     parts = ['<div class="tables">']
     if case.params:
@@ -510,9 +513,62 @@ def _case_tables(case: CaseResult, status: str) -> str:
         parts.append("<div><h3>Bounds</h3>" + _bounds_table(case) + "</div>")
     if status == "ERROR":  # what was not rendered or measured is not listed
         rt = {k: v for k, v in rt.items() if _finite(v)}
-    parts.append("<div><h3>Realtime passes</h3>" + _kv_table(rt, _ms, ("Pass", "GPU ms"), True) + "</div>")
+    parts.append("<div><h3>Realtime passes</h3>" + _kv_table(rt, _ms, ("Pass", "GPU ms"), True)
+                 + _shared_read(case, shared or {}) + "</div>")
     parts.append("</div>")
     return "\n".join(parts)
+
+
+def product_label(name: str) -> str:
+    """A realtime product's name as the report reads it ("lit" -> "lit frame")."""
+    return PRODUCT_LABELS.get(name, name)
+
+
+def _shared_read(case: CaseResult, shared: dict) -> str:
+    """The realtime products the case read, rendered once for every case that reads them and so not in its
+    own passes: "lit frame 4100 ms, shared by 16 cases", each a link to the run's table of them."""
+    keys = (case.timings or {}).get("shared") or []
+    if not isinstance(keys, list) or not keys:
+        return ""
+    items = []
+    for key in keys:
+        entry = shared.get(key) if isinstance(key, str) else None
+        if entry is None:
+            continue
+        n = len(entry.get("cases") or [])
+        total = (entry.get("ms") or {}).get("total")
+        items.append(f'<li><a href="#shared-passes">{_esc(product_label(entry.get("product", key)))}</a> '
+                     f"{_esc(_ms(total))} ms, shared by {n} case{'' if n == 1 else 's'}</li>")
+    if not items:
+        return ""
+    return ('<p class="floor">Not in the total above: the shared passes it read, rendered once per run</p>'
+            f'<ul class="shared-read">{"".join(items)}</ul>')
+
+
+def _shared_section(entries: list[dict]) -> str:
+    """The run's realtime product renders, each once, with its passes' ms and how many cases read it."""
+    if not entries:
+        return ""
+    rows = []
+    for entry in entries:
+        ms = entry.get("ms") or {}
+        passes = ", ".join(f"{k} {_ms(v)}" for k, v in ms.items() if k != "total")
+        res = entry.get("resolution") or []
+        frames = entry.get("frames") or []
+        cases = entry.get("cases") or []
+        rows.append(
+            f'<tr><td title="{_esc(entry.get("key", ""))}">{_esc(product_label(entry.get("product", "")))}</td>'
+            f'<td>{_esc(entry.get("scene", ""))}</td>'
+            f'<td>{_esc(chr(0xd7).join(str(v) for v in res))}</td>'
+            f'<td>{_esc(" + ".join(str(v) for v in frames))}</td>'
+            f'<td>{_esc(passes)}</td><td class="num">{_esc(_ms(ms.get("total")))}</td>'
+            f'<td class="num" title="{_esc(", ".join(cases))}">{len(cases)}</td></tr>')
+    return ('<section class="shared" id="shared-passes"><h2>Shared realtime passes</h2>'
+            "<p>Rendered once per run for every case that reads them, and so in no case's own realtime ms "
+            "(warm-up + timed frames):</p>"
+            '<table class="shared-passes"><thead><tr><th>product</th><th>scene</th><th>resolution</th>'
+            "<th>frames</th><th>passes (GPU ms)</th><th>total GPU ms</th><th>cases</th></tr></thead>"
+            f"<tbody>{''.join(rows)}</tbody></table></section>")
 
 
 # Failures first: the groups of cases in the page's order (status, heading); the first opens the page.
@@ -528,7 +584,7 @@ def failures_first(cases: list[CaseResult], ids: list[str]) -> list[tuple[CaseRe
     return sorted(zip(cases, ids), key=lambda pair: rank[_status(pair[0])])
 
 
-def _case_groups(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> str:
+def _case_groups(ordered: list[tuple[CaseResult, str]], since: "Since | None", shared: dict | None = None) -> str:
     out = []
     for n, (statuses, heading) in enumerate(GROUPS):
         members = [(c, a) for c, a in ordered if _status(c) in statuses]
@@ -537,7 +593,7 @@ def _case_groups(ordered: list[tuple[CaseResult, str]], since: "Since | None") -
         hint = "" if n == 0 else " (collapsed: click a case to open it)"
         out.append(f'<section class="group" id="group-{statuses[0].lower()}" data-count="{len(members)}">'
                    f"<h2>{_esc(heading)}: {len(members)}{hint}</h2>")
-        out += [_case_section(c, a, since) for c, a in members]
+        out += [_case_section(c, a, since, shared) for c, a in members]
         out.append("</section>")
     return "\n".join(out)
 
@@ -601,6 +657,7 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
     n = len(cases)
     ok, banner = _banner(run)
     n_warn = sum(1 for c in cases if noise_floor_too_high(c))
+    shared_entries = run.shared_passes() if hasattr(run, "shared_passes") else []
 
     out = [
         "<!DOCTYPE html>",
@@ -613,6 +670,7 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
         "</head>",
         "<body>",
         '<nav class="top"><a href="#summary">Summary</a><a href="#effects">Effects</a>'
+        + ('<a href="#shared-passes">Shared passes</a>' if shared_entries else "")
         + ('<a href="#sweep">Sweep</a>' if run.sweep else "")
         + '<a href="#cases">Cases</a><a href="#environment">Environment</a></nav>',
         "<h1>fxval validation report</h1>",
@@ -632,10 +690,11 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
 
     out.append('<h2 id="effects">Effects</h2>')
     out.append(_effect_sections(cases, anchors, charts))
+    out.append(_shared_section(shared_entries))
     out.append(_sweep_section(run))
 
     out.append('<h2 id="cases">Cases</h2>')
-    out.append(_case_groups(ordered, since))
+    out.append(_case_groups(ordered, since, {e["key"]: e for e in shared_entries}))
 
     out.append('<h2 id="environment">Environment</h2>')
     out.append(_kv_table(run.environment or {}, _general, ("Key", "Value")))
@@ -683,7 +742,9 @@ def _summary(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> li
     out.append("</tbody></table>")
     out.append('<p class="floor">Grey values under each metric: the noise floor, the same metric between '
                "two references rendered with independent seeds. Each case's bounds, with their kind "
-               "(accuracy or regression), source and margin, are listed in its section.</p>")
+               "(accuracy or regression), source and margin, are listed in its section. Realtime GPU ms are the "
+               "variant's own passes: what several cases read from one render (a lit frame) is timed apart, "
+               "under Shared realtime passes.</p>")
     return out
 
 

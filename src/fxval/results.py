@@ -11,6 +11,13 @@ images, a figure that could not be measured) is written as null::
       "command": the command line that reproduces the run,
       "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
       "sweep": {"effect", "variant", "params": {name: [values]}, "charts": [paths]}  (fxval sweep only),
+      "shared_passes": [{"key", "product", "scene", "resolution": [w, h], "frames": [warm-up, timed],
+                         "ms": {pass: ms, ..., "total": ms}, "cases": [case ids]}]: each render of a
+          realtime product that cases read (the deferred pipeline's lit frame "lit", its G-buffer
+          "gbuffer"; fxval.effects.RealtimeProduct), reported once: it is rendered once for all the cases
+          that read it (named in "cases", and by "key" in their timings' "shared"), so its passes are in
+          no case's "realtime_ms". A file without "shared_passes" (written before it was) held those
+          passes inside each reading case's "realtime_ms",
       "environment": {"gl_renderer", "gl_vendor", "gl_version", "realtime_timing", "mitsuba_variant",
                       "mitsuba_version", "drjit_version", "libllvm", "fxval_version", "python", "machine"},
           realtime_timing: "timer_query" (GPU time) or "wall_clock" (a software rasterizer, whose timer
@@ -43,7 +50,9 @@ images, a figure that could not be measured) is written as null::
         "figures": {name: number},
         "not_measurable": {name: reason}: figures the effect could not measure on this case (their
             bounds are not applied; a check of such a bound has outcome "not_measurable"),
-        "timings": {"realtime_ms": {pass: ms, ..., "total": ms}, "realtime_cached": bool,
+        "timings": {"realtime_ms": {pass: ms, ..., "total": ms}: the variant's own passes, "shared":
+                        [keys of "shared_passes"]: the realtime products it read (absent: none),
+                    "realtime_cached": bool,
                     "realtime_measured_at": ISO 8601 UTC time the ms were measured (a cached frame's are
                         its render's, not this run's; null for a cache entry older than this field),
                     "reference_s": s, "reference_spp": n, "reference_cached": bool,
@@ -121,6 +130,9 @@ class CaseResult:
     bounds: list = field(default_factory=list)
     # Figures the effect could not measure on this case, name -> reason (their bounds are not applied).
     not_measurable: dict = field(default_factory=dict)
+    # The realtime products the case read, key -> fxval.effects.shared_product_entry (their passes' ms):
+    # not written with the case, but once per run in results.json's "shared_passes".
+    shared_passes: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
         from fxval.judge import Bound
@@ -193,14 +205,27 @@ class RunResult:
     unjudged = property(lambda self: self.with_status("unjudged"), doc="The cases no bound applies to (never a pass).")
     errors = property(lambda self: self.with_status("error"), doc="The cases that could not be computed.")
 
+    def shared_passes(self) -> list[dict]:
+        """Each render of a realtime product that the cases read, once, in the order the cases first read
+        them: its :func:`fxval.effects.shared_product_entry` with its ``key`` and the ids of the cases that
+        read it (a product rendered again, as on each worker of a farm, is reported as first timed)."""
+        by_key: dict[str, dict] = {}
+        for case in self.cases:
+            for key, entry in (case.shared_passes or {}).items():
+                found = by_key.setdefault(key, {"key": key, **entry, "cases": []})
+                found["cases"].append(case.case_id)
+        return list(by_key.values())
+
     def to_json(self) -> dict:
+        not_written = ("root", "shared_passes")  # where results.json lives; the products, once, at the top
         return json_safe({
             "schema_version": SCHEMA_VERSION,
             "command": self.command,
             "environment": self.environment,
             "stages_s": self.stages_s,
             **({"sweep": self.sweep} if self.sweep else {}),
-            "cases": [{**{k: v for k, v in asdict(c).items() if k != "root"},
+            "shared_passes": self.shared_passes(),
+            "cases": [{**{k: v for k, v in asdict(c).items() if k not in not_written},
                        "checks": [asdict(k) for k in c.checks]} for c in self.cases],
         })
 

@@ -64,9 +64,20 @@ class CaseEntry(_Model):
     passed: StrictBool | None = None
 
 
+class SharedPassEntry(_Model):
+    """One render of a realtime product that cases read, reported once (``shared_passes``)."""
+
+    key: StrictStr
+    product: StrictStr
+    ms: dict[StrictStr, Number] | None = None
+    cases: list[StrictStr] | None = None
+
+
 class ResultsEntry(_Model):
     schema_version: StrictInt = Field(ge=1)
     cases: list[CaseEntry]
+    # Absent from a file written before the products' passes were reported apart from the cases' own.
+    shared_passes: list[SharedPassEntry] | None = None
     environment: dict[StrictStr, Any] | None = None
     command: StrictStr | None = None
 

@@ -72,12 +72,16 @@ def plan(
 
 
 def realtime_entry_valid(arrays: dict, info: dict) -> bool:
-    """Whether a cache entry has a realtime frame's shape: its image and its timings in ms by pass."""
+    """Whether a cache entry has a realtime frame's shape: its image, the ms of its own passes by pass and
+    the realtime products it read with theirs (``shared_ms``; an entry without it, stored before the two
+    were apart, holds the products' passes in its own: a miss, rendered again)."""
     from fxval.cache import is_number
 
-    timings, when = info.get("timings_ms"), info.get("measured_at")
+    timings, when, shared = info.get("timings_ms"), info.get("measured_at"), info.get("shared_ms")
     return ("image" in arrays and isinstance(timings, dict) and all(is_number(v) for v in timings.values())
-            and (when is None or is_number(when)))
+            and (when is None or is_number(when)) and isinstance(shared, dict)
+            and all(isinstance(e, dict) and isinstance(e.get("ms"), dict)
+                    and all(is_number(v) for v in e["ms"].values()) for e in shared.values()))
 
 
 def environment() -> dict:
@@ -313,7 +317,8 @@ class Runner:
         if hit is not None:
             arrays, info = hit
             image = arrays.pop("image")
-            found = RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays), True, info.get("measured_at")
+            found = (RealtimeOutput(image=image, timings_ms=info["timings_ms"], extras=arrays, shared=info["shared_ms"]),
+                     True, info.get("measured_at"))
             return lambda: found
         request = RealtimeRequest(geometry, spec.resolution, variant, params, spec.mode, FRAMES[spec.quality],
                                   reference=ref.images, effect_params=dict(eff.reference_params), session=self.gpu)
@@ -332,7 +337,10 @@ class Runner:
 
     def _keep_realtime(self, key: str, out: RealtimeOutput) -> tuple:
         measured_at = time.time()
+        # The products' passes are stored with the frame that read them: a warm run, which renders no
+        # product, still reports each once (RunResult.shared_passes), as the cold run did.
         self.cache.store(key, {"image": out.image, **out.extras}, {"timings_ms": out.timings_ms,
+                                                                    "shared_ms": out.shared,
                                                                     "measured_at": measured_at})
         return out, False, measured_at
 
@@ -497,6 +505,8 @@ class Runner:
         # A cached frame's ms were measured when it was rendered: say so, and when (None: not recorded).
         work.timings.update(realtime_ms=work.out.timings_ms, realtime_cached=cached,
                             realtime_measured_at=_utc(measured_at))
+        if work.out.shared:
+            work.timings["shared"] = list(work.out.shared)
 
     # ---- stage 3: measure ------------------------------------------------------------------------
 
@@ -716,6 +726,7 @@ class Runner:
             thresholds={b.name: b.value for b in work.bounds}, bounds=list(work.bounds),
             **verdict_fields(work.verdict), figures=work.figures, not_measurable=dict(work.not_measurable),
             timings=dict(work.timings), images=work.images, command=case_command(work.spec),
+            shared_passes=work.shared_passes(),
         )
 
     def _error_case(self, work: "CaseWork", reason: str) -> CaseResult:
@@ -737,7 +748,7 @@ class Runner:
             metrics={**unmeasured, **work.metrics}, noise_floor={**unmeasured, **work.floor},
             thresholds={b.name: b.value for b in bounds}, bounds=bounds, failures=[], passed=False,
             status="error", error=reason, figures=work.figures, timings=timings, images=work.images,
-            command=case_command(work.spec),
+            command=case_command(work.spec), shared_passes=work.shared_passes(),
         )
 
 
@@ -789,6 +800,10 @@ class CaseWork:
         scene = self.geometry.scene.name if self.geometry is not None else str(spec.scene)
         return dict(effect=spec.effect, variant=spec.variant, scene=scene, mode=spec.mode,
                     overrides=self.overrides(), resolution=tuple(spec.resolution), quality=spec.quality)
+
+    def shared_passes(self) -> dict:
+        """The realtime products the case's frame read, with their passes' ms (none before it rendered)."""
+        return dict(self.out.shared) if self.out is not None else {}
 
     def request(self) -> RealtimeRequest:
         spec = self.spec
