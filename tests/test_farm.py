@@ -183,6 +183,26 @@ def test_with_farm_realtime_the_workers_render_every_frame_as_this_process_would
     assert there.cases[1].metrics != there.cases[0].metrics  # the worker rendered the user's GLSL, not its own
 
 
+def test_a_frame_rendered_on_a_worker_keeps_its_shared_passes_apart(farm, tmp_path):
+    """A worker's frame that reads the lit frame comes back with the variant's own passes in its ms and the
+    lit frame's passes apart, as a frame rendered here does: results.json reports them once."""
+    from fxval.run import plan, run
+
+    specs = plan(["bloom"], scene="atrium", variants=["seed"], resolution=RES, mode="end_to_end")
+    farm.render_realtime_on_workers()
+    try:
+        there = run(specs, None, cache=RenderCache(tmp_path / "farm"), quiet=True, engine=farm, keep_engine=True)
+    finally:
+        farm.gl, farm.gl_probes = {}, {}
+    [case] = there.cases
+    assert case.status != "error", case.error
+    own = case.timings["realtime_ms"]
+    assert set(own) == {"bloom", "total"} and own["total"] == own["bloom"]
+    [lit] = there.to_json()["shared_passes"]
+    assert case.timings["shared"] == [lit["key"]] and lit["cases"] == [case.case_id]
+    assert set(lit["ms"]) == {"gbuffer", "shadow_maps", "lighting", "resolve", "total"}
+
+
 @pytest.mark.parametrize("wrong", ["code", "gl"])
 def test_a_worker_with_other_realtime_code_or_gl_refuses_its_frame(atrium, wrong):
     """The realtime key holds the client's code digest and GL renderer: a worker with either other must not

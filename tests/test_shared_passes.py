@@ -105,3 +105,18 @@ def test_a_product_rendered_twice_is_listed_once_as_first_timed():
     assert run.shared_passes() == [{"key": "k", **first, "cases": ["bloom-a-atrium-end_to_end",
                                                                     "bloom-b-atrium-end_to_end"]}]
     assert run.to_json()["shared_passes"] == run.shared_passes()
+
+
+def test_an_xdist_workers_cases_keep_the_products_they_read():
+    from types import SimpleNamespace
+
+    from fxval.pytest_plugin import FxvalSession
+
+    lit = {"product": "lit", "scene": "atrium", "resolution": [64, 36], "frames": [1, 2],
+           "ms": {"gbuffer": 2.0, "total": 2.0}}
+    worker = FxvalSession(config=SimpleNamespace(), cases=[_case("a", {"k": lit}), _case("b", {})], tests=["t1", "t2"])
+    controller = FxvalSession(config=SimpleNamespace())
+    controller.merge(worker.worker_part())
+    assert [c.shared_passes for c in controller.cases] == [{"k": lit}, {}]
+    assert RunResult(environment={}, cases=controller.cases).shared_passes() == \
+        RunResult(environment={}, cases=worker.cases).shared_passes()
