@@ -73,8 +73,8 @@ def plan(
 
 def realtime_entry_valid(arrays: dict, info: dict) -> bool:
     """Whether a cache entry has a realtime frame's shape: its image, the ms of its own passes by pass and
-    the realtime products it read with theirs (``shared_ms``; an entry without it, stored before the two
-    were apart, holds the products' passes in its own: a miss, rendered again)."""
+    the realtime products it read with theirs (``shared_ms``: an entry without it cannot tell its own
+    passes from the products', so it is a miss and renders again)."""
     from fxval.cache import is_number
 
     timings, when, shared = info.get("timings_ms"), info.get("measured_at"), info.get("shared_ms")
