@@ -106,6 +106,73 @@ def test_the_claim_bites_on_metallic_roughness(tmp_path, monkeypatch):
     assert case.status == "fail" and "relmse" in failed_metrics(case), case.metrics
 
 
+def _grooves_normal_map(size: int, width: float) -> np.ndarray:
+    """A tangent-space normal map (uint8 RGB) of flat tiles between narrow grooves at its edges (a mortar
+    joint, ``width`` of the tile on each side), whose walls tilt the normal by about 27 degrees."""
+    y, x = np.mgrid[0:size, 0:size] / size
+    height = np.clip(np.minimum(np.minimum(x, 1 - x), np.minimum(y, 1 - y)) / width, 0.0, 1.0)
+    slope = 0.5 * width * size  # per texel, times the height's 1 / (width * size) on a groove's wall
+    d_col = (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1)) / 2
+    d_up = -(np.roll(height, -1, axis=0) - np.roll(height, 1, axis=0)) / 2
+    v = np.stack([-slope * d_col, -slope * d_up, np.ones_like(height)], axis=-1)
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.round((v + 1.0) / 2.0 * 255.0).astype(np.uint8)
+
+
+def _grooved_wall_scene(folder: Path) -> dict:
+    """A glossy wall whose grooved normal map is minified about 3 texels to a sub-sample at 160x90 (its
+    grooves narrower than a pixel), under a spotlight whose highlight it shows, before a plain floor and box."""
+    from PIL import Image
+
+    Image.fromarray(_grooves_normal_map(512, 0.004)).save(folder / "grooves.png")
+    return {
+        "name": "grooved_wall",
+        "camera": {"position": [0.0, 1.5, 5.0], "target": [0.0, 1.3, 0.0], "fov": 45.0},
+        "ambient": {"radiance": [0.02, 0.02, 0.02]},
+        "lights": [{"name": "key", "position": [0.6, 2.6, 3.0], "target": [0.0, 1.2, 0.0],
+                    "intensity": [30.0, 30.0, 30.0], "cutoff_angle": 50.0, "beam_width": 40.0}],
+        "materials": {
+            "wall": {"model": "metallic_roughness", "base_color": [0.7, 0.65, 0.6], "metallic": 0.0,
+                     "roughness": 0.3, "texture_scale": 0.7, "normal_texture": {"image": "grooves.png"}},
+            "plain": {"model": "metallic_roughness", "base_color": [0.5, 0.5, 0.55], "metallic": 0.0,
+                      "roughness": 0.5},
+        },
+        "meshes": [{"name": "wall", "shape": "plane", "size": [10.0, 6.0], "material": "wall",
+                    "transform": {"translate": [0.0, 3.0, 0.0], "rotate": [90.0, 0.0, 0.0]}},
+                   {"name": "floor", "shape": "plane", "size": [10.0, 8.0], "material": "plain",
+                    "transform": {"translate": [0.0, 0.0, 4.0]}},
+                   {"name": "box", "shape": "box", "size": [0.6, 0.6, 0.6], "material": "plain",
+                    "transform": {"translate": [-1.0, 0.3, 1.5], "rotate": [0.0, 30.0, 0.0]}}],
+    }
+
+
+def test_a_minified_normal_map_s_grooves_are_left_out_of_the_interior_mask(tmp_path, cache):
+    """GL shades a strongly minified normal map with its mip-filtered (averaged) normal, the reference each
+    ray with its own texel's: the footprints differ where shading is not linear in the normal. The claim
+    holds on the interior mask, which leaves those footprints out, and fails on the mask that does not
+    (the same G-buffer without its normal-map coherence), while the mask keeps the flat tiles between."""
+    from fxval.compare import compute_metrics
+    from fxval.imageio import read_image
+    from fxval.realtime.deferred import interior_mask
+
+    scene = _grooved_wall_scene(tmp_path)
+    out = tmp_path / "out"
+    (case,) = run(plan(["shading"], scene=_write(scene, tmp_path), variants=["blinn_phong"], resolution=(160, 90)),
+                  out, cache=cache, quiet=True, exr=True).cases
+    assert case.status == "pass", (case.failures, case.metrics)
+    assert case.mask_fraction > 0.5
+    g = _gbuffer(scene, (160, 90), base_dir=tmp_path)
+    coherence = g["normal_coherence"]
+    assert coherence.min() < 0.95 and np.any((coherence > 0.999) & (g["ids"] > 0))  # grooves and flat tiles
+    blind = interior_mask({k: v for k, v in g.items() if k != "normal_coherence"}, 4)
+    assert np.array_equal(interior_mask(g, 4), interior_mask(g, 4) & blind) and blind.mean() > case.mask_fraction
+    realtime = read_image(out / case.images["realtime"])[..., :3]
+    reference = read_image(out / case.images["reference"])[..., :3]
+    metrics, _ = compute_metrics(reference, realtime, mask=blind)
+    bounds = {b.name: b.value for b in case.bounds}
+    assert metrics.relmse > bounds["max_relmse"] or metrics.ssim < bounds["min_ssim"], metrics
+
+
 def _gbuffer_mask(scene: dict, res):
     from fxval.realtime.deferred import interior_mask
 
@@ -113,13 +180,13 @@ def _gbuffer_mask(scene: dict, res):
     return interior_mask(g, 4)
 
 
-def _gbuffer(scene: dict, res) -> dict:
+def _gbuffer(scene: dict, res, base_dir: Path | None = None) -> dict:
     from fxval.gl import session
     from fxval.realtime.deferred import renderer_for
     from fxval.scene.geometry import build_geometry
     from fxval.scene.load import scene_from_dict
 
-    r = renderer_for(session(), build_geometry(scene_from_dict(scene, source="test")), res)
+    r = renderer_for(session(), build_geometry(scene_from_dict(scene, source="test", base_dir=base_dir)), res)
     assert r.supersample == 4
     r.render_gbuffer(frames=(0, 1))
     return r.gbuffer()

@@ -456,3 +456,36 @@ def test_the_interior_mask_keeps_an_8_bit_metallic_texture_s_noise_and_leaves_ou
     noisy = covered(g, np.all(off < 0.42, axis=-1) & (uv[..., 0] < 0.69) & (uv[..., 0] > 0.08))
     assert near.sum() > 25 and not np.any(mask & near)  # one line across the quad
     assert noisy.sum() > 300 and mask[noisy].all()
+
+
+def test_the_interior_mask_leaves_out_a_minified_normal_map_s_spread_and_keeps_a_uniform_one():
+    """Texel columns tilted 20 degrees either way, 8 texels to a sub-sample: GL's filtered lookup averages
+    them to a flat normal of length cos 20 degrees (the G-buffer's normal coherence), which the reference's
+    rays never see, and the mask leaves it out; the same map tilted one way only keeps its coherence 1 and
+    stays in. The G-buffer's normal is unit length either way."""
+    from fxval.realtime.deferred import MIN_NORMAL_COHERENCE, interior_mask
+
+    size = 1024
+    tilt = math.radians(20.0)
+    left, right = (math.sin(tilt), 0.0, math.cos(tilt)), (-math.sin(tilt), 0.0, math.cos(tilt))
+    c = np.empty((size, size, 3), np.float32)
+    c[:, 0::2], c[:, 1::2] = left, right
+    c[:, size // 2:] = left  # u >= 0.5: one direction
+    mat = {"model": "metallic_roughness", "base_color": [0.7, 0.7, 0.7], "metallic": 0.0, "roughness": 0.4,
+           "normal_texture": {"image": "n.png"}}
+    geom = geometry({"m": mat}, [quad("q", "m", tangent=(1.0, 0.0, 0.0, 1.0))],
+                    {slot_key("m", "normal"): Texture("n", (c + 1.0) / 2.0)})
+    _, g = render(geom)
+    on = g["ids"] > 0
+    assert np.allclose(np.linalg.norm(g["normal"][on], axis=-1), 1.0, atol=1e-6)
+    uv = uv_of(g["position"].astype(np.float64))
+    off = np.abs(uv - 0.5)
+    inside = np.all(off < 0.42, axis=-1)
+    spread, uniform = on & inside & (uv[..., 0] < 0.45), on & inside & (uv[..., 0] > 0.55)
+    coherence = g["normal_coherence"]
+    assert np.allclose(coherence[spread], math.cos(tilt), atol=0.01)
+    assert np.all(np.abs(coherence[uniform] - 1.0) < 1.0 - MIN_NORMAL_COHERENCE)
+    mask = interior_mask(g, SS)
+    spread_pixels, uniform_pixels = covered(g, spread), covered(g, uniform)
+    assert spread_pixels.sum() > 300 and not np.any(mask & spread_pixels)
+    assert uniform_pixels.sum() > 300 and mask[uniform_pixels].all()

@@ -705,7 +705,12 @@ class DeferredRenderer(Owned):
         """The supersampled G-buffer read back (row 0 at the top)."""
         h, w = self.ss_size[1], self.ss_size[0]
         read = [flip_rows(np.frombuffer(t.read(), dtype="f4").reshape(h, w, 4)) for t in self.g_textures]
-        out = {"albedo": read[0][..., :3], "normal": read[1][..., :3], "depth": read[1][..., 3],
+        # The normal target's length is the normal map's footprint coherence (gbuffer_mr.frag), 1 elsewhere;
+        # 0 where no surface.
+        stored = read[1][..., :3]
+        length = np.sqrt(np.sum(stored * stored, axis=-1, dtype=np.float32))
+        normal = stored / np.where(length > 0, length, np.float32(1.0))[..., None]
+        out = {"albedo": read[0][..., :3], "normal": normal, "normal_coherence": length, "depth": read[1][..., 3],
                "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32),
                # Blinn-Phong: (ks, 0) and the exponent; metallic-roughness: (base colour, 1 + metallic) and
                # the roughness (see gbuffer_mr.frag).
@@ -732,6 +737,13 @@ def geometry_mask(ids_ss: np.ndarray, supersample: int) -> np.ndarray:
 MAX_TURN_DEG = 25.0
 MAX_STEP_OUT = 0.35
 MAX_ALBEDO_STEP = 0.15
+# A normal map whose texels spread in direction under one sub-sample's lookup (its mip-filtered vector
+# shorter than MIN_NORMAL_COHERENCE, Toksvig's measure: 1 - |mean n| is about half the spread's mean square
+# angle, here about 8 degrees RMS) is a footprint difference too: GL shades the normalised mean normal, the
+# reference the mean of each ray's shading, and shading is not linear in the normal (a highlight, and the
+# normalisation itself). A single 8-bit texel's vector is within 0.5 % of unit length, so the bound sees
+# only spread, not quantisation. It is a length in texture space: it does not depend on the scene's scale.
+MIN_NORMAL_COHERENCE = 0.99
 
 
 def _adjacent_pairs(shape: tuple[int, int]):
@@ -846,6 +858,23 @@ def _parameter_steps(value: np.ndarray, *, floor: np.float32) -> np.ndarray:
     return edges
 
 
+def normal_map_spreads(coherence_ss: np.ndarray) -> np.ndarray:
+    """Sub-samples (H*s, W*s) whose normal-map lookup averaged texels of spread directions.
+
+    Parameters
+    ----------
+    coherence_ss : numpy.ndarray
+        The G-buffer's ``normal_coherence`` (H*s, W*s): the length of each sub-sample's mip-filtered
+        tangent-space normal-map vector, 1 where its material has no normal map, 0 where no surface.
+
+    Returns
+    -------
+    numpy.ndarray
+        Boolean (H*s, W*s), true where a surface's coherence is below :data:`MIN_NORMAL_COHERENCE`.
+    """
+    return (coherence_ss > 0) & (coherence_ss < np.float32(MIN_NORMAL_COHERENCE))
+
+
 def blend_silhouettes(ids_ss: np.ndarray) -> np.ndarray:
     """Sub-samples (H*s, W*s) where the BLEND layers in front (the sum of their object ids) differ from a
     4-neighbour's: a layer's silhouette, a step of the composite however smooth the surface behind."""
@@ -860,17 +889,19 @@ def blend_silhouettes(ids_ss: np.ndarray) -> np.ndarray:
 def interior_mask(gbuffer: dict, supersample: int) -> np.ndarray:
     """Pixels on smooth, continuous surface: no sub-sample of the pixel or of its 8 neighbours is at a
     break of the surface (:func:`surface_breaks`: a silhouette, a depth discontinuity, a crease, the
-    background), and no sub-sample of the pixel itself is at a texture edge (:func:`texture_edges`; for
-    metallic-roughness materials also of base colour, metallic and roughness, :func:`material_edges`).
+    background) or looks up a normal map's texels of spread directions, which its filtered lookup
+    averaged (:func:`normal_map_spreads`, where ``gbuffer`` has ``normal_coherence``), and no sub-sample
+    of the pixel itself is at a texture edge (:func:`texture_edges`; for metallic-roughness materials
+    also of base colour, metallic and roughness, :func:`material_edges`).
 
     BLEND layers (``gbuffer["blend"]``, where some material blends) add their silhouettes to the breaks and
     their alpha x base colour's steps to the texture edges.
 
     This is the mask of exactness checks: across a break the two renderers integrate the same footprint
     with different sample patterns, which is footprint noise, not a shading difference. It is computed
-    from per-pixel geometry only (``gbuffer``: the supersampled ``normal``, ``position``, ``albedo`` and
-    ``ids`` of :meth:`DeferredRenderer.gbuffer`, ids only for coverage), so one mesh or the same surface
-    cut into a hundred gives one mask, and it does not depend on the scene's scale.
+    from per-pixel geometry only (``gbuffer``: the supersampled ``normal``, ``position``, ``albedo``,
+    ``normal_coherence`` and ``ids`` of :meth:`DeferredRenderer.gbuffer`, ids only for coverage), so one
+    mesh or the same surface cut into a hundred gives one mask, and it does not depend on the scene's scale.
     """
     s = supersample
 
@@ -882,6 +913,11 @@ def interior_mask(gbuffer: dict, supersample: int) -> np.ndarray:
     layers = gbuffer.get("blend")  # BLEND layers in front (DeferredRenderer.blend_layers): theirs are breaks too
     if layers is not None:
         bad |= per_pixel(blend_silhouettes(layers[..., 3]))
+    coherence = gbuffer.get("normal_coherence")
+    if coherence is not None:
+        # As large an error as a break's (tens of percent at a highlight), so its neighbours go too: their
+        # comparison windows (SSIM's 7x7) would see it.
+        bad |= per_pixel(normal_map_spreads(coherence))
     h, w = bad.shape
     padded = np.pad(bad, 1, constant_values=True)
     out = ~per_pixel(texture_edges(gbuffer["albedo"])) if "albedo" in gbuffer else np.ones_like(bad)
@@ -938,8 +974,9 @@ def _mask_spec(name: str, doc: str, compute):
 
 
 def _interior_spec():
-    return MaskSpec(name="interior", doc="pixels on smooth, continuous surface: no silhouette, depth step, crease "
-                    "or background among the 4x4 sub-samples of the pixel and its 8 neighbours",
+    return MaskSpec(name="interior", doc="pixels on smooth, continuous surface: no silhouette, depth step, crease, "
+                    "background or minified normal-map detail among the 4x4 sub-samples of the pixel and its 8 "
+                    "neighbours",
                     compute=lambda out, ref: out.extras["interior"].astype(bool))
 
 

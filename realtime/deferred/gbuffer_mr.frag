@@ -37,7 +37,8 @@ uniform sampler2D emissive_map;
 uniform mat2x3 emissive_uv;
 
 layout(location = 0) out vec4 g_albedo;    // rgb: the albedo the ambient term sees (c_diff x occlusion), a: object id
-layout(location = 1) out vec4 g_normal;    // xyz: world shading normal n' facing the viewer, w: view depth
+layout(location = 1) out vec4 g_normal;    // xyz: world shading normal n' facing the viewer, of length the
+                                           // normal map's footprint coherence (1 without a map), w: view depth
 layout(location = 2) out vec4 g_position;  // xyz: world position, w: roughness (unclamped)
 layout(location = 3) out vec4 g_specular;  // rgb: base colour, a: 1 + metallic (>= 1: metallic-roughness)
 layout(location = 4) out vec4 g_emission;  // rgb: emitted radiance (a target only where some material emits)
@@ -55,12 +56,19 @@ void main() {
 #endif
     vec3 n = normalize(v_normal);
     vec3 shading_n = n;
+    // Toksvig's measure: the length of the mip-filtered (unnormalised) tangent-space vector is 1 where the
+    // texels under the lookup's footprint agree and shrinks as their directions spread. GL shades the
+    // normalised mean, the reference the mean of each ray's shading, and the two differ where shading is
+    // nonlinear in the normal; the interior mask reads it to leave such footprints out.
+    float coherence = 1.0;
     if (has_normal_map) {
         vec3 t_i = v_tangent.xyz;
         float sign_w = v_tangent.w >= 0.0 ? 1.0 : -1.0;
         vec3 t = normalize(t_i - n * dot(n, t_i));
         vec3 b = sign_w * cross(n, t);
         vec3 c = 2.0 * texture(normal_map, slot_uv(normal_uv, v_uv)).rgb - 1.0;
+        // Of the texels' own directions, before normal_scale tilts them; never 0, which would lose the direction.
+        coherence = max(length(c), 1e-3);
         c.xy *= normal_scale;
         shading_n = normalize(t * c.x + b * c.y + n * c.z);
     }
@@ -78,7 +86,7 @@ void main() {
     vec3 c_diff = base * (1.0 - m);
 
     g_albedo = vec4(c_diff * occlusion, object_id);
-    g_normal = vec4(shading_n, dot(v_position - camera_position, camera_forward));
+    g_normal = vec4(shading_n * coherence, dot(v_position - camera_position, camera_forward));
     g_position = vec4(v_position, r);
     g_specular = vec4(base, 1.0 + m);
     g_emission = vec4(has_emissive_map ? texture(emissive_map, slot_uv(emissive_uv, v_uv)).rgb : emissive, 1.0);
