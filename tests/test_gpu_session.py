@@ -4,6 +4,7 @@ session releases them all (counted in the GL itself, not in Python)."""
 from __future__ import annotations
 
 import ctypes
+import time
 
 import numpy as np
 import pytest
@@ -140,8 +141,6 @@ def test_a_run_renders_in_its_own_session_and_releases_it(tmp_path):
 def _frames_drawn(frames, first_frame_s: float) -> tuple[int, dict]:
     """How many frames ``run_frames(frames, ...)`` draws of a pass whose first frame takes ``first_frame_s``
     (later ones are fast), and its timings."""
-    import time
-
     from fxval.gl import session
 
     drawn = []

@@ -756,10 +756,9 @@ def _adjacent_pairs(shape: tuple[int, int]):
 
 # The masks below are computed over bands of BAND_ROWS sub-sample rows (each band one row deeper, so the
 # vertical pairs across a band's edge are tested too), on each channel as its own contiguous plane: numpy
-# is slow on an innermost axis of 3 and on temporaries that leave the CPU cache. At 2560x1440 sub-samples
-# (640x360 at 4x4) this is 25 times faster than the whole-image form, and gives the same bits: each
-# sub-sample's arithmetic is the same float32 operations in the same order (tests/test_accuracy.py
-# checks the masks against that form).
+# is slow on an innermost axis of 3 and on temporaries that leave the CPU cache, which bands of a few
+# rows keep within it. It gives the same bits as the whole-image form: each sub-sample's arithmetic is
+# the same float32 operations in the same order (tests/test_accuracy.py checks the masks against that form).
 BAND_ROWS = 32
 
 

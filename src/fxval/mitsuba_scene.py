@@ -230,6 +230,8 @@ def first_hit(scene, ray, active, masked: bool, blend=None):
         si, _, _ = dr.while_loop((si, first, mitsuba().UInt32(0)), passes_through, next_layer,
                                  labels=("si", "cut", "layer"), label="fxval.first_hit")
         return si
+    # A stochastic BLEND draws from the sampler at each layer: evaluated layer by layer, so that every ray
+    # draws the same number of samples whichever layer it stops at.
     pending = mitsuba().Bool(active)  # rays not yet stopped (a BLEND surface's draw is made once per hit)
     for _ in range(MAX_ALPHA_LAYERS):
         cut = _cut_away(si, ray, pending, masked, blend)
