@@ -60,6 +60,24 @@ def test_blur_discs_have_the_thin_lens_diameter(disc_rows, mode):
         assert abs(row["realtime"] - row["predicted"]) <= 1.0, row  # ... and so does `physical`
 
 
+def test_the_coc_check_lets_go_of_each_disc_scene_once_its_frame_is_made(disc_rows):
+    """A disc scene is the figure's alone: its renderer (in end_to_end mode a 4x4-supersampled G-buffer,
+    some 330 MB at 640x360) is released as soon as its disc is measured, so a run's memory does not grow
+    by three renderers for each scene whose DoF it checks."""
+    import fxval.realtime.dof as dof
+    from fxval.gl import session
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+    from fxval.scene.load import scene_from_dict
+
+    camera = load_scene("atrium").camera
+    discs = {build_geometry(scene_from_dict(dof.disc_scene(camera, depth, RES), source="dof disc scene")).digest
+             for depth in dof.disc_depths(camera)}
+    assert len(discs) == 3 and disc_rows["end_to_end"]
+    held = [key for key in session().resource_keys() if isinstance(key, tuple)]
+    assert not [key for key in held if any(digest in key for digest in discs)], held
+
+
 def test_physical_beats_seed_clearly(fxval_case):
     physical = fxval_case("dof", "physical", mode="isolated", resolution=RES)
     # The running mix (the former `seed`, the same computation): the claim as it was.

@@ -191,13 +191,17 @@ def coc_check(inputs: FigureInputs, *, spp: int = 256) -> list[dict]:
     from fxval.scene.load import scene_from_dict
 
     camera, res = inputs.geometry.scene.camera, inputs.resolution
+    gpu = inputs.request.gpu
     rows = []
     for depth in disc_depths(camera):
         geometry = build_geometry(scene_from_dict(disc_scene(camera, depth, res), source="dof disc scene"))
         reference = inputs.reference_of(geometry, res, spp)
         request = RealtimeRequest(geometry, res, inputs.request.variant, inputs.request.params,
-                                  inputs.request.mode, (0, 1), reference=reference)
+                                  inputs.request.mode, (0, 1), reference=reference, session=gpu)
         realtime = EFFECT.render(request).image
+        # A disc scene is this figure's alone: its framebuffers (a supersampled G-buffer where the mode
+        # renders the lit frame) go at once; its lit frame stays memoised for the next variant's check.
+        gpu.release_where(lambda key, digest=geometry.digest: isinstance(key, tuple) and digest in key, memos=False)
         predicted = float(circle_of_confusion(depth, focus_distance=camera.focus_distance,
                                               aperture_radius=camera.aperture_radius, width=res[0],
                                               fov_x_degrees=horizontal_fov(camera, res)))

@@ -398,6 +398,10 @@ class GpuSession:
             self._resources[key] = factory()
         return self._resources[key]
 
+    def resource_keys(self) -> list:
+        """The keys of the resources held now, least recently used first."""
+        return list(self._resources)
+
     def memo(self, key, compute):
         """``compute()``, once per ``key`` while it is among the most recent ``limit`` keys."""
         if key in self._memo:
@@ -408,14 +412,16 @@ class GpuSession:
             self._memo[key] = compute()
         return self._memo[key]
 
-    def release_where(self, unneeded: Callable[[object], bool]) -> None:
+    def release_where(self, unneeded: Callable[[object], bool], *, memos: bool = True) -> None:
         """Release the resources, and forget the memos, whose key ``unneeded(key)`` says no later work
         reads (a run's scene after its last case), rather than holding them until evicted: each is a
-        scene's or resolution's framebuffers, which dominate a run's memory."""
+        scene's or resolution's framebuffers, which dominate a run's memory. ``memos=False`` keeps the
+        memos (arrays read back, small beside the framebuffers they came from)."""
         for key in [k for k in self._resources if unneeded(k)]:
             self._resources.pop(key).release()
-        for key in [k for k in self._memo if unneeded(k)]:
-            del self._memo[key]
+        if memos:
+            for key in [k for k in self._memo if unneeded(k)]:
+                del self._memo[key]
 
     def run_frames(self, frames: tuple[int, int], passes) -> dict[str, float]:
         """Warm-up then timed frames of ``passes`` ``[(name, draw), ...]``; ``name`` None: untimed.
