@@ -178,15 +178,30 @@ class ReferenceRequest:
     def job(self) -> ReferenceJob:
         return ReferenceJob(self.geometry, self.resolution, self.params)
 
+    def preparation_key(self) -> str:
+        """What the product's :attr:`~ReferenceProduct.prepare` reads: references that differ only in seed
+        and samples (a reference and its noise-floor twin) can render with one preparation."""
+        return content_key({"product": self.product.name, "scene": self.geometry.digest,
+                            "resolution": list(self.resolution), "params": self.params})
+
     def code_digest(self) -> str:
         return _source_digest(self.product)
 
 
 class InProcess:
     """The engine of a run without a farm (:mod:`fxval.farm` has the others): references render in this
-    process, pass after pass, when their result is asked for."""
+    process, pass after pass, when their result is asked for.
+
+    References started together that differ only in seed (a case's reference and its noise-floor twin:
+    :meth:`fxval.run.Runner.references`) render with one preparation of the product's scene (on a large
+    scene, building its Mitsuba scene costs seconds), which is let go when the last of them is rendered.
+    One preparation is held at a time: its Mitsuba scene is never kept beside another's."""
 
     remote = False
+
+    def __init__(self):
+        self._waiting: dict[str, int] = {}  # preparation key -> references started and not yet rendered
+        self._prepared: tuple[str, Callable] | None = None
 
     def variant(self) -> str:
         from fxval.mitsuba_env import chosen
@@ -194,21 +209,47 @@ class InProcess:
         return chosen().variant
 
     def start(self, request: ReferenceRequest, progress) -> "_RenderHere":
-        return _RenderHere(request, progress)
+        key = request.preparation_key()
+        self._waiting[key] = self._waiting.get(key, 0) + 1
+        return _RenderHere(request, progress, self, key)
+
+    def render_pass_of(self, request: ReferenceRequest, key: str) -> Callable:
+        """The product's prepared render for ``request``: the one held, when it was made for ``key``."""
+        if self._prepared is None or self._prepared[0] != key:
+            self._prepared = None  # the scene held goes before the next one is built
+            self._prepared = (key, request.product.prepare(request.job()))
+        return self._prepared[1]
+
+    def rendered(self, key: str) -> None:
+        """One reference of ``key`` is rendered: its preparation goes with the last of them."""
+        left = self._waiting.get(key, 1) - 1
+        if left > 0:
+            self._waiting[key] = left
+            return
+        self._waiting.pop(key, None)
+        if self._prepared is not None and self._prepared[0] == key:
+            self._prepared = None
 
     def close(self) -> None:
-        pass
+        self._waiting.clear()
+        self._prepared = None
 
 
 @dataclass
 class _RenderHere:
     request: ReferenceRequest
     progress: Callable[[int, int], None] | None
+    engine: InProcess
+    key: str
 
     def wait(self) -> tuple[dict[str, np.ndarray], float]:
         req = self.request
         start = time.perf_counter()
-        images = _accumulate(req.product, req.product.prepare(req.job()), req.spp, req.seed, self.progress)
+        try:
+            render_pass = self.engine.render_pass_of(req, self.key)
+            images = _accumulate(req.product, render_pass, req.spp, req.seed, self.progress)
+        finally:
+            self.engine.rendered(self.key)
         return images, time.perf_counter() - start
 
 

@@ -9,7 +9,9 @@ images, a figure that could not be measured) is written as null::
     {
       "schema_version": 5,
       "command": the command line that reproduces the run,
-      "stages_s": {"reference", "realtime", "metrics", "report"}: wall seconds per stage,
+      "stages_s": {"setup", "reference", "realtime", "metrics", "plots", "report"}: wall seconds per stage
+          (setup: the scenes loaded and every program checked; metrics: the figures too; plots: the
+          effects' plots, which may render frames of their own),
       "sweep": {"effect", "variant", "params": {name: [values]}, "charts": [paths]}  (fxval sweep only),
       "shared_passes": [{"key", "product", "scene", "resolution": [w, h], "frames": [warm-up, timed],
                          "ms": {pass: ms, ..., "total": ms}, "cases": [case ids]}]: each render of a

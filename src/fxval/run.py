@@ -164,8 +164,8 @@ class Runner:
     # The FLIP map as a full-size picture with its scale (error.png), for messages that point at it; a
     # report draws the map from its viewer data, and its matrix from a small thumbnail.
     error_picture: bool = True
-    stages: dict[str, float] = field(default_factory=lambda: {"reference": 0.0, "realtime": 0.0,
-                                                              "metrics": 0.0, "report": 0.0})
+    stages: dict[str, float] = field(default_factory=lambda: {"setup": 0.0, "reference": 0.0, "realtime": 0.0,
+                                                              "metrics": 0.0, "plots": 0.0, "report": 0.0})
     _refs: dict = field(default_factory=dict)  # reference key -> fxval.references.PendingReference
     engine: object = None  # where references render (fxval.farm.open_engine); None: in this process
     plots: bool = True  # the effects' plots, pictures only a report shows (a pytest session without one skips them)
@@ -259,11 +259,14 @@ class Runner:
         except Exception:
             pass  # not bad input: the case itself reports it (see run_case)
 
-    def reference(self, eff: Effect, spec: CaseSpec, seed: int, progress: Progress) -> ReferenceResult:
+    def references(self, eff: Effect, spec: CaseSpec, progress: Progress) -> list[ReferenceResult]:
+        """The case's reference of each of :data:`NOISE_SEEDS`: all started before any is waited for, so
+        that an engine rendering them here prepares the product's scene once for all of them."""
         t = time.perf_counter()
-        result = self._submit(eff, spec, seed, progress).result()
+        pending = [self._submit(eff, spec, seed, progress) for seed in NOISE_SEEDS]
+        results = [p.result() for p in pending]
         self.stages["reference"] += time.perf_counter() - t
-        return result
+        return results
 
     @staticmethod
     def reference_key(eff: Effect, spec: CaseSpec, seed: int) -> tuple:
@@ -482,7 +485,7 @@ class Runner:
         work.variant = eff.variant(spec.variant)
         work.params = work.variant.resolve_params(dict(spec.params), where=work.where)
         work.geometry = self.geometry(spec.scene)
-        work.ref, work.twin = (self.reference(eff, spec, seed, progress) for seed in NOISE_SEEDS)
+        work.ref, work.twin = self.references(eff, spec, progress)
         ref = work.ref
         work.timings.update(reference_s=ref.seconds, reference_spp=ref.spp, reference_cached=ref.cached)
         work.ref_img = as_rgb(ref.images[eff.compared])
@@ -709,9 +712,11 @@ class Runner:
         self.stages["report"] += time.perf_counter() - t
         eff = work.eff
         if eff.plots is not None and self.plots:
+            t = time.perf_counter()
             fig_inputs = FigureInputs(work.geometry, work.spec.resolution, work.ref.images, work.out, work.mask,
                                       None, work.request())
             made = self._case_derived(work, "plots", write=lambda scratch: eff.plots(fig_inputs, scratch))
+            self.stages["plots"] += time.perf_counter() - t
             # A plot may show ms (fur's shell-count sweep): a cached one's were measured when it was made.
             work.timings.update(plots_cached=made.cached, plots_measured_at=_utc(made.computed_at))
             for key, name in made.value.items():
@@ -851,10 +856,12 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     runner = Runner(cache=cache, exr=exr, error_picture=exr, engine=engine, plots=out_dir is not None)
     scratch = None
     try:
+        t = time.perf_counter()
         runner.check(specs)
         bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, project=project,
                                  command_line=threshold_options, approved=approved,
                                  scene_digest=runner.geometry(s.scene).digest) for s in specs]
+        runner.stages["setup"] += time.perf_counter() - t
         env = environment()
         if getattr(engine, "remote", False):  # the farm's workers rendered the references, with their Mitsuba
             env.update(engine.environment())
