@@ -5,14 +5,19 @@ from __future__ import annotations
 
 import ctypes
 import time
+from pathlib import Path
 
+import moderngl
 import numpy as np
 import pytest
 
 from fxval.effects import RealtimeRequest, effect
+from fxval.gl import GpuSession, context
+from fxval.realtime.deferred import renderer_for
 from fxval.scene import load_scene
 from fxval.scene.geometry import build_geometry
 
+COURTYARD = Path(__file__).resolve().parent.parent / "scenes" / "courtyard" / "courtyard.toml"
 RES = (32, 18)
 SCAN = 20_000  # GL names are small integers; every live one lies below this
 KINDS = ("Texture", "Buffer", "Framebuffer", "VertexArray", "Program", "Renderbuffer")
@@ -171,3 +176,26 @@ def test_a_slow_frame_without_warm_up_is_timed_once():
     assert drawn == 1
     if timing_source() == "wall_clock":  # a GPU's timer query does not see the host's sleep
         assert timings["pass"] >= SLOW_FRAME_S * 1e3
+
+
+def test_a_scene_s_renderers_share_its_textures_and_buffers_until_the_last_is_released():
+    """The 4x4-supersampled renderer (lit frame, shading) and the one-sample G-buffer's (SSAO) of one
+    scene upload its images once: on a Sponza-class scene each copy is some 500 MB of half floats."""
+    released = lambda gl_object: type(gl_object.mglo).__name__ == "InvalidObject"  # noqa: E731 - moderngl's mark
+    gpu = GpuSession(ctx=context())
+    geometry = build_geometry(load_scene(COURTYARD))
+    try:
+        supersampled = renderer_for(gpu, geometry, (64, 36))
+        single = renderer_for(gpu, geometry, (64, 36), supersample=1)
+        textures = list(supersampled.textures.values())
+        assert supersampled is not single and textures  # the courtyard's glTF images
+        assert all(single.textures[name] is texture for name, texture in supersampled.textures.items())
+        assert all(isinstance(t, moderngl.Texture) for t in textures)
+        gpu.release_where(lambda key: key == ("deferred", geometry.digest, (64, 36), 4, 2048))
+        assert released(supersampled.g_textures[0]) and not any(released(t) for t in textures)
+        _, timings = single.shared_gbuffer((0, 1))  # the other renderer still draws with them
+        assert timings
+        gpu.release_where(lambda key: isinstance(key, tuple) and geometry.digest in key)
+        assert all(released(t) for t in textures)  # with the last renderer of the scene
+    finally:
+        gpu.release()

@@ -232,6 +232,42 @@ def half_float_rgba(tex) -> np.ndarray:
     return out
 
 
+class SceneUpload(Owned):
+    """A scene's GL textures and vertex and index buffers, which its renderers share (one per resolution
+    and supersampling: the G-buffer SSAO reads is a renderer of its own), so that each image is uploaded,
+    and held, once per session (:meth:`fxval.gl.GpuSession.acquire`)."""
+
+    def __init__(self, session, geometry: SceneGeometry):
+        super().__init__(session, (0, 0))
+        ctx = self.ctx
+        # One GL texture per image and the way it is read: materials and slots that share an image (and a wrap)
+        # share it; the uv transform is each draw's uniform.
+        uploaded: dict = {}
+        self.textures = {}
+        for name, tex in geometry.textures.items():
+            key = (("image", id(tex.image), tex.srgb, tex.image_alpha, tex.wrap) if tex.compact
+                   else ("texels", id(tex)))
+            if key not in uploaded:
+                uploaded[key] = self.own(upload_texture(ctx, tex))
+            self.textures[name] = uploaded[key]
+        self.buffers, self.has_tangents = [], []
+        for mesh in geometry.meshes:
+            mat = geometry.material(mesh.material)
+            pbr = is_metallic_roughness(mat)
+            # A metallic-roughness mesh's tangents (a normal map's frame) follow its uvs in the vertex buffer.
+            tangents = pbr and mesh.tangents is not None
+            if pbr and not tangents and slot_key(mesh.material, "normal") in geometry.textures:
+                # The geometry code gives every normal-mapped mesh its tangents (the file's, or MikkTSpace's).
+                self.release()
+                raise ValueError(f"mesh '{mesh.name}': material '{mesh.material}' has a normal map but the mesh "
+                                 "has no tangents")
+            columns = [mesh.positions, mesh.normals, mesh.uvs] + ([mesh.tangents] if tangents else [])
+            interleaved = np.hstack(columns).astype("f4")
+            self.buffers.append((self.own(ctx.buffer(interleaved.tobytes())),
+                                 self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))))
+            self.has_tangents.append(tangents)
+
+
 class DeferredRenderer(Owned):
     """Renders one scene at one resolution; its GL objects live as long as the renderer (a session
     resource, see :func:`renderer_for`), its programs as long as the session."""
@@ -278,30 +314,15 @@ class DeferredRenderer(Owned):
     # ---- resources -------------------------------------------------------------------------------
     def _upload_meshes(self) -> None:
         ctx = self.ctx
-        # One GL texture per image and the way it is read: materials and slots that share an image (and a wrap)
-        # share it; the uv transform is each draw's uniform.
-        uploaded: dict = {}
-        self.textures = {}
-        for name, tex in self.geometry.textures.items():
-            key = (("image", id(tex.image), tex.srgb, tex.image_alpha, tex.wrap) if tex.compact
-                   else ("texels", id(tex)))
-            if key not in uploaded:
-                uploaded[key] = self.own(upload_texture(ctx, tex))
-            self.textures[name] = uploaded[key]
+        self._upload_key = ("deferred scene", self.geometry.digest)
+        upload = self.session.acquire(self._upload_key, lambda: SceneUpload(self.session, self.geometry))
+        self.textures = upload.textures
         self.draws, self.blend_draws = [], []
         for index, mesh in enumerate(self.geometry.meshes):
             mat = self.geometry.material(mesh.material)
             pbr = is_metallic_roughness(mat)
-            # A metallic-roughness mesh's tangents (a normal map's frame) follow its uvs in the vertex buffer.
-            tangents = pbr and mesh.tangents is not None
-            if pbr and not tangents and slot_key(mesh.material, "normal") in self.geometry.textures:
-                # The geometry code gives every normal-mapped mesh its tangents (the file's, or MikkTSpace's).
-                raise ValueError(f"mesh '{mesh.name}': material '{mesh.material}' has a normal map but the mesh "
-                                 "has no tangents")
-            columns = [mesh.positions, mesh.normals, mesh.uvs] + ([mesh.tangents] if tangents else [])
-            interleaved = np.hstack(columns).astype("f4")
-            vbo = self.own(ctx.buffer(interleaved.tobytes()))
-            ibo = self.own(ctx.buffer(mesh.indices.astype("u4").tobytes()))
+            tangents = upload.has_tangents[index]
+            vbo, ibo = upload.buffers[index]
             if pbr and mat.blends:  # the forward pass's vertex arrays are made per program (_forward_vao)
                 self.blend_draws.append((index + 1, mesh, mat, vbo, ibo, tangents))
                 continue
@@ -320,6 +341,12 @@ class DeferredRenderer(Owned):
                  else (vbo, "3f 36x" if tangents else "3f 20x", "in_position")],
                 index_buffer=ibo, index_element_size=4))
             self.draws.append((index + 1, mesh, mat, vao, shadow_vao))
+
+    def release(self) -> None:
+        super().release()
+        key = self.__dict__.pop("_upload_key", None)
+        if key is not None:  # the scene's textures and buffers go with the last of its renderers
+            self.session.give_back(key)
 
     def _alpha_tested(self, mesh, mat) -> bool:
         tex = self.geometry.textures.get(mesh.material)

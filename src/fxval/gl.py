@@ -350,6 +350,7 @@ class GpuSession:
         self._vaos: dict[int, object] = {}
         self._resources: OrderedDict = OrderedDict()
         self._memo: OrderedDict = OrderedDict()
+        self._shared: dict = {}  # key -> [resource, holders] (acquire / give_back)
 
     @property
     def ctx(self):
@@ -397,6 +398,24 @@ class GpuSession:
                 old.release()
             self._resources[key] = factory()
         return self._resources[key]
+
+    def acquire(self, key, factory):
+        """The resource of ``key`` that several resources share (a scene's textures and vertex buffers,
+        which its renderers at every resolution and supersampling read), made by the first that acquires
+        it and released when the last gives it back (:meth:`give_back`): never evicted while held."""
+        entry = self._shared.get(key)
+        if entry is None:
+            entry = self._shared[key] = [factory(), 0]
+        entry[1] += 1
+        return entry[0]
+
+    def give_back(self, key) -> None:
+        """One holder of :meth:`acquire`'s ``key`` is done with it; the last one releases it."""
+        entry = self._shared[key]
+        entry[1] -= 1
+        if entry[1] == 0:
+            del self._shared[key]
+            entry[0].release()
 
     def resource_keys(self) -> list:
         """The keys of the resources held now, least recently used first."""
@@ -458,6 +477,9 @@ class GpuSession:
         while self._resources:
             _, res = self._resources.popitem()
             res.release()
+        for held, _ in self._shared.values():  # none once every resource that acquired one is released
+            held.release()
+        self._shared.clear()
         self._memo.clear()
         for _, vao in self._vaos.values():
             vao.release()

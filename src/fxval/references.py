@@ -24,6 +24,7 @@ import numpy as np
 
 from fxval.cache import RenderCache, content_key
 from fxval.errors import InputError
+from fxval.processes import return_freed_memory
 from fxval.scene.geometry import SceneGeometry
 
 RenderPass = Callable[[int, int], dict[str, np.ndarray]]  # (seed, spp) -> images
@@ -216,9 +217,16 @@ class InProcess:
     def render_pass_of(self, request: ReferenceRequest, key: str) -> Callable:
         """The product's prepared render for ``request``: the one held, when it was made for ``key``."""
         if self._prepared is None or self._prepared[0] != key:
-            self._prepared = None  # the scene held goes before the next one is built
+            self._let_go()  # the scene held goes before the next one is built
             self._prepared = (key, request.product.prepare(request.job()))
         return self._prepared[1]
+
+    def _let_go(self) -> None:
+        """The preparation held, let go, and its memory given back: Dr.Jit keeps a render's freed buffers
+        for reuse, so without it each reference's would stay on top of the last one's."""
+        if self._prepared is not None:
+            self._prepared = None
+            return_freed_memory()
 
     def rendered(self, key: str) -> None:
         """One reference of ``key`` is rendered: its preparation goes with the last of them."""
@@ -228,11 +236,11 @@ class InProcess:
             return
         self._waiting.pop(key, None)
         if self._prepared is not None and self._prepared[0] == key:
-            self._prepared = None
+            self._let_go()
 
     def close(self) -> None:
         self._waiting.clear()
-        self._prepared = None
+        self._let_go()
 
 
 @dataclass

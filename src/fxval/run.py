@@ -845,7 +845,6 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     the error otherwise. ``engine`` (:func:`fxval.farm.open_engine`) is closed when the run ends, unless
     ``keep_engine`` (a caller that runs again on it, as ``fxval sweep --best``, closes it itself).
     """
-    from fxval.config import resolve_bounds
     from fxval.outdir import OutputFolder
 
     output = OutputFolder(out_dir, option=out_option, inputs=_input_files(specs, cache)) \
@@ -856,12 +855,7 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     runner = Runner(cache=cache, exr=exr, error_picture=exr, engine=engine, plots=out_dir is not None)
     scratch = None
     try:
-        t = time.perf_counter()
-        runner.check(specs)
-        bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, project=project,
-                                 command_line=threshold_options, approved=approved,
-                                 scene_digest=runner.geometry(s.scene).digest) for s in specs]
-        runner.stages["setup"] += time.perf_counter() - t
+        bounds = _set_up(runner, specs, project=project, command_line=threshold_options, approved=approved)
         env = environment()
         if getattr(engine, "remote", False):  # the farm's workers rendered the references, with their Mitsuba
             env.update(engine.environment())
@@ -888,6 +882,20 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
             keep_on_forced_exit(scratch)
+
+
+def _set_up(runner: Runner, specs: list[Case], **sources) -> list[list[Bound]]:
+    """Every case checked (its scene loaded, its programs compiled) and its bounds resolved from
+    ``sources`` (:func:`fxval.config.resolve_bounds`' project, command line, approvals), before anything
+    renders; timed as the run's set-up stage."""
+    from fxval.config import resolve_bounds
+
+    t = time.perf_counter()
+    runner.check(specs)
+    bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, scene_digest=runner.geometry(s.scene).digest,
+                             **sources) for s in specs]
+    runner.stages["setup"] += time.perf_counter() - t
+    return bounds
 
 
 def _readable_compare_to(compare_to: Path | None) -> tuple[Path | None, list[str]]:
