@@ -46,3 +46,28 @@ def test_a_reference_and_its_twin_share_one_preparation_and_render_as_each_alone
     # The last of them rendered, its preparation went: a later reference of the same scene prepares again.
     render_reference(counted, atrium, RES, spp=16, seed=2, cache=RenderCache(tmp_path / "later"), engine=engine)
     assert len(prepared) == 2
+
+
+def test_a_products_own_scene_renders_the_pinhole_view_and_aovs_as_a_scene_of_their_own_would():
+    """thinlens and ao render their pinhole image and AOVs in the scene they prepared (another sensor, the
+    AOV integrator) instead of loading one scene per image: the same images, one copy of the scene."""
+    from fxval.mitsuba_env import mitsuba
+    from fxval.mitsuba_scene import render_aovs, scene_dict, sensor_dict
+    from fxval.reference.direct import INTEGRATOR, register
+
+    mi = mitsuba()
+    register()
+    atrium = build_geometry(load_scene("atrium"))
+    integrator = {"type": INTEGRATOR, "shadows": True}
+    lens = mi.load_dict(scene_dict(atrium, RES, seed=0, integrator=integrator, thin_lens=True))
+    pinhole = mi.load_dict(sensor_dict(atrium, RES, seed=0))
+    own = mi.load_dict(scene_dict(atrium, RES, seed=0, integrator=integrator))
+    through = np.array(mi.render(lens, sensor=pinhole, spp=16, seed=3))
+    np.testing.assert_allclose(through, np.array(mi.render(own, spp=16, seed=3)), rtol=1e-6, atol=1e-9)
+    assert not np.allclose(through, np.array(mi.render(lens, spp=16, seed=3)))  # the lens view is another
+    shared = render_aovs(atrium, RES, spp=16, seed=3, scene=lens)
+    alone = render_aovs(atrium, RES, spp=16, seed=3)
+    assert set(shared) == set(alone)
+    for name, image in alone.items():
+        np.testing.assert_allclose(shared[name], image, rtol=1e-6, atol=1e-9, err_msg=name)
+    assert shared["coverage"].mean() > 0.5

@@ -74,7 +74,7 @@ def prepare(job: ReferenceJob):
     integrator = {"type": INTEGRATOR, "radius": float(job.params["radius"]), "ambient": ambient}
     scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, lights=False))
     # The pinhole AOVs converge fast: one render of 16 spp per reference, weighted like the passes.
-    aovs = OncePerReference(lambda seed: render_aovs(job.geometry, job.resolution, spp=16, seed=seed))
+    aovs = OncePerReference(lambda seed: render_aovs(job.geometry, job.resolution, spp=16, seed=seed, scene=scene))
 
     def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
         img = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)

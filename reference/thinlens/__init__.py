@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from fxval.mitsuba_env import mitsuba
-from fxval.mitsuba_scene import render_aovs, scene_dict
+from fxval.mitsuba_scene import render_aovs, scene_dict, sensor_dict
 from fxval.references import OncePerReference, ReferenceJob, ReferenceProduct
 
 
@@ -23,14 +23,16 @@ def prepare(job: ReferenceJob):
     mi = mitsuba()
     register()
     integrator = {"type": INTEGRATOR, "shadows": True}
-    lens = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, thin_lens=True))
-    pinhole = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator))
-    aovs = OncePerReference(lambda seed: render_aovs(job.geometry, job.resolution, spp=16, seed=seed))
+    # One scene for the three images: the pinhole view is the same scene through another sensor.
+    scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, thin_lens=True))
+    pinhole = mi.load_dict(sensor_dict(job.geometry, job.resolution, seed=0))
+    aovs = OncePerReference(lambda seed: render_aovs(job.geometry, job.resolution, spp=16, seed=seed, scene=scene))
 
     def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
-        out = {"color": np.array(mi.render(lens, spp=spp, seed=seed), dtype=np.float32)[..., :3],
+        out = {"color": np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)[..., :3],
                # The pinhole image converges much faster (footprint noise only): a quarter of the samples.
-               "pinhole": np.array(mi.render(pinhole, spp=max(4, spp // 4), seed=seed), dtype=np.float32)[..., :3]}
+               "pinhole": np.array(mi.render(scene, sensor=pinhole, spp=max(4, spp // 4), seed=seed),
+                                   dtype=np.float32)[..., :3]}
         out.update({"depth": aovs(seed)["depth"], "coverage": aovs(seed)["coverage"]})
         return out
 

@@ -410,13 +410,19 @@ def _pinhole_aovs(mi, dr):
     return PinholeAovs
 
 
-def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: int = 16, seed: int = 0) -> dict:
+def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: int = 16, seed: int = 0,
+                scene=None) -> dict:
     """Pinhole AOVs: view depth (metres along the camera's forward axis, what a rasterizer's view-space z
     holds; not Mitsuba's ``depth`` AOV, which is the ray distance), world shading normals, albedo, coverage.
 
     Each is a mean over the pixel's footprint; depth and normal are means over the part of the footprint
     that sees a surface (so a pixel half covered by a small object has that object's depth, not half of
     it); albedo is the footprint mean. Pixels that see no surface have coverage 0 and depth 0.
+
+    ``scene``: a Mitsuba scene of ``geometry`` (:func:`scene_dict`) already loaded, whatever its sensor,
+    lights and integrator, rendered with the AOV integrator through the pinhole camera; None: a scene is
+    loaded for them (on a large scene, seconds and a copy of every mesh and texture, which a product with
+    a scene of its own spares). The images are the same either way.
     """
     mi = mitsuba()
     register_integrator(AOV_INTEGRATOR, _pinhole_aovs)
@@ -425,8 +431,11 @@ def render_aovs(geometry: SceneGeometry, resolution: tuple[int, int], *, spp: in
     forward = forward / np.linalg.norm(forward)
     integrator = {"type": AOV_INTEGRATOR, "origin": [float(v) for v in cam.position],
                   "forward": [float(v) for v in forward]}
-    scene = mi.load_dict(scene_dict(geometry, resolution, seed=seed, integrator=integrator, lights=False))
-    img = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
+    if scene is None:
+        scene = mi.load_dict(scene_dict(geometry, resolution, seed=seed, integrator=integrator, lights=False))
+    pinhole = mi.load_dict(sensor_dict(geometry, resolution, seed=seed))  # its sampler's seed, as its own scene's
+    img = np.array(mi.render(scene, spp=spp, seed=seed, integrator=mi.load_dict(integrator), sensor=pinhole),
+                   dtype=np.float32)
     raw = img[..., -8:]
     coverage = raw[..., 7]
     inside = np.maximum(coverage, 1e-12)[..., None]
