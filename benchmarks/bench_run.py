@@ -2,10 +2,12 @@
 640x360, draft; `--effects all` for every effect, the default run): cold cache, then warm.
 
 Each run is a fresh `fxval run` process; stage times come from its results.json (`stages_s`), the whole
-wall time and the run's peak resident memory from this script. Targets on a 2-core machine: cold <= 60 s,
-warm <= 10 s, and at most 1.5 GB peak RSS for any run. Then the report's size by kind of file (the
-viewer's data, EXRs, PNGs, the rest), against 30 MB for the default run's 73 cases at 640x360 scaled to
-the cases and resolution run.
+wall time, the CPU seconds (user + system, of the process and the workers it waited for) and the run's
+peak resident memory from this script. Targets on a 2-core machine: cold <= 60 s, warm <= 10 s, and at
+most 1.5 GB peak RSS for any run; for the default run (`--effects all`) cold CPU seconds at most 0.7 of
+the 814 measured when the target was set. Then the report's size by kind of file (the viewer's data,
+EXRs, PNGs, the rest), against 30 MB for the default run's 73 cases at 640x360 scaled to the cases and
+resolution run. With `--effects all` at 640x360 the table is written to docs/performance.md (its section).
 
     .venv/bin/python benchmarks/bench_run.py [--repeat N] [--effects all] [--res WxH] [--exr]
 """
@@ -22,7 +24,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_materials import write_section
+
 TARGETS = {"cold": 60.0, "warm": 10.0}
+DEFAULT_RUN_CPU_TARGET_S = 0.7 * 814  # the default run's cold CPU seconds: 0.7 of those measured when set
+STAGES = ("setup", "reference", "realtime", "metrics", "plots", "report")
 PEAK_TARGET_GB = 1.5  # peak RSS of any one run, `--effects all` (the default run's 73 cases) included
 REPORT_BYTES_PER_CASE_PIXEL = 30e6 / 73 / (640 * 360)  # the default run's report: 30 MB for 73 cases
 KINDS = (("viewer data", (".view.js",)), ("EXR", (".exr",)), ("PNG", (".png",)))
@@ -55,7 +61,8 @@ def one_run(cache: Path, out: Path, effects: str, options: list[str]) -> dict:
             err.seek(0)
             sys.exit(f"fxval run failed ({proc.returncode}): {err.read().strip()}")
     stages = json.loads((out / "results.json").read_text())["stages_s"]
-    return {"wall": wall, "peak_gb": usage.ru_maxrss * 1024 / 1e9, **stages}  # ru_maxrss: KiB on Linux
+    return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime, "peak_gb": usage.ru_maxrss * 1024 / 1e9,
+            **{k: stages.get(k, float("nan")) for k in STAGES}}  # ru_maxrss: KiB on Linux
 
 
 def main() -> int:
@@ -75,26 +82,34 @@ def main() -> int:
             rows["warm"].append(one_run(cache, Path(tmp) / "warm", args.effects, options))
             sizes = report_sizes(Path(tmp) / "warm")
             cases = len(json.loads((Path(tmp) / "warm" / "results.json").read_text())["cases"])
-    print(f"effects: {args.effects}")
-    print(f"{'run':<6}{'wall s':>9}{'peak GB':>9}{'reference':>11}{'realtime':>10}{'metrics':>9}{'report':>8}"
-          f"   target (peak RSS <= {PEAK_TARGET_GB} GB)")
+    default_run = args.effects == "all" and args.res == "640x360" and not args.exr
+    lines = [f"effects: {args.effects}, {cases} cases, {args.res}{' --exr' if args.exr else ''}",
+             f"{'run':<6}{'wall s':>8}{'CPU s':>8}{'peak GB':>9}" + "".join(f"{k:>10}" for k in STAGES)
+             + f"   targets (peak RSS <= {PEAK_TARGET_GB} GB)"]
     ok = True
     for name, runs in rows.items():
         med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
         met = med["wall"] <= TARGETS[name]
         small = max(r["peak_gb"] for r in runs) <= PEAK_TARGET_GB
         ok &= met and small
-        print(f"{name:<6}{med['wall']:>9.1f}{med['peak_gb']:>9.2f}{med['reference']:>11.1f}{med['realtime']:>10.1f}"
-              f"{med['metrics']:>9.1f}{med['report']:>8.1f}   <= {TARGETS[name]:.0f} s {'ok' if met else 'MISSED'}, "
-              f"memory {'ok' if small else 'MISSED'}")
+        lines.append(f"{name:<6}{med['wall']:>8.1f}{med['cpu']:>8.1f}{med['peak_gb']:>9.2f}"
+                     + "".join(f"{med[k]:>10.1f}" for k in STAGES)
+                     + f"   <= {TARGETS[name]:.0f} s {'ok' if met else 'MISSED'}, memory {'ok' if small else 'MISSED'}")
+    if default_run:
+        cpu = statistics.median(r["cpu"] for r in rows["cold"])
+        lines.append(f"cold CPU seconds <= {DEFAULT_RUN_CPU_TARGET_S:.0f} (0.7 of 814): "
+                     f"{'ok' if cpu <= DEFAULT_RUN_CPU_TARGET_S else 'MISSED'}")
     width, height = (int(v) for v in args.res.split("x"))
     bound = REPORT_BYTES_PER_CASE_PIXEL * cases * width * height
-    print(f"report of {cases} cases at {args.res}{' --exr' if args.exr else ''}: "
-          + ", ".join(f"{kind} {size / 1e6:.2f} MB" for kind, size in sizes.items()))
+    lines.append("report: " + ", ".join(f"{kind} {size / 1e6:.2f} MB" for kind, size in sizes.items()))
     if not args.exr:  # the obtained images' files are asked for: no bound
         ok &= sizes["total"] <= bound
-        print(f"report size <= {bound / 1e6:.2f} MB (30 MB for 73 cases at 640x360) "
-              f"{'ok' if sizes['total'] <= bound else 'MISSED'}")
+        lines.append(f"report size <= {bound / 1e6:.2f} MB (30 MB for 73 cases at 640x360) "
+                     f"{'ok' if sizes['total'] <= bound else 'MISSED'}")
+    print("\n".join(lines))
+    if default_run:
+        write_section("run", "the default run (every effect on its default scenes, 640x360 draft), each run a "
+                      "fresh process, cold (empty render cache) then warm", lines)
     return 0 if ok else 1
 
 

@@ -7,7 +7,9 @@ foliage), written once under the render cache folder (``generated/``, by its par
    times them,
 
 each in a process of its own with an empty render cache: wall seconds and the process's peak resident set
-size (its rusage). A third pass, in this process, profiles where the memory goes: the baked scene's texture
+size (its rusage); then 3. every effect that applies (``fxval run --scene``, draft) at 640x360 and at 320x180,
+cold, with this checkout only, against their targets (640x360: at most 6 minutes and 3 GB; 320x180: at
+most 2 minutes). ``--no-all-effects`` leaves step 3 out. A third pass, in this process, profiles where the memory goes: the baked scene's texture
 and geometry bytes, and the resident memory added by the GL textures and by Mitsuba's BSDFs of every
 material. ``--baseline DIR`` runs steps 1 and 2 also with the fxval of another checkout (its ``src`` on
 PYTHONPATH, its ``realtime`` and ``reference`` folders as fxval's), side by side. Prints the table and writes it to docs/performance.md (its own
@@ -35,6 +37,7 @@ from common import print_renderers
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 SCENE_TARGET_S, SCENE_TARGET_BYTES = 10.0, 1.5e9
+ALL_EFFECTS_TARGETS = {"640x360": (360.0, 3e9), "320x180": (120.0, None)}  # (wall s, peak RSS bytes or None)
 
 
 def stage(args: list[str], code: Path | None, cache: Path) -> tuple[float, int, dict]:
@@ -63,6 +66,21 @@ def stage(args: list[str], code: Path | None, cache: Path) -> tuple[float, int, 
         results = Path(args[args.index("--out") + 1]) / "results.json"
         stages = json.loads(results.read_text()).get("stages_s", {}) if results.exists() else {}
     return wall, peak, stages
+
+
+def all_effects(toml: Path, tmp: Path) -> list[str]:
+    """Every applicable effect on the scene at each resolution of :data:`ALL_EFFECTS_TARGETS`, cold: wall,
+    peak RSS and stage seconds against the targets."""
+    lines = [f"every applicable effect, draft, cold  {'wall s':>8}{'peak GB':>9}   stages s"]
+    for res, (wall_target, bytes_target) in ALL_EFFECTS_TARGETS.items():
+        wall, peak, stages = stage(["run", "--quiet", "--scene", str(toml), "--res", res, "--quality", "draft",
+                                    "--out", str(tmp / f"all_{res}")], None, tmp / f"cache_all_{res}")
+        met = wall <= wall_target and (bytes_target is None or peak <= bytes_target)
+        target = f"<= {wall_target / 60:g} min" + (f", <= {bytes_target / 1e9:g} GB" if bytes_target else "")
+        lines.append(f"  {res:<35}{wall:>8.1f}{peak / 1e9:>9.2f}   "
+                     + ", ".join(f"{k} {v:.1f}" for k, v in stages.items())
+                     + f"   target {target}: {'met' if met else 'MISSED'}")
+    return lines
 
 
 def profile(toml: Path) -> list[str]:
@@ -113,6 +131,8 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--baseline", type=Path, help="another checkout whose fxval runs the same steps, side by side")
     p.add_argument("--sections", type=int, default=1600, help="sections per column (1600: about 265k triangles)")
+    p.add_argument("--no-all-effects", dest="all_effects", action="store_false",
+                   help="leave out the runs of every applicable effect")
     args = p.parse_args()
     print_renderers()
     with tempfile.TemporaryDirectory() as tmp:
@@ -135,6 +155,8 @@ def main() -> int:
             lines.append(f"{label:<15}{scene_s:>9.1f}{scene_rss / 1e9:>10.2f}{run_s:>11.1f}"
                          f"{stages.get('realtime', float('nan')):>12.1f}{stages.get('reference', float('nan')):>13.1f}"
                          f"{run_rss / 1e9:>12.2f}")
+        if args.all_effects:
+            lines += all_effects(toml, tmp)
         lines += profile(toml)
     (scene_s, scene_rss, _), _ = rows["this checkout"]
     met = scene_s <= SCENE_TARGET_S and scene_rss <= SCENE_TARGET_BYTES
