@@ -373,6 +373,8 @@ class DaskFarm:
         options = {"resources": {"GPU": 1}} if self.chosen.startswith("cuda") else {}
         options.update(self._only([a for a, p in self.probes.items() if p.variant == self.chosen]))
         futures = [self.client.submit(render_chunk, t, scene, key=t.key(), **options) for t in tasks]
+        if progress is not None:
+            progress(0, request.spp)  # its clock starts: the farm's workers take it now
         return FarmRendering(request, futures, self.chosen, _progress_of(futures, request.spp, progress))
 
     @property

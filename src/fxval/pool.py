@@ -108,6 +108,7 @@ class JobPool:
             self._scenes[geometry.digest] = pickle.dumps(geometry, protocol=pickle.HIGHEST_PROTOCOL)
         future = self._submit(_render_passes, chunk_tasks(request, self.variant()), self._scenes[geometry.digest])
         if progress is not None:
+            progress(0, request.spp)  # its clock starts: the worker takes it now
             future.add_done_callback(lambda f: f.cancelled() or f.exception() or progress(request.spp, request.spp))
         return PooledRendering(future, request.spp, self.variant())
 

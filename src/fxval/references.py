@@ -253,6 +253,8 @@ class _RenderHere:
     def wait(self) -> tuple[dict[str, np.ndarray], float]:
         req = self.request
         start = time.perf_counter()
+        if self.progress:
+            self.progress(0, req.spp)  # its clock starts: started with its twin, it renders only now
         try:
             render_pass = self.engine.render_pass_of(req, self.key)
             images = _accumulate(req.product, render_pass, req.spp, req.seed, self.progress)

@@ -132,12 +132,18 @@ class Progress:
             self._progress.__exit__(*exc)
 
     def task(self, description: str, total: int):
+        """What a task reports ``(done, total)`` to. Its clock starts at its first report, not when it is
+        made: a reference made beside its twin renders after it (an engine reports 0 done as it begins)."""
         if self._progress is not None:
-            task_id = self._progress.add_task(description, total=total)
-            return lambda done, total_: self._progress.update(task_id, completed=done, total=total_)
+            task_id = self._progress.add_task(description, total=total, start=False)
+
+            def report(done, total_) -> None:
+                self._progress.start_task(task_id)  # once: a started task keeps its start
+                self._progress.update(task_id, completed=done, total=total_)
+            return report
         if self._console is None:
             return lambda done, total_: None
-        return _LoggedTask(self._console, description, time.perf_counter())
+        return _LoggedTask(self._console, description)
 
 
 @dataclass
@@ -146,10 +152,12 @@ class _LoggedTask:
 
     console: object
     description: str
-    started: float
+    started: float | None = None
     finished: bool = False
 
     def __call__(self, done, total) -> None:
+        if self.started is None:
+            self.started = time.perf_counter()
         if not self.finished and total and done >= total:
             self.finished = True
             self.console.print(f"done: {self.description} ({done}/{total}, "
@@ -495,6 +503,7 @@ class Runner:
     def _realtime(self, work: "CaseWork", progress: Progress) -> None:
         spec = work.spec
         work.report_realtime = progress.task(f"realtime {work.where} / {spec.scene}", 1)
+        work.report_realtime(0, 1)
         t = time.perf_counter()
         later = self.realtime_later(work.eff, work.variant, work.params, spec, work.geometry, work.ref)
         self.stages["realtime"] += time.perf_counter() - t
