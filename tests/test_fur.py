@@ -411,6 +411,27 @@ def test_hair_bsdf_option_changes_shading_not_coverage(tmp_path):
     assert np.all(np.isfinite(renders["hair"]["color"]))
 
 
+@pytest.mark.parametrize("variant_name", ["seed", "shells_fins"])
+def test_a_fur_frame_carries_the_coverage_a_coverage_only_pass_draws(variant_name):
+    """The lit frame's alpha blends as transmittance, so the realtime output's coverage needs no pass of its
+    own: it is, to the bit, what the unlit coverage-only pass draws (fins too)."""
+    from fxval.effects import RealtimeRequest
+    from fxval.gl import session
+    from fxval.realtime.fur import EFFECT, renderer_of
+
+    geometry = _geometry("torus")
+    variant = EFFECT.variant(variant_name)
+    params = variant.resolve_params(None, where="fur")
+    request = RealtimeRequest(geometry, (96, 54), variant, params, "end_to_end", (0, 1), session=session())
+    options = EFFECT.options_of(variant)
+    lit, _ = renderer_of(request).render(variant, params, (0, 1), options=options)
+    alone, _ = renderer_of(request).render(variant, params, (0, 1), options=options, coverage_only=True)
+    np.testing.assert_array_equal(lit[..., 3], alone[..., 3])
+    assert 0.05 < float(np.mean(1.0 - alone[..., 3])) < 0.95  # fur and background both in view
+    out = EFFECT.render(request)
+    np.testing.assert_array_equal(out.extras["coverage"], 1.0 - alone[..., 3])
+
+
 # ---- fins on any mesh ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("scene", ["torus", "fur_cube", "fur_tetra"])

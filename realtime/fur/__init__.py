@@ -264,8 +264,8 @@ class FurRenderer(Owned):
         return self._draws[key]
 
     def render(self, variant, params, frames, *, options: dict, coverage_only=False, skin_only=False):
-        """(supersampled-down RGBA, pass ms) of the fur; ``coverage_only``: alpha = the fur's transmittance;
-        ``skin_only``: the skin pass alone (for its mask)."""
+        """(supersampled-down RGBA, pass ms) of the fur: RGB its radiance, A its transmittance (1 - coverage);
+        ``coverage_only``: the transmittance alone, unlit; ``skin_only``: the skin pass alone (for its mask)."""
         ctx = self.ctx
         prog = self.session.program(SHELL_PASS, variant)
         fin_prog = self.session.program(FIN_PASS, variant) if options["fins"] else None
@@ -297,8 +297,10 @@ class FurRenderer(Owned):
         def shells():
             ctx.enable(ctx.BLEND)
             ctx.depth_mask = False
+            # Alpha blends as transmittance, dst *= 1 - alpha, in the lit frame too: its alpha is the coverage
+            # a coverage-only pass draws, so that one frame gives both.
             ctx.blend_func = ((ctx.ZERO, ctx.ONE_MINUS_SRC_ALPHA) if coverage_only
-                              else (ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA))
+                              else (ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA, ctx.ZERO, ctx.ONE_MINUS_SRC_ALPHA))
             set_uniforms(prog, {"is_skin": False})
             for k in range(1, n + 1):
                 set_uniforms(prog, {"shell_height": length * k / n})
@@ -344,9 +346,8 @@ def renderer_of(request: RealtimeRequest) -> FurRenderer:
 def render(request: RealtimeRequest) -> RealtimeOutput:
     r = renderer_of(request)
     image, timings = r.render(request.variant, request.params, request.frames, options=request.options)
-    cov, _ = r.render(request.variant, request.params, (0, 1), options=request.options, coverage_only=True)
     return RealtimeOutput(image=np.ascontiguousarray(image[..., :3]), timings_ms=timings,
-                          extras={"coverage": np.ascontiguousarray(1.0 - cov[..., 3])})
+                          extras={"coverage": np.ascontiguousarray(1.0 - image[..., 3])})
 
 
 def _silhouette_band(reference_coverage: np.ndarray, skin: np.ndarray, width: int = 10) -> np.ndarray:
