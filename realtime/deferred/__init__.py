@@ -725,18 +725,23 @@ class DeferredRenderer(Owned):
 
     def object_ids(self) -> np.ndarray:
         """Object id of every supersample (H*s, W*s), 0 where no surface; row 0 at the top."""
-        data = np.frombuffer(self.g_textures[0].read(), dtype="f4").reshape(self.ss_size[1], self.ss_size[0], 4)
-        return flip_rows(np.rint(data[..., 3]).astype(np.int32))
+        return np.rint(self.read_target(self.g_textures[0])[..., 3]).astype(np.int32)
+
+    def read_target(self, texture) -> np.ndarray:
+        """A supersampled float RGBA target read back, row 0 at the top: read straight into its array and
+        turned by a view (each target is 4 x 4 bytes a sub-sample: 59 MB at 640x360, 4x4)."""
+        data = np.empty((self.ss_size[1], self.ss_size[0], 4), dtype=np.float32)
+        texture.read_into(data)
+        return data[::-1]
 
     def gbuffer(self) -> dict[str, np.ndarray]:
         """The supersampled G-buffer read back (row 0 at the top)."""
-        h, w = self.ss_size[1], self.ss_size[0]
-        read = [flip_rows(np.frombuffer(t.read(), dtype="f4").reshape(h, w, 4)) for t in self.g_textures]
+        read = [self.read_target(t) for t in self.g_textures]
         # The normal target's length is the normal map's footprint coherence (gbuffer_mr.frag), 1 elsewhere;
-        # 0 where no surface.
+        # 0 where no surface. The normal is made unit length in place.
         stored = read[1][..., :3]
         length = np.sqrt(np.sum(stored * stored, axis=-1, dtype=np.float32))
-        normal = stored / np.where(length > 0, length, np.float32(1.0))[..., None]
+        normal = np.divide(stored, np.where(length > 0, length, np.float32(1.0))[..., None], out=stored)
         out = {"albedo": read[0][..., :3], "normal": normal, "normal_coherence": length, "depth": read[1][..., 3],
                "position": read[2][..., :3], "ids": np.rint(read[0][..., 3]).astype(np.int32),
                # Blinn-Phong: (ks, 0) and the exponent; metallic-roughness: (base colour, 1 + metallic) and
@@ -1019,8 +1024,7 @@ def _lit_frame(session, geometry, resolution, frames):
                               frame=LIT_LIGHTING)
     s = r.supersample
     centre = (slice(s // 2, None, s), slice(s // 2, None, s))
-    depth_ss = np.frombuffer(r.normal_depth_texture.read(), dtype="f4").reshape(r.ss_size[1], r.ss_size[0], 4)[..., 3]
-    depth = flip_rows(depth_ss)[centre]
+    depth = r.read_target(r.normal_depth_texture)[..., 3][centre]
     depth = np.where(r.object_ids()[centre] > 0, depth, 0.0).astype(np.float32)
     return {"color": image, "depth": depth}, timings
 
