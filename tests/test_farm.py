@@ -65,9 +65,10 @@ def test_a_farm_render_equals_the_local_one(farm, atrium, tmp_path):
         local = render_reference(prod, atrium, RES, spp=spp, seed=seed, cache=RenderCache(tmp_path / "here"))
         assert not remote.cached and remote.variant == local.variant == farm.chosen
         assert_same_render(remote.images, local.images)
-        # A progress report per pass as it completes, up to all of the samples.
+        # Its start (0 done: the progress line's clock starts as the workers take it), then a report per pass
+        # as it completes, up to all of the samples.
         assert [d for d, _ in reported] == sorted(d for d, _ in reported) and reported[-1] == (spp, spp)
-        assert len(reported) == spp // prod.pass_spp
+        assert reported[0] == (0, spp) and len(reported) == 1 + spp // prod.pass_spp
 
 
 def test_each_pass_carries_its_workers_variant_probe(farm, atrium):
