@@ -432,6 +432,30 @@ def test_a_fur_frame_carries_the_coverage_a_coverage_only_pass_draws(variant_nam
     np.testing.assert_array_equal(out.extras["coverage"], 1.0 - alone[..., 3])
 
 
+def test_the_shells_write_depth_where_they_draw_a_strand():
+    """The shells write depth (the renderer relies on it: a shell's far crossing behind nearer strands is hidden,
+    not blended over them): beyond the skin's silhouette, where only strands are drawn, the depth buffer holds
+    them; where no strand is drawn it stays clear."""
+    from fxval.effects import RealtimeRequest
+    from fxval.gl import session
+    from fxval.realtime.fur import EFFECT, renderer_of
+
+    geometry = _geometry("torus")
+    variant = EFFECT.variant("shells")
+    params = variant.resolve_params(None, where="fur")
+    options = EFFECT.options_of(variant)
+    renderer = renderer_of(RealtimeRequest(geometry, (96, 54), variant, params, "end_to_end", (0, 1),
+                                           session=session()))
+    renderer.render(variant, params, (0, 1), options=options, skin_only=True)
+    skin_depth = renderer.read_depth_samples()
+    frame, _ = renderer.render(variant, params, (0, 1), options=options)
+    depth = renderer.read_depth_samples()
+    beyond_skin = skin_depth >= 1.0
+    assert np.count_nonzero(beyond_skin & (depth < 1.0)) > 100  # strands beyond the silhouette
+    assert np.all(depth[beyond_skin & (depth < 1.0)] > 0.0)
+    assert np.any(beyond_skin & (depth >= 1.0))  # the background stays clear
+    assert np.all(depth <= skin_depth)
+
 # ---- fins on any mesh ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("scene", ["torus", "fur_cube", "fur_tetra"])

@@ -296,7 +296,8 @@ class FurRenderer(Owned):
 
         def shells():
             ctx.enable(ctx.BLEND)
-            ctx.depth_mask = False
+            # Shells and fins write depth: where a ray crosses a shell twice, its far crossing behind the
+            # strands of the inner shells drawn before it is hidden, not blended over that nearer fur.
             # Alpha blends as transmittance, dst *= 1 - alpha, in the lit frame too: its alpha is the coverage
             # a coverage-only pass draws, so that one frame gives both.
             ctx.blend_func = ((ctx.ZERO, ctx.ONE_MINUS_SRC_ALPHA) if coverage_only
@@ -311,7 +312,6 @@ class FurRenderer(Owned):
             fin_vao.render()
 
         def done():
-            ctx.depth_mask = True
             ctx.disable(ctx.BLEND)
 
         passes = [(None, target), ("skin", skin)]
@@ -328,6 +328,10 @@ class FurRenderer(Owned):
         dtype = "f4"
         ss = np.frombuffer(texture.read(), dtype=dtype).reshape(self.size[1], self.size[0], components)[::-1]
         return ss.reshape(h, SUPERSAMPLE, w, SUPERSAMPLE, components).mean(axis=(1, 3))
+
+    def read_depth_samples(self) -> np.ndarray:
+        """The last frame's depth buffer at its supersampled size (row 0 at the top)."""
+        return np.frombuffer(self.depth.read(), dtype="f4").reshape(self.size[1], self.size[0])[::-1]
 
     def skin_mask(self, variant, params, options) -> np.ndarray:
         """Pixels where the bare skin (no fur) covers any of the footprint."""
