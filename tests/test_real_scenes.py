@@ -438,10 +438,10 @@ def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
     assert [c["status"] for c in written] == [c.status for c in result.cases]
 
     approved = ApprovedFile(tmp_path / "baselines")  # approved on the courtyard: judged from now on
-    digest = build_geometry(load_scene(str(COURTYARD)), cache=cache).digest
+    geometry = build_geometry(load_scene(str(COURTYARD)), cache=cache)
     for spec, c in zip(cases, result.cases):
         if c.status == "unjudged":
-            approved.record(spec, "courtyard", digest, c)
+            approved.record(spec, geometry, c)
     approved.save()
     again = run(cases, None, cache=cache, quiet=True, approved=ApprovedFile(tmp_path / "baselines"))
     assert again.passed, [(c.case_id, c.status, c.failures) for c in again.cases if c.status != "pass"]

@@ -225,4 +225,6 @@ EFFECT = Effect.declared(HERE, VARIANTS, render, reference_params={"radius": RAD
     "isolated": {name: FromReference(name) for name in ("normal", "depth", "coverage", "albedo")},
     # ...or the rasterized G-buffer, one sample per pixel.
     "end_to_end": {"normal_depth": FromRealtime(GBUFFER, "normal_depth"), "albedo": FromRealtime(GBUFFER, "albedo")},
-}, frames=lambda options: (AO_PASS,), figures=figures)
+}, frames=lambda options: (AO_PASS,), figures=figures,
+    # On the reference's AOVs the pass reads the camera (its rays) and the ambient radiance (the ambient image).
+    scene_reads={"isolated": ("camera", "ambient")})

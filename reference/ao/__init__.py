@@ -93,4 +93,5 @@ REFERENCE = ReferenceProduct(
     defaults={"radius": 1.0},
     spp={"draft": 128, "final": 512},
     pass_spp=64,
+    scene_reads=("camera", "ambient", "materials", "meshes"),  # rendered without the scene's lights
 )

@@ -4,9 +4,13 @@
 case, its metrics and figures with their noise floors in ``approved-metrics.json`` in the baselines
 folder (``--baselines DIR``, else ``[tool.fxval] baselines``, else ``./baselines``): a small JSON file,
 sorted and indented so that it diffs well, which the user commits. A case is keyed by effect, variant,
-parameters (those given on top of the variant's defaults), scene (name and geometry digest), mode,
-resolution, quality and the GL renderer class (the renderer's name without its version in brackets,
-e.g. ``llvmpipe``): a case on another scene, renderer or resolution has no baseline until approved.
+parameters (those given on top of the variant's defaults), scene (its name, and the digest of the parts
+of it the case reads: :func:`case_scene_digest`), mode, resolution, quality and the GL renderer class (the
+renderer's name without its version in brackets, e.g. ``llvmpipe``): a case on another scene, renderer or
+resolution has no baseline until approved. An edit of the scene that the case cannot see (a light, for
+ambient occlusion on the reference's inputs; the description, for any case) keeps its approval; one that it
+can see leaves the case without one, and :meth:`ApprovedFile.note` names the leaves of the scene that
+changed since it was approved (the file keeps each approved scene's leaf digests, ``scenes``).
 
 Later runs judge each approved value ``a`` by a regression bound (kind "regression", source
 "approved file") with the tolerance::
@@ -32,6 +36,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from fxval.errors import InputError
+from fxval.scene.parts import changed_leaves, part_digests, read_digest
 
 FILE_NAME = "approved-metrics.json"
 FORMAT = 1
@@ -51,10 +56,27 @@ def current_renderer_class() -> str:
 
 
 def case_key(case, scene_name: str, scene_digest: str, gl_class: str) -> str:
-    w, h = case.resolution
-    params = ",".join(f"{k}={v:g}" for k, v in case.params) or "defaults"
-    return (f"{case.effect}/{case.variant}/{params}/{scene_name}@{str(scene_digest)[:16]}/{case.mode}/"
-            f"{w}x{h}/{case.quality}/{gl_class}")
+    """The key of ``case``'s approval; ``scene_digest``: :func:`case_scene_digest`."""
+    return _key(case.effect, case.variant, case.params, f"{scene_name}@{str(scene_digest)[:16]}", case.mode,
+                case.resolution, case.quality, gl_class)
+
+
+def _key(effect, variant, params, scene, mode, resolution, quality, gl_class) -> str:
+    w, h = resolution
+    given = ",".join(f"{k}={v:g}" for k, v in params) or "defaults"
+    return f"{effect}/{variant}/{given}/{scene}/{mode}/{w}x{h}/{quality}/{gl_class}"
+
+
+def case_scene_reads(case) -> tuple[str, ...]:
+    """The parts of the scene ``case``'s images depend on (:meth:`fxval.effects.Effect.reads_of_scene`)."""
+    from fxval.effects import effect
+
+    return effect(case.effect).reads_of_scene(case.mode)
+
+
+def case_scene_digest(case, geometry) -> str:
+    """The digest of what ``case`` reads of ``geometry``'s scene (:mod:`fxval.scene.parts`)."""
+    return read_digest(part_digests(geometry), case_scene_reads(case))
 
 
 def tolerance(metric: str, approved: float, noise: float | None) -> float:
@@ -74,14 +96,15 @@ class ApprovedFile:
         self.option = option  # what names the folder in a message
         self.path = self.folder / FILE_NAME
         self.cases: dict[str, dict] = {}
+        self.scenes: dict[str, dict] = {}  # geometry digest -> leaf digests of an approved scene
         self._gl_class: str | None = None
         if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
             raise InputError(f"{self.option} {self.folder}: {FILE_NAME} is a link or not a file, so not a file of "
                              "approved metrics fxval wrote; move it away or give another folder")
         if self.path.exists():
-            self.cases = self._read()
+            self.cases, self.scenes = self._read()
 
-    def _read(self) -> dict:
+    def _read(self) -> tuple[dict, dict]:
         try:
             doc = json.loads(self.path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as err:
@@ -90,27 +113,34 @@ class ApprovedFile:
         if not (isinstance(doc, dict) and doc.get("format") == FORMAT and isinstance(doc.get("cases"), dict)):
             raise InputError(f"{self.option} {self.folder}: {FILE_NAME} is not a file of approved metrics fxval "
                              f"wrote (format {FORMAT}); move it away or give another folder")
-        return doc["cases"]
+        scenes = doc.get("scenes", {})
+        if not isinstance(scenes, dict):
+            raise InputError(f"{self.option} {self.folder}: {FILE_NAME}: 'scenes' is not a table of scenes; "
+                             "move the file away or give another folder")
+        return doc["cases"], scenes
 
     def gl_class(self) -> str:
         if self._gl_class is None:
             self._gl_class = current_renderer_class()
         return self._gl_class
 
-    def entry(self, case, scene_name: str, scene_digest: str) -> dict | None:
-        return self.cases.get(case_key(case, scene_name, scene_digest, self.gl_class()))
+    def entry(self, case, geometry) -> dict | None:
+        """``case``'s approval on ``geometry`` (its scene as the run baked it), or None."""
+        return self.cases.get(self.key(case, geometry))
 
-    def bounds(self, case, scene_digest: str | None, scene_name: str | None = None) -> list:
-        """The regression bounds of ``case``'s approved baseline; none when it has none."""
+    def key(self, case, geometry) -> str:
+        return case_key(case, geometry.scene.name, case_scene_digest(case, geometry), self.gl_class())
+
+    def bounds(self, case, geometry) -> list:
+        """The regression bounds of ``case``'s approved baseline on ``geometry``; none when it has none."""
         from fxval.judge import Bound
 
-        if not self.cases or scene_digest is None:
+        if not self.cases or geometry is None:
             return []
-        name = scene_name if scene_name is not None else _scene_name(case)
-        entry = self.entry(case, name, scene_digest)
+        entry = self.entry(case, geometry)
         if entry is None:
             return []
-        where = f"{self.path} [{case_key(case, name, scene_digest, self.gl_class())}]"
+        where = f"{self.path} [{self.key(case, geometry)}]"
         out = []
         for metric, kind in JUDGED.items():
             rec = entry.get("metrics", {}).get(metric)
@@ -128,16 +158,47 @@ class ApprovedFile:
                     Bound(f"max_figures.{figure}", float(a) + tol, source="approved file", where=where, approved=a)]
         return out
 
-    def record(self, case, scene_name: str, scene_digest: str, result) -> str:
-        """Approve ``result`` (a computed CaseResult of ``case``); returns its key. Written by :meth:`save`."""
+    def note(self, case, geometry) -> str | None:
+        """Why ``case`` has no approval on ``geometry`` although one of it exists: it was approved on
+        another version of the scene, and which leaves of the parts it reads changed since; None where it
+        has an approval, or none on any version of its scene."""
+        if not self.cases or geometry is None or self.entry(case, geometry) is not None:
+            return None
+        name = geometry.scene.name
+        identity = _key(case.effect, case.variant, sorted((str(k), float(v)) for k, v in case.params), name,
+                        case.mode, case.resolution, case.quality, self.gl_class())
+        earlier = [e for e in self.cases.values() if _entry_identity(e) == identity]
+        if not earlier:
+            return None
+        last = max(earlier, key=lambda e: str(e.get("approved_at", "")))
+        before = self.scenes.get(str(last.get("scene_digest")))
+        again = (f"approve it again to judge it (fxval approve --metrics {case.effect} {case.variant} "
+                 f"--scene {case.scene})")
+        if before is None:
+            return (f"approved on another version of scene '{name}' ({self.path} does not say what it was); "
+                    f"{again}")
+        reads = case_scene_reads(case)
+        changed = changed_leaves(before, part_digests(geometry), reads)
+        if not changed:
+            return (f"approved on scene '{name}' when the case read other parts of it "
+                    f"({', '.join(last.get('scene_reads') or ['?'])}; now {', '.join(reads)}); {again}")
+        shown = ", ".join(changed[:6]) + (f" and {len(changed) - 6} more" if len(changed) > 6 else "")
+        return (f"approved on an earlier version of scene '{name}': what this case reads of it changed "
+                f"({shown}) since {last.get('approved_at', '?')}; {again}")
+
+    def record(self, case, geometry, result) -> str:
+        """Approve ``result`` (a computed CaseResult of ``case`` on ``geometry``); returns its key. Written
+        by :meth:`save`."""
         from fxval import __version__
 
-        key = case_key(case, scene_name, scene_digest, self.gl_class())
+        key = self.key(case, geometry)
         w, h = case.resolution
+        self.scenes[geometry.digest] = dict(part_digests(geometry))
         self.cases[key] = {
             "effect": case.effect, "variant": case.variant, "params": dict(case.params),
-            "scene": scene_name, "scene_digest": scene_digest, "mode": case.mode, "resolution": [w, h],
-            "quality": case.quality, "gl_renderer_class": self.gl_class(),
+            "scene": geometry.scene.name, "scene_digest": geometry.digest,
+            "scene_reads": list(case_scene_reads(case)), "scene_reads_digest": case_scene_digest(case, geometry),
+            "mode": case.mode, "resolution": [w, h], "quality": case.quality, "gl_renderer_class": self.gl_class(),
             "metrics": {m: {"value": result.metrics.get(m), "noise_floor": result.noise_floor.get(m)}
                         for m in JUDGED},
             "figures": dict(sorted(result.figures.items())),
@@ -164,16 +225,22 @@ class ApprovedFile:
         if self.path.exists():
             self._read()  # still a file of fxval's: nothing of the user's is replaced
         self.folder.mkdir(parents=True, exist_ok=True)
+        kept = {str(e.get("scene_digest")) for e in self.cases.values()}
         doc = {"format": FORMAT, "about": "approved metrics of fxval cases (fxval approve --metrics); "
-               "see fxval.approved for the tolerance", "cases": self.cases}
+               "see fxval.approved for the tolerance", "cases": self.cases,
+               "scenes": {d: leaves for d, leaves in self.scenes.items() if d in kept}}
         atomic_write_bytes(self.path, (strict_json_dumps(doc, indent=2, sort_keys=True) + "\n").encode())
         return self.path
 
 
-def _scene_name(case) -> str:
-    from fxval.scene import load_scene
-
-    return load_scene(case.scene).name
+def _entry_identity(entry: dict) -> str | None:
+    """An approval's key without its scene digest (what a case approved on another scene version shares)."""
+    try:
+        params = sorted((str(k), float(v)) for k, v in (entry.get("params") or {}).items())
+        return _key(entry["effect"], entry["variant"], params, entry["scene"], entry["mode"],
+                    tuple(entry["resolution"]), entry["quality"], entry["gl_renderer_class"])
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def folder_for(option: str | None, project) -> Path:

@@ -330,6 +330,9 @@ def _print_summary(console, result) -> None:
         elif c.status == "unjudged":
             console.print(f"[bold yellow]unjudged[/bold yellow]: no bounds apply to {escape(c.case_id)}: add "
                           "thresholds or approve a baseline (fxval approve --metrics)", soft_wrap=True)
+        if c.approval_note:
+            console.print(f"[yellow]approval not applied[/yellow]: {escape(c.case_id)}: {escape(c.approval_note)}",
+                          soft_wrap=True)
         for check in c.checks:
             if check.outcome == "improved":
                 console.print(f"[cyan]improved[/cyan]: {escape(c.case_id)}: {escape(check.line())}; re-approve "
@@ -542,7 +545,7 @@ def _approve_metrics(args, project) -> int:
             failed += 1
             continue
         geometry = build_geometry(load_scene(spec.scene))
-        print(f"approved {approved.record(spec, geometry.scene.name, geometry.digest, case)}")
+        print(f"approved {approved.record(spec, geometry, case)}")
     print(approved.save())
     return EXIT_FAILED if failed else 0
 

@@ -508,7 +508,7 @@ def _merge_keeping_accuracy(merged: dict, bound) -> None:
 
 def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
                    command_line: list[str] | tuple[str, ...] = (), marker: dict | None = None,
-                   strict_scenes: bool | None = None, approved=None, scene_digest: str | None = None) -> list:
+                   strict_scenes: bool | None = None, approved=None, geometry=None) -> list:
     """The bounds of one :class:`fxval.case.Case` on the scene named ``scene``, by name, later wins:
     effect default < approved file (``approved``) < project file < command line < marker.
 
@@ -519,7 +519,7 @@ def resolve_bounds(case, scene: str, *, project: ProjectConfig | None = None,
     from fxval.judge import Bound, bounds_from
 
     merged: dict = {}
-    for b in stock_bounds(case, scene) + (approved.bounds(case, scene_digest, scene) if approved else []):
+    for b in stock_bounds(case, scene) + (approved.bounds(case, geometry) if approved else []):
         _merge_keeping_accuracy(merged, b)
     strict = strict_scenes if strict_scenes is not None else marker is None
     if project is not None:

@@ -25,6 +25,7 @@ from fxval.errors import InputError
 from fxval.inputfiles import parse_toml
 from fxval.scene.geometry import SceneGeometry
 from fxval.scene.model import FLOAT32_MAX
+from fxval.scene.parts import PARTS
 
 QUALITIES = ("draft", "final")
 MODES = ("end_to_end", "isolated")
@@ -281,6 +282,17 @@ class Effect:
     # Embedded scenes the default run also validates the effect on, next to its default scene: the cases
     # where its technique is known to fail (the seed paper's own failure cases).
     failure_scenes: tuple[str, ...] = ()
+    # Per mode, the parts of the scene (fxval.scene.parts.PARTS) the realtime side reads itself, besides what
+    # it reads through the reference's images; a mode not named reads every part.
+    scene_reads: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    def reads_of_scene(self, mode: str) -> tuple[str, ...]:
+        """The parts of the scene a case of ``mode`` depends on: the realtime side's and its reference's."""
+        from fxval.references import product
+
+        own = self.scene_reads.get(mode, PARTS)
+        theirs = product(self.reference).scene_reads
+        return tuple(p for p in PARTS if p in own or p in theirs)
 
     @classmethod
     def declared(cls, folder: Path, variants: dict[str, Variant], compute, **code) -> "Effect":

@@ -129,6 +129,8 @@ def _testcase(case, report: Path | None) -> ET.Element:
         element.append(verdict)
     out = ET.SubElement(element, "system-out")
     lines = [f"case: {case.case_id}", f"status: {case.status}", f"reproduce: {case.command}"]
+    if case.approval_note:
+        lines.append(f"approval not applied: {case.approval_note}")
     if report is not None:
         lines.append(f"report: {report / 'index.html'}")
     out.text = _text("\n".join(lines))

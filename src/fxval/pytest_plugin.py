@@ -37,7 +37,8 @@ A test that approved something (``--fxval-approve``) and did not fail is reporte
 reason "approved": it checked nothing. Each case a test ran is also in the test's ``user_properties``
 (what ``record_property`` records, so pytest's ``--junitxml`` holds them as the testcase's properties):
 ``fxval.case``, ``fxval.status``, one ``fxval.failure`` per failing bound (metric, value, op, bound, noise
-floor), ``fxval.error`` and ``fxval.report``.
+floor), ``fxval.error``, ``fxval.approval_note`` (why an approval of the case did not apply: what changed
+of the scene it reads) and ``fxval.report``.
 
 With pytest-xdist (``pytest -n N --fxval-report DIR``) there is still one report: the controller stages
 the folder and each worker writes its cases' files into it (under names that start with the worker's id,
@@ -180,11 +181,11 @@ class FxvalSession:
         from fxval.judge import judge
 
         approved = self.approved()
-        self.approved_keys.append(approved.record(spec, geometry.scene.name, geometry.digest, result))
+        self.approved_keys.append(approved.record(spec, geometry, result))
         self.approvals += 1
         bounds = [b for b in result.bounds if b.source != "approved file"]
         bounds = {b.name: b for b in bounds}
-        bounds.update({b.name: b for b in approved.bounds(spec, geometry.digest, geometry.scene.name)})
+        bounds.update({b.name: b for b in approved.bounds(spec, geometry)})
         bounds = list(bounds.values())
         verdict = judge(result.metrics, result.figures, result.noise_floor, bounds,
                         not_measurable=result.not_measurable)
@@ -519,9 +520,11 @@ def _run_case(request, session, effect_name, variant, scene, *, mode, resolution
     bounds = resolve_bounds(spec, geometry.scene.name, project=session.project,
                             command_line=option(request.config, "fxval_thresholds") or [],
                             marker=_marker_bounds(request), approved=session.approved(),
-                            scene_digest=geometry.digest)
+                            geometry=geometry)
+    approval_note = session.approved().note(spec, geometry)
     with Progress(quiet=True) as progress:
         result = runner.run_case(spec, session.output_dir(), progress, bounds=bounds)
+    result.approval_note = approval_note
     if option(request.config, "fxval_approve") and result.status != "error":
         result = session.approve(spec, geometry, result)
         _approved_by(request)
@@ -547,6 +550,8 @@ def _record_properties(request, result, report: str | None) -> None:
     properties += [("fxval.failure", f"{c.line()} ({check_details(c)})") for c in result.checks if c.outcome == "fail"]
     if result.error:
         properties.append(("fxval.error", result.error))
+    if result.approval_note:
+        properties.append(("fxval.approval_note", result.approval_note))
     if report:
         properties.append(("fxval.report", str(Path(report).resolve() / "index.html")))
 

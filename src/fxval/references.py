@@ -26,6 +26,7 @@ from fxval.cache import RenderCache, content_key
 from fxval.errors import InputError
 from fxval.processes import return_freed_memory
 from fxval.scene.geometry import SceneGeometry
+from fxval.scene.parts import PARTS, part_digests, read_digest
 
 RenderPass = Callable[[int, int], dict[str, np.ndarray]]  # (seed, spp) -> images
 
@@ -46,6 +47,9 @@ class ReferenceProduct:
     defaults: dict = field(default_factory=dict)
     spp: dict = field(default_factory=lambda: {"draft": 32, "final": 256})
     pass_spp: int = 16  # samples per pass (progress granularity)
+    # The parts of the scene (fxval.scene.parts.PARTS) its images depend on; tests/test_scene_parts.py
+    # changes each part it leaves out and checks that no pixel changes.
+    scene_reads: tuple[str, ...] = PARTS
 
 
 @dataclass
@@ -83,11 +87,14 @@ def _source_digest(prod: ReferenceProduct) -> str:
 
 def _cache_key(prod: ReferenceProduct, geometry: SceneGeometry, resolution, spp: int, seed: int, params: dict,
                variant: str) -> str:
-    """Everything that determines the render (:mod:`fxval.provenance` for its code)."""
+    """Everything that determines the render (:mod:`fxval.provenance` for its code): of the scene, the parts
+    the product reads (an AO reference is not rendered again for a light that changed)."""
     from importlib import metadata
 
+    scene = geometry.digest if set(PARTS) <= set(prod.scene_reads) else \
+        read_digest(part_digests(geometry), prod.scene_reads)
     return content_key({
-        "product": prod.name, "scene": geometry.digest, "params": params, "resolution": list(resolution),
+        "product": prod.name, "scene": scene, "params": params, "resolution": list(resolution),
         "spp": spp, "seed": seed, "mitsuba": metadata.version("mitsuba"), "drjit": metadata.version("drjit"),
         "variant": variant, "code": _source_digest(prod),
     })

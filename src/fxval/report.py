@@ -301,6 +301,8 @@ def _summary_row(case: CaseResult, anchor: str, extra: str = "") -> str:
     notes = [f'<span class="error">{_esc(_error_line(case))}</span>'] if status == "ERROR" else []
     if status == "UNJUDGED":
         notes.append(f'<span class="warning">{_esc(UNJUDGED_NOTE)}</span>')
+    if case.approval_note:
+        notes.append(f'<span class="warning">{_esc(APPROVAL_NOTE + case.approval_note)}</span>')
     notes += [_esc(c.line()) for c in case.checks if c.outcome in ("improved", "not_measurable")]
     notes += [_esc(f) for f in (case.failures or [])]
     if noise_floor_too_high(case):
@@ -325,6 +327,7 @@ def _status(case: CaseResult) -> str:
 
 
 UNJUDGED_NOTE = "no bounds apply to this case: add thresholds or approve a baseline (fxval approve --metrics)"
+APPROVAL_NOTE = "its approval does not apply: "
 
 
 def _margin(check) -> str:
@@ -484,6 +487,8 @@ def _case_section(case: CaseResult, anchor: str, since: "Since | None" = None, s
         parts.append(f'<p class="case-error">{_esc(_error_line(case))}</p>')
     if status == "UNJUDGED":
         parts.append(f'<p class="warning">{_esc(UNJUDGED_NOTE)}</p>')
+    if case.approval_note:
+        parts.append(f'<p class="warning">{_esc(APPROVAL_NOTE + case.approval_note)}</p>')
     if case.failures:
         items = "".join(f"<li>{_esc(f)}</li>" for f in case.failures)
         parts.append(f'<ul class="failures">{items}</ul>')

@@ -48,6 +48,8 @@ images, a figure that could not be measured) is written as null::
             pixels, a figure that cannot be measured, an exception inside the case); its metrics, noise
             floor and figures are then empty or partial,
         "error": why the case could not be computed (one line), or null,
+        "approval_note": why an approval of the case does not apply (it was approved on another version
+            of its scene: the leaves of what the case reads that changed since), or null,
         "passed": bool, true exactly when status is "pass",
         "figures": {name: number},
         "not_measurable": {name: reason}: figures the effect could not measure on this case (their
@@ -137,6 +139,9 @@ class CaseResult:
     # The realtime products the case read, key -> fxval.effects.shared_product_entry (their passes' ms):
     # not written with the case, but once per run in results.json's "shared_passes".
     shared_passes: dict = field(default_factory=dict, repr=False)
+    # Why an approval of this case does not apply: it was approved on another version of its scene, and
+    # what the case reads of it changed (fxval.approved.ApprovedFile.note); None otherwise.
+    approval_note: str | None = None
 
     def __post_init__(self):
         from fxval.judge import Bound

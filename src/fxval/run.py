@@ -467,7 +467,7 @@ class Runner:
         from fxval.config import resolve_bounds
 
         geometry = self.geometry(spec.scene)
-        return resolve_bounds(spec, geometry.scene.name, scene_digest=geometry.digest)
+        return resolve_bounds(spec, geometry.scene.name, geometry=geometry)
 
     def _file_name(self, kind: str, readable: str, identity) -> str:
         """A safe file name (:func:`fxval.names.safe_filename`) for ``readable``, unique in this runner's output.
@@ -865,6 +865,8 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
     scratch = None
     try:
         bounds = _set_up(runner, specs, project=project, command_line=threshold_options, approved=approved)
+        approval_notes = [approved.note(s, runner.geometry(s.scene)) if approved is not None else None
+                          for s in specs]
         env = environment()
         if getattr(engine, "remote", False):  # the farm's workers rendered the references, with their Mitsuba
             env.update(engine.environment())
@@ -877,6 +879,8 @@ def run(specs: list[Case], out_dir: Path | None, *, cache: RenderCache, quiet: b
         with Progress(quiet) as progress:
             runner.prefetch(specs, progress)  # a farm's workers start on every reference at once
             cases = runner.run_cases(specs, bounds, target, progress)
+        for case, note in zip(cases, approval_notes):
+            case.approval_note = note
         result = RunResult(environment=env, cases=cases, command=command, stages_s=runner.stages)
         if output is not None:
             _write_run(target, result, runner, sweep, compare_to, notes)
@@ -901,8 +905,8 @@ def _set_up(runner: Runner, specs: list[Case], **sources) -> list[list[Bound]]:
 
     t = time.perf_counter()
     runner.check(specs)
-    bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, scene_digest=runner.geometry(s.scene).digest,
-                             **sources) for s in specs]
+    bounds = [resolve_bounds(s, runner.geometry(s.scene).scene.name, geometry=runner.geometry(s.scene), **sources)
+              for s in specs]
     runner.stages["setup"] += time.perf_counter() - t
     return bounds
 

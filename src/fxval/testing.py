@@ -60,7 +60,8 @@ def assert_passes(result: CaseResult, *, output_dir: Path | None = None) -> None
         raise AssertionError(
             f"no bounds apply to {result.case_id} ({result.scene}, {result.mode}, "
             f"{result.resolution[0]}x{result.resolution[1]}): add thresholds or approve a baseline "
-            "(fxval approve --metrics, or pytest --fxval-approve)")
+            "(fxval approve --metrics, or pytest --fxval-approve)"
+            + (f"; its approval does not apply: {result.approval_note}" if result.approval_note else ""))
     lines = [f.line() for f in verdict.failures]
     if lines:
         error_map = result.images.get("error", "")

@@ -1,0 +1,167 @@
+"""What a case reads of its scene (fxval.scene.parts): the leaves of a scene, the parts each reference
+product and effect declares it reads, proven by changing the others, and approvals keyed by them: an edit
+a case cannot see keeps its approval, one it can see is named."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fxval.approved import ApprovedFile, case_scene_digest
+from fxval.cache import RenderCache
+from fxval.case import make_case
+from fxval.references import products, render_reference
+from fxval.run import run
+from fxval.scene import load_scene
+from fxval.scene.geometry import build_geometry
+from fxval.scene.parts import GEOMETRY_LEAF, PARTS, changed_leaves, part_digests, read_digest
+
+STUDIO = Path(__file__).parent / "example_project" / "studio.toml"
+KEY_INTENSITY = "intensity = [40.0, 38.0, 34.0]"
+
+
+def _studio(folder: Path, edit=None) -> Path:
+    """The example project's studio scene copied into ``folder``, its text edited by ``edit``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "studio.toml"
+    text = STUDIO.read_text()
+    path.write_text(edit(text) if edit else text)
+    return path
+
+
+def _brighter_key(text: str) -> str:
+    assert KEY_INTENSITY in text
+    return text.replace(KEY_INTENSITY, "intensity = [42.0, 39.9, 35.7]")
+
+
+def _geometry(path: Path):
+    return build_geometry(load_scene(str(path)))
+
+
+def test_a_scene_s_leaves_name_what_changed(tmp_path):
+    base = part_digests(_geometry(_studio(tmp_path / "a")))
+    assert {"camera.fov", "lights.key.intensity", "lights.fill.position", "materials.gloss.exponent",
+            "meshes.sphere.radius", GEOMETRY_LEAF} <= set(base)
+    brighter = part_digests(_geometry(_studio(tmp_path / "b", _brighter_key)))
+    assert changed_leaves(base, brighter, PARTS) == ["lights.key.intensity"]
+    assert changed_leaves(base, brighter, ("camera", "ambient", "materials", "meshes")) == []
+    assert read_digest(base, ("camera", "meshes")) == read_digest(brighter, ("camera", "meshes"))
+    assert read_digest(base, PARTS) != read_digest(brighter, PARTS)
+    # The description is read by no renderer; a moved mesh changes its leaf and the baked geometry.
+    described = part_digests(_geometry(_studio(tmp_path / "c", lambda t: t.replace(
+        "A gloss sphere and a matte cylinder", "Two objects"))))
+    assert described == base
+    moved = part_digests(_geometry(_studio(tmp_path / "d", lambda t: t.replace(
+        "translate = [-0.6, 0.8, 0.0]", "translate = [-0.5, 0.8, 0.0]"))))
+    assert changed_leaves(base, moved, PARTS) == [GEOMETRY_LEAF, "meshes.sphere.transform.translate"]
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in products().values() if set(PARTS) - set(p.scene_reads)))
+def test_a_reference_renders_the_same_images_whatever_the_parts_it_does_not_read(name, tmp_path):
+    """Every part a product leaves out of its ``scene_reads`` is changed (lights: brighter, moved, one
+    removed; ambient, camera, materials, meshes where left out) and its images are the same, to float32
+    rounding (Dr.Jit sums a pixel's samples in no fixed order); changing a part it reads changes them, so
+    the comparison can fail."""
+    prod = products()[name]
+    left_out = set(PARTS) - set(prod.scene_reads)
+    edits = {
+        "lights": lambda t: _brighter_key(t).replace("position = [1.2, 0.6, 4.0]", "position = [1.0, 0.9, 3.5]"),
+        "ambient": lambda t: t + "\n[ambient]\nradiance = [0.3, 0.3, 0.3]\n",
+        "camera": lambda t: t.replace("fov = 45.0", "fov = 40.0"),
+        "materials": lambda t: t.replace("albedo = [0.2, 0.5, 0.3]", "albedo = [0.4, 0.5, 0.3]"),
+        "meshes": lambda t: t.replace("radius = 0.5\n", "radius = 0.45\n"),
+    }
+
+    def images(edit_parts, folder):
+        def edit(text):
+            for part in edit_parts:
+                text = edits[part](text)
+            return text
+        geometry = _geometry(_studio(tmp_path / folder, edit))
+        return render_reference(prod, geometry, (48, 27), spp=prod.spp["draft"], seed=3,
+                                cache=RenderCache(tmp_path / f"cache-{folder}")).images
+
+    base = images((), "base")
+    same = images(sorted(left_out), "unread")
+    for key in prod.outputs:
+        np.testing.assert_allclose(same[key], base[key], rtol=1e-6, atol=1e-7, err_msg=f"{name} {key}")
+    read = sorted(set(prod.scene_reads) & set(edits))[0]
+    other = images((read,), "read")
+    assert any(not np.allclose(other[k], base[k], rtol=1e-4, atol=1e-5) for k in prod.outputs), read
+
+
+def test_an_approval_survives_an_edit_its_case_cannot_see_and_names_one_it_can(tmp_path):
+    """SSAO on the reference's inputs reads no light: approved on the studio, it is judged by its approval
+    after the key light is made brighter, and its metrics are the same. The shading case, which reads the
+    lights, is then not judged by its approval, and the note names the leaf that changed; after an edit of
+    the description only, both are judged by their approvals."""
+    cache = RenderCache(tmp_path / "cache")
+    first = _studio(tmp_path / "v1")
+    specs = [make_case("ssao", "seed", str(first), mode="isolated", resolution=(64, 36)),
+             make_case("shading", "blinn_phong", str(first), resolution=(64, 36))]
+    approved_run = run(specs, None, cache=cache, quiet=True)
+    assert approved_run.cases[0].status == "unjudged"
+    assert not any(b.source == "approved file" for c in approved_run.cases for b in c.bounds)
+    approvals = ApprovedFile(tmp_path / "baselines")
+    geometry = _geometry(first)
+    for spec, case in zip(specs, approved_run.cases):
+        approvals.record(spec, geometry, case)
+    approvals.save()
+
+    brighter = _studio(tmp_path / "v2", _brighter_key)
+    specs2 = [make_case(s.effect, s.variant, str(brighter), mode=s.mode, resolution=s.resolution) for s in specs]
+    again = run(specs2, None, cache=cache, quiet=True, approved=ApprovedFile(tmp_path / "baselines"))
+    ssao, shading = again.cases
+    assert ssao.status == "pass" and {b.source for b in ssao.bounds} == {"approved file"}
+    assert ssao.approval_note is None
+    for metric in ("ssim", "relmse", "flip"):
+        assert ssao.metrics[metric] == pytest.approx(approved_run.cases[0].metrics[metric], rel=1e-5)
+    assert not any(b.source == "approved file" for b in shading.bounds)
+    assert "lights.key.intensity" in shading.approval_note and "approve it again" in shading.approval_note
+    assert case_scene_digest(specs2[0], _geometry(brighter)) == case_scene_digest(specs[0], geometry)
+
+    described = _studio(tmp_path / "v3", lambda t: t.replace("A gloss sphere and a matte cylinder", "Two objects"))
+    specs3 = [make_case(s.effect, s.variant, str(described), mode=s.mode, resolution=s.resolution) for s in specs]
+    third = run(specs3, None, cache=cache, quiet=True, approved=ApprovedFile(tmp_path / "baselines"))
+    assert [c.status for c in third.cases] == ["pass", "pass"]
+    assert all(c.approval_note is None and any(b.source == "approved file" for b in c.bounds) for c in third.cases)
+
+
+def test_an_approval_file_keeps_only_the_scenes_its_cases_name(tmp_path):
+    """Each approved scene's leaves are kept once, beside its cases, and dropped with the last of them."""
+    import json
+
+    geometry = _geometry(_studio(tmp_path / "v1"))
+    other = _geometry(_studio(tmp_path / "v2", _brighter_key))
+    spec = make_case("shading", "blinn_phong", str(tmp_path / "v1" / "studio.toml"), resolution=(64, 36))
+    result = run([spec], None, cache=RenderCache(tmp_path / "cache"), quiet=True).cases[0]
+    approvals = ApprovedFile(tmp_path / "baselines")
+    approvals.record(spec, geometry, result)
+    approvals.record(spec, other, result)
+    approvals.save()
+    doc = json.loads((tmp_path / "baselines" / "approved-metrics.json").read_text())
+    assert set(doc["scenes"]) == {geometry.digest, other.digest}
+    reloaded = ApprovedFile(tmp_path / "baselines")
+    reloaded.cases = {k: e for k, e in reloaded.cases.items() if e["scene_digest"] == other.digest}
+    reloaded.save()
+    doc = json.loads((tmp_path / "baselines" / "approved-metrics.json").read_text())
+    assert set(doc["scenes"]) == {other.digest}
+    shutil.rmtree(tmp_path / "baselines")
+
+
+def test_a_reference_is_not_rendered_again_for_a_part_it_does_not_read(tmp_path):
+    """Cached by what it reads: the AO reference of the studio, its key light made brighter, is the cached
+    one (the test above proves its images would be the same); its camera changed, it is rendered again."""
+    prod = products()["ao"]
+    cache = RenderCache(tmp_path / "cache")
+
+    def result(folder, edit=None):
+        return render_reference(prod, _geometry(_studio(tmp_path / folder, edit)), (32, 18), spp=prod.spp["draft"],
+                                seed=5, cache=cache)
+
+    assert not result("v1").cached
+    assert result("v2", _brighter_key).cached
+    assert not result("v3", lambda t: t.replace("fov = 45.0", "fov = 40.0")).cached
