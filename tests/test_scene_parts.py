@@ -37,6 +37,25 @@ def _brighter_key(text: str) -> str:
     return text.replace(KEY_INTENSITY, "intensity = [42.0, 39.9, 35.7]")
 
 
+# One edit of each part of the studio.
+EDITS = {
+    "lights": lambda t: _brighter_key(t).replace("position = [1.2, 0.6, 4.0]", "position = [1.0, 0.9, 3.5]"),
+    "ambient": lambda t: t + "\n[ambient]\nradiance = [0.3, 0.3, 0.3]\n",
+    "camera": lambda t: t.replace("fov = 45.0", "fov = 40.0"),
+    "materials": lambda t: t.replace("albedo = [0.2, 0.5, 0.3]", "albedo = [0.4, 0.5, 0.3]"),
+    "meshes": lambda t: t.replace("radius = 0.5\n", "radius = 0.45\n"),
+}
+
+
+def _edited(parts):
+    """The edit of each of ``parts`` in turn."""
+    def edit(text):
+        for part in sorted(parts):
+            text = EDITS[part](text)
+        return text
+    return edit
+
+
 def _geometry(path: Path):
     return build_geometry(load_scene(str(path)))
 
@@ -67,20 +86,9 @@ def test_a_reference_renders_the_same_images_whatever_the_parts_it_does_not_read
     the comparison can fail."""
     prod = products()[name]
     left_out = set(PARTS) - set(prod.scene_reads)
-    edits = {
-        "lights": lambda t: _brighter_key(t).replace("position = [1.2, 0.6, 4.0]", "position = [1.0, 0.9, 3.5]"),
-        "ambient": lambda t: t + "\n[ambient]\nradiance = [0.3, 0.3, 0.3]\n",
-        "camera": lambda t: t.replace("fov = 45.0", "fov = 40.0"),
-        "materials": lambda t: t.replace("albedo = [0.2, 0.5, 0.3]", "albedo = [0.4, 0.5, 0.3]"),
-        "meshes": lambda t: t.replace("radius = 0.5\n", "radius = 0.45\n"),
-    }
 
     def images(edit_parts, folder):
-        def edit(text):
-            for part in edit_parts:
-                text = edits[part](text)
-            return text
-        geometry = _geometry(_studio(tmp_path / folder, edit))
+        geometry = _geometry(_studio(tmp_path / folder, _edited(edit_parts)))
         return render_reference(prod, geometry, (48, 27), spp=prod.spp["draft"], seed=3,
                                 cache=RenderCache(tmp_path / f"cache-{folder}")).images
 
@@ -88,7 +96,7 @@ def test_a_reference_renders_the_same_images_whatever_the_parts_it_does_not_read
     same = images(sorted(left_out), "unread")
     for key in prod.outputs:
         np.testing.assert_allclose(same[key], base[key], rtol=1e-6, atol=1e-7, err_msg=f"{name} {key}")
-    read = sorted(set(prod.scene_reads) & set(edits))[0]
+    read = sorted(set(prod.scene_reads) & set(EDITS))[0]
     other = images((read,), "read")
     assert any(not np.allclose(other[k], base[k], rtol=1e-4, atol=1e-5) for k in prod.outputs), read
 
@@ -165,3 +173,44 @@ def test_a_reference_is_not_rendered_again_for_a_part_it_does_not_read(tmp_path)
     assert not result("v1").cached
     assert result("v2", _brighter_key).cached
     assert not result("v3", lambda t: t.replace("fov = 45.0", "fov = 40.0")).cached
+
+
+def _effect_modes_leaving_parts_out():
+    from fxval.effects import effects
+
+    return sorted((name, mode) for name, eff in effects().items() for mode in eff.modes
+                  if set(PARTS) - set(eff.scene_reads.get(mode, PARTS)))
+
+
+@pytest.mark.parametrize("name,mode", _effect_modes_leaving_parts_out())
+def test_an_effect_renders_the_same_frame_whatever_the_parts_its_mode_does_not_read(name, mode, tmp_path):
+    """Every variant of an effect, in a mode that declares it reads fewer than every part of the scene, draws
+    the same frame, bit for bit, when the parts left out change (the reference's images it reads are the
+    same arrays: the reference's own declaration is proven above); a part it reads changes the frame."""
+    from fxval.effects import RealtimeRequest, effect
+    from fxval.gl import session
+
+    eff = effect(name)
+    left_out = set(PARTS) - set(eff.scene_reads[mode])
+    base_geometry = _geometry(_studio(tmp_path / "base"))
+    unread = _geometry(_studio(tmp_path / "unread", _edited(left_out)))
+    assert "ambient" not in left_out
+    read = _geometry(_studio(tmp_path / "read", _edited({"ambient"})))
+    prod = products()[eff.reference]
+    reference = render_reference(prod, base_geometry, (48, 27), spp=prod.spp["draft"], seed=3,
+                                 cache=RenderCache(tmp_path / "cache")).images
+    for variant in eff.variants.values():
+        params = variant.resolve_params(None, where=name)
+
+        def frame(geometry):
+            out = eff.render(RealtimeRequest(geometry, (48, 27), variant, params, mode, (0, 1), reference=reference,
+                                             effect_params=dict(eff.reference_params), session=session()))
+            return out.image, out.extras
+
+        image, extras = frame(base_geometry)
+        same, same_extras = frame(unread)
+        np.testing.assert_array_equal(same, image, err_msg=f"{name}/{variant.name} {mode}")
+        for key in extras:
+            np.testing.assert_array_equal(same_extras[key], extras[key], err_msg=f"{name}/{variant.name} {key}")
+    other, other_extras = frame(read)
+    assert any(not np.array_equal(other_extras[k], extras[k]) for k in extras) or not np.array_equal(other, image)

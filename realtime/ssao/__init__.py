@@ -226,5 +226,6 @@ EFFECT = Effect.declared(HERE, VARIANTS, render, reference_params={"radius": RAD
     # ...or the rasterized G-buffer, one sample per pixel.
     "end_to_end": {"normal_depth": FromRealtime(GBUFFER, "normal_depth"), "albedo": FromRealtime(GBUFFER, "albedo")},
 }, frames=lambda options: (AO_PASS,), figures=figures,
-    # On the reference's AOVs the pass reads the camera (its rays) and the ambient radiance (the ambient image).
-    scene_reads={"isolated": ("camera", "ambient")})
+    # On the reference's AOVs the pass reads the camera (its rays) and the ambient radiance (the ambient image);
+    # on the rasterized G-buffer, the surfaces too. Neither reads a light.
+    scene_reads={"isolated": ("camera", "ambient"), "end_to_end": ("camera", "ambient", "materials", "meshes")})
