@@ -22,25 +22,50 @@ import argparse
 import json
 import math
 import sys
+from datetime import datetime, timezone
 from pathlib import Path
 
 # Per effect: the seed variant, its free parameters' first grid (coarse, each spanning the declared value),
-# the figures its table shows, and its mode (default isolated: only the algorithm differs).
+# each declared parameter it leaves out and why (every one is searched or left out: checked before anything
+# runs), the figures its table shows, and its mode (default isolated: only the algorithm differs).
 SEARCHES = {
     "dof": {"variant": "seed", "grid": {"blur_scale": [100, 200, 400, 800, 1600, 3200],
-                                        "max_radius": [4, 8, 12, 16, 24]},
+                                        "max_radius": [4, 8, 12, 16, 24], "mix_scale": [1, 4, 16, 64]},
+            "left_out": {"running_mix": "a switch to another reading of the paper: the variant seed_running_mix, "
+                                        "in the table",
+                         "linear_depth": "the paper's own proposed fix: the variant seed_linear, in the table"},
             "figures": ["coc_error_px"]},
     "bloom": {"variant": "seed", "grid": {"threshold": [0.02, 0.2, 1, 4], "radius": [4, 8, 16, 32, 64],
                                           "strength": [0.125, 0.25, 0.5, 1]},
+              "left_out": {"inner_weighted": "a switch to the paper's other weighting: the variant "
+                                             "seed_inner_weighted, in the table"},
               "figures": ["energy_ratio", "hdr_flip"]},
     "ssao": {"variant": "seed", "grid": {"radius": [0.125, 0.25, 0.5, 1, 2], "samples": [8, 16, 32, 64],
                                          "bias": [0.005, 0.02, 0.05, 0.1]},
+             "left_out": {"blur_radius": "the seed has no blur (0); a blurred seed is the variant seed_blur, in "
+                                         "the table"},
              "figures": ["mean_bias"]},
     # fur has one mode (end to end: its shells are drawn on the realtime pipeline's own frame).
     "fur": {"variant": "seed", "mode": "end_to_end",
             "grid": {"shell_count": [4, 8, 16, 32, 64], "tip_fade": [0, 0.5, 1], "inner_dark": [0, 0.4, 0.8]},
-            "figures": ["coverage_iou", "coverage_error"]},
+            "left_out": {}, "figures": ["coverage_iou", "coverage_error"]},
 }
+
+
+def unaccounted(name: str) -> str | None:
+    """What is wrong with effect ``name``'s search: a declared parameter of its variant neither searched nor
+    left out with a reason, or one named that the variant does not declare; None when nothing is."""
+    from fxval.effects import effect
+
+    search = SEARCHES[name]
+    declared = {p.name for p in effect(name).variant(search["variant"]).params}
+    named = set(search["grid"]) | set(search["left_out"])
+    if declared - named:
+        return (f"{name}: {search['variant']}'s parameter '{sorted(declared - named)[0]}' is neither searched nor "
+                "left out with a reason (scripts/seed_at_best.py SEARCHES)")
+    if named - declared:
+        return f"{name}: '{sorted(named - declared)[0]}' is not a parameter of {search['variant']}"
+    return None
 # fxval's exit statuses that end the script: bad input, interrupted, terminated (1, a case that fails its bounds,
 # is a finding to tabulate).
 STOP = (2, 130, 143)
@@ -58,6 +83,11 @@ def run_best(effects: list[str], *, res: str, refine: int, out: Path, doc: Path,
     ``reuse``: a report already in ``out`` (an effect's search, its variants) is kept, not made again."""
     from fxval.cli import main
 
+    for name in effects:
+        problem = unaccounted(name)
+        if problem is not None:
+            print(f"seed_at_best: {problem}", file=sys.stderr)
+            return 2
     sections = []
     for name in effects:
         search = SEARCHES[name]
@@ -71,25 +101,32 @@ def run_best(effects: list[str], *, res: str, refine: int, out: Path, doc: Path,
             status = main([*command, "--out", str(out / name / report)])
             if status in STOP:
                 return status
-        best = json.loads((out / name / "best" / "results.json").read_text())
+        best_file = out / name / "best" / "results.json"
+        best = json.loads(best_file.read_text())
         variants = json.loads((out / name / "variants" / "results.json").read_text())
-        sections.append(section(name, search, best, variants))
+        measured_on = datetime.fromtimestamp(best_file.stat().st_mtime, tz=timezone.utc).date().isoformat()
+        sections.append((name, section(name, search, best, variants, measured_on)))
     write_doc(doc, res, refine, sections, variants["environment"])
     print(f"wrote {doc}")
     return 0
 
 
-def section(name: str, search: dict, best: dict, variants: dict) -> str:
-    """One effect's markdown: the search, and per scene the table of its settings and variants."""
+def section(name: str, search: dict, best: dict, variants: dict, measured_on: str) -> str:
+    """One effect's markdown: the search (measured on the date ``measured_on``), and per scene the table of
+    its settings and variants."""
     found = best["sweep"]["best"]
     cols = found["columns"]
     grid = "; ".join(f"`{k}` = {', '.join(f'{v:g}' for v in vs)}" for k, vs in found["grids"][0].items())
     changed = ", ".join(f"`{k}` = {v:g}" for k, v in found["best_params"].items()
                         if found["declared_params"].get(k) != v) or "none: the paper's setting is the best"
     measured = [p["metrics"]["relmse"] for p in found["points"] if p["status"] != "error"]
+    left_out = "; ".join(f"`{k}`: {why}" for k, why in search["left_out"].items())
     lines = [f"## {name}", "", f"Grid: {grid}; {len(found['points'])} settings evaluated "
              f"({len(found['grids']) - 1} refinement round(s)), relMSE from {min(measured):.4g} to "
-             f"{max(measured):.4g}. Best setting: {changed}.{_edges(name, search['variant'], found)}", ""]
+             f"{max(measured):.4g}. Best setting: {changed}.{_edges(name, search['variant'], found)}", "",
+             f"Left out of the search: {left_out}." if left_out else "Every declared parameter is searched.", "",
+             f"Measured {measured_on} on {best['environment'].get('gl_renderer', '?')} with Mitsuba "
+             f"`{best['environment'].get('mitsuba_variant', '?')}`.", ""]
     figures = search["figures"]
     head = ["variant", "setting", "SSIM", "relMSE", "FLIP", *figures, "ms"]
     scenes = sorted({c["scene"] for c in variants["cases"]}, key=lambda s: (s != best["cases"][0]["scene"], s))
@@ -160,13 +197,37 @@ def _row(label: str, col: dict, setting: dict | None, figures: list[str]) -> str
     return "| " + " | ".join(cells) + " |"
 
 
-def write_doc(doc: Path, res: str, refine: int, sections: list[str], env: dict) -> None:
+def kept_sections(doc: Path, rerun: set[str]) -> dict[str, str]:
+    """The sections of ``doc`` (as this script writes them: from one "## EFFECT" heading to the next) of the
+    effects in :data:`SEARCHES` not in ``rerun``: a run of some effects keeps the others' as measured."""
+    if not doc.is_file():
+        return {}
+    found, name, lines = {}, None, []
+    for line in doc.read_text().splitlines():
+        if line.startswith("## "):
+            if name is not None:
+                found[name] = "\n".join(lines).rstrip("\n") + "\n"
+            name, lines = line[3:].strip(), [line]
+        elif name is not None:
+            lines.append(line)
+    if name is not None:
+        found[name] = "\n".join(lines).rstrip("\n") + "\n"
+    return {k: v for k, v in found.items() if k in SEARCHES and k not in rerun}
+
+
+def write_doc(doc: Path, res: str, refine: int, new_sections: list[tuple[str, str]], env: dict) -> None:
+    """``doc`` with the sections of ``new_sections`` (effect, markdown) and, for every other effect of
+    :data:`SEARCHES`, the section it had, in the order of :data:`SEARCHES`."""
     from fxval.best import CRITERION
     from fxval.files import atomic_write_bytes
 
+    by_effect = {**kept_sections(doc, {name for name, _ in new_sections}), **dict(new_sections)}
+    sections = [by_effect[name] for name in SEARCHES if name in by_effect]
     text = "\n".join([
         "# The seed at its best", "",
-        "Made by `scripts/seed_at_best.py best` (do not edit by hand: run it again). Each seed variant's free "
+        "Made by `scripts/seed_at_best.py best` (do not edit by hand: run it again; `--effects` runs some "
+        "effects again and keeps the other sections, each of which says when it was measured). Each seed "
+        "variant's free "
         "parameters are searched on its effect's default scene by `fxval sweep EFFECT --variant seed --param ... "
         f"--best --refine N --mode isolated --res {res}` (isolated mode: the realtime pass on the "
         "reference's own inputs, so only the algorithm differs; fur has only end_to_end), and set beside the paper's setting (the "
