@@ -214,3 +214,35 @@ def test_an_effect_renders_the_same_frame_whatever_the_parts_its_mode_does_not_r
             np.testing.assert_array_equal(same_extras[key], extras[key], err_msg=f"{name}/{variant.name} {key}")
     other, other_extras = frame(read)
     assert any(not np.array_equal(other_extras[k], extras[k]) for k in extras) or not np.array_equal(other, image)
+
+
+def test_an_approval_keyed_by_the_whole_scene_still_holds_for_that_scene(tmp_path):
+    """Approvals written with the digest of the whole scene in their key judge that same scene still; on an
+    edited scene the note says the file does not record what the scene was."""
+    import json
+
+    first = _studio(tmp_path / "v1")
+    spec = make_case("shading", "blinn_phong", str(first), resolution=(64, 36))
+    cache = RenderCache(tmp_path / "cache")
+    result = run([spec], None, cache=cache, quiet=True).cases[0]
+    approvals = ApprovedFile(tmp_path / "baselines")
+    geometry = _geometry(first)
+    key = approvals.record(spec, geometry, result)
+    approvals.save()
+    path = tmp_path / "baselines" / "approved-metrics.json"
+    doc = json.loads(path.read_text())
+    entry = doc["cases"].pop(key)
+    legacy = key.replace(f"@{case_scene_digest(spec, geometry)[:16]}/", f"@{geometry.digest[:16]}/")
+    assert legacy != key
+    for field in ("scene_reads", "scene_reads_digest"):
+        entry.pop(field)
+    doc["cases"][legacy] = entry
+    doc.pop("scenes")
+    path.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    same = run([spec], None, cache=cache, quiet=True, approved=ApprovedFile(tmp_path / "baselines")).cases[0]
+    assert any(b.source == "approved file" and legacy in b.where for b in same.bounds) and same.approval_note is None
+    brighter = _studio(tmp_path / "v2", _brighter_key)
+    spec2 = make_case("shading", "blinn_phong", str(brighter), resolution=(64, 36))
+    other = run([spec2], None, cache=cache, quiet=True, approved=ApprovedFile(tmp_path / "baselines")).cases[0]
+    assert not any(b.source == "approved file" for b in other.bounds)
+    assert "does not say what it was" in other.approval_note

@@ -125,8 +125,13 @@ class ApprovedFile:
         return self._gl_class
 
     def entry(self, case, geometry) -> dict | None:
-        """``case``'s approval on ``geometry`` (its scene as the run baked it), or None."""
-        return self.cases.get(self.key(case, geometry))
+        """``case``'s approval on ``geometry`` (its scene as the run baked it), or None. An approval keyed
+        by the digest of the whole scene (as fxval wrote them before it kept what a case reads) holds for
+        that very scene still."""
+        found = self.cases.get(self.key(case, geometry))
+        if found is None:
+            found = self.cases.get(case_key(case, geometry.scene.name, geometry.digest, self.gl_class()))
+        return found
 
     def key(self, case, geometry) -> str:
         return case_key(case, geometry.scene.name, case_scene_digest(case, geometry), self.gl_class())
@@ -140,7 +145,7 @@ class ApprovedFile:
         entry = self.entry(case, geometry)
         if entry is None:
             return []
-        where = f"{self.path} [{self.key(case, geometry)}]"
+        where = f"{self.path} [{next(k for k, e in self.cases.items() if e is entry)}]"
         out = []
         for metric, kind in JUDGED.items():
             rec = entry.get("metrics", {}).get(metric)
