@@ -449,3 +449,18 @@ def test_the_obtained_images_are_files_only_with_exr(shading_runs):
     assert exr_precision(exact_dir / exact_case["images"]["error_exr"]) == "float"
     shown = decode(read_view(default_dir / default_case["images"]["error_view"])[1])
     assert np.abs(shown - flip).max() <= 1 / 510 + 1e-7
+
+
+def test_each_effect_says_what_its_ground_truth_is_and_which_is_a_convention(report):
+    """The effect's section names its reference product; AO (a definition of occlusion) and bloom (a chosen
+    glare PSF) say they are conventions, with what each is."""
+    from fxval.references import product
+
+    _, page, _ = report
+    for effect_name, reference in (("ssao", "ao"), ("bloom", "bloom")):
+        section = re.search(rf'<section class="effect" id="effect-{effect_name}">(.*?)</section>', page, re.S)
+        text = html.unescape(section.group(1))
+        assert f"Ground truth: {product(reference).summary}" in text and f"reference/{reference}" in text
+        assert f"A convention, not physics: {product(reference).convention}." in text
+    assert "within the radius (1 m)" in product("ao").convention and "Spencer" in product("bloom").convention
+    assert product("direct").convention == ""

@@ -94,4 +94,6 @@ REFERENCE = ReferenceProduct(
     spp={"draft": 128, "final": 512},
     pass_spp=64,
     scene_reads=("camera", "ambient", "materials", "meshes"),  # rendered without the scene's lights
+    convention=("a definition, not ambient light: binary visibility of cosine-weighted rays within the radius "
+                "(1 m), no sky radiance and no interreflection"),
 )

@@ -80,4 +80,6 @@ REFERENCE = ReferenceProduct(
     defaults={"psf": "spencer"},
     spp={"draft": 64, "final": 256},
     pass_spp=64,
+    convention=("a choice of optics: the convolution is exact, the kernel is the Spencer et al. 1995 glare PSF "
+                "of the human eye (a camera's lens blurs otherwise), and mipchain's weights are fitted to it"),
 )

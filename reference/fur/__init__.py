@@ -104,4 +104,7 @@ REFERENCE = ReferenceProduct(
     defaults={"preset": "mesh", "strand_bsdf": "diffuse"},
     spp={"draft": 64, "final": 256},
     pass_spp=64,  # multijitter wants a square sample count per pass
+    convention=("an approximation: fxval's own strand model (strands grown from the shells' strand field), "
+                "diffuse curves by default, direct light only: the shells are measured against it, not against "
+                "measured hair"),
 )

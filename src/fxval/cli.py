@@ -481,9 +481,13 @@ def cmd_scenes(args) -> int:
 
 def cmd_effects(args) -> int:
     from fxval.effects import effects
+    from fxval.references import product
 
     for name, eff in sorted(effects().items()):
         print(f"{name}: {eff.summary} (default scene: {eff.default_scene}; reference: {eff.reference})")
+        convention = product(eff.reference).convention
+        if convention:
+            print(f"  ground truth is a convention, not physics: {convention}")
         for vname, v in eff.variants.items():
             params = ", ".join(f"{p.name}={p.default}" for p in v.params)
             print(f"  {vname}: {v.summary}" + (f" [{params}]" if params else ""))

@@ -50,6 +50,9 @@ class ReferenceProduct:
     # The parts of the scene (fxval.scene.parts.PARTS) its images depend on; tests/test_scene_parts.py
     # changes each part it leaves out and checks that no pixel changes.
     scene_reads: tuple[str, ...] = PARTS
+    # What of this ground truth is a definition fxval chose rather than the physics of the scene's light
+    # model (shown with it in the report and by `fxval effects`); empty where there is none.
+    convention: str = ""
 
 
 @dataclass

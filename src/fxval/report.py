@@ -622,7 +622,8 @@ def _effect_sections(cases: list[CaseResult], ids: dict[int, str], charts: bool)
         by_effect.setdefault(case.effect, []).append(case)
     out = []
     for name, members in by_effect.items():
-        parts = [f'<section class="effect" id="effect-{_esc(name)}"><h2>Effect: {_esc(name)}</h2>']
+        parts = [f'<section class="effect" id="effect-{_esc(name)}"><h2>Effect: {_esc(name)}</h2>',
+                 _ground_truth(name)]
         fronts = []
         measured = [c for c in members if _status(c) != "ERROR"]  # an error case has no cost or quality
         for (scene, mode, res), group in sorted(comparison_groups(measured).items()):
@@ -636,6 +637,21 @@ def _effect_sections(cases: list[CaseResult], ids: dict[int, str], charts: bool)
         parts.append(f'<div class="images">{"".join(figures)}</div></section>')
         out.append("".join(parts))
     return "\n".join(out)
+
+
+def _ground_truth(effect_name: str) -> str:
+    """What the effect's ground truth is, and what of it is a convention rather than physics."""
+    from fxval.effects import effects
+    from fxval.references import products
+
+    eff = effects().get(effect_name)
+    prod = products().get(eff.reference) if eff is not None else None
+    if prod is None:
+        return ""
+    text = f"<p>Ground truth: {_esc(prod.summary)} (<code>reference/{_esc(prod.name)}</code>)."
+    if prod.convention:
+        text += f' <span class="convention">A convention, not physics: {_esc(prod.convention)}.</span>'
+    return text + "</p>"
 
 
 def _sweep_section(run: RunResult) -> str:
