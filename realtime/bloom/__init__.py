@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, FromReference, Option, Param, RealtimeOutput, RealtimeRequest, Variant
+from fxval.effects import (IDENTITY_FIGURE, Effect, FigureInputs, FromReference, Option, Param, RealtimeOutput,
+                           RealtimeRequest, Variant, identity_deviation)
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.imageio import luminance
 from fxval.optics import target_psf
@@ -62,20 +63,23 @@ _INNER = (("But it would probably in other situations give a better effect the o
            "stay positive to the corners; with the higher threshold of 1.0"),)
 
 VARIANTS = {
-    "seed": Variant("seed", HERE / "seed.glsl", _seed(0.02), readings=_SEED_READINGS + _LOW,
+    "seed": Variant("seed", HERE / "seed.glsl", _seed(0.02), readings=_SEED_READINGS + _LOW, origin="paper",
                     summary="the seed's thresholded square gather, outer samples weighted more, its very low "
                             "threshold (its figures 1 and 2; paper's own)"),
     "seed_high_threshold": Variant(
-        "seed_high_threshold", HERE / "seed.glsl", _seed(1.0), readings=_SEED_READINGS + _HIGH,
+        "seed_high_threshold", HERE / "seed.glsl", _seed(1.0), readings=_SEED_READINGS + _HIGH, origin="paper_fix",
         summary="the seed with a higher threshold, for very intense sources only (the paper's proposed fix)"),
     "seed_inner_weighted": Variant(
         "seed_inner_weighted", HERE / "seed.glsl", _seed(1.0, 1), readings=_SEED_READINGS + _HIGH + _INNER,
+        origin="paper_fix",
         summary="the seed with a higher threshold and inner samples weighted more (the paper's proposed fix)"),
     "mipchain": Variant("mipchain", HERE / "mipchain.glsl",
                         (Param("levels", LEVELS, "pyramid levels", minimum=1, maximum=10),),
                         summary="13-tap down / tent up pyramid, level weights fitted to the PSF, energy-conserving "
                                 "(fxval's addition)",
-                        options={"pipeline": "pyramid"}),
+                        options={"pipeline": "pyramid"}, origin="fxval"),
+    "none": Variant("none", HERE / "none.glsl", origin="identity",
+                    summary="no bloom: the unbloomed image, passed through (doing nothing, the zero of skill)"),
 }
 
 PIPELINE = Option("pipeline", "gather", "gather: one pass, the GLSL defines bloom(); pyramid: a down/up chain, "
@@ -260,7 +264,10 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     out, source = inputs.realtime.image, inputs.realtime.extras["input"]
     energy = lambda img: float(np.sum(luminance(img, np.float64)))  # noqa: E731
     flip_map, hdr_flip, _ = flip_evaluator.evaluate(inputs.reference["color"], out, "HDR")
-    return {"energy_ratio": energy(out) / max(energy(source), 1e-12), "hdr_flip": float(hdr_flip)}
+    found = {"energy_ratio": energy(out) / max(energy(source), 1e-12), "hdr_flip": float(hdr_flip)}
+    if inputs.request.variant.is_identity:  # no bloom: the input itself
+        found[IDENTITY_FIGURE] = identity_deviation(out, source)
+    return found
 
 
 def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:

@@ -990,7 +990,8 @@ def render_direct(request, frame: FrameShader, *, ambient: bool = False, also_un
                 unshadowed = unshadowed.bind(b.hook, b.glsl, dict(b.params))
         extras["unshadowed"], _ = r.render(gpu.program(unshadowed), unshadowed.bound_params, frames=(0, 1),
                                            ambient=ambient, shadows=False, frame=unshadowed)
-    shadowed = not any(b.glsl == UNSHADOWED for b in frame.bound)
+    # A frame whose shadow lookup is the unshadowed one (bound, or the variant's own) draws no shadow maps.
+    shadowed = not any(b.glsl == UNSHADOWED for b in frame.bound) and Path(request.variant.glsl) != UNSHADOWED
     image, timings = r.render(prog, params, frames=request.frames, ambient=ambient, shadows=shadowed, frame=frame,
                               variant=request.variant)
     g = r.gbuffer()

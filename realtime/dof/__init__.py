@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import (Effect, FigureInputs, FromReference, NotMeasurable, Param, RealtimeOutput, RealtimeRequest,
-                           SceneNeed, Variant)
+from fxval.effects import (IDENTITY_FIGURE, Effect, FigureInputs, FromReference, NotMeasurable, Param, RealtimeOutput,
+                           RealtimeRequest, SceneNeed, Variant, identity_deviation)
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.imageio import luminance
 from fxval.optics import circle_of_confusion, horizontal_fov
@@ -64,25 +64,29 @@ _LINEAR = (("Due to the non-linear depth buffer, the in focus depth becomes larg
 
 VARIANTS = {
     "seed": Variant(
-        "seed", HERE / "seed.glsl", _seed(),
+        "seed", HERE / "seed.glsl", _seed(), origin="paper",
         summary="the seed paper's DoF as printed: mean over a square of mix(cp, np, |FocusPoint - depth_np|) "
                 "for nearer taps, non-linear depth-buffer units (paper's own)",
         readings=_SEED_READINGS),
     "seed_running_mix": Variant(
-        "seed_running_mix", HERE / "seed.glsl", _seed(running_mix=1),
+        "seed_running_mix", HERE / "seed.glsl", _seed(running_mix=1), origin="paper",
         summary="the seed with each nearer tap mixed into the running result (the other reading of its mix; "
                 "paper's own)",
         readings=_SEED_READINGS[:4] + _RUNNING),
     "seed_linear": Variant(
-        "seed_linear", HERE / "seed.glsl", _seed(linear_depth=1),
+        "seed_linear", HERE / "seed.glsl", _seed(linear_depth=1), origin="paper_fix",
         summary="the seed with linearised depth (the paper's proposed fix, alone)",
         readings=_SEED_READINGS + _LINEAR),
     "physical": Variant(
         "physical", HERE / "physical.glsl",
         (Param("samples", 128, "gather taps", minimum=8, maximum=1024),
          Param("max_coc", 32.0, "largest circle of confusion gathered, pixels", minimum=1.0, maximum=256.0)),
+        origin="fxval",
         summary="thin-lens CoC, scatter-as-gather with per-tap CoC test, separate near and far fields "
                 "(fxval's addition; the paper's 'physical camera' suggestion)"),
+    "none": Variant("none", HERE / "none.glsl", origin="identity",
+                    summary="no depth of field: the pinhole (unblurred) image, passed through (doing nothing, "
+                            "the zero of skill)"),
 }
 
 PASS_UNIFORMS = {"color_tex", "depth_tex", "resolution", "focus_distance", "aperture_radius", "tan_half_fov_x",
@@ -130,7 +134,10 @@ def render(request: RealtimeRequest) -> RealtimeOutput:
     color, depth = request.inputs["color"], request.inputs["depth"]
     dof = gpu.resource(("dof", tuple(res)), lambda: DofPass(gpu, tuple(res)))
     image, timings = dof.run(color, depth, geometry.scene.camera, request.variant, request.params, request.frames)
-    return RealtimeOutput(image=image, timings_ms=timings, extras={"depth": depth})
+    extras = {"depth": depth}
+    if request.variant.is_identity:  # what it must equal, the sharp input (the figure identity_deviation)
+        extras["input"] = np.ascontiguousarray(color, dtype=np.float32)
+    return RealtimeOutput(image=image, timings_ms=timings, extras=extras)
 
 
 # ---- figures -------------------------------------------------------------------------------------------
@@ -242,6 +249,8 @@ def figures(inputs: FigureInputs) -> dict:
     rows = coc_check(inputs)
     out["coc_error_px"] = max(abs(r["realtime"] - r["predicted"]) for r in rows)
     out["reference_coc_error_px"] = max(abs(r["reference"] - r["predicted"]) for r in rows)
+    if inputs.request.variant.is_identity:  # no depth of field: the sharp input itself
+        out[IDENTITY_FIGURE] = identity_deviation(rt, inputs.realtime.extras["input"])
     return out
 
 

@@ -35,7 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Option, Param, RealtimeOutput, RealtimeRequest, SceneNeed, Variant
+from fxval.effects import (IDENTITY_FIGURE, Effect, FigureInputs, Option, Param, RealtimeOutput, RealtimeRequest,
+                           SceneNeed, Variant, identity_deviation)
 from fxval.fur_strands import fur_skin, grow, preset_of, skin_texels, strand_table
 from fxval.gl import FrameShader, Hook, Owned, set_uniforms
 from fxval.realtime.deferred import camera_matrices, gl_matrix
@@ -92,25 +93,30 @@ _FINS = (("The fur shader would look better if the fins from the original paper 
           "('all of the work in this implementation of fur is being done in the vertex and fragment shaders')"),)
 
 VARIANTS = {
-    "seed": Variant("seed", HERE / "seed.glsl", _PARAMS, options={"bend": False},
+    "seed": Variant("seed", HERE / "seed.glsl", _PARAMS, options={"bend": False}, origin="paper",
                     readings=_SEED_READINGS + _SHELLS_ONLY,
                     summary="the seed's shells as the paper writes them: the square is the strand, darkened "
                             "and faded by layer, no bend (paper's own)"),
     "seed_fins": Variant("seed_fins", HERE / "seed.glsl", _PARAMS, options={"bend": False, "fins": True},
-                         readings=_SEED_READINGS + _FINS,
+                         readings=_SEED_READINGS + _FINS, origin="paper_fix",
                          summary="the seed + fins on silhouette edges (the paper's proposed fix)"),
     "shells": Variant("shells", HERE / "shells.glsl", _PARAMS,
-                      summary="shells with thinner strands, faded over their own length, bent (fxval's)"),
+                      summary="shells with thinner strands, faded over their own length, bent (fxval's)",
+                      origin="fxval"),
     "shells_fins": Variant("shells_fins", HERE / "shells.glsl", _PARAMS, options={"fins": True},
-                           summary="fxval's shells + fins on silhouette edges (Lengyel et al. 2001)"),
+                           summary="fxval's shells + fins on silhouette edges (Lengyel et al. 2001)",
+                           origin="fxval"),
     "shells_lit": Variant(
         "shells_lit", HERE / "shells_lit.glsl",
         (_SHELL_COUNT,
          Param("tip_fade", 0.0, "alpha lost at the tips (0: opaque, as the strands are)", minimum=0.0, maximum=1.0)),
-        options={"fins": True},
+        options={"fins": True}, origin="fxval",
         summary="shells + fins, each fragment lit as a strand (Lambertian cylinder) through the fur above it"),
+    "none": Variant("none", HERE / "none.glsl", options={"shells": False}, origin="identity",
+                    summary="no fur: the bare mesh, its skin alone, unfurred (doing nothing, the zero of skill)"),
 }
 FINS = Option("fins", False, "draw fins on silhouette edges")
+SHELLS = Option("shells", True, "draw the shells (and fins) above the skin; off: the skin alone, the bare mesh")
 BEND = Option("bend", True, "bend the shells as the strands bend (the preset's comb and gravity); off: "
               "straight along the normal")
 
@@ -270,7 +276,8 @@ class FurRenderer(Owned):
         prog = self.session.program(SHELL_PASS, variant)
         fin_prog = self.session.program(FIN_PASS, variant) if options["fins"] else None
         vao, fin_vao = self._vertex_arrays(prog, fin_prog)
-        n, length = int(params["shell_count"]), self.preset.length
+        skin_only = skin_only or not options["shells"]
+        n, length = int(params["shell_count"]) if not skin_only else 0, self.preset.length
         ambient = tuple(self.geometry.scene.ambient.radiance)
 
         def target():
@@ -378,6 +385,8 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     down = lambda img: img[:h, :w].reshape(h // f, f, w // f, f, 3).mean(axis=(1, 3))  # noqa: E731
     out["downsampled_ssim"] = compare.ssim(down(ref["color"]), down(rt.image), data_range=1.0)
     out["downsampled_flip"] = compare.flip(down(ref["color"]), down(rt.image))[0]
+    if inputs.request.variant.is_identity:  # the bare mesh: no fur covers any pixel
+        out[IDENTITY_FIGURE] = identity_deviation(rt.extras["coverage"], np.zeros_like(rt.extras["coverage"]))
     return out
 
 
@@ -394,8 +403,10 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
     """The shell-count sweep: coverage error and ms per frame for 4, 8, 16 and 32 shells."""
     from fxval.plots import pyplot, save_png
 
-    plt = pyplot()
     req = inputs.request
+    if not EFFECT.options_of(req.variant)["shells"]:
+        return {}  # the bare mesh has no shells to count
+    plt = pyplot()
     errors, ms = [], []
     for n in SHELL_COUNTS:
         params = {**req.params, "shell_count": n}
@@ -419,6 +430,6 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
 
 
 EFFECT = Effect.declared(
-    HERE, VARIANTS, render, reference_params={"preset": DEFAULT_PRESET}, options=(FINS, BEND), figures=figures,
+    HERE, VARIANTS, render, reference_params={"preset": DEFAULT_PRESET}, options=(FINS, BEND, SHELLS), figures=figures,
     frames=lambda options: (SHELL_PASS, FIN_PASS) if options["fins"] else (SHELL_PASS,), plots=plots,
     needs=(SceneNeed("a fur-bearing surface (one mesh declared with fur = PRESET) and a spotlight", fur_need),))

@@ -4,9 +4,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Param, SceneNeed, Variant
+from fxval.effects import IDENTITY_FIGURE, Effect, FigureInputs, Param, SceneNeed, Variant, identity_deviation
 from fxval.imageio import luminance
-from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, render_direct
+from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, UNSHADOWED, render_direct
 
 HERE = Path(__file__).parent
 
@@ -18,14 +18,18 @@ def _offsets(normal_offset: float, depth_bias: float) -> tuple[Param, Param]:
                   minimum=0.0, maximum=32.0))
 
 VARIANTS = {
-    "hard": Variant("hard", HERE / "hard.glsl", _offsets(1.0, 1.0), summary="one depth test per pixel"),
+    "hard": Variant("hard", HERE / "hard.glsl", _offsets(1.0, 1.0), summary="one depth test per pixel",
+                    origin="paper"),
     # The deferred pipeline's own shadow filter (its lit frame's): its GLSL lies with the pipeline.
     "pcf": Variant(
         "pcf", PCF,
         (*_offsets(PCF_DEFAULTS["normal_offset"], PCF_DEFAULTS["depth_bias"]),
          Param("radius", PCF_DEFAULTS["radius"], "PCF kernel radius in texels", minimum=0, maximum=8)),
-        summary="percentage-closer filtering, (2r+1)^2 bilinear taps",
+        summary="percentage-closer filtering, (2r+1)^2 bilinear taps", origin="fxval",
     ),
+    # No shadow lookup (the deferred pipeline's own unshadowed visibility): every surface sees every light.
+    "none": Variant("none", UNSHADOWED, origin="identity",
+                    summary="no shadows: the unshadowed image (doing nothing, the zero of skill)"),
 }
 
 
@@ -53,11 +57,14 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     lit = luminance(ref_unshadowed) > 1e-3
     v_ref = _visibility(inputs.reference["color"], ref_unshadowed, lit)
     v_rt = _visibility(inputs.realtime.image, inputs.realtime.extras["unshadowed"], lit)
-    return {
+    found = {
         "visibility_mae": float(np.mean(np.abs(v_rt - v_ref))),
         "shadow_mismatch": float(np.mean((v_rt > 0.5) != (v_ref > 0.5))),
         "light_leak": float(np.mean(np.maximum(0.0, v_rt - v_ref))),
     }
+    if inputs.request.variant.is_identity:  # no shadows: the unshadowed frame itself
+        found[IDENTITY_FIGURE] = identity_deviation(inputs.realtime.image, inputs.realtime.extras["unshadowed"])
+    return found
 
 
 EFFECT = Effect.declared(  # the variant defines shadow_visibility

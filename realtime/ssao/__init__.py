@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, FromRealtime, FromReference, MaskSpec, Param, RealtimeOutput, Variant
+from fxval.effects import (IDENTITY_FIGURE, Effect, FigureInputs, FromRealtime, FromReference, MaskSpec, Param,
+                           RealtimeOutput, Variant, identity_deviation)
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.realtime.deferred import GBUFFER, camera_matrices, gl_matrix
 
@@ -72,34 +73,35 @@ _BLURRED = (("The noise that is inevitable with the random generation algorithm 
              "fxval's depth-aware blur pass (radius 2 px, depth sigma 5 cm; the paper names no filter)"),)
 
 VARIANTS = {
-    "flat": Variant("flat", HERE / "flat.glsl", summary="AO = 1: the flat ambient term (the seed's baseline)"),
+    "flat": Variant("flat", HERE / "flat.glsl", origin="identity",
+                    summary="AO = 1: the flat ambient term (the seed's baseline; doing nothing, the zero of skill)"),
     "seed": Variant("seed", HERE / "sphere.glsl", (_radius(), _SAMPLES, _BIAS, _blur(0)), readings=_SEED_READINGS,
-                    summary="the seed's SSAO: points in a sphere, no range check (paper's own)"),
+                    origin="paper", summary="the seed's SSAO: points in a sphere, no range check (paper's own)"),
     "seed_blur": Variant("seed_blur", HERE / "sphere.glsl", (_radius(), _SAMPLES, _BIAS, _blur(2)),
                          readings=_SEED_READINGS + _BLURRED,
-                         summary="the seed + depth-aware blur (the paper's second proposed fix, alone)"),
+                         origin="paper_fix", summary="the seed + depth-aware blur (the paper's second proposed fix, alone)"),
     "half_sphere": Variant("half_sphere", HERE / "half_sphere.glsl", _half_sphere(),
                            readings=_SEED_READINGS + _HALF,
-                           summary="points in the normal's half sphere (the paper's first proposed fix, alone)"),
+                           origin="paper_fix", summary="points in the normal's half sphere (the paper's first proposed fix, alone)"),
     "half_sphere_blur": Variant("half_sphere_blur", HERE / "half_sphere.glsl", _half_sphere(2),
                                 readings=_SEED_READINGS + _HALF + _BLURRED,
-                                summary="half sphere + blur (both of the paper's proposed fixes)"),
+                                origin="paper_fix", summary="half sphere + blur (both of the paper's proposed fixes)"),
     "half_sphere_cosine": Variant("half_sphere_cosine", HERE / "half_sphere.glsl", _half_sphere(cosine=1),
                                   readings=_SEED_READINGS + _HALF,
-                                  summary="half sphere, cosine-weighted directions (fxval's addition, alone)"),
+                                  origin="fxval", summary="half sphere, cosine-weighted directions (fxval's addition, alone)"),
     "half_sphere_range": Variant("half_sphere_range", HERE / "half_sphere.glsl", _half_sphere(range_check=1),
                                  readings=_SEED_READINGS + _HALF,
-                                 summary="half sphere with a range check (fxval's addition, alone)"),
+                                 origin="fxval", summary="half sphere with a range check (fxval's addition, alone)"),
     "hemisphere": Variant("hemisphere", HERE / "hemisphere.glsl", (_radius(), _SAMPLES, _BIAS, _blur(0)),
-                          summary="normal-oriented hemisphere, cosine-weighted, distances over the radius, range "
+                          origin="fxval", summary="normal-oriented hemisphere, cosine-weighted, distances over the radius, range "
                                   "check (fxval's additions together)"),
     "hemisphere_blur": Variant("hemisphere_blur", HERE / "hemisphere.glsl",
                                (_radius(), _SAMPLES, _BIAS, _blur(2)),
-                               summary="hemisphere + depth-aware blur (fxval's additions + the paper's blur)"),
+                               origin="fxval", summary="hemisphere + depth-aware blur (fxval's additions + the paper's blur)"),
     "gtao": Variant("gtao", HERE / "gtao.glsl", (*_GTAO, _blur(0)),
-                    summary="horizon-based, cosine-weighted (Jimenez et al. 2016, after XeGTAO; fxval's addition)"),
+                    origin="fxval", summary="horizon-based, cosine-weighted (Jimenez et al. 2016, after XeGTAO; fxval's addition)"),
     "gtao_blur": Variant("gtao_blur", HERE / "gtao.glsl", (*_GTAO, _blur(2)),
-                         summary="gtao + depth-aware blur (fxval's addition)"),
+                         origin="fxval", summary="gtao + depth-aware blur (fxval's addition)"),
 }
 
 PASS_UNIFORMS = {"normal_depth", "projection", "world_to_view", "resolution", "tan_half_fov"}
@@ -205,12 +207,15 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     bias = float(np.mean((ao_rt - inputs.reference["ao"])[mask]))
     lit_ref, lit_rt = inputs.reference["color"], inputs.realtime.extras["ambient"]
     exposure = math.log2(0.18 / max(float(np.mean(lit_ref[mask])), 1e-6))  # a mid-grey exposure for display
-    return {
+    found = {
         "mean_bias": bias,
         "ambient_ssim": compare.ssim(lit_ref, lit_rt, data_range=1.0, mask=mask, exposure=exposure),
         "ambient_relmse": compare.relmse(lit_ref, lit_rt, mask=mask),
         "ambient_flip": compare.flip(lit_ref, lit_rt, mask=mask, exposure=exposure)[0],
     }
+    if inputs.request.variant.is_identity:  # no occlusion: AO = 1 everywhere
+        found[IDENTITY_FIGURE] = identity_deviation(ao_rt, np.ones_like(ao_rt))
+    return found
 
 
 COVERED = MaskSpec(

@@ -29,6 +29,17 @@ from fxval.scene.model import FLOAT32_MAX
 QUALITIES = ("draft", "final")
 MODES = ("end_to_end", "isolated")
 
+IDENTITY = "identity"
+# Where a variant comes from, as `fxval effects` and the report say it. "identity" is doing nothing (the
+# effect left out): the zero every other variant's skill is measured from (fxval.skill).
+ORIGINS = {
+    IDENTITY: "doing nothing: the effect left out",
+    "paper": "the paper's own",
+    "paper_fix": "the paper's proposed fix",
+    "fxval": "fxval's addition",
+    "": "not stated",
+}
+
 
 @dataclass(frozen=True)
 class Param:
@@ -95,10 +106,18 @@ class Variant:
     # Where a variant implements a paper: each choice the text leaves open, as (the sentence it interprets,
     # quoted; the reading taken and why). Shown by `fxval effects`; no effect on rendering.
     readings: tuple = ()
+    origin: str = ""  # a key of ORIGINS; "identity": the effect's doing-nothing variant
 
     def __post_init__(self):
         if isinstance(self.options, dict):
             object.__setattr__(self, "options", tuple(sorted(self.options.items())))
+        if self.origin not in ORIGINS:
+            raise InputError(f"variant '{self.name}': origin {self.origin!r} is not one of "
+                             f"{', '.join(repr(o) for o in ORIGINS)}")
+
+    @property
+    def is_identity(self) -> bool:
+        return self.origin == IDENTITY
 
     def resolve_params(self, overrides: dict | None, *, where: str) -> dict:
         overrides = dict(overrides or {})
@@ -183,6 +202,16 @@ class FigureInputs:
     request: RealtimeRequest | None = None  # the case's realtime request (variant, parameters, mode)
     # The effect's ground truth of another scene: (geometry, resolution, spp) -> images (cached).
     reference_of: Callable[..., dict[str, np.ndarray]] | None = None
+
+
+IDENTITY_FIGURE = "identity_deviation"
+
+
+def identity_deviation(image: np.ndarray, nothing: np.ndarray) -> float:
+    """The largest difference between an identity variant's output and what doing nothing gives (its input
+    passed through, the unshadowed frame, no coverage): 0 when the identity is exact, the figure an
+    identity variant's accuracy bound holds at 0 (``max_figures.identity_deviation``)."""
+    return float(np.max(np.abs(np.asarray(image, np.float64) - np.asarray(nothing, np.float64))))
 
 
 @dataclass(frozen=True)
@@ -281,6 +310,23 @@ class Effect:
     # Embedded scenes the default run also validates the effect on, next to its default scene: the cases
     # where its technique is known to fail (the seed paper's own failure cases).
     failure_scenes: tuple[str, ...] = ()
+    # Why the effect has no identity variant, where doing nothing has no meaning that a skill could be
+    # measured from (``effect.toml``'s ``no_identity``); its skill is then not measurable.
+    no_identity: str = ""
+
+    def __post_init__(self):
+        identities = [v.name for v in self.variants.values() if v.is_identity]
+        if len(identities) > 1:
+            raise InputError(f"effect '{self.name}': {len(identities)} identity variants ({', '.join(identities)}); "
+                             f"doing nothing is one variant")
+        if identities and self.no_identity:
+            raise InputError(f"effect '{self.name}': declares identity variant '{identities[0]}' and no_identity "
+                             f"({self.no_identity!r}); one or the other")
+
+    @property
+    def identity(self) -> Variant | None:
+        """The variant that does nothing (origin "identity"), or None where the effect has none."""
+        return next((v for v in self.variants.values() if v.is_identity), None)
 
     @classmethod
     def declared(cls, folder: Path, variants: dict[str, Variant], compute, **code) -> "Effect":
@@ -431,7 +477,7 @@ DECLARATION_FILE = "effect.toml"
 # The keys an effect's ``effect.toml`` may hold, with their types; lists become tuples.
 _DECLARATION_KEYS = {"name": str, "summary": str, "default_scene": str, "reference": str, "modes": list,
                      "reads": list, "compared": str, "reference_params": dict, "supersample": int,
-                     "failure_scenes": list}
+                     "failure_scenes": list, "no_identity": str}
 _REQUIRED_KEYS = ("name", "summary", "default_scene", "reference")
 
 
