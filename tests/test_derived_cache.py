@@ -94,7 +94,11 @@ def test_a_warm_run_computes_nothing_derived(three_runs):
     assert cache.stored == Counter()  # nothing computed
     cases = result.cases
     with_plots = [c for c in cases if any(k.startswith("plot_") for k in c.images)]
-    assert cache.served["metrics"] == 2 * len(cases)  # the comparison and the noise floor of each case
+    # The comparison and the noise floor of each case, and doing nothing's comparison that each case's skill
+    # reads (none more for the identity case, whose own comparison it is).
+    skilled = sum(1 for c in cases if c.skill_identity is not None and c.variant != c.skill_identity)
+    assert skilled == len(cases) - 1  # all but ssao's flat, the identity
+    assert cache.served["metrics"] == 2 * len(cases) + skilled
     assert cache.served["figures"] == sum(1 for c in cases if c.figures or c.not_measurable)
     assert cache.served["plots"] == len(with_plots) >= 2  # bloom's profile and fur's sweep
     views = sum(1 for c in cases for k in c.images if k.endswith("_view"))

@@ -151,7 +151,7 @@ def test_with_farm_metrics_the_workers_measure_and_the_run_judges_as_in_process(
     # One per case, and one per noise floor (cases that compare with one reference share theirs).
     assert len(there.cases) < len(measured) <= 2 * len(there.cases), len(measured)
     assert there.environment["farm_metrics"] is True
-    for key in ("metrics", "noise_floor", "figures", "status"):
+    for key in ("metrics", "noise_floor", "figures", "status", "skill"):
         assert [getattr(c, key) for c in there.cases] == [getattr(c, key) for c in here.cases], key
 
 
@@ -175,11 +175,14 @@ def test_with_farm_realtime_the_workers_render_every_frame_as_this_process_would
     finally:
         farm.gl, farm.gl_probes = {}, {}
     rendered = [t for t in stream.data if str(t["key"]).startswith("fxval-realtime-")]
-    assert len(rendered) == len(specs) == 3
+    # Every case's frame, and the frame of doing nothing that gtao's skill is measured from (ssao's flat; shading
+    # has no identity variant): the workers render it as well.
+    assert len(specs) == 3 and [c.skill_identity for c in there.cases] == [None, None, "flat"]
+    assert len(rendered) == len(specs) + 1
     assert all(not c.timings["realtime_cached"] for c in there.cases)
     assert there.environment["farm_realtime"] is True
     assert there.environment["gl_renderer"] == here.environment["gl_renderer"]  # one machine: one llvmpipe
-    for key in ("metrics", "noise_floor", "figures", "status"):
+    for key in ("metrics", "noise_floor", "figures", "status", "skill"):
         assert [getattr(c, key) for c in there.cases] == [getattr(c, key) for c in here.cases], key
     assert there.cases[1].metrics != there.cases[0].metrics  # the worker rendered the user's GLSL, not its own
 

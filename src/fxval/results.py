@@ -33,6 +33,14 @@ images, a figure that could not be measured) is written as null::
         "mask": name or null, "mask_fraction": fraction of pixels counted,
         "metrics": {"ssim", "psnr", "rmse", "relmse", "flip"},
         "noise_floor": {same keys: the metrics between two references with independent seeds},
+        "skill": {"ssim", "rmse", "relmse", "flip"}: 1 - error / error of doing nothing (the effect's identity
+            variant on the same scene, mode, resolution, quality and mask; SSIM's error is 1 - SSIM; PSNR has
+            none, it is the RMSE on a log scale), null where not measurable (fxval.skill); 0 for the identity,
+        "skill_noise_share": {same keys}: the noise floor's error over doing nothing's (a skill within it of
+            0 is no difference from doing nothing),
+        "skill_grade": "better" | "mixed" | "no_difference" | "worse" | "identity" | "not_measurable",
+        "skill_identity": the identity variant skill is measured from, or null (the effect has none),
+        "skill_reason": why the skill is not measurable, or null; skill is never a verdict (no pass, no fail),
         "thresholds": {"max_relmse": bound, ...}: the bounds that apply, by name,
         "bounds": [{"name", "value", "kind": "accuracy" | "regression", "source": "effect default" |
                     "approved file" | "project" | "command line" | "marker" | "given", "where": file or
@@ -137,6 +145,15 @@ class CaseResult:
     # The realtime products the case read, key -> fxval.effects.shared_product_entry (their passes' ms):
     # not written with the case, but once per run in results.json's "shared_passes".
     shared_passes: dict = field(default_factory=dict, repr=False)
+    # Skill per metric against the effect's identity variant (fxval.skill): 1 - error / doing nothing's
+    # error, NaN where not measurable; the noise floor's error over doing nothing's, per metric; the grade
+    # ("better", "mixed", "no_difference", "worse", "identity", "not_measurable"); the identity variant
+    # it is measured from; why it is not measurable (None where it is). Never a verdict.
+    skill: dict = field(default_factory=dict)
+    skill_noise_share: dict = field(default_factory=dict)
+    skill_grade: str | None = None
+    skill_identity: str | None = None
+    skill_reason: str | None = None
 
     def __post_init__(self):
         from fxval.judge import Bound

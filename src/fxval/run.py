@@ -7,6 +7,7 @@ moved into place at the end, so a failed or interrupted run leaves no half-writt
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import platform
@@ -32,6 +33,7 @@ from fxval.processes import keep_on_forced_exit, remove_on_forced_exit, return_f
 from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
+from fxval.skill import Skill, measure_skill, skill_not_measurable
 from fxval.scene.geometry import SceneGeometry, build_geometry
 from fxval.viewdata import IMAGE_VIEW, MAP_VIEW, write_case_obtained, write_obtained, write_view
 
@@ -182,6 +184,7 @@ class Runner:
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
     _pending: dict = field(default_factory=dict)  # derived key -> a value being computed (derived.cached_later)
     _pictures: dict = field(default_factory=dict)  # (output folder, digest) -> the plot file first written
+    _zeros: dict = field(default_factory=dict)  # doing nothing's metrics, by what they compare (see _zero_metrics)
 
     @property
     def gpu(self):
@@ -396,6 +399,7 @@ class Runner:
                 self._realtime_done(work)
                 self._start_metrics(work)
             self._measure(work)
+            self._skill(work)
             work.verdict = judge(work.metrics, work.figures, work.floor, work.bounds,
                                  not_measurable=work.not_measurable)
             self._write(work)
@@ -553,6 +557,45 @@ class Runner:
         if work.eff.figures is not None:
             self._figures(work)
         self.stages["metrics"] += time.perf_counter() - t
+
+    def _skill(self, work: "CaseWork") -> None:
+        """The case's skill (:mod:`fxval.skill`) against its effect's identity variant on the same scene,
+        mode, resolution, quality and mask. The identity's metrics are computed once for all the cases that
+        share them (:meth:`_zero_metrics`); where they cannot be had, the skill is not measurable, and the
+        case is judged as before (skill is no bound)."""
+        t = time.perf_counter()
+        eff, identity = work.eff, work.eff.identity
+        if identity is None:
+            work.skill = skill_not_measurable(f"effect '{eff.name}' has no identity variant: "
+                                              f"{eff.no_identity or 'none is declared'}")
+        elif work.variant.name == identity.name and not work.spec.params:
+            work.skill = measure_skill(work.metrics, work.metrics, work.floor, identity=identity.name,
+                                       is_identity=True)
+        else:
+            try:
+                zero = self._zero_metrics(work, identity)
+            except Exception as err:  # noqa: BLE001 - doing nothing could not be measured: no skill, said why
+                message = " ".join(str(err).split()) or type(err).__name__
+                work.skill = skill_not_measurable(f"the identity variant '{identity.name}' could not be computed: "
+                                                  f"{message}", identity.name)
+            else:
+                work.skill = measure_skill(work.metrics, zero, work.floor, identity=identity.name)
+        self.stages["metrics"] += time.perf_counter() - t
+
+    def _zero_metrics(self, work: "CaseWork", identity) -> dict:
+        """The metrics of ``identity``'s frame of ``work``'s scene, mode, resolution and quality against the
+        case's reference, over the case's mask: its realtime frame from the render cache (rendered once),
+        its metrics from the derived cache, and both kept for the run's other cases that compare the same."""
+        spec = dataclasses.replace(work.spec, variant=identity.name, params=())
+        mask = work.mask
+        key = (self.reference_key(work.eff, spec, NOISE_SEEDS[0]), spec.mode,
+               None if mask is None else hashlib.sha256(np.packbits(mask)).hexdigest())
+        if key not in self._zeros:
+            params = identity.resolve_params({}, where=f"{spec.effect}/{identity.name}")
+            out, _, _ = self.realtime_later(work.eff, identity, params, spec, work.geometry, work.ref)()
+            _require_finite(out.image, f"realtime image of {spec.effect}/{identity.name}")
+            self._zeros[key] = self._metrics_later(work.ref_img, out.image, mask)()[0]
+        return self._zeros[key]
 
     def _figures(self, work: "CaseWork") -> None:
         eff, spec, geometry = work.eff, work.spec, work.geometry
@@ -749,7 +792,7 @@ class Runner:
             thresholds={b.name: b.value for b in work.bounds}, bounds=list(work.bounds),
             **verdict_fields(work.verdict), figures=work.figures, not_measurable=dict(work.not_measurable),
             timings=dict(work.timings), images=work.images, command=case_command(work.spec),
-            shared_passes=work.shared_passes(),
+            shared_passes=work.shared_passes(), **work.skill.fields(),
         )
 
     def _error_case(self, work: "CaseWork", reason: str) -> CaseResult:
@@ -772,6 +815,7 @@ class Runner:
             thresholds={b.name: b.value for b in bounds}, bounds=bounds, failures=[], passed=False,
             status="error", error=reason, figures=work.figures, timings=timings, images=work.images,
             command=case_command(work.spec), shared_passes=work.shared_passes(),
+            **skill_not_measurable(f"the case could not be computed: {reason}").fields(),
         )
 
 
@@ -805,6 +849,7 @@ class CaseWork:
     report_realtime: object = None  # the progress task of the realtime frame
     pending_metrics: tuple = ()  # what gives the case's metrics and its noise floor (Runner._start_metrics)
     error: str | None = None  # why the case cannot be computed (it is then an error case)
+    skill: Skill = field(default_factory=Skill)  # against the effect's identity (Runner._skill)
 
     @property
     def where(self) -> str:
