@@ -7,15 +7,23 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import xml.etree.ElementTree as ET
 from collections import Counter
 from pathlib import Path
 
 import pytest
+import xmlschema
 
 from fxval.cache import RenderCache
-from fxval.effects import Variant, effect
+from fxval.case import make_case
+from fxval.diff import diff_lines, diff_runs
+from fxval.effects import Variant, effect, register_variant, unregister_variant
+from fxval.junit import junit_xml
 from fxval.run import plan, run
-from fxval.skill import SKILL_METRICS, grade_of, measure_skill, no_better
+from fxval.skill import SKILL_METRICS, grade_of, headline, measure_skill, no_better
+
+SCHEMA = Path(__file__).parent / "data" / "junit-10.xsd"
 
 RES = (96, 54)
 
@@ -36,8 +44,6 @@ class CountingCache(RenderCache):
 @pytest.fixture(scope="module")
 def inert(tmp_path_factory):
     """bloom's ``inert``: a variant of origin "" whose GLSL passes every pixel through, as `none` does."""
-    from fxval.effects import register_variant, unregister_variant
-
     folder = tmp_path_factory.mktemp("inert")
     glsl = folder / "inert.glsl"
     glsl.write_text(Path(effect("bloom").identity.glsl).read_text())
@@ -54,11 +60,11 @@ def bloom_run(tmp_path_factory, inert):
                  resolution=RES)
     result = run(specs, root / "out", cache=cache, quiet=True)
     cases = {c.variant: c for c in result.cases}
-    return cases, json.loads((root / "out" / "results.json").read_text()), cache
+    return cases, json.loads((root / "out" / "results.json").read_text()), cache, result, root / "out"
 
 
 def test_the_identity_case_has_skill_zero(bloom_run):
-    cases, _, _ = bloom_run
+    cases, *_ = bloom_run
     none = cases["none"]
     assert none.status == "pass" and none.figures["identity_deviation"] == 0.0
     assert none.skill == {m: 0.0 for m in SKILL_METRICS}
@@ -66,7 +72,7 @@ def test_the_identity_case_has_skill_zero(bloom_run):
 
 
 def test_an_inert_variant_has_skill_zero_and_is_no_better_than_doing_nothing(bloom_run):
-    cases, _, _ = bloom_run
+    cases, *_ = bloom_run
     inert = cases["inert"]
     assert inert.metrics == cases["none"].metrics  # the same frame as doing nothing
     assert inert.skill == {m: 0.0 for m in SKILL_METRICS}
@@ -74,7 +80,7 @@ def test_an_inert_variant_has_skill_zero_and_is_no_better_than_doing_nothing(blo
 
 
 def test_a_better_variant_has_positive_skill_beyond_the_noise(bloom_run):
-    cases, _, _ = bloom_run
+    cases, *_ = bloom_run
     mip = cases["mipchain"]
     assert mip.skill_grade == "better" and not no_better(mip.skill_grade)
     for m in SKILL_METRICS:
@@ -88,13 +94,13 @@ def test_a_better_variant_has_positive_skill_beyond_the_noise(bloom_run):
 
 
 def test_the_seed_with_its_very_low_threshold_is_worse_than_doing_nothing(bloom_run):
-    cases, _, _ = bloom_run
+    cases, *_ = bloom_run
     seed = cases["seed"]  # output energy 1.8 times the input's: far worse than no bloom
     assert seed.skill_grade == "worse" and all(seed.skill[m] < -seed.skill_noise_share[m] for m in SKILL_METRICS)
 
 
 def test_skill_is_in_results_json_beside_the_metrics(bloom_run):
-    _, doc, _ = bloom_run
+    _, doc, *_ = bloom_run
     for case in doc["cases"]:
         assert set(case["skill"]) == set(SKILL_METRICS) == set(case["skill_noise_share"])
         assert case["skill_identity"] == "none" and case["skill_grade"] in ("identity", "better", "worse",
@@ -102,7 +108,7 @@ def test_skill_is_in_results_json_beside_the_metrics(bloom_run):
 
 
 def test_doing_nothing_is_measured_once_for_the_cases_that_share_it(bloom_run):
-    cases, _, cache = bloom_run
+    cases, _, cache, *_ = bloom_run
     # One comparison per frame (inert's frame is none's: one comparison for both) and one noise floor for
     # all (no mask: one set of pixels). Doing nothing's comparison, which every case's skill reads, is the
     # identity case's own, not one more per case.
@@ -119,7 +125,7 @@ def test_an_effect_without_an_identity_has_no_skill_and_no_pass_from_it(tmp_path
 
 
 def test_a_case_alone_measures_its_skill_against_doing_nothing_rendered_for_it(tmp_path, bloom_run):
-    cases, _, _ = bloom_run
+    cases, *_ = bloom_run
     alone = run(plan(["bloom"], scene="atrium", variants=["mipchain"], mode="isolated", resolution=RES), None,
                 cache=RenderCache(tmp_path), quiet=True).cases[0]
     assert alone.metrics == cases["mipchain"].metrics  # skill adds to a case, changes none of its metrics
@@ -139,3 +145,71 @@ def test_no_skill_where_doing_nothing_has_no_error_or_the_case_no_value():
     assert s.skill == {m: 0.0 for m in metrics} and s.grade == "not_measurable"
     assert grade_of({"ssim": 0.5, "flip": -0.5}, {"ssim": 0.1, "flip": 0.1}) == "mixed"
     assert grade_of({"ssim": 0.05, "flip": -0.05}, {"ssim": 0.1, "flip": 0.1}) == "no_difference"
+
+
+# ---- where skill is shown ----------------------------------------------------------------------------------
+
+def _row(html: str, case_id: str) -> str:
+    return re.search(rf'<tr data-passed="[a-z]+"><td><a href="#[^"]*">{re.escape(case_id)}</a>.*?</tr>', html).group()
+
+
+def test_the_report_matrix_has_a_sortable_coloured_skill_column_and_flags_no_better(bloom_run):
+    cases, _, _, _, out = bloom_run
+    html = (out / "index.html").read_text()
+    head = re.search(r'<table class="summary matrix" id="matrix"><thead><tr>(.*?)</tr></thead>', html).group(1)
+    assert "<th>skill</th>" in head
+    seed, mip, none = (_row(html, cases[v].case_id) for v in ("seed", "mipchain", "none"))
+    value = float(re.search(r'class="num skill skill-worse" data-v="([^"]+)"', seed).group(1))
+    assert value == pytest.approx(headline(cases["seed"].skill)) and value < 0
+    assert 'class="no-better">seed on atrium: worse than doing nothing' in seed
+    assert re.search(r'class="num skill skill-better" data-v="0\.\d+"', mip) and "no-better" not in mip
+    assert 'class="num skill skill-identity" data-v="0.0"' in none
+    inert = _row(html, cases["inert"].case_id)
+    assert "skill-no_difference" in inert and "no better than doing nothing (within the noise)" in inert
+    # the case view: each metric's skill and noise share, against which identity
+    section = html[html.index(f'id="{cases["seed"].case_id}"'):]
+    section = section[:section.index("</section>")]
+    assert "<h3>Skill</h3>" in section and "against none (doing nothing)" in section
+    assert f'{cases["seed"].skill["flip"]:.4f}' in section
+
+
+def test_a_paper_s_fix_that_does_not_help_is_said_so_plainly(bloom_run, tmp_path):
+    """A paper's fix graded no better than doing nothing reads "the paper's fix does not help on this
+    scene": bloom's seed_high_threshold with its strength set to 0 adds no light at all (a real render)."""
+    cases, *_ = bloom_run
+    inert_fix = make_case("bloom", "seed_high_threshold", "atrium", mode="isolated", resolution=RES,
+                          params={"strength": 0.0})
+    [weak] = run([inert_fix], tmp_path / "out", cache=RenderCache(tmp_path), quiet=True).cases
+    assert weak.origin == "paper_fix"
+    assert weak.metrics == cases["none"].metrics and weak.skill_grade == "no_difference"
+    html = (tmp_path / "out" / "index.html").read_text()
+    assert "seed_high_threshold on atrium: the paper&#x27;s fix does not help on this scene" in html
+
+
+def test_junit_carries_each_case_s_skill_as_a_property(bloom_run):
+    cases, _, _, result, out = bloom_run
+    xml = junit_xml(result, report=out)
+    xmlschema.XMLSchema(str(SCHEMA)).validate(ET.fromstring(xml))
+    suite = ET.fromstring(xml).find("testsuite")
+    props = {p.get("name"): p.get("value") for p in suite.find("properties")}
+    seed = props["fxval.skill.bloom.seed.atrium-isolated-96x54"]
+    assert seed.startswith("grade=worse ") and f"flip={cases['seed'].skill['flip']:.6g}" in seed
+    assert props["fxval.skill.bloom.none.atrium-isolated-96x54"].startswith("grade=identity ssim=0 ")
+    outs = {t.get("classname"): t.find("system-out").text for t in suite.iter("testcase")}
+    assert "skill: worse than doing nothing" in outs["bloom.seed"]
+
+
+def test_fxval_diff_lists_skill_apart_and_it_does_not_make_a_run_worse(bloom_run):
+    _, doc, *_ = bloom_run
+    before = json.loads(json.dumps(doc))  # the same run as a file written before skill was measured
+    for case in before["cases"]:
+        for key in ("skill", "skill_noise_share", "skill_grade", "skill_identity", "skill_reason"):
+            case.pop(key)
+    result = diff_runs(before, doc)
+    assert not result.got_worse  # every metric the same: skill that appears is no regression
+    seed = next(c for c in result.by_case.values() if "/seed/" in c.case_id)
+    assert seed.skill_changed and seed.grades == (None, "worse")
+    assert {m.metric for m in seed.skill_moves} == set(SKILL_METRICS)
+    text = "\n".join(diff_lines(result))
+    assert "skill   grade none -> worse" in text and "seed on atrium: worse than doing nothing" in text
+    assert not diff_runs(doc, doc).changed  # the same skill: nothing to say

@@ -304,14 +304,16 @@ def _print_summary(console, result) -> None:
 
     table = Table(title="fxval results")
     table.add_column("case", no_wrap=True)
-    for col in ("ssim", "relmse", "flip", "noise relmse", "GPU ms", "ref s", "result"):
+    from fxval.skill import describe, headline, no_better
+
+    for col in ("ssim", "relmse", "flip", "noise relmse", "skill", "GPU ms", "ref s", "result"):
         table.add_column(col)
     for c in result.cases:
         m, n, t = c.metrics or {}, c.noise_floor or {}, c.timings or {}
         verdict = _verdict(c, escape)
         table.add_row(
             escape(c.case_id), number(m.get("ssim"), ".4f"), number(m.get("relmse"), ".3g"),
-            number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"),
+            number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"), _skill_text(c, headline, escape),
             number((t.get("realtime_ms") or {}).get("total"), ".1f", " (cached)" if t.get("realtime_cached") else ""),
             number(t.get("reference_s"), ".1f", " (cached)" if t.get("reference_cached") else ""),
             verdict,
@@ -330,6 +332,9 @@ def _print_summary(console, result) -> None:
         elif c.status == "unjudged":
             console.print(f"[bold yellow]unjudged[/bold yellow]: no bounds apply to {escape(c.case_id)}: add "
                           "thresholds or approve a baseline (fxval approve --metrics)", soft_wrap=True)
+        if no_better(c.skill_grade):
+            console.print(f"[bold magenta]no better than doing nothing[/bold magenta]: {escape(c.case_id)}: "
+                          f"{escape(describe(c.skill_grade, c.origin))}", soft_wrap=True)
         for check in c.checks:
             if check.outcome == "improved":
                 console.print(f"[cyan]improved[/cyan]: {escape(c.case_id)}: {escape(check.line())}; re-approve "
@@ -337,6 +342,18 @@ def _print_summary(console, result) -> None:
     counts = {s: sum(1 for c in result.cases if c.status == s) for s in ("pass", "fail", "unjudged", "error")}
     console.print(f"{counts['pass']} of {len(result.cases)} cases passed, {counts['fail']} failed, "
                   f"{counts['unjudged']} unjudged, {counts['error']} could not be computed", soft_wrap=True)
+
+
+def _skill_text(c, headline, escape) -> str:
+    """The summary's skill cell: the median skill of the case's metrics and its grade (fxval.skill)."""
+    import math
+
+    value = headline(c.skill)
+    if c.skill_grade == "identity":
+        return "0 (identity)"
+    if math.isnan(value):
+        return "not measurable"
+    return escape(f"{value:.3f} ({c.skill_grade})")
 
 
 def _verdict(c, escape) -> str:
@@ -481,9 +498,12 @@ def cmd_effects(args) -> int:
 
     for name, eff in sorted(effects().items()):
         print(f"{name}: {eff.summary} (default scene: {eff.default_scene}; reference: {eff.reference})")
+        if eff.identity is None:
+            print(f"  no identity variant (skill not measurable): {eff.no_identity or 'none declared'}")
         for vname, v in eff.variants.items():
             params = ", ".join(f"{p.name}={p.default}" for p in v.params)
-            print(f"  {vname}: {v.summary}" + (f" [{params}]" if params else ""))
+            origin = f" (origin: {v.origin})" if v.origin else ""
+            print(f"  {vname}: {v.summary}{origin}" + (f" [{params}]" if params else ""))
             for quoted, reading in v.readings:
                 print(f"    \"{quoted}\": {reading}")
     return 0

@@ -13,6 +13,12 @@ bounds in the case (``max_figures.X`` only: lower is better, ``min_`` only: high
 inside), and a figure with no bound is reported as "changed", neither better nor worse. A value that
 is lost (None: not measured, NaN) is worse, one that appears is better.
 
+Skill against doing nothing (:mod:`fxval.skill`) is reported apart, as :class:`SkillMove`: a metric's skill
+moved when it changed by more than its noise share (the larger of the two runs'; any change where neither
+run has one), or was lost or appeared; and a grade that changed. Skill answers "how good is it", not "did
+it change": its moves are listed, and never make the exit status 1 by themselves (a metric that moved for
+the worse still does).
+
 Anything that got worse, fail closed: a move for the worse; a status that falls (pass > fail, unjudged >
 error, and any other change between statuses that are not a pass); a case removed from NEW (a case no
 longer run is no pass); a case added in NEW that does not pass. ``fxval diff`` exits 1 then, else 0;
@@ -29,7 +35,7 @@ from fxval.approved import JUDGED, tolerance
 from fxval.errors import shown_name
 from fxval.resultsfile import check_results, read_results, results_file
 
-__all__ = ["MetricMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser", "cmd_diff"]
+__all__ = ["MetricMove", "SkillMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser", "cmd_diff"]
 
 # A status's rank: a change to a lower one is worse; a change between two different statuses of one
 # rank (fail and unjudged) is worse too, since neither is a pass.
@@ -65,6 +71,29 @@ class MetricMove:
 
 
 @dataclass(frozen=True)
+class SkillMove:
+    """One metric's skill of one case that moved beyond its noise share from OLD to NEW (see the module)."""
+
+    metric: str
+    old: float | None  # None: not measured
+    new: float | None
+    noise_share: float | None  # the larger of the two runs' noise shares; None where neither has one
+
+    @property
+    def direction(self) -> str:
+        if self.old is None or self.new is None:
+            return "worse" if self.new is None else "better"
+        return "better" if self.new > self.old else "worse"
+
+    def line(self) -> str:
+        def text(v):
+            return "not measurable" if v is None else f"{v:.3f}"
+
+        share = "none" if self.noise_share is None else f"{self.noise_share:.3g}"
+        return f"skill {self.metric} {text(self.old)} -> {text(self.new)} (noise share {share})"
+
+
+@dataclass(frozen=True)
 class CaseDiff:
     """One case of either run: added, removed or in both (``kept``), its statuses and its moves."""
 
@@ -75,6 +104,17 @@ class CaseDiff:
     moves: tuple[MetricMove, ...] = ()
     old_case: dict | None = field(default=None, repr=False)  # the case as results.json holds it
     new_case: dict | None = field(default=None, repr=False)
+    skill_moves: tuple[SkillMove, ...] = ()
+
+    @property
+    def grades(self) -> tuple[str | None, str | None]:
+        """The case's skill grade in OLD and in NEW (None: not in that run, or written before skill)."""
+        return tuple((c or {}).get("skill_grade") for c in (self.old_case, self.new_case))
+
+    @property
+    def skill_changed(self) -> bool:
+        old, new = self.grades
+        return self.change == "kept" and (bool(self.skill_moves) or old != new)
 
     @property
     def status_changed(self) -> bool:
@@ -101,8 +141,8 @@ class CaseDiff:
 
     @property
     def changed(self) -> bool:
-        """Anything to report: added, removed, a status changed or a metric moved."""
-        return self.change != "kept" or self.status_changed or bool(self.moves)
+        """Anything to report: added, removed, a status changed, a metric or a skill moved."""
+        return self.change != "kept" or self.status_changed or bool(self.moves) or self.skill_changed
 
 
 @dataclass(frozen=True)
@@ -219,6 +259,23 @@ def _moves(key: str, old: dict, new: dict) -> tuple[MetricMove, ...]:
     return tuple(moves)
 
 
+def _skill_moves(old: dict, new: dict) -> tuple[SkillMove, ...]:
+    """The skills of one case that moved beyond their noise share (see the module docstring)."""
+    from fxval.skill import SKILL_METRICS
+
+    moves = []
+    for m in SKILL_METRICS:
+        a, b = (_number((c.get("skill") or {}).get(m)) for c in (old, new))
+        if a is None and b is None:
+            continue
+        shares = [s for s in (_number((c.get("skill_noise_share") or {}).get(m)) for c in (old, new)) if s is not None]
+        share = max(shares) if shares else None
+        if a is not None and b is not None and (abs(b - a) <= share if share is not None else a == b):
+            continue
+        moves.append(SkillMove(m, a, b, share))
+    return tuple(moves)
+
+
 def _by_key(doc: dict) -> dict[str, dict]:
     # One case run twice in a session (two tests) is one case: the later entry is kept.
     return {case_key(c): c for c in doc.get("cases", [])}
@@ -243,7 +300,7 @@ def diff_runs(old, new) -> RunDiff:
             change = "added" if a is None else "removed"
             by_case[key] = CaseDiff(key, change, a and a["status"], b and b["status"], (), a, b)
             continue
-        by_case[key] = CaseDiff(key, "kept", a["status"], b["status"], _moves(key, a, b), a, b)
+        by_case[key] = CaseDiff(key, "kept", a["status"], b["status"], _moves(key, a, b), a, b, _skill_moves(a, b))
     return RunDiff(old_name, new_name, by_case, _environment_changes(old_doc, new_doc), old_root, new_root)
 
 
@@ -267,9 +324,25 @@ def diff_lines(result: RunDiff) -> list[str]:
         status = f": {c.old_status} -> {c.new_status}" if c.status_changed else ""
         lines.append(f"{verdict:7} {shown(c.case_id)}{status}")
         lines += [f"        {m.direction:7} {shown(m.line())}" for m in c.moves]
+        lines += _skill_lines(c)
     counts = {k: sum(1 for c in result.by_case.values() if c.change == k) for k in ("added", "removed")}
     lines.append(f"{len(result.worse)} worse, {len(result.better)} better, {counts['added']} added, "
                  f"{counts['removed']} removed, of {len(result.by_case)} cases")
+    return lines
+
+
+def _skill_lines(c: CaseDiff) -> list[str]:
+    """A kept case's skill moves and grade change, and the flag of a variant no better than doing nothing."""
+    from fxval.skill import describe, no_better
+
+    lines = [f"        {m.direction:7} {shown(m.line())}" for m in c.skill_moves]
+    old, new = c.grades
+    if old != new:
+        lines.append(f"        skill   grade {shown(old or 'none')} -> {shown(new or 'none')}")
+    if c.skill_changed and no_better(new):
+        case = c.new_case or {}
+        lines.append(f"        note    {shown(case.get('variant'))} on {shown(case.get('scene'))}: "
+                     f"{describe(new, case.get('origin', ''))}")
     return lines
 
 

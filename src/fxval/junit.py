@@ -6,14 +6,17 @@ The file follows the JUnit schema that Jenkins' xUnit plugin defines and pytest'
     <testsuites name="fxval" tests= failures= errors= skipped= time=>
       <testsuite name="fxval" tests= failures= errors= skipped= time= timestamp= hostname=>
         <properties>  fxval.writer (fxval's mark), fxval.report (the report's index.html), fxval.results (its results.json),
-                      fxval.command, gl_renderer, mitsuba_variant, libllvm  </properties>
+                      fxval.command, gl_renderer, mitsuba_variant, libllvm,
+                      fxval.skill.CLASSNAME.NAME per case (the schema has no properties of a test case): its skill
+                      against doing nothing (fxval.skill), "grade=... ssim=... rmse=... relmse=... flip=...
+                      noise_ssim=... ... identity=VARIANT", each "nan" where not measurable  </properties>
         <testcase classname="EFFECT.VARIANT" name="SCENE-MODE-WxH[overrides]">
           <failure type="fxval.bounds" message="the failing checks">one line per failing check: its
               readable line, then metric=... value=... op=... bound=... noise_floor=... kind=... source=...
           </failure>                              (status "fail")
           <error type="fxval.case_error" message="why it could not be computed"/>   (status "error")
           <skipped type="fxval.unjudged" message="no bound applies ..."/>            (status "unjudged")
-          <system-out>the case id, the command that reproduces it, the report</system-out>
+          <system-out>the case id, its skill in words, the command that reproduces it, the report</system-out>
         </testcase>
 
 An unjudged case is "skipped" there because CI tools have no other word for it; fxval's exit status
@@ -38,6 +41,7 @@ from datetime import datetime
 from pathlib import Path
 
 from fxval.errors import InputError
+from fxval.skill import SKILL_METRICS, describe
 
 __all__ = ["check_target", "junit_xml", "write_junit", "written_by_fxval"]
 
@@ -128,11 +132,29 @@ def _testcase(case, report: Path | None) -> ET.Element:
     if verdict is not None:
         element.append(verdict)
     out = ET.SubElement(element, "system-out")
-    lines = [f"case: {case.case_id}", f"status: {case.status}", f"reproduce: {case.command}"]
+    lines = [f"case: {case.case_id}", f"status: {case.status}",
+             f"skill: {describe(case.skill_grade, case.origin)}" + (f" ({case.skill_reason})" if case.skill_reason else ""),
+             f"reproduce: {case.command}"]
     if report is not None:
         lines.append(f"report: {report / 'index.html'}")
     out.text = _text("\n".join(lines))
     return element
+
+
+SKILL_PROPERTY = "fxval.skill"
+
+
+def skill_property(case) -> tuple[str, str]:
+    """(name, value) of a case's skill property (see the module docstring)."""
+    def number(v):
+        return f"{v:.6g}" if isinstance(v, (int, float)) and v == v else "nan"
+
+    skill, share = case.skill or {}, case.skill_noise_share or {}
+    fields = [f"grade={case.skill_grade or 'not_measurable'}"]
+    fields += [f"{m}={number(skill.get(m))}" for m in SKILL_METRICS]
+    fields += [f"noise_{m}={number(share.get(m))}" for m in SKILL_METRICS]
+    fields.append(f"identity={case.skill_identity or 'none declared'}")
+    return f"{SKILL_PROPERTY}.{case.effect}.{case.variant}.{_name(case)}", " ".join(fields)
 
 
 def _properties(result, report: Path | None) -> ET.Element:
@@ -145,6 +167,9 @@ def _properties(result, report: Path | None) -> ET.Element:
     for name, value in values.items():
         if value:
             ET.SubElement(properties, "property", name=name, value=_text(value))
+    for case in result.cases:
+        name, value = skill_property(case)
+        ET.SubElement(properties, "property", name=_text(name), value=_text(value))
     return properties
 
 

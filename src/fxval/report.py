@@ -33,6 +33,7 @@ from urllib.parse import quote
 from fxval.errors import one_line
 from fxval.files import atomic_write_bytes
 from fxval.results import CaseResult, RunResult
+from fxval.skill import SKILL_METRICS, describe, headline, no_better
 
 if TYPE_CHECKING:
     from fxval.diff import RunDiff
@@ -294,6 +295,7 @@ def _summary_row(case: CaseResult, anchor: str, extra: str = "") -> str:
             cells.append(f'<td class="num" data-v="{sort}">{value}{floor_html}</td>')
         else:
             cells.append(f'<td class="num" data-v="{sort}">{value}</td>')
+    cells.append(skill_cell(case))
     thresholds = ", ".join(format_threshold(b.name, b.value) for b in case.bounds)
     origins = "; ".join(f"{b.name}: {b.kind}, {b.source}" for b in case.bounds)
     cells.append(f'<td title="{_esc(origins)}">{_esc(thresholds) if thresholds else DASH}</td>')
@@ -303,6 +305,8 @@ def _summary_row(case: CaseResult, anchor: str, extra: str = "") -> str:
         notes.append(f'<span class="warning">{_esc(UNJUDGED_NOTE)}</span>')
     notes += [_esc(c.line()) for c in case.checks if c.outcome in ("improved", "not_measurable")]
     notes += [_esc(f) for f in (case.failures or [])]
+    if no_better(case.skill_grade):
+        notes.append(f'<span class="no-better">{_esc(skill_flag(case))}</span>')
     if noise_floor_too_high(case):
         notes.append(f'<span class="warning">{_esc(NOISE_FLOOR_WARNING)}</span>')
     cells.append(f'<td class="failures">{"<br>".join(notes) if notes else ""}</td>')
@@ -312,6 +316,52 @@ def _summary_row(case: CaseResult, anchor: str, extra: str = "") -> str:
     cells.append(f'<td class="num" data-v="{_sort_value(total)}">{ms}</td>')
     cells.append(f'<td data-v="{_sort_value(seconds)}">{_reference_cell(case)}</td>')
     return f'<tr data-passed="{"true" if case.passed else "false"}">' + "".join(cells) + extra + "</tr>"
+
+
+SKILL_NOTE = ("Skill: how much of doing nothing's error (the effect's identity variant, on the same scene, mode, "
+              "resolution and mask) the variant removes, 1 - error / doing nothing's error, on SSIM (as 1 - SSIM), "
+              "RMSE, relMSE and FLIP; the column shows their median and is coloured by the grade (green better than "
+              "doing nothing, red worse, grey no difference, blue doing nothing itself); 1 is the ground truth, 0 "
+              "doing nothing, below 0 worse than nothing. Grey: each metric's skill \u00b1 its noise share (the noise "
+              "floor's error over doing nothing's): a skill within it of 0 is no difference from doing nothing. Skill is a grade, "
+              "never a pass or a failure.")
+
+
+def skill_flag(case: CaseResult) -> str:
+    """The plain line of a variant no better than doing nothing on its case's scene."""
+    return f"{case.variant} on {case.scene}: {describe(case.skill_grade, case.origin)}"
+
+
+def skill_cell(case: CaseResult) -> str:
+    """The matrix's skill cell: the median skill (its sort value), coloured by grade, each metric's skill
+    and the noise share under it; "not measurable" with the reason where there is none."""
+    grade = case.skill_grade or "not_measurable"
+    value = headline(case.skill)
+    title = describe(grade, case.origin) + (f": {case.skill_reason}" if case.skill_reason else "")
+    if not _finite(value):
+        return (f'<td class="num skill skill-not_measurable" data-v="" title="{_esc(title)}">not measurable'
+                f'<span class="floor">{_esc(case.skill_reason or "")}</span></td>')
+    shares = case.skill_noise_share or {}
+    per = ", ".join(f"{m} {case.skill[m]:.3f}" + (f" \u00b1{shares[m]:.2g}" if _finite(shares.get(m)) else "")
+                    for m in SKILL_METRICS if _finite(case.skill.get(m)))
+    return (f'<td class="num skill skill-{_esc(grade)}" data-v="{_sort_value(value)}" title="{_esc(title)}">'
+            f'{value:.3f}<span class="floor">{_esc(per)}</span></td>')
+
+
+def skill_table(case: CaseResult) -> str:
+    """The case view's skill table: per metric its skill and noise share, the grade in words."""
+    grade = case.skill_grade or "not_measurable"
+    rows = "".join(
+        f"<tr><td>{_esc(m)}</td><td class=\"num\">{_esc(_fixed(case.skill.get(m), 4))}</td>"
+        f"<td class=\"num\">{_esc(_fixed(case.skill_noise_share.get(m), 4))}</td></tr>"
+        for m in SKILL_METRICS if m in (case.skill or {}))
+    against = (f"against {_esc(case.skill_identity)} (doing nothing)" if case.skill_identity
+               else "no identity variant")
+    line = describe(grade, case.origin) + (f": {case.skill_reason}" if case.skill_reason else "")
+    table = (f'<table class="kv"><thead><tr><th>Metric</th><th>Skill</th><th>Noise share</th></tr></thead>'
+             f"<tbody>{rows}</tbody></table>") if rows else ""
+    return (f'<div><h3>Skill</h3><p class="skill-{_esc(grade)}">{_esc(line)}</p>{table}'
+            f'<p class="floor">{against}</p></div>')
 
 
 def _status(case: CaseResult) -> str:
@@ -487,6 +537,8 @@ def _case_section(case: CaseResult, anchor: str, since: "Since | None" = None, s
     if case.failures:
         items = "".join(f"<li>{_esc(f)}</li>" for f in case.failures)
         parts.append(f'<ul class="failures">{items}</ul>')
+    if no_better(case.skill_grade):
+        parts.append(f'<p class="no-better">&#9888; {_esc(skill_flag(case))}</p>')
     if since is not None:
         parts.append(since.case_lines(case))
     if case.command:
@@ -509,6 +561,7 @@ def _case_tables(case: CaseResult, status: str, shared: dict | None = None) -> s
                      + "</div>")
     figures = _kv_table(case.figures or {}, _general, ("Figure", "Value"), True)
     parts.append("<div><h3>Figures</h3>" + figures + "</div>")
+    parts.append(skill_table(case))
     if status != "ERROR":
         parts.append("<div><h3>Bounds</h3>" + _bounds_table(case) + "</div>")
     if status == "ERROR":  # what was not rendered or measured is not listed
@@ -732,7 +785,7 @@ def _summary(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> li
                '<label><input type="checkbox" class="only-failing" data-table="matrix"> failing only</label>'
                f'<span class="shown" data-table="matrix">{n} of {n} cases shown</span>'
                "<span class=\"floor\">click a column to sort</span></div>")
-    header = ["case", "FLIP map", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS,
+    header = ["case", "FLIP map", "effect", "variant", "scene", "mode", "resolution", "mask", *METRICS, "skill",
               "thresholds", "result", "failures", "realtime GPU ms", "reference"]
     since_head = f'<th title="{_esc(since.old)}">{SINCE_COLUMN}</th>' if since is not None else ""
     out.append('<table class="summary matrix" id="matrix"><thead><tr>'
@@ -745,6 +798,7 @@ def _summary(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> li
                "(accuracy or regression), source and margin, are listed in its section. Realtime GPU ms are the "
                "variant's own passes: what several cases read from one render (a lit frame) is timed apart, "
                "under Shared realtime passes.</p>")
+    out.append(f'<p class="floor">{_esc(SKILL_NOTE)}</p>')
     return out
 
 

@@ -41,6 +41,8 @@ images, a figure that could not be measured) is written as null::
         "skill_grade": "better" | "mixed" | "no_difference" | "worse" | "identity" | "not_measurable",
         "skill_identity": the identity variant skill is measured from, or null (the effect has none),
         "skill_reason": why the skill is not measurable, or null; skill is never a verdict (no pass, no fail),
+        "origin": where the variant comes from: "identity" (doing nothing), "paper", "paper_fix" (the paper's
+            proposed fix), "fxval" (fxval's addition) or "" (not stated: a user's),
         "thresholds": {"max_relmse": bound, ...}: the bounds that apply, by name,
         "bounds": [{"name", "value", "kind": "accuracy" | "regression", "source": "effect default" |
                     "approved file" | "project" | "command line" | "marker" | "given", "where": file or
@@ -150,6 +152,8 @@ class CaseResult:
     # ("better", "mixed", "no_difference", "worse", "identity", "not_measurable"); the identity variant
     # it is measured from; why it is not measurable (None where it is). Never a verdict.
     skill: dict = field(default_factory=dict)
+    # Where the variant comes from (fxval.effects.ORIGINS: "identity", "paper", "paper_fix", "fxval", "").
+    origin: str = ""
     skill_noise_share: dict = field(default_factory=dict)
     skill_grade: str | None = None
     skill_identity: str | None = None

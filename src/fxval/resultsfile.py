@@ -62,6 +62,13 @@ class CaseEntry(_Model):
     # Schema 1 and 2 had no status: it follows ``passed`` then.
     status: Literal["pass", "fail", "unjudged", "error"] | None = None
     passed: StrictBool | None = None
+    # Absent from a file written before skill was measured (fxval.skill): no skill then, not a zero.
+    skill: dict[StrictStr, Number] | None = None
+    skill_noise_share: dict[StrictStr, Number] | None = None
+    skill_grade: Literal["better", "mixed", "no_difference", "worse", "identity", "not_measurable"] | None = None
+    skill_identity: StrictStr | None = None
+    skill_reason: StrictStr | None = None
+    origin: StrictStr = ""
 
 
 class SharedPassEntry(_Model):

@@ -792,7 +792,7 @@ class Runner:
             thresholds={b.name: b.value for b in work.bounds}, bounds=list(work.bounds),
             **verdict_fields(work.verdict), figures=work.figures, not_measurable=dict(work.not_measurable),
             timings=dict(work.timings), images=work.images, command=case_command(work.spec),
-            shared_passes=work.shared_passes(), **work.skill.fields(),
+            shared_passes=work.shared_passes(), **work.skill.fields(), origin=work.variant.origin,
         )
 
     def _error_case(self, work: "CaseWork", reason: str) -> CaseResult:
@@ -816,6 +816,7 @@ class Runner:
             status="error", error=reason, figures=work.figures, timings=timings, images=work.images,
             command=case_command(work.spec), shared_passes=work.shared_passes(),
             **skill_not_measurable(f"the case could not be computed: {reason}").fields(),
+            origin=work.variant.origin if work.variant is not None else "",
         )
 
 

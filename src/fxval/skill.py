@@ -105,6 +105,17 @@ def grade_of(skill: dict, share: dict) -> str:
     return "worse" if -1 in sides else "no_difference"
 
 
+def headline(skill: dict | None) -> float:
+    """A case's skill in one number, to sort by: the median of its metrics' (one metric's outlier, such as
+    relMSE's on a few dark pixels, does not decide it), NaN where none is measurable. The grade, not this
+    number, says whether it differs from doing nothing."""
+    values = sorted(float(v) for v in (skill or {}).values() if isinstance(v, (int, float)) and math.isfinite(v))
+    if not values:
+        return math.nan
+    mid = len(values) // 2
+    return values[mid] if len(values) % 2 else (values[mid - 1] + values[mid]) / 2
+
+
 def no_better(grade: str | None) -> bool:
     """Whether ``grade`` says the variant is no better than doing nothing (worse, or no difference)."""
     return grade in NO_BETTER
