@@ -213,3 +213,24 @@ def test_fxval_diff_lists_skill_apart_and_it_does_not_make_a_run_worse(bloom_run
     text = "\n".join(diff_lines(result))
     assert "skill   grade none -> worse" in text and "seed on atrium: worse than doing nothing" in text
     assert not diff_runs(doc, doc).changed  # the same skill: nothing to say
+
+
+def test_an_identity_that_cannot_be_computed_gives_no_skill_and_the_case_is_judged_as_before(tmp_path,
+                                                                                           broken_variant):
+    """A user's doing nothing for shading (which declares none) whose every lit pixel is NaN: the case it
+    would be the zero of has no skill, says why, and keeps its own verdict (skill is no bound)."""
+    from fxval.realtime.deferred import BLINN_PHONG
+
+    source = Path(BLINN_PHONG).read_text()
+    assert "return brdf * irradiance;" in source
+    glsl = tmp_path / "nan_nothing.glsl"
+    glsl.write_text(source.replace("return brdf * irradiance;", "return sqrt(-brdf) * irradiance;"))
+    broken_variant("shading", Variant("nan_nothing", glsl, origin="identity", summary="NaN, not nothing"))
+    assert effect("shading").identity.name == "nan_nothing" and not effect("shading").no_identity
+    [case] = run(plan(["shading"], variants=["blinn_phong"], resolution=RES), None, cache=RenderCache(tmp_path),
+                 quiet=True).cases
+    assert case.status == "pass"  # its accuracy bound, as before
+    assert all(math.isnan(v) for v in case.skill.values()) and case.skill_grade == "not_measurable"
+    assert case.skill_identity == "nan_nothing"
+    assert "identity variant 'nan_nothing' could not be computed" in case.skill_reason
+    assert "non-finite" in case.skill_reason

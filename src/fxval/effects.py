@@ -589,7 +589,10 @@ def effects() -> dict[str, Effect]:
                              f"'{effect.name}', which has a built-in variant of that name; give it another name")
         extra = {**entry_points, **_EXTRA_VARIANTS.get(effect.name, {})}
         if extra:
-            effect = dataclasses.replace(effect, variants={**effect.variants, **extra})
+            replaced = {"variants": {**effect.variants, **extra}}
+            if any(v.is_identity for v in extra.values()):
+                replaced["no_identity"] = ""  # a user's doing nothing, where the effect declares none of its own
+            effect = dataclasses.replace(effect, **replaced)
         found[effect.name] = effect
     unknown = sorted(set(_entry_point_variants()) - set(found))
     if unknown:
