@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import math
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from collections import Counter
 from pathlib import Path
@@ -234,3 +236,16 @@ def test_an_identity_that_cannot_be_computed_gives_no_skill_and_the_case_is_judg
     assert case.skill_identity == "nan_nothing"
     assert "identity variant 'nan_nothing' could not be computed" in case.skill_reason
     assert "non-finite" in case.skill_reason
+
+
+def test_fxval_effects_shows_each_variant_s_skill_on_its_default_scene_from_a_run(bloom_run):
+    cases, _, _, _, out = bloom_run
+    proc = subprocess.run([sys.executable, "-m", "fxval.cli", "effects", "--results", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    seed = lines[lines.index(next(line for line in lines if line.startswith("  seed: the seed's thresholded"))) + 1]
+    assert seed.startswith("    skill on atrium (isolated, 96x54): ") and seed.endswith("[no better than doing nothing]")
+    assert f"{headline(cases['seed'].skill):.3f} (worse: worse than doing nothing)" in seed
+    assert any(line.startswith("  none: no bloom") and "(origin: identity)" in line for line in lines)
+    assert any("no identity variant (skill not measurable): doing nothing is a black frame" in line for line in lines)

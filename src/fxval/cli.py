@@ -113,7 +113,9 @@ def _parser() -> argparse.ArgumentParser:
     from fxval import scene_info
 
     scene_info.add_parser(sub)
-    sub.add_parser("effects", help="list effects and their variants")
+    e = sub.add_parser("effects", help="list effects and their variants")
+    e.add_argument("--results", help="a report folder or results.json of an earlier run: each variant's skill "
+                   "against doing nothing on its effect's default scene, from it (only read)")
     return p
 
 
@@ -493,9 +495,31 @@ def cmd_scenes(args) -> int:
     return 0
 
 
+def _skill_lines(run: dict | None, eff, variant) -> list[str]:
+    """The skill of ``variant`` on ``eff``'s default scene in each mode that ``run`` (a results.json) holds."""
+    from fxval.diff import shown
+    from fxval.skill import describe, headline, no_better
+
+    lines = []
+    for case in (run or {}).get("cases", []):
+        if (case["effect"], case["variant"], case["scene"], case["overrides"]) != (eff.name, variant.name,
+                                                                                 eff.default_scene, ""):
+            continue
+        grade = case.get("skill_grade") or "not_measurable"
+        value = headline(case.get("skill"))
+        number = f"{value:.3f} " if value == value else ""
+        w, h = case["resolution"]
+        flag = " [no better than doing nothing]" if no_better(grade) else ""
+        lines.append(f"    skill on {shown(case['scene'])} ({shown(case['mode'])}, {w}x{h}): {number}({grade}: "
+                     f"{describe(grade, variant.origin)}){flag}")
+    return lines
+
+
 def cmd_effects(args) -> int:
+    from fxval.diff import load_run
     from fxval.effects import effects
 
+    run = load_run(args.results) if getattr(args, "results", None) else None
     for name, eff in sorted(effects().items()):
         print(f"{name}: {eff.summary} (default scene: {eff.default_scene}; reference: {eff.reference})")
         if eff.identity is None:
@@ -504,6 +528,8 @@ def cmd_effects(args) -> int:
             params = ", ".join(f"{p.name}={p.default}" for p in v.params)
             origin = f" (origin: {v.origin})" if v.origin else ""
             print(f"  {vname}: {v.summary}{origin}" + (f" [{params}]" if params else ""))
+            for line in _skill_lines(run, eff, v):
+                print(line)
             for quoted, reading in v.readings:
                 print(f"    \"{quoted}\": {reading}")
     return 0
