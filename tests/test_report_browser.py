@@ -317,13 +317,14 @@ def _sample_pixels(n: int = 200) -> tuple[np.ndarray, np.ndarray]:
 
 def test_failures_open_the_page(page, report):
     statuses = page.locator("section.case").evaluate_all("els => els.map(e => e.dataset.status)")
-    assert statuses == ["fail", "fail", "unjudged", "unjudged", "pass"]  # gtao fails here, flat is unjudged
+    # gtao fails here; flat, the identity, passes its accuracy bound (AO exactly 1) at any resolution
+    assert statuses == ["fail", "fail", "pass", "pass", "pass"]
     opened = page.locator("section.case > details").evaluate_all("els => els.map(e => e.open)")
     assert opened == [True, True, False, False, False]
     headings = page.locator("section.group > h2").all_text_contents()
-    assert headings[0].startswith("Failed or could not be computed: 2") and headings[2].startswith("Passed: 1")
+    assert headings[0].startswith("Failed or could not be computed: 2") and headings[1].startswith("Passed: 3")
     assert _column(page, "result")[:2] == ["FAIL", "FAIL"] and _column(page, "result")[-1] == "PASS"
-    passed = page.locator('section.case[data-status="pass"]')
+    passed = page.locator('section.case[data-status="pass"]').last
     assert not passed.locator(".viewer").is_visible()
     page.locator(f'table.matrix a[href="#{passed.get_attribute("id")}"]').first.click()  # a link opens it
     assert passed.locator(".viewer").is_visible()

@@ -22,6 +22,7 @@ from fxval.case import make_case
 from fxval.diff import diff_lines, diff_runs
 from fxval.effects import Variant, effect, register_variant, unregister_variant
 from fxval.junit import junit_xml
+from fxval.realtime.deferred import BLINN_PHONG
 from fxval.run import plan, run
 from fxval.skill import SKILL_METRICS, grade_of, headline, measure_skill, no_better
 
@@ -221,8 +222,6 @@ def test_an_identity_that_cannot_be_computed_gives_no_skill_and_the_case_is_judg
                                                                                            broken_variant):
     """A user's doing nothing for shading (which declares none) whose every lit pixel is NaN: the case it
     would be the zero of has no skill, says why, and keeps its own verdict (skill is no bound)."""
-    from fxval.realtime.deferred import BLINN_PHONG
-
     source = Path(BLINN_PHONG).read_text()
     assert "return brdf * irradiance;" in source
     glsl = tmp_path / "nan_nothing.glsl"

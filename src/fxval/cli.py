@@ -18,6 +18,7 @@ from pathlib import Path
 
 from fxval.errors import InputError, one_line, path_name_problem, shown_name
 from fxval.processes import SignalWatch, Terminated
+from fxval.skill import describe, headline, no_better
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
@@ -306,8 +307,6 @@ def _print_summary(console, result) -> None:
 
     table = Table(title="fxval results")
     table.add_column("case", no_wrap=True)
-    from fxval.skill import describe, headline, no_better
-
     for col in ("ssim", "relmse", "flip", "noise relmse", "skill", "GPU ms", "ref s", "result"):
         table.add_column(col)
     for c in result.cases:
@@ -315,7 +314,7 @@ def _print_summary(console, result) -> None:
         verdict = _verdict(c, escape)
         table.add_row(
             escape(c.case_id), number(m.get("ssim"), ".4f"), number(m.get("relmse"), ".3g"),
-            number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"), _skill_text(c, headline, escape),
+            number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"), _skill_text(c, escape),
             number((t.get("realtime_ms") or {}).get("total"), ".1f", " (cached)" if t.get("realtime_cached") else ""),
             number(t.get("reference_s"), ".1f", " (cached)" if t.get("reference_cached") else ""),
             verdict,
@@ -346,14 +345,12 @@ def _print_summary(console, result) -> None:
                   f"{counts['unjudged']} unjudged, {counts['error']} could not be computed", soft_wrap=True)
 
 
-def _skill_text(c, headline, escape) -> str:
+def _skill_text(c, escape) -> str:
     """The summary's skill cell: the median skill of the case's metrics and its grade (fxval.skill)."""
-    import math
-
     value = headline(c.skill)
     if c.skill_grade == "identity":
         return "0 (identity)"
-    if math.isnan(value):
+    if value != value:  # NaN: no metric's skill measured
         return "not measurable"
     return escape(f"{value:.3f} ({c.skill_grade})")
 
@@ -498,7 +495,6 @@ def cmd_scenes(args) -> int:
 def _skill_lines(run: dict | None, eff, variant) -> list[str]:
     """The skill of ``variant`` on ``eff``'s default scene in each mode that ``run`` (a results.json) holds."""
     from fxval.diff import shown
-    from fxval.skill import describe, headline, no_better
 
     lines = []
     for case in (run or {}).get("cases", []):

@@ -34,6 +34,7 @@ from pathlib import Path
 from fxval.approved import JUDGED, tolerance
 from fxval.errors import shown_name
 from fxval.resultsfile import check_results, read_results, results_file
+from fxval.skill import SKILL_METRICS, describe, no_better
 
 __all__ = ["MetricMove", "SkillMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser", "cmd_diff"]
 
@@ -261,8 +262,6 @@ def _moves(key: str, old: dict, new: dict) -> tuple[MetricMove, ...]:
 
 def _skill_moves(old: dict, new: dict) -> tuple[SkillMove, ...]:
     """The skills of one case that moved beyond their noise share (see the module docstring)."""
-    from fxval.skill import SKILL_METRICS
-
     moves = []
     for m in SKILL_METRICS:
         a, b = (_number((c.get("skill") or {}).get(m)) for c in (old, new))
@@ -333,8 +332,6 @@ def diff_lines(result: RunDiff) -> list[str]:
 
 def _skill_lines(c: CaseDiff) -> list[str]:
     """A kept case's skill moves and grade change, and the flag of a variant no better than doing nothing."""
-    from fxval.skill import describe, no_better
-
     lines = [f"        {m.direction:7} {shown(m.line())}" for m in c.skill_moves]
     old, new = c.grades
     if old != new:
