@@ -327,6 +327,19 @@ SKILL_NOTE = ("Skill: how much of doing nothing's error (the effect's identity v
               "never a pass or a failure.")
 
 
+def skill_line(cases: list[CaseResult]) -> str:
+    """The line under the banner: how many cases are better than doing nothing, how many no better (each
+    flagged in the matrix), and how many have no skill. Not a verdict: the banner's counts are unchanged."""
+    grades = [c.skill_grade or "not_measurable" for c in cases if c.skill_grade != "identity"]
+    better = sum(1 for g in grades if g == "better")
+    worse = sum(1 for g in grades if no_better(g))
+    mixed = sum(1 for g in grades if g == "mixed")
+    unmeasured = sum(1 for g in grades if g == "not_measurable")
+    text = (f"Skill against doing nothing: {better} of {len(grades)} cases better, {worse} no better than doing "
+            f"nothing, {mixed} mixed, {unmeasured} not measurable (a grade, not a verdict)")
+    return f'<p class="skill-summary{" no-better" if worse else ""}">{_esc(text)}</p>'
+
+
 def skill_flag(case: CaseResult) -> str:
     """The plain line of a variant no better than doing nothing on its case's scene."""
     return f"{case.variant} on {case.scene}: {describe(case.skill_grade, case.origin)}"
@@ -728,6 +741,7 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
         + '<a href="#cases">Cases</a><a href="#environment">Environment</a></nav>',
         "<h1>fxval validation report</h1>",
         f'<div class="banner {"pass" if ok else "fail"}">{_esc(banner)}</div>',
+        skill_line(cases),
     ]
     if n_warn:
         out.append(
