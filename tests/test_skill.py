@@ -19,8 +19,10 @@ import xmlschema
 
 from fxval.cache import RenderCache
 from fxval.case import make_case
+from fxval.config import load_variant_file
 from fxval.diff import diff_lines, diff_runs
 from fxval.effects import Variant, effect, register_variant, unregister_variant
+from fxval.errors import InputError
 from fxval.junit import junit_xml
 from fxval.realtime.deferred import BLINN_PHONG
 from fxval.run import plan, run
@@ -250,3 +252,16 @@ def test_fxval_effects_shows_each_variant_s_skill_on_its_default_scene_from_a_ru
     assert f"{headline(cases['seed'].skill):.3f} (worse: worse than doing nothing)" in seed
     assert any(line.startswith("  none: no bloom") and "(origin: identity)" in line for line in lines)
     assert any("no identity variant (skill not measurable): doing nothing is a black frame" in line for line in lines)
+
+
+def test_a_user_declares_a_variant_s_origin_and_a_wrong_one_is_one_line(tmp_path):
+    glsl = tmp_path / "mine.glsl"
+    glsl.write_text(Path(effect("bloom").identity.glsl).read_text())
+    declared = tmp_path / "fxval-variants.toml"
+    declared.write_text('[[variants]]\neffect = "bloom"\nname = "mine"\nglsl = "mine.glsl"\norigin = "paper_fix"\n')
+    [(effect_name, variant, _)] = load_variant_file(declared)
+    assert (effect_name, variant.origin) == ("bloom", "paper_fix")
+    for wrong in ('"papers"', '["paper"]', "1"):
+        declared.write_text(f'[[variants]]\neffect = "bloom"\nname = "mine"\nglsl = "mine.glsl"\norigin = {wrong}\n')
+        with pytest.raises(InputError, match=r"variants\[0\]: 'origin' must be one of 'identity', 'paper'"):
+            load_variant_file(declared)

@@ -27,6 +27,7 @@ Variant declarations: one GLSL file and its parameters, checked against the comp
     name = "my_phong"
     glsl = "glsl/my_phong.glsl"     # relative to the declaring file
     summary = "what it does"
+    origin = "paper_fix"            # optional: "identity" (doing nothing), "paper", "paper_fix", "fxval"
     [variants.params.gain]
     default = 1.0
     minimum = 0.0
@@ -78,7 +79,7 @@ from fxval.pool import process_count_problem
 
 KNOWN_KEYS = {"thresholds", "variants", "baselines", "cache", "cluster", "workers", "jobs", "farm_metrics",
               "farm_realtime"}
-VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params", "options"}
+VARIANT_KEYS = {"effect", "name", "glsl", "summary", "params", "options", "origin"}
 PARAM_KEYS = {"default", "minimum", "maximum", "doc"}
 
 
@@ -342,7 +343,7 @@ def load_variant_file(path: Path) -> list:
 
     Returns ``(effect_name, Variant, where)`` triples, ``where`` naming the file and entry for messages.
     """
-    from fxval.effects import Variant
+    from fxval.effects import ORIGINS, Variant
 
     data = _read_toml(path, "variant file")
     unknown = sorted(set(data) - {"variants"})
@@ -364,6 +365,10 @@ def load_variant_file(path: Path) -> list:
                 raise InputError(f"{where}: '{key}' is required and must be a string")
         if not isinstance(entry.get("summary", ""), str):
             raise InputError(f"{where}: 'summary' must be a string, got {_got(entry['summary'])}")
+        origin = entry.get("origin", "")
+        if not isinstance(origin, str) or origin not in ORIGINS:
+            raise InputError(f"{where}: 'origin' must be one of {', '.join(repr(o) for o in ORIGINS)}, "
+                             f"got {_got(origin)}")
         glsl = (path.parent / entry["glsl"]).resolve()
         problem = file_problem(glsl)
         if problem is not None:
@@ -376,8 +381,8 @@ def load_variant_file(path: Path) -> list:
         options = entry.get("options", {})  # typed options of the effect (checked by it, at plan time)
         if not isinstance(options, dict):
             raise InputError(f"{where}: 'options' must be a table of option values, got {_got(options)}")
-        out.append((entry["effect"], Variant(entry["name"], glsl, tuple(params), entry.get("summary", ""), options),
-                    where))
+        out.append((entry["effect"], Variant(entry["name"], glsl, tuple(params), entry.get("summary", ""), options,
+                                             origin=origin), where))
     return out
 
 
