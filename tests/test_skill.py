@@ -26,7 +26,7 @@ from fxval.errors import InputError
 from fxval.junit import junit_xml
 from fxval.realtime.deferred import BLINN_PHONG
 from fxval.run import plan, run
-from fxval.skill import SKILL_METRICS, grade_of, headline, measure_skill, no_better
+from fxval.skill import SKILL_METRICS, describe, grade_of, headline, measure_skill, no_better
 
 SCHEMA = Path(__file__).parent / "data" / "junit-10.xsd"
 
@@ -265,3 +265,16 @@ def test_a_user_declares_a_variant_s_origin_and_a_wrong_one_is_one_line(tmp_path
         declared.write_text(f'[[variants]]\neffect = "bloom"\nname = "mine"\nglsl = "mine.glsl"\norigin = {wrong}\n')
         with pytest.raises(InputError, match=r"variants\[0\]: 'origin' must be one of 'identity', 'paper'"):
             load_variant_file(declared)
+
+
+# ---- what skill says of the seed paper's fixes (measured, 320x180, the pytest fixture's size) ------------------
+
+@pytest.mark.parametrize("variant", ["seed_high_threshold", "seed_inner_weighted"])
+def test_the_paper_s_bloom_fixes_are_worse_than_no_bloom_on_the_atrium(fxval_case, variant):
+    """Measured: on the atrium, each of the paper's two bloom fixes is further from the glare PSF's ground
+    truth than no bloom at all, beyond the noise; its regression bounds pass all the same (they were set at
+    its own measured values)."""
+    case = fxval_case("bloom", variant, "atrium", mode="isolated")
+    assert case.status == "pass" and case.origin == "paper_fix"
+    assert case.skill_grade == "worse" and case.skill["relmse"] < -case.skill_noise_share["relmse"]
+    assert "the paper's fix does not help on this scene" in describe(case.skill_grade, case.origin)
