@@ -417,7 +417,8 @@ class Runner:
     def run_cases(self, specs: list[Case], bounds: list[list[Bound]], out_dir: Path,
                   progress: Progress) -> list[CaseResult]:
         """:meth:`run_case` of each of ``specs``, their results in the order of ``specs``. They run scene by
-        scene (in the order ``specs`` first names each, in order within a scene), so that a scene's
+        scene (in the order ``specs`` first names each, in order within a scene but for the identity cases,
+        first), so that a scene's
         references and GL resources, let go after its last case (:meth:`release_unneeded`), are never held
         beside another scene's. When the engine computes metrics on workers (a :class:`fxval.pool.JobPool`,
         a Dask farm with ``--farm-metrics``) or renders the realtime frames there (``--farm-realtime``), up
@@ -428,7 +429,10 @@ class Runner:
         first_named: dict = {}
         for spec in specs:
             first_named.setdefault(spec.scene, len(first_named))
-        order = sorted(range(len(specs)), key=lambda i: first_named[specs[i].scene])  # stable: in order within
+        # Stable: in order within a scene, but for each effect's identity first, whose frame and metrics the
+        # scene's other cases measure their skill from: it is rendered as its own case, not for another's.
+        identity = [effect(s.effect).variant(s.variant).is_identity and not s.params for s in specs]
+        order = sorted(range(len(specs)), key=lambda i: (first_named[specs[i].scene], not identity[i]))
         begun: list[tuple[int, CaseWork]] = []
         results: dict[int, CaseResult] = {}
 
