@@ -163,6 +163,10 @@ def _edit(path: Path) -> None:
     ("realtime/deferred/pcf.glsl", "shadows,dof", set(), {"shadows/pcf", "dof"}),
     # One variant's GLSL re-renders the variants that use it, no other case.
     ("realtime/ssao/gtao.glsl", "ssao,dof", set(), {"ssao/gtao", "ssao/gtao_blur"}),
+    # Every shadows variant draws the unshadowed frame too (its visibility figures), as shading draws its
+    # own; shadows' none, doing nothing, has a copy of that GLSL of its own, which renders it alone again.
+    ("realtime/deferred/unshadowed.glsl", "shadows,shading", set(), {"shadows", "shading"}),
+    ("realtime/shadows/none.glsl", "shadows,shading", set(), {"shadows/none"}),
     ("realtime/deferred/gbuffer.frag", "shading,ssao", set(), {"shading", "ssao"}),
     # The metrics (and the figures' metrics) are measured again; no frame and no reference renders again.
     ("compare.py", "ssao", set(), set()),

@@ -971,12 +971,14 @@ def renderer_for(session, geometry: SceneGeometry, resolution: tuple[int, int], 
                                                           supersample=supersample, shadow_map_size=shadow_map_size))
 
 
-def render_direct(request, frame: FrameShader, *, ambient: bool = False, also_unshadowed: bool = False):
+def render_direct(request, frame: FrameShader, *, ambient: bool = False, also_unshadowed: bool = False,
+                  shadow_maps: bool | None = None):
     """Direct light of the scene's spotlights through the deferred pipeline: ``frame`` (:data:`LIGHTING`
     with one hook bound) completed by the request's variant, as an effect's output.
 
     ``also_unshadowed`` adds the same frame without shadow lookups (extras["unshadowed"], one untimed
-    frame), from which effects measure visibility.
+    frame), from which effects measure visibility. ``shadow_maps``: whether the frame draws its shadow maps
+    (None: unless its shadow lookup is bound to the unshadowed one; False for a variant that looks none up).
     """
     gpu = request.gpu
     r = renderer_for(gpu, request.geometry, request.resolution)
@@ -990,8 +992,7 @@ def render_direct(request, frame: FrameShader, *, ambient: bool = False, also_un
                 unshadowed = unshadowed.bind(b.hook, b.glsl, dict(b.params))
         extras["unshadowed"], _ = r.render(gpu.program(unshadowed), unshadowed.bound_params, frames=(0, 1),
                                            ambient=ambient, shadows=False, frame=unshadowed)
-    # A frame whose shadow lookup is the unshadowed one (bound, or the variant's own) draws no shadow maps.
-    shadowed = not any(b.glsl == UNSHADOWED for b in frame.bound) and Path(request.variant.glsl) != UNSHADOWED
+    shadowed = not any(b.glsl == UNSHADOWED for b in frame.bound) if shadow_maps is None else shadow_maps
     image, timings = r.render(prog, params, frames=request.frames, ambient=ambient, shadows=shadowed, frame=frame,
                               variant=request.variant)
     g = r.gbuffer()

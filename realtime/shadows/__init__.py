@@ -6,7 +6,7 @@ import numpy as np
 
 from fxval.effects import IDENTITY_FIGURE, Effect, FigureInputs, Param, SceneNeed, Variant, identity_deviation
 from fxval.imageio import luminance
-from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, UNSHADOWED, render_direct
+from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, render_direct
 
 HERE = Path(__file__).parent
 
@@ -27,14 +27,15 @@ VARIANTS = {
          Param("radius", PCF_DEFAULTS["radius"], "PCF kernel radius in texels", minimum=0, maximum=8)),
         summary="percentage-closer filtering, (2r+1)^2 bilinear taps", origin="fxval",
     ),
-    # No shadow lookup (the deferred pipeline's own unshadowed visibility): every surface sees every light.
-    "none": Variant("none", UNSHADOWED, origin="identity",
+    "none": Variant("none", HERE / "none.glsl", origin="identity",
                     summary="no shadows: the unshadowed image (doing nothing, the zero of skill)"),
 }
 
 
 def render(request):
-    return render_direct(request, BLINN_PHONG_LIGHTING, also_unshadowed=True)
+    # Doing nothing looks no shadow up: it draws no shadow maps either.
+    return render_direct(request, BLINN_PHONG_LIGHTING, also_unshadowed=True,
+                         shadow_maps=not request.variant.is_identity)
 
 
 def _visibility(shadowed: np.ndarray, unshadowed: np.ndarray, lit: np.ndarray) -> np.ndarray:
