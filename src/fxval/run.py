@@ -33,8 +33,8 @@ from fxval.processes import keep_on_forced_exit, remove_on_forced_exit, return_f
 from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
 from fxval.scene import load_scene
-from fxval.skill import Skill, measure_skill, skill_not_measurable
 from fxval.scene.geometry import SceneGeometry, build_geometry
+from fxval.skill import Skill, measure_skill, skill_not_measurable
 from fxval.viewdata import IMAGE_VIEW, MAP_VIEW, write_case_obtained, write_obtained, write_view
 
 FRAMES = {"draft": (1, 2), "final": (3, 10)}  # (warm-up, timed) realtime frames
