@@ -91,20 +91,30 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
              f"({len(found['grids']) - 1} refinement round(s)), relMSE from {min(measured):.4g} to "
              f"{max(measured):.4g}. Best setting: {changed}.{_edges(name, search['variant'], found)}", ""]
     figures = search["figures"]
-    head = ["variant", "setting", "SSIM", "relMSE", "FLIP", *figures, "ms"]
+    head = ["variant", "setting", "SSIM", "relMSE", "FLIP", *figures, "skill", "ms"]
     scenes = sorted({c["scene"] for c in variants["cases"]}, key=lambda s: (s != best["cases"][0]["scene"], s))
     for scene in scenes:
         lines += [f"**{scene}**", "", "| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+        here = [c for c in variants["cases"] if c["scene"] == scene]
+        # The noise floor of this scene's reference (each scene has its own), from any case run on it.
+        floor = next(c["noise_floor"] for c in here if c.get("noise_floor"))
+        # Doing nothing first: the zero of every row's skill (the sweep's rows measured from it here).
+        nothing = next((c for c in here if c.get("skill_grade") == "identity"), None)
+        zero = nothing["metrics"] if nothing is not None else {}
+        for case in sorted(here, key=lambda c: c.get("skill_grade") != "identity"):
+            if case is nothing:
+                lines.append(_row(f"{case['variant']} (doing nothing)", _as_column(case), {}, figures, zero, floor,
+                                  nothing=True))
         if scene == best["cases"][0]["scene"]:
             lines.append(_row(f"{search['variant']} (paper's setting)", cols["paper"], cols["paper"]["params"],
-                              figures))
-            lines.append(_row(f"{search['variant']} (best setting)", cols["best"], _changed(found), figures))
-        for case in variants["cases"]:
-            if case["scene"] == scene and not (scene == best["cases"][0]["scene"] and case["variant"] == search["variant"]):
-                lines.append(_row(case["variant"], _as_column(case), {}, figures))
-        # The noise floor of this scene's reference (each scene has its own), from any case run on it.
-        floor = next(c["noise_floor"] for c in variants["cases"] if c["scene"] == scene and c.get("noise_floor"))
-        lines.append(_row("ground truth (noise floor)", {"metrics": floor, "figures": {}, "ms": None}, None, figures))
+                              figures, zero, floor))
+            lines.append(_row(f"{search['variant']} (best setting)", cols["best"], _changed(found), figures, zero,
+                              floor))
+        for case in here:
+            if case is not nothing and not (scene == best["cases"][0]["scene"] and case["variant"] == search["variant"]):
+                lines.append(_row(case["variant"], _as_column(case), {}, figures, zero, floor))
+        lines.append(_row("ground truth (noise floor)", {"metrics": floor, "figures": {}, "ms": None}, None, figures,
+                          zero, floor))
         lines.append("")
     return "\n".join(lines + readings(name))
 
@@ -150,13 +160,21 @@ def _as_column(case: dict) -> dict:
             "ms": (case["timings"].get("realtime_ms") or {}).get("total")}
 
 
-def _row(label: str, col: dict, setting: dict | None, figures: list[str]) -> str:
+def _row(label: str, col: dict, setting: dict | None, figures: list[str], zero: dict, floor: dict, *,
+         nothing: bool = False) -> str:
+    """One table row; its skill is fxval.skill's median against doing nothing's metrics ``zero`` on the same
+    scene (with its grade; a dash where the scene has no identity case)."""
+    from fxval.skill import headline, measure_skill
+
     def cell(value, spec=".4g"):
         return f"{value:{spec}}" if isinstance(value, (int, float)) and math.isfinite(value) else "\u2014"
 
+    skill = measure_skill(col["metrics"], zero, floor, identity="none", is_identity=nothing)
+    grade = "" if skill.grade == "not_measurable" else f" ({skill.grade.replace('_', ' ')})"
     shown = "\u2014" if setting is None else ", ".join(f"{k}={v:g}" for k, v in setting.items()) or "declared"
     cells = [label, shown, cell(col["metrics"].get("ssim")), cell(col["metrics"].get("relmse")),
-             cell(col["metrics"].get("flip")), *[cell(col["figures"].get(f)) for f in figures], cell(col["ms"], ".0f")]
+             cell(col["metrics"].get("flip")), *[cell(col["figures"].get(f)) for f in figures],
+             cell(headline(skill.skill), ".3f") + grade, cell(col["ms"], ".0f")]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -171,7 +189,10 @@ def write_doc(doc: Path, res: str, refine: int, sections: list[str], env: dict) 
         f"--best --refine N --mode isolated --res {res}` (isolated mode: the realtime pass on the "
         "reference's own inputs, so only the algorithm differs; fur has only end_to_end), and set beside the paper's setting (the "
         "variant's declared one) and the improved variants, each at its declared setting. "
-        f"Criterion: {CRITERION}.", "",
+        f"Criterion: {CRITERION}. skill: how much of doing nothing's error a row removes (`1 - error / error "
+        "of doing nothing`, the identity variant's on the same scene; the median of SSIM as 1 - SSIM, RMSE, "
+        "relMSE and FLIP), with its grade against the noise (fxval.skill): 1 is the ground truth, 0 doing "
+        "nothing, below 0 worse than nothing.", "",
         f"Measured on {env.get('gl_renderer', '?')} with Mitsuba `{env.get('mitsuba_variant', '?')}`, draft "
         "references. ms: the realtime passes' time per frame; "
         f"{env.get('realtime_timing', '')} timing, on a shared machine (a rough cost, not a benchmark).", "",
