@@ -28,10 +28,12 @@ def test_sweep_runs_the_grid_once_and_charts_it(tmp_path, monkeypatch, capsys):
         "ssim_vs_slices.png", "relmse_vs_slices.png", "flip_vs_slices.png", "ms_vs_slices.png"}
     html = (out / "index.html").read_text()
     assert "Sweep: ssao / gtao" in html and "sweep/ms_vs_slices.png" in html
-    # Nothing rendered twice: the reference and its noise-floor twin, and one realtime output per point (the
-    # cache also keeps derived values and the baked scene: fxval.derived, fxval.scene.baked).
+    # Nothing rendered twice: the reference and its noise-floor twin, one realtime output per point, and once
+    # doing nothing's (ssao's flat), which every point's skill is measured from (the cache also keeps derived
+    # values and the baked scene: fxval.derived, fxval.scene.baked).
     records = [json.loads(p.read_text())["info"] for p in (cache / "renders").rglob("*.json")]
-    assert sum("spp" in r for r in records) == 2 and sum("timings_ms" in r for r in records) == 4
+    assert {c["skill_identity"] for c in cases} == {"flat"}
+    assert sum("spp" in r for r in records) == 2 and sum("timings_ms" in r for r in records) == 4 + 1
     # Metrics move with the parameters (the grid is real, not four copies of one case).
     assert len({round(c["metrics"]["relmse"], 6) for c in cases}) == 4
 
