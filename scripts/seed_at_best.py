@@ -110,8 +110,9 @@ def section(name: str, search: dict, best: dict, variants: dict) -> str:
                               figures, zero, floor))
             lines.append(_row(f"{search['variant']} (best setting)", cols["best"], _changed(found), figures, zero,
                               floor))
+        searched = scene == best["cases"][0]["scene"]
         for case in here:
-            if case is not nothing and not (scene == best["cases"][0]["scene"] and case["variant"] == search["variant"]):
+            if case is not nothing and not (searched and case["variant"] == search["variant"]):
                 lines.append(_row(case["variant"], _as_column(case), {}, figures, zero, floor))
         lines.append(_row("ground truth (noise floor)", {"metrics": floor, "figures": {}, "ms": None}, None, figures,
                           zero, floor))

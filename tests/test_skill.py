@@ -248,7 +248,8 @@ def test_fxval_effects_shows_each_variant_s_skill_on_its_default_scene_from_a_ru
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     seed = lines[lines.index(next(line for line in lines if line.startswith("  seed: the seed's thresholded"))) + 1]
-    assert seed.startswith("    skill on atrium (isolated, 96x54): ") and seed.endswith("[no better than doing nothing]")
+    assert seed.startswith("    skill on atrium (isolated, 96x54): ")
+    assert seed.endswith("[no better than doing nothing]")
     assert f"{headline(cases['seed'].skill):.3f} (worse: worse than doing nothing)" in seed
     assert any(line.startswith("  none: no bloom") and "(origin: identity)" in line for line in lines)
     assert any("no identity variant (skill not measurable): doing nothing is a black frame" in line for line in lines)

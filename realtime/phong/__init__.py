@@ -16,7 +16,8 @@ HERE = Path(__file__).parent
 VARIANTS = {
     "phong": Variant(
         "phong", HERE / "phong.glsl",
-        summary="Lambert + normalised reflection-vector Phong, Mitsuba's spot falloff (the paper's own)", origin="paper",
+        summary="Lambert + normalised reflection-vector Phong, Mitsuba's spot falloff (the paper's own)",
+        origin="paper",
         readings=(("a base of shaders consisting of Phong shading, angular falloff, distance falloff and shadow "
                    "mapping",
                    "Phong's lobe on the reflection vector, max(0, r.v)^n, normalised by (n+2)/(2 pi) so that the "

@@ -15,7 +15,8 @@ VARIANTS = {
     # The deferred pipeline's own BRDF (its lit frame's): its GLSL lies with the pipeline.
     "blinn_phong": Variant(
         "blinn_phong", BLINN_PHONG,
-        summary="Lambert + normalised Blinn-Phong, Mitsuba's spot falloff (linear in angle, 1/d^2)", origin="fxval",
+        summary="Lambert + normalised Blinn-Phong, Mitsuba's spot falloff (linear in angle, 1/d^2)",
+        origin="fxval",
     ),
 }
 

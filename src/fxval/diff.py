@@ -36,7 +36,8 @@ from fxval.errors import shown_name
 from fxval.resultsfile import check_results, read_results, results_file
 from fxval.skill import SKILL_METRICS, describe, no_better
 
-__all__ = ["MetricMove", "SkillMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser", "cmd_diff"]
+__all__ = ["MetricMove", "SkillMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser",
+           "cmd_diff"]
 
 # A status's rank: a change to a lower one is worse; a change between two different statuses of one
 # rank (fail and unjudged) is worse too, since neither is a pass.

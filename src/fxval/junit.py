@@ -132,9 +132,9 @@ def _testcase(case, report: Path | None) -> ET.Element:
     if verdict is not None:
         element.append(verdict)
     out = ET.SubElement(element, "system-out")
+    why = f" ({case.skill_reason})" if case.skill_reason else ""
     lines = [f"case: {case.case_id}", f"status: {case.status}",
-             f"skill: {describe(case.skill_grade, case.origin)}" + (f" ({case.skill_reason})" if case.skill_reason else ""),
-             f"reproduce: {case.command}"]
+             f"skill: {describe(case.skill_grade, case.origin)}{why}", f"reproduce: {case.command}"]
     if report is not None:
         lines.append(f"report: {report / 'index.html'}")
     out.text = _text("\n".join(lines))

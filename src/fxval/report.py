@@ -323,8 +323,8 @@ SKILL_NOTE = ("Skill: how much of doing nothing's error (the effect's identity v
               "RMSE, relMSE and FLIP; the column shows their median and is coloured by the grade (green better than "
               "doing nothing, red worse, grey no difference, blue doing nothing itself); 1 is the ground truth, 0 "
               "doing nothing, below 0 worse than nothing. Grey: each metric's skill \u00b1 its noise share (the noise "
-              "floor's error over doing nothing's): a skill within it of 0 is no difference from doing nothing. Skill is a grade, "
-              "never a pass or a failure.")
+              "floor's error over doing nothing's): a skill within it of 0 is no difference from doing nothing. "
+              "Skill is a grade, never a pass or a failure.")
 
 
 def skill_line(cases: list[CaseResult]) -> str:
