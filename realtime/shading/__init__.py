@@ -16,6 +16,7 @@ VARIANTS = {
     "blinn_phong": Variant(
         "blinn_phong", BLINN_PHONG,
         summary="Lambert + normalised Blinn-Phong, Mitsuba's spot falloff (linear in angle, 1/d^2)",
+        origin="fxval",
     ),
 }
 

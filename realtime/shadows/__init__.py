@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fxval.effects import Effect, FigureInputs, Param, SceneNeed, Variant
+from fxval.effects import IDENTITY_FIGURE, Effect, FigureInputs, Param, SceneNeed, Variant, identity_deviation
 from fxval.imageio import luminance
 from fxval.realtime.deferred import BLINN_PHONG_LIGHTING, GEOMETRY, PCF, PCF_DEFAULTS, render_direct
 
@@ -18,19 +18,24 @@ def _offsets(normal_offset: float, depth_bias: float) -> tuple[Param, Param]:
                   minimum=0.0, maximum=32.0))
 
 VARIANTS = {
-    "hard": Variant("hard", HERE / "hard.glsl", _offsets(1.0, 1.0), summary="one depth test per pixel"),
+    "hard": Variant("hard", HERE / "hard.glsl", _offsets(1.0, 1.0), summary="one depth test per pixel",
+                    origin="paper"),
     # The deferred pipeline's own shadow filter (its lit frame's): its GLSL lies with the pipeline.
     "pcf": Variant(
         "pcf", PCF,
         (*_offsets(PCF_DEFAULTS["normal_offset"], PCF_DEFAULTS["depth_bias"]),
          Param("radius", PCF_DEFAULTS["radius"], "PCF kernel radius in texels", minimum=0, maximum=8)),
-        summary="percentage-closer filtering, (2r+1)^2 bilinear taps",
+        summary="percentage-closer filtering, (2r+1)^2 bilinear taps", origin="fxval",
     ),
+    "none": Variant("none", HERE / "none.glsl", origin="identity",
+                    summary="no shadows: the unshadowed image (doing nothing, the zero of skill)"),
 }
 
 
 def render(request):
-    return render_direct(request, BLINN_PHONG_LIGHTING, also_unshadowed=True)
+    # Doing nothing looks no shadow up: it draws no shadow maps either.
+    return render_direct(request, BLINN_PHONG_LIGHTING, also_unshadowed=True,
+                         shadow_maps=not request.variant.is_identity)
 
 
 def _visibility(shadowed: np.ndarray, unshadowed: np.ndarray, lit: np.ndarray) -> np.ndarray:
@@ -53,11 +58,14 @@ def figures(inputs: FigureInputs) -> dict[str, float]:
     lit = luminance(ref_unshadowed) > 1e-3
     v_ref = _visibility(inputs.reference["color"], ref_unshadowed, lit)
     v_rt = _visibility(inputs.realtime.image, inputs.realtime.extras["unshadowed"], lit)
-    return {
+    found = {
         "visibility_mae": float(np.mean(np.abs(v_rt - v_ref))),
         "shadow_mismatch": float(np.mean((v_rt > 0.5) != (v_ref > 0.5))),
         "light_leak": float(np.mean(np.maximum(0.0, v_rt - v_ref))),
     }
+    if inputs.request.variant.is_identity:  # no shadows: the unshadowed frame itself
+        found[IDENTITY_FIGURE] = identity_deviation(inputs.realtime.image, inputs.realtime.extras["unshadowed"])
+    return found
 
 
 EFFECT = Effect.declared(  # the variant defines shadow_visibility

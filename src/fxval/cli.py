@@ -18,6 +18,7 @@ from pathlib import Path
 
 from fxval.errors import InputError, one_line, path_name_problem, shown_name
 from fxval.processes import SignalWatch, Terminated
+from fxval.skill import describe, headline, no_better
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM
@@ -113,7 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     from fxval import scene_info
 
     scene_info.add_parser(sub)
-    sub.add_parser("effects", help="list effects and their variants")
+    e = sub.add_parser("effects", help="list effects and their variants")
+    e.add_argument("--results", help="a report folder or results.json of an earlier run: each variant's skill "
+                   "against doing nothing on its effect's default scene, from it (only read)")
     return p
 
 
@@ -304,14 +307,14 @@ def _print_summary(console, result) -> None:
 
     table = Table(title="fxval results")
     table.add_column("case", no_wrap=True)
-    for col in ("ssim", "relmse", "flip", "noise relmse", "GPU ms", "ref s", "result"):
+    for col in ("ssim", "relmse", "flip", "noise relmse", "skill", "GPU ms", "ref s", "result"):
         table.add_column(col)
     for c in result.cases:
         m, n, t = c.metrics or {}, c.noise_floor or {}, c.timings or {}
         verdict = _verdict(c, escape)
         table.add_row(
             escape(c.case_id), number(m.get("ssim"), ".4f"), number(m.get("relmse"), ".3g"),
-            number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"),
+            number(m.get("flip"), ".4f"), number(n.get("relmse"), ".3g"), _skill_text(c, escape),
             number((t.get("realtime_ms") or {}).get("total"), ".1f", " (cached)" if t.get("realtime_cached") else ""),
             number(t.get("reference_s"), ".1f", " (cached)" if t.get("reference_cached") else ""),
             verdict,
@@ -333,6 +336,9 @@ def _print_summary(console, result) -> None:
         if c.approval_note:
             console.print(f"[yellow]approval not applied[/yellow]: {escape(c.case_id)}: {escape(c.approval_note)}",
                           soft_wrap=True)
+        if no_better(c.skill_grade):
+            console.print(f"[bold magenta]no better than doing nothing[/bold magenta]: {escape(c.case_id)}: "
+                          f"{escape(describe(c.skill_grade, c.origin))}", soft_wrap=True)
         for check in c.checks:
             if check.outcome == "improved":
                 console.print(f"[cyan]improved[/cyan]: {escape(c.case_id)}: {escape(check.line())}; re-approve "
@@ -340,6 +346,16 @@ def _print_summary(console, result) -> None:
     counts = {s: sum(1 for c in result.cases if c.status == s) for s in ("pass", "fail", "unjudged", "error")}
     console.print(f"{counts['pass']} of {len(result.cases)} cases passed, {counts['fail']} failed, "
                   f"{counts['unjudged']} unjudged, {counts['error']} could not be computed", soft_wrap=True)
+
+
+def _skill_text(c, escape) -> str:
+    """The summary's skill cell: the median skill of the case's metrics and its grade (fxval.skill)."""
+    value = headline(c.skill)
+    if c.skill_grade == "identity":
+        return "0 (identity)"
+    if value != value:  # NaN: no metric's skill measured
+        return "not measurable"
+    return escape(f"{value:.3f} ({c.skill_grade})")
 
 
 def _verdict(c, escape) -> str:
@@ -479,18 +495,44 @@ def cmd_scenes(args) -> int:
     return 0
 
 
+def _skill_lines(run: dict | None, eff, variant) -> list[str]:
+    """The skill of ``variant`` on ``eff``'s default scene in each mode that ``run`` (a results.json) holds."""
+    from fxval.diff import shown
+
+    lines = []
+    for case in (run or {}).get("cases", []):
+        if (case["effect"], case["variant"], case["scene"], case["overrides"]) != (eff.name, variant.name,
+                                                                                 eff.default_scene, ""):
+            continue
+        grade = case.get("skill_grade") or "not_measurable"
+        value = headline(case.get("skill"))
+        number = f"{value:.3f} " if value == value else ""
+        w, h = case["resolution"]
+        flag = " [no better than doing nothing]" if no_better(grade) else ""
+        lines.append(f"    skill on {shown(case['scene'])} ({shown(case['mode'])}, {w}x{h}): {number}({grade}: "
+                     f"{describe(grade, variant.origin)}){flag}")
+    return lines
+
+
 def cmd_effects(args) -> int:
+    from fxval.diff import load_run
     from fxval.effects import effects
     from fxval.references import product
 
+    run = load_run(args.results) if getattr(args, "results", None) else None
     for name, eff in sorted(effects().items()):
         print(f"{name}: {eff.summary} (default scene: {eff.default_scene}; reference: {eff.reference})")
         convention = product(eff.reference).convention
         if convention:
             print(f"  ground truth is a convention, not physics: {convention}")
+        if eff.identity is None:
+            print(f"  no identity variant (skill not measurable): {eff.no_identity or 'none declared'}")
         for vname, v in eff.variants.items():
             params = ", ".join(f"{p.name}={p.default}" for p in v.params)
-            print(f"  {vname}: {v.summary}" + (f" [{params}]" if params else ""))
+            origin = f" (origin: {v.origin})" if v.origin else ""
+            print(f"  {vname}: {v.summary}{origin}" + (f" [{params}]" if params else ""))
+            for line in _skill_lines(run, eff, v):
+                print(line)
             for quoted, reading in v.readings:
                 print(f"    \"{quoted}\": {reading}")
     return 0
