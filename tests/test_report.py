@@ -464,3 +464,32 @@ def test_each_effect_says_what_its_ground_truth_is_and_which_is_a_convention(rep
         assert f"A convention, not physics: {product(reference).convention}." in text
     assert "within the radius (1 m)" in product("ao").convention and "Spencer" in product("bloom").convention
     assert product("direct").convention == ""
+
+
+def test_the_three_questions_are_answered_apart(tmp_path):
+    """Accuracy, regression and skill are counted apart (fxval.questions), from the cases' checks by kind."""
+    from fxval.judge import Bound
+    from fxval.questions import answers
+
+    def case(bounds, metrics, grade="better", skill=None, **more):
+        c = _case(tmp_path, images={"thumbnail": "t.png"}, bounds=bounds, thresholds={b.name: b.value for b in bounds}, metrics=metrics,
+                  skill_grade=grade, skill=skill or {"ssim": 0.7, "relmse": 0.6, "flip": 0.2, "rmse": 0.9}, **more)
+        return c
+
+    metrics = {"ssim": 0.99, "psnr": 40.0, "rmse": 0.01, "relmse": 1e-4, "flip": 0.02}
+    accurate = Bound("max_relmse", 1e-3, kind="accuracy", source="effect default")
+    inaccurate = Bound("max_relmse", 1e-5, kind="accuracy", source="effect default")
+    held = Bound("max_flip", 0.03, kind="regression", source="approved file", approved=0.02)
+    broken = Bound("max_flip", 0.01, kind="regression", source="approved file", approved=0.009)
+    better = Bound("max_flip", 0.5, kind="regression", source="approved file", approved=0.4)
+    cases = [case([accurate, held], metrics), case([inaccurate], metrics, grade="worse"),
+             case([broken], metrics, grade="mixed"), case([better], metrics, grade="not_measurable", skill={}),
+             case([held], metrics, grade="identity")]
+    found = answers(cases)
+    assert (found.accuracy_cases, found.accuracy_hold) == (2, 1)
+    assert (found.regression_cases, found.unchanged, found.improved, found.regressed, found.without_regression) \
+        == (4, 2, 1, 1, 1)
+    assert (found.graded, found.better, found.better_than_half, found.no_better, found.mixed, found.not_measurable) \
+        == (4, 1, 1, 1, 1, 1)
+    assert found.accuracy_line() == "Is fxval right? accuracy bounds hold on 1 of 2 cases (fail on 1)"
+    assert found.regression_line().startswith("Did it change? 2 of 4 cases unchanged since approved, 1 improved, 1 regressed")

@@ -164,7 +164,7 @@ def test_the_report_matrix_has_a_sortable_coloured_skill_column_and_flags_no_bet
     head = re.search(r'<table class="summary matrix" id="matrix"><thead><tr>(.*?)</tr></thead>', html).group(1)
     assert "<th>skill</th>" in head
     assert "Skill against doing nothing: 1 of 3 cases better, 2 no better than doing nothing, 0 mixed, 0 not " \
-           "measurable" in html  # mipchain; seed and inert (none is the zero itself)
+           "measurable;" in html  # mipchain; seed and inert (none is the zero itself)
     seed, mip, none = (_row(html, cases[v].case_id) for v in ("seed", "mipchain", "none"))
     value = float(re.search(r'class="num skill skill-worse" data-v="([^"]+)"', seed).group(1))
     assert value == pytest.approx(headline(cases["seed"].skill)) and value < 0

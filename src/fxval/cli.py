@@ -18,6 +18,7 @@ from pathlib import Path
 
 from fxval.errors import InputError, one_line, path_name_problem, shown_name
 from fxval.processes import SignalWatch, Terminated
+from fxval.questions import answers
 from fxval.skill import describe, headline, no_better
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
@@ -344,6 +345,8 @@ def _print_summary(console, result) -> None:
                 console.print(f"[cyan]improved[/cyan]: {escape(c.case_id)}: {escape(check.line())}; re-approve "
                               f"with: {escape(_reapprove_command(c))}", soft_wrap=True)
     counts = {s: sum(1 for c in result.cases if c.status == s) for s in ("pass", "fail", "unjudged", "error")}
+    for line in answers(result.cases).lines():
+        console.print(escape(line), soft_wrap=True)
     console.print(f"{counts['pass']} of {len(result.cases)} cases passed, {counts['fail']} failed, "
                   f"{counts['unjudged']} unjudged, {counts['error']} could not be computed", soft_wrap=True)
 

@@ -7,6 +7,8 @@ The file follows the JUnit schema that Jenkins' xUnit plugin defines and pytest'
       <testsuite name="fxval" tests= failures= errors= skipped= time= timestamp= hostname=>
         <properties>  fxval.writer (fxval's mark), fxval.report (the report's index.html), fxval.results (its results.json),
                       fxval.command, gl_renderer, mitsuba_variant, libllvm,
+                      fxval.accuracy, fxval.regression, fxval.quality: the three questions' counts apart
+                      (fxval.questions: fxval's accuracy bounds, changes since approved, skill),
                       fxval.skill.CLASSNAME.NAME per case (the schema has no properties of a test case): its skill
                       against doing nothing (fxval.skill), "grade=... ssim=... rmse=... relmse=... flip=...
                       noise_ssim=... ... identity=VARIANT", each "nan" where not measurable  </properties>
@@ -41,6 +43,7 @@ from datetime import datetime
 from pathlib import Path
 
 from fxval.errors import InputError
+from fxval.questions import answers
 from fxval.skill import SKILL_METRICS, describe
 
 __all__ = ["check_target", "junit_xml", "write_junit", "written_by_fxval"]
@@ -164,8 +167,11 @@ def _properties(result, report: Path | None) -> ET.Element:
     env = result.environment or {}
     from fxval import __version__
 
+    found = answers(result.cases)
     values = {WRITER_PROPERTY: f"fxval {__version__}", "fxval.report": report and report / "index.html", "fxval.results": report and report / "results.json",
-              "fxval.command": result.command, **{k: env.get(k) for k in ("gl_renderer", "mitsuba_variant", "libllvm")}}
+              "fxval.command": result.command, **{k: env.get(k) for k in ("gl_renderer", "mitsuba_variant", "libllvm")},
+              "fxval.accuracy": found.accuracy_line(), "fxval.regression": found.regression_line(),
+              "fxval.quality": found.quality_line()}
     for name, value in values.items():
         if value:
             ET.SubElement(properties, "property", name=name, value=_text(value))

@@ -32,6 +32,7 @@ from urllib.parse import quote
 
 from fxval.errors import one_line
 from fxval.files import atomic_write_bytes
+from fxval.questions import answers
 from fxval.results import CaseResult, RunResult
 from fxval.skill import SKILL_METRICS, describe, headline, no_better
 
@@ -329,17 +330,14 @@ SKILL_NOTE = ("Skill: how much of doing nothing's error (the effect's identity v
               "Skill is a grade, never a pass or a failure.")
 
 
-def skill_line(cases: list[CaseResult]) -> str:
-    """The line under the banner: how many cases are better than doing nothing, how many no better (each
-    flagged in the matrix), and how many have no skill. Not a verdict: the banner's counts are unchanged."""
-    grades = [c.skill_grade or "not_measurable" for c in cases if c.skill_grade != "identity"]
-    better = sum(1 for g in grades if g == "better")
-    worse = sum(1 for g in grades if no_better(g))
-    mixed = sum(1 for g in grades if g == "mixed")
-    unmeasured = sum(1 for g in grades if g == "not_measurable")
-    text = (f"Skill against doing nothing: {better} of {len(grades)} cases better, {worse} no better than doing "
-            f"nothing, {mixed} mixed, {unmeasured} not measurable (a grade, not a verdict)")
-    return f'<p class="skill-summary{" no-better" if worse else ""}">{_esc(text)}</p>'
+def questions_block(cases: list[CaseResult]) -> str:
+    """Under the banner, the three questions apart (:mod:`fxval.questions`): whether fxval's accuracy bounds
+    hold, what changed since approved, and skill against doing nothing (how many cases are better, how many
+    no better, each flagged in the matrix)."""
+    found = answers(cases)
+    return (f'<div class="questions"><p class="question-accuracy">{_esc(found.accuracy_line())}</p>'
+            f'<p class="question-regression">{_esc(found.regression_line())}</p>'
+            f'<p class="skill-summary{" no-better" if found.no_better else ""}">{_esc(found.skill_text())}</p></div>')
 
 
 def skill_flag(case: CaseResult) -> str:
@@ -762,7 +760,7 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
         + '<a href="#cases">Cases</a><a href="#environment">Environment</a></nav>',
         "<h1>fxval validation report</h1>",
         f'<div class="banner {"pass" if ok else "fail"}">{_esc(banner)}</div>',
-        skill_line(cases),
+        questions_block(cases),
     ]
     if n_warn:
         out.append(
