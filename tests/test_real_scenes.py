@@ -445,4 +445,8 @@ def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
     approved.save()
     again = run(cases, None, cache=cache, quiet=True, approved=ApprovedFile(tmp_path / "baselines"))
     assert again.passed, [(c.case_id, c.status, c.failures) for c in again.cases if c.status != "pass"]
-    assert all(b.source == "approved file" for c in again.cases if c.effect in unjudged - {"bloom"} for b in c.bounds)
+    # Every case that had no bound is judged by its approval alone (doing nothing's cases keep their accuracy
+    # bound on their own frame, and were judged by it from the start).
+    was_unjudged = {c.case_id for c in result.unjudged}
+    assert was_unjudged and all(b.source == "approved file" for c in again.cases if c.case_id in was_unjudged
+                                for b in c.bounds)

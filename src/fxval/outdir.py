@@ -682,6 +682,7 @@ READS_ONLY: dict[tuple[str, str], str] = {
     ("run", "--compare-to"): "an earlier report, only read (one that cannot be read is a warning)",
     ("compare", "ref"): "an image, read", ("compare", "test"): "an image, read", ("compare", "--mask"): "an image, read",
     ("diff", "old"): "a report, read", ("diff", "new"): "a report, read",
+    ("effects", "--results"): "an earlier run's report, read",
     **{("pytest", flag): "not a path" for flag in ("--fxval-quality", "--fxval-cluster", "--fxval-workers",
                                                    "--fxval-jobs", "--fxval-threshold")},
 }
