@@ -12,8 +12,9 @@ named by its leaves.
 from __future__ import annotations
 
 import hashlib
-import json
 from collections import OrderedDict
+
+from fxval.cache import content_key
 
 # Every part of a scene that a renderer may read. The scene's name is part of an approval's key on its own
 # and its description is read by no renderer: neither is here.
@@ -25,8 +26,8 @@ _MEMO: OrderedDict = OrderedDict()  # geometry digest -> leaf digests (a run ask
 _MEMO_SIZE = 8
 
 
-def _short(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()[:_DIGEST_CHARS]
+def _short(value) -> str:
+    return content_key({"value": value})[:_DIGEST_CHARS]
 
 
 def _leaves(prefix: str, value, out: dict) -> None:
@@ -40,7 +41,7 @@ def _leaves(prefix: str, value, out: dict) -> None:
         for item in value:
             _leaves(f"{prefix}.{item['name']}", {k: v for k, v in item.items() if k != "name"}, out)
     else:
-        out[prefix] = _short(json.dumps(value, sort_keys=True).encode())
+        out[prefix] = _short(value)
 
 
 def part_digests(geometry) -> dict[str, str]:
@@ -56,7 +57,7 @@ def part_digests(geometry) -> dict[str, str]:
     for part in PARTS:
         _leaves(part, model.get(part), leaves)
     for name in sorted(set(geometry.materials) - set(geometry.scene.materials)):
-        leaves[f"materials.{name}"] = _short(geometry.materials[name].model_dump_json().encode())
+        leaves[f"materials.{name}"] = _short(geometry.materials[name].model_dump(mode="json"))
     h = hashlib.sha256()
     for mesh in geometry.meshes:
         for arr in (mesh.positions, mesh.normals, mesh.uvs, mesh.indices, mesh.tangents):
@@ -87,9 +88,7 @@ def read_leaves(leaves: dict[str, str], reads) -> dict[str, str]:
 
 def read_digest(leaves: dict[str, str], reads) -> str:
     """The digest of what reads ``reads`` (parts) see of a scene whose leaves are ``leaves``."""
-    chosen = read_leaves(leaves, reads)
-    text = json.dumps({"reads": sorted(set(reads)), "leaves": chosen}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return content_key({"reads": sorted(set(reads)), "leaves": read_leaves(leaves, reads)})
 
 
 def changed_leaves(before: dict[str, str], after: dict[str, str], reads) -> list[str]:
