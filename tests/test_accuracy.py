@@ -319,7 +319,8 @@ def test_the_thin_lens_reference_matches_the_coc_formula_on_generated_scenes(tmp
                   cache=cache, quiet=True).cases
     [check] = _checks(case, "figures.reference_coc_error_px")
     assert check.outcome == "pass" and check.value <= 0.5, check.line()
-    assert case.status == "pass", case.failures
+    # The bound holds of fxval's reference; the variant, which nothing approved on this scene, is unjudged.
+    assert check.subject == "reference" and case.status == "unjudged", case.failures
 
 
 def test_the_coc_measurement_bites(tmp_path, cache):
@@ -330,6 +331,8 @@ def test_the_coc_measurement_bites(tmp_path, cache):
                   cache=cache, quiet=True).cases
     assert case.figures["coc_error_px"] > 0.5
     assert "max_figures.reference_coc_error_px" in {b.name for b in case.bounds}  # every variant's claim
+    # ... a claim about the reference, which never passes the seed's pixels-off gather: unjudged, not a pass.
+    assert case.status == "unjudged" and not case.passed
 
 
 @pytest.mark.parametrize("seed, scale, res", LENS_SCENES, ids=[f"seed{s}-{m:g}m" for s, m, _ in LENS_SCENES])

@@ -76,7 +76,7 @@ def test_a_nan_variant_is_that_cases_error_and_the_good_case_is_judged(tmp_path)
     page = (out / "index.html").read_text()
     assert '<td class="error">ERROR</td>' in page and '<td class="pass">PASS</td>' in page
     assert "could not be computed: realtime image of shading/nan_phong" in page
-    assert "1 of 2 could not be computed (error)" in page
+    assert "fxval run exits 1 (2 cases): 1 could not be computed (error)" in page
     # The summary names the case and why, on one line below the table.
     line = next(l for l in r.stdout.splitlines() if l.startswith("error:"))
     assert "shading-nan_phong-calibration-end_to_end could not be computed" in line and "non-finite" in line
@@ -254,7 +254,8 @@ def test_the_report_of_an_error_case(tmp_path):
     page = render_report(RunResult(environment={}, cases=[good, error]))
     assert page.count('<td class="error">ERROR</td>') == 1
     assert "shading-bad-s-end_to_end &mdash; ERROR" in page
-    assert "FAIL: 1 of 2 cases passed, 0 of 2 failed, 1 of 2 could not be computed (error)" in page
+    assert "; 1 could not be computed</div>" in page
+    assert "fxval run exits 1 (2 cases): 1 could not be computed (error)" in page
     assert "NaN" not in page.split('id="environment"')[0].split('id="summary"')[1].split("</table>")[0]
 
 

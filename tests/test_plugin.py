@@ -296,3 +296,25 @@ def test_variants_from_an_entry_point(tmp_path):
                          capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode in (0, 1), run.stderr  # rendered and judged (it has no thresholds of its own)
     assert json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]["variant"] == "warm"
+
+
+SKILL_TEST = """
+import pytest
+from fxval.testing import assert_passes
+
+@pytest.mark.fxval(min_skill=0.1)
+def test_doing_nothing(fxval_case):
+    assert_passes(fxval_case("bloom", "none", "atrium", mode="isolated", resolution=(96, 54)))
+
+@pytest.mark.fxval(min_skill=0.1)
+def test_mipchain(fxval_case):
+    assert_passes(fxval_case("bloom", "mipchain", "atrium", mode="isolated", resolution=(96, 54)))
+"""
+
+
+def test_a_min_skill_marker_fails_doing_nothing_and_passes_a_variant_that_removes_its_error(pytester):
+    pytester.makepyfile(test_skill=SKILL_TEST)
+    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--fxval-quality", "draft")
+    r.assert_outcomes(passed=1, failed=1)
+    r.stdout.fnmatch_lines(["*skill = 0 < min_skill = 0.1*"])
+    assert "test_doing_nothing FAILED" in r.stdout.str() or "FAILED test_skill.py::test_doing_nothing" in r.stdout.str()

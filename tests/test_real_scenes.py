@@ -413,7 +413,8 @@ def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
     phong: relMSE <= 1e-4 and SSIM >= 0.995 on the interior mask; dof: the thin-lens reference's CoC error
     <= 0.5 px; bloom/mipchain: its energy within 1%), and, once approved on it, regression bounds from the
     approved file (fxval approve --metrics --scene ...). A variant with neither is unjudged: listed as such,
-    never a pass, and the run does not pass.
+    never a pass, and the run does not pass. DoF's bound judges fxval's reference, not the variant: a DoF
+    case it alone judges is unjudged too.
     """
     from fxval.applies import applicable_effects
     from fxval.approved import ApprovedFile
@@ -426,14 +427,16 @@ def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
     for c in result.cases:
         kinds = {b.kind for b in c.bounds}
         assert kinds <= {"accuracy"}, (c.case_id, kinds)  # no regression bound on a scene nothing approved
-        assert c.status == ("pass" if kinds else "unjudged"), (c.case_id, c.status, c.error, c.failures)
+        of_variant = [b for b in c.bounds if b.subject == "variant"]
+        assert c.status == ("pass" if of_variant else "unjudged"), (c.case_id, c.status, c.error, c.failures)
+        assert (c.effect == "dof") == any(b.subject == "reference" for b in c.bounds), c.case_id
     for effect_name, name, value in (("shading", "max_relmse", 1e-4), ("phong", "max_relmse", 1e-4),
                                      ("dof", "max_figures.reference_coc_error_px", 0.5),
                                      ("bloom", "min_figures.energy_ratio", 0.99)):
         assert _bound(judged[effect_name], name).value == value, effect_name
     assert judged["shading"].mask_fraction > 0.2  # the interior mask is most of the view
     unjudged = {c.effect for c in result.unjudged}
-    assert {"bloom", "fur", "shadows", "ssao"} <= unjudged and not result.passed
+    assert {"bloom", "dof", "fur", "shadows", "ssao"} <= unjudged and not result.passed
     written = json.loads((tmp_path / "out" / "results.json").read_text())["cases"]
     assert [c["status"] for c in written] == [c.status for c in result.cases]
 
@@ -449,4 +452,4 @@ def test_every_applicable_effect_is_judged_on_the_courtyard(tmp_path, cache):
     # bound on their own frame, and were judged by it from the start).
     was_unjudged = {c.case_id for c in result.unjudged}
     assert was_unjudged and all(b.source == "approved file" for c in again.cases if c.case_id in was_unjudged
-                                for b in c.bounds)
+                                for b in c.bounds if b.subject == "variant")

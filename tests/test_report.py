@@ -130,15 +130,21 @@ def test_banner_and_command(report):
     _, page, _ = report
     banner = re.search(r'<div class="banner (\w+)">(.*?)</div>', page).groups()
     assert banner[0] == "fail"
-    assert banner[1].startswith("FAIL")
-    assert "1 of 2 cases passed" in banner[1] and "1 of 2 failed" in banner[1]
+    # The three questions side by side, never one PASS or FAIL; the exit status says why it is 1.
+    assert not re.search(r"\b(PASS|FAIL)\b", banner[1])
+    assert "1 of 2 unchanged since approved (0 improved, 1 regressed)" in banner[1], banner[1]
+    assert banner[1].startswith("no accuracy bound applies; ") and "; quality: " in banner[1]
+    assert '<p class="exit-status">fxval run exits 1 (2 cases): 1 failed a bound</p>' in page
     assert "<code>fxval run --effect ssao --effect bloom --out &#x27;report dir&#x27;</code>" in page
 
 
 def test_banner_pass(tmp_path):
     run = RunResult(environment={}, cases=[_case(tmp_path)], command="fxval run")
     page = write_report(tmp_path, run).read_text()
-    assert '<div class="banner pass">PASS: 1 of 1 cases passed, 0 of 1 failed</div>' in page
+    assert re.search(r'<div class="banner pass">no accuracy bound applies; 1 of 1 unchanged since approved; '
+                     r'quality: 0 of 1 remove more than half of doing nothing&#x27;s error, 0 no better than '
+                     r'nothing</div>', page)
+    assert "fxval run exits 0: every one of the 1 cases holds its bounds" in page
 
 
 def test_environment_table(report):

@@ -279,3 +279,60 @@ def test_the_paper_s_bloom_fixes_are_worse_than_no_bloom_on_the_atrium(fxval_cas
     assert case.status == "pass" and case.origin == "paper_fix"
     assert case.skill_grade == "worse" and case.skill["relmse"] < -case.skill_noise_share["relmse"]
     assert "the paper's fix does not help on this scene" in describe(case.skill_grade, case.origin)
+
+
+# ---- min_skill: a bound on quality, like any other -------------------------------------------------------
+
+def test_min_skill_fails_an_inert_variant_and_passes_a_better_one(bloom_run):
+    from fxval.judge import Bound, judge
+
+    cases, *_ = bloom_run
+    floor = [Bound("min_skill", 0.1, source="command line"), Bound("min_skill.relmse", 0.1, source="project")]
+    assert {b.kind for b in floor} == {"quality"}  # every skill bound is of the quality kind, wherever it is set
+    for name, outcome in (("inert", "fail"), ("none", "fail"), ("mipchain", "pass"), ("seed", "fail")):
+        c = cases[name]
+        verdict = judge(c.metrics, c.figures, c.noise_floor, floor, skill=c.skill, skill_reason=c.skill_reason)
+        assert [k.outcome for k in verdict.checks] == [outcome, outcome], (name, [k.line() for k in verdict.checks])
+    c = cases["inert"]
+    [line, _] = [k.line() for k in judge(c.metrics, c.figures, c.noise_floor, floor, skill=c.skill).checks]
+    assert line == "skill = 0 < min_skill = 0.1"
+
+
+def test_min_skill_on_a_case_without_skill_fails_closed_with_the_reason():
+    from fxval.judge import Bound, judge
+
+    nan = {m: math.nan for m in SKILL_METRICS}
+    [check] = judge({}, {}, {}, [Bound("min_skill", 0.0)], skill=nan,
+                    skill_reason="effect 'shading' has no identity variant").checks
+    assert check.outcome == "fail" and check.value is None and check.kind == "quality"
+    assert check.line() == "skill: no value (effect 'shading' has no identity variant), bound min_skill = 0"
+
+
+def test_skill_bound_names_are_checked_like_any_other():
+    from fxval.config import check_threshold_options
+    from fxval.judge import Bound
+
+    for bad in ("bloom/mipchain:max_skill=0.5", "bloom/mipchain:min_skill.psnr=0.5", "bloom/mipchain:min_skil=1"):
+        with pytest.raises(InputError, match="unknown threshold"):
+            check_threshold_options([bad])
+    with pytest.raises(ValueError, match="never an accuracy claim"):
+        Bound("min_skill", 0.5, kind="accuracy")
+
+
+def test_min_skill_set_on_the_command_line_fails_the_run_on_an_inert_variant(tmp_path, inert, capsys):
+    from fxval.cli import main
+
+    out = tmp_path / "out"
+    status = main(["run", "--effects", "bloom", "--variants", f"{inert},mipchain", "--scene", "atrium",
+                   "--mode", "isolated", "--res", "96x54", "--quiet", "--out", str(out),
+                   "--cache", str(tmp_path / "cache"),
+                   "--threshold", f"bloom/{inert}:min_skill=0.1", "--threshold", "bloom/mipchain:min_skill=0.1"])
+    text = capsys.readouterr().out
+    assert status == 1
+    doc = {c["variant"]: c for c in json.loads((out / "results.json").read_text())["cases"]}
+    assert doc[inert]["status"] == "fail" and doc["mipchain"]["status"] == "pass"
+    [check] = [k for k in doc[inert]["checks"] if k["name"] == "min_skill"]
+    assert (check["kind"], check["source"], check["outcome"]) == ("quality", "command line", "fail")
+    assert "skill bounds (min_skill) hold on 1 of 2 cases (fail on 1)" in text
+    page = (out / "index.html").read_text()
+    assert "skill bounds hold on 1 of 2" in re.search(r'<div class="banner fail">(.*?)</div>', page).group(1)

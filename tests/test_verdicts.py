@@ -146,7 +146,7 @@ def test_results_json_holds_bounds_and_checks(tmp_path):
     [c] = doc["cases"]
     assert c["thresholds"] == {"max_relmse": 1e-4}
     assert c["bounds"] == [{"name": "max_relmse", "value": 1e-4, "kind": "regression", "source": "effect default",
-                            "where": "t.toml", "approved": None}]
+                            "where": "t.toml", "approved": None, "subject": "variant"}]
     [check] = c["checks"]
     assert check["outcome"] == "fail" and check["op"] == "<=" and check["value"] == 2e-4
     assert c["failures"] == [check_line for check_line in case.failures]
@@ -168,7 +168,8 @@ def test_an_unjudged_case_never_passes():
     with pytest.raises(AssertionError, match="no bounds apply"):
         assert_passes(_case())  # no bounds at all, whatever its status says
     page = render_report(RunResult(environment={}, cases=[case, _case(thresholds={"max_relmse": 1.0})]))
-    assert "FAIL: 1 of 2 cases passed, 0 of 2 failed, 1 of 2 unjudged (no bounds apply)" in page
+    assert '<div class="banner fail">' in page and "1 unjudged (no bound applies)</div>" in page
+    assert "fxval run exits 1 (2 cases): 1 unjudged (no bounds apply)" in page
     assert page.count('<td class="unjudged">UNJUDGED</td>') == 1
 
 
@@ -202,7 +203,7 @@ def test_a_user_variant_with_no_thresholds_is_unjudged_and_exits_1(tmp_path, mon
     [case] = json.loads((out / "results.json").read_text())["cases"]
     assert (case["status"], case["passed"], case["checks"], case["thresholds"]) == ("unjudged", False, [], {})
     assert "UNJUDGED" in text and "no bounds apply to shading-studio_phong-studio-end_to_end" in text
-    assert "0 of 1 cases passed, 0 failed, 1 unjudged" in text
+    assert "0 of 1 cases hold every bound, 0 failed one, 1 unjudged" in text
     assert "unjudged (no bounds apply)" in (out / "index.html").read_text()
     # With its thresholds, the same broken variant is judged, and fails.
     root2 = _user_project(tmp_path / "project2", thresholds=True)

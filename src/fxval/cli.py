@@ -345,9 +345,10 @@ def _print_summary(console, result) -> None:
                 console.print(f"[cyan]improved[/cyan]: {escape(c.case_id)}: {escape(check.line())}; re-approve "
                               f"with: {escape(_reapprove_command(c))}", soft_wrap=True)
     counts = {s: sum(1 for c in result.cases if c.status == s) for s in ("pass", "fail", "unjudged", "error")}
-    for line in answers(result.cases).lines():
+    found = answers(result.cases)
+    for line in found.lines():
         console.print(escape(line), soft_wrap=True)
-    console.print(f"{counts['pass']} of {len(result.cases)} cases passed, {counts['fail']} failed, "
+    console.print(f"{counts['pass']} of {len(result.cases)} cases hold every bound, {counts['fail']} failed one, "
                   f"{counts['unjudged']} unjudged, {counts['error']} could not be computed", soft_wrap=True)
 
 

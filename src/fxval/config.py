@@ -446,7 +446,8 @@ def stock_table(path: Path) -> dict:
     """An effect's ``thresholds.toml``, checked: ``{variant: {name: bound, scene: {mode: {"WxH": {name: bound}}}}}``.
 
     The flat keys of ``[VARIANT]`` are accuracy bounds (claims that hold on every scene, mode and
-    resolution), those of ``["*"]`` accuracy bounds of every variant; ``[VARIANT.SCENE.MODE."WxH"]`` holds
+    resolution), those of ``["*"]`` accuracy bounds of every variant (of fxval's reference: subject "reference", never a
+    pass of the variant by itself); ``[VARIANT.SCENE.MODE."WxH"]`` holds
     the regression bounds of an embedded scene in one
     mode at one resolution (what was measured and approved there).
     """
@@ -488,9 +489,12 @@ def stock_bounds(case, scene: str) -> list:
     path = Path(eff.thresholds_file)
     stock = stock_table(path)
     table = stock.get(case.variant, {})
-    # ["*"]: bounds of every variant of the effect (e.g. a claim about its reference alone).
-    accuracy = {k: v for k, v in {**stock.get(EVERY_VARIANT, {}), **table}.items() if not isinstance(v, dict)}
-    out = bounds_from(accuracy, kind="accuracy", source="effect default", where=str(path))
+    # ["*"]: bounds of every variant of the effect: a claim that holds whatever the variant does is one about
+    # fxval's reference of the case, an accuracy verdict on fxval that never passes the variant by itself.
+    own = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    every = {k: v for k, v in stock.get(EVERY_VARIANT, {}).items() if not isinstance(v, dict) and k not in own}
+    out = (bounds_from(every, kind="accuracy", source="effect default", where=f"{path} [\"*\"]", subject="reference")
+           + bounds_from(own, kind="accuracy", source="effect default", where=str(path)))
     w, h = case.resolution
     if str(case.scene) in scene_names() and str(case.scene) == scene:
         regression = table.get(scene, {}).get(case.mode, {}).get(f"{w}x{h}", {})

@@ -26,6 +26,7 @@ from fxval.inputfiles import parse_toml
 from fxval.scene.geometry import SceneGeometry
 from fxval.scene.model import FLOAT32_MAX
 from fxval.scene.parts import PARTS
+from fxval.skill import SKILL_METRICS
 
 QUALITIES = ("draft", "final")
 MODES = ("end_to_end", "isolated")
@@ -470,18 +471,24 @@ THRESHOLD_NAMES = {
     "max_rmse": ("rmse", "max"),
     "max_relmse": ("relmse", "max"),
     "max_flip": ("flip", "max"),
+    "min_skill": ("skill", "min"),
 }
 
 
 def parse_threshold(name: str) -> tuple[str, str]:
-    """'max_relmse' -> ('relmse', 'max'); 'max_figures.energy_ratio' -> ('figures.energy_ratio', 'max')."""
+    """'max_relmse' -> ('relmse', 'max'); 'max_figures.energy_ratio' -> ('figures.energy_ratio', 'max');
+    'min_skill' -> ('skill', 'min'): the case's skill against doing nothing (the median of its metrics'),
+    'min_skill.relmse' -> ('skill.relmse', 'min'): one metric's."""
     if name in THRESHOLD_NAMES:
         return THRESHOLD_NAMES[name]
     for prefix in ("min_", "max_"):
         if name.startswith(prefix + "figures."):
             return name[len(prefix) :], prefix[:-1]
+    if name.startswith("min_skill.") and name[len("min_skill."):] in SKILL_METRICS:
+        return name[len("min_"):], "min"
     raise InputError(
-        f"unknown threshold '{name}' (known: {', '.join(THRESHOLD_NAMES)}, or min_/max_figures.NAME)"
+        f"unknown threshold '{name}' (known: {', '.join(THRESHOLD_NAMES)}, "
+        f"min_skill.{'|'.join(SKILL_METRICS)}, or min_/max_figures.NAME)"
     )
 
 

@@ -188,7 +188,7 @@ class FxvalSession:
         bounds.update({b.name: b for b in approved.bounds(spec, geometry)})
         bounds = list(bounds.values())
         verdict = judge(result.metrics, result.figures, result.noise_floor, bounds,
-                        not_measurable=result.not_measurable)
+                        not_measurable=result.not_measurable, skill=result.skill, skill_reason=result.skill_reason)
         return dataclasses.replace(result, thresholds={b.name: b.value for b in bounds}, bounds=bounds,
                                    status="unjudged" if verdict.status == "unjudged" else None,
                                    passed=verdict.status == "pass", failures=[c.line() for c in verdict.failures])

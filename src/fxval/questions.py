@@ -5,10 +5,13 @@
 * **Did it change?** The regression bounds (kind "regression": the stock tables, an approved baseline, the
   user's): a case is regressed when one fails, improved when one is clearly better than approved and none
   fails, unchanged when all hold, and has no regression verdict where none applies.
-* **How good is it?** Skill against doing nothing (:mod:`fxval.skill`): a grade, never a failure.
+* **How good is it?** Skill against doing nothing (:mod:`fxval.skill`): a grade, never a failure by itself;
+  where the user set a floor under it (a bound of kind "quality": ``min_skill``, ``min_skill.METRIC``), a
+  case's hold when none of them fails.
 
-The run's exit status keeps its own meaning (a failed bound of either kind, a case that could not be
-computed, or one that no bound judged: 1); these counts say which question it failed on.
+The run's exit status keeps its own meaning (a failed bound of any kind, a case that could not be
+computed, or one that no bound judged: 1); these counts say which question it failed on. :meth:`Answers.banner`
+is the one line that heads a report: the three answers side by side, never one PASS.
 """
 
 from __future__ import annotations
@@ -37,6 +40,9 @@ class Answers:
     mixed: int
     not_measurable: int
     errors: int
+    quality_cases: int = 0  # cases with at least one quality (skill) bound judged
+    quality_hold: int = 0
+    unjudged: int = 0  # computed cases no bound of any kind judged
 
     def accuracy_line(self) -> str:
         if not self.accuracy_cases:
@@ -55,8 +61,35 @@ class Answers:
                 f"better than doing nothing, {self.mixed} mixed, {self.not_measurable} not measurable; "
                 f"{self.better_than_half} remove more than half of its error (a grade, not a verdict)")
 
+    def quality_bounds_text(self) -> str:
+        if not self.quality_cases:
+            return ""
+        return (f"; skill bounds (min_skill) hold on {self.quality_hold} of {self.quality_cases} cases"
+                + ("" if self.quality_hold == self.quality_cases
+                   else f" (fail on {self.quality_cases - self.quality_hold})"))
+
     def quality_line(self) -> str:
-        return f"How good is it? {self.skill_text()}"
+        return f"How good is it? {self.skill_text()}{self.quality_bounds_text()}"
+
+    def banner(self) -> str:
+        """The report's and the summary's first line: each question's answer in a few words."""
+        if self.accuracy_cases:
+            accuracy = f"accuracy {self.accuracy_hold} of {self.accuracy_cases} hold"
+        else:
+            accuracy = "no accuracy bound applies"
+        changed = f"{self.unchanged} of {self.regression_cases} unchanged since approved"
+        if self.improved or self.regressed:
+            changed += f" ({self.improved} improved, {self.regressed} regressed)"
+        quality = (f"quality: {self.better_than_half} of {self.graded} remove more than half of doing nothing's "
+                   f"error, {self.no_better} no better than nothing")
+        if self.quality_cases:
+            quality += f", skill bounds hold on {self.quality_hold} of {self.quality_cases}"
+        parts = [accuracy, changed, quality]
+        if self.unjudged:
+            parts.append(f"{self.unjudged} unjudged (no bound applies)")
+        if self.errors:
+            parts.append(f"{self.errors} could not be computed")
+        return "; ".join(parts)
 
     def lines(self) -> list[str]:
         return [self.accuracy_line(), self.regression_line(), self.quality_line()]
@@ -65,12 +98,17 @@ class Answers:
 def answers(cases) -> Answers:
     """The three questions' counts over ``cases`` (:class:`fxval.results.CaseResult`)."""
     acc = acc_ok = reg = unchanged = improved = regressed = without = 0
-    errors = 0
+    errors = qual = qual_ok = unjudged = 0
     for case in cases:
         if case.status == "error":
             errors += 1
             continue
         checks = [c for c in case.checks if c.outcome != "not_measurable"]
+        unjudged += not checks
+        quality = [c for c in checks if c.kind == "quality"]
+        if quality:
+            qual += 1
+            qual_ok += all(c.outcome != "fail" for c in quality)
         accuracy = [c for c in checks if c.kind == "accuracy"]
         if accuracy:
             acc += 1
@@ -94,4 +132,5 @@ def answers(cases) -> Answers:
                    improved=improved, regressed=regressed, without_regression=without, graded=len(grades),
                    better=len(better), better_than_half=half, no_better=sum(1 for g, _ in grades if no_better(g)),
                    mixed=sum(1 for g, _ in grades if g == "mixed"),
-                   not_measurable=sum(1 for g, _ in grades if g == "not_measurable"), errors=errors)
+                   not_measurable=sum(1 for g, _ in grades if g == "not_measurable"), errors=errors,
+                   quality_cases=qual, quality_hold=qual_ok, unjudged=unjudged)

@@ -24,6 +24,7 @@ import math
 import re
 import shutil
 import sys
+from collections import Counter
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -337,7 +338,7 @@ def questions_block(cases: list[CaseResult]) -> str:
     found = answers(cases)
     return (f'<div class="questions"><p class="question-accuracy">{_esc(found.accuracy_line())}</p>'
             f'<p class="question-regression">{_esc(found.regression_line())}</p>'
-            f'<p class="skill-summary{" no-better" if found.no_better else ""}">{_esc(found.skill_text())}</p></div>')
+            f'<p class="skill-summary{" no-better" if found.no_better else ""}">{_esc(found.skill_text() + found.quality_bounds_text())}</p></div>')
 
 
 def skill_flag(case: CaseResult) -> str:
@@ -761,6 +762,7 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
         "<h1>fxval validation report</h1>",
         f'<div class="banner {"pass" if ok else "fail"}">{_esc(banner)}</div>',
         questions_block(cases),
+        f'<p class="exit-status">{_esc(exit_line(run))}</p>',
     ]
     if n_warn:
         out.append(
@@ -793,20 +795,22 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
 
 
 def _banner(run: RunResult) -> tuple[bool, str]:
-    """(whether every case passed, the banner line): passed, failed, unjudged and error cases counted."""
+    """(whether the run exits 0, the banner line): the three questions' answers side by side
+    (:meth:`fxval.questions.Answers.banner`), never folded into one PASS."""
     cases = list(run.cases)
-    n = len(cases)
-    n_pass = sum(1 for c in cases if c.passed)
-    n_error = sum(1 for c in cases if _status(c) == "ERROR")
-    n_unjudged = sum(1 for c in cases if _status(c) == "UNJUDGED")
-    n_fail = n - n_pass - n_error - n_unjudged
-    ok = run.passed and n > 0
-    banner = f"{'PASS' if ok else 'FAIL'}: {n_pass} of {n} cases passed, {n_fail} of {n} failed"
-    if n_unjudged:
-        banner += f", {n_unjudged} of {n} unjudged (no bounds apply)"
-    if n_error:
-        banner += f", {n_error} of {n} could not be computed (error)"
-    return ok, banner
+    return run.passed and bool(cases), answers(cases).banner()
+
+
+def exit_line(run: RunResult) -> str:
+    """What the run's exit status says: 0 when every case holds its bounds, else 1 and why (cases that
+    failed a bound, that no bound judged, that could not be computed)."""
+    cases = list(run.cases)
+    if run.passed and cases:
+        return f"fxval run exits 0: every one of the {len(cases)} cases holds its bounds"
+    counts = Counter(_status(c) for c in cases)
+    why = [f"{counts[s]} {what}" for s, what in (("FAIL", "failed a bound"), ("UNJUDGED", "unjudged (no bounds apply)"),
+                                                  ("ERROR", "could not be computed (error)")) if counts[s]]
+    return f"fxval run exits 1 ({len(cases)} cases): " + (", ".join(why) if why else "no case ran")
 
 
 def _summary(ordered: list[tuple[CaseResult, str]], since: "Since | None") -> list[str]:

@@ -40,11 +40,12 @@ images, a figure that could not be measured) is written as null::
             0 is no difference from doing nothing),
         "skill_grade": "better" | "mixed" | "no_difference" | "worse" | "identity" | "not_measurable",
         "skill_identity": the identity variant skill is measured from, or null (the effect has none),
-        "skill_reason": why the skill is not measurable, or null; skill is never a verdict (no pass, no fail),
+        "skill_reason": why the skill is not measurable, or null; skill is no verdict by itself (no pass, no
+            fail) unless a bound of kind "quality" is set on it (min_skill, min_skill.METRIC),
         "origin": where the variant comes from: "identity" (doing nothing), "paper", "paper_fix" (the paper's
             proposed fix), "fxval" (fxval's addition) or "" (not stated: a user's),
         "thresholds": {"max_relmse": bound, ...}: the bounds that apply, by name,
-        "bounds": [{"name", "value", "kind": "accuracy" | "regression", "source": "effect default" |
+        "bounds": [{"name", "value", "kind": "accuracy" | "regression" | "quality", "source": "effect default" |
                     "approved file" | "project" | "command line" | "marker" | "given", "where": file or
                     table, "approved": the approved value of a baseline's bound, or null}],
         "checks": [{"metric", "name", "value", "bound", "op": "<=" | ">=", "noise_floor", "kind", "source",
@@ -190,7 +191,8 @@ class CaseResult:
         that could not be computed) fails every bound on it."""
         from fxval.judge import judge
 
-        return judge(self.metrics, self.figures, self.noise_floor, self.bounds, not_measurable=self.not_measurable)
+        return judge(self.metrics, self.figures, self.noise_floor, self.bounds, not_measurable=self.not_measurable,
+                     skill=self.skill, skill_reason=self.skill_reason)
 
     @property
     def checks(self) -> list:

@@ -401,7 +401,8 @@ class Runner:
             self._measure(work)
             self._skill(work)
             work.verdict = judge(work.metrics, work.figures, work.floor, work.bounds,
-                                 not_measurable=work.not_measurable)
+                                 not_measurable=work.not_measurable, skill=work.skill.skill,
+                                 skill_reason=work.skill.reason)
             self._write(work)
 
         if work.error is None:
