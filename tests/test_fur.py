@@ -493,3 +493,15 @@ def test_fins_are_chosen_per_frame_on_the_gpu(scene):
     assert cpu > 0 and abs(kept - cpu) <= 2, (kept, cpu)  # a grazing face may tie differently from another corner
     out = EFFECT.render(request)
     assert out.timings_ms["fins"] > 0
+
+
+def test_the_shell_count_sweep_is_drawn_on_the_default_scene_and_not_on_the_failure_scenes(tmp_path):
+    from fxval.cache import RenderCache
+    from fxval.run import plan, run
+
+    cases = [c for scene in ("torus", "fur_cube") for c in plan(["fur"], scene=scene, variants=["seed"],
+                                                                 resolution=(96, 54))]
+    result = run(cases, tmp_path / "out", cache=RenderCache(tmp_path / "cache"), quiet=True)
+    swept = {c.scene: "plot_shell_count_sweep" in c.images for c in result.cases}
+    assert swept == {"torus": True, "fur_cube": False}
+    assert (tmp_path / "out" / next(c for c in result.cases if c.scene == "torus").images["plot_shell_count_sweep"]).is_file()

@@ -25,7 +25,7 @@ Fur presets (``long_uncombed``, ``short_combed``, after the seed's figures 7 and
 Figures: ``coverage_iou`` and ``coverage_error`` (the fraction of pixels where fur is seen in one image
 and not the other; fur = more than half of the footprint), the same at the skin's silhouette
 (``silhouette_coverage_error``), and SSIM/FLIP after downsampling past the strand spacing. The report adds
-a sweep over the shell count.
+a sweep over the shell count, on every scene but the failure scenes.
 """
 
 from __future__ import annotations
@@ -404,12 +404,18 @@ SHELL_COUNTS = (4, 8, 16, 32)
 
 
 def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
-    """The shell-count sweep: coverage error and ms per frame for 4, 8, 16 and 32 shells."""
+    """The shell-count sweep: coverage error and ms per frame for 4, 8, 16 and 32 shells.
+
+    It asks how many shells a variant needs, which the default scene and a user's own answer; on the seed's
+    failure scenes (``failure_scenes``: a cube's and a tetrahedron's sharp edges) the question is how the
+    shells fail there, which the case's own frame and figures show, so no sweep is rendered for them."""
     from fxval.plots import pyplot, save_png
 
     req = inputs.request
     if not EFFECT.options_of(req.variant)["shells"]:
         return {}  # the bare mesh has no shells to count
+    if inputs.geometry.scene.name in EFFECT.failure_scenes:
+        return {}
     plt = pyplot()
     errors, ms = [], []
     for n in SHELL_COUNTS:
