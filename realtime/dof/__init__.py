@@ -241,7 +241,8 @@ def figures(inputs: FigureInputs) -> dict:
         if count >= MIN_REGION_PIXELS:
             out[f"{name}_ssim"] = compare.ssim(ref, rt, data_range=1.0, mask=mask)
             out[f"{name}_relmse"] = compare.relmse(ref, rt, mask=mask)
-            out[f"{name}_flip"] = compare.flip(ref, rt, mask=mask)[0]
+            out[f"{name}_flip"] = (compare.flip(ref, rt, mask=mask)[0] if inputs.flip_map is None
+                                   else compare.masked_mean(inputs.flip_map, mask))
         else:  # a scene with (almost) nothing in focus, or nothing blurred: say so, do not fail the case
             where = "in focus (CoC < 2 px)" if name == "focus" else "out of focus"
             why = NotMeasurable(f"{count} pixels {where}, at least {MIN_REGION_PIXELS} needed")

@@ -53,6 +53,7 @@ __all__ = [
     "error_map_png",
     "error_thumbnail_png",
     "flip",
+    "masked_mean",
     "psnr",
     "relmse",
     "rmse",
@@ -135,8 +136,10 @@ def check_inputs(ref, test, mask=None, *, files: tuple | None = None):
     return ref, test, mask
 
 
-def _masked_mean(values: np.ndarray, mask: np.ndarray | None) -> float:
-    """Mean of an (H, W) or (H, W, C) array over the masked pixels."""
+def masked_mean(values: np.ndarray, mask: np.ndarray | None) -> float:
+    """Mean of an (H, W) or (H, W, C) array over the masked pixels (all of them where ``mask`` is None): the
+    mean every metric of this module takes of its per-pixel map, so that a map already computed (the FLIP
+    map :func:`compute_metrics` returns) gives a sub-region's value without computing the map again."""
     selected = values if mask is None else values[mask]
     return float(np.mean(selected, dtype=np.float64))
 
@@ -224,12 +227,12 @@ def _ssim_of_display(ref_display, test_display, mask, data_range: float) -> floa
         channel_axis=-1,
         full=True,
     )
-    return _masked_mean(ssim_map, mask)
+    return masked_mean(ssim_map, mask)
 
 
 def _mse(ref, test, mask) -> float:
     diff = np.asarray(test, dtype=np.float64) - np.asarray(ref, dtype=np.float64)
-    return _masked_mean(diff * diff, mask)
+    return masked_mean(diff * diff, mask)
 
 
 def psnr(ref, test, *, data_range: float, mask=None) -> float:
@@ -272,7 +275,7 @@ def relmse(ref, test, *, mask=None, epsilon: float = 0.01) -> float:
 def _relmse(ref, test, mask, epsilon: float) -> float:
     y = np.asarray(ref, dtype=np.float64)
     diff = np.asarray(test, dtype=np.float64) - y
-    return _masked_mean(diff * diff / (y * y + epsilon), mask)
+    return masked_mean(diff * diff / (y * y + epsilon), mask)
 
 
 def flip(ref, test, *, mask=None, exposure: float = 0.0) -> tuple[float, np.ndarray]:
@@ -304,7 +307,7 @@ def _flip_of_display(ref_display, test_display, mask) -> tuple[float, np.ndarray
         parameters={},
     )
     error_map = np.ascontiguousarray(np.asarray(error_map, dtype=np.float32).reshape(ref_display.shape[:2]))
-    return _masked_mean(error_map, mask), error_map
+    return masked_mean(error_map, mask), error_map
 
 
 @dataclasses.dataclass(frozen=True)

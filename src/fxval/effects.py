@@ -204,6 +204,10 @@ class FigureInputs:
     request: RealtimeRequest | None = None  # the case's realtime request (variant, parameters, mode)
     # The effect's ground truth of another scene: (geometry, resolution, spp) -> images (cached).
     reference_of: Callable[..., dict[str, np.ndarray]] | None = None
+    # The FLIP error map of the case's frame against the reference (compare.flip at exposure 0, the whole
+    # frame): a figure over a part of the frame takes its mean there (compare.masked_mean) instead of
+    # filtering the whole frame again.
+    flip_map: np.ndarray | None = None
 
 
 IDENTITY_FIGURE = "identity_deviation"

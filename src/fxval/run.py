@@ -617,7 +617,7 @@ class Runner:
                                     engine=self.engine).images
 
         inputs = FigureInputs(geometry, spec.resolution, work.ref.images, work.out, work.mask, reference_with,
-                              work.request(), reference_of)
+                              work.request(), reference_of, flip_map=work.flip_map)
         try:
             measured = self._case_derived(
                 work, "figures", lambda: derived.Derived(_figures_value(eff.figures(inputs)))).value
