@@ -4,8 +4,9 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.fxval-installed
 ARGS ?=
-# The suite on every core (pytest-xdist), at most 4 workers: each may hold a few GB of renders.
-PYTEST_ARGS ?= -n auto --maxprocesses=4
+# The suite on every core (pytest-xdist), at most 4 workers: each may hold a few GB of renders; the slowest
+# tests listed at the end, where the suite's time goes.
+PYTEST_ARGS ?= -n auto --maxprocesses=4 --durations=30
 
 .PHONY: setup report test bench clean distclean
 
