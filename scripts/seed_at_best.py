@@ -10,6 +10,11 @@ SSIM, relMSE, FLIP, the effect's figures and realtime ms. The reports land in ``
 ``reports/seed-at-best``): ``EFFECT/best/index.html`` shows the paper's setting, the best one and the ground
 truth side by side.
 
+``scripts/seed_at_best.py fixes RESULTS_JSON [--doc FILE]`` writes the document's first section from a run's
+``results.json`` (the default run, ``make report``): per effect, doing nothing's row, then each of the paper's
+variants and proposed fixes on each scene and mode, with its skill, its grade and, where it is no better than
+doing nothing, the metrics on which it is worse. The other sections are kept.
+
 ``scripts/seed_at_best.py bounds APPROVED_JSON`` prints, as ``thresholds.toml`` tables, the regression bounds
 of every case of an ``approved-metrics.json`` (from ``fxval approve --metrics ... --baselines DIR``) with
 :func:`fxval.approved.tolerance`, rounded outwards to 3 significant digits: the tables of ``atrium_far_focus``
@@ -216,22 +221,107 @@ def _row(label: str, col: dict, setting: dict | None, figures: list[str], zero: 
     return "| " + " | ".join(cells) + " |"
 
 
-def kept_sections(doc: Path, rerun: set[str]) -> dict[str, str]:
-    """The sections of ``doc`` (as this script writes them: from one "## EFFECT" heading to the next) of the
-    effects in :data:`SEARCHES` not in ``rerun``: a run of some effects keeps the others' as measured."""
-    if not doc.is_file():
-        return {}
-    found, name, lines = {}, None, []
-    for line in doc.read_text().splitlines():
+FIXES = "Doing nothing, and whether the paper's fixes help"  # the heading of the section `fixes` writes
+PAPER_ORIGINS = ("paper", "paper_fix")
+
+
+def fixes_section(results: dict, source: str) -> str:
+    """The section :data:`FIXES` of a run's ``results`` (its ``results.json``, read from ``source``)."""
+    from fxval.skill import SKILL_METRICS, describe, error_of, headline
+
+    cases = [c for c in results["cases"] if c.get("status") != "error"]
+    zero = {(c["effect"], c["scene"], c["mode"]): c for c in cases if c.get("origin") == "identity"}
+    env = results.get("environment") or {}
+    lines = [f"## {FIXES}", "",
+             f"Made by `scripts/seed_at_best.py fixes {source}` ({len(results['cases'])} cases, "
+             f"{'x'.join(str(v) for v in cases[0]['resolution']) if cases else '?'}, {cases[0]['quality'] if cases else '?'} "
+             f"references), measured {_measured_at(results)} on {env.get('gl_renderer', '?')} with Mitsuba "
+             f"`{env.get('mitsuba_variant', '?')}`. Each effect's doing nothing first (its identity variant: the zero "
+             "of skill), then the paper's own variant and each of its proposed fixes, at their declared settings, "
+             "on every scene and mode of the run. skill: the median over SSIM (as 1 - SSIM), RMSE, relMSE and "
+             "FLIP of `1 - error / doing nothing's error`; where a variant is no better than doing nothing, the "
+             "metrics on which its error is larger are listed with doing nothing's.", ""]
+    for effect in sorted({c["effect"] for c in cases}):
+        rows = [c for c in cases if c["effect"] == effect and c.get("origin") in PAPER_ORIGINS]
+        nothing = sorted((k, c) for k, c in zero.items() if k[0] == effect)
+        if not rows and not nothing:
+            continue
+        lines += [f"**{effect}**", "", "| variant | origin | scene | mode | SSIM | relMSE | FLIP | skill | grade |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for (_, scene, mode), c in nothing:
+            lines.append(_fix_row(c, "doing nothing (the zero)"))
+        for c in sorted(rows, key=lambda c: (c["origin"] != "paper", c["variant"], c["scene"], c["mode"])):
+            grade = c.get("skill_grade") or "not_measurable"
+            verdict = describe(grade, c["origin"])
+            base = zero.get((c["effect"], c["scene"], c["mode"]))
+            if base is not None and grade in ("worse", "no_difference", "mixed"):
+                worse = [f"{m} {c['metrics'][m]:.4g} against {base['metrics'][m]:.4g}" for m in SKILL_METRICS
+                         if error_of(m, c["metrics"].get(m)) > error_of(m, base["metrics"].get(m))]
+                if worse:
+                    verdict += " (worse on " + "; ".join(worse) + ")"
+            skill = headline(c.get("skill"))
+            lines.append(_fix_row(c, verdict, skill=skill))
+        lines.append("")
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def _fix_row(c: dict, verdict: str, *, skill: float | None = None) -> str:
+    m = c["metrics"]
+    shown = "0 (identity)" if skill is None else ("not measurable" if math.isnan(skill) else f"{skill:.3f}")
+    return (f"| {c['variant']} | {c.get('origin') or '-'} | {c['scene']} | {c['mode']} | {m['ssim']:.4f} | "
+            f"{m['relmse']:.4g} | {m['flip']:.4g} | {shown} | {verdict} |")
+
+
+def _measured_at(results: dict) -> str:
+    stamps = [(c.get("timings") or {}).get("realtime_measured_at") for c in results["cases"]]
+    stamps = sorted(s for s in stamps if isinstance(s, str))
+    return stamps[-1][:10] if stamps else "?"
+
+
+def write_fixes(results_path: Path, doc: Path) -> int:
+    """The :data:`FIXES` section of ``doc`` made again from ``results_path``; the other sections kept."""
+    from fxval.files import atomic_write_bytes
+
+    try:
+        results = json.loads(results_path.read_text())
+    except (OSError, ValueError) as err:
+        print(f"seed_at_best: {results_path}: cannot read a results.json ({err})", file=sys.stderr)
+        return 2
+    if not isinstance(results, dict) or not isinstance(results.get("cases"), list):
+        print(f"seed_at_best: {results_path}: no 'cases' list: not a results.json of fxval run", file=sys.stderr)
+        return 2
+    text = doc.read_text() if doc.is_file() else "# The seed at its best\n"
+    head, sections = _split_sections(text)
+    sections = {FIXES: fixes_section(results, str(results_path)), **{k: v for k, v in sections.items() if k != FIXES}}
+    atomic_write_bytes(doc, (head.rstrip("\n") + "\n\n" + "\n".join(sections.values())).encode())
+    return 0
+
+
+def _split_sections(text: str) -> tuple[str, dict[str, str]]:
+    """(the text before the first "## " heading, {heading: its section}) of a document this script wrote."""
+    head, found, name, lines = [], {}, None, []
+    for line in text.splitlines():
         if line.startswith("## "):
             if name is not None:
                 found[name] = "\n".join(lines).rstrip("\n") + "\n"
             name, lines = line[3:].strip(), [line]
         elif name is not None:
             lines.append(line)
+        else:
+            head.append(line)
     if name is not None:
         found[name] = "\n".join(lines).rstrip("\n") + "\n"
-    return {k: v for k, v in found.items() if k in SEARCHES and k not in rerun}
+    return "\n".join(head), found
+
+
+def kept_sections(doc: Path, rerun: set[str]) -> dict[str, str]:
+    """The sections of ``doc`` (as this script writes them: from one "## EFFECT" heading to the next) of the
+    effects in :data:`SEARCHES` not in ``rerun``, and the :data:`FIXES` section: a run of some effects keeps
+    the others' as measured."""
+    if not doc.is_file():
+        return {}
+    _, found = _split_sections(doc.read_text())
+    return {k: v for k, v in found.items() if (k in SEARCHES and k not in rerun) or k == FIXES}
 
 
 def write_doc(doc: Path, res: str, refine: int, new_sections: list[tuple[str, str]], env: dict) -> None:
@@ -241,7 +331,7 @@ def write_doc(doc: Path, res: str, refine: int, new_sections: list[tuple[str, st
     from fxval.files import atomic_write_bytes
 
     by_effect = {**kept_sections(doc, {name for name, _ in new_sections}), **dict(new_sections)}
-    sections = [by_effect[name] for name in SEARCHES if name in by_effect]
+    sections = [by_effect[name] for name in (FIXES, *SEARCHES) if name in by_effect]
     text = "\n".join([
         "# The seed at its best", "",
         "Made by `scripts/seed_at_best.py best` (do not edit by hand: run it again; `--effects` runs some "
@@ -310,12 +400,17 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--doc", type=Path, default=Path("docs/seed-at-best.md"))
     b.add_argument("--reuse", action="store_true", help="keep the reports already in --out (searches with their "
                    "grids as they were run, variants); make the others and write the document again")
+    f = sub.add_parser("fixes", help="the document's first section from a run's results.json")
+    f.add_argument("results", type=Path)
+    f.add_argument("--doc", type=Path, default=Path("docs/seed-at-best.md"))
     t = sub.add_parser("bounds", help="thresholds.toml tables of an approved-metrics.json")
     t.add_argument("approved", type=Path)
     args = p.parse_args(argv)
     if args.command == "bounds":
         print_bounds(args.approved)
         return 0
+    if args.command == "fixes":
+        return write_fixes(args.results, args.doc)
     effects = [e.strip() for e in args.effects.split(",") if e.strip()]
     unknown = [e for e in effects if e not in SEARCHES]
     if unknown:

@@ -40,3 +40,36 @@ def test_a_run_of_some_effects_keeps_the_other_sections(tmp_path):
     text = doc.read_text()
     assert text.index("## dof\n\nnew dof") < text.index("## bloom\n\nbloom text") < text.index("## fur")
     assert "old dof" not in text
+
+
+def test_the_fixes_section_opens_the_document_with_doing_nothing_and_says_where_a_fix_does_not_help(tmp_path):
+    import json
+
+    from fxval.cache import RenderCache
+    from fxval.run import plan, run
+    from fxval.skill import headline
+
+    result = run(plan(["bloom"], scene="atrium", variants=["none", "seed", "seed_high_threshold", "mipchain"],
+                      mode="isolated", resolution=(96, 54)), tmp_path / "out", cache=RenderCache(tmp_path / "c"),
+                 quiet=True)
+    doc = tmp_path / "doc.md"
+    doc.write_text("# title\n\nintro\n\n## dof\n\nold dof\n")
+    assert seed_at_best.main(["fixes", str(tmp_path / "out" / "results.json"), "--doc", str(doc)]) == 0
+    text = doc.read_text()
+    assert text.index("## " + seed_at_best.FIXES) < text.index("## dof") and "old dof" in text
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "atrium" in line]
+    assert rows[0].startswith("| none | identity | atrium | isolated |")  # doing nothing first
+    assert "mipchain" not in text  # fxval's own variants are not the paper's
+    cases = {c.variant: c for c in result.cases}
+    # Measured at 96x54: the seed (threshold 0.02) is worse than no bloom, its fix no different from it.
+    assert (cases["seed"].skill_grade, cases["seed_high_threshold"].skill_grade) == ("worse", "no_difference")
+    for name in ("seed", "seed_high_threshold"):
+        [row] = [r for r in rows if r.startswith(f"| {name} |")]
+        assert f"| {headline(cases[name].skill):.3f} |" in row
+    [seed] = [r for r in rows if r.startswith("| seed |")]
+    assert "worse than doing nothing (worse on " in seed and "relmse" in seed
+    [fix] = [r for r in rows if r.startswith("| seed_high_threshold |")]
+    assert "the paper's fix does not help on this scene: no better than doing nothing (within the noise)" in fix
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"cases": "none"}))
+    assert seed_at_best.main(["fixes", str(bad), "--doc", str(doc)]) == 2
