@@ -505,3 +505,22 @@ def test_the_shell_count_sweep_is_drawn_on_the_default_scene_and_not_on_the_fail
     swept = {c.scene: "plot_shell_count_sweep" in c.images for c in result.cases}
     assert swept == {"torus": True, "fur_cube": False}
     assert (tmp_path / "out" / next(c for c in result.cases if c.scene == "torus").images["plot_shell_count_sweep"]).is_file()
+
+
+def test_the_supersampling_follows_the_strands_width_on_screen():
+    """Enough samples per pixel that the thinnest strand on screen is crossed by SAMPLES_ACROSS_STRAND, within
+    [MIN_SUPERSAMPLE, MAX_SUPERSAMPLE]: the torus's thin strands keep 4 at 640x360; the cube's and the
+    tetrahedron's, wider on screen, take 3; twice the resolution, half the samples."""
+    from fxval.fur_strands import fur_skin, preset_of
+    from fxval.realtime.fur import MAX_SUPERSAMPLE, MIN_SUPERSAMPLE, supersample_for
+    from fxval.scene import load_scene
+    from fxval.scene.geometry import build_geometry
+
+    chosen = {}
+    for name in ("torus", "fur_cube", "fur_tetra"):
+        geometry = build_geometry(load_scene(name))
+        preset, _ = preset_of(geometry.scene, None)
+        chosen[name] = [supersample_for(geometry, res, preset, fur_skin(geometry))
+                        for res in ((320, 180), (640, 360), (1280, 720), (2560, 1440))]
+    assert chosen == {"torus": [4, 4, 2, 2], "fur_cube": [4, 3, 2, 2], "fur_tetra": [4, 3, 2, 2]}
+    assert all(MIN_SUPERSAMPLE <= s <= MAX_SUPERSAMPLE for row in chosen.values() for s in row)

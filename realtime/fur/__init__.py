@@ -44,7 +44,9 @@ from fxval.realtime.fur.grid import grid_buffers, strand_grids
 
 HERE = Path(__file__).parent
 DEFAULT_PRESET = "mesh"  # the fur-bearing mesh's own preset
-SUPERSAMPLE = 4
+MAX_SUPERSAMPLE = 4  # samples per pixel along each axis at most (Effect.supersample: the framebuffer must fit)
+MIN_SUPERSAMPLE = 2  # at least: a pixel's coverage is never one sample's yes or no
+SAMPLES_ACROSS_STRAND = 4  # samples along each axis across the thinnest strand on screen, at least
 
 
 _SHELL_COUNT = Param("shell_count", 16, "shells between the skin and the longest strand", minimum=1, maximum=128)
@@ -147,6 +149,22 @@ def fur_need(scene) -> str | None:
     return None
 
 
+def supersample_for(geometry, resolution, preset, mesh) -> int:
+    """Samples per pixel along each axis for the fur of ``mesh``: enough that the thinnest strand on screen
+    (a strand's width, ``thickness x spacing``, at the skin's vertex farthest from the camera) is crossed by
+    :data:`SAMPLES_ACROSS_STRAND` of them, from :data:`MIN_SUPERSAMPLE` to :data:`MAX_SUPERSAMPLE`. The coverage a pixel
+    averages is then sampled alike whatever the scene's scale and the resolution: a strand twice as wide on
+    screen needs half the samples per pixel for the same aliasing at its edges."""
+    view, proj = camera_matrices(geometry, resolution)
+    depth = -(np.c_[mesh.positions, np.ones(len(mesh.positions))] @ np.asarray(view).T)[:, 2]
+    depth = depth[depth > 0]
+    if not len(depth):
+        return MAX_SUPERSAMPLE
+    pixels_per_metre = float(proj[0, 0]) * resolution[0] / 2.0 / float(depth.max())
+    thinnest = preset.thickness * preset.spacing * pixels_per_metre
+    return int(min(MAX_SUPERSAMPLE, max(MIN_SUPERSAMPLE, math.ceil(SAMPLES_ACROSS_STRAND / thinnest))))
+
+
 class FurRenderer(Owned):
     """The skin, shells and fins of the scene's fur-bearing mesh, with the strands of ``preset`` and
     ``seed`` in storage buffers (the reference's very strands)."""
@@ -155,8 +173,9 @@ class FurRenderer(Owned):
         ctx = self.ctx = session.ctx
         self.session = session
         self.geometry, self.resolution, self.preset = geometry, resolution, preset
-        self.size = (resolution[0] * SUPERSAMPLE, resolution[1] * SUPERSAMPLE)
         self.mesh = mesh = fur_skin(geometry)
+        self.supersample = supersample_for(geometry, resolution, preset, mesh)
+        self.size = (resolution[0] * self.supersample, resolution[1] * self.supersample)
         texels = skin_texels(geometry, mesh.material)
         self.strands = grow(preset, mesh, texels, seed=seed)
         self.grids = strand_grids(self.strands, preset)
@@ -334,7 +353,8 @@ class FurRenderer(Owned):
         w, h = self.resolution
         dtype = "f4"
         ss = np.frombuffer(texture.read(), dtype=dtype).reshape(self.size[1], self.size[0], components)[::-1]
-        return ss.reshape(h, SUPERSAMPLE, w, SUPERSAMPLE, components).mean(axis=(1, 3))
+        s = self.supersample
+        return ss.reshape(h, s, w, s, components).mean(axis=(1, 3))
 
     def read_depth_samples(self) -> np.ndarray:
         """The last frame's depth buffer at its supersampled size (row 0 at the top)."""

@@ -308,7 +308,7 @@ class Effect:
     # Effect-specific plots: (inputs, case folder) -> {"plot_NAME": file name in that folder}.
     plots: Callable[[FigureInputs, Path], dict[str, str]] | None = None
     # Samples per pixel along each axis of the realtime side's largest framebuffers (the deferred
-    # renderer's ``supersample`` and fur's ``SUPERSAMPLE``, both 4): resolution x this must fit the GL
+    # renderer's ``supersample`` and fur's ``MAX_SUPERSAMPLE``, both 4): resolution x this must fit the GL
     # context's maximum texture size, checked before anything renders.
     supersample: int = 4
     # What the effect needs from a scene; `fxval run --scene X` plans only the effects whose needs X meets.
