@@ -62,6 +62,9 @@ def test_a_change_for_the_worse_and_back(runs, tmp_path):
     assert proc.returncode == 1, proc.stderr
     assert f"worse   {KEY}: pass -> fail" in proc.stdout
     assert "relmse" in proc.stdout and "1 worse, 0 better, 0 added, 0 removed, of 1 cases" in proc.stdout
+    # Each run's three answers apart: the regression question is the one that changed.
+    assert "\nold: no accuracy bound applies; 1 of 1 unchanged since approved; quality: " in proc.stdout
+    assert "\nnew: no accuracy bound applies; 0 of 1 unchanged since approved (0 improved, 1 regressed); " in proc.stdout
     # The other way round everything got better: exit 0. A run against itself moved nothing.
     back = _fxval("diff", new / "results.json", old, cwd=tmp_path)
     assert back.returncode == 0 and f"better  {KEY}: fail -> pass" in back.stdout

@@ -33,6 +33,7 @@ from pathlib import Path
 
 from fxval.approved import JUDGED, tolerance
 from fxval.errors import shown_name
+from fxval.questions import answers
 from fxval.resultsfile import check_results, read_results, results_file
 from fxval.skill import SKILL_METRICS, describe, no_better
 
@@ -157,6 +158,9 @@ class RunDiff:
     environment: dict[str, tuple] = field(default_factory=dict)  # key -> (old, new), where they differ
     old_root: Path | None = None  # the folder OLD's image paths are relative to (None: in memory)
     new_root: Path | None = None
+    # Each run's three answers (fxval.questions: accuracy, changes since approved, skill), side by side.
+    old_answers: str = ""
+    new_answers: str = ""
 
     def where(self, what: str) -> list[CaseDiff]:
         return [c for c in self.by_case.values() if getattr(c, what)]
@@ -301,7 +305,8 @@ def diff_runs(old, new) -> RunDiff:
             by_case[key] = CaseDiff(key, change, a and a["status"], b and b["status"], (), a, b)
             continue
         by_case[key] = CaseDiff(key, "kept", a["status"], b["status"], _moves(key, a, b), a, b, _skill_moves(a, b))
-    return RunDiff(old_name, new_name, by_case, _environment_changes(old_doc, new_doc), old_root, new_root)
+    return RunDiff(old_name, new_name, by_case, _environment_changes(old_doc, new_doc), old_root, new_root,
+                   old_answers=answers(old_doc["cases"]).banner(), new_answers=answers(new_doc["cases"]).banner())
 
 
 def shown(text) -> str:
@@ -313,6 +318,9 @@ def shown(text) -> str:
 def diff_lines(result: RunDiff) -> list[str]:
     """The readable report of ``result``: one block per changed case, then the counts."""
     lines = [f"fxval diff: {shown(result.old)} -> {shown(result.new)}"]
+    for side, banner in (("old", result.old_answers), ("new", result.new_answers)):
+        if banner:
+            lines.append(f"{side}: {banner}")
     for name, (a, b) in result.environment.items():
         lines.append(f"note: {name} differs: {shown(a)} -> {shown(b)} (metrics may move for that reason alone)")
     for c in result.changed:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 from fxval.skill import headline, no_better
 
@@ -42,7 +43,7 @@ class Answers:
     errors: int
     quality_cases: int = 0  # cases with at least one quality (skill) bound judged
     quality_hold: int = 0
-    unjudged: int = 0  # computed cases no bound of any kind judged
+    unjudged: int = 0  # computed cases no bound of their variant judged
 
     def accuracy_line(self) -> str:
         if not self.accuracy_cases:
@@ -95,16 +96,28 @@ class Answers:
         return [self.accuracy_line(), self.regression_line(), self.quality_line()]
 
 
+def _readable(case):
+    """``case`` as :func:`answers` reads it: a :class:`fxval.results.CaseResult` as it is, a case of a
+    ``results.json`` (a dict) by its written status, checks, skill and grade."""
+    if not isinstance(case, dict):
+        return case
+    checks = [SimpleNamespace(outcome=c.get("outcome"), kind=c.get("kind")) for c in case.get("checks") or []]
+    return SimpleNamespace(status=case.get("status"), checks=checks, skill_grade=case.get("skill_grade"),
+                           skill=case.get("skill") or {})
+
+
 def answers(cases) -> Answers:
-    """The three questions' counts over ``cases`` (:class:`fxval.results.CaseResult`)."""
+    """The three questions' counts over ``cases`` (:class:`fxval.results.CaseResult`, or the cases of a
+    ``results.json``)."""
     acc = acc_ok = reg = unchanged = improved = regressed = without = 0
     errors = qual = qual_ok = unjudged = 0
+    cases = [_readable(c) for c in cases]
     for case in cases:
         if case.status == "error":
             errors += 1
             continue
+        unjudged += case.status == "unjudged"
         checks = [c for c in case.checks if c.outcome != "not_measurable"]
-        unjudged += not checks
         quality = [c for c in checks if c.kind == "quality"]
         if quality:
             qual += 1
