@@ -20,6 +20,7 @@ import pytest
 
 from fxval import derived
 from fxval.cache import RenderCache
+from fxval.effects import effect
 
 RESOLUTION = (64, 36)  # the claim is about caching, not about size
 # An effect and mode for each kind of derived value: a mask (ssao), figures that render more ground truth
@@ -54,7 +55,6 @@ class CountingCache(RenderCache):
 
 
 def _specs():
-    from fxval.effects import effect
     from fxval.run import plan
 
     return [spec for name, mode in EFFECTS.items()
@@ -100,7 +100,11 @@ def test_a_warm_run_computes_nothing_derived(three_runs):
     assert skilled == len(cases) - 1  # all but ssao's flat, the identity
     assert cache.served["metrics"] == 2 * len(cases) + skilled
     assert cache.served["figures"] == sum(1 for c in cases if c.figures or c.not_measurable)
-    assert cache.served["plots"] == len(with_plots) >= 2  # bloom's profile and fur's sweep
+    # Every case of an effect with plots reads its plots from the cache (an empty set where the effect draws none
+    # on the case's scene: fur's sweep is not drawn on its failure scenes); bloom's profile and fur's sweep.
+    assert cache.served["plots"] == sum(1 for c in cases if effect(c.effect).plots is not None)
+    assert len(with_plots) >= 2 and any(c.effect == "fur" and c.scene in effect("fur").failure_scenes
+                                        and not any(k.startswith("plot_") for k in c.images) for c in cases)
     views = sum(1 for c in cases for k in c.images if k.endswith("_view"))
     assert cache.served["view"] == views - (len(cases) - len({c.images["reference_view"] for c in cases}))
     assert cache.served["error picture"] == len(cases)
