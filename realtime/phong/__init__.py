@@ -10,6 +10,7 @@ from pathlib import Path
 
 from fxval.effects import Effect, Variant
 from fxval.realtime.deferred import INTERIOR, UNSHADOWED_LIGHTING, render_direct
+from fxval.realtime.shading import DIRECT_SHADING_CLAIM
 
 HERE = Path(__file__).parent
 
@@ -31,4 +32,5 @@ def render(request):
     return render_direct(request, UNSHADOWED_LIGHTING)  # no shadow maps, as `shading` (see there)
 
 
-EFFECT = Effect.declared(HERE, VARIANTS, render, frames=lambda options: (UNSHADOWED_LIGHTING,), mask=INTERIOR)
+EFFECT = Effect.declared(HERE, VARIANTS, render, frames=lambda options: (UNSHADOWED_LIGHTING,), mask=INTERIOR,
+                         pixel_test=DIRECT_SHADING_CLAIM)  # the claim of `shading`, with Phong's lobe

@@ -298,6 +298,9 @@ class Effect:
     inputs: dict[str, dict] = field(default_factory=dict)
     options: tuple[Option, ...] = ()  # the options the effect offers its variants
     figures: Callable[[FigureInputs], dict[str, float]] | None = None  # effect-specific measurements
+    # A claim that the realtime image is the expectation of the reference within a declared margin
+    # (fxval.pixeltest.PixelTest): the case's figures then hold a per-pixel test of it.
+    pixel_test: object = None
     compared: str = "color"  # the reference image the metrics compare the realtime output with
     reads: tuple[str, ...] = ()  # further reference outputs the figures read
     # Effect-specific plots: (inputs, case folder) -> {"plot_NAME": file name in that folder}.

@@ -443,6 +443,8 @@ def _figure(src: str | None, caption: str, cls: str = "") -> str:
     return f"<figure{attr}>{img}<figcaption>{_esc(caption)}</figcaption></figure>"
 
 
+PIXEL_TEST_CAPTION = ("where the per-pixel test of realtime = the reference's expectation fails (alpha 0.01, "
+                      "Sidak-corrected over the mask's pixels): 1 and above")
 VIEW_KEYS = {"reference": "reference_view", "realtime": "realtime_view", "error": "error_view",
              "mask": "mask_view"}
 ERROR_MODES = (("flip", "FLIP"), ("absolute", "absolute"), ("squared", "squared"),
@@ -561,6 +563,8 @@ def _case_section(case: CaseResult, anchor: str, since: "Since | None" = None, s
         parts.append(f'<pre class="command"><code>{_esc(case.command)}</code></pre>')
     parts.append(_viewer(case, since.old_view(case) if since is not None else None))
     images = case.images or {}
+    if images.get("pixel_test"):
+        parts.append(_figure(images["pixel_test"], PIXEL_TEST_CAPTION))
     links = [f'<a href="{_href(images[k])}">{_esc(label)}</a>' for k, label in FILE_LINKS if images.get(k)]
     if links:
         parts.append(f"<p>Files: {' &middot; '.join(links)}</p>")

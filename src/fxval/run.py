@@ -560,6 +560,8 @@ class Runner:
             raise CaseError(str(err)) from err
         if work.eff.figures is not None:
             self._figures(work)
+        if work.eff.pixel_test is not None:
+            self._pixel_test(work)
         self.stages["metrics"] += time.perf_counter() - t
 
     def _skill(self, work: "CaseWork") -> None:
@@ -600,6 +602,30 @@ class Runner:
             _require_finite(out.image, f"realtime image of {spec.effect}/{identity.name}")
             self._zeros[key] = self._metrics_later(work.ref_img, out.image, mask)()[0]
         return self._zeros[key]
+
+    def _pixel_test(self, work: "CaseWork") -> None:
+        """The per-pixel test of the effect's exactness claim (:mod:`fxval.pixeltest`) over the case's mask,
+        from the reference and its twin: its figures join the case's, its evidence map is the case's
+        picture of where it fails; cached by the content of the three images, the mask and the claim."""
+        from fxval.pixeltest import pixel_test
+
+        claim = work.eff.pixel_test
+        twin_img = as_rgb(work.twin.images[work.eff.compared])
+
+        def compute() -> derived.Derived:
+            try:
+                tested = pixel_test(work.out.image, work.ref_img, twin_img, work.mask, tolerance=claim.tolerance,
+                                    alpha=claim.alpha)
+            except ValueError as err:
+                raise CaseError(f"pixel test cannot be computed: {err}") from err
+            return derived.Derived(tested.figures(), {"evidence": tested.evidence})
+
+        made = derived.cached(self.cache, "pixel test", inputs={
+            "realtime": work.out.image, "reference": work.ref_img, "twin": twin_img, "mask": work.mask,
+            "claim": {"tolerance": claim.tolerance, "alpha": claim.alpha}}, code=self._code("fxval.pixeltest"),
+            compute=compute)
+        work.figures.update({k: float(v) for k, v in made.value.items()})
+        work.pixel_evidence = made.arrays["evidence"]
 
     def _figures(self, work: "CaseWork") -> None:
         eff, spec, geometry = work.eff, work.spec, work.geometry
@@ -761,6 +787,12 @@ class Runner:
                                             folder=case_dir,
                                             write=lambda scratch: write_case_obtained(scratch, **sides))
             images.update({key: f"{rel}/{name}" for key, name in obtained.value.items()})
+        if work.pixel_evidence is not None:
+            evidence = work.pixel_evidence
+            self._derived_file("pixel test picture", case_dir / "pixel_test.png", inputs={"evidence": evidence},
+                               module="fxval.compare", write=lambda to: compare.error_map_png(
+                                   to, evidence, vmax=2.0, label="pixel test: -log10 p / Sidak level's (1 and above fail)"))
+            images["pixel_test"] = f"{rel}/pixel_test.png"
         if work.mask is not None:
             images["mask_view"] = f"{rel}/mask.view.js"
             self._view(case_dir / "mask.view.js", images["mask_view"], work.mask.astype(np.float32),
@@ -845,6 +877,7 @@ class CaseWork:
     floor: dict = field(default_factory=dict)
     flip_map: np.ndarray | None = None
     figures: dict = field(default_factory=dict)
+    pixel_evidence: np.ndarray | None = None  # where the per-pixel test fails (Runner._pixel_test)
     not_measurable: dict = field(default_factory=dict)  # figure name -> why it cannot be measured here
     bounds: list | None = None
     verdict: Verdict | None = None
