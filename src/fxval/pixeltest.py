@@ -86,9 +86,11 @@ def reference_variance(reference: np.ndarray, twin: np.ndarray, size: int = NEIG
 
 
 def pixel_test(realtime: np.ndarray, reference: np.ndarray, twin: np.ndarray, mask: np.ndarray | None, *,
-               tolerance: float, alpha: float = ALPHA, size: int = NEIGHBOURHOOD) -> PixelTestResult:
+               tolerance: float, alpha: float = ALPHA, size: int = NEIGHBOURHOOD,
+               tested_variance: np.ndarray | None = None) -> PixelTestResult:
     """Test ``realtime`` against the expectation of the reference estimated by ``reference`` and ``twin``
-    (two independent renders of equal samples) on ``mask`` (None: every pixel).
+    (two independent renders of equal samples) on ``mask`` (None: every pixel). ``tested_variance``: the
+    per-pixel variance of ``realtime`` itself where it is an estimate too (None: 0, a realtime frame).
 
     Fails closed: a pixel whose statistic cannot be computed (NaN) fails, and so does a mask with no pixel
     (``ValueError``: nothing would be tested).
@@ -104,12 +106,14 @@ def pixel_test(realtime: np.ndarray, reference: np.ndarray, twin: np.ndarray, ma
         raise ValueError("pixel test: the mask selects no pixel")
     mean = (reference + twin) / 2.0
     variance_of_mean = reference_variance(reference, twin, size) / 2.0
+    if tested_variance is not None:
+        variance_of_mean = variance_of_mean + np.asarray(tested_variance, dtype=np.float64)
     scale = np.abs(mean[where]).mean(axis=0)  # per channel: the image's mean over the mask
-    excess = np.maximum(np.abs(realtime - mean) - tolerance * (np.abs(mean) + scale), 0.0)
+    excess = np.abs(realtime - mean) - tolerance * (np.abs(mean) + scale)
     sigma = np.sqrt(variance_of_mean)
     with np.errstate(divide="ignore", invalid="ignore"):
         statistic = np.where(excess > 0.0, excess / sigma, 0.0) / (1.0 + tolerance)
-    statistic = np.where(np.isnan(statistic), np.inf, statistic)  # unmeasurable fails
+    statistic = np.where(np.isnan(excess) | np.isnan(statistic), np.inf, statistic)  # unmeasurable fails
     if statistic.ndim == 2:
         statistic = statistic[..., None]
     inside = statistic[where]  # (pixels, channels)
