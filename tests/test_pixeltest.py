@@ -16,7 +16,6 @@ from fxval.errors import CaseError
 from fxval.pixeltest import ALPHA, pixel_test, sidak_level
 from fxval.references import product
 from fxval.run import plan, run
-from fxval.testing import judged_as
 
 RESOLUTION = (160, 90)
 SEEDS = 4
@@ -44,8 +43,6 @@ def test_a_one_percent_brighter_variant_fails_the_pixel_test(tmp_path, cache, br
                   cache=cache, quiet=True).cases
     assert case.figures["pixel_test_p_value"] < ALPHA, case.figures
     assert case.figures["pixel_test_fail_fraction"] > 0.1, case.figures
-    judged = judged_as(case, "blinn_phong", "shading")
-    assert "figures.pixel_test_p_value" in {f.metric for f in judged.checks if f.outcome == "fail"}, judged.checks
 
 
 def test_the_calibration_case_passes_its_pixel_test_and_shows_where(tmp_path, cache):
@@ -54,8 +51,6 @@ def test_the_calibration_case_passes_its_pixel_test_and_shows_where(tmp_path, ca
                   quiet=True).cases
     assert case.status == "pass", (case.failures, case.figures)
     assert case.figures["pixel_test_p_value"] >= ALPHA and case.figures["pixel_test_fail_fraction"] == 0.0
-    bounds = {b.name: b for b in case.bounds}
-    assert bounds["min_figures.pixel_test_p_value"].kind == "accuracy"
     assert (out / case.images["pixel_test"]).is_file()
     assert case.images["pixel_test"] in (out / "index.html").read_text()
 

@@ -430,7 +430,7 @@ def test_the_obtained_images_are_files_only_with_exr(shading_runs):
     obtained = {"realtime", "reference", "realtime_png", "reference_png", "error_exr"}
     assert not obtained & set(default_case["images"]) and obtained <= set(exact_case["images"])
     assert not list(default_dir.rglob("*.exr")) and {p.name for p in default_dir.rglob("*.png")} <= {
-        "thumbnail.png", "shading-quality-cost.png"}
+        "thumbnail.png", "shading-quality-cost.png", "pixel_test.png"}  # pixel_test: the pixel test's map
     assert "error" not in default_case["images"] and (exact_dir / exact_case["images"]["error"]).is_file()
     assert (default_dir / default_case["images"]["thumbnail"]).is_file()
     # The metrics are computed before any encoding: the same whatever is written.

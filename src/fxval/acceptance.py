@@ -170,8 +170,8 @@ def convergence(prod, geometry, resolution: tuple[int, int], spps: list[int], ca
 
         a, b = image(spp, seed), image(2 * spp, seed + 1)
         errors.append(float(np.mean((a - b) ** 2) / max(np.mean(b * b), 1e-300)))
-    logs = np.log(np.asarray(errors, dtype=np.float64))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # an error of 0 (nothing changed) is no slope
+        logs = np.log(np.asarray(errors, dtype=np.float64))
         slope = float(np.polyfit(np.log(spps), logs, 1)[0]) if np.all(np.isfinite(logs)) else float("nan")
     return Convergence(list(spps), errors, slope)
 
