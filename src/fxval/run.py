@@ -29,6 +29,7 @@ from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, 
 from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
 from fxval.names import safe_filename
+from fxval.pixeltest import pixel_test
 from fxval.processes import keep_on_forced_exit, remove_on_forced_exit, return_freed_memory
 from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
@@ -608,8 +609,6 @@ class Runner:
         """The per-pixel test of the effect's exactness claim (:mod:`fxval.pixeltest`) over the case's mask,
         from the reference and its twin: its figures join the case's, its evidence map is the case's
         picture of where it fails; cached by the content of the three images, the mask and the claim."""
-        from fxval.pixeltest import pixel_test
-
         claim = work.eff.pixel_test
         twin_img = as_rgb(work.twin.images[work.eff.compared])
 
