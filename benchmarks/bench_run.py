@@ -9,7 +9,10 @@ the 814 measured when the target was set. Then the report's size by kind of file
 EXRs, PNGs, the rest), against 30 MB for the default run's 73 cases at 640x360 scaled to the cases and
 resolution run. With `--effects all` at 640x360 the table is written to docs/performance.md (its section).
 
-    .venv/bin/python benchmarks/bench_run.py [--repeat N] [--effects all] [--res WxH] [--exr]
+    .venv/bin/python benchmarks/bench_run.py [--repeat N] [--effects all] [--res WxH] [--exr] [--keep DIR]
+
+``--keep DIR``: the last warm run's report is written to DIR (``fxval run --out DIR``: a new folder or a report
+of fxval) instead of a temporary folder, to read after the benchmark (``scripts/seed_at_best.py fixes``).
 """
 
 from __future__ import annotations
@@ -71,6 +74,7 @@ def main() -> int:
     ap.add_argument("--effects", default="shading,shadows", help="comma-separated effects, or 'all'")
     ap.add_argument("--res", default="640x360", help="resolution WxH")
     ap.add_argument("--exr", action="store_true", help="with fxval run --exr (the obtained images as files)")
+    ap.add_argument("--keep", type=Path, help="write the last warm run's report to this folder")
     args = ap.parse_args()
     options = ["--res", args.res] + (["--exr"] if args.exr else [])
     rows: dict[str, list[dict]] = {"cold": [], "warm": []}
@@ -79,9 +83,10 @@ def main() -> int:
             cache = Path(tmp) / "cache"
             # The Mitsuba variant probe is cached per machine, not per render cache: keep it out of "cold".
             rows["cold"].append(one_run(cache, Path(tmp) / "cold", args.effects, options))
-            rows["warm"].append(one_run(cache, Path(tmp) / "warm", args.effects, options))
-            sizes = report_sizes(Path(tmp) / "warm")
-            cases = len(json.loads((Path(tmp) / "warm" / "results.json").read_text())["cases"])
+            warm = args.keep if args.keep is not None else Path(tmp) / "warm"
+            rows["warm"].append(one_run(cache, warm, args.effects, options))
+            sizes = report_sizes(warm)
+            cases = len(json.loads((warm / "results.json").read_text())["cases"])
     default_run = args.effects == "all" and args.res == "640x360" and not args.exr
     lines = [f"effects: {args.effects}, {cases} cases, {args.res}{' --exr' if args.exr else ''}",
              f"{'run':<6}{'wall s':>8}{'CPU s':>8}{'peak GB':>9}" + "".join(f"{k:>10}" for k in STAGES)
@@ -98,7 +103,8 @@ def main() -> int:
     if default_run:
         cpu = statistics.median(r["cpu"] for r in rows["cold"])
         lines.append(f"cold CPU seconds <= {DEFAULT_RUN_CPU_TARGET_S:.0f} (0.7 of 814): "
-                     f"{'ok' if cpu <= DEFAULT_RUN_CPU_TARGET_S else 'MISSED'}")
+                     f"{'ok' if cpu <= DEFAULT_RUN_CPU_TARGET_S else 'MISSED'}; per case {cpu / cases:.1f} "
+                     f"(0.7 of 814 over the 73 cases then: {DEFAULT_RUN_CPU_TARGET_S / 73:.1f})")
     width, height = (int(v) for v in args.res.split("x"))
     bound = REPORT_BYTES_PER_CASE_PIXEL * cases * width * height
     lines.append("report: " + ", ".join(f"{kind} {size / 1e6:.2f} MB" for kind, size in sizes.items()))
