@@ -28,6 +28,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import uniform_filter
+from scipy.special import stdtr  # not scipy.stats' t: importing scipy.stats alone adds more resident memory than the rest of SciPy a run loads
 
 ALPHA = 0.01  # the family-wise false-alarm rate of a case's test, over all its pixels and channels
 NEIGHBOURHOOD = 5  # pixels a side pooled for the variance: 25 degrees of freedom
@@ -76,8 +78,6 @@ def sidak_level(alpha: float, tests: int) -> float:
 def reference_variance(reference: np.ndarray, twin: np.ndarray, size: int = NEIGHBOURHOOD) -> np.ndarray:
     """One reference's per-pixel variance (float64, per channel), from it and its independent twin, pooled
     over ``size`` x ``size`` pixels."""
-    from scipy.ndimage import uniform_filter
-
     d = np.asarray(reference, dtype=np.float64) - np.asarray(twin, dtype=np.float64)
     one_channel = d.ndim == 2
     spread = d * d / 2.0
@@ -95,8 +95,6 @@ def pixel_test(realtime: np.ndarray, reference: np.ndarray, twin: np.ndarray, ma
     Fails closed: a pixel whose statistic cannot be computed (NaN) fails, and so does a mask with no pixel
     (``ValueError``: nothing would be tested).
     """
-    from scipy.stats import t as student_t
-
     realtime, reference, twin = (np.asarray(x, dtype=np.float64) for x in (realtime, reference, twin))
     if not (realtime.shape == reference.shape == twin.shape):
         raise ValueError(f"pixel test: shapes {realtime.shape}, {reference.shape}, {twin.shape} differ")
@@ -119,7 +117,7 @@ def pixel_test(realtime: np.ndarray, reference: np.ndarray, twin: np.ndarray, ma
     inside = statistic[where]  # (pixels, channels)
     tests = inside.size
     level = sidak_level(alpha, tests)
-    p = 2.0 * student_t.sf(inside, df=size * size)
+    p = 2.0 * stdtr(size * size, -inside)  # Student's t, two-sided: 2 P(T < -|t|)
     p_min = float(p.min())
     family_p = -math.expm1(tests * math.log1p(-p_min)) if p_min < 1.0 else 1.0
     evidence = np.zeros((h, w), np.float32)
