@@ -29,7 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import uniform_filter
-from scipy.special import stdtr  # not scipy.stats' t: importing scipy.stats alone adds more resident memory than the rest of SciPy a run loads
+# Student's t from scipy.special, not scipy.stats: importing scipy.stats alone adds more resident memory to
+# a run than the rest of SciPy it loads.
+from scipy.special import stdtr
 
 ALPHA = 0.01  # the family-wise false-alarm rate of a case's test, over all its pixels and channels
 NEIGHBOURHOOD = 5  # pixels a side pooled for the variance: 25 degrees of freedom
