@@ -746,7 +746,6 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
     anchors = {id(c): a for c, a in zip(cases, ids)}
     ordered = failures_first(cases, ids)
     n = len(cases)
-    ok, banner = _banner(run)
     n_warn = sum(1 for c in cases if noise_floor_too_high(c))
     shared_entries = run.shared_passes() if hasattr(run, "shared_passes") else []
 
@@ -765,9 +764,7 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
         + ('<a href="#sweep">Sweep</a>' if run.sweep else "")
         + '<a href="#cases">Cases</a><a href="#environment">Environment</a></nav>',
         "<h1>fxval validation report</h1>",
-        f'<div class="banner {"pass" if ok else "fail"}">{_esc(banner)}</div>',
-        questions_block(cases),
-        f'<p class="exit-status">{_esc(exit_line(run))}</p>',
+        *_answers_block(run),
     ]
     if n_warn:
         out.append(
@@ -797,6 +794,13 @@ def render_report(run: RunResult, *, charts: bool = False, since: "Since | None"
     out.append("</body>")
     out.append("</html>")
     return "\n".join(out) + "\n"
+
+
+def _answers_block(run: RunResult) -> list[str]:
+    """The banner (the three answers), the questions one by one under it, and what the exit status is."""
+    ok, banner = _banner(run)
+    return [f'<div class="banner {"pass" if ok else "fail"}">{_esc(banner)}</div>', questions_block(list(run.cases)),
+            f'<p class="exit-status">{_esc(exit_line(run))}</p>']
 
 
 def _banner(run: RunResult) -> tuple[bool, str]:
