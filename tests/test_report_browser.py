@@ -87,7 +87,8 @@ def _shot(locator) -> np.ndarray:
 
 def test_opens_from_disk_without_network(page, report):
     _viewer(page, "ssao-gtao-atrium-isolated")
-    assert page.locator(".banner").text_content().startswith(("PASS", "FAIL"))
+    banner = page.locator(".banner").text_content()  # the three answers, never one PASS
+    assert "unchanged since approved" in banner and "quality: " in banner and not banner.startswith(("PASS", "FAIL"))
     assert page.requests, "the page made no requests at all?"
     assert all(url.startswith(("file://", "data:")) for url in page.requests), page.requests
     cases = json.loads((report / "results.json").read_text())["cases"]
