@@ -50,9 +50,13 @@ def test_a_change_for_the_worse_and_back(runs, tmp_path):
     assert list(result.by_case) == [KEY]
     case = result.by_case[KEY]
     assert (case.change, case.old_status, case.new_status, case.worse, case.better) == ("kept", "pass", "fail", True, False)
-    moves = {m.metric: m for m in case.moves}
+    moves = {m.metric: m for m in case.moves if not m.metric.startswith("figures.")}
     assert set(moves) == {"relmse", "rmse", "flip", "ssim"}
     assert all(m.direction == "worse" for m in moves.values())
+    # The per-pixel test's figures moved too; with no bound on them, a move says "changed", neither way.
+    figures = {m.metric: m.direction for m in case.moves if m.metric.startswith("figures.")}
+    assert set(figures) <= {"figures.pixel_test_statistic", "figures.pixel_test_p_value",
+                            "figures.pixel_test_fail_fraction"} and set(figures.values()) <= {"changed"}, figures
     old_case, new_case = (json.loads((p / "results.json").read_text())["cases"][0] for p in runs)
     relmse = moves["relmse"]
     assert (relmse.old, relmse.new) == (old_case["metrics"]["relmse"], new_case["metrics"]["relmse"])
@@ -68,7 +72,8 @@ def test_a_change_for_the_worse_and_back(runs, tmp_path):
     # The other way round everything got better: exit 0. A run against itself moved nothing.
     back = _fxval("diff", new / "results.json", old, cwd=tmp_path)
     assert back.returncode == 0 and f"better  {KEY}: fail -> pass" in back.stdout
-    assert all(m.direction == "better" for m in diff_runs(new, old).by_case[KEY].moves)
+    assert all(m.direction == "better" for m in diff_runs(new, old).by_case[KEY].moves
+               if not m.metric.startswith("figures."))
     same = _fxval("diff", old, old / "results.json", cwd=tmp_path)
     assert same.returncode == 0 and "0 worse, 0 better, 0 added, 0 removed, of 1 cases" in same.stdout
     assert diff_runs(old, old).changed == []

@@ -40,6 +40,7 @@ import numpy as np
 from fxval.effects import FromRealtime, MaskSpec, RealtimeOutput, RealtimeProduct
 from fxval.gl import FrameShader, Hook, Owned, flip_rows, set_uniforms
 from fxval.optics import vertical_fov
+from fxval.pixeltest import PixelTest
 from fxval.scene.geometry import SceneGeometry
 from fxval.scene.model import MIN_ROUGHNESS, TEXTURE_SLOTS, is_metallic_roughness, slot_key
 from fxval.scene.textures import code_table
@@ -1014,6 +1015,18 @@ def _interior_spec():
 
 
 INTERIOR = _interior_spec()
+
+
+# The deferred pipeline's claim of exactness where it renders direct light alone (the shading and phong
+# effects): per pixel, the realtime image is the reference's expectation but for the pipeline's known,
+# systematic differences, which this margin covers (0.2% of the pixel's value plus 0.2% of the image's mean;
+# fxval.pixeltest). On `calibration` at 640x360 the realtime is 1.8e-4 brighter at the median pixel (p99
+# 2.5e-3), where the reference's own noise at draft is 4e-6 to 4e-5 of the value.
+DIRECT_SHADING_CLAIM = PixelTest(
+    tolerance=0.002,
+    why="a 4x4 grid of shading points per pixel where the reference integrates the pixel's footprint, float32 GL "
+        "arithmetic and GL's interpolation of vertex normals; where a spotlight's falloff ramps to its cutoff the "
+        "two sides differ by a small absolute amount (about 5e-4 of the image's mean on calibration)")
 GEOMETRY = _mask_spec("geometry", "pixels where any 4x4 sub-sample sees a surface (the open sky is left out)",
                       geometry_mask)
 

@@ -9,8 +9,7 @@ The pairing and the bound are ``shading``'s: ``calibration``, the interior mask,
 from pathlib import Path
 
 from fxval.effects import Effect, Variant
-from fxval.realtime.deferred import INTERIOR, UNSHADOWED_LIGHTING, render_direct
-from fxval.realtime.shading import DIRECT_SHADING_CLAIM
+from fxval.realtime.deferred import DIRECT_SHADING_CLAIM, INTERIOR, UNSHADOWED_LIGHTING, render_direct
 
 HERE = Path(__file__).parent
 
@@ -33,4 +32,4 @@ def render(request):
 
 
 EFFECT = Effect.declared(HERE, VARIANTS, render, frames=lambda options: (UNSHADOWED_LIGHTING,), mask=INTERIOR,
-                         pixel_test=DIRECT_SHADING_CLAIM)  # the claim of `shading`, with Phong's lobe
+                         pixel_test=DIRECT_SHADING_CLAIM)  # the deferred pipeline's claim, with Phong's lobe

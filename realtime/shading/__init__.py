@@ -7,8 +7,7 @@ the comparison pins the pairing itself: camera, units, light falloff, BRDF and c
 from pathlib import Path
 
 from fxval.effects import Effect, Variant
-from fxval.pixeltest import PixelTest
-from fxval.realtime.deferred import BLINN_PHONG, INTERIOR, UNSHADOWED_LIGHTING, render_direct
+from fxval.realtime.deferred import BLINN_PHONG, DIRECT_SHADING_CLAIM, INTERIOR, UNSHADOWED_LIGHTING, render_direct
 
 HERE = Path(__file__).parent
 
@@ -20,17 +19,6 @@ VARIANTS = {
         origin="fxval",
     ),
 }
-
-
-# Direct shading claims exactness: per pixel, the realtime image is the reference's expectation but for the
-# deferred pipeline's known, systematic differences, which this margin covers (0.2% of the pixel's value plus
-# 0.2% of the image's mean). Measured on `calibration` at 640x360: the realtime is 1.8e-4 brighter at the
-# median pixel (p99 2.5e-3), where the reference's own noise at draft is 4e-6 to 4e-5 of the value.
-DIRECT_SHADING_CLAIM = PixelTest(
-    tolerance=0.002,
-    why="a 4x4 grid of shading points per pixel where the reference integrates the pixel's footprint, float32 GL "
-        "arithmetic and GL's interpolation of vertex normals; where a spotlight's falloff ramps to its cutoff the "
-        "two sides differ by a small absolute amount (about 5e-4 of the image's mean on calibration)")
 
 
 def render(request):
