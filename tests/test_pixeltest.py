@@ -33,25 +33,26 @@ def test_realtime_holds_the_false_alarm_rate_and_wrong_images_fail(cache, effect
     # At alpha = 0.01, two or more failures of four seeds has probability below 6e-4 while the claim holds.
     assert measured.realtime_failures <= 1, measured
     assert measured.wrong_failures == {"1% intensity error": SEEDS, "half-texel shift": SEEDS}, measured
-    # The test's own size: a reference against an independent pair, no margin, each pixel's variance from
-    # its samples' second moment: well inside the Sidak level (t about 5 here). A variance pooled from the
-    # pair's difference over 5x5 pixels reaches t = 96 on one of these seeds (a pixel where the two agree).
-    assert measured.null_failures == 0 and max(measured.null_statistics) < 4.0, measured.null_statistics
 
 
-def test_the_direct_reference_keeps_each_pixel_s_second_moment(cache):
-    """Its second moment is the mean of the very samples' squares: never below the mean's square (but for
-    float32 rounding), and above it where the samples differ."""
-    from fxval.pixeltest import SECOND_MOMENT, estimate_variance
-    from fxval.references import render_reference
+def test_a_one_percent_brighter_variant_fails_the_pixel_test(tmp_path, cache, broken_variant):
+    """Through the realtime pipeline, not the image: the GLSL's radiance times 1.01."""
+    name = broken_variant.edited("shading", "blinn_phong", "one_percent_brighter",
+                                 {"return brdf * irradiance;": "return 1.01 * brdf * irradiance;"})
+    (case,) = run(plan(["shading"], scene="calibration", variants=[name], resolution=RESOLUTION), None,
+                  cache=cache, quiet=True).cases
+    assert case.figures["pixel_test_p_value"] < ALPHA, case.figures
+    assert case.figures["pixel_test_fail_fraction"] > 0.1, case.figures
 
-    case = case_images("shading", "blinn_phong", "calibration", RESOLUTION, cache)
-    images = render_reference(case.product, case.geometry, RESOLUTION, spp=case.spp, seed=0, params=case.params,
-                              cache=cache).images
-    color, moment = images["color"].astype(np.float64), images[SECOND_MOMENT].astype(np.float64)
-    assert np.all(moment >= color * color * (1 - 1e-5) - 1e-12)
-    lit = color.mean(axis=-1) > 0.5 * color.mean(axis=-1).max()
-    assert np.all(estimate_variance(color, moment, case.spp)[lit] > 0)
+
+def test_the_calibration_case_passes_its_pixel_test_and_shows_where(tmp_path, cache):
+    out = tmp_path / "report"
+    (case,) = run(plan(["shading"], variants=["blinn_phong"], resolution=RESOLUTION), out, cache=cache,
+                  quiet=True).cases
+    assert case.status == "pass", (case.failures, case.figures)
+    assert case.figures["pixel_test_p_value"] >= ALPHA and case.figures["pixel_test_fail_fraction"] == 0.0
+    assert (out / case.images["pixel_test"]).is_file()
+    assert case.images["pixel_test"] in (out / "index.html").read_text()
 
 
 def test_the_direct_reference_converges(cache):

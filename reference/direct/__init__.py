@@ -25,7 +25,6 @@ from fxval.mitsuba_scene import (BSDF_NAME, PHONG_BSDF_NAME, emission, first_sur
 from fxval.references import ReferenceJob, ReferenceProduct
 
 INTEGRATOR = "fxval_direct_all_lights"
-SECOND_MOMENT_CHANNELS = ("m2.R", "m2.G", "m2.B")  # the integrator's AOVs when asked for the second moment
 
 
 def define_direct_all_lights(mi, dr):
@@ -33,7 +32,6 @@ def define_direct_all_lights(mi, dr):
         def __init__(self, props):
             mi.SamplingIntegrator.__init__(self, props)
             self.shadows = props.get("shadows", True)
-            self.second_moment = props.get("second_moment", False)
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             masked = has_alpha_test(scene)  # alpha-tested surfaces: rays pass where the test cuts them
@@ -51,17 +49,13 @@ def define_direct_all_lights(mi, dr):
                     lit &= ~occluded(scene, si.spawn_ray_to(ds.p), lit, masked, blend)
                 f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)
                 result += dr.select(lit, f * weight, 0.0)
-            if not self.second_moment:
-                return result, valid, []
-            # Each sample's square, averaged by the film as the colour is: the pixel's second moment, from
-            # which its per-pixel variance follows (the samples drawn are the same: no random number is used).
-            return result, valid, [result[0] * result[0], result[1] * result[1], result[2] * result[2]]
+            return result, valid, []
 
         def aov_names(self):
-            return list(SECOND_MOMENT_CHANNELS) if self.second_moment else []
+            return []
 
         def to_string(self):
-            return f"DirectAllLights[shadows={self.shadows}, second_moment={self.second_moment}]"
+            return f"DirectAllLights[shadows={self.shadows}]"
 
     return DirectAllLights
 
@@ -76,15 +70,10 @@ def prepare(job: ReferenceJob):
     integrator = {"type": INTEGRATOR, "shadows": bool(job.params["shadows"])}
     bsdf = {"blinn_phong": BSDF_NAME, "phong": PHONG_BSDF_NAME}[job.params["brdf"]]  # the material model
     scene = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, integrator=integrator, bsdf=bsdf))
-    # The second moment comes from a render of its own, of the very samples (same seed): with the moment's AOVs
-    # the film's kernel rounds the colour differently in the last bit, and the colour is kept as it was.
-    moments = mi.load_dict(scene_dict(job.geometry, job.resolution, seed=0, bsdf=bsdf,
-                                      integrator={**integrator, "second_moment": True}))
 
     def render_pass(seed: int, spp: int) -> dict[str, np.ndarray]:
-        color = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)[..., :3]
-        squares = np.array(mi.render(moments, spp=spp, seed=seed), dtype=np.float32)[..., 3:6]
-        return {"color": color, "second_moment": squares}
+        img = mi.render(scene, spp=spp, seed=seed)
+        return {"color": np.array(img, dtype=np.float32)[..., :3]}
 
     return render_pass
 
@@ -93,9 +82,7 @@ REFERENCE = ReferenceProduct(
     name="direct",
     summary="direct light of every spotlight, ray-traced shadows, box pixel filter",
     prepare=prepare,
-    # second_moment: each pixel's mean of its samples' squares (its per-pixel variance is second_moment - color^2,
-    # and the variance of the pixel's estimate that over the samples; fxval.pixeltest).
-    outputs=("color", "second_moment"),
+    outputs=("color",),
     defaults={"shadows": True, "brdf": "blinn_phong"},  # brdf: "blinn_phong" or "phong" (the BSDF plugin)
     spp={"draft": 64, "final": 256},
     pass_spp=64,  # one stratified (multijitter) pattern per pass

@@ -23,7 +23,7 @@ import numpy as np
 
 from fxval.cache import RenderCache
 from fxval.errors import CaseError
-from fxval.pixeltest import SECOND_MOMENT, estimate_variance, pixel_test, reference_variance
+from fxval.pixeltest import pixel_test, reference_variance
 
 FIRST_SEED = 1000  # the seeds of these measurements, apart from a run's noise seeds (fxval.run.NOISE_SEEDS)
 SLOPE_TOLERANCE = 0.25  # a converging reference's error falls with log-log slope at most -1 + this
@@ -70,41 +70,18 @@ def case_images(effect_name: str, variant: str, scene: str, resolution: tuple[in
         runner.release()
 
 
-@dataclass
-class Estimate:
-    """One reference's image of the case's compared output, and its per-pixel variance from its second
-    moment (None where the product declares none)."""
-
-    image: np.ndarray
-    variance: np.ndarray | None
-
-
-def reference_pair(case: CaseImages, index: int, cache: RenderCache) -> tuple[Estimate, Estimate]:
+def reference_pair(case: CaseImages, index: int, cache: RenderCache) -> tuple[np.ndarray, np.ndarray]:
     """The ``index``-th independent (reference, twin) pair of the case's reference, seeds from
     :data:`FIRST_SEED`."""
     from fxval.references import render_reference
 
-    def one(seed: int) -> Estimate:
+    def one(seed: int) -> np.ndarray:
         images = render_reference(case.product, case.geometry, case.resolution, spp=case.spp, seed=seed,
                                   params=case.params, cache=cache).images
         image = images[case.compared]
-        image = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=-1)
-        moment = images.get(SECOND_MOMENT)
-        return Estimate(image, None if moment is None else estimate_variance(image, moment, case.spp))
+        return image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=-1)
 
     return one(FIRST_SEED + 2 * index), one(FIRST_SEED + 2 * index + 1)
-
-
-def _pair_test(tested: np.ndarray, ref: Estimate, twin: Estimate, case: CaseImages, tolerance: float,
-               tested_variance: np.ndarray | None = None):
-    """:func:`fxval.pixeltest.pixel_test` of ``tested`` against a pair, with the pair's own variance where
-    both have one (else the pooled estimate)."""
-    if ref.variance is not None and twin.variance is not None:
-        variance = (ref.variance + twin.variance) / 4.0 + (0.0 if tested_variance is None else tested_variance)
-        return pixel_test(tested, ref.image, twin.image, case.mask, tolerance=tolerance, alpha=case.claim.alpha,
-                          variance=variance, dof=2 * (case.spp - 1))
-    return pixel_test(tested, ref.image, twin.image, case.mask, tolerance=tolerance, alpha=case.claim.alpha,
-                      tested_variance=tested_variance)
 
 
 def half_texel_shift(image: np.ndarray) -> np.ndarray:
@@ -147,17 +124,18 @@ def false_alarms(case: CaseImages, seeds: int, cache: RenderCache,
                          {name: [] for name in wrong})
     for index in range(seeds):
         ref, twin = pairs[index]
-        tested = _pair_test(case.realtime, ref, twin, case, claim.tolerance)
+        tested = pixel_test(case.realtime, ref, twin, case.mask, tolerance=claim.tolerance, alpha=claim.alpha)
         result.realtime_failures += tested.p_value < claim.alpha
         result.realtime_statistics.append(tested.statistic)
-        # The pure null: an independent reference (itself noisy: its own variance, or the pair's, is added).
+        # The pure null: an independent reference (itself noisy: its variance, the pair's estimate, is added).
         other = pairs[index + 1][0]
-        own = other.variance if other.variance is not None else reference_variance(ref.image, twin.image)
-        null = _pair_test(other.image, ref, twin, case, 0.0, tested_variance=own)
+        null = pixel_test(other, ref, twin, case.mask, tolerance=0.0, alpha=claim.alpha,
+                          tested_variance=reference_variance(ref, twin))
         result.null_failures += null.p_value < claim.alpha
         result.null_statistics.append(null.statistic)
         for name, make in wrong.items():
-            broken = _pair_test(make(case.realtime), ref, twin, case, claim.tolerance)
+            broken = pixel_test(make(case.realtime), ref, twin, case.mask, tolerance=claim.tolerance,
+                                alpha=claim.alpha)
             result.wrong_failures[name] += broken.p_value < claim.alpha
             result.wrong_fail_fractions[name].append(broken.fail_fraction)
     return result

@@ -2,20 +2,14 @@
 expectation of the reference", with a known false-alarm rate, as Mitsuba 3 tests its own renders (a Z-test
 per pixel against a variance image, Sidak-corrected over the pixels).
 
-The reference's per-pixel variance comes from its samples: a reference that declares the output
-:data:`SECOND_MOMENT` (each pixel's mean of its samples' squares, as ``reference/direct`` renders it) gives
-each pixel's sample variance, ``second_moment - color^2``, and the variance of its estimate is that over the
-samples (:func:`estimate_variance`; for stratified samples this overstates it, which makes the test
-conservative, never liberal). A pixel where the integrand jumps (the edge of a spotlight's cone, a shadow's
-edge) has a large variance of its own, whatever its neighbours have. The test compares the realtime image
-with the mean of the reference and its noise-floor twin (independent seeds), whose variance is a quarter
-of the sum of theirs, with Student's t of ``2 (spp - 1)`` degrees of freedom.
-
-Without a second moment, the variance is the squared difference of the reference and its twin,
-``(a - b)^2 / 2``, pooled over :data:`NEIGHBOURHOOD` pixels a side (:func:`reference_variance`). That
-estimate misses a pixel whose estimator takes few values (a cone's edge crossing a pixel: two renders of
-different seeds often agree there exactly), so its false-alarm rate is not the declared one; the second
-moment is the variance to test with.
+The reference's per-pixel variance comes from the two references every case already renders (the reference
+and its noise-floor twin, independent seeds): the squared difference of the two, ``(a - b)^2 / 2``, is an
+unbiased estimate of one reference's variance with one degree of freedom; pooled over a small neighbourhood
+(:data:`NEIGHBOURHOOD` pixels a side, inside the interior mask where the variance changes slowly) it has
+``NEIGHBOURHOOD^2``. It is the variance of the estimator as rendered (stratified samples included, which an
+i.i.d. per-sample variance would overstate) and costs no render. The test compares the realtime image with
+the mean of the two, ``(a + b) / 2`` (variance ``s^2 / 2``; for Gaussian noise independent of ``a - b``),
+so the statistic is Student's t with ``NEIGHBOURHOOD^2`` degrees of freedom.
 
 The realtime side is not the expectation to the last bit: it shades a 4x4 grid of points per pixel where
 the reference integrates the pixel's footprint, in float32 GL arithmetic, with GL's interpolation of the
@@ -40,8 +34,6 @@ from scipy.ndimage import uniform_filter
 from scipy.special import stdtr
 
 ALPHA = 0.01  # the family-wise false-alarm rate of a case's test, over all its pixels and channels
-SECOND_MOMENT = "second_moment"  # the reference output of each pixel's mean of its samples' squares
-FLOAT32_EPSILON = float(np.finfo(np.float32).eps)
 NEIGHBOURHOOD = 5  # pixels a side pooled for the variance: 25 degrees of freedom
 
 
@@ -95,38 +87,12 @@ def reference_variance(reference: np.ndarray, twin: np.ndarray, size: int = NEIG
     return np.maximum(pooled, 0.0)  # uniform_filter's running sums can leave -0.0 and -1e-30
 
 
-def estimate_variance(color: np.ndarray, second_moment: np.ndarray, spp: int) -> np.ndarray:
-    """The variance (float64, per channel) of a reference's per-pixel estimate ``color`` of ``spp`` samples
-    whose mean square is ``second_moment``: their sample variance over their number, and at least the
-    estimate's own rounding. Both are float32 sums of ``spp`` samples: where the samples barely differ,
-    ``second_moment - color^2`` cancels to nothing, and the estimate is still only as exact as a float32
-    sum of ``spp`` terms, about ``sqrt(spp)`` units in the last place of its value."""
-    color = np.asarray(color, dtype=np.float64)
-    sampled = np.maximum(np.asarray(second_moment, dtype=np.float64) - color * color, 0.0) / float(spp)
-    rounding = (math.sqrt(spp) * FLOAT32_EPSILON * np.abs(color)) ** 2
-    return np.maximum(sampled, rounding)
-
-
-def pair_variance(reference, twin, reference_image: np.ndarray, twin_image: np.ndarray):
-    """(the variance of the mean of two references' estimates, its degrees of freedom) from their second
-    moments, or (None, None) where either has none: ``reference`` and ``twin`` are
-    :class:`fxval.references.ReferenceResult` s, the images their compared outputs."""
-    a, b = reference.images.get(SECOND_MOMENT), twin.images.get(SECOND_MOMENT)
-    if a is None or b is None or a.shape != reference_image.shape or b.shape != twin_image.shape:
-        return None, None
-    variance = (estimate_variance(reference_image, a, reference.spp) + estimate_variance(twin_image, b, twin.spp))
-    return variance / 4.0, (reference.spp - 1) + (twin.spp - 1)
-
-
 def pixel_test(realtime: np.ndarray, reference: np.ndarray, twin: np.ndarray, mask: np.ndarray | None, *,
                tolerance: float, alpha: float = ALPHA, size: int = NEIGHBOURHOOD,
-               tested_variance: np.ndarray | None = None, variance: np.ndarray | None = None,
-               dof: int | None = None) -> PixelTestResult:
+               tested_variance: np.ndarray | None = None) -> PixelTestResult:
     """Test ``realtime`` against the expectation of the reference estimated by ``reference`` and ``twin``
     (two independent renders of equal samples) on ``mask`` (None: every pixel). ``tested_variance``: the
     per-pixel variance of ``realtime`` itself where it is an estimate too (None: 0, a realtime frame).
-    ``variance``: the per-pixel variance of the mean of ``reference`` and ``twin`` (from their second moments,
-    :func:`estimate_variance`), with ``dof`` degrees of freedom; None: pooled from their difference.
 
     Fails closed: a pixel whose statistic cannot be computed (NaN) fails, and so does a mask with no pixel
     (``ValueError``: nothing would be tested).
@@ -139,12 +105,7 @@ def pixel_test(realtime: np.ndarray, reference: np.ndarray, twin: np.ndarray, ma
     if not where.any():
         raise ValueError("pixel test: the mask selects no pixel")
     mean = (reference + twin) / 2.0
-    if variance is None:
-        variance_of_mean, dof = reference_variance(reference, twin, size) / 2.0, size * size
-    else:
-        variance_of_mean = np.asarray(variance, dtype=np.float64)
-        if dof is None:
-            raise ValueError("pixel test: a given variance needs its degrees of freedom")
+    variance_of_mean = reference_variance(reference, twin, size) / 2.0
     if tested_variance is not None:
         variance_of_mean = variance_of_mean + np.asarray(tested_variance, dtype=np.float64)
     scale = np.abs(mean[where]).mean(axis=0)  # per channel: the image's mean over the mask
@@ -158,7 +119,7 @@ def pixel_test(realtime: np.ndarray, reference: np.ndarray, twin: np.ndarray, ma
     inside = statistic[where]  # (pixels, channels)
     tests = inside.size
     level = sidak_level(alpha, tests)
-    p = 2.0 * stdtr(dof, -inside)  # Student's t, two-sided: 2 P(T < -|t|)
+    p = 2.0 * stdtr(size * size, -inside)  # Student's t, two-sided: 2 P(T < -|t|)
     p_min = float(p.min())
     family_p = -math.expm1(tests * math.log1p(-p_min)) if p_min < 1.0 else 1.0
     evidence = np.zeros((h, w), np.float32)

@@ -445,8 +445,8 @@ def _figure(src: str | None, caption: str, cls: str = "") -> str:
 
 
 PIXEL_TEST_CAPTION = ("where the per-pixel test of realtime = the reference's expectation fails (alpha 0.01, "
-                      "Sidak-corrected over the mask's pixels): 1 and above. Reported, not a bound: on some "
-                      "generated scenes the realtime side is beyond the declared margin at a few pixels")
+                      "Sidak-corrected over the mask's pixels): 1 and above. Reported, not a bound: two references "
+                      "of different seeds still fail it, so its p-value is not yet a false-alarm rate")
 VIEW_KEYS = {"reference": "reference_view", "realtime": "realtime_view", "error": "error_view",
              "mask": "mask_view"}
 ERROR_MODES = (("flip", "FLIP"), ("absolute", "absolute"), ("squared", "squared"),

@@ -29,7 +29,7 @@ from fxval.effects import (Effect, FigureInputs, NotMeasurable, RealtimeOutput, 
 from fxval.errors import CaseError, InputError
 from fxval.judge import Bound, Verdict, judge
 from fxval.names import safe_filename
-from fxval.pixeltest import pair_variance, pixel_test
+from fxval.pixeltest import pixel_test
 from fxval.processes import keep_on_forced_exit, remove_on_forced_exit, return_freed_memory
 from fxval.references import ReferenceResult, product, render_reference, submit_reference
 from fxval.results import CaseResult, RunResult, verdict_fields, write_results
@@ -611,20 +611,18 @@ class Runner:
         picture of where it fails; cached by the content of the three images, the mask and the claim."""
         claim = work.eff.pixel_test
         twin_img = as_rgb(work.twin.images[work.eff.compared])
-        variance, dof = pair_variance(work.ref, work.twin, work.ref_img, twin_img)
 
         def compute() -> derived.Derived:
             try:
                 tested = pixel_test(work.out.image, work.ref_img, twin_img, work.mask, tolerance=claim.tolerance,
-                                    alpha=claim.alpha, variance=variance, dof=dof)
+                                    alpha=claim.alpha)
             except ValueError as err:
                 raise CaseError(f"pixel test cannot be computed: {err}") from err
             return derived.Derived(tested.figures(), {"evidence": tested.evidence})
 
         made = derived.cached(self.cache, "pixel test", inputs={
             "realtime": work.out.image, "reference": work.ref_img, "twin": twin_img, "mask": work.mask,
-            "variance": variance, "claim": {"tolerance": claim.tolerance, "alpha": claim.alpha}},
-            code=self._code("fxval.pixeltest"),
+            "claim": {"tolerance": claim.tolerance, "alpha": claim.alpha}}, code=self._code("fxval.pixeltest"),
             compute=compute)
         work.figures.update({k: float(v) for k, v in made.value.items()})
         work.pixel_evidence = made.arrays["evidence"]
