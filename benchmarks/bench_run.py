@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from bench_materials import write_section
+from fxval.effects import effect
 
 TARGETS = {"cold": 60.0, "warm": 10.0}
 DEFAULT_RUN_CPU_TARGET_S = 0.7 * 814  # the default run's cold CPU seconds: 0.7 of those measured when set
@@ -63,9 +64,28 @@ def one_run(cache: Path, out: Path, effects: str, options: list[str]) -> dict:
         if proc.returncode not in (0, 1):
             err.seek(0)
             sys.exit(f"fxval run failed ({proc.returncode}): {err.read().strip()}")
-    stages = json.loads((out / "results.json").read_text())["stages_s"]
+    results = json.loads((out / "results.json").read_text())
+    stages = results["stages_s"]
     return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime, "peak_gb": usage.ru_maxrss * 1024 / 1e9,
-            **{k: stages.get(k, float("nan")) for k in STAGES}}  # ru_maxrss: KiB on Linux
+            **{k: stages.get(k, float("nan")) for k in STAGES}}, results  # ru_maxrss: KiB on Linux
+
+
+def reference_rows(results: dict) -> list[str]:
+    """A table of the run's references (one per product and scene; its twin of another seed costs about
+    the same): samples per pixel, seconds and the noise floor, from a cold run's results.json."""
+    seen = {}
+    for case in results["cases"]:
+        timings, floor = case.get("timings") or {}, case.get("noise_floor") or {}
+        if case.get("status") == "error" or "reference_s" not in timings:
+            continue
+        seen.setdefault((effect(case["effect"]).reference, case["scene"]),
+                        (timings["reference_spp"], timings["reference_s"], floor.get("relmse"), floor.get("flip")))
+    number = lambda v, spec: format(v, spec) if isinstance(v, (int, float)) else "n/a"  # noqa: E731
+    rows = ["| product | scene | spp | seconds | noise floor relMSE | noise floor FLIP |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    rows += [f"| {prod} | {scene} | {spp} | {number(s, '.2f')} | {number(rel, '.1e')} | {number(flip, '.4f')} |"
+             for (prod, scene), (spp, s, rel, flip) in sorted(seen.items())]
+    return rows
 
 
 def main() -> int:
@@ -82,9 +102,10 @@ def main() -> int:
         with tempfile.TemporaryDirectory() as tmp:
             cache = Path(tmp) / "cache"
             # The Mitsuba variant probe is cached per machine, not per render cache: keep it out of "cold".
-            rows["cold"].append(one_run(cache, Path(tmp) / "cold", args.effects, options))
+            cold, cold_results = one_run(cache, Path(tmp) / "cold", args.effects, options)
+            rows["cold"].append(cold)
             warm = args.keep if args.keep is not None else Path(tmp) / "warm"
-            rows["warm"].append(one_run(cache, warm, args.effects, options))
+            rows["warm"].append(one_run(cache, warm, args.effects, options)[0])
             sizes = report_sizes(warm)
             cases = len(json.loads((warm / "results.json").read_text())["cases"])
     default_run = args.effects == "all" and args.res == "640x360" and not args.exr
@@ -112,6 +133,8 @@ def main() -> int:
         ok &= sizes["total"] <= bound
         lines.append(f"report size <= {bound / 1e6:.2f} MB (30 MB for 73 cases at 640x360) "
                      f"{'ok' if sizes['total'] <= bound else 'MISSED'}")
+    lines += ["", "references of the (last) cold run, seed 0 (the twin of another seed, for the noise floor, "
+              "costs about the same):", "", *reference_rows(cold_results)]
     print("\n".join(lines))
     if default_run:
         write_section("run", "the default run (every effect on its default scenes, 640x360 draft), each run a "

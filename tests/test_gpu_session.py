@@ -160,13 +160,29 @@ def _frames_drawn(frames, first_frame_s: float) -> tuple[int, dict]:
 
 
 @pytest.mark.parametrize("frames", [(1, 2), (3, 10)])
-def test_a_slow_first_frame_is_followed_by_one_timed_frame(frames):
-    from fxval.gl import SLOW_FRAME_S
+def test_a_slow_first_frame_is_the_only_one_timed(frames):
+    """On the wall clock a slow first frame is timed itself and no other is drawn; a timer query (whose
+    first result in a fresh context can be garbage) times one more frame instead."""
+    from fxval.gl import SLOW_FRAME_S, timing_source
 
     assert _frames_drawn(frames, 0.0)[0] == sum(frames)
     drawn, timings = _frames_drawn(frames, SLOW_FRAME_S)
-    assert drawn == 2
-    assert timings["pass"] < SLOW_FRAME_S * 1e3  # the timed frame is the second, not the slow first
+    if timing_source() == "wall_clock":
+        assert drawn == 1
+        assert timings["pass"] >= SLOW_FRAME_S * 1e3  # the slow frame's own time
+    else:
+        assert drawn == 2
+        assert timings["pass"] < SLOW_FRAME_S * 1e3  # the timed frame is the second, not the slow first
+
+
+def test_a_fast_first_frame_is_a_warm_up_whose_time_is_not_kept():
+    from fxval.gl import SLOW_FRAME_S, timing_source
+
+    if timing_source() != "wall_clock":
+        pytest.skip("the host's sleep is not seen by a GPU's timer query")
+    drawn, timings = _frames_drawn((1, 2), 0.5 * SLOW_FRAME_S)
+    assert drawn == 3
+    assert timings["pass"] < 0.25 * SLOW_FRAME_S * 1e3  # the median of the two fast timed frames
 
 
 def test_a_slow_frame_without_warm_up_is_timed_once():

@@ -332,7 +332,7 @@ class FrameShader:
 
 # ---- the GPU session ---------------------------------------------------------------------------------------
 
-SLOW_FRAME_S = 1.0  # a first frame this long or longer is followed by one timed frame (GpuSession.run_frames)
+SLOW_FRAME_S = 1.0  # a first frame this long or longer is the only one timed (GpuSession.run_frames)
 
 class GpuSession:
     """Owns the GL context and everything made in it: programs (one per frame shader and variant), a
@@ -448,15 +448,18 @@ class GpuSession:
         Returns the median ms of each named pass over the timed frames (see :class:`GpuTimer`); passes of
         one name in a frame (one per light) are timed as their sum.
 
-        A first frame of :data:`SLOW_FRAME_S` or more (a large scene on a software rasteriser) is followed
-        by one timed frame only: a frame that long varies by a few percent from one to the next, so more of
-        them would multiply the run's cost without changing what its time says.
+        A first frame of :data:`SLOW_FRAME_S` or more (a large scene, or supersampled fur, on a software
+        rasteriser) is the only frame drawn, and timed itself where time is the wall clock's: what a warm-up
+        leaves out (the driver compiling a shader at its first draw, uploads) is a small part of a frame that
+        long, less than it varies from one frame to the next, so more frames would multiply the run's cost
+        without changing what its time says. A timer query of a fresh context can be garbage, so there, one
+        more frame is drawn and timed.
         """
         timer = GpuTimer()
         warmup, timed = frames
         frame, end = 0, warmup + timed
         while frame < end:
-            timer.recording = frame >= warmup
+            timer.recording = frame >= warmup or (frame == 0 and timing_source() == "wall_clock")
             start = time.perf_counter()
             for name, draw in passes:
                 if name is None:
@@ -464,10 +467,12 @@ class GpuSession:
                     continue
                 with timer.measure(name):
                     draw()
+            slow = frame == 0 and end > 1 and time.perf_counter() - start >= SLOW_FRAME_S
+            if timer.recording and frame < warmup and not slow:
+                timer.frame.clear()  # a warm-up frame, measured only in case it turned out slow
             timer.end_frame()
-            if frame == 0 and end > 1 and time.perf_counter() - start >= SLOW_FRAME_S:
-                warmup = min(warmup, 1)
-                end = warmup + min(timed, 1)
+            if slow:
+                end = 1 if timer.recording else 1 + min(timed, 1)
             frame += 1
         finish(self.ctx)
         return {k: v for k, v in timer.medians().items() if k != "total"}
