@@ -23,7 +23,7 @@ from fxval.config import load_variant_file
 from fxval.diff import diff_lines, diff_runs
 from fxval.effects import Variant, effect, register_variant, unregister_variant
 from fxval.errors import InputError
-from fxval.junit import junit_xml
+from fxval.junit import junit_xml, skill_property
 from fxval.realtime.deferred import BLINN_PHONG
 from fxval.run import plan, run
 from fxval.skill import SKILL_METRICS, describe, grade_of, headline, measure_skill, no_better
@@ -336,3 +336,64 @@ def test_min_skill_set_on_the_command_line_fails_the_run_on_an_inert_variant(tmp
     assert "skill bounds (min_skill) hold on 1 of 2 cases (fail on 1)" in text
     page = (out / "index.html").read_text()
     assert "skill bounds hold on 1 of 2" in re.search(r'<div class="banner fail">(.*?)</div>', page).group(1)
+
+
+@pytest.fixture(scope="module")
+def dof_run(tmp_path_factory):
+    """DoF's physical, seed, doing nothing and an inert copy of doing nothing on the atrium, isolated."""
+    folder = tmp_path_factory.mktemp("dof_inert")
+    glsl = folder / "inert.glsl"
+    glsl.write_text(Path(effect("dof").identity.glsl).read_text())
+    register_variant("dof", Variant("inert", glsl, summary="a depth of field that blurs nothing"))
+    try:
+        specs = plan(["dof"], scene="atrium", variants=["physical", "inert", "none"], mode="isolated",
+                     resolution=(160, 90))
+        result = run(specs, folder / "out", cache=RenderCache(folder / "cache"), quiet=True)
+    finally:
+        unregister_variant("dof", "inert")
+    return {c.variant: c for c in result.cases}, folder / "out"
+
+
+COC_SKILL = "figures.coc_error_px"
+
+
+def test_an_error_figure_has_a_skill_against_doing_nothing_s_beside_the_metrics(dof_run):
+    """DoF's CoC error (0 at the thin lens) has a skill as the metrics have: 1 - error / doing nothing's,
+    its noise share the reference's own CoC error over doing nothing's; the grade stays the metrics'."""
+    cases, _ = dof_run
+    none, physical, inert = cases["none"], cases["physical"], cases["inert"]
+    nothing = none.figures["coc_error_px"]
+    assert nothing > 1.0  # the pinhole's discs stay sharp: its error is the CoC itself
+    assert none.skill[COC_SKILL] == 0.0
+    assert physical.skill[COC_SKILL] == pytest.approx(1 - physical.figures["coc_error_px"] / nothing, abs=1e-12)
+    share = physical.figures["reference_coc_error_px"] / nothing
+    assert physical.skill_noise_share[COC_SKILL] == pytest.approx(share, abs=1e-12)
+    assert physical.skill[COC_SKILL] > 0.5 > share
+    assert inert.figures["coc_error_px"] == nothing and inert.skill[COC_SKILL] == 0.0
+    assert headline(physical.skill) == headline({m: physical.skill[m] for m in SKILL_METRICS})
+    assert physical.skill_grade == grade_of({m: physical.skill[m] for m in SKILL_METRICS},
+                                            physical.skill_noise_share)
+
+
+def test_min_skill_of_an_error_figure_fails_an_inert_variant_and_passes_a_better_one(dof_run):
+    from fxval.effects import parse_threshold
+    from fxval.judge import Bound, judge
+
+    cases, _ = dof_run
+    assert parse_threshold(f"min_skill.{COC_SKILL}") == (f"skill.{COC_SKILL}", "min")
+    bound = [Bound(f"min_skill.{COC_SKILL}", 0.5, source="project")]
+    for name, outcome in (("inert", "fail"), ("none", "fail"), ("physical", "pass")):
+        c = cases[name]
+        [check] = judge(c.metrics, c.figures, c.noise_floor, bound, skill=c.skill, skill_reason=c.skill_reason).checks
+        assert (check.kind, check.outcome) == ("quality", outcome), (name, check.line())
+    with pytest.raises(InputError, match="unknown threshold"):
+        parse_threshold("min_skill.figures.")
+
+
+def test_an_error_figure_s_skill_is_in_the_case_view_and_junit(dof_run):
+    cases, out = dof_run
+    physical = cases["physical"]
+    name, value = skill_property(physical)
+    assert f"{COC_SKILL}={physical.skill[COC_SKILL]:.6g}" in value.split()
+    pages = [p.read_text() for p in out.rglob("*.html")]
+    assert any(f"<td>{COC_SKILL}</td>" in page for page in pages)

@@ -35,7 +35,7 @@ from fxval.approved import JUDGED, tolerance
 from fxval.errors import shown_name
 from fxval.questions import answers
 from fxval.resultsfile import check_results, read_results, results_file
-from fxval.skill import SKILL_METRICS, describe, no_better
+from fxval.skill import describe, no_better, skill_names
 
 __all__ = ["MetricMove", "SkillMove", "CaseDiff", "RunDiff", "diff_runs", "case_key", "load_run", "add_parser",
            "cmd_diff"]
@@ -268,7 +268,8 @@ def _moves(key: str, old: dict, new: dict) -> tuple[MetricMove, ...]:
 def _skill_moves(old: dict, new: dict) -> tuple[SkillMove, ...]:
     """The skills of one case that moved beyond their noise share (see the module docstring)."""
     moves = []
-    for m in SKILL_METRICS:
+    names = skill_names({**(old.get("skill") or {}), **(new.get("skill") or {})})
+    for m in names:
         a, b = (_number((c.get("skill") or {}).get(m)) for c in (old, new))
         if a is None and b is None:
             continue

@@ -26,7 +26,7 @@ from fxval.inputfiles import parse_toml
 from fxval.scene.geometry import SceneGeometry
 from fxval.scene.model import FLOAT32_MAX
 from fxval.scene.parts import PARTS
-from fxval.skill import SKILL_METRICS
+from fxval.skill import FIGURE_PREFIX, SKILL_METRICS
 
 QUALITIES = ("draft", "final")
 MODES = ("end_to_end", "isolated")
@@ -322,6 +322,10 @@ class Effect:
     # Why the effect has no identity variant, where doing nothing has no meaning that a skill could be
     # measured from (``effect.toml``'s ``no_identity``); its skill is then not measurable.
     no_identity: str = ""
+    # The figures that are errors, 0 at the ground truth (``effect.toml``'s ``error_figures``: name -> the
+    # figure that is its noise floor, the reference's own error in it, or "" for none): each has a skill
+    # against the identity's, as the metrics have (fxval.skill, keyed "figures.NAME").
+    error_figures: dict = field(default_factory=dict)
     # Per mode, the parts of the scene (fxval.scene.parts.PARTS) the realtime side reads itself, besides what
     # it reads through the reference's images; a mode not named reads every part.
     scene_reads: dict[str, tuple[str, ...]] = field(default_factory=dict)
@@ -485,17 +489,19 @@ THRESHOLD_NAMES = {
 def parse_threshold(name: str) -> tuple[str, str]:
     """'max_relmse' -> ('relmse', 'max'); 'max_figures.energy_ratio' -> ('figures.energy_ratio', 'max');
     'min_skill' -> ('skill', 'min'): the case's skill against doing nothing (the median of its metrics'),
-    'min_skill.relmse' -> ('skill.relmse', 'min'): one metric's."""
+    'min_skill.relmse' -> ('skill.relmse', 'min'): one metric's; 'min_skill.figures.coc_error_px' ->
+    ('skill.figures.coc_error_px', 'min'): an error figure's (Effect.error_figures)."""
     if name in THRESHOLD_NAMES:
         return THRESHOLD_NAMES[name]
     for prefix in ("min_", "max_"):
         if name.startswith(prefix + "figures."):
             return name[len(prefix) :], prefix[:-1]
-    if name.startswith("min_skill.") and name[len("min_skill."):] in SKILL_METRICS:
+    rest = name[len("min_skill."):] if name.startswith("min_skill.") else None
+    if rest in SKILL_METRICS or (rest or "").startswith(FIGURE_PREFIX) and len(rest) > len(FIGURE_PREFIX):
         return name[len("min_"):], "min"
     raise InputError(
         f"unknown threshold '{name}' (known: {', '.join(THRESHOLD_NAMES)}, "
-        f"min_skill.{'|'.join(SKILL_METRICS)}, or min_/max_figures.NAME)"
+        f"min_skill.{'|'.join(SKILL_METRICS)}, min_skill.figures.NAME, or min_/max_figures.NAME)"
     )
 
 
@@ -503,7 +509,7 @@ DECLARATION_FILE = "effect.toml"
 # The keys an effect's ``effect.toml`` may hold, with their types; lists become tuples.
 _DECLARATION_KEYS = {"name": str, "summary": str, "default_scene": str, "reference": str, "modes": list,
                      "reads": list, "compared": str, "reference_params": dict, "supersample": int,
-                     "failure_scenes": list, "no_identity": str}
+                     "failure_scenes": list, "no_identity": str, "error_figures": dict}
 _REQUIRED_KEYS = ("name", "summary", "default_scene", "reference")
 
 
@@ -527,6 +533,10 @@ def _load_declaration(path: Path) -> dict:
                 kind is list and not all(isinstance(v, str) for v in value)):
             raise InputError(f"{path}: '{key}' must be {'a list of strings' if kind is list else kind.__name__}, "
                              f"got {value!r}")
+    for name, floor in data.get("error_figures", {}).items():
+        if not isinstance(floor, str):
+            raise InputError(f"{path}: 'error_figures.{name}' must name the figure that is its noise floor "
+                             f"(a string, \"\" for none), got {floor!r}")
     return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
 
 

@@ -44,7 +44,7 @@ from pathlib import Path
 
 from fxval.errors import InputError
 from fxval.questions import answers
-from fxval.skill import SKILL_METRICS, describe
+from fxval.skill import SKILL_METRICS, describe, skill_names
 
 __all__ = ["check_target", "junit_xml", "write_junit", "written_by_fxval"]
 
@@ -156,8 +156,9 @@ def skill_property(case) -> tuple[str, str]:
 
     skill, share = case.skill or {}, case.skill_noise_share or {}
     fields = [f"grade={case.skill_grade or 'not_measurable'}"]
-    fields += [f"{m}={number(skill.get(m))}" for m in SKILL_METRICS]
-    fields += [f"noise_{m}={number(share.get(m))}" for m in SKILL_METRICS]
+    names = [*SKILL_METRICS, *(m for m in skill_names(skill) if m not in SKILL_METRICS)]  # figures' after
+    fields += [f"{m}={number(skill.get(m))}" for m in names]
+    fields += [f"noise_{m}={number(share.get(m))}" for m in names]
     fields.append(f"identity={case.skill_identity or 'none declared'}")
     return f"{SKILL_PROPERTY}.{case.effect}.{case.variant}.{_name(case)}", " ".join(fields)
 

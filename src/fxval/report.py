@@ -35,7 +35,7 @@ from fxval.errors import one_line
 from fxval.files import atomic_write_bytes
 from fxval.questions import answers
 from fxval.results import CaseResult, RunResult
-from fxval.skill import SKILL_METRICS, describe, headline, no_better
+from fxval.skill import describe, headline, no_better, skill_names
 
 if TYPE_CHECKING:
     from fxval.diff import RunDiff
@@ -357,7 +357,7 @@ def skill_cell(case: CaseResult) -> str:
                 f'<span class="floor">{_esc(case.skill_reason or "")}</span></td>')
     shares = case.skill_noise_share or {}
     per = ", ".join(f"{m} {case.skill[m]:.3f}" + (f" \u00b1{shares[m]:.2g}" if _finite(shares.get(m)) else "")
-                    for m in SKILL_METRICS if _finite(case.skill.get(m)))
+                    for m in skill_names(case.skill) if _finite(case.skill.get(m)))
     return (f'<td class="num skill skill-{_esc(grade)}" data-v="{_sort_value(value)}" title="{_esc(title)}">'
             f'{value:.3f}<span class="floor">{_esc(per)}</span></td>')
 
@@ -368,7 +368,7 @@ def skill_table(case: CaseResult) -> str:
     rows = "".join(
         f"<tr><td>{_esc(m)}</td><td class=\"num\">{_esc(_fixed(case.skill.get(m), 4))}</td>"
         f"<td class=\"num\">{_esc(_fixed(case.skill_noise_share.get(m), 4))}</td></tr>"
-        for m in SKILL_METRICS if m in (case.skill or {}))
+        for m in skill_names(case.skill))
     against = (f"against {_esc(case.skill_identity)} (doing nothing)" if case.skill_identity
                else "no identity variant")
     line = describe(grade, case.origin) + (f": {case.skill_reason}" if case.skill_reason else "")

@@ -35,7 +35,8 @@ images, a figure that could not be measured) is written as null::
         "noise_floor": {same keys: the metrics between two references with independent seeds},
         "skill": {"ssim", "rmse", "relmse", "flip"}: 1 - error / error of doing nothing (the effect's identity
             variant on the same scene, mode, resolution, quality and mask; SSIM's error is 1 - SSIM; PSNR has
-            none, it is the RMSE on a log scale), null where not measurable (fxval.skill); 0 for the identity,
+            none, it is the RMSE on a log scale), null where not measurable (fxval.skill); 0 for the identity;
+            and "figures.NAME" for each of the effect's error figures (DoF's "figures.coc_error_px"),
         "skill_noise_share": {same keys}: the noise floor's error over doing nothing's (a skill within it of
             0 is no difference from doing nothing),
         "skill_grade": "better" | "mixed" | "no_difference" | "worse" | "identity" | "not_measurable",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import platform
 import shutil
@@ -185,7 +186,7 @@ class Runner:
     _gpu: object = None  # this runner's fxval.gl.GpuSession, see gpu
     _pending: dict = field(default_factory=dict)  # derived key -> a value being computed (derived.cached_later)
     _pictures: dict = field(default_factory=dict)  # (output folder, digest) -> the plot file first written
-    _zeros: dict = field(default_factory=dict)  # doing nothing's metrics, by what they compare (see _zero_metrics)
+    _zeros: dict = field(default_factory=dict)  # doing nothing's metrics and figures, by what they compare (_zero)
 
     @property
     def gpu(self):
@@ -568,9 +569,9 @@ class Runner:
 
     def _skill(self, work: "CaseWork") -> None:
         """The case's skill (:mod:`fxval.skill`) against its effect's identity variant on the same scene,
-        mode, resolution, quality and mask. The identity's metrics are computed once for all the cases that
-        share them (:meth:`_zero_metrics`); where they cannot be had, the skill is not measurable, and the
-        case is judged as before (skill is no bound)."""
+        mode, resolution, quality and mask, of its metrics and of the effect's error figures. The identity's
+        are computed once for all the cases that share them (:meth:`_zero`); where they cannot be had, the
+        skill is not measurable, and the case is judged as before (skill is no bound)."""
         t = time.perf_counter()
         eff, identity = work.eff, work.eff.identity
         if identity is None:
@@ -578,22 +579,33 @@ class Runner:
                                               f"{eff.no_identity or 'none is declared'}")
         elif work.variant.name == identity.name and not work.spec.params:
             work.skill = measure_skill(work.metrics, work.metrics, work.floor, identity=identity.name,
-                                       is_identity=True)
+                                       is_identity=True, figures=self._error_figures(work, work.figures))
         else:
             try:
-                zero = self._zero_metrics(work, identity)
+                zero_metrics, zero_figures = self._zero(work, identity)
             except Exception as err:  # noqa: BLE001 - doing nothing could not be measured: no skill, said why
                 message = " ".join(str(err).split()) or type(err).__name__
                 work.skill = skill_not_measurable(f"the identity variant '{identity.name}' could not be computed: "
                                                   f"{message}", identity.name)
             else:
-                work.skill = measure_skill(work.metrics, zero, work.floor, identity=identity.name)
+                work.skill = measure_skill(work.metrics, zero_metrics, work.floor, identity=identity.name,
+                                           figures=self._error_figures(work, zero_figures))
         self.stages["metrics"] += time.perf_counter() - t
 
-    def _zero_metrics(self, work: "CaseWork", identity) -> dict:
+    @staticmethod
+    def _error_figures(work: "CaseWork", zero_figures: dict) -> dict:
+        """The effect's error figures of ``work``: name -> (the case's, doing nothing's, its noise floor's);
+        NaN where one is not measured here (a figure the effect reports as not measurable)."""
+        value = lambda figures, name: figures.get(name, math.nan) if name else math.nan  # noqa: E731
+        return {name: (value(work.figures, name), value(zero_figures, name), value(work.figures, floor))
+                for name, floor in work.eff.error_figures.items()}
+
+    def _zero(self, work: "CaseWork", identity) -> tuple[dict, dict]:
         """The metrics of ``identity``'s frame of ``work``'s scene, mode, resolution and quality against the
-        case's reference, over the case's mask: its realtime frame from the render cache (rendered once),
-        its metrics from the derived cache, and both kept for the run's other cases that compare the same."""
+        case's reference, over the case's mask, and its figures where the effect has error figures: its
+        realtime frame from the render cache (rendered once), its metrics and figures from the derived cache
+        (the identity's own case, run before the others, computed the same), both kept for the run's other
+        cases that compare the same."""
         spec = dataclasses.replace(work.spec, variant=identity.name, params=())
         mask = work.mask
         key = (self.reference_key(work.eff, spec, NOISE_SEEDS[0]), spec.mode,
@@ -602,7 +614,14 @@ class Runner:
             params = identity.resolve_params({}, where=f"{spec.effect}/{identity.name}")
             out, _, _ = self.realtime_later(work.eff, identity, params, spec, work.geometry, work.ref)()
             _require_finite(out.image, f"realtime image of {spec.effect}/{identity.name}")
-            self._zeros[key] = self._metrics_later(work.ref_img, out.image, mask)()[0]
+            metrics, flip_map = self._metrics_later(work.ref_img, out.image, mask)()
+            figures = {}
+            if work.eff.error_figures:
+                nothing = dataclasses.replace(work, spec=spec, variant=identity, params=params, out=out,
+                                              flip_map=flip_map, figures={}, not_measurable={})
+                self._figures(nothing)
+                figures = nothing.figures
+            self._zeros[key] = (metrics, figures)
         return self._zeros[key]
 
     def _pixel_test(self, work: "CaseWork") -> None:

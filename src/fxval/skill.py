@@ -19,6 +19,9 @@ differ by as much. A variant is graded, over its metrics:
 * ``not_measurable``: no skill could be measured (the effect has no identity, the identity's frame could
   not be computed, its error is 0 or not a number, or the case itself could not be computed).
 
+An effect's error figures (a figure that is 0 at the ground truth, such as DoF's CoC error) have a skill
+too, measured the same way and keyed ``figures.NAME``; the grade and the headline are the image metrics'.
+
 ``worse`` and ``no_difference`` are "no better than doing nothing" (:func:`no_better`). Nothing here is a
 verdict: a skill that is not measurable is never a pass, and never a failure by itself.
 """
@@ -29,6 +32,7 @@ import math
 from dataclasses import dataclass, field
 
 SKILL_METRICS = ("ssim", "rmse", "relmse", "flip")
+FIGURE_PREFIX = "figures."  # the skill of an effect's error figure NAME is keyed "figures.NAME"
 GRADES = ("better", "mixed", "no_difference", "worse", "identity", "not_measurable")
 NO_BETTER = ("no_difference", "worse")
 
@@ -66,14 +70,24 @@ def skill_not_measurable(reason: str, identity: str | None = None) -> Skill:
     return Skill(identity=identity, reason=reason)
 
 
-def measure_skill(metrics: dict, zero: dict, floor: dict, *, identity: str, is_identity: bool = False) -> Skill:
+def measure_skill(metrics: dict, zero: dict, floor: dict, *, identity: str, is_identity: bool = False,
+                  figures: dict | None = None) -> Skill:
     """The skill of a case whose metrics are ``metrics``, doing nothing's on the same pixels ``zero`` and
     the noise floor's ``floor`` (each by metric name). A metric whose doing-nothing error is 0 or not a
     number, or whose own error is not a number, has no skill (NaN); with none measured, the skill is not
-    measurable."""
+    measurable.
+
+    ``figures``: the effect's error figures (:attr:`fxval.effects.Effect.error_figures`, each 0 at the
+    ground truth), name -> (the case's value, doing nothing's, its noise floor's): their skill is measured
+    as the metrics' are, keyed ``figures.NAME``, and reported beside them; the grade and the headline stay
+    the image metrics' (:data:`SKILL_METRICS`), so that a figure measured on a test scene of its own (DoF's
+    discs) does not decide what the case's image says."""
+    errors = [(m, error_of(m, metrics.get(m)), error_of(m, zero.get(m)), error_of(m, floor.get(m)))
+              for m in SKILL_METRICS]
+    errors += [(f"{FIGURE_PREFIX}{name}", *(error_of(name, v) for v in values))
+               for name, values in sorted((figures or {}).items())]
     skill, share, unmeasured = {}, {}, []
-    for m in SKILL_METRICS:
-        e0, e, en = error_of(m, zero.get(m)), error_of(m, metrics.get(m)), error_of(m, floor.get(m))
+    for m, e, e0, en in errors:
         if not (math.isfinite(e0) and e0 > 0):
             skill[m], share[m] = math.nan, math.nan
             unmeasured.append(f"{m}: doing nothing's error is {e0:g}")
@@ -82,18 +96,29 @@ def measure_skill(metrics: dict, zero: dict, floor: dict, *, identity: str, is_i
         share[m] = en / e0 if math.isfinite(en) else math.nan
         if not math.isfinite(skill[m]):
             unmeasured.append(f"{m}: the case's error is {e:g}")
-    if all(not math.isfinite(v) for v in skill.values()):
+    if all(not math.isfinite(skill[m]) for m in SKILL_METRICS):
         return Skill(skill, share, "not_measurable", identity, "; ".join(unmeasured))
     grade = "identity" if is_identity else grade_of(skill, share)
     reason = None if grade != "not_measurable" else "no noise floor on any metric: no difference from noise can be told"
     return Skill(skill, share, grade, identity, reason)
 
 
+def skill_names(skill: dict | None) -> list[str]:
+    """The names ``skill`` holds, in the order to show them: the image metrics', then the figures'."""
+    skill = skill or {}
+    return [m for m in SKILL_METRICS if m in skill] + sorted(k for k in skill if k.startswith(FIGURE_PREFIX))
+
+
+def image_skill(skill: dict | None) -> dict:
+    """The image metrics' part of ``skill`` (what the grade and the headline are taken over)."""
+    return {m: v for m, v in (skill or {}).items() if m in SKILL_METRICS}
+
+
 def grade_of(skill: dict, share: dict) -> str:
     """The grade (see the module) of per-metric ``skill`` with its ``share``. A metric whose noise share
     is not a number cannot tell a difference from noise, and is left out; none left is not measurable."""
     sides = []
-    for m, s in skill.items():
+    for m, s in image_skill(skill).items():
         n = share.get(m, math.nan)
         if not (math.isfinite(s) and math.isfinite(n)):
             continue
@@ -109,7 +134,7 @@ def headline(skill: dict | None) -> float:
     """A case's skill in one number, to sort by: the median of its metrics' (one metric's outlier, such as
     relMSE's on a few dark pixels, does not decide it), NaN where none is measurable. The grade, not this
     number, says whether it differs from doing nothing."""
-    values = sorted(float(v) for v in (skill or {}).values() if isinstance(v, (int, float)) and math.isfinite(v))
+    values = sorted(float(v) for v in image_skill(skill).values() if isinstance(v, (int, float)) and math.isfinite(v))
     if not values:
         return math.nan
     mid = len(values) // 2
