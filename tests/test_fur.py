@@ -507,6 +507,22 @@ def test_the_shell_count_sweep_is_drawn_on_the_default_scene_and_not_on_the_fail
     assert (tmp_path / "out" / next(c for c in result.cases if c.scene == "torus").images["plot_shell_count_sweep"]).is_file()
 
 
+def test_a_user_s_scene_named_like_a_failure_scene_gets_the_sweep(tmp_path):
+    """The failure scenes are fxval's embedded ones: a user's own file of that name is a scene of theirs."""
+    import tomli_w
+
+    from fxval.cache import RenderCache
+    from fxval.run import plan, run
+    from fxval.scene.embedded import EMBEDDED
+
+    mine = tmp_path / "fur_cube.toml"
+    mine.write_text(tomli_w.dumps(EMBEDDED["fur_cube"]()))
+    result = run(plan(["fur"], scene=str(mine), variants=["seed"], resolution=(96, 54)), tmp_path / "out",
+                 cache=RenderCache(tmp_path / "cache"), quiet=True)
+    [case] = result.cases
+    assert case.scene == "fur_cube" and "plot_shell_count_sweep" in case.images, case.error
+
+
 def test_the_supersampling_follows_the_strands_width_on_screen():
     """Enough samples per pixel that the thinnest strand on screen is crossed by SAMPLES_ACROSS_STRAND, within
     [MIN_SUPERSAMPLE, MAX_SUPERSAMPLE]: the torus's thin strands keep 4 at 640x360; the cube's and the

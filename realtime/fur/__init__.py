@@ -428,13 +428,15 @@ def plots(inputs: FigureInputs, folder: Path) -> dict[str, str]:
 
     It asks how many shells a variant needs, which the default scene and a user's own answer; on the seed's
     failure scenes (``failure_scenes``: a cube's and a tetrahedron's sharp edges) the question is how the
-    shells fail there, which the case's own frame and figures show, so no sweep is rendered for them."""
+    shells fail there, which the case's own frame and figures show, so no sweep is rendered for them (a user's
+    own scene of one of their names is a scene of theirs: swept)."""
     from fxval.plots import pyplot, save_png
 
     req = inputs.request
     if not EFFECT.options_of(req.variant)["shells"]:
         return {}  # the bare mesh has no shells to count
-    if inputs.geometry.scene.name in EFFECT.failure_scenes:
+    scene = inputs.geometry.scene
+    if scene.name in EFFECT.failure_scenes and scene.base_dir is None:  # embedded: a user's file has a folder
         return {}
     plt = pyplot()
     errors, ms = [], []
