@@ -99,7 +99,12 @@ def test_a_warm_run_computes_nothing_derived(three_runs):
     skilled = sum(1 for c in cases if c.skill_identity is not None and c.variant != c.skill_identity)
     assert skilled == len(cases) - 1  # all but ssao's flat, the identity
     assert cache.served["metrics"] == 2 * len(cases) + skilled
-    assert cache.served["figures"] == sum(1 for c in cases if c.figures or c.not_measurable)
+    # The figures of each case, and doing nothing's figures that the cases of an effect with error figures
+    # read for those figures' skill, once for all the cases of one scene and mode (DoF's CoC error).
+    zero_figures = len({(c.effect, c.scene, c.mode) for c in cases
+                        if effect(c.effect).error_figures and c.variant != c.skill_identity})
+    assert zero_figures == 2  # dof on atrium and on atrium_far_focus
+    assert cache.served["figures"] == sum(1 for c in cases if c.figures or c.not_measurable) + zero_figures
     # Every case of an effect with plots reads its plots from the cache (an empty set where the effect draws none
     # on the case's scene: fur's sweep is not drawn on its failure scenes); bloom's profile and fur's sweep.
     assert cache.served["plots"] == sum(1 for c in cases if effect(c.effect).plots is not None)
