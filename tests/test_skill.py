@@ -12,6 +12,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from collections import Counter
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -46,15 +47,24 @@ class CountingCache(RenderCache):
         super().store(key, arrays, info)
 
 
+@contextmanager
+def inert_variant(effect_name: str, folder: Path, summary: str):
+    """``effect_name``'s ``inert``, registered while in the block: a variant of origin "" whose GLSL is a
+    copy of the identity's (it passes every pixel through, as doing nothing does)."""
+    glsl = folder / "inert.glsl"
+    glsl.write_text(Path(effect(effect_name).identity.glsl).read_text())
+    register_variant(effect_name, Variant("inert", glsl, summary=summary))
+    try:
+        yield "inert"
+    finally:
+        unregister_variant(effect_name, "inert")
+
+
 @pytest.fixture(scope="module")
 def inert(tmp_path_factory):
-    """bloom's ``inert``: a variant of origin "" whose GLSL passes every pixel through, as `none` does."""
-    folder = tmp_path_factory.mktemp("inert")
-    glsl = folder / "inert.glsl"
-    glsl.write_text(Path(effect("bloom").identity.glsl).read_text())
-    register_variant("bloom", Variant("inert", glsl, summary="a bloom that adds nothing"))
-    yield "inert"
-    unregister_variant("bloom", "inert")
+    """bloom's ``inert`` (:func:`inert_variant`)."""
+    with inert_variant("bloom", tmp_path_factory.mktemp("inert"), "a bloom that adds nothing") as name:
+        yield name
 
 
 @pytest.fixture(scope="module")
@@ -340,17 +350,12 @@ def test_min_skill_set_on_the_command_line_fails_the_run_on_an_inert_variant(tmp
 
 @pytest.fixture(scope="module")
 def dof_run(tmp_path_factory):
-    """DoF's physical, seed, doing nothing and an inert copy of doing nothing on the atrium, isolated."""
+    """DoF's physical, doing nothing and an inert copy of doing nothing on the atrium, isolated."""
     folder = tmp_path_factory.mktemp("dof_inert")
-    glsl = folder / "inert.glsl"
-    glsl.write_text(Path(effect("dof").identity.glsl).read_text())
-    register_variant("dof", Variant("inert", glsl, summary="a depth of field that blurs nothing"))
-    try:
-        specs = plan(["dof"], scene="atrium", variants=["physical", "inert", "none"], mode="isolated",
+    with inert_variant("dof", folder, "a depth of field that blurs nothing") as inert_name:
+        specs = plan(["dof"], scene="atrium", variants=["physical", inert_name, "none"], mode="isolated",
                      resolution=(160, 90))
         result = run(specs, folder / "out", cache=RenderCache(folder / "cache"), quiet=True)
-    finally:
-        unregister_variant("dof", "inert")
     return {c.variant: c for c in result.cases}, folder / "out"
 
 

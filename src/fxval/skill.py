@@ -84,8 +84,8 @@ def measure_skill(metrics: dict, zero: dict, floor: dict, *, identity: str, is_i
     discs) does not decide what the case's image says."""
     errors = [(m, error_of(m, metrics.get(m)), error_of(m, zero.get(m)), error_of(m, floor.get(m)))
               for m in SKILL_METRICS]
-    errors += [(f"{FIGURE_PREFIX}{name}", *(error_of(name, v) for v in values))
-               for name, values in sorted((figures or {}).items())]
+    keys = {name: f"{FIGURE_PREFIX}{name}" for name in sorted(figures or {})}  # never an image metric's name
+    errors += [(key, *(error_of(key, v) for v in figures[name])) for name, key in keys.items()]
     skill, share, unmeasured = {}, {}, []
     for m, e, e0, en in errors:
         if not (math.isfinite(e0) and e0 > 0):
